@@ -11,7 +11,8 @@ Accuracy: LM-O (8 objects; learn 1, 5 or 10 views per object spread over azimuth
 1/8) and CORe50 (learn each object from its first session, query its frames from later sessions; and learn from
 every session but the query's). ``top1`` is the best-scored object (ignoring the unknown decision), ``decided``
 counts only right non-unknown labels, ``unk`` is the unknown rate and ``wrong`` the rate of wrong labels. The ORB
-score designs compared are computed from the same nearest-neighbour distances (see :mod:`ocular_skill.match2d`):
+score designs compared are computed from the same nearest-neighbour distances (see
+:mod:`ocular_skill.perception.match2d`):
 
 - distinctive: the shipped score; nearest object vs nearest *other* object ratio test, share of query keypoints
 - global_2nn: classic ratio test on the 2 nearest over everything learned, vote for the nearest's object
@@ -39,9 +40,9 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ocular_skill.config import MatchingConfig, OcularConfig  # noqa: E402
-from ocular_skill.datasets import core50, lmo  # noqa: E402
-from ocular_skill.features2d import colour_histogram, extract_orb  # noqa: E402
-from ocular_skill.match2d import ColourIndex, OrbIndex, distinctive_scores  # noqa: E402
+from ocular_skill.evaluation.datasets import core50, lmo  # noqa: E402
+from ocular_skill.perception.features2d import colour_histogram, extract_orb  # noqa: E402
+from ocular_skill.perception.match2d import ColourIndex, OrbIndex, distinctive_scores  # noqa: E402
 from ocular_skill.types import UNKNOWN  # noqa: E402
 from ocular_skill.yamlsupport import coerce  # noqa: E402
 

@@ -31,10 +31,10 @@ from PIL import Image
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from ocular_skill import features3d as f3  # noqa: E402
-from ocular_skill import match3d as m3  # noqa: E402
 from ocular_skill.config import OcularConfig  # noqa: E402
-from ocular_skill.match3d import ShapeIndex, chi2_distance  # noqa: E402
+from ocular_skill.perception import features3d as f3  # noqa: E402
+from ocular_skill.perception import match3d as m3  # noqa: E402
+from ocular_skill.perception.match3d import ShapeIndex, chi2_distance  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data"
 CFG = OcularConfig()

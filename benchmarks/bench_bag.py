@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocular_skill.replay.bag import BagReader, BagWriter, bag_info
+from ocular_skill.bag.reader import BagReader, BagWriter, bag_info
 from ocular_skill.replay.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
@@ -28,7 +28,7 @@ RATE = 30.0
 
 def images() -> tuple[list[tuple[np.ndarray, np.ndarray, CameraIntrinsics]], str]:
     try:
-        from ocular_skill.replay.realdata import load_pcl_frames
+        from ocular_skill.evaluation.datasets.realbag import load_pcl_frames
 
         return load_pcl_frames(SHARED), "real PCL grabber frames"
     except (FileNotFoundError, ValueError):

@@ -38,8 +38,8 @@ sys.path.insert(0, str(REPO))
 
 from ocular_skill import cli  # noqa: E402
 from ocular_skill.config import MatchingConfig  # noqa: E402
-from ocular_skill.evaluation import Timeline, classify_frames, infer_name_map  # noqa: E402
-from ocular_skill.match3d import ShapeIndex  # noqa: E402
+from ocular_skill.evaluation.scoring import Timeline, classify_frames, infer_name_map  # noqa: E402
+from ocular_skill.perception.match3d import ShapeIndex  # noqa: E402
 from ocular_skill.replay import driver  # noqa: E402
 from ocular_skill.types import UNKNOWN  # noqa: E402
 
@@ -194,8 +194,8 @@ def _real(threshold: float) -> None:
     sys.path.insert(0, str(REPO / "tests"))
     from test_match3d import _scene_objects  # the tests' segmentation of the scene, so the figures match
 
-    from ocular_skill import features3d as f3
     from ocular_skill.config import ShapeConfig
+    from ocular_skill.perception import features3d as f3
 
     model, _, crops = _scene_objects(str(data / "milk_color.pcd"), str(data / "milk_cartoon_all_small_clorox.pcd"))
     print(f"\n=== real data: {data}/milk_color.pcd against crops of milk_cartoon_all_small_clorox.pcd")

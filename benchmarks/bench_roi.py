@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ocular_skill.config import RoiConfig
-from ocular_skill.roi import extract_roi
+from ocular_skill.perception.roi import extract_roi
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data"

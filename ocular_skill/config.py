@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from .paths import DEFAULT_CONFIG_FILE as DEFAULT_CONFIG_FILE  # re-exported: the shipped defaults
-from .types import CUES
-from .yamlsupport import YamlError, build_dataclass, load_marked
+from ocular_skill.paths import DEFAULT_CONFIG_FILE as DEFAULT_CONFIG_FILE  # re-exported: the shipped defaults
+from ocular_skill.types import CUES
+from ocular_skill.yamlsupport import YamlError, build_dataclass, load_marked
 
 
 @dataclass(frozen=True)

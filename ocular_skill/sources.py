@@ -9,7 +9,7 @@ from __future__ import annotations
 import threading
 from typing import Protocol, runtime_checkable
 
-from .types import RGBDFrame, Skeleton
+from ocular_skill.types import RGBDFrame, Skeleton
 
 
 @runtime_checkable

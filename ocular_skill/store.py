@@ -55,8 +55,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import StoreConfig
-from .types import ViewDescriptors
+from ocular_skill.config import StoreConfig
+from ocular_skill.types import ViewDescriptors
 
 log = logging.getLogger(__name__)
 

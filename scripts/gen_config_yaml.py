@@ -2,7 +2,9 @@
 """Regenerate config/ocular.yaml from the dataclasses and their inline comments in ocular_skill/config.py.
 
 Run from the repository root after changing a tunable; tests/test_config.py checks the two agree."""
-import ast, re, sys
+import ast
+import re
+
 src = open('ocular_skill/config.py').read()
 tree = ast.parse(src)
 lines = src.splitlines()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from ocular_skill.replay.bag import (
+from ocular_skill.bag.reader import (
     CONFIDENCE_TEXT,
     MARKER_ARRAY,
     REP155_LINKS,
@@ -35,8 +35,8 @@ from ocular_skill.replay.bag import (
     typestore,
     write_session,
 )
+from ocular_skill.perception.skeleton import K4ABT_JOINTS, parse_tf_joint_frame
 from ocular_skill.replay.session import SessionFrame, Truth
-from ocular_skill.skeleton import K4ABT_JOINTS, parse_tf_joint_frame
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
 W, H = 64, 48
@@ -214,7 +214,7 @@ def test_driver_style_markers_and_the_closest_person(tmp_path, caplog):
         write_images(w, 1.0)
         msg = driver_marker_array(w, {1: far, 4: near}, 1_000_000_000, "depth_camera_link")
         w.write_message(T.skeleton, MARKER_ARRAY, msg, 1_000_000_000)
-    with caplog.at_level(logging.WARNING, logger="ocular_skill.replay.bag"):
+    with caplog.at_level(logging.WARNING, logger="ocular_skill.bag.reader"):
         (got,) = list(BagReader(tmp_path / "bag").frames())
     assert "depth_camera_link" in caplog.text  # markers in another frame than the images: said once
     s = got.skeleton
@@ -330,7 +330,7 @@ def test_frames_before_the_first_camera_info_are_skipped(tmp_path, caplog):
         for s in (1.0, 1.1, 1.2):
             write_images(w, s, info=s > 1.05)
     reader = BagReader(tmp_path / "bag")
-    with caplog.at_level(logging.WARNING, logger="ocular_skill.replay.bag"):
+    with caplog.at_level(logging.WARNING, logger="ocular_skill.bag.reader"):
         assert [round(g.frame.stamp, 2) for g in reader.frames()] == [1.1, 1.2]
     assert reader.skipped == {SKIP_NO_CAMERA_INFO: 1}
     assert "no CameraInfo yet" in caplog.text and "/camera/color/camera_info" in caplog.text

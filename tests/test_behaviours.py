@@ -11,7 +11,6 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
-from ocular_skill import registry
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.behaviours.gesture import Gesture
 from ocular_skill.behaviours.intake import FrameIntake
@@ -20,12 +19,13 @@ from ocular_skill.behaviours.roi import Roi2D, Roi3D
 from ocular_skill.behaviours.vote import Vote
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import GestureConfig, OcularConfig, RecognitionConfig, VoteConfig
-from ocular_skill.gesture import GestureState
-from ocular_skill.skeleton import HandSelection
+from ocular_skill.perception.gesture import GestureState
+from ocular_skill.perception.skeleton import HandSelection
+from ocular_skill.perception.vote import Decision
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
+from ocular_skill.tree import registry
 from ocular_skill.types import UNKNOWN, CameraIntrinsics, Ranking, RGBDFrame, Skeleton
-from ocular_skill.vote import Decision
 
 NS = "/bt"
 K = CameraIntrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
@@ -35,13 +35,13 @@ OCULAR_TYPES = ("FrameIntake", "Gesture", "Roi3D", "Roi2D", "Descriptors2D", "De
 
 def has_perception() -> bool:
     try:
-        import ocular_skill.perception  # noqa: F401
+        import ocular_skill.perception.pipeline  # noqa: F401
     except ImportError:
         return False
     return True
 
 
-needs_perception = pytest.mark.skipif(not has_perception(), reason="ocular_skill.perception does not import yet")
+needs_perception = pytest.mark.skipif(not has_perception(), reason="perception.pipeline does not import yet")
 
 
 # --- synthetic input --------------------------------------------------------------------------------------------
@@ -145,7 +145,7 @@ class Garbage:
 @pytest.mark.parametrize("value", [None, Garbage(), 42, "text", np.zeros(3)], ids=["none", "obj", "int", "str", "arr"])
 def test_every_behaviour_fails_with_a_reason_on_bad_input(type_name, value, ctx, bb):
     if type_name in ("Descriptors2D", "Descriptors3D", "LearningCycle", "Recognise") and not has_perception():
-        pytest.skip("needs ocular_skill.perception")
+        pytest.skip("needs ocular_skill.perception.pipeline")
     ctx.source = type("BadSource", (), {"latest": lambda self: value})()
     node = registry.get(type_name).create(type_name, ctx)
     node.setup()
@@ -212,7 +212,7 @@ def test_gesture_holds_through_a_gap_and_writes_the_held_hand(ctx, bb):
 
 def test_a_single_frame_spike_never_starts_a_learning_cycle(ctx, bb):
     if not has_perception():
-        pytest.skip("needs ocular_skill.perception")
+        pytest.skip("needs ocular_skill.perception.pipeline")
     from ocular_skill.behaviours.learning import LearningCycle
 
     gesture, learning = Gesture(context=ctx), LearningCycle(context=ctx)
@@ -254,7 +254,7 @@ def test_roi_behaviours_cut_the_box_and_crop_and_clear_them_on_failure(ctx, bb):
     assert crop.has_crop and min(crop.crop.shape[:2]) >= ctx.config.roi.crop_min_side and crop.mask.any()
     assert np.array_equal(crop.points, roi.points)
     # the same frame through extract_roi gives the same ROI (the split is a pure refactoring)
-    from ocular_skill.roi import extract_roi
+    from ocular_skill.perception.roi import extract_roi
 
     whole = extract_roi(frame, hand.hand, hand.elbow, ctx.config.roi)
     assert np.array_equal(whole.points, crop.points) and np.array_equal(whole.mask, crop.mask)

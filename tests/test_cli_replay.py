@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from ocular_skill.bag.reader import bag_info
 from ocular_skill.cli import main
-from ocular_skill.evaluation import Timeline
-from ocular_skill.replay.bag import bag_info
-from ocular_skill.replay.realdata import build_real_bag
+from ocular_skill.evaluation.datasets.realbag import build_real_bag
+from ocular_skill.evaluation.scoring import Timeline
 
 pytestmark = pytest.mark.slow
 

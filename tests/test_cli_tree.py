@@ -115,7 +115,7 @@ def test_render_without_graphviz_names_the_package(ocular, capsys, tmp_path, mon
 def test_check_reports_plugins_that_failed_to_load(ocular, capsys, monkeypatch):
     import importlib.metadata
 
-    from ocular_skill import registry
+    from ocular_skill.tree import registry
 
     broken = importlib.metadata.EntryPoint(name="Broken", value="fake_ocular_absent:Thing",
                                            group=registry.ENTRY_POINT_GROUP)

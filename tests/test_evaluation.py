@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ocular_skill.evaluation import (
+from ocular_skill.evaluation.scoring import (
     SYSTEMS,
     Timeline,
     TimelineError,

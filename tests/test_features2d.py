@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import ColourConfig, OcularConfig, OrbConfig
-from ocular_skill.features2d import _orb, colour_histogram, extract_orb
+from ocular_skill.perception.features2d import _orb, colour_histogram, extract_orb
 
 
 def _texture(h: int = 128, w: int = 128, seed: int = 0) -> np.ndarray:
@@ -130,7 +130,7 @@ def test_histogram_without_pixels_is_all_zeros():
 # --------------------------------------------------------------------------------------------- real small crops
 @functools.lru_cache(maxsize=1)
 def _lmo_crops(root: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    from ocular_skill.datasets import lmo
+    from ocular_skill.evaluation.datasets import lmo
 
     min_side = OcularConfig().roi.crop_min_side
     return [lmo.load_view(v, min_side) for v in lmo.read_manifest(root)]

@@ -8,9 +8,9 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from ocular_skill import features3d as f3
 from ocular_skill.config import MatchingConfig, ShapeConfig
-from ocular_skill.match3d import ShapeIndex, chi2_distance
+from ocular_skill.perception import features3d as f3
+from ocular_skill.perception.match3d import ShapeIndex, chi2_distance
 
 RNG_SEED = 7
 

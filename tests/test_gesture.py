@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import GestureConfig
-from ocular_skill.datasets.utkinect import frame_index, read_action_labels, read_utkinect, sequence_name
-from ocular_skill.gesture import GestureClassifier, GestureState
+from ocular_skill.evaluation.datasets.utkinect import frame_index, read_action_labels, read_utkinect, sequence_name
+from ocular_skill.perception.gesture import GestureClassifier, GestureState
 from ocular_skill.types import Skeleton
 
 TORSO_Z = 1.5  # == reference_distance: scale 1, thresholds exactly learn_enter 0.5 / learn_leave 0.4

@@ -1,4 +1,5 @@
-"""The learning cycle: the pure core (ocular_skill.learning) with plain numbers, then the LearningCycle behaviour
+"""The learning cycle: the pure core (ocular_skill.perception.learning) with plain numbers, then the LearningCycle
+behaviour
 ticked alone on a hand-written blackboard (gesture, frame, ROI and descriptors set by the test)."""
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.clock import TIME_EPS as EPS
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig
-from ocular_skill.gesture import GestureState
-from ocular_skill.learning import LearningCore
-from ocular_skill.roi import Roi
+from ocular_skill.perception.gesture import GestureState
+from ocular_skill.perception.learning import LearningCore
+from ocular_skill.perception.roi import Roi
 from ocular_skill.store import ObjectStore
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
@@ -138,10 +139,10 @@ class Bench:
     """LearningCycle alone, with the test writing the keys the perception chain would write."""
 
     def __init__(self, tmp_path, learning: LearningConfig | None = None, **params):
-        pytest.importorskip("ocular_skill.perception", reason="perception (match2d/match3d) not available")
+        pytest.importorskip("ocular_skill.perception.pipeline", reason="perception (match2d/match3d) not available")
         from ocular_skill.behaviours.learning import LearningCycle
-        from ocular_skill.features2d import OrbFeatures
-        from ocular_skill.perception import Features2D, Features3D
+        from ocular_skill.perception.features2d import OrbFeatures
+        from ocular_skill.perception.pipeline import Features2D, Features3D
 
         self.Features2D, self.Features3D, self.OrbFeatures = Features2D, Features3D, OrbFeatures
         cfg = OcularConfig(learning=learning or LearningConfig(views=3, view_interval=1.0, timeout=10.0))
@@ -346,7 +347,7 @@ def test_behaviour_params_override_the_config_and_are_validated(bench):
 
 
 def test_not_set_up_fails_with_a_message(tmp_path):
-    pytest.importorskip("ocular_skill.perception", reason="perception (match2d/match3d) not available")
+    pytest.importorskip("ocular_skill.perception.pipeline", reason="perception (match2d/match3d) not available")
     from ocular_skill.behaviours.learning import LearningCycle
 
     node = LearningCycle(context=OcularContext(namespace="/not_set_up"))

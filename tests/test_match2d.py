@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import MatchingConfig, OcularConfig
-from ocular_skill.features2d import colour_histogram, extract_orb
-from ocular_skill.match2d import ColourIndex, OrbIndex, colour_similarity, distinctive_scores
+from ocular_skill.perception.features2d import colour_histogram, extract_orb
+from ocular_skill.perception.match2d import ColourIndex, OrbIndex, colour_similarity, distinctive_scores
 from ocular_skill.types import UNKNOWN
 
 CFG = MatchingConfig()
@@ -310,7 +310,7 @@ def _recognise(cfg: OcularConfig, learned: dict[str, list[tuple[np.ndarray, np.n
 
 @functools.lru_cache(maxsize=1)
 def _lmo(root: str):
-    from ocular_skill.datasets import lmo
+    from ocular_skill.evaluation.datasets import lmo
 
     views = lmo.read_manifest(root)
     min_side = OcularConfig().roi.crop_min_side
@@ -325,7 +325,7 @@ def test_lmo_multi_view_recognition_beats_chance(shared_data):
     orb+colour (score sum) 0.903 / 0.950 / 0.958. From ONE view ORB cannot recognise other viewpoints of
     texture-poor objects (its few decided labels are mostly wrong: 0.081 right, 0.227 wrong), so its decisions
     are only checked from 5 views on."""
-    from ocular_skill.datasets import lmo
+    from ocular_skill.evaluation.datasets import lmo
 
     cfg = OcularConfig()
     views, crops = _lmo(str(shared_data.path("lmo")))
@@ -359,7 +359,7 @@ def test_core50_cross_session_recognition(shared_data):
     44; chance 0.029), but its scores stay below orb_min_score, so it answers unknown instead of guessing; the
     colour of the whole crop is dominated by background and hand (top-1 0.068, chance level), which is why the
     skill masks the crop to the 3D ROI before taking the histogram."""
-    from ocular_skill.datasets import core50
+    from ocular_skill.evaluation.datasets import core50
 
     cfg = OcularConfig()
     root = shared_data.path("core50")
@@ -381,7 +381,7 @@ def test_core50_cross_session_recognition(shared_data):
 
 # ------------------------------------------------------------------------------------- dataset readers
 def test_lmo_reader_errors_name_file_and_row(tmp_path):
-    from ocular_skill.datasets import lmo
+    from ocular_skill.evaluation.datasets import lmo
 
     header = "object,view,rgb_path,mask_path,view_azimuth_deg_objframe,visib_fract\n"
     (tmp_path / "MANIFEST.csv").write_text(header + "ape,8,ape/rgb/8.png,ape/mask/8.png,10.0,0.9\n"
@@ -409,7 +409,7 @@ def test_lmo_reader_errors_name_file_and_row(tmp_path):
 def test_spread_over_azimuth_is_even_and_deterministic():
     from pathlib import Path
 
-    from ocular_skill.datasets import lmo
+    from ocular_skill.evaluation.datasets import lmo
 
     views = [lmo.LmoView("o", i, Path("c"), Path("m"), az, 0.0, 1.0, Path("M"), i + 2)
              for i, az in enumerate(range(-180, 180, 10))]  # 36 views, 10 degrees apart
@@ -422,7 +422,7 @@ def test_spread_over_azimuth_is_even_and_deterministic():
 
 
 def test_core50_reader_errors_name_file_and_row(tmp_path):
-    from ocular_skill.datasets import core50
+    from ocular_skill.evaluation.datasets import core50
 
     (tmp_path / "objects.csv").write_text("object_id,name,category_id,category\n2,plug_adapter2,1,plug_adapter\n")
     header = "path,session,object,frame,has_depth,width,height,modality,bbox350_xmin,bbox350_ymin,bbox350_xmax," \
@@ -448,7 +448,7 @@ def test_core50_reader_errors_name_file_and_row(tmp_path):
 
 @pytest.mark.shared_data
 def test_real_manifests_load(shared_data):
-    from ocular_skill.datasets import core50, lmo
+    from ocular_skill.evaluation.datasets import core50, lmo
 
     views = lmo.read_manifest(shared_data.path("lmo"))
     assert len(views) == 700 and len(lmo.by_object(views)) == 8

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from ocular_skill.datasets.utkinect import frame_index, read_action_labels, read_utkinect
-from ocular_skill.replay.bag import BagReader, bag_info
-from ocular_skill.replay.realdata import PCL_FRAMES, build_real_bag
+from ocular_skill.bag.reader import BagReader, bag_info
+from ocular_skill.evaluation.datasets.realbag import PCL_FRAMES, build_real_bag
+from ocular_skill.evaluation.datasets.utkinect import frame_index, read_action_labels, read_utkinect
 
 
 @pytest.mark.shared_data

@@ -1,4 +1,4 @@
-"""3D box ROI and 2D crop around the hand (ocular_skill.roi), on synthetic scenes and real Kinect frames."""
+"""3D box ROI and 2D crop around the hand (ocular_skill.perception.roi), on synthetic scenes and real Kinect frames."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import RoiConfig
-from ocular_skill.roi import box_corners, extract_roi, project_box, voxel_downsample
+from ocular_skill.perception.roi import box_corners, extract_roi, project_box, voxel_downsample
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
 # Deliberately off-centre, fx != fy, non-round: nothing may assume 525/320/240.

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocular_skill.datasets.utkinect import frame_index, read_action_labels, read_utkinect, sequence_name
-from ocular_skill.skeleton import (
+from ocular_skill.evaluation.datasets.utkinect import frame_index, read_action_labels, read_utkinect, sequence_name
+from ocular_skill.perception.skeleton import (
     K4ABT_JOINTS,
     KINECT_V1_JOINTS,
     from_k4abt,

@@ -16,15 +16,15 @@ import ocular_skill
 from ocular_skill.behaviours.base import OcularBehaviour
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig, StoreConfig
-from ocular_skill.replay.synth import generate_session
+from ocular_skill.sim.synth import generate_session
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
 from ocular_skill.types import UNKNOWN, CameraIntrinsics, RGBDFrame, Skeleton
 
 try:
-    import ocular_skill.perception
+    import ocular_skill.perception.pipeline
 except ImportError as exc:  # the matchers are written by other helpers; nothing here runs without them
-    pytest.skip(f"ocular_skill.perception does not import: {exc}", allow_module_level=True)
+    pytest.skip(f"ocular_skill.perception.pipeline does not import: {exc}", allow_module_level=True)
 
 FPS = 30.0
 SMALL = CameraIntrinsics(262.5, 262.5, 159.5, 119.5, 320, 240)

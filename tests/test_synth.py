@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from ocular_skill.replay.render import (
+from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.sim.render import (
     LABEL_BACKGROUND,
     LABEL_OBJECT,
     LABEL_PERSON,
@@ -20,8 +21,7 @@ from ocular_skill.replay.render import (
     Ellipsoid,
     Sphere,
 )
-from ocular_skill.replay.session import SessionFrame, Truth
-from ocular_skill.replay.synth import (
+from ocular_skill.sim.synth import (
     KINECT,
     OBJECT_CATALOGUE,
     UNKNOWN_OBJECT,

@@ -14,12 +14,12 @@ import py_trees
 import pytest
 from py_trees.common import ParallelPolicy, Status
 
-from ocular_skill import registry
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext, Param
-from ocular_skill.behaviours.decorators import Timeout, Timer
 from ocular_skill.clock import ManualClock
-from ocular_skill.registry import REQUIRED, Registry, UnknownTypeError
-from ocular_skill.tree_yaml import build_tree, load_tree, release_tree
+from ocular_skill.tree import registry
+from ocular_skill.tree.decorators import Timeout, Timer
+from ocular_skill.tree.loader import build_tree, load_tree, release_tree
+from ocular_skill.tree.registry import REQUIRED, Registry, UnknownTypeError
 from ocular_skill.yamlsupport import YamlError, loads_marked
 
 TREES = Path(__file__).parent / "trees"
@@ -160,7 +160,7 @@ def test_all_composites_and_decorators_build_the_expected_py_trees_structure(con
 
 def test_the_documented_example_builds(tmp_path, context):
     """The module docstring's example is real: it builds with the shipped behaviours."""
-    import ocular_skill.tree_yaml as tree_yaml
+    import ocular_skill.tree.loader as tree_yaml
 
     example = tree_yaml.__doc__.split("Example::", 1)[1].split("\n\n", 2)[1]
     tree = write(tmp_path, example, "example.yaml")
@@ -687,7 +687,7 @@ def plugin_dir(tmp_path, monkeypatch):
 PLUGIN_SOURCE = '''
 from py_trees.common import Status
 from ocular_skill.behaviours.base import OcularBehaviour, Param
-from ocular_skill.registry import register
+from ocular_skill.tree.registry import register
 
 
 class Wave(OcularBehaviour):
@@ -782,7 +782,7 @@ def test_default_registry_has_the_built_ins_and_clock_aware_timeout():
                  "OneShot", "Success", "Failure", "Running", "CheckBlackboardVariableValue",
                  "SetBlackboardVariable", "Timer"):
         assert name in names
-    assert registry.get("Timeout").factory.__module__ == "ocular_skill.behaviours.decorators"
+    assert registry.get("Timeout").factory.__module__ == "ocular_skill.tree.decorators"
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1.0])

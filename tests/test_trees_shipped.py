@@ -12,7 +12,7 @@ import pytest
 from ocular_skill import cli, create_subtree
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.clock import ManualClock
-from ocular_skill.tree_yaml import load_tree, release_tree
+from ocular_skill.tree.loader import load_tree, release_tree
 
 TREES = Path(__file__).resolve().parent.parent / "trees"
 SHIPPED = sorted(TREES.glob("*.yaml"))

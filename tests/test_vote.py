@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import VoteConfig, load_config
+from ocular_skill.perception.vote import CuePart, Decision, Vote
 from ocular_skill.types import CUES, UNKNOWN
-from ocular_skill.vote import CuePart, Decision, Vote
 
 U = UNKNOWN
 

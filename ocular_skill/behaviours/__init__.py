@@ -1,20 +1,20 @@
 """The skill's py_trees behaviours, one module per concept, each thin over the pure core it names.
 
 =====================  ==============================================================================
-module                 node types (registered with :func:`ocular_skill.registry.register`)
+module                 node types (registered with :func:`ocular_skill.tree.registry.register`)
 =====================  ==============================================================================
 ``intake``             ``FrameIntake``: the source's newest frame and skeleton onto the blackboard
-``gesture``            ``Gesture``: LEARN / RECOGNISE and the held hand (:mod:`ocular_skill.gesture`)
-``roi``                ``Roi3D``, ``Roi2D``: the box around the hand and its colour crop (:mod:`ocular_skill.roi`)
+``gesture``            ``Gesture``: LEARN / RECOGNISE and the held hand (``perception.gesture``)
+``roi``                ``Roi3D``, ``Roi2D``: the box around the hand and its colour crop (``perception.roi``)
 ``descriptors``        ``Descriptors2D``, ``Descriptors3D`` (rate-limited): ORB + colour, PFH/FPFH
-``learning``           ``LearningCycle``: timed multi-view learning (:mod:`ocular_skill.learning`)
-``recognition``        ``Recognise``: per-cue rankings against the store (:class:`~ocular_skill.perception.Recognizer`)
-``vote``               ``Vote``: the decision over the last frames (:mod:`ocular_skill.vote`)
+``learning``           ``LearningCycle``: timed multi-view learning (``perception.learning``)
+``recognition``        ``Recognise``: per-cue rankings against the store (``perception.pipeline``)
+``vote``               ``Vote``: the decision over the last frames (``perception.vote``)
 ``publish``            ``PublishResult``: the answer, about once a second and early when decisive
 =====================  ==============================================================================
 
 Importing this package is cheap: the modules that need OpenCV / Open3D descriptors import
-:mod:`ocular_skill.perception` in ``setup()``. Every behaviour is an
+:mod:`ocular_skill.perception.pipeline` in ``setup()``. Every behaviour is an
 :class:`~ocular_skill.behaviours.base.OcularBehaviour`: it reads and writes only its declared ``KEYS`` (under the
 context's namespace), reads time only from ``context.clock`` and never raises out of a tick.
 """
@@ -25,7 +25,7 @@ import importlib
 from types import ModuleType
 from typing import Any
 
-from .base import OcularContext
+from ocular_skill.behaviours.base import OcularContext
 
 NOT_SET_UP = (
     "not set up: call py_trees.trees.setup(root) before ticking (a composite's own setup() does not set up "
@@ -41,12 +41,12 @@ def ensure_store(context: OcularContext) -> Any:
     shares the same :class:`~ocular_skill.store.ObjectStore` (and a learning commit is seen by recognition).
     """
     if context.store is None:
-        from ..store import ObjectStore
+        from ocular_skill.store import ObjectStore
 
         context.store = ObjectStore(context.config.store.directory)
     return context.store
 
 
 def perception() -> ModuleType:
-    """:mod:`ocular_skill.perception`, imported on first use (it pulls in OpenCV and Open3D)."""
-    return importlib.import_module("ocular_skill.perception")
+    """:mod:`ocular_skill.perception.pipeline`, imported on first use (it pulls in OpenCV and Open3D)."""
+    return importlib.import_module("ocular_skill.perception.pipeline")

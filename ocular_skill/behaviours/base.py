@@ -22,9 +22,9 @@ from typing import Any, ClassVar
 import py_trees
 from py_trees.common import Access, Status
 
-from ..clock import Clock, MonotonicClock
-from ..config import OcularConfig
-from ..yamlsupport import coerce
+from ocular_skill.clock import Clock, MonotonicClock
+from ocular_skill.config import OcularConfig
+from ocular_skill.yamlsupport import coerce
 
 # py_trees WRITE access may read too; "rw" documents that a behaviour reads back what it (or others) wrote.
 EVENTS_KEPT = 1000

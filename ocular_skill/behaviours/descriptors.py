@@ -7,11 +7,11 @@ from types import ModuleType
 
 from py_trees.common import Status
 
-from ..clock import TIME_EPS
-from ..registry import register
-from ..roi import Roi
-from . import NOT_SET_UP, perception
-from .base import OcularBehaviour, Param
+from ocular_skill.behaviours import NOT_SET_UP, perception
+from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.clock import TIME_EPS
+from ocular_skill.perception.roi import Roi
+from ocular_skill.tree.registry import register
 
 """Seconds of tolerance on the 3D schedule (float rounding of frame stamps)."""
 
@@ -46,8 +46,8 @@ class Descriptors2D(_Describe):
     ``features_2d`` is then None. A crop without keypoints is a success (texture-poor objects still have colour).
 
     Blackboard:
-        * ``roi_2d`` [r]: :class:`~ocular_skill.roi.Roi` with a crop
-        * ``features_2d`` [w]: :class:`~ocular_skill.perception.Features2D` or None
+        * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with a crop
+        * ``features_2d`` [w]: :class:`~ocular_skill.perception.pipeline.Features2D` or None
 
     Parameters: none (``config.orb``, ``config.colour``).
     """
@@ -68,7 +68,8 @@ class Descriptors2D(_Describe):
 
 @register("Descriptors3D")
 class Descriptors3D(_Describe):
-    """PFH or FPFH descriptors of the ROI cloud (:func:`~ocular_skill.perception.describe_3d`), at most ``rate_hz``.
+    """PFH or FPFH descriptors of the ROI cloud (:func:`~ocular_skill.perception.pipeline.describe_3d`), at most
+    ``rate_hz``.
 
     3D descriptors cost more than a frame at 30 Hz, so they run on a fixed schedule of ``1 / rate_hz`` seconds
     on the injected clock (the first usable frame at or after each slot; a slot missed by more than a period
@@ -77,8 +78,8 @@ class Descriptors3D(_Describe):
     consumers it is older than the frame. FAILURE (and ``features_3d`` None) when there is no usable ``roi_3d``.
 
     Blackboard:
-        * ``roi_3d`` [r]: :class:`~ocular_skill.roi.Roi` from :class:`~ocular_skill.behaviours.roi.Roi3D`
-        * ``features_3d`` [w]: :class:`~ocular_skill.perception.Features3D` or None
+        * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`~ocular_skill.behaviours.roi.Roi3D`
+        * ``features_3d`` [w]: :class:`~ocular_skill.perception.pipeline.Features3D` or None
 
     Parameters:
         * ``rate_hz`` (float, default ``config.shape.rate_hz`` = 15, the thesis' measured 3D rate): the most

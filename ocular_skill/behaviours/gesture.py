@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from ..gesture import GestureClassifier, GestureState
-from ..registry import register
-from ..skeleton import hand_for_side
-from ..types import Skeleton
-from .base import OcularBehaviour
+from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.perception.gesture import GestureClassifier, GestureState
+from ocular_skill.perception.skeleton import hand_for_side
+from ocular_skill.tree.registry import register
+from ocular_skill.types import Skeleton
 
 
 @register("Gesture")
 class Gesture(OcularBehaviour):
-    """Classify the skeleton with :class:`~ocular_skill.gesture.GestureClassifier` (``config.gesture``).
+    """Classify the skeleton with :class:`~ocular_skill.perception.gesture.GestureClassifier` (``config.gesture``).
 
     SUCCESS while a gesture is held (learn or recognise), also through a short tracking gap the classifier
     bridges (then ``hand`` is None for that frame); FAILURE with the classifier's reason when none is held (no
@@ -22,8 +22,9 @@ class Gesture(OcularBehaviour):
 
     Blackboard:
         * ``skeleton`` [r]: :class:`~ocular_skill.types.Skeleton` or None
-        * ``gesture`` [w]: :class:`~ocular_skill.gesture.GestureState` of this frame
-        * ``hand`` [w]: :class:`~ocular_skill.skeleton.HandSelection` of the held side, None when this frame has
+        * ``gesture`` [w]: :class:`~ocular_skill.perception.gesture.GestureState` of this frame
+        * ``hand`` [w]: :class:`~ocular_skill.perception.skeleton.HandSelection` of the held side, None when this frame
+          has
           no usable hand
 
     Parameters: none (the thresholds are ``config.gesture``).

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from ..registry import register
-from ..types import RGBDFrame, Skeleton
-from .base import OcularBehaviour, Param
+from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.tree.registry import register
+from ocular_skill.types import RGBDFrame, Skeleton
 
 
 @register("FrameIntake")

@@ -1,4 +1,5 @@
-"""LearningCycle: learn a new object from timed views of it (a thin layer over :mod:`ocular_skill.learning`)."""
+"""LearningCycle: learn a new object from timed views of it (a thin layer over
+:mod:`ocular_skill.perception.learning`)."""
 
 from __future__ import annotations
 
@@ -7,14 +8,14 @@ from typing import Any
 
 from py_trees.common import Status
 
-from ..gesture import GestureState
-from ..learning import LearningCore, LearningProgress
-from ..registry import register
-from ..roi import Roi
-from ..store import ObjectModel, sanitise_name
-from ..types import RGBDFrame
-from . import NOT_SET_UP, ensure_store, perception
-from .base import OcularBehaviour, Param
+from ocular_skill.behaviours import NOT_SET_UP, ensure_store, perception
+from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.perception.gesture import GestureState
+from ocular_skill.perception.learning import LearningCore, LearningProgress
+from ocular_skill.perception.roi import Roi
+from ocular_skill.store import ObjectModel, sanitise_name
+from ocular_skill.tree.registry import register
+from ocular_skill.types import RGBDFrame
 
 
 @register("LearningCycle")
@@ -26,7 +27,8 @@ class LearningCycle(OcularBehaviour):
     nothing. The object is named by ``pending_label`` if set (then cleared; the CLI or a ROS topic sets it),
     else ``store.next_free_name(config.learning.name_prefix)``; an existing name is replaced at the commit.
 
-    Capture (rules in :mod:`ocular_skill.learning`): a view is taken on a frame whose ``roi_3d`` is valid with at
+    Capture (rules in :mod:`ocular_skill.perception.learning`): a view is taken on a frame whose ``roi_3d`` is valid
+    with at
     least ``config.learning.min_points`` points (before downsampling) and whose ``features_2d`` have at least
     ``config.learning.min_keypoints`` keypoints, both from this frame; the first view as soon as that holds
     after the start, each next one at the first such frame at or after the previous view + ``view_interval``
@@ -47,13 +49,13 @@ class LearningCycle(OcularBehaviour):
     reason).
 
     Blackboard:
-        * ``gesture`` [r]: :class:`~ocular_skill.gesture.GestureState`
+        * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState`
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame` (its stamp identifies "this frame")
-        * ``roi_3d`` [r]: :class:`~ocular_skill.roi.Roi`
-        * ``features_2d`` [r]: :class:`~ocular_skill.perception.Features2D`
-        * ``features_3d`` [r]: :class:`~ocular_skill.perception.Features3D` (possibly of an older frame)
+        * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi`
+        * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
+        * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D` (possibly of an older frame)
         * ``pending_label`` [rw]: name for the next object (str or None); cleared when a cycle takes it
-        * ``learning`` [w]: :class:`~ocular_skill.learning.LearningProgress`
+        * ``learning`` [w]: :class:`~ocular_skill.perception.learning.LearningProgress`
 
     Parameters:
         * ``views`` (int, default ``config.learning.views``): views per object

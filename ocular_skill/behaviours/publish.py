@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 from py_trees.common import Status
 
-from ..clock import TIME_EPS
-from ..registry import register
-from ..vote import Decision
-from .base import OcularBehaviour
+from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.clock import TIME_EPS
+from ocular_skill.perception.vote import Decision
+from ocular_skill.tree.registry import register
 
 """Seconds of tolerance on the publish schedule (float rounding of frame stamps)."""
 
@@ -41,7 +41,7 @@ class PublishResult(OcularBehaviour):
     FAILURE without one. ``answer`` events carry ``name``, ``confidence`` and ``trigger``.
 
     Blackboard:
-        * ``decision`` [r]: :class:`~ocular_skill.vote.Decision`
+        * ``decision`` [r]: :class:`~ocular_skill.perception.vote.Decision`
         * ``session_start`` [r]: start time of the recognition session
         * ``result`` [w]: :class:`PublishedResult`, the last answer published
 

@@ -8,11 +8,11 @@ from typing import Any
 
 from py_trees.common import Status
 
-from ..gesture import GestureState
-from ..registry import register
-from ..types import Ranking, RGBDFrame
-from . import NOT_SET_UP, ensure_store, perception
-from .base import OcularBehaviour, Param
+from ocular_skill.behaviours import NOT_SET_UP, ensure_store, perception
+from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.perception.gesture import GestureState
+from ocular_skill.tree.registry import register
+from ocular_skill.types import Ranking, RGBDFrame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,7 +24,7 @@ class StampedRanking(Ranking):
 
 @register("Recognise")
 class Recognise(OcularBehaviour):
-    """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.Recognizer`.
+    """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.Recognizer`.
 
     FAILURE when the held gesture is not recognise, or when this frame brought no 2D descriptors (no hand, bad
     ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_orb`` and ``prediction_colour`` for
@@ -40,10 +40,10 @@ class Recognise(OcularBehaviour):
     :class:`~ocular_skill.behaviours.publish.PublishResult` start afresh.
 
     Blackboard:
-        * ``gesture`` [r]: :class:`~ocular_skill.gesture.GestureState`
+        * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState`
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame`
-        * ``features_2d`` [r]: :class:`~ocular_skill.perception.Features2D`
-        * ``features_3d`` [r]: :class:`~ocular_skill.perception.Features3D`
+        * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
+        * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D`
         * ``prediction_orb``, ``prediction_colour``, ``prediction_shape`` [w]: :class:`StampedRanking` (a
           :class:`~ocular_skill.types.Ranking` with the frame's ``stamp``) or None at a session start
         * ``texture`` [w]: object name -> mean ORB keypoints per stored view (for adaptive vote weights)

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from ..registry import register
-from ..roi import Roi, roi_2d, roi_3d
-from ..skeleton import HandSelection
-from ..types import RGBDFrame
-from .base import OcularBehaviour
+from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.perception.roi import Roi, roi_2d, roi_3d
+from ocular_skill.perception.skeleton import HandSelection
+from ocular_skill.tree.registry import register
+from ocular_skill.types import RGBDFrame
 
 
 @register("Roi3D")
 class Roi3D(OcularBehaviour):
-    """Cut the 3D box ROI around the hand out of the frame's depth (:func:`ocular_skill.roi.roi_3d`).
+    """Cut the 3D box ROI around the hand out of the frame's depth (:func:`ocular_skill.perception.roi.roi_3d`).
 
     SUCCESS with a valid ROI; FAILURE with the reason otherwise (no frame, no hand this frame, hand outside the
     image, too few points). ``roi_3d`` is None after a failure, so nobody uses a stale ROI. The ROI's ``stamp``
@@ -21,8 +21,9 @@ class Roi3D(OcularBehaviour):
 
     Blackboard:
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame`
-        * ``hand`` [r]: :class:`~ocular_skill.skeleton.HandSelection` (its ``elbow`` drives the forearm filter)
-        * ``roi_3d`` [w]: :class:`~ocular_skill.roi.Roi` without crop (``has_crop`` False), or None
+        * ``hand`` [r]: :class:`~ocular_skill.perception.skeleton.HandSelection` (its ``elbow`` drives the forearm
+          filter)
+        * ``roi_3d`` [w]: :class:`~ocular_skill.perception.roi.Roi` without crop (``has_crop`` False), or None
 
     Parameters: none (the box and filters are ``config.roi``).
     """
@@ -49,15 +50,16 @@ class Roi3D(OcularBehaviour):
 
 @register("Roi2D")
 class Roi2D(OcularBehaviour):
-    """Cut the colour crop and mask matching ``roi_3d`` from the same frame (:func:`ocular_skill.roi.roi_2d`).
+    """Cut the colour crop and mask matching ``roi_3d`` from the same frame
+    (:func:`ocular_skill.perception.roi.roi_2d`).
 
     SUCCESS with the crop; FAILURE when ``roi_3d`` is missing, invalid or from another frame (``roi_2d`` is then
     None).
 
     Blackboard:
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame`
-        * ``roi_3d`` [r]: :class:`~ocular_skill.roi.Roi` from :class:`Roi3D`
-        * ``roi_2d`` [w]: :class:`~ocular_skill.roi.Roi` with ``crop`` and ``mask``, or None
+        * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`Roi3D`
+        * ``roi_2d`` [w]: :class:`~ocular_skill.perception.roi.Roi` with ``crop`` and ``mask``, or None
 
     Parameters: none (crop upscaling and masking are ``config.roi``).
     """

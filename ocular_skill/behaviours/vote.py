@@ -6,15 +6,15 @@ import math
 
 from py_trees.common import Status
 
-from ..registry import register
-from ..types import CUES, Ranking
-from ..vote import Vote as VoteCore
-from .base import OcularBehaviour
+from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.perception.vote import Vote as VoteCore
+from ocular_skill.tree.registry import register
+from ocular_skill.types import CUES, Ranking
 
 
 @register("Vote")
 class Vote(OcularBehaviour):
-    """Sliding-window weighted vote (:class:`ocular_skill.vote.Vote`, ``config.vote``) over the predictions.
+    """Sliding-window weighted vote (:class:`ocular_skill.perception.vote.Vote`, ``config.vote``) over the predictions.
 
     Each new prediction (a stamp newer than that cue's last) is added once; the decision is written every tick
     (UNKNOWN is a decision too). With ``config.vote.adaptive`` the weights follow each object's ``texture``
@@ -27,7 +27,7 @@ class Vote(OcularBehaviour):
           :class:`~ocular_skill.types.Ranking` with a ``stamp`` (or None)
         * ``texture`` [r]: object name -> mean ORB keypoints per view
         * ``session_start`` [r]: start time of the recognition session
-        * ``decision`` [w]: :class:`~ocular_skill.vote.Decision`
+        * ``decision`` [w]: :class:`~ocular_skill.perception.vote.Decision`
 
     Parameters: none (``config.vote``).
     """

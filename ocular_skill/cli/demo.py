@@ -13,11 +13,11 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from ..config import load_config
-from ..yamlsupport import YamlError
-from . import UserError
-from .replay import add_run_options, finish, parse_labels, run_session
-from .synth import add_session_options
+from ocular_skill.cli import UserError
+from ocular_skill.cli.replay import add_run_options, finish, parse_labels, run_session
+from ocular_skill.cli.synth import add_session_options
+from ocular_skill.config import load_config
+from ocular_skill.yamlsupport import YamlError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..replay.synth import generate_session
+    from ocular_skill.sim.synth import generate_session
 
     try:
         config = load_config(args.config)

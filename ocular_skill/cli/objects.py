@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 
-from ..config import StoreConfig
-from ..store import ObjectModel, ObjectStore
-from . import UserError
+from ocular_skill.cli import UserError
+from ocular_skill.config import StoreConfig
+from ocular_skill.store import ObjectModel, ObjectStore
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

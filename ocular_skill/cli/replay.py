@@ -14,18 +14,18 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TextIO
 
-from ..behaviours.base import OcularContext
-from ..clock import ManualClock
-from ..config import OcularConfig, load_config
-from ..evaluation import evaluate, infer_name_map
-from ..paths import DEFAULT_TREE_FILE
-from ..replay.driver import Replayer, ReplayResult, SetupError, StepInfo
-from ..replay.session import SessionFrame
-from ..report import format_report, write_report
-from ..sources import LatestFrameSource
-from ..store import ObjectStore
-from ..yamlsupport import YamlError
-from . import UserError
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.cli import UserError
+from ocular_skill.clock import ManualClock
+from ocular_skill.config import OcularConfig, load_config
+from ocular_skill.evaluation.report import format_report, write_report
+from ocular_skill.evaluation.scoring import evaluate, infer_name_map
+from ocular_skill.paths import DEFAULT_TREE_FILE
+from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo
+from ocular_skill.replay.session import SessionFrame
+from ocular_skill.sources import LatestFrameSource
+from ocular_skill.store import ObjectStore
+from ocular_skill.yamlsupport import YamlError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -119,7 +119,7 @@ def run_session(
     ``out`` / ``err`` default to the streams current at the call (not at import: tests redirect them)."""
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
-    from ..tree_yaml import load_tree
+    from ocular_skill.tree.loader import load_tree
 
     context = OcularContext(config=config, clock=ManualClock(), store=ObjectStore(store_dir),
                             source=LatestFrameSource())
@@ -148,7 +148,7 @@ def run_session(
 
 def parse_labels(text: str) -> list[str]:
     """``a,b,c`` -> names checked as the store will (no path separators, no ``..``)."""
-    from ..store import sanitise_name
+    from ocular_skill.store import sanitise_name
 
     names = [part.strip() for part in text.split(",") if part.strip()]
     try:
@@ -176,7 +176,7 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..replay.bag import BagError, BagReader
+    from ocular_skill.bag.reader import BagError, BagReader
 
     try:
         config = load_config(args.config)

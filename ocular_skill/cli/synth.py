@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from . import UserError
+from ocular_skill.cli import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,8 +25,8 @@ def add_session_options(p: argparse.ArgumentParser) -> None:
 
 def write_synthetic_bag(out: Path, objects: int, views: int, seed: int, *, quiet: bool = False) -> int:
     """Render the session and write it; returns the number of frames."""
-    from ..replay.bag import write_session
-    from ..replay.synth import generate_session
+    from ocular_skill.bag.reader import write_session
+    from ocular_skill.sim.synth import generate_session
 
     try:
         script = generate_session(objects=objects, views=views, seed=seed)

@@ -20,13 +20,13 @@ from pathlib import Path
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from ..behaviours.base import OcularContext
-from ..clock import ManualClock
-from ..config import load_config
-from ..registry import load_errors
-from ..tree_yaml import load_tree
-from ..yamlsupport import YamlError
-from . import UserError
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.cli import UserError
+from ocular_skill.clock import ManualClock
+from ocular_skill.config import load_config
+from ocular_skill.tree.loader import load_tree
+from ocular_skill.tree.registry import load_errors
+from ocular_skill.yamlsupport import YamlError
 
 FORMATS = {".svg": "svg", ".png": "png", ".dot": "raw"}
 

@@ -15,12 +15,12 @@ from typing import Any, Literal
 import py_trees
 from py_trees.common import Access
 
-from ..behaviours.base import OcularContext
-from ..clock import ManualClock
-from ..evaluation import Timeline, TimelineRecord
-from ..sources import LatestFrameSource
-from ..types import UNKNOWN
-from .session import SessionFrame
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.clock import ManualClock
+from ocular_skill.evaluation.scoring import Timeline, TimelineRecord
+from ocular_skill.replay.session import SessionFrame
+from ocular_skill.sources import LatestFrameSource
+from ocular_skill.types import UNKNOWN
 
 Speed = Literal["max", "realtime"]
 

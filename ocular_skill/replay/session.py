@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from ..types import RGBDFrame, Skeleton
+from ocular_skill.types import RGBDFrame, Skeleton
 
 GestureTruth = Literal["learn", "recognise", "none"]
 

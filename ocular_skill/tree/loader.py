@@ -4,7 +4,7 @@ A tree file is a mapping with a ``root:`` node and optionally ``subtrees:`` (nam
 that is a single node is accepted too. Every node is one of
 
 ``type`` node
-    ``type:`` a name from :mod:`ocular_skill.registry` (never an import path), optional ``name:`` (default:
+    ``type:`` a name from :mod:`ocular_skill.tree.registry` (never an import path), optional ``name:`` (default:
     the type name), ``params:`` (checked against the type's declared params; safe coercion only, e.g. an int
     where a float is expected), ``remap:`` (the type's declared logical blackboard key -> blackboard key),
     ``children:`` (a list, for composites) or ``child:`` (one node, for decorators).
@@ -61,9 +61,17 @@ from typing import Any
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from .behaviours.base import OcularContext
-from .registry import COMPOSITE, DECORATOR, REGISTRY, NodeType, Registry, UnknownTypeError, coerce_param
-from .yamlsupport import MarkedDict, YamlError, closest, load_marked
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.tree.registry import (
+    COMPOSITE,
+    DECORATOR,
+    REGISTRY,
+    NodeType,
+    Registry,
+    UnknownTypeError,
+    coerce_param,
+)
+from ocular_skill.yamlsupport import MarkedDict, YamlError, closest, load_marked
 
 NODE_KEYS = ("type", "name", "params", "remap", "children", "child")
 REFERENCE_KEYS = ("subtree", "include", "name")

@@ -18,7 +18,8 @@ Rule (2014 thesis): the hand-torso distance >= 0.5 m means LEARN, else RECOGNISE
 - Debounce: a different gesture must be observed on ``debounce_frames`` consecutive frames (with data) before
   the state switches; the old system switched on one frame. ``debounce_frames`` counts frames, so it depends on
   the tracker rate (5 frames = 1/6 s at the Kinect's 30 Hz).
-- Hand hold: the hand is chosen (the higher one, :func:`~ocular_skill.skeleton.select_hand`) when a gesture is
+- Hand hold: the hand is chosen (the higher one, :func:`~ocular_skill.perception.skeleton.select_hand`) when a gesture
+  is
   entered and kept while in it. While in RECOGNISE, entering LEARN is judged on the higher hand (the person may
   stretch the other arm); while in LEARN only the held hand counts.
 
@@ -37,9 +38,9 @@ from typing import Literal
 
 import numpy as np
 
-from .config import GestureConfig
-from .skeleton import HandSelection, hand_for_side, select_hand
-from .types import Skeleton
+from ocular_skill.config import GestureConfig
+from ocular_skill.perception.skeleton import HandSelection, hand_for_side, select_hand
+from ocular_skill.types import Skeleton
 
 Mode = Literal["learn", "recognise", "none"]
 

@@ -74,7 +74,7 @@ from typing import Any
 
 import numpy as np
 
-from .types import UNKNOWN
+from ocular_skill.types import UNKNOWN
 
 SYSTEMS = ("fused", "orb", "colour", "shape")
 """The compared systems: the vote's decision and each cue alone."""

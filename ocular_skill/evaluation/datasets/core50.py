@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .lmo import upscale
+from ocular_skill.evaluation.datasets.lmo import upscale
 
 _REQUIRED = ("path", "session", "object", "frame", "width", "height", "modality")
 _BOX = ("bbox350_xmin", "bbox350_ymin", "bbox350_xmax", "bbox350_ymax")

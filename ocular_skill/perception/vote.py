@@ -46,8 +46,8 @@ from collections import Counter, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from .config import VoteConfig
-from .types import CUES, UNKNOWN
+from ocular_skill.config import VoteConfig
+from ocular_skill.types import CUES, UNKNOWN
 
 EPS = 1e-9
 """Tolerance of the threshold comparisons (scores are sums of float products)."""

@@ -1,7 +1,7 @@
 """The built-in synthetic session: a person in a room teaching a Kinect-like camera K hand-held objects, then
 showing them again, an empty hand and an object it never learned, with ground truth on every frame.
 
-Everything is rendered here with :mod:`ocular_skill.replay.render` (analytic ray casting, numpy only), lazily
+Everything is rendered here with :mod:`ocular_skill.sim.render` (analytic ray casting, numpy only), lazily
 and deterministically: the same ``seed`` gives identical arrays, frame by frame, in any order.
 
 Scene
@@ -56,8 +56,8 @@ from typing import Literal, NamedTuple
 import cv2
 import numpy as np
 
-from ..types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
-from .render import (
+from ocular_skill.replay.session import GestureTruth, SessionFrame, Truth
+from ocular_skill.sim.render import (
     LABEL_BACKGROUND,
     LABEL_OBJECT,
     LABEL_PERSON,
@@ -71,7 +71,7 @@ from .render import (
     Sphere,
     Texture,
 )
-from .session import GestureTruth, SessionFrame, Truth
+from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
 __all__ = [
     "KINECT",

@@ -1,6 +1,6 @@
 """The end-of-session report: a plain-words text summary (printed by ``ocular demo``) and report files.
 
-:func:`format_report` turns an :class:`~ocular_skill.evaluation.Evaluation` into text; :func:`write_report`
+:func:`format_report` turns an :class:`~ocular_skill.evaluation.scoring.Evaluation` into text; :func:`write_report`
 writes ``timeline.json``, ``evaluation.json``, ``confusion.png`` (every system's confusion matrix) and
 ``timeline.png`` (what was held, what the skill did and answered, frame by frame) into a directory.
 Plots are drawn on matplotlib Figures with the Agg canvas, without pyplot (no display, no global state).
@@ -13,8 +13,8 @@ import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
-from .evaluation import SYSTEMS, Evaluation, SystemScores, Timeline, classify_frames
-from .types import UNKNOWN
+from ocular_skill.evaluation.scoring import SYSTEMS, Evaluation, SystemScores, Timeline, classify_frames
+from ocular_skill.types import UNKNOWN
 
 REPORT_FILES = ("timeline.json", "evaluation.json", "confusion.png", "timeline.png")
 """What :func:`write_report` writes, in this order."""

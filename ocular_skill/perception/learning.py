@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from .clock import TIME_EPS
+from ocular_skill.clock import TIME_EPS
 
 State = Literal["idle", "capturing", "committed", "aborted"]
 

@@ -54,8 +54,8 @@ from typing import Literal
 
 import numpy as np
 
-from .types import JOINTS, Skeleton
-from .yamlsupport import closest
+from ocular_skill.types import JOINTS, Skeleton
+from ocular_skill.yamlsupport import closest
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")

@@ -48,7 +48,7 @@ from collections.abc import Sequence
 import numpy as np
 import open3d as o3d
 
-from .config import ShapeConfig
+from ocular_skill.config import ShapeConfig
 
 PFH_SPLIT = 5
 """Bins per angle feature in PFH (PCL's nr_split)."""

@@ -22,7 +22,7 @@ Topics (:class:`BagTopics`, defaults after common ROS 2 camera drivers) and mess
   MarkerArray, the Azure Kinect ROS driver's body-tracking convention (microsoft/Azure_Kinect_ROS_Driver,
   ``src/k4a_ros_device.cpp``: ``getBodyMarker`` and ``bodyPublisherThread``): every tracked body of one body frame in
   ONE MarkerArray, one ``SPHERE`` marker per joint with ``id = body.id * 100 + joint`` (joint = ``k4abt_joint_id_t``
-  index, :data:`~ocular_skill.skeleton.K4ABT_JOINTS`), ``pose.position`` = k4abt position / 1000 (metres, not
+  index, :data:`~ocular_skill.perception.skeleton.K4ABT_JOINTS`), ``pose.position`` = k4abt position / 1000 (metres, not
   rotated), ``pose.orientation`` = the joint orientation, ``header.frame_id`` = ``<tf_prefix>depth_camera_link`` (the
   depth camera's native x right / y down / z forward axes), ``header.stamp`` = the body frame's capture time,
   ``lifetime`` 0.25 s; an empty array when nobody is tracked. The markers carry NO confidence (k4abt's per-joint
@@ -33,7 +33,8 @@ Topics (:class:`BagTopics`, defaults after common ROS 2 camera drivers) and mess
   depth camera's frame, a few cm and degrees from the colour camera's; a differing ``frame_id`` is logged once.
 
   TF: joint frames named the openni_tracker way (``left_hand_1``) or the ROS4HRI / REP-155 way (``l_wrist_<id>``)
-  (see :func:`~ocular_skill.skeleton.parse_tf_joint_frame`). Chains (REP-155's ``body_<id>`` -> ... -> joint) are
+  (see :func:`~ocular_skill.perception.skeleton.parse_tf_joint_frame`). Chains (REP-155's ``body_<id>`` -> ... ->
+  joint) are
   composed. Each joint is expressed in the colour image's frame when the TF tree connects them (an image frame is
   optical by ``sensor_msgs/Image``'s definition), else in its first ancestor outside the body, whose axes are
   "optical" when its name contains ``optical`` and REP-103 body axes (x forward, y left, z up; openni_tracker's
@@ -80,10 +81,10 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ..skeleton import K4ABT_JOINTS, from_k4abt, from_tf_frames, parse_tf_joint_frame
-from ..types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
-from ..yamlsupport import closest
-from .session import SessionFrame, Truth
+from ocular_skill.perception.skeleton import K4ABT_JOINTS, from_k4abt, from_tf_frames, parse_tf_joint_frame
+from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
+from ocular_skill.yamlsupport import closest
 
 log = logging.getLogger(__name__)
 
@@ -122,7 +123,7 @@ REP155_LINKS = {
 }
 """Canonical joint -> REP-155 link written for ``skeleton_format="tf_rep155"``. REP-155 has no neck and no hand
 link: those joints are not written, and the reader uses the wrist as the hand (see
-:func:`~ocular_skill.skeleton.from_tf_frames`)."""
+:func:`~ocular_skill.perception.skeleton.from_tf_frames`)."""
 
 # The Azure Kinect driver's marker look (rviz): per-body palette, 5 cm spheres, 0.25 s lifetime.
 _PALETTE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0))

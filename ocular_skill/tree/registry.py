@@ -2,11 +2,11 @@
 
 A tree file names its nodes by registered type (``type: Sequence``, ``type: Gesture``); this module maps those
 names to factories plus the parameters (:class:`~ocular_skill.behaviours.base.Param`) and remappable
-blackboard keys each type declares, so :mod:`ocular_skill.tree_yaml` can validate a file before building it.
+blackboard keys each type declares, so :mod:`ocular_skill.tree.loader` can validate a file before building it.
 
 Registering a behaviour (what behaviour authors write)::
 
-    from ocular_skill.registry import register
+    from ocular_skill.tree.registry import register
     from ocular_skill.behaviours.base import OcularBehaviour, Param
 
     @register("Gesture")
@@ -32,7 +32,7 @@ filled in), plus ``child=`` (``kind=DECORATOR``), ``children=`` (``kind=COMPOSIT
 Where types come from, loaded once and lazily on the first :func:`get` / :func:`names`:
 
 1. the built-ins of this module (py_trees composites, decorators and a few safe behaviours, see
-   :func:`builtin_names`) and the clock-aware ones of :mod:`ocular_skill.behaviours.decorators`;
+   :func:`builtin_names`) and the clock-aware ones of :mod:`ocular_skill.tree.decorators`;
 2. the ocular behaviours: every module of the ``ocular_skill.behaviours`` package is imported and registers
    itself with :func:`register`;
 3. third-party behaviours from the entry-point group ``ocular_skill.behaviours``: an entry point may load a
@@ -66,12 +66,12 @@ import py_trees
 from py_trees.behaviour import Behaviour
 from py_trees.common import ComparisonExpression, OneShotPolicy, ParallelPolicy, Status
 
-from .behaviours.base import ACCESS, OcularBehaviour, OcularContext, Param
-from .yamlsupport import closest, coerce
+from ocular_skill.behaviours.base import ACCESS, OcularBehaviour, OcularContext, Param
+from ocular_skill.yamlsupport import closest, coerce
 
 ENTRY_POINT_GROUP = "ocular_skill.behaviours"
 BEHAVIOUR_PACKAGE = "ocular_skill.behaviours"
-CORE_MODULES = ("ocular_skill.behaviours.decorators",)  # clock-aware built-ins; must load even if others fail
+CORE_MODULES = ("ocular_skill.tree.decorators",)  # clock-aware built-ins; must load even if others fail
 
 LEAF, DECORATOR, COMPOSITE = "leaf", "decorator", "composite"
 Kind = Literal["leaf", "decorator", "composite"]
@@ -398,7 +398,7 @@ class Registry:
     def _fail(self, what: str, exc: BaseException) -> None:
         message = f"{type(exc).__name__}: {exc}"
         self._errors[what] = message
-        warnings.warn(f"ocular_skill.registry: {what} failed to load: {message}", RuntimeWarning, stacklevel=4)
+        warnings.warn(f"ocular_skill.tree.registry: {what} failed to load: {message}", RuntimeWarning, stacklevel=4)
 
     def _import(self, module: str) -> types.ModuleType | None:
         try:

@@ -20,7 +20,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..types import CameraIntrinsics
+from ocular_skill.types import CameraIntrinsics
 
 LABEL_BACKGROUND = 0
 """Label image value of background (room) pixels."""

@@ -43,8 +43,8 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from .config import RoiConfig
-from .types import CameraIntrinsics, RGBDFrame
+from ocular_skill.config import RoiConfig
+from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
 _NEAR = 1e-6
 """Metres: box parts nearer than this (or behind the camera) cannot hold depth points and are not projected."""

@@ -1,6 +1,6 @@
 """The per-frame perception chain, composed from the pure stages, and the recogniser over the store.
 
-frame + hand -> :func:`~ocular_skill.roi.extract_roi` -> :func:`describe_2d` (ORB + colour) and
+frame + hand -> :func:`~ocular_skill.perception.roi.extract_roi` -> :func:`describe_2d` (ORB + colour) and
 :func:`describe_3d` (PFH/FPFH) -> :class:`Recognizer` (one ranking per cue). The behaviours call these one
 step per behaviour; the benchmarks and tools call them directly. Everything here is numpy in, numpy out.
 """
@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from .config import OcularConfig
-from .features2d import OrbFeatures, colour_histogram, extract_orb
-from .features3d import shape_descriptors
-from .match2d import ColourIndex, OrbIndex
-from .match3d import ShapeIndex
-from .roi import Roi
-from .store import ObjectStore
-from .types import Ranking, ViewDescriptors
+from ocular_skill.config import OcularConfig
+from ocular_skill.perception.features2d import OrbFeatures, colour_histogram, extract_orb
+from ocular_skill.perception.features3d import shape_descriptors
+from ocular_skill.perception.match2d import ColourIndex, OrbIndex
+from ocular_skill.perception.match3d import ShapeIndex
+from ocular_skill.perception.roi import Roi
+from ocular_skill.store import ObjectStore
+from ocular_skill.types import Ranking, ViewDescriptors
 
 
 @dataclass(frozen=True)

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .config import MatchingConfig
-from .features2d import ORB_DESCRIPTOR_BYTES
-from .types import UNKNOWN, Ranking, decide_ranking
+from ocular_skill.config import MatchingConfig
+from ocular_skill.perception.features2d import ORB_DESCRIPTOR_BYTES
+from ocular_skill.types import UNKNOWN, Ranking, decide_ranking
 
 _FLANN_INDEX_LSH = 6
 _LSH_MIN_TRAIN = 64

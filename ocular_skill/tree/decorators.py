@@ -16,9 +16,9 @@ import py_trees
 from py_trees.behaviour import Behaviour
 from py_trees.common import Status
 
-from ..clock import Clock
-from ..registry import DECORATOR, LEAF, REQUIRED, register_factory
-from .base import OcularContext, Param
+from ocular_skill.behaviours.base import OcularContext, Param
+from ocular_skill.clock import Clock
+from ocular_skill.tree.registry import DECORATOR, LEAF, REQUIRED, register_factory
 
 
 def _duration(value: float, what: str) -> float:

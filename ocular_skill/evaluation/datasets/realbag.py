@@ -5,8 +5,9 @@ What goes in (all read from ``shared_data_root``, nothing is copied into the rep
 - skeleton: real Kinect v1 joints of one UTKinect-Action3D sequence (Xia, Chen & Aggarwal, CVPRW 2012; research
   use), the rows inside the labelled interval of ``action`` (default ``push``: an arm stretched forward) plus
   ``pad_s`` either side, converted to the canonical optical frame by
-  :func:`~ocular_skill.datasets.utkinect.read_utkinect` and written as Azure Kinect K4ABT MarkerArrays (canonical
-  joints at their K4ABT indices, :func:`~ocular_skill.replay.bag.k4abt_index`) or TF (``skeleton_format``).
+  :func:`~ocular_skill.evaluation.datasets.utkinect.read_utkinect` and written as Azure Kinect K4ABT MarkerArrays
+  (canonical
+  joints at their K4ABT indices, :func:`~ocular_skill.bag.reader.k4abt_index`) or TF (``skeleton_format``).
   UTKinect's frame indices count its 30 fps RGB stream, so each skeleton row is stamped with the 30 Hz frame it
   belongs to (``index / 30`` s, UTKinect's own clock) and written only there: the ~8-15 Hz skeleton stays at its
   real rate and the reader's nearest-earlier rule gives the frames in between the latest row.
@@ -34,10 +35,15 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from ..datasets.utkinect import UTKINECT_INDEX_RATE_HZ, frame_index, read_action_labels, read_utkinect
-from ..types import CameraIntrinsics
-from .bag import BagTopics, BagWriter, SkeletonFormat
-from .session import Truth
+from ocular_skill.bag.reader import BagTopics, BagWriter, SkeletonFormat
+from ocular_skill.evaluation.datasets.utkinect import (
+    UTKINECT_INDEX_RATE_HZ,
+    frame_index,
+    read_action_labels,
+    read_utkinect,
+)
+from ocular_skill.replay.session import Truth
+from ocular_skill.types import CameraIntrinsics
 
 PCL_FRAMES = (
     "frame_20121214T142255.814212",

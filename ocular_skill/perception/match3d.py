@@ -3,7 +3,7 @@
 :class:`ShapeIndex` holds every stored per-point histogram of every view of every object, stacked per object;
 build it once per change of the object store, then :meth:`ShapeIndex.rank` each frame's (M, D) query.
 
-Score ("distinctive nearest neighbours", the same rule as the ORB cue in :mod:`ocular_skill.match2d`): for
+Score ("distinctive nearest neighbours", the same rule as the ORB cue in :mod:`ocular_skill.perception.match2d`): for
 every query histogram find its nearest stored histogram in each object, over ALL of that object's views, with
 ``MatchingConfig.shape_metric``; it votes for the nearest object if that distance is below ``shape_ratio``
 times the distance to the nearest histogram of any *other* object (a ratio test across objects; with one
@@ -69,8 +69,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import MatchingConfig
-from .types import Ranking, decide_ranking
+from ocular_skill.config import MatchingConfig
+from ocular_skill.types import Ranking, decide_ranking
 
 _CANDIDATES = 4
 """Per query and object, nearest stored histograms (by the fast distance) re-ranked with the exact metric."""

@@ -32,17 +32,17 @@ from typing import Any
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from .behaviours.base import OcularContext
-from .behaviours.descriptors import Descriptors2D, Descriptors3D
-from .behaviours.gesture import Gesture
-from .behaviours.intake import FrameIntake
-from .behaviours.learning import LearningCycle
-from .behaviours.publish import PublishResult
-from .behaviours.recognition import Recognise
-from .behaviours.roi import Roi2D, Roi3D
-from .behaviours.vote import Vote
-from .clock import Clock, MonotonicClock
-from .config import OcularConfig
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.behaviours.descriptors import Descriptors2D, Descriptors3D
+from ocular_skill.behaviours.gesture import Gesture
+from ocular_skill.behaviours.intake import FrameIntake
+from ocular_skill.behaviours.learning import LearningCycle
+from ocular_skill.behaviours.publish import PublishResult
+from ocular_skill.behaviours.recognition import Recognise
+from ocular_skill.behaviours.roi import Roi2D, Roi3D
+from ocular_skill.behaviours.vote import Vote
+from ocular_skill.clock import Clock, MonotonicClock
+from ocular_skill.config import OcularConfig
 
 BLACKBOARD_KEYS = {
     "frame": "RGBDFrame of this tick (None when the intake failed)",
@@ -112,7 +112,7 @@ def create_subtree(
     ``config`` defaults to :class:`~ocular_skill.config.OcularConfig`, ``clock`` to a monotonic clock;
     ``store`` (an :class:`~ocular_skill.store.ObjectStore`) is created from ``config.store.directory`` in
     ``setup()`` when None; ``source`` is anything with ``latest() -> (RGBDFrame | None, Skeleton | None)``;
-    ``publish`` is called with each published :class:`~ocular_skill.vote.Decision`. Set the whole tree up
+    ``publish`` is called with each published :class:`~ocular_skill.perception.vote.Decision`. Set the whole tree up
     before ticking it: ``py_trees.trees.setup(root)`` (or ``root.setup_with_descendants()``, or
     ``BehaviourTree.setup()`` of the tree holding it); ``root.setup()`` alone sets up no child, since py_trees
     composites do not recurse. ``root.ocular_context`` is the shared

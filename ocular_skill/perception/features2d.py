@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .config import ColourConfig, OrbConfig
+from ocular_skill.config import ColourConfig, OrbConfig
 
 ORB_DESCRIPTOR_BYTES = 32
 """ORB descriptors are 256 bits."""
