@@ -24,7 +24,7 @@ class StampedRanking(Ranking):
 
 @register("Recognise")
 class Recognise(OcularBehaviour):
-    """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.Recognizer`.
+    """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.StoreIndex`.
 
     FAILURE when the held gesture is not recognise, or when this frame brought no 2D descriptors (no hand, bad
     ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_orb`` and ``prediction_colour`` for
@@ -70,7 +70,7 @@ class Recognise(OcularBehaviour):
         gap = self.params["max_gap"]
         if not (math.isfinite(gap) and gap > 0):
             raise ValueError(f"Recognise: max_gap must be a finite number of seconds > 0, got {gap}")
-        self.recognizer: Any = None
+        self.store_index: Any = None
         self._perception: Any = None
         self._last_tick: float | None = None  # clock time of the last recognising tick of this session
         self._version: int | None = None
@@ -82,12 +82,12 @@ class Recognise(OcularBehaviour):
         self._perception = perception()
         store = ensure_store(self.context)
         store.load_all()
-        self.recognizer = self._perception.Recognizer(self.context.config)
-        self.recognizer.refresh(store)
+        self.store_index = self._perception.StoreIndex(self.context.config)
+        self.store_index.refresh(store)
         self._last_tick = None
 
     def step(self) -> Status:
-        if self.recognizer is None:
+        if self.store_index is None:
             return self.fail(NOT_SET_UP)
         gesture = self.read("gesture")
         held = gesture.held if isinstance(gesture, GestureState) else "none"
@@ -98,9 +98,9 @@ class Recognise(OcularBehaviour):
         if not isinstance(frame, RGBDFrame):
             return self.fail("no frame")
         now = self.context.clock.now()
-        self.recognizer.refresh(self.context.store)
+        self.store_index.refresh(self.context.store)
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
-                or self._version != self.recognizer.version):
+                or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)
         self._last_tick = now
         f2d = self.read("features_2d")
@@ -108,14 +108,14 @@ class Recognise(OcularBehaviour):
             return self.fail("no 2D descriptors for this frame")
         said = []
         if f2d.stamp > self._last_2d:
-            orb, colour = self.recognizer.rank_2d(f2d)
+            orb, colour = self.store_index.rank_2d(f2d)
             self.write("prediction_orb", _stamped(orb, f2d.stamp))
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
             self._last_2d = f2d.stamp
             said += [f"orb {orb.label}", f"colour {colour.label}"]
         f3d = self.read("features_3d")
         if isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d and f3d.stamp >= self._floor:
-            shape = self.recognizer.rank_3d(f3d)
+            shape = self.store_index.rank_3d(f3d)
             self.write("prediction_shape", _stamped(shape, f3d.stamp))
             self._last_3d = f3d.stamp
             said.append(f"shape {shape.label}")
@@ -123,12 +123,12 @@ class Recognise(OcularBehaviour):
 
     def _new_session(self, now: float, stamp: float) -> None:
         """Start a session at ``now`` on the frame stamped ``stamp``: older descriptors are not this session's."""
-        self._version = self.recognizer.version
+        self._version = self.store_index.version
         self._floor = stamp
         for cue in ("orb", "colour", "shape"):
             self.write(f"prediction_{cue}", None)
         self._last_2d = self._last_3d = -math.inf
-        self.write("texture", dict(self.recognizer.texture))
+        self.write("texture", dict(self.store_index.texture))
         self.write("session_start", now)
 
 

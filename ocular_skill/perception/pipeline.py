@@ -1,7 +1,7 @@
 """The per-frame perception chain, composed from the pure stages, and the recogniser over the store.
 
 frame + hand -> :func:`~ocular_skill.perception.roi.extract_roi` -> :func:`describe_2d` (ORB + colour) and
-:func:`describe_3d` (PFH/FPFH) -> :class:`Recognizer` (one ranking per cue). The behaviours call these one
+:func:`describe_3d` (PFH/FPFH) -> :class:`StoreIndex` (one ranking per cue). The behaviours call these one
 step per behaviour; the benchmarks and tools call them directly. Everything here is numpy in, numpy out.
 """
 
@@ -65,7 +65,7 @@ def descriptor_params(cfg: OcularConfig) -> dict[str, Any]:
     return {name: dataclasses.asdict(getattr(cfg, name)) for name in ("roi", "orb", "colour", "shape")}
 
 
-class Recognizer:
+class StoreIndex:
     """Per-cue indexes over every learned view of every object, rebuilt once per change of the store.
 
     Views whose 3D descriptor kind differs from the configured one (an object learned with PFH while the
