@@ -63,6 +63,6 @@ case "$job" in
   demo) exec .venv/bin/ocular demo "$@" ;;
   ocular) exec .venv/bin/ocular "$@" ;;
   test)
-    .venv/bin/ruff check ocular_skill tests
+    .venv/bin/ruff check ocular_skill tests benchmarks scripts
     exec .venv/bin/python -m pytest -q "$@" ;;
 esac
