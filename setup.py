@@ -37,7 +37,7 @@ setup(
             "ros-jazzy-geometry-msgs",
             "ros-jazzy-visualization-msgs",
         ],
-        "test": ["pytest>=7", "ruff>=0.5"],
+        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100"],
     },
     zip_safe=True,
     maintainer="ocular_skill developers",
