@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from ocular_skill.replay.session import SessionFrame, Truth
-from ocular_skill.sim.render import (
+from ocular_skill.sim.render import Canvas
+from ocular_skill.sim.shapes import (
     LABEL_BACKGROUND,
     LABEL_OBJECT,
     LABEL_PERSON,
     Box,
-    Canvas,
     Capsule,
     Ellipsoid,
     Sphere,

@@ -57,19 +57,19 @@ import cv2
 import numpy as np
 
 from ocular_skill.replay.session import GestureTruth, SessionFrame, Truth
-from ocular_skill.sim.render import (
+from ocular_skill.sim.render import Canvas
+from ocular_skill.sim.shading import Texture
+from ocular_skill.sim.shapes import (
     LABEL_BACKGROUND,
     LABEL_OBJECT,
     LABEL_PERSON,
     Box,
-    Canvas,
     Capsule,
     Cylinder,
     Ellipsoid,
     Plane,
     Primitive,
     Sphere,
-    Texture,
 )
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
