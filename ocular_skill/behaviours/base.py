@@ -3,8 +3,8 @@ context, and a tick that never raises.
 
 Each concrete behaviour declares
 
-- ``PARAMS``: parameter name -> :class:`Param` (type, default, one-line doc). The YAML loader validates and
-  coerces ``params:`` against these, and they are the behaviour's constructor keywords.
+- ``PARAMS``: parameter name -> :class:`~ocular_skill.tree.params.Param` (type, default, one-line doc). The
+  YAML loader validates and coerces ``params:`` against these, and they are the behaviour's constructor keywords.
 - ``KEYS``: logical blackboard key -> access (``"r"``, ``"w"`` or ``"rw"``). ``remap`` maps a logical key to
   another blackboard key; every key lives under the context's namespace (default ``/ocular``).
 
@@ -24,6 +24,7 @@ from py_trees.common import Access, Status
 
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
+from ocular_skill.tree.params import Param  # behaviour authors import it from here
 from ocular_skill.yamlsupport import coerce
 
 # py_trees WRITE access may read too; "rw" documents that a behaviour reads back what it (or others) wrote.
@@ -31,15 +32,6 @@ EVENTS_KEPT = 1000
 """Events an :class:`OcularContext` keeps in memory (about a quarter of an hour of answers)."""
 
 ACCESS = {"r": Access.READ, "w": Access.WRITE, "rw": Access.WRITE}
-
-
-@dataclass(frozen=True)
-class Param:
-    """A declared behaviour parameter: its type (a typing hint), default and what it does."""
-
-    type: Any
-    default: Any
-    doc: str
 
 
 @dataclass

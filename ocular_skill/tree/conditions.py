@@ -1,0 +1,117 @@
+"""Safe blackboard conditions a tree file can state without code: ``blackboard[key] <op> value``.
+
+Three parts, each checked when the tree is built: a :class:`BlackboardKey` (a variable name, never an
+expression), an operator from the fixed table :data:`OPERATORS` and a plain-data value. Comparisons of
+mismatched types (``'a' < 3``) are False instead of raising mid-tick, and a missing key is False.
+"""
+
+from __future__ import annotations
+
+import operator
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import py_trees
+from py_trees.common import ComparisonExpression
+
+_KEY_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*(\.[A-Za-z][A-Za-z0-9_]*)*$")
+
+
+class BlackboardKey(str):
+    """A blackboard variable name: ``name``, ``ns/name`` or ``/abs/name``, optionally ``.attribute`` parts.
+
+    Relative names live under the skill's namespace (``OcularContext.namespace``), like the ocular behaviours'
+    own keys. Attribute parts may not start with ``_`` so a tree cannot reach into private or dunder attributes.
+    """
+
+    @classmethod
+    def from_yaml(cls, value: Any, what: str) -> BlackboardKey:
+        if not isinstance(value, str) or not _KEY_RE.match(value):
+            raise ValueError(
+                f"{what}: expected a blackboard key like 'name', 'ns/name' or '/ns/name' (optionally "
+                f"'.attribute'), got {value!r}"
+            )
+        return cls(value)
+
+    def absolute(self, namespace: str) -> str:
+        """The fully qualified variable name (attribute parts kept)."""
+        return py_trees.blackboard.Blackboard.absolute_name(namespace, str(self))
+
+    @property
+    def base(self) -> str:
+        """The key without its ``.attribute`` parts (what a blackboard client registers)."""
+        return str(self).split(".", 1)[0]
+
+
+def _safe(op: Callable[[Any, Any], Any]) -> Callable[[Any, Any], bool]:
+    """Wrap a comparison so mismatched types (``'a' < 3``) compare False instead of raising mid-tick."""
+
+    def compare(lhs: Any, rhs: Any) -> bool:
+        try:
+            return bool(op(lhs, rhs))
+        except TypeError:
+            return False
+
+    compare.__name__ = getattr(op, "__name__", "compare")
+    return compare
+
+
+def _in(lhs: Any, rhs: Any) -> bool:
+    return lhs in rhs
+
+
+def _not_in(lhs: Any, rhs: Any) -> bool:
+    return lhs not in rhs
+
+
+OPERATORS: dict[str, Callable[[Any, Any], bool]] = {
+    "==": _safe(operator.eq),
+    "!=": _safe(operator.ne),
+    "<": _safe(operator.lt),
+    "<=": _safe(operator.le),
+    ">": _safe(operator.gt),
+    ">=": _safe(operator.ge),
+    "in": _safe(_in),
+    "not in": _safe(_not_in),
+}
+"""The fixed table of comparison operators a tree file may use (``blackboard value <op> value``)."""
+
+Operator = Literal["==", "!=", "<", "<=", ">", ">=", "in", "not in"]
+assert set(Operator.__args__) == set(OPERATORS)  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """``blackboard[key] <op> value``: a condition a tree file can state without code. Missing key: False."""
+
+    key: BlackboardKey
+    op: str
+    value: Any
+
+    def __post_init__(self) -> None:
+        if self.op not in OPERATORS:
+            raise ValueError(f"unknown operator {self.op!r}; use one of {', '.join(OPERATORS)}")
+
+    def check(self, blackboard: py_trees.blackboard.Client, namespace: str) -> bool:
+        try:
+            lhs = blackboard.get(self.key.absolute(namespace))
+        except KeyError:
+            return False
+        return OPERATORS[self.op](lhs, self.value)
+
+    def __str__(self) -> str:
+        return f"{self.key} {self.op} {self.value!r}"
+
+
+def comparison(namespace: str, key: BlackboardKey, op: str, value: Any, what: str) -> ComparisonExpression:
+    """The py_trees comparison ``blackboard[key] <op> value`` for the nodes that take one; ``what`` names the
+    node in errors."""
+    key = BlackboardKey.from_yaml(key, f"{what}.key")
+    if op not in OPERATORS:
+        raise ValueError(f"{what}.op: unknown operator {op!r}; use one of {', '.join(OPERATORS)}")
+    # a YAML value is never callable; the guard keeps a Python caller from passing code as the "value"
+    if callable(value):
+        raise ValueError(f"{what}.value must be plain data, not a callable")
+    return ComparisonExpression(variable=key.absolute(namespace), value=value, operator=OPERATORS[op])
