@@ -1,0 +1,105 @@
+# ROS 2 parameters of the ocular node, every one at its default (generated from ocular_skill/config.py
+# by `python -m ocular_skill.ros.params --write`; tests/test_ros_params.py keeps them equal).
+# Pass it with `--ros-args --params-file`; a partial copy is fine. `/**` matches any node name.
+/**:
+  ros__parameters:
+    autostart: true  # walk through configure and activate by itself at start-up
+    tree: ""  # behaviour tree YAML file the node ticks (empty: the shipped trees/ocular.yaml)
+    config_file: ""  # ocular config YAML under the ROS parameters (empty: config/ocular.yaml)
+    roi:  # 3D box around the hand and the matching 2D crop.
+      half_size: [0.1, 0.1, 0.05]  # metres, x/y/z half-extents around the hand joint
+      min_hand_confidence: 0.5  # hand joints below this confidence are not used
+      drop_background: true  # drop points farther than the hand depth + background_margin
+      background_margin: 0.03  # metres behind the hand joint kept (< half_size z, so the cut bites)
+      drop_forearm: true  # drop points near the elbow->hand segment (the arm caused false matches)
+      forearm_radius: 0.045  # metres around the elbow->hand segment treated as forearm
+      forearm_keep: 0.04  # metres from the hand joint towards the elbow that are never dropped
+      voxel_size: 0.01  # metres; 0 disables voxel downsampling
+      min_points: 50  # a ROI with fewer 3D points (before downsampling) is invalid
+      crop_min_side: 128  # px; smaller 2D crops are upscaled so ORB finds keypoints (0 disables)
+      mask_2d: true  # mask colour pixels whose depth is outside the 3D ROI
+    orb:  # OpenCV ORB detector/extractor on the masked crop.
+      nfeatures: 250  # maximum keypoints per view (500 matched no better on LM-O/CORe50 and ranks ~3x slower)
+      scale_factor: 1.2  # pyramid decimation ratio
+      nlevels: 8  # pyramid levels
+      edge_threshold: 15  # px border without features (OpenCV default 31 finds none on small crops)
+      patch_size: 15  # px patch of the oriented BRIEF descriptor
+      fast_threshold: 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
+    colour:  # Hue-saturation histogram of the masked crop (texture-poor objects still have colour).
+      hue_bins: 16  # bins over OpenCV hue 0..180
+      saturation_bins: 8  # bins over saturation 0..256
+      min_value: 30  # pixels darker than this (HSV value) are left out: their hue is noise
+    shape:  # 3D local descriptors on the ROI cloud.
+      descriptor: "fpfh"  # pfh: own numpy PFH (125 bins); fpfh: Open3D (33 bins)
+      normal_radius: 0.03  # metres, neighbourhood for normal estimation
+      feature_radius: 0.03  # metres, neighbourhood for the descriptor
+      max_neighbours: 40  # cap on neighbours per point (PFH is quadratic in them)
+      min_neighbours: 5  # points with fewer neighbours (itself included) in feature_radius get no descriptor
+      max_descriptors: 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
+      rate_hz: 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
+    matching:  # Per-frame matching of each cue against every learned view.
+      orb_matcher: "bruteforce"  # Hamming; exact BF beat LSH up to 50x10 views
+      lsh_table_number: 6  # FLANN LSH tables
+      lsh_key_size: 12  # FLANN LSH key bits
+      lsh_multi_probe_level: 1  # FLANN LSH multi-probe level
+      ratio: 0.8  # ORB ratio test: nearest object's distance < ratio x the nearest other object's
+      max_hamming: 64  # a match farther than this (of 256 bits) is discarded
+      orb_min_score: 0.05  # below this share of matched query keypoints the ORB cue says unknown
+      orb_min_evidence: 1.0  # ORB best must lead the second by this many std errors, (B-S)/sqrt(B+S) votes
+      colour_metric: "bhattacharyya"  # histogram similarity
+      colour_min_score: 0.5  # similarity (1 = identical) below which the colour cue says unknown
+      shape_metric: "chi2"  # histogram distance for 3D nearest neighbours
+      shape_min_score: 0.1  # below this score (share of query descriptors voting) the 3D cue says unknown
+      shape_ratio: 0.9  # a 3D descriptor votes if nearer than this times the nearest of any other object
+      shape_max_distance: 0.0  # open-set limit, sqrt chi2 of unit-mass histograms (0.18 measured; 0: off)
+      min_margin: 0.05  # best must beat the second best by this (relative) margin, else unknown
+    vote:  # The decision over the last frames (the thesis' "system output"); weights are relative (see vote.py).
+      window: 30  # per-frame predictions kept per cue (~1 s at 30 Hz)
+      weight_orb: 0.6  # thesis: w2d = 0.6 (weights are normalised over the cues with predictions)
+      weight_shape: 0.4  # thesis: w3d = 0.4
+      weight_colour: 0.4  # the colour cue's own weight (not in the thesis)
+      adaptive: false  # set weights per object from its texture (FR031, never implemented in 2014)
+      textured_keypoints: 100  # with adaptive: mean ORB keypoints per view at which ORB gets full weight
+      min_confidence: 0.5  # winner needs this weighted share: one cue alone (ORB 0.43) is not enough
+      min_margin: 0.1  # winner must lead the runner-up by this much, else unknown
+      min_frames: 5  # fewer predictions than this in the window (all cues together): no decision yet
+    gesture:  # LEARN (arm stretched to the camera) vs RECOGNISE (hand near the body).
+      rule: "distance"  # thesis: hand-torso distance only
+      learn_enter: 0.5  # metres hand-torso distance to enter LEARN (thesis: 0.5 m)
+      learn_leave: 0.4  # metres below which LEARN is left (hysteresis)
+      reference_distance: 1.5  # metres; thresholds scale with torso depth / this (0 disables scaling)
+      min_scale: 0.8  # lower clamp of the distance scaling
+      max_scale: 1.2  # upper clamp of the distance scaling
+      straightness: 0.9  # with distance_and_straight: (shoulder->hand) / (upper arm + forearm) >= this
+      debounce_frames: 5  # consecutive frames a new gesture must persist before it switches (5 = 1/6 s at 30 Hz)
+      min_confidence: 0.5  # joint confidence needed to classify at all
+    learning:  # Timed multi-view learning cycles.
+      views: 5  # views captured per object (the thesis ran 1, 5 and 10)
+      view_interval: 1.0  # seconds between views, on the injected clock
+      timeout: 30.0  # seconds; a cycle that cannot capture all views by then is aborted, nothing written
+      min_points: 50  # a view needs at least this many 3D ROI points
+      min_keypoints: 0  # and at least this many ORB keypoints (0: texture-poor objects are allowed)
+      name_prefix: "object_"  # unnamed objects become object_<n>
+    recognition:  # Publishing the decided object.
+      publish_period: 1.0  # seconds between published answers (the thesis: ~1 s)
+      publish_early: true  # also publish as soon as the vote is decisive
+      decisive_confidence: 0.7  # vote share that counts as decisive (0.71 = two of the three cues agree)
+    intake:  # Taking frames from a source.
+      max_age: 0.5  # seconds; older frames are stale and the intake fails
+      max_skeleton_age: 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+    store:  # Where learned objects live.
+      directory: "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write
+    ros:  # The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, the tick rate; unused elsewhere.
+      rate_hz: 30.0  # tick rate of the node's timer; a tick longer than 1/rate_hz is counted, never queued
+      color_topic: "/camera/color/image_raw"  # sensor_msgs/Image rgb8 or bgr8 (rgba8/bgra8 too)
+      depth_topic: "/camera/depth/image_raw"  # sensor_msgs/Image 16UC1 mm or 32FC1 m, registered to colour
+      camera_info_topic: "/camera/color/camera_info"  # sensor_msgs/CameraInfo of the colour camera
+      skeleton_topic: "/body_tracking_data"  # visualization_msgs/MarkerArray (Azure Kinect body tracking)
+      color_qos: "reliable"  # reliability of the subscription
+      depth_qos: "reliable"  # reliability of the subscription
+      camera_info_qos: "reliable"  # reliability of the subscription
+      skeleton_qos: "reliable"  # reliability of the subscription
+      qos_depth: 5  # history depth (messages kept per topic) of every subscription
+      pair_tolerance: 0.02  # seconds between colour and depth stamps that still pair (as replay)
+      stall_timeout: 1.0  # seconds without a message before a topic is reported stalled
+      warn_period: 5.0  # seconds between repeats of one warning (per topic and reason)

@@ -1,0 +1,289 @@
+"""ROS parameters of the node, generated from the config dataclasses (one source of truth).
+
+Every leaf of :class:`~ocular_skill.config.OcularConfig` is a ROS parameter named ``section.key``
+(``learning.views``, ``roi.half_size``, ``ros.rate_hz``, ...), with the dataclass' inline comment as its
+description; the node adds three of its own (:data:`NODE_PARAMETERS`). ``config/ocular_ros.yaml`` is this
+module's :func:`render_parameter_file` output (``python -m ocular_skill.ros.params --write``; a test keeps the
+two equal).
+
+Layering, at every configure: the dataclass defaults, then ``config_file`` (a partial ocular YAML; empty: the
+shipped ``config/ocular.yaml``), then the ROS parameters (launch parameter file, ``--ros-args -p``, ``ros2 param
+set``). Core parameters are declared at the first configure with the file's values as defaults, so ``ros2
+param get`` shows what the skill runs with; on a later configure a parameter still holding the previous file's
+value follows the (possibly changed) file, one set by hand keeps its value. Values are checked by the same
+coercion and invariants as the YAML loader; a bad one fails configure with a :class:`ParameterError` naming the
+parameter. This module does not import rclpy: it works on anything with rclpy's ``Node`` parameter methods.
+"""
+
+from __future__ import annotations
+
+import argparse
+import array
+import ast
+import dataclasses
+import inspect
+import json
+import re
+import sys
+import typing
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ocular_skill import config as config_module
+from ocular_skill.config import OcularConfig, load_config
+from ocular_skill.paths import DEFAULT_CONFIG_FILE, share_dir
+from ocular_skill.yamlsupport import YamlError, build_dataclass
+
+PARAMETER_FILE = share_dir() / "config" / "ocular_ros.yaml"
+"""The shipped ROS parameter file (every parameter at its default)."""
+
+
+@dataclass(frozen=True)
+class NodeParameter:
+    """A parameter of the node itself (not of the skill's config)."""
+
+    name: str
+    default: Any
+    doc: str
+
+
+NODE_PARAMETERS = (
+    NodeParameter("autostart", True, "walk through configure and activate by itself at start-up"),
+    NodeParameter("tree", "", "behaviour tree YAML file the node ticks (empty: the shipped trees/ocular.yaml)"),
+    NodeParameter("config_file", "", "ocular config YAML under the ROS parameters (empty: config/ocular.yaml)"),
+)
+"""Node parameters, declared when the node is created (before configure)."""
+
+
+class ParameterError(ValueError):
+    """A ROS parameter with a value the skill cannot use; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class ConfigField:
+    """One leaf of the config: ROS name ``section.key``, its type hint, default and inline comment."""
+
+    name: str
+    section: str
+    key: str
+    type: Any
+    default: Any
+    doc: str
+    section_doc: str
+
+
+def _inline_comments() -> dict[tuple[str, str], str]:
+    """(class name, field) -> the inline comment after the field in ocular_skill/config.py."""
+    source = inspect.getsource(config_module)
+    lines = source.splitlines()
+    out: dict[tuple[str, str], str] = {}
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.ClassDef):
+            for stmt in node.body:
+                if isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name):
+                    m = re.search(r"#\s*(.*)$", lines[stmt.end_lineno - 1])
+                    out[(node.name, stmt.target.id)] = m.group(1).strip() if m else ""
+    return out
+
+
+def config_fields(cfg: OcularConfig | None = None) -> list[ConfigField]:
+    """Every leaf of the config in declaration order, with ``cfg``'s values as defaults (the dataclass' if None)."""
+    cfg = cfg if cfg is not None else OcularConfig()
+    comments = _inline_comments()
+    hints = typing.get_type_hints(OcularConfig)
+    out = []
+    for section in dataclasses.fields(OcularConfig):
+        cls = hints[section.name]
+        sub = getattr(cfg, section.name)
+        sub_hints = typing.get_type_hints(cls)
+        section_doc = (inspect.getdoc(cls) or "").splitlines()[0]
+        for f in dataclasses.fields(cls):
+            out.append(ConfigField(
+                name=f"{section.name}.{f.name}", section=section.name, key=f.name, type=sub_hints[f.name],
+                default=getattr(sub, f.name), doc=comments.get((cls.__name__, f.name), ""), section_doc=section_doc,
+            ))
+    return out
+
+
+def to_ros_value(value: Any) -> Any:
+    """A config value as a ROS parameter value (tuples become lists)."""
+    if isinstance(value, tuple | list):
+        return [to_ros_value(v) for v in value]
+    return value
+
+
+def from_ros_value(value: Any) -> Any:
+    """A ROS parameter value as plain Python (rclpy gives arrays as ``array.array`` or lists)."""
+    if isinstance(value, array.array | tuple | list):
+        return [from_ros_value(v) for v in value]
+    return value
+
+
+def type_description(tp: Any) -> str:
+    """A short description of a field's type for ``ros2 param describe``."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(map(repr, args))
+    if origin is tuple:
+        return f"{len(args)} numbers" if args and args[-1] is not Ellipsis else "list"
+    return getattr(tp, "__name__", str(tp))
+
+
+def config_from_values(values: dict[str, Any], base: OcularConfig | None = None) -> OcularConfig:
+    """``base`` with the ROS parameter ``values`` (``section.key`` -> value) applied, checked like the YAML loader.
+
+    Raises :class:`ParameterError` naming the parameter for an unknown name, an ill-typed value or a value that
+    breaks a section's invariants."""
+    base = base if base is not None else OcularConfig()
+    known = {f.name: f for f in config_fields(base)}
+    nested: dict[str, dict[str, Any]] = {}
+    for f in known.values():
+        nested.setdefault(f.section, {})[f.key] = f.default
+    for name, value in values.items():
+        if name not in known:
+            raise ParameterError(f"unknown parameter '{name}'")
+        f = known[name]
+        nested[f.section][f.key] = from_ros_value(value)
+    for section, data in nested.items():  # one section at a time, so an error names its parameter
+        try:
+            build_dataclass(type(getattr(base, section)), data, section)
+        except YamlError as exc:
+            raise ParameterError(_name_parameter(exc.message, section)) from None
+    return build_dataclass(OcularConfig, nested, "config")
+
+
+def _name_parameter(message: str, section: str) -> str:
+    """A loader message (``vote.window: expected ...`` or ``vote: vote.window must ...``) about parameters."""
+    m = re.match(rf"^unknown key '({section}\.\w+)'", message)
+    if m:
+        return f"unknown parameter '{m.group(1)}'"
+    m = re.match(rf"^({section}\.\w+)(\[\d+\])?: (.*)$", message, re.S)
+    if m:
+        return f"parameter '{m.group(1)}': {m.group(3)}"
+    rest = message[len(section) + 2:] if message.startswith(f"{section}: ") else message
+    return f"parameters of '{section}': {rest}"
+
+
+def _check_node_value(p: NodeParameter, value: Any) -> Any:
+    if type(value) is not type(p.default):
+        kind = "true or false" if isinstance(p.default, bool) else "a string"
+        raise ParameterError(f"parameter '{p.name}': expected {kind}, got {value!r}")
+    return value
+
+
+class ConfigParameters:
+    """The config as parameters of an rclpy node (see the module doc for the layering).
+
+    ``prefix`` (e.g. ``"ocular."``) namespaces the parameters when the skill runs inside a host node.
+    """
+
+    def __init__(self, node: Any, prefix: str = "") -> None:
+        self.node = node
+        self.prefix = prefix
+        self._file_values: dict[str, Any] | None = None
+
+    def declare_node_parameters(self) -> None:
+        """Declare ``autostart``, ``tree`` and ``config_file`` (at node creation)."""
+        for p in NODE_PARAMETERS:
+            self._declare(self.prefix + p.name, p.default, p.doc, "")
+
+    def node_value(self, name: str) -> Any:
+        """The checked value of a node parameter (``ParameterError`` naming it when ill-typed)."""
+        (p,) = [p for p in NODE_PARAMETERS if p.name == name]
+        return _check_node_value(p, self.node.get_parameter(self.prefix + name).value)
+
+    def config_file(self) -> Path:
+        """The ocular YAML under the parameters: ``config_file`` or the shipped defaults."""
+        value = self.node_value("config_file") if self.node.has_parameter(self.prefix + "config_file") else ""
+        return Path(value).expanduser() if value else DEFAULT_CONFIG_FILE
+
+    def load(self) -> OcularConfig:
+        """Load ``config_file``, declare the core parameters (first time) and return the config they give.
+
+        Raises :class:`ParameterError` naming a bad parameter, ``YamlError`` naming a bad config file."""
+        path = self.config_file()
+        if not path.is_file():
+            raise ParameterError(f"parameter '{self.prefix}config_file': {path} is not a file")
+        file_cfg = load_config(path)
+        file_values = {f.name: to_ros_value(f.default) for f in config_fields(file_cfg)}
+        values: dict[str, Any] = {}
+        for f in config_fields(file_cfg):
+            full = self.prefix + f.name
+            if not self.node.has_parameter(full):
+                self._declare(full, file_values[f.name], f.doc, type_description(f.type))
+            value = from_ros_value(self.node.get_parameter(full).value)
+            previous = self._file_values.get(f.name) if self._file_values is not None else None
+            if previous is not None and value == previous and previous != file_values[f.name]:
+                value = file_values[f.name]  # still the old file's value: follow the file
+                self._set(full, value)
+            values[f.name] = value
+        self._file_values = file_values
+        try:
+            return config_from_values(values, file_cfg)
+        except ParameterError as exc:
+            if self.prefix:
+                raise ParameterError(str(exc).replace("parameter ", f"parameter {self.prefix}", 1)) from None
+            raise
+
+    def _declare(self, name: str, default: Any, doc: str, type_doc: str) -> None:
+        from rcl_interfaces.msg import ParameterDescriptor
+
+        description = f"{doc} ({type_doc})" if type_doc else doc
+        # dynamic typing: a value of the wrong type reaches configure, which names the parameter in its error
+        self.node.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True))
+
+    def _set(self, name: str, value: Any) -> None:
+        from rclpy.parameter import Parameter
+
+        self.node.set_parameters([Parameter(name, value=value)])
+
+
+# -- the shipped parameter file ---------------------------------------------------------------------------------
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def _lines() -> Iterator[str]:
+    yield "# ROS 2 parameters of the ocular node, every one at its default (generated from ocular_skill/config.py"
+    yield "# by `python -m ocular_skill.ros.params --write`; tests/test_ros_params.py keeps them equal)."
+    yield "# Pass it with `--ros-args --params-file`; a partial copy is fine. `/**` matches any node name."
+    yield "/**:"
+    yield "  ros__parameters:"
+    for p in NODE_PARAMETERS:
+        yield f"    {p.name}: {_yaml_value(p.default)}  # {p.doc}"
+    section = None
+    for f in config_fields():
+        if f.section != section:
+            section = f.section
+            yield f"    {section}:  # {f.section_doc}"
+        comment = f"  # {f.doc}" if f.doc else ""
+        yield f"      {f.key}: {_yaml_value(to_ros_value(f.default))}{comment}"
+
+
+def render_parameter_file() -> str:
+    """The text of ``config/ocular_ros.yaml``."""
+    return "\n".join(_lines()) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ocular_skill.ros.params", description=__doc__.splitlines()[0])
+    parser.add_argument("--write", action="store_true", help=f"write {PARAMETER_FILE} instead of printing it")
+    args = parser.parse_args(argv)
+    text = render_parameter_file()
+    if args.write:
+        PARAMETER_FILE.write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""ROS parameters generated from the config dataclasses: the shipped file, names, checks (no DDS traffic)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import yaml
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.ros.params import (
+    NODE_PARAMETERS,
+    PARAMETER_FILE,
+    ParameterError,
+    config_fields,
+    config_from_values,
+    render_parameter_file,
+)
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def test_shipped_parameter_file_is_the_generated_one():
+    """config/ocular_ros.yaml == render_parameter_file() (regenerate: python -m ocular_skill.ros.params --write)."""
+    assert PARAMETER_FILE.read_text() == render_parameter_file()
+
+
+def test_parameter_file_names_every_config_leaf_with_its_default():
+    params = _flatten(yaml.safe_load(PARAMETER_FILE.read_text())["/**"]["ros__parameters"])
+    cfg = OcularConfig()
+    expected = {}
+    for section in dataclasses.fields(cfg):
+        for f in dataclasses.fields(getattr(cfg, section.name)):
+            value = getattr(getattr(cfg, section.name), f.name)
+            expected[f"{section.name}.{f.name}"] = list(value) if isinstance(value, tuple) else value
+    expected.update({p.name: p.default for p in NODE_PARAMETERS})
+    assert params == expected
+    for name, value in params.items():  # floats stay floats in the file, so rcl types them as doubles
+        assert type(value) is type(expected[name]), name
+    assert config_from_values({k: v for k, v in params.items() if "." in k}) == cfg
+
+
+def test_every_parameter_has_a_description():
+    missing = [f.name for f in config_fields() if not f.doc]
+    assert not missing, f"config fields without an inline comment: {missing}"
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"vote.window": "thirty"}, "parameter 'vote.window': expected an integer, got 'thirty'"),
+        ({"vote.window": 0}, "vote.window must be >= 1"),
+        ({"roi.half_size": [0.1, 0.1]}, "parameter 'roi.half_size': expected 3 values"),
+        ({"shape.descriptor": "shot"}, "parameter 'shape.descriptor': expected one of 'pfh', 'fpfh'"),
+        ({"ros.rate_hz": -1.0}, "ros.rate_hz must be a finite number > 0"),
+        ({"ros.color_topic": " "}, "ros.color_topic must name a topic"),
+        ({"learning.viewz": 3}, "unknown parameter 'learning.viewz'"),
+        ({"gesture.learn_enter": True}, "parameter 'gesture.learn_enter': expected a number, got True"),
+    ],
+)
+def test_bad_values_name_the_parameter(values, message):
+    with pytest.raises(ParameterError) as err:
+        config_from_values(values)
+    assert message in str(err.value)
+
+
+def test_values_are_coerced_as_in_yaml():
+    cfg = config_from_values({"roi.half_size": [1, 1, 1], "learning.views": 2.0, "ros.qos_depth": 3})
+    assert cfg.roi.half_size == (1.0, 1.0, 1.0) and isinstance(cfg.roi.half_size[0], float)
+    assert cfg.learning.views == 2 and isinstance(cfg.learning.views, int)
+    assert cfg.ros.qos_depth == 3 and cfg.vote == OcularConfig().vote
+
+
+def test_ros_topic_defaults_are_the_bag_readers():
+    """The node listens where replay reads: the same default topic names."""
+    from ocular_skill.bag.reader import BagTopics
+
+    t, r = BagTopics(), OcularConfig().ros
+    assert (r.color_topic, r.depth_topic, r.camera_info_topic, r.skeleton_topic) == (
+        t.color, t.depth, t.camera_info, t.skeleton)
