@@ -17,7 +17,7 @@ from py_trees.common import ParallelPolicy, Status
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext, Param
 from ocular_skill.clock import ManualClock
 from ocular_skill.tree import registry
-from ocular_skill.tree.decorators import Timeout, Timer
+from ocular_skill.tree.builtins import Timeout, Timer
 from ocular_skill.tree.loader import build_tree, load_tree, release_tree
 from ocular_skill.tree.registry import REQUIRED, Registry, UnknownTypeError
 from ocular_skill.yamlsupport import YamlError, loads_marked
@@ -133,10 +133,10 @@ def test_all_composites_and_decorators_build_the_expected_py_trees_structure(con
                 ("decorators.OneShot", "OneShot", {"policy": "ON_COMPLETION"}, [
                     ("behaviours.Running", "Once", {}, [])]),
                 ("decorators.RunningIsSuccess", "RunningIsSuccess", {}, [
-                    ("decorators.Timer", "Pause", {"duration": 1.0}, [])]),
+                    ("builtins.Timer", "Pause", {"duration": 1.0}, [])]),
             ]),
             ("composites.Parallel", "AnyOf", {"policy": "SuccessOnOne", "synchronise": False}, [
-                ("decorators.Timeout", "Deadline", {"duration": 1.5}, [("behaviours.Running", "Slow", {}, [])]),
+                ("builtins.Timeout", "Deadline", {"duration": 1.5}, [("behaviours.Running", "Slow", {}, [])]),
                 ("decorators.EternalGuard", "Learning only", {}, [("behaviours.Success", "Guarded", {}, [])]),
             ]),
             ("composites.Parallel", "Picked", {"policy": "SuccessOnSelected", "synchronise": True,
@@ -782,7 +782,8 @@ def test_default_registry_has_the_built_ins_and_clock_aware_timeout():
                  "OneShot", "Success", "Failure", "Running", "CheckBlackboardVariableValue",
                  "SetBlackboardVariable", "Timer"):
         assert name in names
-    assert registry.get("Timeout").factory.__module__ == "ocular_skill.tree.decorators"
+    assert registry.get("Timeout").factory.__module__ == "ocular_skill.tree.builtins"
+    assert {"Timeout", "Timer"} <= set(registry.builtin_names())
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1.0])

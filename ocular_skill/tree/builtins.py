@@ -4,19 +4,25 @@ They wrap py_trees classes so a tree file sets only plain-data params (no callab
 composites (``Sequence``, ``Selector``, ``Parallel``), decorators (``Retry``, ``Repeat``, ``OneShot``, the
 status converters, ``EternalGuard`` on a :class:`~ocular_skill.tree.conditions.Condition`,
 ``StatusToBlackboard``) and leaves (``Success``, ``Failure``, ``Running``, ``TickCounter`` and the blackboard
-checks and writes). :data:`BUILTINS` is the table :mod:`ocular_skill.tree.registry` serves them from.
+checks and writes), and the clock-aware :class:`Timeout` (decorator) and :class:`Timer` (leaf): py_trees' own
+read ``time.monotonic()`` / ``time.time()``, which a replayed session cannot control, so these read the
+context's clock (``OcularContext.clock``) and a replay driving a :class:`~ocular_skill.clock.ManualClock` gets
+the same statuses at the same stamps every run. :data:`BUILTINS` is the table :mod:`ocular_skill.tree.registry`
+serves them from.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import py_trees
 from py_trees.behaviour import Behaviour
 from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 
 from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.clock import Clock
 from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison
 from ocular_skill.tree.nodetype import COMPOSITE, DECORATOR, LEAF, Kind, NodeType, RegistryError, factory_node_type
 from ocular_skill.tree.params import REQUIRED, Param
@@ -257,3 +263,85 @@ def _unset_variable(name: str, context: OcularContext, key: BlackboardKey) -> Be
 
 
 del _name, _doc
+
+
+# -- clock-aware time (the context's clock, not py_trees' wall clock). Deadlines are inclusive: a node with
+# duration 2.0 entered at t=10 reacts on the first tick at t >= 12.
+
+
+def _duration(value: float, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{what}: duration must be a number of seconds, got {value!r}")
+    if not (math.isfinite(value) and value >= 0):  # NaN would never time out, inf never fire
+        raise ValueError(f"{what}: duration must be a finite number >= 0 seconds, got {value}")
+    return float(value)
+
+
+class Timeout(py_trees.decorators.Decorator):
+    """Fail (and cancel the child) if the child is still RUNNING ``duration`` seconds after entry.
+
+    Otherwise reflects the child's status. The clock starts in :meth:`initialise`, i.e. each time the decorator
+    is entered afresh (a parent restarting it, or the previous run having finished).
+    """
+
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration": Param(float, REQUIRED, "seconds the child may stay RUNNING before this fails"),
+    }
+
+    def __init__(self, name: str, child: Behaviour, duration: float, clock: Clock) -> None:
+        super().__init__(name=name, child=child)
+        self.duration = _duration(duration, f"Timeout '{name}'")
+        self.clock = clock
+        self.finish_time = 0.0
+
+    def initialise(self) -> None:
+        self.finish_time = self.clock.now() + self.duration
+        self.feedback_message = ""
+
+    def update(self) -> Status:
+        now = self.clock.now()
+        if self.decorated.status == Status.RUNNING and now >= self.finish_time:
+            self.feedback_message = f"timed out after {self.duration:g} s"
+            self.decorated.stop(Status.INVALID)
+            return Status.FAILURE
+        if self.decorated.status == Status.RUNNING:
+            self.feedback_message = f"{self.finish_time - now:.3f} s left"
+        else:
+            self.feedback_message = "child finished before the timeout"
+        return self.decorated.status
+
+
+class Timer(py_trees.behaviour.Behaviour):
+    """RUNNING until ``duration`` seconds after entry, then SUCCESS: a pause on the injected clock."""
+
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration": Param(float, REQUIRED, "seconds to stay RUNNING"),
+    }
+
+    def __init__(self, name: str, duration: float, clock: Clock) -> None:
+        super().__init__(name=name)
+        self.duration = _duration(duration, f"Timer '{name}'")
+        self.clock = clock
+        self.finish_time = 0.0
+
+    def initialise(self) -> None:
+        self.finish_time = self.clock.now() + self.duration
+        self.feedback_message = ""
+
+    def update(self) -> Status:
+        if self.clock.now() >= self.finish_time:
+            self.feedback_message = f"{self.duration:g} s elapsed"
+            return Status.SUCCESS
+        self.feedback_message = "waiting"
+        return Status.RUNNING
+
+
+@_builtin("Timeout", DECORATOR, Timeout.PARAMS,
+          "fail if the child is still RUNNING after duration seconds (context clock)")
+def _timeout(name: str, context: OcularContext, child: Behaviour, duration: float) -> Timeout:
+    return Timeout(name=name, child=child, duration=duration, clock=context.clock)
+
+
+@_builtin("Timer", LEAF, Timer.PARAMS, "RUNNING for duration seconds (context clock), then SUCCESS")
+def _timer(name: str, context: OcularContext, duration: float) -> Timer:
+    return Timer(name=name, duration=duration, clock=context.clock)

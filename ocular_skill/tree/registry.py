@@ -29,10 +29,11 @@ filled in), plus ``child=`` (``kind=DECORATOR``), ``children=`` (``kind=COMPOSIT
 ``from_yaml(value, what)`` classmethod (e.g. :class:`~ocular_skill.tree.conditions.BlackboardKey`) is parsed by
 it instead of :func:`~ocular_skill.yamlsupport.coerce` (see :mod:`ocular_skill.tree.params`).
 
-Where types come from, loaded once and lazily on the first :func:`get` / :func:`names`:
+Where types come from (the built-ins with this module; the others once and lazily, on the first :func:`get` /
+:func:`names`):
 
 1. the built-ins of :mod:`ocular_skill.tree.builtins` (py_trees composites, decorators and a few safe
-   behaviours, see :func:`builtin_names`) and the clock-aware ones of :mod:`ocular_skill.tree.decorators`;
+   behaviours, the clock-aware ``Timeout`` and ``Timer`` among them; see :func:`builtin_names`);
 2. the ocular behaviours: every module of the ``ocular_skill.behaviours`` package is imported and registers
    itself with :func:`register`;
 3. third-party behaviours from the entry-point group ``ocular_skill.behaviours``: an entry point may load a
@@ -84,7 +85,6 @@ __all__ = [  # the registry's own names, and those it re-exports for behaviour a
 
 ENTRY_POINT_GROUP = "ocular_skill.behaviours"
 BEHAVIOUR_PACKAGE = "ocular_skill.behaviours"
-CORE_MODULES = ("ocular_skill.tree.decorators",)  # clock-aware built-ins; must load even if others fail
 
 
 class UnknownTypeError(LookupError):
@@ -98,8 +98,8 @@ class UnknownTypeError(LookupError):
         return str(self.args[0])
 
 
-# Types registered by importable code (module-level register()/register_factory(): the ocular behaviours, the
-# clock-aware decorators, entry points). Every Registry sees them; a Registry's own registrations are private.
+# Types registered by importable code (module-level register()/register_factory(): the ocular behaviours, entry
+# points). Every Registry sees them; a Registry's own registrations are private.
 _DECLARED: dict[str, NodeType] = {}
 _LOCK = threading.RLock()  # one lock for all tables: loading imports modules that register while it is held
 
@@ -202,13 +202,11 @@ class Registry:
 
     # -- lazy loading -----------------------------------------------------------------------------------
     def load(self) -> None:
-        """Import the clock-aware built-ins, the ocular behaviour modules and the entry points, once."""
+        """Import the ocular behaviour modules and the entry points, once."""
         with _LOCK:
             if self._loaded:
                 return
             self._loaded = True
-            for module in CORE_MODULES:
-                self._import(module)
             if self.behaviour_package:
                 self._import_package(self.behaviour_package)
             if self.entry_point_group:
