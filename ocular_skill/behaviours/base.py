@@ -24,6 +24,7 @@ from py_trees.common import Access, Status
 
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
+from ocular_skill.events import Event
 from ocular_skill.tree.params import Param  # behaviour authors import it from here
 from ocular_skill.yamlsupport import coerce
 
@@ -58,7 +59,7 @@ class OcularContext:
 
         Only the last :data:`EVENTS_KEPT` are kept (a robot runs for days); ``event_hook`` sees every one."""
         t = self.clock.now()
-        self.events.append((t, kind, data))
+        self.events.append(Event(t, kind, data))
         if self.event_hook is not None:
             self.event_hook(t, kind, data)
 

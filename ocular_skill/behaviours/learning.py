@@ -10,6 +10,7 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import NOT_SET_UP, ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningCore, LearningProgress
 from ocular_skill.perception.roi import Roi
@@ -147,7 +148,7 @@ class LearningCycle(OcularBehaviour):
         data: dict[str, Any] = {"name": name, "views": 0, "total": self.core.total}
         if warning:
             data["warning"] = warning
-        self.context.emit("learn_started", **data)
+        self.context.emit(EventKind.LEARN_STARTED, **data)
 
     def _try_capture(self, now: float) -> str:
         """Take a view if one is due and this frame is usable; returns what happened (for the feedback)."""
@@ -176,7 +177,8 @@ class LearningCycle(OcularBehaviour):
             return "no 3D descriptors on this frame"
         core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
         n = len(core.views)
-        self.context.emit("view_captured", name=core.name, views=n, captured=n, total=core.total, stamp=frame.stamp)
+        self.context.emit(EventKind.VIEW_CAPTURED, name=core.name, views=n, captured=n, total=core.total,
+                          stamp=frame.stamp)
         return f"view {n} captured"
 
     def _commit(self) -> Status:
@@ -189,7 +191,7 @@ class LearningCycle(OcularBehaviour):
             return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
         core.committed()
         self._publish_progress()
-        self.context.emit("learn_finished", name=core.name, views=len(core.views), total=core.total)
+        self.context.emit(EventKind.LEARN_FINISHED, name=core.name, views=len(core.views), total=core.total)
         return self.succeed(f"learned '{core.name}' with {len(core.views)} views")
 
     def _abort(self, reason: str) -> Status:
@@ -197,7 +199,7 @@ class LearningCycle(OcularBehaviour):
         captured = len(core.views)
         core.abort(reason)
         self._publish_progress()
-        self.context.emit("learn_aborted", name=core.name, views=captured, total=core.total, reason=reason)
+        self.context.emit(EventKind.LEARN_ABORTED, name=core.name, views=captured, total=core.total, reason=reason)
         return self.fail(f"learning '{core.name}' aborted: {reason}")
 
     def _publish_progress(self) -> None:

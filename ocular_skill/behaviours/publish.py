@@ -9,6 +9,7 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour
 from ocular_skill.clock import TIME_EPS
+from ocular_skill.events import EventKind
 from ocular_skill.perception.vote import Decision
 from ocular_skill.tree.registry import register
 
@@ -89,6 +90,6 @@ class PublishResult(OcularBehaviour):
             self.context.publish(decision)  # raising leaves the schedule as is: retried next tick
         result = PublishedResult(decision.label, float(decision.confidence), now, trigger, decision)
         self.write("result", result)
-        self.context.emit("answer", name=decision.label, confidence=float(decision.confidence), trigger=trigger)
+        self.context.emit(EventKind.ANSWER, name=decision.label, confidence=float(decision.confidence), trigger=trigger)
         self._last_label, self._next = decision.label, now + cfg.publish_period
         return self.succeed(f"published {decision.label} ({decision.confidence:.2f}, {trigger})")
