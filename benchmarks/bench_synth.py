@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ocular_skill.sim.synth import generate_session
+from ocular_skill.sim.session import generate_session
 
 
 def main(argv: list[str] | None = None) -> int:

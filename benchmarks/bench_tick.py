@@ -1,6 +1,6 @@
 """Tick time of the default tree (trees/ocular.yaml) on the built-in synthetic session at 640x480, 30 Hz.
 
-The session (ocular_skill.sim.synth) teaches the objects with a stretched arm and then shows them again near
+The session (ocular_skill.sim.session) teaches the objects with a stretched arm and then shows them again near
 the body, so one run covers both modes. Frames are rendered before the clock starts: only ``root.tick_once()``
 is timed. Ticks are grouped by what the tree did: ``learn`` (a learning cycle was capturing: ROI + 2D + rate-
 limited 3D descriptors, plus a view and the commit now and then), ``recognise`` (recognition held: descriptors
@@ -29,7 +29,7 @@ import py_trees
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig
-from ocular_skill.sim.synth import generate_session
+from ocular_skill.sim.session import generate_session
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
 from ocular_skill.tree.loader import load_tree

@@ -16,7 +16,7 @@ import ocular_skill
 from ocular_skill.behaviours.base import OcularBehaviour
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig, StoreConfig
-from ocular_skill.sim.synth import generate_session
+from ocular_skill.sim.session import generate_session
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
 from ocular_skill.types import UNKNOWN, CameraIntrinsics, RGBDFrame, Skeleton

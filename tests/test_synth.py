@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.sim.objects import OBJECT_CATALOGUE, UNKNOWN_OBJECT
 from ocular_skill.sim.render import Canvas
+from ocular_skill.sim.session import KINECT, generate_session
 from ocular_skill.sim.shapes import (
     LABEL_BACKGROUND,
     LABEL_OBJECT,
@@ -20,12 +22,6 @@ from ocular_skill.sim.shapes import (
     Capsule,
     Ellipsoid,
     Sphere,
-)
-from ocular_skill.sim.synth import (
-    KINECT,
-    OBJECT_CATALOGUE,
-    UNKNOWN_OBJECT,
-    generate_session,
 )
 from ocular_skill.types import JOINTS, CameraIntrinsics
 

@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ocular_skill.sim.synth import generate_session
+    from ocular_skill.sim.session import generate_session
 
     try:
         config = load_config(args.config)
