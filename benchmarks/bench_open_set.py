@@ -38,7 +38,8 @@ sys.path.insert(0, str(REPO))
 
 from ocular_skill import cli  # noqa: E402
 from ocular_skill.config import MatchingConfig  # noqa: E402
-from ocular_skill.evaluation.scoring import Timeline, classify_frames, infer_name_map  # noqa: E402
+from ocular_skill.evaluation.scoring import classify_frames, infer_name_map  # noqa: E402
+from ocular_skill.evaluation.timeline import Timeline  # noqa: E402
 from ocular_skill.perception.match3d import ShapeIndex  # noqa: E402
 from ocular_skill.replay import driver  # noqa: E402
 from ocular_skill.types import UNKNOWN  # noqa: E402

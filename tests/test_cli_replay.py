@@ -11,7 +11,7 @@ import pytest
 from ocular_skill.bag.reader import bag_info
 from ocular_skill.cli import main
 from ocular_skill.evaluation.datasets.realbag import build_real_bag
-from ocular_skill.evaluation.scoring import Timeline
+from ocular_skill.evaluation.timeline import Timeline
 
 pytestmark = pytest.mark.slow
 

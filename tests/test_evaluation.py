@@ -7,16 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from ocular_skill.evaluation.scoring import (
-    SYSTEMS,
-    Timeline,
-    TimelineError,
-    TimelineRecord,
-    class_scores,
-    classify_frames,
-    evaluate,
-    infer_name_map,
-)
+from ocular_skill.evaluation.scoring import SYSTEMS, class_scores, classify_frames, evaluate, infer_name_map
+from ocular_skill.evaluation.timeline import Timeline, TimelineError, TimelineRecord
 from ocular_skill.types import UNKNOWN
 
 U = UNKNOWN

@@ -8,7 +8,8 @@ import re
 from test_evaluation import NAMES, rec, worked_timeline
 
 from ocular_skill.evaluation.report import REPORT_FILES, format_confusion, format_report, write_report
-from ocular_skill.evaluation.scoring import Timeline, evaluate
+from ocular_skill.evaluation.scoring import evaluate
+from ocular_skill.evaluation.timeline import Timeline
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -13,7 +13,8 @@ import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
-from ocular_skill.evaluation.scoring import SYSTEMS, Evaluation, SystemScores, Timeline, classify_frames
+from ocular_skill.evaluation.scoring import SYSTEMS, Evaluation, SystemScores, classify_frames
+from ocular_skill.evaluation.timeline import Timeline
 from ocular_skill.types import UNKNOWN
 
 REPORT_FILES = ("timeline.json", "evaluation.json", "confusion.png", "timeline.png")

@@ -17,7 +17,7 @@ from py_trees.common import Access
 
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.clock import ManualClock
-from ocular_skill.evaluation.scoring import Timeline, TimelineRecord
+from ocular_skill.evaluation.timeline import Timeline, TimelineRecord
 from ocular_skill.replay.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import UNKNOWN
