@@ -12,6 +12,7 @@ import json
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TypeVar
 
 from ocular_skill.evaluation.scoring import SYSTEMS, Evaluation, SystemScores, classify_frames
 from ocular_skill.evaluation.timeline import Timeline
@@ -229,9 +230,12 @@ def _confusion_axes(ax, scores: SystemScores) -> None:
     ax.set_title(f"{scores.label}: macro F1 = {_f(scores.macro_f1)}", fontsize=10)
 
 
-def _runs(values: Sequence[object]) -> list[tuple[int, int, object]]:
+_T = TypeVar("_T")
+
+
+def _runs(values: Sequence[_T]) -> list[tuple[int, int, _T]]:
     """(first index, last index, value) of every run of equal consecutive values."""
-    out: list[tuple[int, int, object]] = []
+    out: list[tuple[int, int, _T]] = []
     for i, v in enumerate(values):
         if out and out[-1][2] == v:
             out[-1] = (out[-1][0], i, v)
@@ -278,7 +282,7 @@ def plot_timeline(evaluation: Evaluation, timeline: Timeline, path: Path) -> Pat
 
     # truth: a wide grey band on the true class's row, labelled where the true class hides what was held
     for a, b, key in _runs([(f.true, f.truth_object) for f in frames]):
-        true, obj = key  # type: ignore[misc]
+        true, obj = key
         if true is None:
             continue
         ax.broken_barh([(t[a], ends[b] - t[a])], (y[true] - 0.4, 0.8), color="#cccccc", lw=0)
@@ -293,10 +297,10 @@ def plot_timeline(evaluation: Evaluation, timeline: Timeline, path: Path) -> Pat
 
     drawn = [None if (r.fused is None and not f.scored) else (f.predicted["fused"], state(f))
              for r, f in zip(recs, frames, strict=True)]
-    for a, b, key in _runs(drawn):
-        if key is None:  # no decision outside the scored frames: nothing to draw
+    for a, b, answer in _runs(drawn):
+        if answer is None:  # no decision outside the scored frames: nothing to draw
             continue
-        label, colour = key  # type: ignore[misc]
+        label, colour = answer
         ax.broken_barh([(t[a], ends[b] - t[a])], (y[label] - 0.15, 0.3), color=colour, lw=0)
     pub = [(f.t, y[f.published]) for f in frames if f.published is not None]
     if pub:
@@ -323,7 +327,7 @@ def plot_timeline(evaluation: Evaluation, timeline: Timeline, path: Path) -> Pat
     ]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
 
-    lanes = [("skill mode", [r.mode for r in recs])]
+    lanes: list[tuple[str, list[str | None]]] = [("skill mode", [r.mode for r in recs])]
     if has_truth:
         lanes.insert(0, ("true gesture", [r.truth_gesture for r in recs]))
     for k, (_, values) in enumerate(lanes):

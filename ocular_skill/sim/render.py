@@ -86,7 +86,8 @@ class Canvas:
         """
         k = self.k
         boxes = [p.aabb() for p in prims]
-        order = sorted(range(len(prims)), key=lambda i: boxes[i][0][2] if boxes[i] is not None else math.inf)
+        near = [math.inf if box is None else box[0][2] for box in boxes]
+        order = sorted(range(len(prims)), key=near.__getitem__)
         color = self.color.view(np.dtype("V3")).reshape(-1)  # RGB triplets as 3-byte items: ~3x faster scatter
         labels = self.labels.reshape(-1)
         union = None

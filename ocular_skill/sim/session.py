@@ -88,8 +88,9 @@ class SyntheticSession(SessionScript):
         canvas = Canvas(k, colors[pick].copy(), clean_depth.copy(), np.zeros(clean_depth.shape, np.uint8))
         body = paste_layer(canvas, body_layer(k, self.hand), state.sway)
         prims = moving_body(state.joints, self.hand, state.object_centre is not None)
-        if state.object_centre is not None:
-            prims.append(object_primitive(state.segment.object, state.object_centre, state.yaw))
+        held = state.segment.object
+        if held is not None and state.object_centre is not None:
+            prims.append(object_primitive(held, state.object_centre, state.yaw))
         region = _union(body, canvas.draw(prims))
         depth = depths[pick].copy()
         if region is not None:

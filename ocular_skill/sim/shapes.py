@@ -11,7 +11,9 @@ vertical (camera y) axis only ("yaw"), which is all the session needs (the perso
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
@@ -23,6 +25,11 @@ LABEL_PERSON = 1
 """Label image value of the person's body."""
 LABEL_OBJECT = 2
 """Label image value of the object held in the hand."""
+
+Vec3: TypeAlias = tuple[float, float, float]
+"""A camera-frame point or direction (metres): what a primitive stores."""
+Point: TypeAlias = Vec3 | Sequence[float] | np.ndarray
+"""What a primitive accepts for a :data:`Vec3` (any three numbers); it is stored as a :data:`Vec3`."""
 
 _LX, _LY, _LZ = (float(v) for v in LIGHT)
 _F = np.float32
@@ -64,7 +71,7 @@ class Primitive:
         raise NotImplementedError
 
 
-def _sphere_hit(dx, dy, rr, c: tuple[float, float, float], r: float) -> np.ndarray:
+def _sphere_hit(dx, dy, rr, c: Point, r: float) -> np.ndarray:
     """Nearest z of rays (dx, dy, 1) entering the sphere (c, r); NaN where missed (needs errstate)."""
     b = (dx * c[0] + c[2]) + dy * c[1]
     cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2] - r * r
@@ -76,7 +83,7 @@ def _sphere_hit(dx, dy, rr, c: tuple[float, float, float], r: float) -> np.ndarr
     return b
 
 
-def _f3(v) -> tuple[float, float, float]:
+def _f3(v: Point) -> Vec3:
     a, b, c = (float(x) for x in v)
     return a, b, c
 
@@ -85,7 +92,7 @@ def _f3(v) -> tuple[float, float, float]:
 class Sphere(Primitive):
     """A sphere with an equirectangular texture turned by ``yaw`` (longitude 0 faces the camera at yaw 0)."""
 
-    centre: tuple[float, float, float]
+    centre: Point
     radius: float
     texture: Texture | tuple[int, int, int]
     yaw: float = 0.0
@@ -122,8 +129,8 @@ class Sphere(Primitive):
 class Ellipsoid(Primitive):
     """An axis-aligned ellipsoid of one colour (the torso)."""
 
-    centre: tuple[float, float, float]
-    radii: tuple[float, float, float]
+    centre: Point
+    radii: Point
     colour: tuple[int, int, int]
     label: int = LABEL_PERSON
 
@@ -161,8 +168,8 @@ class Ellipsoid(Primitive):
 class Capsule(Primitive):
     """A segment p0-p1 swept by a sphere of ``radius``, one colour (limbs, neck, shoulders, hips)."""
 
-    p0: tuple[float, float, float]
-    p1: tuple[float, float, float]
+    p0: Point
+    p1: Point
     radius: float
     colour: tuple[int, int, int]
     label: int = LABEL_PERSON
@@ -254,8 +261,8 @@ class Box(Primitive):
     ordered +x, -x, +y (bottom), -y (top), +z (back at yaw 0), -z (front at yaw 0: faces the camera).
     """
 
-    centre: tuple[float, float, float]
-    half: tuple[float, float, float]
+    centre: Point
+    half: Point
     faces: tuple[Texture | tuple[int, int, int], ...]
     yaw: float = 0.0
     label: int = LABEL_OBJECT
@@ -317,7 +324,7 @@ class Box(Primitive):
 class Cylinder(Primitive):
     """An upright cylinder turned by ``yaw``: a wrapped side texture (u = angle, v = height) and cap colour."""
 
-    centre: tuple[float, float, float]
+    centre: Point
     radius: float
     half_height: float
     side: Texture | tuple[int, int, int]
@@ -373,10 +380,10 @@ class Cylinder(Primitive):
 class Plane(Primitive):
     """An infinite textured plane (walls, floor): texture tiles every ``tile`` metres along ``u_axis``/``v_axis``."""
 
-    point: tuple[float, float, float]
-    normal: tuple[float, float, float]
-    u_axis: tuple[float, float, float]
-    v_axis: tuple[float, float, float]
+    point: Point
+    normal: Point
+    u_axis: Point
+    v_axis: Point
     texture: Texture | tuple[int, int, int]
     tile: tuple[float, float] = (1.0, 1.0)
     label: int = LABEL_BACKGROUND
