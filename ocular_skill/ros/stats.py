@@ -1,0 +1,160 @@
+"""What the node reports in ``/diagnostics``: tick timing, per-topic reception, drops and throttled warnings.
+
+Pure Python (no rclpy): the ROS layer feeds it times in seconds and turns :meth:`TickStats.report` and
+:meth:`TopicStats.report` into ``diagnostic_msgs``. Tick durations are wall time (what the CPU spent); topic
+ages and stalls are on the node's clock, so a paused ``/clock`` replay reports no stall.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+TICKS_KEPT = 300
+"""Tick durations kept for the percentile (10 s at 30 Hz)."""
+INTERVALS_KEPT = 200
+"""Stamp intervals kept per topic to estimate the publisher's period."""
+
+
+class Throttle:
+    """At most one message per key every ``period`` seconds (keys like ``(topic, reason)``)."""
+
+    def __init__(self, period: float) -> None:
+        self.period = float(period)
+        self._last: dict[object, float] = {}
+        self.suppressed: Counter[object] = Counter()
+
+    def ready(self, key: object, now: float) -> bool:
+        """True (and remember ``now``) when ``key`` was not let through in the last ``period`` seconds."""
+        last = self._last.get(key)
+        if last is not None and now - last < self.period and now >= last:
+            self.suppressed[key] += 1
+            return False
+        self._last[key] = now
+        return True
+
+
+@dataclass(frozen=True)
+class TickReport:
+    """Tick timing: the rate over the last ``window`` seconds, durations over the last :data:`TICKS_KEPT` ticks."""
+
+    rate_hz: float
+    target_hz: float
+    ticks: int
+    mean_ms: float
+    p95_ms: float
+    max_ms: float
+    overruns: int
+    overruns_recent: int
+
+
+class TickStats:
+    """Durations of the timer's ticks and how many overran the period (they are counted, never queued)."""
+
+    def __init__(self, target_hz: float, window: float = 1.0) -> None:
+        self.target_hz = float(target_hz)
+        self.period = 1.0 / self.target_hz
+        self.window = float(window)
+        self.recent: deque[tuple[float, float]] = deque(maxlen=TICKS_KEPT)  # (start, duration)
+        self.ticks = 0
+        self.overruns = 0
+        self.since: float | None = None
+
+    def record(self, start: float, duration: float) -> bool:
+        """One tick that started at wall time ``start`` and took ``duration`` s; True when it overran."""
+        if self.since is None:
+            self.since = start
+        self.ticks += 1
+        self.recent.append((start, duration))
+        overran = duration > self.period
+        if overran:
+            self.overruns += 1
+        return overran
+
+    def report(self, now: float) -> TickReport:
+        """Rate and overruns over the last ``window`` s before ``now`` (shorter right after the start)."""
+        span = min(self.window, now - self.since) if self.since is not None else 0.0
+        last = [d for s, d in self.recent if s >= now - span]
+        rate = len(last) / span if span > 0 else 0.0
+        d = np.asarray([dur for _, dur in self.recent], dtype=float) * 1e3
+        return TickReport(
+            rate_hz=rate, target_hz=self.target_hz, ticks=self.ticks,
+            mean_ms=float(d.mean()) if d.size else 0.0,
+            p95_ms=float(np.percentile(d, 95)) if d.size else 0.0,
+            max_ms=float(d.max()) if d.size else 0.0,
+            overruns=self.overruns, overruns_recent=sum(1 for x in last if x > self.period),
+        )
+
+
+@dataclass(frozen=True)
+class TopicReport:
+    """One input topic: messages received, expected from their stamps, drops by reason, age and stall."""
+
+    topic: str
+    received: int
+    expected: int | None
+    dropped: dict[str, int]
+    age: float | None
+    stalled: bool
+
+
+class TopicStats:
+    """Reception of one input topic.
+
+    ``expected`` is estimated from the header stamps: the span between the first and last stamp divided by the
+    publisher's period, taken as the 10th percentile of recent stamp intervals (robust to lost messages, which
+    only lengthen intervals). ``received`` against ``expected`` shows what a lossy transport drops.
+    """
+
+    def __init__(self, topic: str, stall_timeout: float) -> None:
+        self.topic = topic
+        self.stall_timeout = float(stall_timeout)
+        self.received = 0
+        self.dropped: Counter[str] = Counter()
+        self.first_stamp: float | None = None
+        self.last_stamp: float | None = None
+        self.last_receipt: float | None = None
+        self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
+        self.stall_reported = False
+
+    def receive(self, stamp: float | None, now: float) -> None:
+        """A message with header stamp ``stamp`` (None without a header) arrived at node time ``now``."""
+        self.received += 1
+        self.last_receipt = now
+        self.stall_reported = False
+        if stamp is None or not math.isfinite(stamp):
+            return
+        if self.last_stamp is not None and stamp > self.last_stamp:
+            self.intervals.append(stamp - self.last_stamp)
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        if self.last_stamp is None or stamp > self.last_stamp:
+            self.last_stamp = stamp
+
+    def drop(self, reason: str) -> None:
+        self.dropped[reason] += 1
+
+    def age(self, now: float) -> float | None:
+        """Seconds since the last message (None before the first)."""
+        return None if self.last_receipt is None else now - self.last_receipt
+
+    def stalled(self, now: float, since: float) -> bool:
+        """No message for ``stall_timeout`` s: since the last one, or since ``since`` (when the node started
+        listening) if none came yet."""
+        ref = self.last_receipt if self.last_receipt is not None else since
+        return now - ref > self.stall_timeout
+
+    def expected(self) -> int | None:
+        if self.first_stamp is None or self.last_stamp is None or len(self.intervals) < 5:
+            return None
+        period = float(np.percentile(np.asarray(self.intervals), 10))
+        if period <= 0:
+            return None
+        return round((self.last_stamp - self.first_stamp) / period) + 1
+
+    def report(self, now: float, since: float) -> TopicReport:
+        return TopicReport(self.topic, self.received, self.expected(), dict(self.dropped), self.age(now),
+                           self.stalled(now, since))
