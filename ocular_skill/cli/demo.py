@@ -9,7 +9,6 @@ default YAML tree with a fresh temporary object store at maximum speed, and prin
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from ocular_skill.cli import UserError
 from ocular_skill.cli.replay import add_run_options, finish, parse_labels, run_session
 from ocular_skill.cli.synth import add_session_options
 from ocular_skill.config import load_config
+from ocular_skill.replay.session import learning_matched
 from ocular_skill.yamlsupport import YamlError
 
 
@@ -35,7 +35,7 @@ def _main(args: argparse.Namespace) -> int:
     except YamlError as exc:
         raise UserError(str(exc)) from None
     # the session's learn stretches are long enough for --views views, so learn exactly that many
-    config = dataclasses.replace(config, learning=dataclasses.replace(config.learning, views=args.views))
+    config = learning_matched(config, args.views)
     try:
         script = generate_session(objects=args.objects, views=args.views, seed=args.seed)
     except ValueError as exc:

@@ -14,16 +14,13 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TextIO
 
-from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.cli import UserError
-from ocular_skill.clock import ManualClock
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.evaluation.report import format_report, write_report
-from ocular_skill.evaluation.scoring import evaluate, infer_name_map
+from ocular_skill.events import EventKind
 from ocular_skill.paths import DEFAULT_TREE_FILE
-from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo
+from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo, make_tree, replay_context
 from ocular_skill.replay.session import SessionFrame
-from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
 from ocular_skill.yamlsupport import YamlError
 
@@ -86,15 +83,15 @@ class Progress:
 
 def describe_event(t: float, kind: str, data: dict) -> str | None:
     """One readable line per event worth telling the user about."""
-    if kind == "learn_started":
+    if kind == EventKind.LEARN_STARTED:
         return f"[{t:7.2f}s] learning started: '{data.get('name')}' ({data.get('total', '?')} views)"
-    if kind == "view_captured":
+    if kind == EventKind.VIEW_CAPTURED:
         return f"[{t:7.2f}s]   view {data.get('captured')}/{data.get('total')} of '{data.get('name')}' captured"
-    if kind == "learn_finished":
+    if kind == EventKind.LEARN_FINISHED:
         return f"[{t:7.2f}s] learned '{data.get('name')}' with {data.get('views')} views (saved to the store)"
-    if kind == "learn_aborted":
+    if kind == EventKind.LEARN_ABORTED:
         return f"[{t:7.2f}s] learning of '{data.get('name')}' aborted: {data.get('reason')}"
-    if kind == "answer":
+    if kind == EventKind.ANSWER:
         conf = data.get("confidence")
         conf_s = f" (confidence {conf:.2f})" if isinstance(conf, float) else ""
         return f"[{t:7.2f}s] answer: {data.get('name')}{conf_s}"
@@ -114,17 +111,15 @@ def run_session(
     out: TextIO | None = None,
     err: TextIO | None = None,
 ) -> ReplayResult:
-    """Build the tree with a replay clock and source, tick it over ``frames``, print events and progress.
+    """Build the tree with a replay clock and source, tick it over ``frames`` with the replay driver (the one
+    :func:`ocular_skill.testing.replay` runs too), print events and progress.
 
     ``out`` / ``err`` default to the streams current at the call (not at import: tests redirect them)."""
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
-    from ocular_skill.tree.loader import load_tree
-
-    context = OcularContext(config=config, clock=ManualClock(), store=ObjectStore(store_dir),
-                            source=LatestFrameSource())
+    context = replay_context(config, ObjectStore(store_dir))
     try:
-        root = load_tree(tree, context)
+        root = make_tree(tree, context)
     except YamlError as exc:
         raise UserError(str(exc)) from None
     progress = Progress(total, err, quiet)
@@ -137,9 +132,8 @@ def run_session(
             out.write(line + "\n")
             out.flush()
 
-    context.event_hook = on_event
     try:
-        return replayer.run(frames, speed=speed, on_step=progress)  # type: ignore[arg-type]
+        return replayer.run(frames, speed=speed, on_step=progress, on_event=on_event)  # type: ignore[arg-type]
     except SetupError as exc:
         raise UserError(str(exc)) from None
     finally:
@@ -162,10 +156,9 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
     out = out if out is not None else sys.stdout
     report_dir = report_dir.resolve() if report_dir is not None else None  # say exactly where the files went
     timeline = result.timeline
-    has_truth = any(r.truth_gesture is not None for r in timeline.records)
     out.write(f"\nReplayed {result.frames} frames in {result.wall_seconds:.1f} s ({result.fps:.1f} frames/s).\n")
-    if has_truth:
-        evaluation = evaluate(timeline, name_map=infer_name_map(timeline))
+    evaluation = result.evaluation  # None without ground truth
+    if evaluation is not None:
         if report_dir is not None:
             write_report(evaluation, timeline, report_dir)
         out.write(format_report(evaluation, report_dir=report_dir) + "\n")

@@ -1,30 +1,49 @@
 """Tick a skill tree once per replayed frame, with the clock set to the frame's stamp, and record a timeline.
 
-This is what ``ocular replay`` and ``ocular demo`` run, and what tests use to tick trees against recorded
-frames: deterministic (the injected :class:`~ocular_skill.clock.ManualClock` jumps to each stamp), and at
-``speed="max"`` as fast as the tree runs; ``speed="realtime"`` sleeps to keep the recorded pace.
+This is the one replay loop: ``ocular replay``, ``ocular demo`` and :func:`ocular_skill.testing.replay` all run
+:class:`Replayer`. It is deterministic (the injected :class:`~ocular_skill.clock.ManualClock` jumps to each
+stamp), and at ``speed="max"`` as fast as the tree runs; ``speed="realtime"`` sleeps to keep the recorded pace.
+
+:func:`replay_context` makes a context the replayer can own (its clock and source), :func:`make_tree` builds the
+tree to tick from a file, a builder or nothing (the default tree), and :func:`context_of` finds the skill's
+context in a tree someone built. Times in a :class:`ReplayResult` are seconds since the first replayed frame,
+as the timeline's ``t``.
 """
 
 from __future__ import annotations
 
+import bisect
+import functools
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import py_trees
 from py_trees.common import Access
 
-from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.clock import ManualClock
+from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.timeline import Timeline, TimelineRecord
+from ocular_skill.events import Event, EventHook, EventKind
 from ocular_skill.replay.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import UNKNOWN
 
+if TYPE_CHECKING:
+    from ocular_skill.evaluation.scoring import Evaluation
+    from ocular_skill.tree.registry import Registry
+
 Speed = Literal["max", "realtime"]
 
 OBSERVED_KEYS = ("gesture", "learning", "prediction_orb", "prediction_colour", "prediction_shape", "decision")
+"""Blackboard keys (under the skill's namespace) the replayer reads after every tick to fill the timeline."""
+
+TreeSpec = str | Path | py_trees.behaviour.Behaviour | Callable[[OcularContext], py_trees.behaviour.Behaviour] | None
+"""What :func:`make_tree` builds from: a YAML tree file, a builder ``f(context) -> root``, or None (the default
+tree file). A tree already built is a Behaviour; :func:`context_of` finds its context."""
 
 
 class SetupError(RuntimeError):
@@ -33,25 +52,136 @@ class SetupError(RuntimeError):
 
 @dataclass
 class StepInfo:
-    """What one replay step did, for progress displays."""
+    """What one replay step did, for progress displays (``events`` carry the clock's own times)."""
 
     index: int
     record: TimelineRecord
     status: py_trees.common.Status
     wall: float = 0.0
-    events: list[tuple[float, str, dict[str, Any]]] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+
+class Answer(NamedTuple):
+    """One published answer: when (seconds since the first frame), what, how sure and why ("period"/"early")."""
+
+    t: float
+    name: str
+    confidence: float | None
+    trigger: str | None
 
 
 @dataclass
 class ReplayResult:
+    """What a replay did: the timeline, every event, and helpers for the assertions tests make.
+
+    ``events`` and every time here are seconds since the first frame (``t0`` is that frame's stamp), like the
+    timeline's ``t``. ``tree`` and ``store`` are what was ticked and learned into, when known."""
+
     timeline: Timeline
-    events: list[tuple[float, str, dict[str, Any]]]
+    events: list[Event]
     frames: int
     wall_seconds: float
+    t0: float = 0.0
+    tree: py_trees.behaviour.Behaviour | None = None
+    store: Any = None
+    skipped: dict[str, int] = field(default_factory=dict)
+    """Input the source dropped (a bag's unreadable or unpaired messages, by reason)."""
+    workdir: Any = field(default=None, repr=False)
+    """A temporary store directory made for this replay, removed with the result."""
 
     @property
     def fps(self) -> float:
         return self.frames / self.wall_seconds if self.wall_seconds > 0 else 0.0
+
+    def of_kind(self, kind: str) -> list[Event]:
+        """The events of one kind (an :class:`~ocular_skill.events.EventKind` or its name), in order."""
+        return [e for e in self.events if e.kind == kind]
+
+    @functools.cached_property
+    def answers(self) -> list[Answer]:
+        """Every published answer, in order."""
+        return [Answer(e.t, e.data.get("name", UNKNOWN), e.data.get("confidence"), e.data.get("trigger"))
+                for e in self.of_kind(EventKind.ANSWER)]
+
+    @property
+    def learned(self) -> list[str]:
+        """The names of the objects learned (committed to the store), in learning order."""
+        return list(self.timeline.learned)
+
+    def learned_at(self, name: str) -> float | None:
+        """When ``name`` was first learned (its ``learn_finished``), or None if it never was."""
+        return next((e.t for e in self.of_kind(EventKind.LEARN_FINISHED) if e.data.get("name") == name), None)
+
+    def first_answer(self, name: str | None = None, after: float = 0.0) -> Answer | None:
+        """The first answer at or after ``after`` naming ``name`` (any name when None), or None."""
+        return next((a for a in self.answers if a.t >= after - 1e-9 and (name is None or a.name == name)), None)
+
+    def answer_at(self, t: float) -> Answer | None:
+        """The answer standing at time ``t``: the last one published at or before it (None before the first)."""
+        i = bisect.bisect_right([a.t for a in self.answers], t + 1e-9)
+        return self.answers[i - 1] if i else None
+
+    @property
+    def has_truth(self) -> bool:
+        """Whether any frame carried ground truth (then :attr:`evaluation` is computed)."""
+        return any(r.truth_gesture is not None for r in self.timeline.records)
+
+    @functools.cached_property
+    def evaluation(self) -> Evaluation | None:
+        """The recognition scores against the ground truth (learned names mapped to the objects held while they
+        were learned), or None when the source has no ground truth."""
+        if not self.has_truth:
+            return None
+        from ocular_skill.evaluation.scoring import evaluate, infer_name_map
+
+        return evaluate(self.timeline, name_map=infer_name_map(self.timeline))
+
+
+def replay_context(
+    config: OcularConfig | None = None, store: Any = None, *, namespace: str = "/ocular"
+) -> OcularContext:
+    """A context for a replayed tree: a :class:`ManualClock` and a :class:`LatestFrameSource` the replayer sets."""
+    return OcularContext(config=config if config is not None else OcularConfig(), clock=ManualClock(),
+                         store=store, source=LatestFrameSource(), namespace=namespace)
+
+
+def make_tree(
+    tree: TreeSpec, context: OcularContext, *, registry: Registry | None = None
+) -> py_trees.behaviour.Behaviour:
+    """Build the tree to replay for ``context``: None -> the default tree file, a path -> that YAML file (node
+    types from ``registry``, default: the global one with its entry points), a callable -> ``tree(context)``.
+
+    A YAML problem raises :class:`~ocular_skill.yamlsupport.YamlError` naming file, line and column."""
+    if isinstance(tree, py_trees.behaviour.Behaviour):
+        raise TypeError("make_tree builds trees; a tree already built is replayed with its own context "
+                        "(see context_of)")
+    if tree is None or isinstance(tree, str | Path):
+        from ocular_skill.paths import DEFAULT_TREE_FILE
+        from ocular_skill.tree.loader import load_tree
+
+        return load_tree(DEFAULT_TREE_FILE if tree is None else Path(tree), context, registry=registry)
+    if callable(tree):
+        root = tree(context)
+        if not isinstance(root, py_trees.behaviour.Behaviour):
+            raise TypeError(f"the tree builder {tree!r} returned {type(root).__name__}, not a py_trees Behaviour")
+        return root
+    raise TypeError(f"tree must be a YAML file path, a builder f(context) -> Behaviour, a built tree or None; "
+                    f"got {type(tree).__name__}")
+
+
+def context_of(root: py_trees.behaviour.Behaviour) -> OcularContext:
+    """The one skill context the ocular behaviours under ``root`` share (a subtree root's ``ocular_context``)."""
+    found: dict[int, OcularContext] = {}
+    for node in root.iterate():
+        ctx = node.context if isinstance(node, OcularBehaviour) else getattr(node, "ocular_context", None)
+        if isinstance(ctx, OcularContext):
+            found[id(ctx)] = ctx
+    if not found:
+        raise ValueError(f"the tree '{root.name}' holds no ocular behaviour: nothing to replay frames into")
+    if len(found) > 1:
+        raise ValueError(f"the tree '{root.name}' holds {len(found)} skill instances with different contexts; "
+                         "replay drives one (its clock and frame source)")
+    return next(iter(found.values()))
 
 
 class Replayer:
@@ -59,16 +189,19 @@ class Replayer:
 
     ``context.clock`` must be a :class:`ManualClock` and ``context.source`` a :class:`LatestFrameSource`: the
     replayer owns time and input. ``labels`` name the objects learned, in order, through ``pending_label``
-    (unnamed objects become ``object_<n>``). ``py_trees.trees.setup(root)`` runs once before the first tick.
+    (unnamed objects become ``object_<n>``). Before the first tick the keys it observes are cleared (a value
+    left by an earlier tree in this process would read as this tree's) and ``py_trees.trees.setup(root)`` runs.
     """
 
     def __init__(
         self, root: py_trees.behaviour.Behaviour, context: OcularContext, labels: Iterable[str] = ()
     ) -> None:
         if not isinstance(context.clock, ManualClock):
-            raise TypeError("Replayer needs the context's clock to be a ManualClock (it sets it to each stamp)")
+            raise TypeError("Replayer needs the context's clock to be a ManualClock (it sets it to each stamp): "
+                            "build the skill with clock=ManualClock()")
         if not isinstance(context.source, LatestFrameSource):
-            raise TypeError("Replayer needs the context's source to be a LatestFrameSource")
+            raise TypeError("Replayer needs the context's source to be a LatestFrameSource (it pushes each frame): "
+                            "build the skill with source=LatestFrameSource()")
         self.root, self.context = root, context
         self._observer = py_trees.blackboard.Client(name="ocular_replay_observer", namespace=context.namespace)
         for key in OBSERVED_KEYS:
@@ -76,8 +209,7 @@ class Replayer:
         self._observer.register_key(key="pending_label", access=Access.WRITE)
         self._labels = list(labels)  # names for the next objects learned, in order (like a user typing them)
         self._last: dict[str, Any] = {}
-        self._step_events: list[tuple[float, str, dict[str, Any]]] = []
-        self._all_events: list[tuple[float, str, dict[str, Any]]] = []  # a replay is finite: keep them all
+        self._step_events: list[Event] = []
         self._set_up = False
         self.t0: float | None = None  # stamp of the first replayed frame
 
@@ -103,9 +235,9 @@ class Replayer:
         events = self._step_events
         gesture, learning, decision = self._read("gesture"), self._read("learning"), self._read("decision")
         orb, colour, shape = (self._new(f"prediction_{c}") for c in ("orb", "colour", "shape"))
-        published = [e for e in events if e[1] == "answer"]
+        published = [e for e in events if e.kind == EventKind.ANSWER]
         # the commit tick counts as a learn frame too: it captured the last view
-        committed_now = any(kind == "learn_finished" for _, kind, _ in events)
+        committed_now = any(e.kind == EventKind.LEARN_FINISHED for e in events)
         capturing = learning is not None and (learning.state == "capturing" or committed_now)
         record = TimelineRecord(
             t=item.frame.stamp - t0,
@@ -118,10 +250,21 @@ class Replayer:
             shape=shape.label if shape is not None else None,
             learning=learning.name if capturing else None,
             views=learning.captured if capturing else 0,
-            published=published[-1][2].get("name", UNKNOWN) if published else None,
+            published=published[-1].data.get("name", UNKNOWN) if published else None,
             confidence=decision.confidence if decision is not None else None,
         )
         return StepInfo(index, record, self.root.status, events=events)
+
+    def _set_up_once(self) -> None:
+        if self._set_up:
+            return
+        for key in (*OBSERVED_KEYS, "result"):  # outputs of the tree about to run, never its input
+            py_trees.blackboard.Blackboard.unset(f"{self.context.namespace.rstrip('/')}/{key}")
+        try:  # every node's setup(); a composite's own setup() does not recurse
+            py_trees.trees.setup(self.root)
+        except Exception as exc:
+            raise SetupError(f"setting up the tree failed: {type(exc).__name__}: {exc}") from exc
+        self._set_up = True
 
     def run(
         self,
@@ -129,38 +272,51 @@ class Replayer:
         *,
         speed: Speed = "max",
         on_step: Callable[[StepInfo], None] | None = None,
+        on_event: EventHook | None = None,
     ) -> ReplayResult:
-        """Tick once per frame; returns the timeline (with the names learned, in order) and all events."""
+        """Tick once per frame; returns the timeline (with the names learned, in order) and this run's events.
+
+        ``on_event(t, kind, data)`` sees every event as it happens (clock time), after the context's own
+        ``event_hook``, which is restored however the run ends."""
         user_hook = self.context.event_hook
+        run_events: list[Event] = []
 
         def collect(t: float, kind: str, data: dict[str, Any]) -> None:
-            self._step_events.append((t, kind, data))
-            self._all_events.append((t, kind, data))
+            event = Event(t, kind, data)
+            self._step_events.append(event)
+            run_events.append(event)  # a replay is finite: keep them all
             if user_hook is not None:
                 user_hook(t, kind, data)
+            if on_event is not None:
+                on_event(t, kind, data)
 
         self.context.event_hook = collect
-        if not self._set_up:
-            try:  # every node's setup(); a composite's own setup() does not recurse
-                py_trees.trees.setup(self.root)
-            except Exception as exc:
-                raise SetupError(f"setting up the tree failed: {type(exc).__name__}: {exc}") from exc
-            self._set_up = True
         records: list[TimelineRecord] = []
         start_wall = time.monotonic()
-        for index, item in enumerate(frames):
-            if self.t0 is None:
-                self.t0 = item.frame.stamp
-            if speed == "realtime":
-                ahead = (item.frame.stamp - self.t0) - (time.monotonic() - start_wall)
-                if ahead > 0:
-                    time.sleep(ahead)
-            info = self.step(index, item, self.t0)
-            info.wall = time.monotonic() - start_wall
-            records.append(info.record)
-            if on_step is not None:
-                on_step(info)
-        self.context.event_hook = user_hook
-        learned = [data["name"] for _, kind, data in self._all_events if kind == "learn_finished"]
-        timeline = Timeline(records=records, learned=learned)
-        return ReplayResult(timeline, self._all_events, len(records), time.monotonic() - start_wall)
+        try:
+            self._set_up_once()
+            for index, item in enumerate(frames):
+                if self.t0 is None:
+                    self.t0 = item.frame.stamp
+                if speed == "realtime":
+                    ahead = (item.frame.stamp - self.t0) - (time.monotonic() - start_wall)
+                    if ahead > 0:
+                        time.sleep(ahead)
+                info = self.step(index, item, self.t0)
+                info.wall = time.monotonic() - start_wall
+                records.append(info.record)
+                if on_step is not None:
+                    on_step(info)
+        finally:
+            self.context.event_hook = user_hook
+        t0 = self.t0 if self.t0 is not None else 0.0
+        learned = [e.data["name"] for e in run_events if e.kind == EventKind.LEARN_FINISHED]
+        return ReplayResult(
+            timeline=Timeline(records=records, learned=learned),
+            events=[Event(e.t - t0, e.kind, e.data) for e in run_events],
+            frames=len(records),
+            wall_seconds=time.monotonic() - start_wall,
+            t0=t0,
+            tree=self.root,
+            store=self.context.store,
+        )
