@@ -34,6 +34,13 @@ def shared_data() -> type:
     return _Shared
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Strict behaviours for the whole suite: an unexpected exception inside a tick fails the test instead of
+    becoming FAILURE with a warning (ocular_skill.behaviours.base.is_strict). Set in the environment, so the CLI
+    subprocesses of the tests are strict too; ``OCULAR_STRICT=0 pytest`` runs with the production behaviour."""
+    os.environ.setdefault("OCULAR_STRICT", "1")
+
+
 @pytest.fixture(autouse=True)
 def _clean_blackboard():
     """py_trees' blackboard is process-global: clear it around every test."""

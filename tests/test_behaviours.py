@@ -11,7 +11,15 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
-from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
+from ocular_skill.behaviours.base import (
+    NOT_SET_UP,
+    STRICT_ENV,
+    OcularBehaviour,
+    OcularContext,
+    is_strict,
+    set_strict,
+    strict_mode,
+)
 from ocular_skill.behaviours.gesture import Gesture
 from ocular_skill.behaviours.intake import FrameIntake
 from ocular_skill.behaviours.publish import PublishedResult, PublishResult
@@ -156,13 +164,64 @@ def test_every_behaviour_fails_with_a_reason_on_bad_input(type_name, value, ctx,
     assert tick(node) == Status.FAILURE  # and again: no state left broken
 
 
-def test_exceptions_inside_a_step_become_failure(ctx):
-    class Boom(OcularBehaviour):
-        def step(self):
-            raise ZeroDivisionError("bad frame")
+class Boom(OcularBehaviour):
+    """A behaviour with a programming error in its step."""
 
-    node = Boom(context=ctx)
-    assert tick(node) == Status.FAILURE and node.feedback_message == "ZeroDivisionError: bad frame"
+    def step(self):
+        raise ZeroDivisionError("bad frame")
+
+
+def test_exceptions_inside_a_step_become_failure_in_production(ctx):
+    with strict_mode(False):
+        node = Boom(context=ctx)
+        assert tick(node) == Status.FAILURE and node.feedback_message == "ZeroDivisionError: bad frame"
+
+
+def test_strict_mode_re_raises_programming_errors_but_not_expected_failures(ctx, bb, monkeypatch):
+    assert is_strict()  # tests/conftest.py turns it on for the suite
+    with pytest.raises(ZeroDivisionError, match="bad frame"):
+        tick(Boom(name="strict", context=ctx))
+
+    class Picky(OcularBehaviour):
+        KEYS = {"frame": "r"}
+
+        def step(self):
+            self.require("frame", RGBDFrame)
+            return self.succeed()
+
+    node = Picky(context=ctx)
+    assert tick(node) == Status.FAILURE and node.feedback_message == "no frame"
+    bb.put(frame=42)
+    assert tick(node) == Status.FAILURE and node.feedback_message == "frame is an int, not an RGBDFrame"
+    with strict_mode(False):
+        monkeypatch.setenv(STRICT_ENV, "1")
+        assert not is_strict()  # an explicit choice wins over the environment
+    monkeypatch.setenv(STRICT_ENV, "0")
+    set_strict(None)
+    assert not is_strict()
+
+
+def test_state_is_reset_at_setup_and_setup_is_needed_where_declared(ctx):
+    class Counter(OcularBehaviour):
+        NEEDS_SETUP = True
+
+        def prepare(self, **kwargs):
+            self.prepared = getattr(self, "prepared", 0) + 1
+
+        def reset(self):
+            self.count = 0
+
+        def step(self):
+            self.count += 1
+            return self.succeed(f"{self.count} (prepared {self.prepared}x)")
+
+    node = Counter(context=ctx)
+    assert node.count == 0 and not node.is_set_up
+    assert tick(node) == Status.FAILURE and node.feedback_message == NOT_SET_UP and node.count == 0
+    node.setup()
+    assert tick(node) == Status.SUCCESS and tick(node) == Status.SUCCESS and node.count == 2
+    node.setup()
+    assert node.count == 0 and tick(node) == Status.SUCCESS and node.feedback_message == "1 (prepared 2x)"
 
 
 # --- FrameIntake ----------------------------------------------------------------------------------------------------

@@ -16,7 +16,9 @@ module                 node types (registered with :func:`ocular_skill.tree.regi
 Importing this package is cheap: the modules that need OpenCV / Open3D descriptors import
 :mod:`ocular_skill.perception.pipeline` in ``setup()``. Every behaviour is an
 :class:`~ocular_skill.behaviours.base.OcularBehaviour`: it reads and writes only its declared ``KEYS`` (under the
-context's namespace), reads time only from ``context.clock`` and never raises out of a tick.
+context's namespace), reads time only from ``context.clock``, keeps its per-run state in ``reset()`` and its
+resources in ``prepare()``, and reports bad input as FAILURE with a reason (see
+:mod:`ocular_skill.behaviours.base`).
 """
 
 from __future__ import annotations
@@ -27,17 +29,11 @@ from typing import Any
 
 from ocular_skill.behaviours.base import OcularContext
 
-NOT_SET_UP = (
-    "not set up: call py_trees.trees.setup(root) before ticking (a composite's own setup() does not set up "
-    "its children)"
-)
-"""The feedback of a behaviour ticked before its ``setup()`` (its heavy resources do not exist yet)."""
-
 
 def ensure_store(context: OcularContext) -> Any:
     """The context's object store, created from ``config.store.directory`` if it has none yet.
 
-    Called from the ``setup()`` of the behaviours that use the store, so every behaviour of one skill instance
+    Called from the ``prepare()`` of the behaviours that use the store, so every behaviour of one skill instance
     shares the same :class:`~ocular_skill.store.ObjectStore` (and a learning commit is seen by recognition).
     """
     if context.store is None:

@@ -8,16 +8,31 @@ Each concrete behaviour declares
 - ``KEYS``: logical blackboard key -> access (``"r"``, ``"w"`` or ``"rw"``). ``remap`` maps a logical key to
   another blackboard key; every key lives under the context's namespace (default ``/ocular``).
 
-and implements :meth:`OcularBehaviour.step` instead of ``update``: an exception escaping ``step`` becomes
-FAILURE with the exception as ``feedback_message``, so one bad frame never takes the tree down.
+and implements :meth:`OcularBehaviour.step` instead of ``update``. State and resources have one place each:
+
+- :meth:`~OcularBehaviour.configure`: check params, set constant per-instance values (in ``__init__``);
+- :meth:`~OcularBehaviour.reset`: (re)create the per-run state (classifier, vote buffer, schedules): in
+  ``__init__`` and again at every ``setup()``;
+- :meth:`~OcularBehaviour.prepare`: heavy resources (OpenCV/Open3D imports, the store), from ``setup()``. A class
+  with ``NEEDS_SETUP = True`` fails every tick before ``setup()`` ran with :data:`NOT_SET_UP`.
+
+Failures: ``step`` returns FAILURE with a reason (:meth:`~OcularBehaviour.fail`) or raises
+:class:`BehaviourFailure`, e.g. through the typed reads :meth:`~OcularBehaviour.read_as` /
+:meth:`~OcularBehaviour.require`; either way FAILURE with the reason as ``feedback_message``. Any other exception
+is a programming error: in production it becomes FAILURE with the exception as ``feedback_message`` (and a
+warning), so one bad frame never takes the tree down; in strict mode (:func:`set_strict`, or the environment
+variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a test fails on it.
 """
 
 from __future__ import annotations
 
+import os
 import typing
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import py_trees
 from py_trees.common import Access, Status
@@ -33,6 +48,56 @@ EVENTS_KEPT = 1000
 """Events an :class:`OcularContext` keeps in memory (about a quarter of an hour of answers)."""
 
 ACCESS = {"r": Access.READ, "w": Access.WRITE, "rw": Access.WRITE}
+
+NOT_SET_UP = (
+    "not set up: call py_trees.trees.setup(root) before ticking (a composite's own setup() does not set up "
+    "its children)"
+)
+"""The feedback of a behaviour with ``NEEDS_SETUP`` ticked before its ``setup()`` (its resources do not exist)."""
+
+STRICT_ENV = "OCULAR_STRICT"
+"""Environment variable turning strict mode on (``1``, ``true``, ``yes``, ``on``) unless :func:`set_strict` decided."""
+
+_strict: bool | None = None
+
+T = TypeVar("T")
+
+
+def set_strict(on: bool | None) -> None:
+    """Strict mode on or off for this process; None: follow the :data:`STRICT_ENV` environment variable."""
+    global _strict
+    _strict = on
+
+
+def is_strict() -> bool:
+    """Whether an unexpected exception inside a behaviour's tick propagates instead of becoming FAILURE."""
+    if _strict is not None:
+        return _strict
+    return os.environ.get(STRICT_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+@contextmanager
+def strict_mode(on: bool) -> Iterator[None]:
+    """Strict mode ``on`` (or off) inside a ``with`` block, restored afterwards (for tests of either mode)."""
+    global _strict
+    before = _strict
+    _strict = on
+    try:
+        yield
+    finally:
+        _strict = before
+
+
+class BehaviourFailure(Exception):
+    """An expected failure of one tick (missing or ill-typed input, an unavailable resource): the tick returns
+    FAILURE with this message as ``feedback_message``, in strict mode too."""
+
+
+def _a(type_name: str) -> str:
+    """``type_name`` with its indefinite article: "a Roi", "an RGBDFrame", "an int"."""
+    vowel = type_name[:1].lower() in "aeiou"
+    spelled = type_name[:2].isupper() and type_name[:1] in "AEFHILMNORSX"  # an acronym read letter by letter
+    return f"{'an' if vowel or spelled else 'a'} {type_name}"
 
 
 @dataclass
@@ -69,6 +134,9 @@ class OcularBehaviour(py_trees.behaviour.Behaviour):
 
     PARAMS: ClassVar[dict[str, Param]] = {}
     KEYS: ClassVar[dict[str, str]] = {}
+    NEEDS_SETUP: ClassVar[bool] = False
+    """True: the behaviour's resources come from :meth:`prepare`, so a tick before ``setup()`` fails with
+    :data:`NOT_SET_UP` (``step`` never runs without them)."""
 
     def __init__(
         self,
@@ -87,6 +155,8 @@ class OcularBehaviour(py_trees.behaviour.Behaviour):
                              f"declared: {sorted(self.KEYS)}")
         self.key_names = {k: remap.get(k, k) for k in self.KEYS}
         self.configure()  # before any key is registered: a bad value leaves no blackboard client behind
+        self.is_set_up = False
+        self.reset()
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
         for logical, access in self.KEYS.items():
             self.blackboard.register_key(key=self.key_names[logical], access=ACCESS[access])
@@ -96,6 +166,26 @@ class OcularBehaviour(py_trees.behaviour.Behaviour):
 
         Runs inside ``__init__`` once ``self.params`` and ``self.context`` are set; raise ``ValueError`` for a
         bad value so the tree fails when it is built, not mid-run."""
+
+    def reset(self) -> None:
+        """(Re)create the per-run state: the cores, buffers and schedules a run starts afresh with.
+
+        Runs at the end of ``__init__`` (so a behaviour is usable without ``setup()`` unless it ``NEEDS_SETUP``) and
+        again at every ``setup()``, after :meth:`prepare`. No blackboard access and no I/O here."""
+
+    def prepare(self, **kwargs: Any) -> None:
+        """Acquire heavy resources (imports of OpenCV/Open3D, the store, files); called by ``setup()``.
+
+        Raise to refuse: ``setup()`` fails with the error, so a broken installation shows before the first tick."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """py_trees' setup: :meth:`prepare` the resources, then :meth:`reset` the per-run state.
+
+        Subclasses override those two hooks, not this method."""
+        self.is_set_up = False
+        self.prepare(**kwargs)
+        self.reset()
+        self.is_set_up = True
 
     @classmethod
     def validate_params(cls, params: dict[str, Any]) -> dict[str, Any]:
@@ -122,20 +212,48 @@ class OcularBehaviour(py_trees.behaviour.Behaviour):
         name = self.key_names[key]
         return self.blackboard.get(name) if self.blackboard.exists(name) else default
 
+    def read_as(self, key: str, cls: type[T]) -> T | None:
+        """The value of declared key ``key`` if it is a ``cls``, None when it is unset or None.
+
+        Anything else raises :class:`BehaviourFailure` naming the key and both types (the tick fails with it):
+        a broken producer upstream is a failure of this tick, never a crash deeper in the core. As in typing,
+        an ``int`` (not a ``bool``) is accepted where a ``float`` is asked for, and returned as a float."""
+        value = self.read(key)
+        if value is None or isinstance(value, cls):
+            return value
+        if cls is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)  # type: ignore[return-value]
+        raise BehaviourFailure(f"{key} is {_a(type(value).__name__)}, not {_a(cls.__name__)}")
+
+    def require(self, key: str, cls: type[T], missing: str | None = None) -> T:
+        """Like :meth:`read_as`, but an unset or None value is a :class:`BehaviourFailure` too, with the reason
+        ``missing`` (default ``"no <key>"``)."""
+        value = self.read_as(key, cls)
+        if value is None:
+            raise BehaviourFailure(missing if missing is not None else f"no {key}")
+        return value
+
     def write(self, key: str, value: Any) -> None:
         self.blackboard.set(self.key_names[key], value, overwrite=True)
 
     # -- tick -------------------------------------------------------------------------------------
     def update(self) -> Status:
+        if self.NEEDS_SETUP and not self.is_set_up:
+            return self.fail(NOT_SET_UP)
         try:
             return self.step()
-        except Exception as exc:  # a tick never raises out of the tree
+        except BehaviourFailure as failure:  # expected: bad input, unavailable resource
+            return self.fail(str(failure))
+        except Exception as exc:  # a programming error: re-raised in strict mode, else the tree goes on
+            if is_strict():
+                raise
             self.feedback_message = f"{type(exc).__name__}: {exc}"
             self.logger.warning(f"{self.name}: {self.feedback_message}")
             return Status.FAILURE
 
     def step(self) -> Status:
-        """One non-blocking tick; subclasses implement this."""
+        """One non-blocking tick; subclasses implement this (raise :class:`BehaviourFailure` or return
+        :meth:`fail` for an expected failure)."""
         raise NotImplementedError
 
     def fail(self, reason: str) -> Status:

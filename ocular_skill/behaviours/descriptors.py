@@ -7,8 +7,8 @@ from types import ModuleType
 
 from py_trees.common import Status
 
-from ocular_skill.behaviours import NOT_SET_UP, perception
-from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.behaviours import perception
+from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param
 from ocular_skill.clock import TIME_EPS
 from ocular_skill.perception.roi import Roi
 from ocular_skill.tree.registry import register
@@ -19,22 +19,19 @@ from ocular_skill.tree.registry import register
 class _Describe(OcularBehaviour):
     """Shared: the perception module is imported in ``setup()``; a tick before that fails with a message."""
 
-    _perception: ModuleType | None = None
+    NEEDS_SETUP = True
+    _perception: ModuleType
 
-    def setup(self, **kwargs: object) -> None:
+    def prepare(self, **kwargs: object) -> None:
         self._perception = perception()
 
-    def _roi(self, key: str, need_crop: bool) -> Roi | str:
-        """The ROI under ``key`` if usable, else the reason it is not."""
-        roi = self.read(key)
-        if roi is None:
-            return f"no {key} this frame"
-        if not isinstance(roi, Roi):
-            return f"{key} is a {type(roi).__name__}, not a Roi"
+    def _roi(self, key: str, need_crop: bool) -> Roi:
+        """The ROI under ``key`` if usable, else a :class:`BehaviourFailure` with the reason it is not."""
+        roi = self.require(key, Roi, f"no {key} this frame")
         if not roi.valid:
-            return roi.reason
+            raise BehaviourFailure(roi.reason)
         if need_crop and not roi.has_crop:
-            return f"{key} has no 2D crop (it comes from Roi2D)"
+            raise BehaviourFailure(f"{key} has no 2D crop (it comes from Roi2D)")
         return roi
 
 
@@ -56,11 +53,7 @@ class Descriptors2D(_Describe):
 
     def step(self) -> Status:
         self.write("features_2d", None)
-        if self._perception is None:
-            return self.fail(NOT_SET_UP)
         roi = self._roi("roi_2d", need_crop=True)
-        if isinstance(roi, str):
-            return self.fail(roi)
         features = self._perception.describe_2d(roi, self.context.config, roi.stamp)
         self.write("features_2d", features)
         return self.succeed(f"{len(features.orb)} keypoints")
@@ -93,24 +86,20 @@ class Descriptors3D(_Describe):
         rate = self.rate_hz
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"Descriptors3D: rate_hz must be a finite number > 0, got {rate}")
-        self._next_due = -math.inf
 
     @property
     def rate_hz(self) -> float:
         return float(self.param_or("rate_hz", self.context.config.shape.rate_hz))
 
-    def setup(self, **kwargs: object) -> None:
-        super().setup(**kwargs)
-        self._next_due = -math.inf
+    def reset(self) -> None:
+        self._next_due = -math.inf  # clock time of the next 3D slot
 
     def step(self) -> Status:
-        if self._perception is None:
-            self.write("features_3d", None)
-            return self.fail(NOT_SET_UP)
-        roi = self._roi("roi_3d", need_crop=False)
-        if isinstance(roi, str):
-            self.write("features_3d", None)
-            return self.fail(roi)
+        try:
+            roi = self._roi("roi_3d", need_crop=False)
+        except BehaviourFailure:
+            self.write("features_3d", None)  # only a usable ROI keeps the last (rate-limited) features
+            raise
         now = self.context.clock.now()
         if now + TIME_EPS < self._next_due:
             return self.succeed("rate-limited")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour
 from ocular_skill.perception.gesture import GestureClassifier, GestureState
 from ocular_skill.perception.skeleton import hand_for_side
 from ocular_skill.tree.registry import register
@@ -32,24 +32,16 @@ class Gesture(OcularBehaviour):
 
     KEYS = {"skeleton": "r", "gesture": "w", "hand": "w"}
 
-    _classifier: GestureClassifier | None = None
-
-    @property
-    def classifier(self) -> GestureClassifier:
-        """The classifier (created on first use; :meth:`setup` starts a fresh one)."""
-        if self._classifier is None:
-            self._classifier = GestureClassifier(self.context.config.gesture)
-        return self._classifier
-
-    def setup(self, **kwargs: object) -> None:
-        self._classifier = GestureClassifier(self.context.config.gesture)
+    def reset(self) -> None:
+        self.classifier = GestureClassifier(self.context.config.gesture)
 
     def step(self) -> Status:
         self.write("hand", None)
-        skeleton = self.read("skeleton")
-        if skeleton is not None and not isinstance(skeleton, Skeleton):
+        try:
+            skeleton = self.read_as("skeleton", Skeleton)
+        except BehaviourFailure:
             self.write("gesture", self.classifier.update(None))  # counts as a frame without data
-            return self.fail(f"skeleton is a {type(skeleton).__name__}, not a Skeleton")
+            raise
         state: GestureState = self.classifier.update(skeleton)
         self.write("gesture", state)
         if state.held == "none":

@@ -32,7 +32,7 @@ class FrameIntake(OcularBehaviour):
     PARAMS = {"max_age": Param(float | None, None, "seconds after which a frame is stale (None: config)")}
     KEYS = {"frame": "w", "skeleton": "w"}
 
-    def setup(self, **kwargs: object) -> None:
+    def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
             raise RuntimeError(f"{self.name}: the context has no frame source (OcularContext.source)")
 

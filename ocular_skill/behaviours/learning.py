@@ -8,7 +8,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from ocular_skill.behaviours import NOT_SET_UP, ensure_store, perception
+from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
@@ -79,6 +79,7 @@ class LearningCycle(OcularBehaviour):
         # so the CLI, a ROS topic or a SetBlackboardVariable node can still set it
         "learning": "w",
     }
+    NEEDS_SETUP = True  # the perception module and the store come from setup()
 
     def configure(self) -> None:
         cfg = self.context.config.learning
@@ -90,14 +91,12 @@ class LearningCycle(OcularBehaviour):
         self._perception: ModuleType | None = None
         self._last_held: str | None = None
 
-    def setup(self, **kwargs: object) -> None:
+    def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
         self._perception = perception()
 
     # -- tick -------------------------------------------------------------------------------------------
     def step(self) -> Status:
-        if self._perception is None:
-            return self.fail(NOT_SET_UP)
         now = self.context.clock.now()
         core = self.core
         started = self._gesture_starts_learning(self.read("gesture"))

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from py_trees.common import Status
 
-from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour
 from ocular_skill.clock import TIME_EPS
 from ocular_skill.events import EventKind
 from ocular_skill.perception.vote import Decision
@@ -39,7 +39,8 @@ class PublishResult(OcularBehaviour):
     new recognition session (``session_start`` changed) restarts the schedule and forgets the last answer.
 
     SUCCESS every tick with a decision (feedback: what was published, or when the next answer is due);
-    FAILURE without one. ``answer`` events carry ``name``, ``confidence`` and ``trigger``.
+    FAILURE without one (or when ``session_start`` is not a time, or the ``context.publish`` hook raised).
+    ``answer`` events carry ``name``, ``confidence`` and ``trigger``.
 
     Blackboard:
         * ``decision`` [r]: :class:`~ocular_skill.perception.vote.Decision`
@@ -51,10 +52,6 @@ class PublishResult(OcularBehaviour):
 
     KEYS = {"decision": "r", "session_start": "r", "result": "w"}
 
-    _session: object = None
-    _next: float | None = None
-    _last_label: str | None = None
-
     def configure(self) -> None:
         cfg = self.context.config.recognition
         if not (math.isfinite(cfg.publish_period) and cfg.publish_period > 0):
@@ -63,22 +60,20 @@ class PublishResult(OcularBehaviour):
             raise ValueError(f"PublishResult: recognition.decisive_confidence must be in [0, 1], "
                              f"got {cfg.decisive_confidence}")
 
-    def setup(self, **kwargs: object) -> None:
-        self._session, self._next, self._last_label = None, None, None
+    def reset(self) -> None:
+        self._session: float | None = None  # session_start of the schedule below
+        self._next: float | None = None  # clock time the next periodic answer is due
+        self._last_label: str | None = None  # the last answer published in this session
 
     def step(self) -> Status:
         cfg = self.context.config.recognition
         now = self.context.clock.now()
-        session = self.read("session_start")
+        session = self.read_as("session_start", float)
         if session != self._session or self._next is None:
             self._session, self._last_label = session, None
-            start = session if isinstance(session, int | float) and not isinstance(session, bool) else now
+            start = session if session is not None else now
             self._next = start + cfg.publish_period
-        decision = self.read("decision")
-        if decision is None:
-            return self.fail("no decision yet")
-        if not isinstance(decision, Decision):
-            return self.fail(f"decision is a {type(decision).__name__}, not a Decision")
+        decision = self.require("decision", Decision, "no decision yet")
         if now >= self._next - TIME_EPS:
             trigger = "period"
         elif (cfg.publish_early and decision.decisive(cfg.decisive_confidence)
@@ -87,7 +82,10 @@ class PublishResult(OcularBehaviour):
         else:
             return self.succeed(f"next answer in {self._next - now:.2f} s")
         if self.context.publish is not None:
-            self.context.publish(decision)  # raising leaves the schedule as is: retried next tick
+            try:
+                self.context.publish(decision)
+            except Exception as exc:  # the outside world (a ROS publisher) failing: retried next tick
+                raise BehaviourFailure(f"publish hook failed: {type(exc).__name__}: {exc}") from exc
         result = PublishedResult(decision.label, float(decision.confidence), now, trigger, decision)
         self.write("result", result)
         self.context.emit(EventKind.ANSWER, name=decision.label, confidence=float(decision.confidence), trigger=trigger)

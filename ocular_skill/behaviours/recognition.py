@@ -8,7 +8,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from ocular_skill.behaviours import NOT_SET_UP, ensure_store, perception
+from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.tree.registry import register
@@ -66,37 +66,36 @@ class Recognise(OcularBehaviour):
         "session_start": "w",
     }
 
+    NEEDS_SETUP = True
+    store_index: Any
+    _perception: Any
+
     def configure(self) -> None:
         gap = self.params["max_gap"]
         if not (math.isfinite(gap) and gap > 0):
             raise ValueError(f"Recognise: max_gap must be a finite number of seconds > 0, got {gap}")
-        self.store_index: Any = None
-        self._perception: Any = None
+
+    def prepare(self, **kwargs: object) -> None:
+        self._perception = perception()
+        store = ensure_store(self.context)
+        store.load_all()
+        self.store_index = self._perception.StoreIndex(self.context.config)
+        self.store_index.refresh(store)
+
+    def reset(self) -> None:
         self._last_tick: float | None = None  # clock time of the last recognising tick of this session
         self._version: int | None = None
         self._last_2d = -math.inf
         self._last_3d = -math.inf
         self._floor = -math.inf  # descriptors older than the session's first frame are not used
 
-    def setup(self, **kwargs: object) -> None:
-        self._perception = perception()
-        store = ensure_store(self.context)
-        store.load_all()
-        self.store_index = self._perception.StoreIndex(self.context.config)
-        self.store_index.refresh(store)
-        self._last_tick = None
-
     def step(self) -> Status:
-        if self.store_index is None:
-            return self.fail(NOT_SET_UP)
         gesture = self.read("gesture")
         held = gesture.held if isinstance(gesture, GestureState) else "none"
         if held != "recognise":
             self._last_tick = None  # the session ends
             return self.fail(f"held gesture is {held}, not recognise")
-        frame = self.read("frame")
-        if not isinstance(frame, RGBDFrame):
-            return self.fail("no frame")
+        frame = self.require("frame", RGBDFrame)
         now = self.context.clock.now()
         self.store_index.refresh(self.context.store)
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]

@@ -32,15 +32,8 @@ class Roi3D(OcularBehaviour):
 
     def step(self) -> Status:
         self.write("roi_3d", None)
-        frame, hand = self.read("frame"), self.read("hand")
-        if frame is None:
-            return self.fail("no frame")
-        if not isinstance(frame, RGBDFrame):
-            return self.fail(f"frame is a {type(frame).__name__}, not an RGBDFrame")
-        if hand is None:
-            return self.fail("no hand this frame")
-        if not isinstance(hand, HandSelection):
-            return self.fail(f"hand is a {type(hand).__name__}, not a HandSelection")
+        frame = self.require("frame", RGBDFrame)
+        hand = self.require("hand", HandSelection, "no hand this frame")
         roi = roi_3d(frame, hand.hand, hand.elbow, self.context.config.roi)
         if not roi.valid:
             return self.fail(roi.reason)
@@ -68,15 +61,8 @@ class Roi2D(OcularBehaviour):
 
     def step(self) -> Status:
         self.write("roi_2d", None)
-        frame, roi = self.read("frame"), self.read("roi_3d")
-        if frame is None:
-            return self.fail("no frame")
-        if not isinstance(frame, RGBDFrame):
-            return self.fail(f"frame is a {type(frame).__name__}, not an RGBDFrame")
-        if roi is None:
-            return self.fail("no 3D ROI this frame")
-        if not isinstance(roi, Roi):
-            return self.fail(f"roi_3d is a {type(roi).__name__}, not a Roi")
+        frame = self.require("frame", RGBDFrame)
+        roi = self.require("roi_3d", Roi, "no 3D ROI this frame")
         if not roi.valid:
             return self.fail(roi.reason)
         if roi.stamp != frame.stamp:

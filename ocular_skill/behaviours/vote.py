@@ -20,7 +20,7 @@ class Vote(OcularBehaviour):
     (UNKNOWN is a decision too). With ``config.vote.adaptive`` the weights follow each object's ``texture``
     (mean ORB keypoints per stored view, written by :class:`~ocular_skill.behaviours.recognition.Recognise`).
     The buffer is reset whenever ``session_start`` changes, i.e. when recognition is (re-)entered. FAILURE
-    when the session has no prediction yet, or a prediction is not a Ranking.
+    when the session has no prediction yet, a prediction is not a Ranking or ``session_start`` not a time.
 
     Blackboard:
         * ``prediction_orb``, ``prediction_colour``, ``prediction_shape`` [r]:
@@ -41,37 +41,24 @@ class Vote(OcularBehaviour):
         "decision": "w",
     }
 
-    _vote: VoteCore | None = None
-    _session: float | None = None
-    _last: dict[str, float] | None = None
-
-    @property
-    def vote(self) -> VoteCore:
-        """The vote core (created on first use, fresh in :meth:`setup`)."""
-        if self._vote is None:
-            self._vote = VoteCore(self.context.config.vote)
-            self._last = dict.fromkeys(CUES, -math.inf)
-        return self._vote
-
-    def setup(self, **kwargs: object) -> None:
-        self._vote, self._session = None, None
+    def reset(self) -> None:
+        self.vote = VoteCore(self.context.config.vote)
+        self._last: dict[str, float] = dict.fromkeys(CUES, -math.inf)  # stamp of each cue's last prediction
+        self._session: float | None = None
 
     def step(self) -> Status:
         vote = self.vote
-        session = self.read("session_start")
+        session = self.read_as("session_start", float)
         if session != self._session:
             vote.reset()
             self._last = dict.fromkeys(CUES, -math.inf)
             self._session = session
             self.write("decision", None)  # the last session's answer is not this one's
         last = self._last
-        assert last is not None
         for cue in CUES:
-            prediction = self.read(f"prediction_{cue}")
+            prediction = self.read_as(f"prediction_{cue}", Ranking)
             if prediction is None:
                 continue
-            if not isinstance(prediction, Ranking):
-                return self.fail(f"prediction_{cue} is a {type(prediction).__name__}, not a Ranking")
             stamp = getattr(prediction, "stamp", None)
             if stamp is None:
                 return self.fail(f"prediction_{cue} has no stamp")
