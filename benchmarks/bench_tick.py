@@ -29,6 +29,7 @@ import py_trees
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig
+from ocular_skill.events import EventKind
 from ocular_skill.sim.session import generate_session
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
@@ -102,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
             times[mode].append(dt)
             for name in names:
                 by_node[mode][name].append(spent.get(name, 0.0))
-        answers = [d["name"] for _, kind, d in context.events if kind == "answer"]
-        learned = [d["name"] for _, kind, d in context.events if kind == "learn_finished"]
+        answers = [d["name"] for _, kind, d in context.events if kind == EventKind.ANSWER]
+        learned = [d["name"] for _, kind, d in context.events if kind == EventKind.LEARN_FINISHED]
 
     print(f"bench_tick: trees/ocular.yaml on the synthetic session, {k.width}x{k.height} @ 30 Hz, "
           f"{args.objects} objects x {args.views} views, {n} frames")
