@@ -22,6 +22,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ocular_skill.events import EventKind
 from ocular_skill.ros.stats import TickReport, TopicReport
 from ocular_skill.types import UNKNOWN
 
@@ -118,11 +119,11 @@ def result_json(decision: Any, stamp: float, trigger: str | None = None) -> str:
 
 
 EVENT_NAMES = {
-    "learn_started": "learning started",
-    "view_captured": "view captured",
-    "learn_finished": "learned",
-    "learn_aborted": "learning aborted",
-    "answer": "answer",
+    EventKind.LEARN_STARTED: "learning started",
+    EventKind.VIEW_CAPTURED: "view captured",
+    EventKind.LEARN_FINISHED: "learned",
+    EventKind.LEARN_ABORTED: "learning aborted",
+    EventKind.ANSWER: "answer",
 }
 
 
@@ -130,13 +131,13 @@ def event_json(t: float, kind: str, data: dict[str, Any]) -> str:
     """The ``~/event`` payload: ``{"event": kind, "text": ..., "time": t, ...data}``; text is for people."""
     text = EVENT_NAMES.get(kind, kind.replace("_", " "))
     name = data.get("name")
-    if kind == "view_captured":
+    if kind == EventKind.VIEW_CAPTURED:
         text = f"view {data.get('views')} of {data.get('total')} captured for '{name}'"
-    elif kind == "learn_started":
+    elif kind == EventKind.LEARN_STARTED:
         text = f"learning started: '{name}', {data.get('total')} views"
-    elif kind == "learn_finished":
+    elif kind == EventKind.LEARN_FINISHED:
         text = f"learned '{name}' ({data.get('views')} views)"
-    elif kind == "learn_aborted":
+    elif kind == EventKind.LEARN_ABORTED:
         text = f"learning '{name}' aborted: {data.get('reason')}"
     elif kind == "forgotten":
         text = f"forgot {', '.join(repr(n) for n in data.get('names', []))}"
