@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocular_skill.bag.reader import BagReader, BagWriter, bag_info
+from ocular_skill.bag.reader import BagReader, bag_info
+from ocular_skill.bag.writer import BagWriter
 from ocular_skill.replay.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 

@@ -92,6 +92,12 @@ intake:  # Taking frames from a source.
   max_age: 0.5  # seconds; older frames are stale and the intake fails
   max_skeleton_age: 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
 
+sync:  # Frames from image topics by header stamp (bag replay and the ROS node; messages/pairing.py).
+  pair_tolerance: 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
+  skeleton_max_age: 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this
+  tf_group_window: 0.005  # seconds; TF joint transforms of one body this close form one skeleton sample
+  person: "closest"  # of several people tracked: the nearest, or the lowest id
+
 store:  # Where learned objects live.
   directory: "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write
 

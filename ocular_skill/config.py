@@ -217,6 +217,24 @@ class IntakeConfig:
 
 
 @dataclass(frozen=True)
+class SyncConfig:
+    """Frames from image topics by header stamp (bag replay and the ROS node; messages/pairing.py)."""
+
+    pair_tolerance: float = 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
+    skeleton_max_age: float = 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this
+    tf_group_window: float = 0.005  # seconds; TF joint transforms of one body this close form one skeleton sample
+    person: Literal["closest", "lowest_id"] = "closest"  # of several people tracked: the nearest, or the lowest id
+
+    def __post_init__(self) -> None:
+        for name in ("pair_tolerance", "skeleton_max_age", "tf_group_window"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"sync.{name} must be a finite number of seconds >= 0, got {v!r}")
+        if self.person not in ("closest", "lowest_id"):
+            raise ValueError(f"sync.person must be 'closest' or 'lowest_id', got {self.person!r}")
+
+
+@dataclass(frozen=True)
 class StoreConfig:
     """Where learned objects live."""
 
@@ -269,6 +287,7 @@ class OcularConfig:
     learning: LearningConfig = field(default_factory=LearningConfig)
     recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
     intake: IntakeConfig = field(default_factory=IntakeConfig)
+    sync: SyncConfig = field(default_factory=SyncConfig)
     store: StoreConfig = field(default_factory=StoreConfig)
     ros: RosConfig = field(default_factory=RosConfig)
 

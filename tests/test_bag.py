@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from ocular_skill.bag.reader import (
-    CONFIDENCE_TEXT,
-    MARKER_ARRAY,
-    REP155_LINKS,
+from ocular_skill.bag.common import BagError, BagTopics, typestore
+from ocular_skill.bag.reader import BagReader, bag_info, k4abt_index
+from ocular_skill.bag.writer import BagWriter, write_session
+from ocular_skill.messages.names import MARKER_ARRAY, STRING, TF_MESSAGE
+from ocular_skill.messages.pairing import (
     SKIP_COLOR_BACKWARDS,
     SKIP_COLOR_DATA,
     SKIP_COLOR_UNPAIRED,
@@ -24,18 +25,9 @@ from ocular_skill.bag.reader import (
     SKIP_DEPTH_UNPAIRED,
     SKIP_NO_CAMERA_INFO,
     SKIP_SIZE_MISMATCH,
-    STRING,
-    TF_MESSAGE,
-    BagError,
-    BagReader,
-    BagTopics,
-    BagWriter,
-    bag_info,
-    k4abt_index,
-    typestore,
-    write_session,
 )
-from ocular_skill.perception.skeleton import K4ABT_JOINTS, parse_tf_joint_frame
+from ocular_skill.messages.skeletons import CONFIDENCE_TEXT
+from ocular_skill.perception.skeleton import K4ABT_JOINTS, REP155_LINKS, parse_tf_joint_frame
 from ocular_skill.replay.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 

@@ -25,7 +25,7 @@ def add_session_options(p: argparse.ArgumentParser) -> None:
 
 def write_synthetic_bag(out: Path, objects: int, views: int, seed: int, *, quiet: bool = False) -> int:
     """Render the session and write it; returns the number of frames."""
-    from ocular_skill.bag.reader import write_session
+    from ocular_skill.bag.writer import write_session
     from ocular_skill.sim.session import generate_session
 
     try:

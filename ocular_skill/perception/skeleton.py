@@ -147,7 +147,7 @@ K4ABT_JOINTS = (
 """Azure Kinect Body Tracking ``k4abt_joint_id_t`` order (32 joints); the index is the ROS marker's ``id % 100``."""
 
 # SPINE_NAVEL is the torso for the same reason Kinect v1's Spine is (mid-trunk, like NITE's torso).
-_K4ABT_MAP = {
+K4ABT_MAP = {
     "SPINE_NAVEL": "torso",
     "NECK": "neck",
     "HEAD": "head",
@@ -166,6 +166,10 @@ _K4ABT_MAP = {
     "KNEE_RIGHT": "right_knee",
     "FOOT_RIGHT": "right_foot",
 }
+"""K4ABT joint name -> canonical joint (the K4ABT joints without a canonical counterpart are absent)."""
+
+K4ABT_INDEX = {canonical: K4ABT_JOINTS.index(name) for name, canonical in K4ABT_MAP.items()}
+"""Canonical joint -> ``k4abt_joint_id_t`` index (the Azure Kinect marker id's ``% 100`` part)."""
 
 
 def k4abt_confidence(levels: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -281,10 +285,11 @@ def _indices(names: Sequence[str], mapping: Mapping[str, str]) -> tuple[list[int
 
 
 _KINECT_V1_INDEX = _indices(KINECT_V1_JOINTS, _KINECT_V1_MAP)
-_K4ABT_INDEX = _indices(K4ABT_JOINTS, _K4ABT_MAP)
+_K4ABT_INDEX = _indices(K4ABT_JOINTS, K4ABT_MAP)
 
 
-def _median_depth(joints: Mapping[str, np.ndarray]) -> float:
+def median_joint_depth(joints: Mapping[str, np.ndarray]) -> float:
+    """Median |z| of the finite, non-(0, 0, 0) joints (NaN when there is none): how far away a person is."""
     z = [abs(v[2]) for v in joints.values() if np.all(np.isfinite(v)) and not np.all(v == 0.0)]
     return float(np.median(z)) if z else float("nan")
 
@@ -329,7 +334,7 @@ def from_nite(
     if units not in ("m", "mm", "auto"):
         raise ValueError(f"{what}: units must be 'm', 'mm' or 'auto', got {units!r}")
     if units == "auto":
-        depth = _median_depth(parsed)
+        depth = median_joint_depth(parsed)
         if not math.isfinite(depth):
             raise ValueError(f"{what}: cannot detect units, no joint has a finite non-zero position")
         if depth < 10.0:
@@ -401,7 +406,7 @@ def from_k4abt(
 
 
 _OPENNI_FRAMES = {name: name for name in JOINTS}  # openni_tracker publishes canonical names + "_<user>"
-_REP155_FRAMES = {
+REP155_FRAMES = {
     "head": "head",
     "torso": "torso",
     "l_shoulder": "left_shoulder",
@@ -417,7 +422,10 @@ _REP155_FRAMES = {
     "r_knee": "right_knee",
     "r_ankle": "right_foot",
 }
-_TF_PREFIXES = sorted({**_OPENNI_FRAMES, **_REP155_FRAMES}.items(), key=lambda kv: -len(kv[0]))
+"""REP-155 body link -> canonical joint (REP-155 has no neck and no hand link)."""
+REP155_LINKS = {canonical: link for link, canonical in REP155_FRAMES.items()}
+"""Canonical joint -> REP-155 body link (for writing); neck and hands have none."""
+_TF_PREFIXES = sorted({**_OPENNI_FRAMES, **REP155_FRAMES}.items(), key=lambda kv: -len(kv[0]))
 
 
 def parse_tf_joint_frame(frame: str) -> tuple[str, str] | None:

@@ -1,0 +1,285 @@
+"""Colour/depth pairing by header stamp, CameraInfo and skeleton association: frames from image streams.
+
+The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) and live topics (the ROS node):
+
+- the frame stamp is the colour stamp; colour and depth are paired one-to-one by nearest stamp within
+  ``sync.pair_tolerance`` (a message that has a nearer partner, or none within the tolerance, is skipped);
+- a frame uses the newest CameraInfo stamped no later than the frame + ``pair_tolerance`` (drivers stamp it with
+  the image; ``on_change`` publishers send it once); frames before the first CameraInfo are skipped;
+- the skeleton is the newest sample at or before the frame (never a future one), none when it is older than
+  ``sync.skeleton_max_age``; of several people the one :func:`~ocular_skill.messages.skeletons.select_person`
+  picks (``sync.person``).
+
+Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
+the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``), the stamp and a detail. An
+unsupported encoding raises :class:`~ocular_skill.messages.names.MessageError` (it would hit every message).
+Pairing holds a colour until it is sure no nearer depth can follow (one frame period of latency live).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Generic, Literal, TypeVar
+
+from ocular_skill.config import SyncConfig
+from ocular_skill.messages.camera_info import intrinsics_or_reason
+from ocular_skill.messages.images import (
+    ImageKind,
+    ImageLayout,
+    color_array,
+    depth_array,
+    image_layout,
+    image_problem,
+    unsupported_encoding,
+)
+from ocular_skill.messages.names import MessageError
+from ocular_skill.messages.skeletons import MarkerBodies, select_person, skeletons_from_markers
+from ocular_skill.messages.stamps import fmt_ns, header_ns
+from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
+
+SKIP_COLOR_BACKWARDS = "colour: header stamp went backwards or repeated"
+SKIP_DEPTH_BACKWARDS = "depth: header stamp went backwards or repeated"
+SKIP_COLOR_DATA = "colour: data length does not match step x height"
+SKIP_DEPTH_DATA = "depth: data length does not match step x height"
+SKIP_COLOR_UNPAIRED = "colour: no depth within pair_tolerance"
+SKIP_DEPTH_UNPAIRED = "depth: no colour within pair_tolerance"
+SKIP_SIZE_MISMATCH = "colour and depth sizes differ"
+SKIP_NO_CAMERA_INFO = "no CameraInfo yet"
+SKIP_BAD_CAMERA_INFO = "CameraInfo invalid"
+SKIP_CAMERA_INFO_SIZE = "CameraInfo size differs from the images"
+
+Stream = Literal["colour", "depth", "camera_info"]
+SkipHook = Callable[[str, Stream, int, str], None]
+"""``on_skip(reason, stream, stamp_ns, detail)``; it may raise to make skips errors (a strict reader)."""
+
+DEFAULT_SYNC = SyncConfig()
+
+T = TypeVar("T")
+V = TypeVar("V")
+
+
+def seconds_to_ns(seconds: float) -> int:
+    return round(seconds * 1e9)
+
+
+class StampHistory(Generic[V]):
+    """Values by stamp for "newest at or before" lookups; of equal stamps the later added wins.
+
+    ``maxlen`` bounds it for live streams (the oldest are dropped); None keeps everything (a bag's whole topic)."""
+
+    def __init__(self, maxlen: int | None = None) -> None:
+        if maxlen is not None and maxlen < 1:
+            raise ValueError(f"StampHistory maxlen must be >= 1 or None, got {maxlen}")
+        self.maxlen = maxlen
+        self.stamps: list[int] = []
+        self.values: list[V] = []
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def add(self, stamp_ns: int, value: V) -> None:
+        i = bisect.bisect_right(self.stamps, stamp_ns)
+        self.stamps.insert(i, stamp_ns)
+        self.values.insert(i, value)
+        if self.maxlen is not None and len(self.stamps) > self.maxlen:
+            del self.stamps[0], self.values[0]
+
+    def at_or_before(self, stamp_ns: int) -> tuple[int, V] | None:
+        """(stamp, value) of the newest entry stamped at or before ``stamp_ns``, or None."""
+        i = bisect.bisect_right(self.stamps, stamp_ns) - 1
+        return (self.stamps[i], self.values[i]) if i >= 0 else None
+
+
+class StampPairer(Generic[T]):
+    """One-to-one nearest-stamp pairing of two streams (colour, depth) within a tolerance, in arrival order.
+
+    :meth:`add` returns the pairs that became certain; :meth:`flush` ends the streams. ``max_pending`` (live use)
+    bounds each queue: beyond it the oldest message is given up as unpaired."""
+
+    def __init__(self, tolerance_ns: int, on_skip: SkipHook, max_pending: int | None = None) -> None:
+        self.tol = tolerance_ns
+        self.on_skip = on_skip
+        self.max_pending = max_pending
+        self.queues: dict[str, deque[tuple[int, T]]] = {"colour": deque(), "depth": deque()}
+        self.last = {"colour": -1, "depth": -1}
+
+    def add(self, kind: ImageKind, stamp_ns: int, item: T) -> list[tuple[T, T]]:
+        """Queue one message (skipped when its stamp is not after the previous of its stream)."""
+        if stamp_ns <= self.last[kind]:
+            reason = SKIP_COLOR_BACKWARDS if kind == "colour" else SKIP_DEPTH_BACKWARDS
+            self.on_skip(reason, kind, stamp_ns, f"after {fmt_ns(self.last[kind])}")
+            return []
+        self.last[kind] = stamp_ns
+        q = self.queues[kind]
+        q.append((stamp_ns, item))
+        out = self._drain(done=False)
+        if self.max_pending is not None and len(q) > self.max_pending:
+            stamp, _ = q.popleft()
+            other = "depth" if kind == "colour" else "colour"
+            reason = SKIP_COLOR_UNPAIRED if kind == "colour" else SKIP_DEPTH_UNPAIRED
+            self.on_skip(reason, kind, stamp, f"no {other} arrived")
+        return out
+
+    def flush(self) -> list[tuple[T, T]]:
+        """End of both streams: the remaining certain pairs; the rest is skipped as unpaired."""
+        return self._drain(done=True)
+
+    def _drain(self, done: bool) -> list[tuple[T, T]]:
+        cq, dq, tol, skip = self.queues["colour"], self.queues["depth"], self.tol, self.on_skip
+        out: list[tuple[T, T]] = []
+        while cq and dq:
+            (cs, c), (ds, d) = cq[0], dq[0]
+            if cs < ds - tol:
+                cq.popleft()
+                skip(SKIP_COLOR_UNPAIRED, "colour", cs, f"nearest depth {fmt_ns(ds)}")
+                continue
+            if ds < cs - tol:
+                dq.popleft()
+                skip(SKIP_DEPTH_UNPAIRED, "depth", ds, f"nearest colour {fmt_ns(cs)}")
+                continue
+            gap = abs(cs - ds)
+            # a later colour can only be nearer to d when c is before d (and a later depth when d is before c)
+            if cs < ds:
+                if len(cq) < 2 and not done:
+                    return out
+                if len(cq) >= 2 and abs(cq[1][0] - ds) < gap:
+                    cq.popleft()
+                    skip(SKIP_COLOR_UNPAIRED, "colour", cs, "the depth has a nearer colour")
+                    continue
+            if ds < cs:
+                if len(dq) < 2 and not done:
+                    return out
+                if len(dq) >= 2 and abs(cs - dq[1][0]) < gap:
+                    dq.popleft()
+                    skip(SKIP_DEPTH_UNPAIRED, "depth", ds, "the colour has a nearer depth")
+                    continue
+            cq.popleft()
+            dq.popleft()
+            out.append((c, d))
+        if done:
+            for cs, _ in cq:
+                skip(SKIP_COLOR_UNPAIRED, "colour", cs, "no depth left")
+            for ds, _ in dq:
+                skip(SKIP_DEPTH_UNPAIRED, "depth", ds, "no colour left")
+            cq.clear()
+            dq.clear()
+        return out
+
+
+@dataclass
+class _Pending:
+    msg: Any
+    layout: ImageLayout
+
+
+@dataclass
+class SyncedFrame:
+    """A paired RGB-D frame and the skeleton associated with it (None: nobody tracked, or too old)."""
+
+    frame: RGBDFrame
+    skeleton: Skeleton | None
+    stamp_ns: int
+    """The colour header stamp, exact (``frame.stamp`` is seconds as a float)."""
+
+
+class FrameSync:
+    """Frames from Image, CameraInfo and skeleton messages by the rules of the module docstring.
+
+    Feed the side streams (:meth:`add_camera_info`, :meth:`add_markers` / :meth:`add_skeleton`) and the images
+    (:meth:`add_image`, which returns the frames that became complete); :meth:`flush` at the end of a recording.
+    ``history`` bounds the CameraInfo and skeleton histories and the pairing queues for live streams (None: keep
+    all, for a bag whose side topics are read first)."""
+
+    def __init__(
+        self, sync: SyncConfig = DEFAULT_SYNC, *, on_skip: SkipHook | None = None, history: int | None = None
+    ) -> None:
+        self.sync = sync
+        self.tol_ns = seconds_to_ns(sync.pair_tolerance)
+        self.skeleton_max_age_ns = seconds_to_ns(sync.skeleton_max_age)
+        self.skipped: Counter[str] = Counter()
+        """Messages/frames skipped so far, by reason (``SKIP_*``)."""
+        self._hook = on_skip
+        self.pairer: StampPairer[_Pending] = StampPairer(self.tol_ns, self._skip, max_pending=history)
+        self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
+        self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
+
+    def _skip(self, reason: str, stream: Stream, stamp_ns: int, detail: str = "") -> None:
+        if self._hook is not None:
+            self._hook(reason, stream, stamp_ns, detail)
+        self.skipped[reason] += 1
+
+    # -- side streams ---------------------------------------------------------------------------------------
+
+    def add_camera_info(self, msg: Any) -> CameraIntrinsics | str:
+        """Record a CameraInfo (its intrinsics, or why they are invalid: frames using it are skipped)."""
+        got = intrinsics_or_reason(msg)
+        self.infos.add(header_ns(msg), got)
+        return got
+
+    def add_skeleton(self, stamp_ns: int, skeleton: Skeleton | None) -> None:
+        """Record one tracker sample (None: nobody tracked at ``stamp_ns``)."""
+        self.skeletons.add(stamp_ns, skeleton)
+
+    def add_markers(self, msg: Any, receive_ns: int) -> MarkerBodies:
+        """Record an Azure Kinect MarkerArray (an empty one, which has no header, at ``receive_ns``); raises
+        :class:`MessageError` for a malformed one."""
+        bodies = skeletons_from_markers(msg)
+        stamp = receive_ns if bodies.stamp_ns is None else bodies.stamp_ns
+        self.add_skeleton(stamp, select_person(bodies.skeletons, self.sync.person))
+        return bodies
+
+    # -- images ---------------------------------------------------------------------------------------------
+
+    def add_image(self, kind: ImageKind, msg: Any) -> list[SyncedFrame]:
+        """Queue a colour or depth Image; the frames completed by it. Unsupported encoding: MessageError."""
+        stamp = header_ns(msg)
+        layout = image_layout(msg, kind)
+        if layout is None:
+            raise MessageError(unsupported_encoding(msg, kind), stamp)
+        problem = image_problem(msg, layout)
+        if problem is not None:
+            self._skip(SKIP_COLOR_DATA if kind == "colour" else SKIP_DEPTH_DATA, kind, stamp, problem)
+            return []
+        return self._frames(self.pairer.add(kind, stamp, _Pending(msg, layout)))
+
+    def flush(self) -> list[SyncedFrame]:
+        """End of the recording: the last frames (unpaired messages are skipped)."""
+        return self._frames(self.pairer.flush())
+
+    def _frames(self, pairs: list[tuple[_Pending, _Pending]]) -> list[SyncedFrame]:
+        return [f for f in (self._frame(c, d) for c, d in pairs) if f is not None]
+
+    def skeleton_at(self, stamp_ns: int) -> Skeleton | None:
+        """The newest skeleton at or before ``stamp_ns`` unless older than ``skeleton_max_age`` (a fresh copy)."""
+        found = self.skeletons.at_or_before(stamp_ns)
+        if found is None or found[1] is None or stamp_ns - found[0] > self.skeleton_max_age_ns:
+            return None
+        s = found[1]
+        return Skeleton(joints=dict(s.joints), confidence=dict(s.confidence), stamp=s.stamp, user_id=s.user_id)
+
+    def _frame(self, c: _Pending, d: _Pending) -> SyncedFrame | None:
+        cm, dm = c.msg, d.msg
+        stamp = header_ns(cm)
+        if (cm.width, cm.height) != (dm.width, dm.height):
+            detail = f"colour {cm.width}x{cm.height}, depth {dm.width}x{dm.height} (depth must be registered)"
+            self._skip(SKIP_SIZE_MISMATCH, "colour", stamp, detail)
+            return None
+        found = self.infos.at_or_before(stamp + self.tol_ns)
+        if found is None:
+            first = f"first CameraInfo at {fmt_ns(self.infos.stamps[0])}" if self.infos.stamps else "none received"
+            self._skip(SKIP_NO_CAMERA_INFO, "camera_info", stamp, first)
+            return None
+        info_stamp, intrinsics = found
+        if isinstance(intrinsics, str):
+            self._skip(SKIP_BAD_CAMERA_INFO, "camera_info", info_stamp, intrinsics)
+            return None
+        if (intrinsics.width, intrinsics.height) != (cm.width, cm.height):
+            detail = f"CameraInfo {intrinsics.width}x{intrinsics.height}, images {cm.width}x{cm.height}"
+            self._skip(SKIP_CAMERA_INFO_SIZE, "camera_info", info_stamp, detail)
+            return None
+        color = color_array(cm, c.layout)
+        depth = depth_array(dm, d.layout)
+        return SyncedFrame(RGBDFrame(color, depth, intrinsics, stamp / 1e9), self.skeleton_at(stamp), stamp)
