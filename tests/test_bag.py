@@ -579,3 +579,31 @@ def test_rep155_links_and_k4abt_index_agree_with_the_skeleton_adapters():
     index = k4abt_index()
     assert set(index) == set(JOINTS)
     assert {K4ABT_JOINTS[i] for i in index.values()} >= {"HEAD", "NECK", "HAND_RIGHT", "FOOT_LEFT", "SPINE_NAVEL"}
+
+
+def test_replay_takes_topic_names_and_the_sync_config(tmp_path, capsys):
+    """`ocular replay --color-topic ...` reads a bag with other topic names; config.sync sets the pairing tolerance."""
+    from ocular_skill.cli import main
+
+    topics = BagTopics(color="/k4a/rgb/image_raw", depth="/k4a/depth_to_rgb/image_raw",
+                       camera_info="/k4a/rgb/camera_info", skeleton="/k4a/body_tracking_data")
+    f = frame(0, 0.0, None, None).frame
+    with BagWriter(tmp_path / "bag", topics) as w:
+        for i in range(4):
+            s = 1.0 + i / 10
+            w.write_color(f.color, s)
+            w.write_depth(f.depth, s + 0.03)  # 30 ms after its colour: beyond the default 20 ms
+            w.write_camera_info(K, s)
+            w.write_skeletons([], s)
+    options = ["--color-topic", topics.color, "--depth-topic", topics.depth, "--camera-info-topic",
+               topics.camera_info, "--skeleton-topic", topics.skeleton, "--quiet"]
+    assert main(["replay", str(tmp_path / "bag"), "--quiet"]) == 2
+    assert "colour topic '/camera/color/image_raw' is not in the bag" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "bag"), *options]) == 2
+    assert "no frame could be read" in capsys.readouterr().err
+    config = tmp_path / "sync.yaml"
+    config.write_text("sync:\n  pair_tolerance: 0.035\n")
+    assert main(["replay", str(tmp_path / "bag"), *options, "--config", str(config)]) == 0
+    assert "Replayed 4 frames" in capsys.readouterr().out
+    assert main(["replay", str(tmp_path / "bag"), "--color-topic", "rgb"]) == 2
+    assert "--color-topic must be an absolute topic name" in capsys.readouterr().err

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TextIO
 
 from ocular_skill.cli import UserError
+from ocular_skill.cli.topics import add_topic_options, topics_from_args
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.evaluation.report import format_report, write_report
 from ocular_skill.events import EventKind
@@ -29,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="tick a tree against a recorded rosbag2 (MCAP or sqlite3) session")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
     add_run_options(p)
+    add_topic_options(p)
     p.set_defaults(func=_main)
 
 
@@ -176,7 +178,7 @@ def _main(args: argparse.Namespace) -> int:
     except YamlError as exc:
         raise UserError(str(exc)) from None
     try:
-        reader = BagReader(args.bag)
+        reader = BagReader.from_config(args.bag, topics_from_args(args), config.sync)
         frames = reader.frames()
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)
