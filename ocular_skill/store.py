@@ -57,6 +57,7 @@ import numpy as np
 
 from ocular_skill.config import StoreConfig
 from ocular_skill.types import ViewDescriptors
+from ocular_skill.vocabulary import ORB_DESCRIPTOR_BYTES, SHAPE_DESCRIPTOR_BINS
 
 log = logging.getLogger(__name__)
 
@@ -76,8 +77,8 @@ MAX_FILE_NAME_BYTES = 200
 STALE_TEMP_SECONDS = 600.0
 """Temp files older than this are taken as left by a crash and removed on load."""
 
-ORB_BYTES = 32
-SHAPE_DIMS = {"pfh": 125, "fpfh": 33}
+ORB_BYTES = ORB_DESCRIPTOR_BYTES
+SHAPE_DIMS = SHAPE_DESCRIPTOR_BINS
 """Descriptor length of each 3D descriptor kind."""
 
 _ESCAPED = frozenset('%<>:"|?*')

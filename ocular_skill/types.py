@@ -15,11 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ocular_skill.vocabulary import CUES as CUES  # re-exported; the recognition cues are defined in vocabulary
+
 UNKNOWN = "unknown"
 """Label returned by matchers and the vote when no object wins clearly."""
-
-CUES = ("orb", "colour", "shape")
-"""Recognition cues: ORB keypoints (2D), colour histogram (2D) and PFH/FPFH (3D)."""
 
 
 @dataclass(frozen=True)

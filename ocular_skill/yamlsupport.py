@@ -8,13 +8,14 @@ plain dicts/lists whose mappings are :class:`MarkedDict`, which carry the positi
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import types
 import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from ocular_skill.vocabulary import closest as closest  # re-exported: the did-you-mean helper lives there
 
 
 class YamlError(ValueError):
@@ -213,10 +214,3 @@ def build_dataclass(cls: type, data: Any, what: str) -> Any:
         return cls(**kwargs)
     except (ValueError, TypeError) as exc:
         raise YamlError(f"{what}: {exc}", *(data.where() if isinstance(data, MarkedDict) else (None,))) from None
-
-
-def closest(word: str, options: typing.Iterable[str]) -> str | None:
-    """The option most like ``word`` (for did-you-mean hints), or None."""
-    found = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
-    return found[0] if found else None
-

@@ -13,6 +13,7 @@ from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.tree.registry import register
 from ocular_skill.types import Ranking, RGBDFrame
+from ocular_skill.vocabulary import CUES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +125,7 @@ class Recognise(OcularBehaviour):
         """Start a session at ``now`` on the frame stamped ``stamp``: older descriptors are not this session's."""
         self._version = self.store_index.version
         self._floor = stamp
-        for cue in ("orb", "colour", "shape"):
+        for cue in CUES:
             self.write(f"prediction_{cue}", None)
         self._last_2d = self._last_3d = -math.inf
         self.write("texture", dict(self.store_index.texture))

@@ -9,7 +9,8 @@ from py_trees.common import Status
 from ocular_skill.behaviours.base import OcularBehaviour
 from ocular_skill.perception.vote import Vote as VoteCore
 from ocular_skill.tree.registry import register
-from ocular_skill.types import CUES, Ranking
+from ocular_skill.types import Ranking
+from ocular_skill.vocabulary import CUES
 
 
 @register("Vote")

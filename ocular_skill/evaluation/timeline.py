@@ -18,8 +18,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-GESTURES = ("learn", "recognise", "none")
-"""Gesture modes (the skill's and the ground truth's)."""
+from ocular_skill.vocabulary import GESTURE_MODES as GESTURES  # the skill's and the ground truth's gesture modes
 
 TIMELINE_FORMAT = "ocular_skill.timeline"
 TIMELINE_VERSION = 1

@@ -8,9 +8,9 @@ from typing import Any
 
 from ocular_skill.messages.names import STRING, MessageError, MessageFactory
 from ocular_skill.replay.session import Truth
-from ocular_skill.yamlsupport import closest
+from ocular_skill.vocabulary import GESTURE_MODES as GESTURES
+from ocular_skill.vocabulary import closest
 
-GESTURES = ("learn", "recognise", "none")
 _KEYS = ("object", "gesture")
 
 

@@ -14,9 +14,7 @@ import cv2
 import numpy as np
 
 from ocular_skill.config import ColourConfig, OrbConfig
-
-ORB_DESCRIPTOR_BYTES = 32
-"""ORB descriptors are 256 bits."""
+from ocular_skill.vocabulary import ORB_DESCRIPTOR_BYTES as ORB_DESCRIPTOR_BYTES  # re-exported
 
 
 @dataclass(frozen=True)

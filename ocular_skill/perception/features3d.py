@@ -49,15 +49,7 @@ import numpy as np
 import open3d as o3d
 
 from ocular_skill.config import ShapeConfig
-
-PFH_SPLIT = 5
-"""Bins per angle feature in PFH (PCL's nr_split)."""
-
-PFH_BINS = PFH_SPLIT**3
-"""Length of a PFH histogram (125)."""
-
-FPFH_BINS = 33
-"""Length of an FPFH histogram (3 x 11 bins)."""
+from ocular_skill.vocabulary import FPFH_BINS, PFH_BINS, PFH_SPLIT, SHAPE_DESCRIPTOR_BINS
 
 MIN_POINTS = 10
 """A cloud with fewer points gives no shape descriptors (normals and neighbourhoods would be meaningless)."""
@@ -72,10 +64,9 @@ _DENSE_TABLE = 4096  # clouds up to this size look pair bins up in an N x N tabl
 
 def descriptor_dim(kind: str) -> int:
     """Histogram length of a descriptor kind ("pfh" -> 125, "fpfh" -> 33)."""
-    dims = {"pfh": PFH_BINS, "fpfh": FPFH_BINS}
-    if kind not in dims:
+    if kind not in SHAPE_DESCRIPTOR_BINS:
         raise ValueError(f"unknown shape descriptor {kind!r}: expected 'pfh' or 'fpfh'")
-    return dims[kind]
+    return SHAPE_DESCRIPTOR_BINS[kind]
 
 
 def _check_cloud(points: np.ndarray, name: str = "points") -> np.ndarray:

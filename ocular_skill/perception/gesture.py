@@ -41,8 +41,8 @@ import numpy as np
 from ocular_skill.config import GestureConfig
 from ocular_skill.perception.skeleton import HandSelection, hand_for_side, select_hand
 from ocular_skill.types import Skeleton
-
-Mode = Literal["learn", "recognise", "none"]
+from ocular_skill.vocabulary import ActiveGesture
+from ocular_skill.vocabulary import GestureMode as Mode
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class GestureState:
 class _Observation:
     """One frame with data: the gesture it shows, on which hand, and the numbers behind it."""
 
-    mode: Literal["learn", "recognise"]
+    mode: ActiveGesture
     side: Literal["left", "right"]
     distance: float
     threshold: float
@@ -108,7 +108,7 @@ class GestureClassifier:
         """Forget the held gesture, the held hand and any pending switch."""
         self._held: Mode = "none"
         self._side: Literal["left", "right"] | None = None
-        self._pending: Literal["learn", "recognise"] | None = None
+        self._pending: ActiveGesture | None = None
         self._pending_count = 0
         self._gap_count = 0
 

@@ -71,6 +71,7 @@ import numpy as np
 
 from ocular_skill.config import MatchingConfig
 from ocular_skill.types import Ranking, decide_ranking
+from ocular_skill.vocabulary import FPFH_BINS, PFH_BINS
 
 _CANDIDATES = 4
 """Per query and object, nearest stored histograms (by the fast distance) re-ranked with the exact metric."""
@@ -88,7 +89,8 @@ def _check_hists(h: np.ndarray, what: str, dim: int | None) -> np.ndarray:
     if h.ndim != 2 or not (np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)):
         raise ValueError(f"{what}: shape descriptors must be an MxD numeric array, got {h.dtype} {h.shape}")
     if dim is not None and h.shape[1] != dim:
-        raise ValueError(f"{what}: descriptors have {h.shape[1]} values, the index holds {dim} (pfh 125, fpfh 33)")
+        raise ValueError(f"{what}: descriptors have {h.shape[1]} values, the index holds {dim} "
+                         f"(pfh {PFH_BINS}, fpfh {FPFH_BINS})")
     out = np.asarray(h, dtype=np.float64)
     if not np.all(np.isfinite(out)) or np.any(out < 0):
         raise ValueError(f"{what}: histograms must be finite and >= 0")

@@ -55,7 +55,7 @@ from typing import Literal
 import numpy as np
 
 from ocular_skill.types import JOINTS, Skeleton
-from ocular_skill.yamlsupport import closest
+from ocular_skill.vocabulary import closest
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")

@@ -47,7 +47,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from ocular_skill.config import VoteConfig
-from ocular_skill.types import CUES, UNKNOWN
+from ocular_skill.types import UNKNOWN
+from ocular_skill.vocabulary import CUES
 
 EPS = 1e-9
 """Tolerance of the threshold comparisons (scores are sums of float products)."""

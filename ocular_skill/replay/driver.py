@@ -31,6 +31,7 @@ from ocular_skill.events import Event, EventHook, EventKind
 from ocular_skill.replay.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import UNKNOWN
+from ocular_skill.vocabulary import CUES
 
 if TYPE_CHECKING:
     from ocular_skill.evaluation.scoring import Evaluation
@@ -234,7 +235,7 @@ class Replayer:
         self.root.tick_once()
         events = self._step_events
         gesture, learning, decision = self._read("gesture"), self._read("learning"), self._read("decision")
-        orb, colour, shape = (self._new(f"prediction_{c}") for c in ("orb", "colour", "shape"))
+        orb, colour, shape = (self._new(f"prediction_{c}") for c in CUES)
         published = [e for e in events if e.kind == EventKind.ANSWER]
         # the commit tick counts as a learn frame too: it captured the last view
         committed_now = any(e.kind == EventKind.LEARN_FINISHED for e in events)

@@ -5,12 +5,11 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.types import RGBDFrame, Skeleton
-
-GestureTruth = Literal["learn", "recognise", "none"]
+from ocular_skill.vocabulary import GestureMode as GestureTruth  # re-exported: the ground truth's gesture
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from ocular_skill.clock import Clock
 from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison
 from ocular_skill.tree.nodetype import COMPOSITE, DECORATOR, LEAF, Kind, NodeType, RegistryError, factory_node_type
 from ocular_skill.tree.params import REQUIRED, Param
-from ocular_skill.yamlsupport import closest
+from ocular_skill.vocabulary import did_you_mean
 
 BUILTINS: dict[str, NodeType] = {}
 """The built-in node types by name (filled when this module is imported)."""
@@ -96,8 +96,7 @@ def _parallel(
         for child_name in selected:
             matches = by_name.get(child_name, [])
             if not matches:
-                near = closest(child_name, by_name)
-                hint = f" (did you mean '{near}'?)" if near else ""
+                hint = did_you_mean(child_name, by_name)
                 raise ValueError(
                     f"Parallel: selected child '{child_name}' is not a child{hint}; children: {', '.join(by_name)}"
                 )

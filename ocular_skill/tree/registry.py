@@ -74,7 +74,7 @@ from ocular_skill.tree.nodetype import (
     factory_node_type,
 )
 from ocular_skill.tree.params import REQUIRED, Param, coerce_param
-from ocular_skill.yamlsupport import closest
+from ocular_skill.vocabulary import closest
 
 __all__ = [  # the registry's own names, and those it re-exports for behaviour authors and the loader
     "BEHAVIOUR_PACKAGE", "COMPOSITE", "DECORATOR", "ENTRY_POINT_GROUP", "LEAF", "OPERATORS", "REGISTRY",
