@@ -3,11 +3,22 @@
 Config files and behaviour-tree files are user-edited, so every error must name the file, line and column.
 :func:`load_marked` parses with ``yaml.SafeLoader`` semantics (no tags that construct objects) and returns
 plain dicts/lists whose mappings are :class:`MarkedDict`, which carry the position of each key.
+
+Files come from other machines and other editors, so reading is bounded and strict: at most
+:data:`MAX_FILE_BYTES` bytes, UTF-8 only (a UTF-8 byte-order mark is allowed), no NUL or other characters YAML
+forbids, collections nested at most :data:`MAX_NESTING` deep, and no alias that refers to a collection it sits in
+(a recursive structure). Each of these is a :class:`YamlError` naming the file, the line and column where the
+limit was crossed and the limit itself, never a ``UnicodeDecodeError``, ``RecursionError`` or a hang.
+Aliases of collections are shared, not copied, so a few kilobytes of aliases cannot expand into gigabytes here;
+whoever expands them (the tree loader) counts what it builds.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import reprlib
+import stat
 import types
 import typing
 from pathlib import Path
@@ -17,6 +28,15 @@ import yaml
 
 from ocular_skill.vocabulary import closest as closest  # re-exported: the did-you-mean helper lives there
 
+MAX_FILE_BYTES = 64 * 1024
+"""Largest YAML file read (bytes). The shipped config with a comment per key is 8 kB and the default tree 2 kB;
+PyYAML's pure-Python parser takes seconds per 100 kB, so a larger file is refused instead of parsed."""
+
+MAX_NESTING = 150
+"""Deepest nesting of YAML collections (mappings and lists) in one file. A tree node written inline takes two
+levels (the node and its children: list), so this allows 75 inline tree levels; deeper nesting is refused before
+Python's recursion limit is reached."""
+
 
 class YamlError(ValueError):
     """A problem in a user-edited YAML file, located as ``file:line:column: message``."""
@@ -25,12 +45,37 @@ class YamlError(ValueError):
         self, message: str, file: str | Path | None = None, line: int | None = None, column: int | None = None
     ) -> None:
         self.message, self.file, self.line, self.column = message, file, line, column
-        where = str(file) if file is not None else "<yaml>"
+        where = display_path(file) if file is not None else "<yaml>"
         if line is not None:
             where += f":{line}"
             if column is not None:
                 where += f":{column}"
         super().__init__(f"{where}: {message}")
+
+
+def display_path(path: str | Path) -> str:
+    """``path`` as text for a message: as is when printable, else its ``repr`` (a NUL or newline in a file name
+    must not break the one-line message)."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)
+
+
+class _ShortRepr(reprlib.Repr):
+    """``reprlib`` that also shortens MarkedDicts (a dict subclass reprlib would otherwise print in full)."""
+
+    def repr_MarkedDict(self, x: dict, level: int) -> str:  # reprlib dispatches on repr_<type name>
+        return self.repr_dict(x, level)
+
+
+_SHORT = _ShortRepr()
+_SHORT.maxlevel, _SHORT.maxstring, _SHORT.maxother, _SHORT.maxdict, _SHORT.maxlist = 2, 60, 60, 4, 4
+
+
+def short_repr(value: Any, limit: int = 120) -> str:
+    """A bounded ``repr`` (at most ``limit`` characters) for error messages: a value built from YAML aliases can
+    be shared so widely that its full ``repr`` would be gigabytes."""
+    text = _SHORT.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class MarkedDict(dict):
@@ -55,9 +100,37 @@ class MarkedDict(dict):
 
 
 class _MarkedLoader(yaml.SafeLoader):
-    """SafeLoader whose mappings become :class:`MarkedDict` with key positions."""
+    """SafeLoader whose mappings become :class:`MarkedDict` with key positions, bounded in nesting depth and
+    refusing recursive aliases (see the module doc)."""
 
     source: str | None = None
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._open: list[yaml.Node] = []  # the collections being composed, outermost first
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        # composing is depth-first, so the collections still open are the chain of parents down to ``parent``
+        if parent is None:
+            self._open = []
+        elif not self._open or self._open[-1] is not parent:
+            for i in range(len(self._open) - 1, -1, -1):
+                if self._open[i] is parent:
+                    del self._open[i + 1:]
+                    break
+            else:
+                self._open.append(parent)  # the first item of a collection that has just started
+        event = self.peek_event()
+        mark = event.start_mark
+        if isinstance(event, yaml.AliasEvent):
+            target = self.anchors.get(event.anchor)
+            if target is not None and any(target is node for node in self._open):
+                raise YamlError(f"alias *{event.anchor} refers to a collection it is part of (a recursive "
+                                "structure)", self.source, mark.line + 1, mark.column + 1)
+        elif isinstance(event, yaml.CollectionStartEvent) and len(self._open) >= MAX_NESTING:
+            raise YamlError(f"collections are nested more than {MAX_NESTING} deep here (the limit, "
+                            "ocular_skill.yamlsupport.MAX_NESTING)", self.source, mark.line + 1, mark.column + 1)
+        return super().compose_node(parent, index)
 
 
 def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> MarkedDict:
@@ -83,31 +156,88 @@ _MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 
 
 def load_marked(path: str | Path) -> Any:
-    """Parse a YAML file safely; syntax errors become :class:`YamlError` with the file and line."""
-    path = Path(path)
+    """Parse a YAML file safely; every problem (unreadable, too large, not UTF-8, syntax) is a :class:`YamlError`
+    with the file and, where there is one, the line and column."""
+    return loads_marked(read_text(path), str(path))
+
+
+def read_text(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of the regular file ``path`` (a leading byte-order mark dropped), at most ``max_bytes`` long.
+
+    :class:`YamlError` naming the file for an impossible path (a NUL byte, a name over the file system's limit),
+    a missing or unreadable file, a directory or device, a file over the limit, and for bytes that are not UTF-8
+    (with the line and column of the first bad byte, and what the file seems to be instead).
+    """
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            info = os.fstat(f.fileno())
+            if not stat.S_ISREG(info.st_mode):
+                raise YamlError("not a regular file (a directory, device or pipe cannot be read as YAML)", path)
+            data = f.read(max_bytes + 1)
+    except YamlError:
+        raise
+    except ValueError as exc:  # a NUL byte in the path, a path the file system encoding cannot express
+        raise YamlError(f"invalid file path: {exc}", path) from None
     except OSError as exc:
         raise YamlError(f"cannot read file: {exc.strerror or exc}", path) from None
-    return loads_marked(text, str(path))
+    if len(data) > max_bytes:
+        raise YamlError(f"file is larger than {max_bytes} bytes (the limit, ocular_skill.yamlsupport.MAX_FILE_BYTES)"
+                        f"; this one is {info.st_size} bytes", path)
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise YamlError("file is UTF-16 (it starts with a UTF-16 byte-order mark): save it as UTF-8", path, 1, 1)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    nul = data.find(b"\0")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if nul < 0 or nul > exc.start:
+            line, col = _line_column(data, exc.start)
+            raise YamlError(f"file is not UTF-8 text: byte 0x{data[exc.start]:02x} cannot be decoded (Latin-1 or "
+                            "another 8-bit encoding?): save it as UTF-8", path, line, col) from None
+    if nul >= 0:
+        line, col = _line_column(data, nul)
+        raise YamlError("file holds a NUL byte (a binary file, or UTF-16 without a byte-order mark?)", path, line, col)
+    return text
+
+
+def _line_column(data: bytes, offset: int) -> tuple[int, int]:
+    """1-based line and column (in characters, as far as they decode) of byte ``offset``."""
+    line_start = data.rfind(b"\n", 0, offset) + 1
+    column = len(data[line_start:offset].decode("utf-8", errors="replace")) + 1
+    return data.count(b"\n", 0, offset) + 1, column
 
 
 def loads_marked(text: str, source: str = "<string>") -> Any:
-    """Parse YAML text safely, tagging mappings with positions in ``source``."""
-    loader = _MarkedLoader(text)
-    loader.source = source
+    """Parse YAML text safely, tagging mappings with positions in ``source``; errors are :class:`YamlError`."""
+    loader = None
     try:
+        loader = _MarkedLoader(text)  # checks for characters YAML forbids at once
+        loader.source = source
         return loader.get_single_data()
     except YamlError:
         raise
+    except yaml.reader.ReaderError as exc:
+        line, col = _text_line_column(text, exc.position)
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        raise YamlError(f"invalid YAML: character {char!r} (U+{ord(char):04X}) is not allowed in YAML text",
+                        source, line, col) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         raise YamlError(f"invalid YAML: {exc.problem or exc}", source, line, col) from None
     except yaml.YAMLError as exc:
         raise YamlError(f"invalid YAML: {exc}", source) from None
+    except RecursionError:  # a last resort: MAX_NESTING is meant to stop well before
+        raise YamlError("invalid YAML: nested too deeply to parse", source) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
+
+
+def _text_line_column(text: str, position: int) -> tuple[int, int]:
+    line_start = text.rfind("\n", 0, position) + 1
+    return text.count("\n", 0, position) + 1, position - line_start + 1
 
 
 def _type_name(tp: Any) -> str:
@@ -127,7 +257,7 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
     if origin is typing.Literal:
         if value in args:
             return value
-        raise ValueError(f"{what}: expected one of {', '.join(map(repr, args))}, got {value!r}")
+        raise ValueError(f"{what}: expected one of {', '.join(map(repr, args))}, got {short_repr(value)}")
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
@@ -139,10 +269,11 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
                 return coerce(value, option, what)
             except ValueError as exc:
                 errors.append(str(exc))
-        raise ValueError(errors[0] if len(errors) == 1 else f"{what}: {value!r} fits none of {_type_name(tp)}")
+        raise ValueError(errors[0] if len(errors) == 1
+                         else f"{what}: {short_repr(value)} fits none of {_type_name(tp)}")
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
-            raise ValueError(f"{what}: expected a list, got {value!r}")
+            raise ValueError(f"{what}: expected a list, got {short_repr(value)}")
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
                 raise ValueError(f"{what}: expected {len(args)} values, got {len(value)}")
@@ -153,30 +284,30 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
         return tuple(items) if origin is tuple else items
     if origin is dict:
         if not isinstance(value, dict):
-            raise ValueError(f"{what}: expected a mapping, got {value!r}")
+            raise ValueError(f"{what}: expected a mapping, got {short_repr(value)}")
         kt, vt = args or (Any, Any)
         return {coerce(k, kt, what): coerce(v, vt, f"{what}.{k}") for k, v in value.items()}
     if tp is bool:
         if isinstance(value, bool):
             return value
-        raise ValueError(f"{what}: expected true or false, got {value!r}")
+        raise ValueError(f"{what}: expected true or false, got {short_repr(value)}")
     if tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
         if isinstance(value, float) and value.is_integer():
             return int(value)
-        raise ValueError(f"{what}: expected an integer, got {value!r}")
+        raise ValueError(f"{what}: expected an integer, got {short_repr(value)}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)
-        raise ValueError(f"{what}: expected a number, got {value!r}")
+        raise ValueError(f"{what}: expected a number, got {short_repr(value)}")
     if tp is str:
         if isinstance(value, str):
             return value
-        raise ValueError(f"{what}: expected a string, got {value!r}")
+        raise ValueError(f"{what}: expected a string, got {short_repr(value)}")
     if isinstance(tp, type) and isinstance(value, tp):
         return value
-    raise ValueError(f"{what}: expected {_type_name(tp)}, got {value!r}")
+    raise ValueError(f"{what}: expected {_type_name(tp)}, got {short_repr(value)}")
 
 
 def build_dataclass(cls: type, data: Any, what: str) -> Any:
@@ -188,7 +319,7 @@ def build_dataclass(cls: type, data: Any, what: str) -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise YamlError(f"{what}: expected a mapping, got {data!r}")
+        raise YamlError(f"{what}: expected a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     kwargs: dict[str, Any] = {}
@@ -200,7 +331,7 @@ def build_dataclass(cls: type, data: Any, what: str) -> Any:
             raise YamlError(f"unknown key '{what}.{key}'{hint}; known: {', '.join(fields)}", *where)
         tp = hints[key]
         if dataclasses.is_dataclass(tp) and value is not None and not isinstance(value, dict):
-            raise YamlError(f"{what}.{key}: expected a mapping of its keys, got {value!r}", *where)
+            raise YamlError(f"{what}.{key}: expected a mapping of its keys, got {short_repr(value)}", *where)
         try:
             if dataclasses.is_dataclass(tp):
                 kwargs[key] = build_dataclass(tp, value, f"{what}.{key}")

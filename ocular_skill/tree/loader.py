@@ -48,6 +48,11 @@ Relative blackboard keys (in params like ``key:`` and in ``remap:`` values) live
 Every problem is a :class:`~ocular_skill.yamlsupport.YamlError` naming file, line and column: unknown type
 (with did-you-mean), unknown, missing or ill-typed parameter, missing or misplaced children, remap of an
 undeclared key, unknown subtree, include cycle (with the chain of files), and constructor errors.
+
+Limits, so that no file (however small: subtree references and YAML aliases multiply) can make loading run for
+minutes, take gigabytes or overflow the stack: a tree expands to at most :data:`MAX_TREE_NODES` nodes, nested at
+most :data:`MAX_TREE_DEPTH` deep, and every file read obeys the YAML limits of :mod:`ocular_skill.yamlsupport`
+(size, nesting, encoding). Crossing one is a ``YamlError`` at the node where it was crossed, naming the limit.
 """
 
 from __future__ import annotations
@@ -71,7 +76,7 @@ from ocular_skill.tree.registry import (
     UnknownTypeError,
     coerce_param,
 )
-from ocular_skill.yamlsupport import MarkedDict, YamlError, closest, load_marked
+from ocular_skill.yamlsupport import MarkedDict, YamlError, closest, display_path, load_marked, short_repr
 
 NODE_KEYS = ("type", "name", "params", "remap", "children", "child")
 REFERENCE_KEYS = ("subtree", "include", "name")
@@ -81,6 +86,14 @@ _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
 _REMAP_TARGET_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 
 Where = tuple[str | None, int | None, int | None]
+
+MAX_TREE_NODES = 5000
+"""Most nodes a tree may expand to (subtrees and includes counted every time they are used). The default tree has
+about 30; 5000 FrameIntake behaviours build in 0.6 s here, so the limit bounds a load to about a second."""
+
+MAX_TREE_DEPTH = 64
+"""Deepest nesting of nodes in the expanded tree (each subtree/include reference counts as a level too); well
+below what Python's recursion limit allows the builder and py_trees' own recursive walks."""
 
 
 def load_tree(path: str | Path, context: OcularContext, *, registry: Registry | None = None) -> Behaviour:
@@ -169,14 +182,21 @@ class _Builder:
         self.registry = registry
         self._parsed: dict[Path, Any] = {}
         self._built: list[Behaviour] = []
+        self._nodes = 0  # nodes (and references) expanded so far, against MAX_TREE_NODES
+        self._depth = 0  # nesting of the node being built, against MAX_TREE_DEPTH
 
     # -- files --------------------------------------------------------------------------------------------
     def parse(self, path: Path, where: Where) -> Any:
         """Parse a tree file once (cached by resolved path)."""
-        resolved = path.resolve()
+        try:
+            resolved = path.resolve()
+            is_file = path.is_file()
+        except (OSError, ValueError) as exc:  # a NUL byte, a name over the file system's limit, a loop of links
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise _error(f"cannot open tree file {display_path(path)}: {reason}", where) from None
         if resolved not in self._parsed:
-            if not path.is_file():
-                raise _error(f"tree file not found: {path}", where)
+            if not is_file:
+                raise _error(f"tree file not found: {display_path(path)}", where)
             data = load_marked(path)
             if data is None:
                 raise YamlError("empty tree file (expected root: and optionally subtrees:)", path, 1)
@@ -202,7 +222,7 @@ class _Builder:
             raise _error("subtrees: must be a mapping of name -> node", _where(data, "subtrees", file))
         for name in subtrees:
             if not isinstance(name, str) or not _NAME_RE.match(name):
-                raise _error(f"subtree names must be plain names, got {name!r}", _where(subtrees, name, file))
+                raise _error(f"subtree names must be plain names, got {short_repr(name)}", _where(subtrees, name, file))
         return data.get("root"), subtrees, True
 
     def build_document(self, data: Any, file: str, base_dir: Path, resolved: Path | None) -> Behaviour:
@@ -222,9 +242,24 @@ class _Builder:
     # -- nodes --------------------------------------------------------------------------------------------
     def node(self, data: Any, scope: _Scope, where: Where, name: str | None = None) -> Behaviour:
         """Build one node (a type node or a reference); ``where`` locates it if it is not a mapping."""
+        here = _where(data, None, scope.file) if isinstance(data, MarkedDict) else where
+        self._nodes += 1
+        if self._nodes > MAX_TREE_NODES:
+            raise _error(f"the tree expands to more than {MAX_TREE_NODES} nodes here (the limit, "
+                         f"ocular_skill.tree.loader.MAX_TREE_NODES; subtrees count each time they are used)", here)
+        if self._depth >= MAX_TREE_DEPTH:
+            raise _error(f"the tree is nested more than {MAX_TREE_DEPTH} nodes deep here (the limit, "
+                         "ocular_skill.tree.loader.MAX_TREE_DEPTH; subtree and include references count)", here)
+        self._depth += 1
+        try:
+            return self._node(data, scope, where, name)
+        finally:
+            self._depth -= 1
+
+    def _node(self, data: Any, scope: _Scope, where: Where, name: str | None) -> Behaviour:
         if not isinstance(data, dict):
             raise _error(
-                f"expected a node (a mapping with type:, subtree: or include:), got {data!r}", where
+                f"expected a node (a mapping with type:, subtree: or include:), got {short_repr(data)}", where
             )
         at = functools.partial(_where, data, fallback=scope.file)
         if "type" in data:
@@ -245,7 +280,7 @@ class _Builder:
             return default
         name = data["name"]
         if not isinstance(name, str) or not name.strip():
-            raise _error(f"name: must be a non-empty string, got {name!r}", at("name"))
+            raise _error(f"name: must be a non-empty string, got {short_repr(name)}", at("name"))
         return name
 
     def _type_node(self, data: dict, scope: _Scope, at: Any, name_override: str | None) -> Behaviour:
@@ -254,7 +289,7 @@ class _Builder:
                 raise _error(_unknown_key_message(key, NODE_KEYS, "a node"), at(key))
         type_name = data["type"]
         if not isinstance(type_name, str) or not type_name:
-            raise _error(f"type: must be the name of a registered node type, got {type_name!r}", at("type"))
+            raise _error(f"type: must be the name of a registered node type, got {short_repr(type_name)}", at("type"))
         if not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", type_name):
             last = re.split(r"[.:]", type_name)[-1]
             near = closest(last, self.registry.names()) if last else None
@@ -284,7 +319,7 @@ class _Builder:
         if params is None:
             params = {}
         if not isinstance(params, dict):
-            raise _error(f"params: must be a mapping of parameter -> value, got {params!r}", at("params"))
+            raise _error(f"params: must be a mapping of parameter -> value, got {short_repr(params)}", at("params"))
         out: dict[str, Any] = {}
         for key, value in params.items():
             where = _where(params, key, scope.file)
@@ -316,7 +351,8 @@ class _Builder:
         if remap is None:
             return {}
         if not isinstance(remap, dict):
-            raise _error(f"remap: must be a mapping of declared key -> blackboard key, got {remap!r}", at("remap"))
+            raise _error(f"remap: must be a mapping of declared key -> blackboard key, got {short_repr(remap)}",
+                         at("remap"))
         out: dict[str, str] = {}
         for key, target in remap.items():
             where = _where(remap, key, scope.file)
@@ -332,7 +368,7 @@ class _Builder:
                 )
             if not isinstance(target, str) or not _REMAP_TARGET_RE.match(target):
                 raise _error(f"remap target for '{key}' must be a blackboard key like 'name' or '/ns/name', "
-                             f"got {target!r}", where)
+                             f"got {short_repr(target)}", where)
             out[key] = target
         return out
 
@@ -348,7 +384,7 @@ class _Builder:
                     raise _error(f"{tname} is a composite and needs children: (at least {node_type.min_children})",
                                  at("type"))
             if not isinstance(children, list):
-                raise _error(f"children: must be a list of nodes, got {children!r}", at("children"))
+                raise _error(f"children: must be a list of nodes, got {short_repr(children)}", at("children"))
             if len(children) < node_type.min_children:
                 raise _error(f"{tname} needs at least {node_type.min_children} child(ren), got {len(children)}",
                              at("children"))
@@ -379,7 +415,7 @@ class _Builder:
         name = name_override if name_override is not None else (self._name(data, at, "") or None)
         subtree = data.get("subtree")
         if "subtree" in data and (not isinstance(subtree, str) or not subtree):
-            raise _error(f"subtree: must be a subtree name, got {subtree!r}", at("subtree"))
+            raise _error(f"subtree: must be a subtree name, got {short_repr(subtree)}", at("subtree"))
         line = at()[1]
         here = f"{scope.file}:{line}" if line is not None else scope.file
 
@@ -390,7 +426,7 @@ class _Builder:
         else:
             include = data["include"]
             if not isinstance(include, str) or not include.strip():
-                raise _error(f"include: must be a file path, got {include!r}", at("include"))
+                raise _error(f"include: must be a file path, got {short_repr(include)}", at("include"))
             path = Path(include)
             if not path.is_absolute():
                 path = scope.base_dir / path
