@@ -1,0 +1,71 @@
+"""``ocular play BAG``: publish a rosbag2 bag's messages on their ROS 2 topics (a small ``ros2 bag play``)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from ocular_skill.cli import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("play", help="publish a rosbag2 (MCAP/sqlite3) bag on its ROS 2 topics (needs rclpy)")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap/.db3 file")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0: real time)")
+    p.add_argument("--clock", action="store_true", help="also publish /clock (for nodes with use_sim_time)")
+    p.add_argument("--clock-hz", type=float, default=100.0, help="/clock publications per second (default 100)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", default=None, help="play only these topics")
+    p.add_argument("--delay", type=float, default=1.0,
+                   help="seconds to wait after creating the publishers, for subscribers to connect (default 1)")
+    p.add_argument("--qos-depth", type=int, default=10, help="publisher history depth (reliable; default 10)")
+    p.add_argument("--quiet", action="store_true", help="no summary")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    try:
+        import rclpy
+    except ImportError as exc:
+        raise UserError(f"ocular play needs rclpy (pip install 'ocular_skill[ros]'): {exc}") from None
+    from ocular_skill.bag.common import BagError
+    from ocular_skill.ros.play import BagPlayer
+
+    if not (args.delay >= 0):
+        raise UserError(f"--delay must be >= 0 seconds, got {args.delay}")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # never announce beyond this machine unasked
+    rclpy.init()
+    node = rclpy.create_node("ocular_play")
+    player = None
+    try:
+        try:
+            player = BagPlayer(node, args.bag, rate=args.rate, clock=args.clock, clock_hz=args.clock_hz,
+                               loop=args.loop, topics=args.topics, qos_depth=args.qos_depth)
+        except (BagError, ValueError) as exc:
+            raise UserError(str(exc)) from None
+        if not args.quiet:
+            for topic, why in player.stats.skipped_topics.items():
+                print(f"not playing {topic}: {why}", file=sys.stderr)
+            print(f"Playing {args.bag}: {len(player.topics)} topics, {player.stats.bag_seconds:.1f} s at rate "
+                  f"{args.rate:g}{' with /clock' if args.clock else ''}{', looping' if args.loop else ''}", flush=True)
+        time.sleep(args.delay)
+        try:
+            stats = player.play()
+        except BagError as exc:
+            raise UserError(str(exc)) from None
+        if not args.quiet:
+            total = sum(stats.published.values())
+            print(f"Published {total} messages in {stats.wall_seconds:.1f} s ({stats.passes} pass(es), largest lag "
+                  f"{stats.max_lag_seconds * 1000:.0f} ms)")
+            for topic, n in sorted(stats.published.items()):
+                print(f"  {topic}: {n}")
+    finally:
+        if player is not None:
+            player.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

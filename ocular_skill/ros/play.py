@@ -1,0 +1,238 @@
+"""A small rosbag2 player on rclpy (``ros2 bag`` does not install from pip): ``ocular play BAG``.
+
+Publishes every message of a rosbag2 bag (MCAP or sqlite3, read with ``rosbags``) on its topic, in log-time order
+(the receive time; this project's writer sets it to the header stamp), at the recorded pace scaled by ``rate``,
+optionally with ``/clock`` (``rosgraph_msgs/Clock``) so nodes with ``use_sim_time`` follow the bag's time. With
+``loop`` the bag starts again at its end (the clock jumps back, as with ``ros2 bag play --loop``).
+
+Messages are forwarded as their recorded CDR bytes when the bag's definition of the type is the installed ROS 2
+Jazzy one (no decoding, no copy of the image buffers); otherwise (another distro's definitions) the message is
+decoded with the bag's own definitions and copied field by field into the rclpy class, fields the bag lacks left at
+their defaults. Topics whose type has no installed Python package (``tf2_msgs`` has no wheel) are skipped, named
+in :attr:`PlayStats.skipped_topics`. QoS: reliable, keep last ``qos_depth`` (``/tf_static``: transient local).
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+
+from ocular_skill.bag.common import BagError, open_any, typestore
+from ocular_skill.messages.factory import python_message_class
+from ocular_skill.messages.stamps import split_ns
+
+CLOCK_TOPIC = "/clock"
+_NESTED = re.compile(r"([A-Za-z0-9_]+/[A-Za-z0-9_]+)")  # rclpy's field types: sequence<geometry_msgs/Point>
+_TYPE_NAME = re.compile(r"[A-Za-z0-9_]+/msg/[A-Za-z0-9_]+")  # rosbags' field definitions: std_msgs/msg/Header
+
+
+@dataclass
+class PlayStats:
+    """What one :meth:`BagPlayer.play` did."""
+
+    published: Counter[str] = field(default_factory=Counter)
+    """Messages published per topic (over every loop)."""
+    skipped_topics: dict[str, str] = field(default_factory=dict)
+    """Topic -> why it was not played."""
+    converted_topics: list[str] = field(default_factory=list)
+    """Topics copied field by field (their recorded definition is not the installed one)."""
+    clock_messages: int = 0
+    passes: int = 0
+    wall_seconds: float = 0.0
+    bag_seconds: float = 0.0
+    """Duration of one pass, first to last message (log time)."""
+    max_lag_seconds: float = 0.0
+    """Largest delay of a publication behind its scheduled wall time (how well real time was kept)."""
+
+
+def _same_definition(bag: Any, installed: Any, name: str, seen: set[str] | None = None) -> bool:
+    """Whether ``name`` and every type nested in it have the same fields in both typestores."""
+    seen = set() if seen is None else seen
+    if name in seen:
+        return True
+    seen.add(name)
+    try:
+        ours, theirs = bag.fielddefs[name], installed.fielddefs[name]
+    except KeyError:
+        return False
+    if ours != theirs:
+        return False
+    return all(_same_definition(bag, installed, n, seen) for n in _TYPE_NAME.findall(repr(ours[1])))
+
+
+def copy_into(src: Any, cls: Any) -> Any:
+    """A new ``cls`` (rclpy message class) with the fields of ``src`` (any object with those fields), recursively;
+    fields ``src`` lacks keep their defaults."""
+    out = cls()
+    for name, kind in cls.get_fields_and_field_types().items():
+        if not hasattr(src, name):
+            continue
+        value = getattr(src, name)
+        current = getattr(out, name)
+        if hasattr(current, "get_fields_and_field_types"):
+            value = copy_into(value, type(current))
+        elif "/" in kind:  # a sequence or array of messages
+            element = python_message_class(_NESTED.search(kind).group(1))  # type: ignore[union-attr]
+            value = [copy_into(v, element) for v in value]
+        setattr(out, name, value)
+    return out
+
+
+class BagPlayer:
+    """Publish a bag's messages through ``node`` (see the module docstring); :meth:`play` blocks until done."""
+
+    def __init__(
+        self,
+        node: Node,
+        path: str | Path,
+        *,
+        rate: float = 1.0,
+        clock: bool = False,
+        clock_hz: float = 100.0,
+        loop: bool = False,
+        topics: Sequence[str] | None = None,
+        qos_depth: int = 10,
+        field_copy: bool = False,
+    ) -> None:
+        if not (rate > 0 and rate < float("inf")):
+            raise ValueError(f"play rate must be a finite number > 0, got {rate!r}")
+        if not (clock_hz > 0 and clock_hz < float("inf")):
+            raise ValueError(f"clock rate must be a finite number of Hz > 0, got {clock_hz!r}")
+        if qos_depth < 1:
+            raise ValueError(f"QoS depth must be >= 1, got {qos_depth}")
+        self.node = node
+        self.path = Path(path)
+        self.rate, self.clock, self.clock_period, self.loop = float(rate), clock, 1.0 / clock_hz, loop
+        self.field_copy = field_copy
+        self.stats = PlayStats()
+        reader = open_any(self.path)
+        try:
+            if not reader.is2:
+                raise BagError(f"{self.path}: a ROS 1 bag; ocular play plays rosbag2 (MCAP/sqlite3) bags")
+            have = reader.topics
+            wanted = list(have) if topics is None else list(topics)
+            for topic in wanted:
+                if topic not in have:
+                    raise BagError(f"{self.path}: topic '{topic}' is not in the bag; topics: {', '.join(sorted(have))}")
+            self._publishers: dict[str, Any] = {}
+            self._classes: dict[str, Any] = {}
+            self._copy: set[str] = set()
+            for topic in wanted:
+                msgtype = str(have[topic].msgtype)
+                try:
+                    cls = python_message_class(msgtype)
+                except LookupError as exc:
+                    self.stats.skipped_topics[topic] = str(exc)
+                    continue
+                self._classes[topic] = cls
+                if field_copy or not _same_definition(reader.typestore, typestore(), msgtype):
+                    self._copy.add(topic)
+                self._publishers[topic] = node.create_publisher(cls, topic, self._qos(topic, qos_depth))
+            self.stats.converted_topics = sorted(self._copy)
+            self.start_ns = reader.start_time if reader.message_count else 0
+            self.end_ns = reader.end_time - 1 if reader.message_count else 0
+        finally:
+            reader.close()
+        self.stats.bag_seconds = (self.end_ns - self.start_ns) / 1e9
+        self._clock_pub = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_cls = Clock
+            self._clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=1))
+
+    @staticmethod
+    def _qos(topic: str, depth: int) -> QoSProfile:
+        latched = topic.endswith("/tf_static")
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    @property
+    def topics(self) -> list[str]:
+        """The topics that are played."""
+        return sorted(self._publishers)
+
+    def _publish_clock(self, ns: int) -> None:
+        if self._clock_pub is None:
+            return
+        msg = self._clock_cls()
+        msg.clock.sec, msg.clock.nanosec = split_ns(ns)
+        self._clock_pub.publish(msg)
+        self.stats.clock_messages += 1
+
+    def _wait_until(self, wall: float, wall0: float, stop: threading.Event) -> None:
+        """Sleep until ``wall`` (monotonic), publishing the clock every period meanwhile."""
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= wall:
+                return
+            nap = min(wall - now, self.clock_period) if self._clock_pub is not None else wall - now
+            stop.wait(nap)
+            if self._clock_pub is not None and time.monotonic() < wall:
+                self._publish_clock(self.start_ns + round((time.monotonic() - wall0) * self.rate * 1e9))
+
+    def play(self, stop: threading.Event | None = None) -> PlayStats:
+        """Play the bag (every pass when looping) until it ends or ``stop`` is set; returns :attr:`stats`."""
+        stop = stop or threading.Event()
+        begin = time.monotonic()
+        try:
+            while not stop.is_set():
+                self._pass(stop)
+                self.stats.passes += 1
+                if not self.loop:
+                    break
+        finally:
+            self.stats.wall_seconds = time.monotonic() - begin
+        return self.stats
+
+    def _pass(self, stop: threading.Event) -> None:
+        reader: AnyReader = open_any(self.path)
+        try:
+            conns = [c for c in reader.connections if c.topic in self._publishers]
+            wall0 = 0.0
+            for conn, stamp, raw in reader.messages(connections=conns):
+                if not wall0:  # the pace starts at the first message read (opening a chunk takes time)
+                    wall0 = time.monotonic()
+                    self._publish_clock(self.start_ns)
+                due = wall0 + (stamp - self.start_ns) / 1e9 / self.rate
+                self._wait_until(due, wall0, stop)
+                if stop.is_set():
+                    return
+                self.stats.max_lag_seconds = max(self.stats.max_lag_seconds, time.monotonic() - due)
+                self._publish_clock(stamp)
+                topic = conn.topic
+                if topic in self._copy:
+                    msg = copy_into(reader.deserialize(raw, conn.msgtype), self._classes[topic])
+                    self._publishers[topic].publish(msg)
+                else:
+                    self._publishers[topic].publish(bytes(raw))
+                self.stats.published[topic] += 1
+        except (BagError, TypeError):
+            raise
+        except Exception as exc:  # rosbags' storage errors (corrupt chunk, truncated file) have many types
+            raise BagError(f"{self.path}: cannot play: {type(exc).__name__}: {exc}") from exc
+        finally:
+            reader.close()
+
+    def close(self) -> None:
+        """Destroy the publishers (the node stays the caller's)."""
+        for pub in self._publishers.values():
+            self.node.destroy_publisher(pub)
+        if self._clock_pub is not None:
+            self.node.destroy_publisher(self._clock_pub)
+        self._publishers = {}
+        self._clock_pub = None

@@ -1,0 +1,157 @@
+"""`ocular play`: a synthetic bag published on its topics, received by an rclpy subscriber in the test."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels (rclpy) are not installed")
+
+from ocular_skill.bag.writer import write_session
+from ocular_skill.messages import decode_color, header_ns, skeletons_from_markers
+from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
+
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = int(os.environ.get("OCULAR_PLAY_TEST_DOMAIN_ID", 60 + os.getpid() % 20))
+"""This test process's ROS domain (60-79, apart from the node tests' 40-59); loopback discovery only."""
+K = CameraIntrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
+N = 30
+T0 = 5.0
+COLOR, DEPTH, INFO, SKELETON, TRUTH = (
+    "/camera/color/image_raw", "/camera/depth/image_raw", "/camera/color/camera_info", "/body_tracking_data",
+    "/ocular/ground_truth",
+)
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    frames = []
+    for i in range(N):
+        s = Skeleton({n: np.array([0.1, 0.1, 2.0 + 0.01 * j]) for j, n in enumerate(JOINTS)}, user_id=1)
+        color = np.full((48, 64, 3), i, np.uint8)
+        truth = Truth("cup", "learn" if i < N // 2 else "recognise")
+        frames.append(SessionFrame(RGBDFrame(color, np.full((48, 64), 1.5, np.float32), K, T0 + i / 30), s, truth))
+    path = tmp_path_factory.mktemp("play") / "session.mcap"
+    assert write_session(path, frames) == N
+    return path
+
+
+@pytest.fixture
+def ros():
+    """(context, node, executor) in this test's domain; torn down afterwards."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    node = rclpy.create_node("play_listener", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    yield ctx, node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def spin_until(executor, condition, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not condition():
+        executor.spin_once(timeout_sec=0.01)
+    return condition()
+
+
+def listen(node, received: dict[str, list]) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    for topic, cls in ((COLOR, Image), (TRUTH, String), (SKELETON, MarkerArray), ("/clock", Clock)):
+        received[topic] = []
+        node.create_subscription(cls, topic, received[topic].append, qos)
+
+
+@pytest.mark.parametrize("field_copy", [False, True], ids=["recorded_bytes", "field_copy"])
+def test_play_publishes_every_message_in_order_with_the_clock(bag, ros, field_copy):
+    from ocular_skill.ros.play import BagPlayer
+
+    ctx, node, executor = ros
+    import rclpy
+
+    received: dict[str, list] = {}
+    listen(node, received)
+    player_node = rclpy.create_node("ocular_play_test", context=ctx)
+    try:
+        player = BagPlayer(player_node, bag, rate=2.0, clock=True, field_copy=field_copy)
+        assert player.topics == sorted([COLOR, DEPTH, INFO, SKELETON, TRUTH])
+        assert player.stats.converted_topics == (player.topics if field_copy else [])
+        pubs = [player._publishers[t] for t in (COLOR, TRUTH, SKELETON)] + [player._clock_pub]
+        assert spin_until(executor, lambda: all(p.get_subscription_count() >= 1 for p in pubs), 20.0), "no discovery"
+        result: dict = {}
+        thread = threading.Thread(target=lambda: result.update(stats=player.play()), daemon=True)
+        thread.start()
+        assert spin_until(executor, lambda: not thread.is_alive() and len(received[COLOR]) == N, 30.0)
+        last_ns = round((T0 + (N - 1) / 30) * 1e9)  # /clock keeps only the newest: wait for the last one
+        spin_until(executor, lambda: len(received[TRUTH]) == N and len(received[SKELETON]) == N and received["/clock"]
+                   and received["/clock"][-1].clock.nanosec == last_ns % 10**9, 5.0)
+        player.close()
+    finally:
+        player_node.destroy_node()
+    stats = result["stats"]
+    assert stats.published == {COLOR: N, DEPTH: N, INFO: N, SKELETON: N, TRUTH: N}
+    assert stats.wall_seconds >= 0.9 * stats.bag_seconds / 2.0  # paced at rate 2, not as fast as possible
+    images = received[COLOR]
+    assert [header_ns(m) for m in images] == [round((T0 + i / 30) * 1e9) for i in range(N)]
+    for i, m in enumerate(images):
+        np.testing.assert_array_equal(decode_color(m), np.full((48, 64, 3), i, np.uint8))
+    assert [json.loads(m.data)["gesture"] for m in received[TRUTH]] == ["learn"] * (N // 2) + ["recognise"] * (N // 2)
+    (s,) = skeletons_from_markers(received[SKELETON][-1]).skeletons
+    assert s.user_id == 1 and s.joints["head"][2] == pytest.approx(2.0 + 0.01 * JOINTS.index("head"))
+    clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in received["/clock"]]
+    assert len(clock) >= N and clock == sorted(clock)
+    assert clock[0] == round(T0 * 1e9) and clock[-1] == last_ns
+
+
+def test_ocular_play_in_a_second_process(bag, ros):
+    """The CLI as the node tests use it: a real second process, only the colour topic, faster than real time."""
+    _, node, executor = ros
+    received: dict[str, list] = {}
+    listen(node, received)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    cmd = [sys.executable, "-c", "import sys; from ocular_skill.cli import main; sys.exit(main())",
+           "play", str(bag), "--rate", "4", "--delay", "3", "--topics", COLOR]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert spin_until(executor, lambda: proc.poll() is not None and len(received[COLOR]) == N, 60.0)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert f"Published {N} messages" in out and f"{COLOR}: {N}" in out
+    assert received[TRUTH] == []  # not asked for
+
+
+def test_play_errors_name_the_problem(bag, tmp_path, monkeypatch, capsys):
+    from ocular_skill.cli import main
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    assert main(["play", str(bag), "--topics", "/nope", "--delay", "0"]) == 2
+    assert "topic '/nope' is not in the bag" in capsys.readouterr().err
+    assert main(["play", str(bag), "--rate", "0", "--delay", "0"]) == 2
+    assert "play rate must be a finite number > 0" in capsys.readouterr().err
+    assert main(["play", str(tmp_path / "missing.mcap"), "--delay", "0"]) == 2
+    assert "no such bag" in capsys.readouterr().err
