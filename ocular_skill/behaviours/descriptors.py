@@ -13,8 +13,6 @@ from ocular_skill.clock import TIME_EPS
 from ocular_skill.perception.roi import Roi
 from ocular_skill.tree.registry import register
 
-"""Seconds of tolerance on the 3D schedule (float rounding of frame stamps)."""
-
 
 class _Describe(OcularBehaviour):
     """Shared: the perception module is imported in ``setup()``; a tick before that fails with a message."""

@@ -55,7 +55,8 @@ class LearningCycle(OcularBehaviour):
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi`
         * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
         * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D` (possibly of an older frame)
-        * ``pending_label`` [rw]: name for the next object (str or None); cleared when a cycle takes it
+        * ``pending_label`` [w]: name for the next object (str or None), read and cleared when a cycle takes it
+          (write access, which reads too, so others can still set it)
         * ``learning`` [w]: :class:`~ocular_skill.perception.learning.LearningProgress`
 
     Parameters:

@@ -13,8 +13,6 @@ from ocular_skill.events import EventKind
 from ocular_skill.perception.vote import Decision
 from ocular_skill.tree.registry import register
 
-"""Seconds of tolerance on the publish schedule (float rounding of frame stamps)."""
-
 
 @dataclass(frozen=True)
 class PublishedResult:

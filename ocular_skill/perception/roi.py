@@ -8,8 +8,8 @@ intrinsics), and a point is kept iff it lies inside the box in all three axes, f
 z slab only, so torso and background at hand depth leaked in.) Then, optionally:
 
 - ``drop_background``: points farther than ``hand z + background_margin`` are dropped. With the default box
-  (z half-size 0.05) and margin (0.05) the cut coincides with the box's back face; it bites when the box is deeper
-  or the margin smaller.
+  (z half-size 0.05) and margin (0.03) the cut lies 2 cm in front of the box's back face, so it bites; with a
+  margin of at least the z half-size it would coincide with the back face and drop nothing.
 - ``drop_forearm``: with ``a`` the unit vector from the hand joint to the elbow and ``s = (p - hand) . a`` a point's
   distance *behind the hand* along the forearm axis, a point is forearm iff ``s > forearm_keep`` and it lies within
   ``forearm_radius`` of the hand->elbow segment. "Behind the hand" therefore means "on the elbow side of the plane
