@@ -14,6 +14,8 @@ from ocular_skill.types import RGBDFrame, Skeleton
 
 @runtime_checkable
 class FrameSource(Protocol):
+    """What ``OcularContext.source`` must be: the newest frame and skeleton, each None when there is none yet."""
+
     def latest(self) -> tuple[RGBDFrame | None, Skeleton | None]: ...
 
 

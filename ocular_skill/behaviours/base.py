@@ -40,13 +40,14 @@ from py_trees.common import Access, Status
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event
+from ocular_skill.sources import FrameSource
 from ocular_skill.tree.params import Param  # behaviour authors import it from here
 from ocular_skill.yamlsupport import coerce
 
-# py_trees WRITE access may read too; "rw" documents that a behaviour reads back what it (or others) wrote.
 EVENTS_KEPT = 1000
 """Events an :class:`OcularContext` keeps in memory (about a quarter of an hour of answers)."""
 
+# py_trees WRITE access may read too; "rw" documents that a behaviour reads back what it (or others) wrote.
 ACCESS = {"r": Access.READ, "w": Access.WRITE, "rw": Access.WRITE}
 
 NOT_SET_UP = (
@@ -105,15 +106,15 @@ class OcularContext:
     """What the behaviours of one skill instance share that is not blackboard data.
 
     ``config`` holds the tunables, ``clock`` the injected time, ``store`` the object store (created lazily from
-    ``config.store.directory`` if None), ``source`` the frame source (anything with ``latest()`` returning
-    ``(RGBDFrame | None, Skeleton | None)``), ``publish`` the hook called with each published result, and
-    ``namespace`` the blackboard namespace of this skill instance.
+    ``config.store.directory`` if None), ``source`` the :class:`~ocular_skill.sources.FrameSource` (anything with
+    ``latest()`` returning ``(RGBDFrame | None, Skeleton | None)``), ``publish`` the hook called with each
+    published result, and ``namespace`` the blackboard namespace of this skill instance.
     """
 
     config: OcularConfig = field(default_factory=OcularConfig)
     clock: Clock = field(default_factory=MonotonicClock)
     store: Any = None
-    source: Any = None
+    source: FrameSource | None = None
     publish: typing.Callable[[Any], None] | None = None
     namespace: str = "/ocular"
     events: deque[tuple[float, str, dict[str, Any]]] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))

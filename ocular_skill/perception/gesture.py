@@ -165,8 +165,9 @@ class GestureClassifier:
             raise _Gap(f"torso missing or below confidence {cfg.min_confidence}")
         scale = self._scale(float(torso[2]))
         enter, leave = cfg.learn_enter * scale, cfg.learn_leave * scale
-        if self._held == "learn":
-            assert self._side is not None
+        if self._held != "none" and self._side is None:
+            raise RuntimeError(f"gesture classifier: '{self._held}' is held without a held hand (inconsistent state)")
+        if self._held == "learn" and self._side is not None:
             hand = hand_for_side(skeleton, self._side, cfg.min_confidence)
             if hand is None:
                 raise _Gap(f"held {self._side} hand missing or below confidence {cfg.min_confidence}", None, enter)
@@ -175,8 +176,7 @@ class GestureClassifier:
                 return _Observation("learn", hand.side, d, enter, f"{hand.side} hand {d:.2f} m >= leave {leave:.2f}")
             return _Observation("recognise", hand.side, d, enter, f"{hand.side} hand {d:.2f} m < leave {leave:.2f}")
         higher = select_hand(skeleton, cfg.min_confidence)
-        if self._held == "recognise":
-            assert self._side is not None
+        if self._held == "recognise" and self._side is not None:
             held = hand_for_side(skeleton, self._side, cfg.min_confidence)
             if held is None:
                 raise _Gap(f"held {self._side} hand missing or below confidence {cfg.min_confidence}", None, enter)

@@ -148,7 +148,7 @@ class Vote:
     def weights_for(self, obj: str, texture: Mapping[str, float] | None = None) -> dict[str, float]:
         """Un-normalised weight per cue for ``obj``: configured, or adapted to its texture (see module doc)."""
         cfg = self.cfg
-        base = {c: float(getattr(cfg, f"weight_{c}")) for c in CUES}
+        base: dict[str, float] = {c: float(getattr(cfg, f"weight_{c}")) for c in CUES}
         if not cfg.adaptive or texture is None or obj not in texture:
             return base
         t = min(1.0, float(texture[obj]) / cfg.textured_keypoints)

@@ -11,7 +11,7 @@ import operator
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import py_trees
 from py_trees.common import ComparisonExpression
@@ -79,7 +79,9 @@ OPERATORS: dict[str, Callable[[Any, Any], bool]] = {
 """The fixed table of comparison operators a tree file may use (``blackboard value <op> value``)."""
 
 Operator = Literal["==", "!=", "<", "<=", ">", ">=", "in", "not in"]
-assert set(Operator.__args__) == set(OPERATORS)  # type: ignore[attr-defined]
+"""The operators as a param type (the loader checks a file's ``op:`` against it)."""
+if set(get_args(Operator)) != set(OPERATORS):  # two spellings of one table: refuse to import if they drift apart
+    raise ImportError(f"ocular_skill.tree.conditions: Operator {get_args(Operator)} != OPERATORS {tuple(OPERATORS)}")
 
 
 @dataclass(frozen=True)

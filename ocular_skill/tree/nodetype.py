@@ -11,7 +11,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import py_trees
 from py_trees.behaviour import Behaviour
@@ -19,7 +19,9 @@ from py_trees.behaviour import Behaviour
 from ocular_skill.behaviours.base import ACCESS, OcularBehaviour, OcularContext
 from ocular_skill.tree.params import REQUIRED, Param
 
-LEAF, DECORATOR, COMPOSITE = "leaf", "decorator", "composite"
+LEAF: Final = "leaf"
+DECORATOR: Final = "decorator"
+COMPOSITE: Final = "composite"
 Kind = Literal["leaf", "decorator", "composite"]
 
 
