@@ -15,7 +15,8 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/trees", glob("trees/*.yaml")),
-        (f"share/{PACKAGE}/launch", glob("launch/*")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"lib/{PACKAGE}", ["scripts/ocular_node"]),  # where `ros2 run ocular_skill ocular_node` looks
     ],
     python_requires=">=3.11",
     install_requires=[
@@ -36,6 +37,8 @@ setup(
             "ros-jazzy-sensor-msgs",
             "ros-jazzy-geometry-msgs",
             "ros-jazzy-visualization-msgs",
+            "ros-jazzy-diagnostic-msgs",
+            "ros-jazzy-std-srvs",
         ],
         "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100"],
     },
@@ -44,5 +47,5 @@ setup(
     maintainer_email="ocular-skill@example.org",
     description="On-line learning and recognition of hand-held objects as a py_trees skill for ROS 2.",
     license="BSD-3-Clause",
-    entry_points={"console_scripts": [f"ocular = {PACKAGE}.cli:main"]},
+    entry_points={"console_scripts": [f"ocular = {PACKAGE}.cli:main", f"ocular_node = {PACKAGE}.ros.node:main"]},
 )

@@ -87,19 +87,23 @@
     intake:  # Taking frames from a source.
       max_age: 0.5  # seconds; older frames are stale and the intake fails
       max_skeleton_age: 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+    sync:  # Frames from image topics by header stamp (bag replay and the ROS node; messages/pairing.py).
+      pair_tolerance: 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
+      skeleton_max_age: 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this
+      tf_group_window: 0.005  # seconds; TF joint transforms of one body this close form one skeleton sample
+      person: "closest"  # of several people tracked: the nearest, or the lowest id
     store:  # Where learned objects live.
       directory: "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write
-    ros:  # The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, the tick rate; unused elsewhere.
+    ros:  # The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, the tick rate (pairing: sync).
       rate_hz: 30.0  # tick rate of the node's timer; a tick longer than 1/rate_hz is counted, never queued
       color_topic: "/camera/color/image_raw"  # sensor_msgs/Image rgb8 or bgr8 (rgba8/bgra8 too)
       depth_topic: "/camera/depth/image_raw"  # sensor_msgs/Image 16UC1 mm or 32FC1 m, registered to colour
       camera_info_topic: "/camera/color/camera_info"  # sensor_msgs/CameraInfo of the colour camera
       skeleton_topic: "/body_tracking_data"  # visualization_msgs/MarkerArray (Azure Kinect body tracking)
-      color_qos: "reliable"  # reliability of the subscription
-      depth_qos: "reliable"  # reliability of the subscription
-      camera_info_qos: "reliable"  # reliability of the subscription
-      skeleton_qos: "reliable"  # reliability of the subscription
-      qos_depth: 5  # history depth (messages kept per topic) of every subscription
-      pair_tolerance: 0.02  # seconds between colour and depth stamps that still pair (as replay)
+      color_qos: "best_available"  # best_available: reliable when the publisher offers it
+      depth_qos: "best_available"  # as color_qos
+      camera_info_qos: "best_available"  # as color_qos
+      skeleton_qos: "best_available"  # as color_qos
+      qos_depth: 10  # history depth of every subscription (5 lost more reliable frames than 10 here)
       stall_timeout: 1.0  # seconds without a message before a topic is reported stalled
       warn_period: 5.0  # seconds between repeats of one warning (per topic and reason)

@@ -241,21 +241,24 @@ class StoreConfig:
     directory: str = "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write
 
 
+Reliability = Literal["best_available", "reliable", "best_effort"]
+"""QoS reliability of a subscription (best_available: whatever the publisher offers, reliable if it can)."""
+
+
 @dataclass(frozen=True)
 class RosConfig:
-    """The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, the tick rate; unused elsewhere."""
+    """The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, the tick rate (pairing: sync)."""
 
     rate_hz: float = 30.0  # tick rate of the node's timer; a tick longer than 1/rate_hz is counted, never queued
     color_topic: str = "/camera/color/image_raw"  # sensor_msgs/Image rgb8 or bgr8 (rgba8/bgra8 too)
     depth_topic: str = "/camera/depth/image_raw"  # sensor_msgs/Image 16UC1 mm or 32FC1 m, registered to colour
     camera_info_topic: str = "/camera/color/camera_info"  # sensor_msgs/CameraInfo of the colour camera
     skeleton_topic: str = "/body_tracking_data"  # visualization_msgs/MarkerArray (Azure Kinect body tracking)
-    color_qos: Literal["reliable", "best_effort"] = "reliable"  # reliability of the subscription
-    depth_qos: Literal["reliable", "best_effort"] = "reliable"  # reliability of the subscription
-    camera_info_qos: Literal["reliable", "best_effort"] = "reliable"  # reliability of the subscription
-    skeleton_qos: Literal["reliable", "best_effort"] = "reliable"  # reliability of the subscription
-    qos_depth: int = 5  # history depth (messages kept per topic) of every subscription
-    pair_tolerance: float = 0.02  # seconds between colour and depth stamps that still pair (as replay)
+    color_qos: Reliability = "best_available"  # best_available: reliable when the publisher offers it
+    depth_qos: Reliability = "best_available"  # as color_qos
+    camera_info_qos: Reliability = "best_available"  # as color_qos
+    skeleton_qos: Reliability = "best_available"  # as color_qos
+    qos_depth: int = 10  # history depth of every subscription (5 lost more reliable frames than 10 here)
     stall_timeout: float = 1.0  # seconds without a message before a topic is reported stalled
     warn_period: float = 5.0  # seconds between repeats of one warning (per topic and reason)
 
@@ -264,8 +267,6 @@ class RosConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"ros.{name} must be a finite number > 0, got {v}")
-        if not (math.isfinite(self.pair_tolerance) and self.pair_tolerance >= 0):
-            raise ValueError(f"ros.pair_tolerance must be a finite number of seconds >= 0, got {self.pair_tolerance}")
         if self.qos_depth < 1:
             raise ValueError(f"ros.qos_depth must be >= 1, got {self.qos_depth}")
         for name in ("color_topic", "depth_topic", "camera_info_topic", "skeleton_topic"):

@@ -1,0 +1,122 @@
+"""What a person or another node tells the skill over ROS: the next object's name, forget, list, learning on/off.
+
+========================= ===================== ==============================================================
+``<prefix>/label``         ``std_msgs/String``   names the next object learned (blackboard ``pending_label``)
+``<prefix>/forget``        ``std_msgs/String``   deletes one object, or every one with ``*``; the outcome is an
+                                                 event (``forgotten`` / ``forget_failed``) on ``<prefix>/event``
+``<prefix>/list``          ``std_srvs/Trigger``  ``message``: JSON list of ``{"name", "views"}``, sorted by name
+``<prefix>/set_learning``  ``std_srvs/SetBool``  sets blackboard ``learning_enabled`` (``trees/ocular_supervised.yaml``
+                                                 learns only while it is true)
+========================= ===================== ==============================================================
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+import py_trees
+from py_trees.common import Access
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.ros.publisher import topic
+
+log = logging.getLogger(__name__)
+
+LEARNING_ENABLED_KEY = "learning_enabled"
+"""The blackboard key (under the skill's namespace) ``~/set_learning`` writes."""
+
+
+def learned_objects(store: Any) -> list[dict[str, Any]]:
+    """``[{"name": ..., "views": n}, ...]`` sorted by name."""
+    return [{"name": name, "views": len(model.views)} for name, model in store.items()]
+
+
+class RosControl:
+    """Subscriptions and services of :mod:`ocular_skill.ros.control` on a node, acting on ``context``."""
+
+    def __init__(self, context: OcularContext, prefix: str = "~") -> None:
+        self.context = context
+        self.prefix = prefix
+        self.node: Any = None
+        self._entities: list[tuple[str, Any]] = []
+        self._client: py_trees.blackboard.Client | None = None
+
+    def attach(self, node: Any) -> None:
+        self.node = node
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        p = self.prefix
+        self._client = py_trees.blackboard.Client(name=f"ocular_ros_control{self.context.namespace}",
+                                                  namespace=self.context.namespace)
+        for key in ("pending_label", LEARNING_ENABLED_KEY):
+            self._client.register_key(key=key, access=Access.WRITE)
+        self._entities = [
+            ("subscription", node.create_subscription(String, topic(p, "label"), self.on_label, qos)),
+            ("subscription", node.create_subscription(String, topic(p, "forget"), self.on_forget, qos)),
+            ("service", node.create_service(Trigger, topic(p, "list"), self.on_list)),
+            ("service", node.create_service(SetBool, topic(p, "set_learning"), self.on_set_learning)),
+        ]
+
+    def detach(self) -> None:
+        node, self.node = self.node, None
+        if node is not None:
+            for kind, entity in self._entities:
+                (node.destroy_subscription if kind == "subscription" else node.destroy_service)(entity)
+        self._entities = []
+        if self._client is not None:
+            self._client.unregister(clear=False)
+            self._client = None
+
+    def _logger(self) -> Any:
+        return self.node.get_logger() if self.node is not None else log
+
+    # -- callbacks ---------------------------------------------------------------------------------------------
+    def on_label(self, msg: String) -> None:
+        name = msg.data.strip()
+        if not name:
+            self._logger().warning("label: empty name ignored")
+            return
+        self._client.set("pending_label", name, overwrite=True)  # the learning cycle checks and consumes it
+        self._logger().info(f"the next object learned will be called '{name}'")
+
+    def on_forget(self, msg: String) -> None:
+        request = msg.data.strip()
+        store = self.context.store
+        if store is None:
+            self.context.emit("forget_failed", request=request, reason="the skill is not set up (no store)")
+            return
+        names = store.names() if request == "*" else [request]
+        forgotten, missing = [], []
+        for name in names:
+            try:
+                store.delete(name)
+                forgotten.append(name)
+            except KeyError:
+                missing.append(name)
+            except (OSError, ValueError) as exc:
+                self.context.emit("forget_failed", request=name, reason=f"{type(exc).__name__}: {exc}")
+        if missing:
+            known = ", ".join(store.names()) or "none"
+            self.context.emit("forget_failed", request=request, reason=f"no such object (known: {known})")
+        if forgotten or request == "*":
+            self.context.emit("forgotten", names=forgotten)
+            self._logger().info(f"forgot {len(forgotten)} object(s): {', '.join(forgotten) or 'none'}")
+
+    def on_list(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        store = self.context.store
+        if store is None:
+            response.success, response.message = False, "the skill is not set up (no store)"
+            return response
+        response.success = True
+        response.message = json.dumps(learned_objects(store))
+        return response
+
+    def on_set_learning(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self._client.set(LEARNING_ENABLED_KEY, bool(request.data), overwrite=True)
+        response.success = True
+        response.message = f"{self.context.namespace}/{LEARNING_ENABLED_KEY} = {bool(request.data)}"
+        return response

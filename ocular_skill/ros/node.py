@@ -1,0 +1,168 @@
+"""The standalone ROS 2 node ``ocular``: a managed (lifecycle) node that ticks the skill on live topics.
+
+Transitions (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``, as Nav2's servers):
+
+- **configure**: the config (ROS parameters over ``config_file``, see :mod:`ocular_skill.ros.params`), the object
+  store (``store.directory``, loaded) and the tree file (``tree``); creates the publishers, the control topics and
+  services and the 1 Hz ``/diagnostics`` timer. A bad parameter, config or tree file fails the transition with
+  the reason logged (naming the parameter) and the node stays unconfigured.
+- **activate**: the input subscriptions and the tick timer at ``ros.rate_hz`` on the node's clock (so with
+  ``use_sim_time`` a ``/clock`` replay is deterministic). A tick that overruns its period is counted; missed
+  periods are skipped by the timer, never queued.
+- **deactivate**: stops ticking and unsubscribes; a learning cycle in progress aborts with nothing written (its
+  ``learn_aborted`` event is still published).
+- **cleanup** / **shutdown**: release the tree, the store and everything created on the node.
+
+``autostart`` (default true) walks the node to active at start-up, so ``ros2 run ocular_skill ocular_node``
+(or the ``ocular_node`` console script) just works. SIGINT ends it cleanly: the tree is stopped (a learning cycle
+aborts, the store on disk is as it was after the last commit) and the node destroyed.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import py_trees
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+
+from ocular_skill.paths import DEFAULT_TREE_FILE
+from ocular_skill.ros.params import ConfigParameters
+from ocular_skill.ros.skill import RosSkill, create_ros_subtree
+from ocular_skill.store import ObjectStore
+
+NODE_NAME = "ocular"
+
+
+class OcularNode(LifecycleNode):
+    """The managed node (see the module doc). ``autostart`` is read from the parameter unless given."""
+
+    def __init__(self, node_name: str = NODE_NAME, *, autostart: bool | None = None, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params = ConfigParameters(self)
+        self.params.declare_node_parameters()
+        self.skill: RosSkill | None = None
+        self.tree: py_trees.trees.BehaviourTree | None = None
+        self.store: ObjectStore | None = None
+        self.config: Any = None
+        self._timer: Any = None
+        self.error: str | None = None
+        """Why the last configure failed (None when it did not)."""
+        start = autostart if autostart is not None else self._autostart_parameter()
+        if start:
+            self.start()
+
+    def _autostart_parameter(self) -> bool:
+        try:
+            return bool(self.params.node_value("autostart"))
+        except ValueError as exc:
+            self.get_logger().error(str(exc))
+            return False
+
+    def start(self) -> bool:
+        """configure then activate; False (with the reason logged) when either fails."""
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            return False
+        return self.trigger_activate() == TransitionCallbackReturn.SUCCESS
+
+    # -- transitions ------------------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.error = None
+        try:
+            self.config = self.params.load()
+            tree_file = self.params.node_value("tree")
+            tree_path = Path(tree_file).expanduser() if tree_file else DEFAULT_TREE_FILE
+            if not tree_path.is_file():
+                raise ValueError(f"parameter 'tree': {tree_path} is not a file")
+            self.store = ObjectStore(self.config.store.directory)
+            self.skill = create_ros_subtree(self.config, self.store, tree=tree_path, prefix="~",
+                                            listen_on_setup=False)
+            self.tree = py_trees.trees.BehaviourTree(self.skill)
+            self.tree.setup(node=self)  # every behaviour's setup: loads the store, builds the indexes
+        except Exception as exc:
+            self.error = f"configure failed: {exc}"
+            self.get_logger().error(self.error)
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        n = len(self.store)
+        self.get_logger().info(f"configured: tree {tree_path}, store {self.store.directory} ({n} objects), "
+                               f"ticking at {self.config.ros.rate_hz:g} Hz once active")
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_activate(state)  # activates the lifecycle publishers first
+        self.skill.listen()
+        self._timer = self.create_timer(1.0 / self.config.ros.rate_hz, self._tick)
+        self.get_logger().info(f"active: listening on {', '.join(self.skill.source.topics.values())}")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_ticking()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    # -- ticking ----------------------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self.tree is not None:
+            self.tree.tick()
+
+    def _stop_ticking(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if self.skill is not None:
+            self.skill.unlisten()  # stops the tree: a learning cycle aborts, nothing half-written
+
+    def _release(self) -> None:
+        self._stop_ticking()
+        if self.tree is not None:
+            self.tree.shutdown()  # RosSkill.shutdown releases publishers, services, timers on this node
+        elif self.skill is not None:
+            self.skill.shutdown()
+        if self.skill is not None:
+            from ocular_skill.tree.loader import release_tree
+
+            release_tree(self.skill)  # blackboard clients, so a later configure can build the tree again
+        self.skill, self.tree, self.store = None, None, None
+
+    def close(self) -> None:
+        """Stop and release everything, then destroy the node (SIGINT and tests)."""
+        self._release()
+        self.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ocular_node [--ros-args ...]``: run the node until SIGINT."""
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args)
+    node = OcularNode()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.get_logger().info("shutting down")
+        node.close()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+"""The skill's frame source on live topics: colour, depth, CameraInfo and skeleton subscriptions on a host node.
+
+Frames are built by :class:`~ocular_skill.messages.pairing.FrameSync`, the same pairing and skeleton association
+as bag replay: colour and depth paired by nearest header stamp within ``sync.pair_tolerance``, the newest
+CameraInfo stamped no later than the frame, the newest skeleton at or before the frame (re-associated when the tree
+takes the frame, so a tracker that lags the camera by a few ms still counts). :meth:`RosFrameSource.latest` gives the
+newest complete frame; frames the tree had no tick for are counted as ``superseded``, never queued.
+
+A message with a wrong encoding, size or intrinsics is dropped with a warning naming the topic and the reason
+(throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
+``/diagnostics`` reports with received against expected counts, ages and stalls.
+
+Skeleton sources: ``markers`` (``visualization_msgs/MarkerArray``, Azure Kinect body tracking) is the one there is
+today; :data:`SKELETON_SOURCES` and :meth:`RosFrameSource._skeleton_for` are where another (e.g. from depth alone)
+plugs in.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+from visualization_msgs.msg import MarkerArray
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.messages.names import MessageError
+from ocular_skill.messages.pairing import FrameSync, SyncedFrame, seconds_to_ns
+from ocular_skill.messages.stamps import header_ns
+from ocular_skill.ros.stats import Throttle, TopicStats
+from ocular_skill.types import RGBDFrame, Skeleton
+
+HISTORY = 60
+"""CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz)."""
+
+SKELETON_SOURCES = ("markers",)
+"""Where the skeleton comes from: ``markers`` = a MarkerArray topic (``ros.skeleton_topic``)."""
+
+RELIABILITY = {
+    "reliable": ReliabilityPolicy.RELIABLE,
+    "best_effort": ReliabilityPolicy.BEST_EFFORT,
+    "best_available": ReliabilityPolicy.BEST_AVAILABLE,
+}
+
+
+def qos_profile(reliability: str, depth: int) -> QoSProfile:
+    """A keep-last, volatile subscription profile with the named reliability."""
+    try:
+        policy = RELIABILITY[reliability]
+    except KeyError:
+        raise ValueError(f"QoS reliability must be one of {', '.join(RELIABILITY)}, got {reliability!r}") from None
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=policy,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class RosFrameSource:
+    """``latest() -> (RGBDFrame | None, Skeleton | None)`` from subscriptions on a node (see the module doc).
+
+    :meth:`attach` binds it to a node; :meth:`listen` / :meth:`unlisten` create and destroy the subscriptions
+    (a lifecycle node does so on activate / deactivate); :meth:`detach` releases everything."""
+
+    def __init__(self, config: OcularConfig, skeleton_source: str = "markers") -> None:
+        if skeleton_source not in SKELETON_SOURCES:
+            raise ValueError(f"skeleton source must be one of {', '.join(SKELETON_SOURCES)}, got {skeleton_source!r}")
+        self.config = config
+        self.ros = config.ros
+        self.skeleton_source = skeleton_source
+        self.topics = {"colour": self.ros.color_topic, "depth": self.ros.depth_topic,
+                       "camera_info": self.ros.camera_info_topic, "skeleton": self.ros.skeleton_topic}
+        self.node: Any = None
+        self._lock = threading.Lock()
+        self._subs: list[Any] = []
+        self.throttle = Throttle(self.ros.warn_period)
+        self._reset()
+
+    def _reset(self) -> None:
+        self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY)
+        self._latest: SyncedFrame | None = None
+        self._latest_stamp_ns = 0
+        self._taken = True
+        self.frame_id = ""
+        self.superseded = 0
+        self.frames = 0
+        self.listening_since: float | None = None
+        self.stats = {kind: TopicStats(name, self.ros.stall_timeout) for kind, name in self.topics.items()}
+
+    # -- lifecycle ----------------------------------------------------------------------------------------------
+    def attach(self, node: Any) -> None:
+        self.node = node
+
+    def listen(self) -> None:
+        """Create the subscriptions (fresh statistics and pairing state)."""
+        if self.node is None:
+            raise RuntimeError("RosFrameSource.listen(): attach(node) first")
+        self.unlisten()
+        with self._lock:
+            self._reset()
+            self.listening_since = self._now()
+        r, depth, node = self.ros, self.ros.qos_depth, self.node
+        self._subs = [
+            node.create_subscription(Image, r.color_topic, self._on_color, qos_profile(r.color_qos, depth)),
+            node.create_subscription(Image, r.depth_topic, self._on_depth, qos_profile(r.depth_qos, depth)),
+            node.create_subscription(CameraInfo, r.camera_info_topic, self._on_camera_info,
+                                     qos_profile(r.camera_info_qos, depth)),
+            *self._skeleton_subscriptions(),
+        ]
+
+    def _skeleton_subscriptions(self) -> list[Any]:
+        """The subscriptions the chosen skeleton source needs (none for a source computed from the frame)."""
+        r = self.ros
+        if self.skeleton_source == "markers":
+            return [self.node.create_subscription(MarkerArray, r.skeleton_topic, self._on_markers,
+                                                  qos_profile(r.skeleton_qos, r.qos_depth))]
+        raise AssertionError(self.skeleton_source)  # checked in __init__
+
+    def unlisten(self) -> None:
+        """Destroy the subscriptions; the newest frame is forgotten (an old frame must not be ticked on later)."""
+        subs, self._subs = self._subs, []
+        if self.node is not None:
+            for sub in subs:
+                self.node.destroy_subscription(sub)
+        with self._lock:
+            self._latest = None
+            self.listening_since = None
+
+    @property
+    def listening(self) -> bool:
+        return bool(self._subs)
+
+    def detach(self) -> None:
+        self.unlisten()
+        self.node = None
+
+    # -- the FrameSource protocol -------------------------------------------------------------------------------
+    def latest(self) -> tuple[RGBDFrame | None, Skeleton | None]:
+        with self._lock:
+            synced = self._latest
+            if synced is None:
+                return None, None
+            self._taken = True
+            return synced.frame, self._skeleton_for(synced)
+
+    def _skeleton_for(self, synced: SyncedFrame) -> Skeleton | None:
+        """The frame's skeleton by the chosen source: for markers, re-associated now (a lagging tracker's sample
+        for this stamp may have arrived since the frame was paired)."""
+        found = self._sync.skeleton_at(self._latest_stamp_ns)
+        return found if found is not None else synced.skeleton
+
+    # -- callbacks ------------------------------------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9 if self.node is not None else 0.0
+
+    def _warn(self, kind: str, reason: str, detail: str = "") -> None:
+        topic = self.topics[kind]
+        if self.node is not None and self.throttle.ready((topic, reason), self._now()):
+            suppressed = self.throttle.suppressed.pop((topic, reason), 0)
+            more = f" ({suppressed} more since the last warning)" if suppressed else ""
+            self.node.get_logger().warning(f"{topic}: dropped: {reason}{': ' + detail if detail else ''}{more}")
+
+    def _on_skip(self, reason: str, stream: str, stamp_ns: int, detail: str) -> None:
+        self.stats[stream].drop(reason)
+        self._warn(stream, reason, detail)
+
+    def _receive(self, kind: str, msg: Any) -> None:
+        try:
+            stamp = header_ns(msg) * 1e-9
+        except AttributeError:
+            stamp = None
+        self.stats[kind].receive(stamp, self._now())
+
+    def _on_image(self, kind: str, msg: Image) -> None:
+        with self._lock:
+            self._receive(kind, msg)
+            try:
+                frames = self._sync.add_image(kind, msg)
+            except MessageError as exc:
+                self.stats[kind].drop(str(exc).split(";")[0])
+                self._warn(kind, str(exc))
+                return
+            except ValueError as exc:  # e.g. an RGBDFrame the intrinsics do not fit
+                self.stats[kind].drop(f"invalid frame: {exc}")
+                self._warn(kind, f"invalid frame: {exc}")
+                return
+            for synced in frames:
+                if not self._taken:
+                    self.superseded += 1
+                self._latest, self._taken = synced, False
+                self._latest_stamp_ns = seconds_to_ns(synced.frame.stamp)
+                self.frames += 1
+
+    def _on_color(self, msg: Image) -> None:
+        self.frame_id = msg.header.frame_id or self.frame_id  # the optical frame markers and points are in
+        self._on_image("colour", msg)
+
+    def _on_depth(self, msg: Image) -> None:
+        self._on_image("depth", msg)
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        with self._lock:
+            self._receive("camera_info", msg)
+            got = self._sync.add_camera_info(msg)
+            if isinstance(got, str):
+                self.stats["camera_info"].drop(f"CameraInfo invalid: {got}")
+                self._warn("camera_info", "CameraInfo invalid", got)
+
+    def _on_markers(self, msg: MarkerArray) -> None:
+        with self._lock:
+            now_ns = self.node.get_clock().now().nanoseconds if self.node is not None else 0
+            stamp = header_ns(msg.markers[0]) * 1e-9 if msg.markers else None
+            self.stats["skeleton"].receive(stamp, now_ns * 1e-9)
+            try:
+                self._sync.add_markers(msg, now_ns)
+            except MessageError as exc:
+                self.stats["skeleton"].drop(str(exc))
+                self._warn("skeleton", str(exc))
+
+    # -- health -------------------------------------------------------------------------------------------------
+    def check_stalls(self, now: float) -> list[str]:
+        """Warn (throttled) about topics without messages for ``ros.stall_timeout``; returns the stalled kinds.
+
+        CameraInfo counts as stalled only before its first message: on-change publishers send it once."""
+        since = self.listening_since
+        if since is None:
+            return []
+        stalled = []
+        for kind, st in self.stats.items():
+            if kind == "camera_info" and st.received:
+                continue
+            if st.stalled(now, since):
+                stalled.append(kind)
+                if self.node is not None and self.throttle.ready((st.topic, "stalled"), now):
+                    age = st.age(now)
+                    what = f"no message for {age:.1f} s" if age is not None else \
+                        f"no message since the node started listening {now - since:.1f} s ago"
+                    self.node.get_logger().warning(f"{st.topic}: stalled: {what}; the skill keeps ticking")
+        return stalled
+
+    def reports(self, now: float) -> dict[str, Any]:
+        """Topic kind -> :class:`~ocular_skill.ros.stats.TopicReport`."""
+        since = self.listening_since if self.listening_since is not None else now
+        with self._lock:
+            return {kind: st.report(now, since) for kind, st in self.stats.items()}

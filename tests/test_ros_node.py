@@ -1,0 +1,275 @@
+"""The lifecycle node in-process (one rclpy context, a single-threaded executor, a feeder node publishing
+synthetic frames and /clock): the fast paths of the issue's node tests. Loopback only; every wait bounded."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from ros_support import DOMAIN_ID, Camera, FrameMessages, frame_messages, raw_image, spin_until  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+
+from ocular_skill.store import ObjectStore  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+# the 1-object, 2-view synthetic session: recognise with the object 1.6-2.6 s, learn 3.4-7.4 s
+RECOGNISE = range(50, 76)
+LEARN = range(96, 150)
+
+
+@pytest.fixture(scope="module")
+def frames() -> Any:
+    from ocular_skill.sim.session import generate_session
+
+    session = generate_session(objects=1, views=2)
+    cache: dict[int, FrameMessages] = {}
+
+    def get(i: int) -> FrameMessages:
+        if i not in cache:
+            cache[i] = frame_messages(session.frame(i))
+        return cache[i]
+
+    return get
+
+
+class Harness:
+    """The node under test, a feeder (camera + /clock) and a listener, spun by one executor."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        self.store_dir = tmp_path / "objects"
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.feeder = rclpy.create_node("ocular_test_feeder", context=self.ctx)
+        self.executor.add_node(self.feeder)
+        self.camera = Camera(self.feeder)
+        self.events: list[dict] = []
+        self.objects: list[str] = []
+        self.node: Any = None
+        for name, sink in (("event", lambda m: self.events.append(json.loads(m.data))),
+                           ("object", lambda m: self.objects.append(m.data))):
+            self.feeder.create_subscription(String, f"/ocular/{name}", sink, 50)
+
+    def start(self, autostart: bool = True, **params: Any) -> Any:
+        overrides = {"use_sim_time": True, "store.directory": str(self.store_dir), **params}
+        from ocular_skill.ros.node import OcularNode
+
+        self.node = OcularNode(context=self.ctx, autostart=autostart,
+                               parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.executor.add_node(self.node)
+        return self.node
+
+    def spin(self, condition: Any, timeout: float = 5.0) -> bool:
+        return spin_until(self.executor, condition, timeout)
+
+    def ticks(self) -> int:
+        return self.node.skill.ticks.ticks if self.node.skill is not None else 0
+
+    def feed(self, m: FrameMessages, **kw: Any) -> bool:
+        """Publish one frame and its /clock; True once the node ticked after it (bounded)."""
+        n = self.ticks()
+        self.camera.publish(m, **kw)
+        return self.spin(lambda: self.ticks() > n, 2.0)
+
+    def wait_matched(self) -> None:
+        assert self.spin(self.camera.matched, 10.0), "the node's subscriptions never matched the feeder"
+
+    def call(self, srv_type: Any, name: str, request: Any) -> Any:
+        client = self.feeder.create_client(srv_type, name)
+        try:
+            assert self.spin(client.service_is_ready, 10.0), f"service {name} not available"
+            future = client.call_async(request)
+            assert self.spin(future.done, 10.0), f"service {name} did not answer"
+            return future.result()
+        finally:
+            self.feeder.destroy_client(client)
+
+    def close(self) -> None:
+        if self.node is not None:
+            self.node.close()
+        self.feeder.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def ros(tmp_path: Path) -> Any:
+    h = Harness(tmp_path)
+    yield h
+    h.close()
+
+
+def test_bad_parameter_fails_configure_naming_it(ros):
+    node = ros.start(**{"learning.views": "five"})
+    assert node._state_machine.current_state[1] == "unconfigured"
+    assert "'learning.views'" in node.error and "expected an integer" in node.error
+    node.set_parameters([Parameter("learning.views", value=3)])  # fixed: configure now succeeds
+    assert node.start() and node.config.learning.views == 3
+
+
+def test_bad_tree_and_config_files_fail_configure(ros, tmp_path):
+    node = ros.start(tree=str(tmp_path / "missing.yaml"))
+    assert node._state_machine.current_state[1] == "unconfigured" and "parameter 'tree'" in node.error
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vote:\n  windw: 3\n")
+    node.set_parameters([Parameter("tree", value=""), Parameter("config_file", value=str(bad))])
+    assert not node.start() and "vote.windw" in node.error and "did you mean 'window'" in node.error
+
+
+def test_config_file_under_parameters(ros, tmp_path):
+    cfg = tmp_path / "my.yaml"
+    cfg.write_text("learning:\n  views: 7\nvote:\n  window: 20\n")
+    node = ros.start(config_file=str(cfg), **{"vote.window": 12})
+    assert node.config.learning.views == 7  # from the file
+    assert node.config.vote.window == 12  # the ROS parameter wins
+    assert node.get_parameter("learning.views").value == 7  # and `ros2 param get` shows what runs
+
+
+def test_lifecycle_transitions_through_services(ros, frames):
+    node = ros.start(autostart=False)
+
+    def state() -> str:
+        return ros.call(GetState, "/ocular/get_state", GetState.Request()).current_state.label
+
+    def change(transition: int) -> bool:
+        return ros.call(ChangeState, "/ocular/change_state", ChangeState.Request(
+            transition=Transition(id=transition))).success
+
+    assert state() == "unconfigured"
+    assert change(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+    assert change(Transition.TRANSITION_ACTIVATE) and state() == "active"
+    ros.wait_matched()
+    for i in RECOGNISE[:5]:
+        assert ros.feed(frames(i)), "an active node ticks on /clock"
+    assert change(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+    ticks, published = node.skill.ticks.ticks, dict(node.skill.publisher.published)
+    for i in RECOGNISE[5:20]:  # half a second of frames and clock: nothing ticks, nothing is published
+        ros.camera.publish(frames(i))
+        ros.spin(lambda: False, 0.02)
+    assert node.skill.ticks.ticks == ticks and node.skill.publisher.published == published
+    assert change(Transition.TRANSITION_CLEANUP) and state() == "unconfigured" and node.skill is None
+    assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)  # again, cleanly
+
+
+def test_learns_over_topics_and_deactivate_mid_cycle_writes_nothing(ros, frames):
+    node = ros.start(**{"learning.views": 3})
+    ros.wait_matched()
+    for i in LEARN:
+        assert ros.feed(frames(i))
+        if any(e["event"] == "view_captured" for e in ros.events):
+            break
+    started = [e for e in ros.events if e["event"] == "learn_started"]
+    assert started and started[0]["total"] == 3, ros.events
+    assert node.trigger_deactivate().name == "SUCCESS"
+    assert ros.spin(lambda: any(e["event"] == "learn_aborted" for e in ros.events), 5.0), ros.events
+    aborted = next(e for e in ros.events if e["event"] == "learn_aborted")
+    assert "pre-empted" in aborted["reason"] and aborted["views"] >= 1
+    assert ObjectStore(ros.store_dir).load_all() == [] and len(ObjectStore(ros.store_dir)) == 0
+    assert not ros.store_dir.exists() or not any(ros.store_dir.iterdir())
+
+
+def test_markers_position_and_debug_image_only_while_subscribed(ros, frames):
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import Image
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    node = ros.start()
+    got: dict[str, list] = {"markers": [], "position": [], "image": []}
+    ros.feeder.create_subscription(MarkerArray, "/ocular/markers", got["markers"].append, 10)
+    ros.feeder.create_subscription(PointStamped, "/ocular/object_position", got["position"].append, 10)
+    ros.wait_matched()
+    for i in RECOGNISE[:10]:
+        assert ros.feed(frames(i))
+    assert ros.spin(lambda: got["markers"] and got["position"], 3.0)
+    assert node.skill.publisher.published.get("debug_image", 0) == 0  # nobody watches: never drawn
+    box = next(m for a in got["markers"] for m in a.markers if m.type == Marker.CUBE)
+    text = next(m for a in got["markers"] for m in a.markers if m.type == Marker.TEXT_VIEW_FACING)
+    assert box.header.frame_id == "camera_color_optical_frame" and text.text
+    p = got["position"][-1].point
+    for axis in "xyz":  # the held object's centroid lies inside the ROI box
+        c, half = getattr(box.pose.position, axis), getattr(box.scale, axis) / 2
+        assert c - half - 1e-6 <= getattr(p, axis) <= c + half + 1e-6
+    ros.feeder.create_subscription(Image, "/ocular/debug_image", got["image"].append, 2)
+    assert ros.spin(lambda: node.skill.publisher._pubs["debug_image"].get_subscription_count() > 0, 5.0)
+    for i in RECOGNISE[10:14]:
+        assert ros.feed(frames(i))
+    assert ros.spin(lambda: got["image"], 3.0)
+    img = got["image"][-1]
+    assert (img.width, img.height, img.encoding) == (640, 480, "rgb8")
+
+
+def test_bad_encoding_is_dropped_with_a_warning_and_in_diagnostics(ros, frames, capfd):
+    node = ros.start()
+    ros.wait_matched()
+    m = frames(RECOGNISE[0])
+    bad = raw_image(m.stamp_ns, np.zeros((480, 640), np.uint8), "mono8")
+    ros.camera.info.publish(m.camera_info)
+    ros.camera.color.publish(bad)
+    ros.camera.publish_clock(m.stamp_ns)
+    stats = node.skill.source.stats["colour"]
+    assert ros.spin(lambda: stats.dropped, 5.0)
+    reason = next(iter(stats.dropped))
+    assert "unsupported colour encoding 'mono8'" in reason
+    err = capfd.readouterr().err
+    assert "/camera/color/image_raw: dropped: unsupported colour encoding 'mono8'" in err
+    status = next(s for s in node.skill.diagnostic_statuses() if s.name == "ocular: input colour")
+    assert status.level == status.WARN and "1 dropped" in status.message
+
+
+def test_stalled_colour_topic_warns_and_ticking_goes_on(ros, frames, capfd):
+    node = ros.start(**{"ros.stall_timeout": 0.3})
+    ros.wait_matched()
+    for i in RECOGNISE[:3]:
+        assert ros.feed(frames(i))
+    for i in RECOGNISE[3:20]:  # the colour camera stops; depth, skeleton and /clock go on for 0.6 s
+        assert ros.feed(frames(i), color=False), "ticking must go on while a topic is stalled"
+    statuses = {s.name: s for s in node.skill.diagnostic_statuses()}
+    colour, depth = statuses["ocular: input colour"], statuses["ocular: input depth"]
+    assert colour.level == colour.WARN and colour.message.startswith("stalled: no message for")
+    assert depth.level == depth.OK
+    assert "/camera/color/image_raw: stalled" in capfd.readouterr().err
+    tick = statuses["ocular: tick"]
+    assert {kv.key: kv.value for kv in tick.values}["state"] == "active"
+
+
+def test_label_forget_list_and_set_learning(ros):
+    store = ObjectStore(ros.store_dir)
+    store.create("cup")
+    store.create("ball")
+    node = ros.start()
+
+    def listed() -> list[dict]:
+        r = ros.call(Trigger, "/ocular/list", Trigger.Request())
+        assert r.success
+        return json.loads(r.message)
+
+    assert listed() == [{"name": "ball", "views": 0}, {"name": "cup", "views": 0}]
+    forget = ros.feeder.create_publisher(String, "/ocular/forget", 10)
+    label = ros.feeder.create_publisher(String, "/ocular/label", 10)
+    assert ros.spin(lambda: forget.get_subscription_count() and label.get_subscription_count(), 10.0)
+    forget.publish(String(data="cup"))
+    assert ros.spin(lambda: any(e["event"] == "forgotten" for e in ros.events), 5.0)
+    assert next(e for e in ros.events if e["event"] == "forgotten")["names"] == ["cup"]
+    assert listed() == [{"name": "ball", "views": 0}]
+    forget.publish(String(data="nothing"))
+    assert ros.spin(lambda: any(e["event"] == "forget_failed" for e in ros.events), 5.0)
+    assert "no such object" in next(e for e in ros.events if e["event"] == "forget_failed")["reason"]
+    label.publish(String(data="mug"))
+    bb = node.skill.control._client
+    assert ros.spin(lambda: bb.exists("pending_label") and bb.get("pending_label") == "mug", 5.0)
+    r = ros.call(SetBool, "/ocular/set_learning", SetBool.Request(data=True))
+    assert r.success and bb.get("learning_enabled") is True
+    forget.publish(String(data="*"))
+    assert ros.spin(lambda: listed() == [], 5.0)
