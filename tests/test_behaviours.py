@@ -14,6 +14,7 @@ from py_trees.common import Access, Status
 from ocular_skill.behaviours.base import (
     NOT_SET_UP,
     STRICT_ENV,
+    BehaviourFailure,
     OcularBehaviour,
     OcularContext,
     is_strict,
@@ -199,6 +200,30 @@ def test_strict_mode_re_raises_programming_errors_but_not_expected_failures(ctx,
     monkeypatch.setenv(STRICT_ENV, "0")
     set_strict(None)
     assert not is_strict()
+
+
+def test_typed_reads_name_the_key_and_both_types(ctx, bb):
+    class Reader(OcularBehaviour):
+        KEYS = {"t": "r"}
+
+        def step(self):
+            return Status.SUCCESS
+
+    node = Reader(context=ctx)
+    assert node.read_as("t", float) is None  # never written
+    bb.put(t=3)
+    value = node.read_as("t", float)
+    assert value == 3.0 and isinstance(value, float)  # an int where a float is asked for, as in typing
+    for bad, message in ((True, "t is a bool, not a float"), ("3", "t is a str, not a float"),
+                         (np.zeros(2), "t is an ndarray, not a float")):
+        bb.put(t=bad)
+        with pytest.raises(BehaviourFailure, match=f"^{message}$"):
+            node.read_as("t", float)
+    bb.put(t=None)
+    with pytest.raises(BehaviourFailure, match=r"^no t$"):
+        node.require("t", float)
+    with pytest.raises(BehaviourFailure, match=r"^nothing yet$"):
+        node.require("t", float, "nothing yet")
 
 
 def test_state_is_reset_at_setup_and_setup_is_needed_where_declared(ctx):
@@ -473,10 +498,10 @@ def test_publish_unknown_periodically_and_restart_with_a_new_session(ctx, bb):
 
 
 def test_publish_rejects_an_impossible_schedule(ctx):
-    for bad in (RecognitionConfig(publish_period=0.0), RecognitionConfig(decisive_confidence=1.5)):
-        ctx.config = OcularConfig(recognition=bad)
-        with pytest.raises(ValueError, match="recognition"):
-            PublishResult(name=f"bad{id(bad)}", context=ctx)
+    for i, bad in enumerate(({"publish_period": 0.0}, {"decisive_confidence": 1.5})):
+        with pytest.raises(ValueError, match="recognition"):  # from the config section or from the behaviour
+            ctx.config = OcularConfig(recognition=RecognitionConfig(**bad))
+            PublishResult(name=f"bad{i}", context=ctx)
 
 
 def test_publish_hook_failure_is_retried(ctx, bb):

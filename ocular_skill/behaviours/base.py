@@ -95,10 +95,10 @@ class BehaviourFailure(Exception):
 
 
 def _a(type_name: str) -> str:
-    """``type_name`` with its indefinite article: "a Roi", "an RGBDFrame", "an int"."""
+    """``type_name`` with its indefinite article: "a Roi", "an RGBDFrame", "an int", "an ndarray"."""
     vowel = type_name[:1].lower() in "aeiou"
     spelled = type_name[:2].isupper() and type_name[:1] in "AEFHILMNORSX"  # an acronym read letter by letter
-    return f"{'an' if vowel or spelled else 'a'} {type_name}"
+    return f"{'an' if vowel or spelled or type_name.startswith('nd') else 'a'} {type_name}"
 
 
 @dataclass
