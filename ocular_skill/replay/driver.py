@@ -190,8 +190,9 @@ class Replayer:
 
     ``context.clock`` must be a :class:`ManualClock` and ``context.source`` a :class:`LatestFrameSource`: the
     replayer owns time and input. ``labels`` name the objects learned, in order, through ``pending_label``
-    (unnamed objects become ``object_<n>``). Before the first tick the keys it observes are cleared (a value
-    left by an earlier tree in this process would read as this tree's) and ``py_trees.trees.setup(root)`` runs.
+    (unnamed objects become ``object_<n>``). Before the first tick the keys it observes and ``pending_label``
+    are cleared (a value left by an earlier tree in this process would read as this tree's) and
+    ``py_trees.trees.setup(root)`` runs.
     """
 
     def __init__(
@@ -259,7 +260,8 @@ class Replayer:
     def _set_up_once(self) -> None:
         if self._set_up:
             return
-        for key in (*OBSERVED_KEYS, "result"):  # outputs of the tree about to run, never its input
+        # outputs of the tree about to run, and a label left unused by an earlier replay (names come from labels)
+        for key in (*OBSERVED_KEYS, "result", "pending_label"):
             py_trees.blackboard.Blackboard.unset(f"{self.context.namespace.rstrip('/')}/{key}")
         try:  # every node's setup(); a composite's own setup() does not recurse
             py_trees.trees.setup(self.root)
