@@ -47,5 +47,8 @@ setup(
     maintainer_email="ocular-skill@example.org",
     description="On-line learning and recognition of hand-held objects as a py_trees skill for ROS 2.",
     license="BSD-3-Clause",
-    entry_points={"console_scripts": [f"ocular = {PACKAGE}.cli:main", f"ocular_node = {PACKAGE}.ros.node:main"]},
+    entry_points={
+        "console_scripts": [f"ocular = {PACKAGE}.cli:main", f"ocular_node = {PACKAGE}.ros.node:main"],
+        "pytest11": [f"ocular_skill = {PACKAGE}.testing.plugin"],  # fixtures for testing trees against recordings
+    },
 )

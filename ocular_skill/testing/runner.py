@@ -1,0 +1,162 @@
+"""``replay(source, tree=...)``: tick a tree against recorded or synthetic frames through the replay driver.
+
+The frames go through :class:`ocular_skill.replay.driver.Replayer`, the loop ``ocular replay`` and
+``ocular demo`` run; this module only turns what a test has (a bag path, a synthetic session, a list of frames,
+a tree file, a builder or a tree already built) into what the driver needs.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.replay.driver import (
+    Replayer,
+    ReplayResult,
+    Speed,
+    StepInfo,
+    TreeSpec,
+    context_of,
+    make_tree,
+    replay_context,
+)
+from ocular_skill.replay.session import SessionFrame, as_session_frames, learning_matched
+
+
+class _Source:
+    """Frames to replay plus what the source implies: default labels and, for a synthetic session, its
+    learning script (views, view interval)."""
+
+    def __init__(self, frames: Iterable[SessionFrame], *, labels: tuple[str, ...] = (),
+                 learning: tuple[int, float] | None = None, reader: Any = None) -> None:
+        self.frames, self.labels, self.learning, self.reader = frames, labels, learning, reader
+
+
+def _is_synthetic(source: Any) -> bool:
+    return hasattr(source, "object_names") and hasattr(source, "views") and callable(getattr(source, "frames", None))
+
+
+def open_source(source: Any) -> _Source:
+    """Resolve ``source``: a bag path, a synthetic session (from ``generate_session``, a
+    :class:`~ocular_skill.testing.sessions.RenderedSession`, or a mapping of ``generate_session`` arguments),
+    anything with ``frames()`` (a :class:`~ocular_skill.bag.reader.BagReader`), or an iterable of frames."""
+    if isinstance(source, str | os.PathLike):
+        from ocular_skill.bag.reader import BagReader
+
+        reader = BagReader(Path(source))
+        return _Source(reader.frames(), reader=reader)
+    if isinstance(source, Mapping):
+        from ocular_skill.sim.session import generate_session
+
+        source = generate_session(**source)
+    if _is_synthetic(source):
+        return _Source(source.frames(), labels=tuple(source.object_names),
+                       learning=(int(source.views), float(source.view_interval)))
+    if callable(getattr(source, "frames", None)):
+        return _Source(as_session_frames(source.frames()), reader=source)
+    if isinstance(source, Iterable):
+        return _Source(as_session_frames(source))
+    raise TypeError(f"replay: cannot read frames from {type(source).__name__}; pass a bag path, a synthetic "
+                    "session, or an iterable of SessionFrame / (frame, skeleton) items")
+
+
+def _store_of(store: Any) -> tuple[Any, tempfile.TemporaryDirectory | None]:
+    """An ObjectStore from ``store`` (a store, a directory, or None: a fresh temporary directory)."""
+    from ocular_skill.store import ObjectStore
+
+    if store is None:
+        tmp = tempfile.TemporaryDirectory(prefix="ocular-replay-store-")
+        return ObjectStore(tmp.name), tmp
+    if isinstance(store, str | os.PathLike):
+        return ObjectStore(Path(store)), None
+    return store, None
+
+
+def replay(
+    source: Any,
+    tree: TreeSpec = None,
+    *,
+    config: OcularConfig | None = None,
+    store: Any = None,
+    labels: Iterable[str] | str | None = None,
+    registry: Any = None,
+    namespace: str = "/ocular",
+    speed: Speed = "max",
+    on_step: Callable[[StepInfo], None] | None = None,
+) -> ReplayResult:
+    """Tick ``tree`` once per frame of ``source`` (the clock set to each stamp) and return what it did.
+
+    ``source``: a rosbag2 bag (path), a synthetic session (``generate_session(...)``, the ``ocular_session``
+    fixture, or a dict of ``generate_session`` arguments), a ``BagReader``, or any iterable of
+    :class:`~ocular_skill.replay.session.SessionFrame` / ``(frame, skeleton[, truth])`` / ``RGBDFrame``.
+
+    ``tree``: None (``trees/ocular.yaml``), a YAML tree file (node types from ``registry``, default: the global
+    registry with the ``ocular_skill.behaviours`` entry points), a builder ``f(context) -> root`` given the
+    replay's context (use :func:`ocular_skill.tree.subtree.build_subtree` for the skill inside your tree), or
+    a tree already built around a skill made with ``clock=ManualClock(), source=LatestFrameSource()``.
+
+    ``config`` (not with a built tree) defaults to :class:`~ocular_skill.config.OcularConfig`; a synthetic
+    session sets ``learning.views`` / ``view_interval`` to what it was scripted with. ``store``: an
+    ``ObjectStore``, a directory, or None for a fresh temporary one (kept as long as the result). ``labels``
+    name the objects learned, in order (default: a synthetic session's object names, else ``object_<n>``).
+    """
+    src = open_source(source)
+    tmp = None
+    if isinstance(tree, _behaviour_type()):
+        if config is not None:
+            raise ValueError("replay: config= applies to a tree replay builds; a built tree has its context's "
+                             "config (pass it to create_subtree, or pass tree as a builder)")
+        root, context = tree, context_of(tree)
+        if context.store is None:
+            context.store, tmp = _store_of(store)
+        elif store is not None and store is not context.store:
+            raise ValueError("replay: the tree's skill already has a store; store= would be ignored")
+        if src.learning is not None:
+            _check_learning(context.config, *src.learning)
+    else:
+        config = config if config is not None else OcularConfig()
+        if src.learning is not None:
+            config = learning_matched(config, *src.learning)
+        object_store, tmp = _store_of(store)
+        context = replay_context(config, object_store, namespace=namespace)
+        root = make_tree(tree, context, registry=registry)
+    if labels is None:
+        labels = src.labels
+    elif isinstance(labels, str):
+        labels = (labels,)
+    result = Replayer(root, context, labels=labels).run(src.frames, speed=speed, on_step=on_step)
+    result.workdir = tmp
+    skipped = getattr(src.reader, "skipped", None)
+    if skipped:
+        result.skipped = dict(skipped)
+    return result
+
+
+def _behaviour_type() -> type:
+    import py_trees
+
+    return py_trees.behaviour.Behaviour
+
+
+def _check_learning(config: OcularConfig, views: int, view_interval: float) -> None:
+    got = (config.learning.views, config.learning.view_interval)
+    if got != (views, view_interval):
+        raise ValueError(
+            f"replay: the synthetic session is scripted for {views} views {view_interval:g} s apart, but the tree's "
+            f"skill learns {got[0]} views {got[1]:g} s apart; build it with "
+            f"config=learning_matched(config, {views}, {view_interval:g}) (ocular_skill.testing), or pass tree as "
+            "a builder f(context) and replay sets it")
+
+
+def frames_until(frames: Iterable[SessionFrame], t: float) -> Iterator[SessionFrame]:
+    """The frames of the first ``t`` seconds (since the first frame): replay a prefix of a session."""
+    t0 = None
+    for item in frames:
+        t0 = item.frame.stamp if t0 is None else t0
+        if item.frame.stamp - t0 >= t - 1e-9:
+            return
+        yield item

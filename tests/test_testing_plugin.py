@@ -1,0 +1,112 @@
+"""The pytest plugin (entry point pytest11): installed, cheap to load, fixtures that yield to a project's own, the
+bags directory option / ini key / environment variable and the per-bag parametrisation."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from ocular_skill.clock import ManualClock
+from ocular_skill.store import ObjectStore
+from ocular_skill.testing import RenderedSession
+
+pytest_plugins = ["pytester"]
+
+NO_OTHERS = ("-p", "no:dash", "-p", "no:hypothesispytest", "-p", "no:cacheprovider")
+"""Other packages' plugins, off in the inner runs: each in-process run re-imports hypothesis with assertion
+rewriting (3-4 s a run here)."""
+
+
+def test_the_plugin_is_installed_and_loads_nothing_heavy():
+    code = textwrap.dedent("""
+        import importlib.metadata, sys
+        (ep,) = [e for e in importlib.metadata.entry_points(group="pytest11") if e.name == "ocular_skill"]
+        ep.load()
+        print(ep.value, [m for m in ("numpy", "py_trees", "cv2", "open3d", "ocular_skill.config") if m in sys.modules])
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["ocular_skill.testing.plugin", "[]"]
+
+
+def test_the_fixtures(ocular_store, ocular_clock, ocular_session, ocular_blackboard, tmp_path):
+    assert isinstance(ocular_store, ObjectStore) and ocular_store.names() == []
+    assert ocular_store.directory.parent == tmp_path
+    assert isinstance(ocular_clock, ManualClock) and ocular_clock.now() == 0.0
+    assert isinstance(ocular_session, RenderedSession) and ocular_session.object_names == ("red_box",)
+    assert (ocular_session.views, ocular_session.view_interval, len(ocular_session)) == (2, 0.5, 768)
+    ocular_blackboard.storage["/x"] = 1
+    assert ocular_blackboard.storage == {"/x": 1}
+
+
+SESSION_TESTS = """
+seen = []
+
+def test_one(ocular_session):
+    seen.append(ocular_session)
+
+def test_two(ocular_session):
+    seen.append(ocular_session)
+    assert seen[0] is seen[1]  # one per test session, so suites render it once
+"""
+
+BAG_TESTS = """
+import pytest
+
+def test_each(ocular_bag):
+    assert ocular_bag.name in ("a.mcap", "b_dir")
+
+@pytest.mark.ocular_bags("a*")
+def test_some(ocular_bag):
+    assert ocular_bag.name == "a.mcap"
+
+def test_dir(ocular_bags):
+    assert [p.name for p in ocular_bags.bags()] == ["a.mcap", "b_dir"]
+    ocular_bags.path("missing.mcap")
+"""
+
+
+@pytest.fixture
+def project(pytester):
+    """A user's project: a bags directory, tests of the bag and session fixtures, and a conftest fixture named
+    like one of the plugin's."""
+    root = pytester.mkdir("bags")
+    (root / "a.mcap").write_bytes(b"")
+    (root / "b_dir").mkdir()
+    (root / "b_dir" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    (root / "notes.txt").write_text("not a bag")
+    (root / "c_dir").mkdir()  # a directory without metadata.yaml is no bag
+    pytester.makepyfile(test_bags=BAG_TESTS, test_session=SESSION_TESTS,
+                        test_mine="def test_mine(ocular_store, ocular_clock):\n    assert ocular_store == 'mine'\n")
+    pytester.makeconftest("import pytest\n\n@pytest.fixture\ndef ocular_store():\n    return 'mine'\n")
+    return root
+
+
+def test_in_a_project_bags_run_once_each_the_session_is_shared_and_own_fixtures_win(pytester, project):
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-bags", str(project), "-v", "-rs")
+    result.assert_outcomes(passed=6, skipped=1)
+    result.stdout.fnmatch_lines(["*test_each?a.mcap? PASSED*", "*test_each?b_dir? PASSED*",
+                                 "*test_some?a.mcap? PASSED*", "*bag not available*missing.mcap*"])
+    result = pytester.runpytest(*NO_OTHERS, "-p", "no:ocular_skill")  # the plugin turned off
+    result.assert_outcomes(errors=6)
+    result.stdout.fnmatch_lines(["*fixture 'ocular_clock' not found*"])
+
+
+def test_the_bags_directory_from_the_ini_or_the_environment_or_skips_saying_why(pytester, project, monkeypatch):
+    monkeypatch.delenv("OCULAR_BAGS", raising=False)
+    pytester.makeini("[pytest]\nocular_bags = bags\n")
+    pytester.runpytest(*NO_OTHERS).assert_outcomes(passed=6, skipped=1)
+    pytester.makeini("[pytest]\n")
+    monkeypatch.setenv("OCULAR_BAGS", str(project / "elsewhere"))
+    result = pytester.runpytest(*NO_OTHERS, "-rs")
+    result.assert_outcomes(passed=3, skipped=3)
+    result.stdout.fnmatch_lines(["*elsewhere*does not exist*"])
+    monkeypatch.delenv("OCULAR_BAGS")
+    result = pytester.runpytest(*NO_OTHERS, "-rs")
+    result.assert_outcomes(passed=3, skipped=3)
+    result.stdout.fnmatch_lines(["*no bags directory given (--ocular-bags DIR*"])
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-bags", str(project / "typo"))
+    assert result.ret == pytest.ExitCode.USAGE_ERROR
+    result.stderr.fnmatch_lines(["*--ocular-bags*typo: not a directory*"])
