@@ -26,13 +26,11 @@ from ocular_skill.behaviours.intake import FrameIntake
 from ocular_skill.behaviours.publish import PublishedResult, PublishResult
 from ocular_skill.behaviours.roi import Roi2D, Roi3D
 from ocular_skill.behaviours.vote import Vote
-from ocular_skill.clock import ManualClock
 from ocular_skill.config import GestureConfig, OcularConfig, RecognitionConfig, VoteConfig
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.skeleton import HandSelection
 from ocular_skill.perception.vote import Decision
 from ocular_skill.sources import LatestFrameSource
-from ocular_skill.store import ObjectStore
 from ocular_skill.tree import registry
 from ocular_skill.types import UNKNOWN, CameraIntrinsics, Ranking, RGBDFrame, Skeleton
 
@@ -95,8 +93,8 @@ def hand_of(skeleton: Skeleton, side: str = "right") -> HandSelection:
 
 
 @pytest.fixture
-def ctx(tmp_path):
-    return OcularContext(config=OcularConfig(), clock=ManualClock(), store=ObjectStore(tmp_path / "objects"),
+def ctx(ocular_clock, ocular_store):
+    return OcularContext(config=OcularConfig(), clock=ocular_clock, store=ocular_store,
                          source=LatestFrameSource(), namespace=NS)
 
 

@@ -20,8 +20,8 @@ LONG_NAME = "a" * 300 + ".yaml"  # over the usual 255-byte file-name limit
 
 
 @pytest.fixture
-def context() -> OcularContext:
-    return OcularContext(config=OcularConfig(), clock=ManualClock())
+def context(ocular_clock: ManualClock) -> OcularContext:
+    return OcularContext(config=OcularConfig(), clock=ocular_clock)
 
 
 def _tree_error(path: Path, context: OcularContext) -> YamlError:

@@ -61,9 +61,9 @@ def rng() -> np.random.Generator:
 
 
 @pytest.fixture
-def good(tmp_path: Path, rng: np.random.Generator) -> ObjectStore:
+def good(ocular_store: ObjectStore, rng: np.random.Generator) -> ObjectStore:
     """A store with 'milk' (3 views) and 'cup' (1 view) written to disk."""
-    s = ObjectStore(tmp_path / "objects")
+    s = ocular_store
     s.commit(ObjectModel("milk", views=[make_view(rng) for _ in range(3)], params=PARAMS))
     s.commit(ObjectModel("cup", views=[make_view(rng, n_orb=0)], params={}))
     return s

@@ -36,8 +36,8 @@ def test_the_shipped_trees_are_the_expected_ones():
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
-def test_every_shipped_tree_loads(path, tmp_path):
-    context = OcularContext(clock=ManualClock(), namespace="/shipped")
+def test_every_shipped_tree_loads(path, ocular_clock):
+    context = OcularContext(clock=ocular_clock, namespace="/shipped")
     root = load_tree(path, context)
     nodes = list(root.iterate())
     assert len(nodes) >= 5
