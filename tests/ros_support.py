@@ -5,10 +5,17 @@ Loopback only (tests/conftest.py sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,3 +125,75 @@ class Camera:
 
     def publish_clock(self, stamp_ns: int) -> None:
         self.clock.publish(clock_message(stamp_ns))
+
+
+# -- the small synthetic bag of the end-to-end tests ---------------------------------------------------------------
+SMALL_BAG_FRAMES = range(90, 310)
+"""3.0-10.3 s of the 1-object, 2-view synthetic session: the person stretches the arm (learn 3.4-7.4 s), then
+shows the object near the body (recognise 8.2-9.7 s). 220 frames, 7.3 s."""
+
+_small_bag: list[Path] = []
+
+
+def small_bag() -> Path:
+    """The small bag, written once per test process (``ocular synth``'s renderer and writer, a frame range of its
+    session; on /dev/shm when there is one: 0.3 GB of disk I/O saved), removed at exit."""
+    if not _small_bag:
+        from ocular_skill.bag.writer import write_session
+        from ocular_skill.sim.session import generate_session
+
+        shm = Path("/dev/shm")
+        base = Path(tempfile.mkdtemp(prefix="ocular_e2e_", dir=shm if shm.is_dir() else None))
+        atexit.register(shutil.rmtree, base, ignore_errors=True)
+        session = generate_session(objects=1, views=2)
+        path = base / "small.mcap"
+        write_session(path, (session.frame(i) for i in SMALL_BAG_FRAMES))
+        _small_bag.append(path)
+    return _small_bag[0]
+
+
+def venv_bin(name: str) -> str:
+    """A console script of the environment running the tests (``ocular``, ``ocular_node``)."""
+    path = Path(sys.executable).parent / name
+    return str(path) if path.exists() else name
+
+
+class Process:
+    """A child process with its output in a file (read while it runs), ended by SIGINT, then killed if needed."""
+
+    def __init__(self, args: list[str], log: Path) -> None:
+        self.log = log
+        self._out = open(log, "w")  # noqa: SIM115  # closed in stop()
+        self.proc = subprocess.Popen(args, stdout=self._out, stderr=subprocess.STDOUT, env=ros_env())
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def wait_output(self, text: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        return text in self.output()
+
+    def interrupt(self, timeout: float = 20.0) -> int | None:
+        """SIGINT and wait; None if it had to be killed."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+            return None
+        finally:
+            self._out.close()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.interrupt(10.0)
+        if not self._out.closed:
+            self._out.close()

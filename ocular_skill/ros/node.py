@@ -26,7 +26,7 @@ from typing import Any
 
 import py_trees
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ocular_skill.paths import DEFAULT_TREE_FILE
@@ -150,14 +150,14 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv if argv is None else argv
     rclpy.init(args=args)
     node = OcularNode()
-    executor = SingleThreadedExecutor()
+    # two threads: the subscriptions (their own callback group) take frames while the tree ticks in the other
+    executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.get_logger().info("shutting down")
         node.close()
         executor.shutdown()
         rclpy.try_shutdown()

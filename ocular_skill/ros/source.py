@@ -20,6 +20,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
@@ -71,6 +72,9 @@ class RosFrameSource:
         self.node: Any = None
         self._lock = threading.Lock()
         self._subs: list[Any] = []
+        self.group: Any = None
+        """Callback group of the subscriptions: with a multi-threaded executor frames are taken while the tree
+        ticks (the tree, the control services and the timers stay in the node's default group)."""
         self.throttle = Throttle(self.ros.warn_period)
         self._reset()
 
@@ -88,6 +92,7 @@ class RosFrameSource:
     # -- lifecycle ----------------------------------------------------------------------------------------------
     def attach(self, node: Any) -> None:
         self.node = node
+        self.group = MutuallyExclusiveCallbackGroup()
 
     def listen(self) -> None:
         """Create the subscriptions (fresh statistics and pairing state)."""
@@ -97,21 +102,23 @@ class RosFrameSource:
         with self._lock:
             self._reset()
             self.listening_since = self._now()
-        r, depth, node = self.ros, self.ros.qos_depth, self.node
+        r = self.ros
         self._subs = [
-            node.create_subscription(Image, r.color_topic, self._on_color, qos_profile(r.color_qos, depth)),
-            node.create_subscription(Image, r.depth_topic, self._on_depth, qos_profile(r.depth_qos, depth)),
-            node.create_subscription(CameraInfo, r.camera_info_topic, self._on_camera_info,
-                                     qos_profile(r.camera_info_qos, depth)),
+            self._subscribe(Image, r.color_topic, self._on_color, r.color_qos),
+            self._subscribe(Image, r.depth_topic, self._on_depth, r.depth_qos),
+            self._subscribe(CameraInfo, r.camera_info_topic, self._on_camera_info, r.camera_info_qos),
             *self._skeleton_subscriptions(),
         ]
+
+    def _subscribe(self, msg_type: Any, topic: str, callback: Any, reliability: str) -> Any:
+        return self.node.create_subscription(msg_type, topic, callback, qos_profile(reliability, self.ros.qos_depth),
+                                             callback_group=self.group)
 
     def _skeleton_subscriptions(self) -> list[Any]:
         """The subscriptions the chosen skeleton source needs (none for a source computed from the frame)."""
         r = self.ros
         if self.skeleton_source == "markers":
-            return [self.node.create_subscription(MarkerArray, r.skeleton_topic, self._on_markers,
-                                                  qos_profile(r.skeleton_qos, r.qos_depth))]
+            return [self._subscribe(MarkerArray, r.skeleton_topic, self._on_markers, r.skeleton_qos)]
         raise AssertionError(self.skeleton_source)  # checked in __init__
 
     def unlisten(self) -> None:
@@ -130,7 +137,7 @@ class RosFrameSource:
 
     def detach(self) -> None:
         self.unlisten()
-        self.node = None
+        self.node = self.group = None
 
     # -- the FrameSource protocol -------------------------------------------------------------------------------
     def latest(self) -> tuple[RGBDFrame | None, Skeleton | None]:
