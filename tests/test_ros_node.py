@@ -4,6 +4,7 @@ synthetic frames and /clock): the fast paths of the issue's node tests. Loopback
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -273,3 +274,16 @@ def test_label_forget_list_and_set_learning(ros):
     assert r.success and bb.get("learning_enabled") is True
     forget.publish(String(data="*"))
     assert ros.spin(lambda: listed() == [], 5.0)
+
+
+def test_overrunning_ticks_are_counted_never_queued(ros, frames):
+    """At 200 Hz a tick with a frame takes longer than its 5 ms period: counted as overruns, and the timer skips
+    the missed periods instead of catching up (one tick per /clock step of a frame's 33 ms, not six)."""
+    node = ros.start(**{"ros.rate_hz": 200.0})
+    ros.wait_matched()
+    for i in RECOGNISE[:12]:
+        assert ros.feed(frames(i))
+        ros.spin(lambda: False, 0.05)  # time for any queued-up ticks to show
+    stats = node.skill.ticks
+    assert stats.ticks <= 12 + 3, f"{stats.ticks} ticks for 12 clock steps: missed periods were queued"
+    assert stats.overruns >= 1 and stats.report(time.monotonic()).p95_ms > 5.0
