@@ -107,10 +107,10 @@ ros:  # The ROS 2 node and plugin (ocular_skill.ros): input topics, their QoS, t
   depth_topic: "/camera/depth/image_raw"  # sensor_msgs/Image 16UC1 mm or 32FC1 m, registered to colour
   camera_info_topic: "/camera/color/camera_info"  # sensor_msgs/CameraInfo of the colour camera
   skeleton_topic: "/body_tracking_data"  # visualization_msgs/MarkerArray (Azure Kinect body tracking)
-  color_qos: "best_available"  # best_available: reliable when the publisher offers it
-  depth_qos: "best_available"  # as color_qos
-  camera_info_qos: "best_available"  # as color_qos
-  skeleton_qos: "best_available"  # as color_qos
+  color_qos: "reliable"  # reliable kept the most frames here; best_effort for such drivers
+  depth_qos: "reliable"  # as color_qos
+  camera_info_qos: "reliable"  # as color_qos
+  skeleton_qos: "reliable"  # as color_qos
   qos_depth: 10  # history depth of every subscription (5 lost more reliable frames than 10 here)
   stall_timeout: 1.0  # seconds without a message before a topic is reported stalled
   warn_period: 5.0  # seconds between repeats of one warning (per topic and reason)

@@ -242,7 +242,8 @@ class StoreConfig:
 
 
 Reliability = Literal["best_available", "reliable", "best_effort"]
-"""QoS reliability of a subscription (best_available: whatever the publisher offers, reliable if it can)."""
+"""QoS reliability of a subscription. best_available takes what the publishers discovered when the subscription
+is created offer (reliable if none is up yet, so a best-effort camera started later is never heard)."""
 
 
 @dataclass(frozen=True)
@@ -254,10 +255,10 @@ class RosConfig:
     depth_topic: str = "/camera/depth/image_raw"  # sensor_msgs/Image 16UC1 mm or 32FC1 m, registered to colour
     camera_info_topic: str = "/camera/color/camera_info"  # sensor_msgs/CameraInfo of the colour camera
     skeleton_topic: str = "/body_tracking_data"  # visualization_msgs/MarkerArray (Azure Kinect body tracking)
-    color_qos: Reliability = "best_available"  # best_available: reliable when the publisher offers it
-    depth_qos: Reliability = "best_available"  # as color_qos
-    camera_info_qos: Reliability = "best_available"  # as color_qos
-    skeleton_qos: Reliability = "best_available"  # as color_qos
+    color_qos: Reliability = "reliable"  # reliable kept the most frames here; best_effort for such drivers
+    depth_qos: Reliability = "reliable"  # as color_qos
+    camera_info_qos: Reliability = "reliable"  # as color_qos
+    skeleton_qos: Reliability = "reliable"  # as color_qos
     qos_depth: int = 10  # history depth of every subscription (5 lost more reliable frames than 10 here)
     stall_timeout: float = 1.0  # seconds without a message before a topic is reported stalled
     warn_period: float = 5.0  # seconds between repeats of one warning (per topic and reason)

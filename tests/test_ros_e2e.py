@@ -132,7 +132,8 @@ def test_bad_parameter_value_fails_configure_with_its_name(tmp_path, listener):
                     f"store.directory:={tmp_path / 'objects'}"], tmp_path / "node.log")
     try:
         assert node.wait_output("configure failed", 60.0), node.output()
-        assert "vote.window must be >= 1, got -3" in node.output()
+        failed = next(line for line in node.output().splitlines() if "configure failed" in line)
+        assert "vote.window" in failed and "-3" in failed, failed
         time.sleep(0.5)
         assert "active: listening" not in node.output() and node.proc.poll() is None  # unconfigured, still up
     finally:

@@ -36,17 +36,22 @@ def _setup_py() -> ast.Call:
     return call
 
 
+def _sources(node: ast.expr) -> list[str]:
+    """A data_files source list: ``["a", "b"]``, ``glob("config/*.yaml")`` or a sum of them."""
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Add):
+        return _sources(node.left) + _sources(node.right)
+    if isinstance(node, ast.Call):  # glob("config/*.yaml")
+        return sorted(str(p.relative_to(REPO)) for p in REPO.glob(node.args[0].value))
+    return [ast.unparse(s).strip("f'\"").replace("{PACKAGE}", "ocular_skill") for s in node.elts]
+
+
 def _installed_data_files() -> dict[str, list[str]]:
     """setup.py data_files as destination -> sources (globs expanded)."""
     out: dict[str, list[str]] = {}
     for elt in _kw(_setup_py(), "data_files").elts:
         dest_node, src_node = elt.elts
         dest = ast.unparse(dest_node).strip("f'\"").replace("{PACKAGE}", "ocular_skill")
-        if isinstance(src_node, ast.Call):  # glob("config/*.yaml")
-            sources = sorted(str(p.relative_to(REPO)) for p in REPO.glob(src_node.args[0].value))
-        else:
-            sources = [ast.unparse(s).strip("f'\"").replace("{PACKAGE}", "ocular_skill") for s in src_node.elts]
-        out[dest] = sources
+        out[dest] = _sources(src_node)
     return out
 
 
@@ -84,3 +89,7 @@ def test_launch_file_parameters_exist():
     names = {k.value for d in overrides for k in d.keys}
     known = {p.name for p in NODE_PARAMETERS} | {f.name for f in config_fields()} | BUILTIN_PARAMETERS
     assert names and names <= known, f"unknown parameters: {names - known}"
+
+
+def test_fastdds_profile_is_installed():
+    assert "config/fastdds_shm.xml" in _installed_data_files()["share/ocular_skill/config"]

@@ -86,3 +86,22 @@ def test_ros_topic_defaults_are_the_bag_readers():
     t, r = BagTopics(), OcularConfig().ros
     assert (r.color_topic, r.depth_topic, r.camera_info_topic, r.skeleton_topic) == (
         t.color, t.depth, t.camera_info, t.skeleton)
+
+
+def test_shipped_fastdds_profile_gives_shared_memory_room_for_a_colour_frame():
+    """config/fastdds_shm.xml: the default participant uses a shared-memory segment that holds several 640x480
+    rgb8 images (the Fast DDS default of ~0.5 MB holds none) and keeps UDPv4 for other machines."""
+    import xml.etree.ElementTree as ET
+
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(PARAMETER_FILE.parent / "fastdds_shm.xml").getroot()
+    descriptors = root.iterfind(".//f:transport_descriptor", ns)
+    transports = {t.findtext("f:transport_id", namespaces=ns): t for t in descriptors}
+    kinds = {tid: t.findtext("f:type", namespaces=ns) for tid, t in transports.items()}
+    assert sorted(kinds.values()) == ["SHM", "UDPv4"]
+    shm = next(t for t in transports.values() if t.findtext("f:type", namespaces=ns) == "SHM")
+    assert int(shm.findtext("f:segment_size", namespaces=ns)) >= 4 * 640 * 480 * 3
+    (participant,) = root.iterfind(".//f:participant", ns)
+    assert participant.get("is_default_profile") == "true"
+    used = [e.text for e in participant.iterfind(".//f:userTransports/f:transport_id", ns)]
+    assert sorted(used) == sorted(transports)
