@@ -3,6 +3,11 @@
 ``config/ocular.yaml`` mirrors these dataclasses key for key (with a comment each); a YAML file may set any
 subset, and :func:`load_config` rejects unknown keys and ill-typed values with the file, line and key.
 Defaults are the 2014 OCULAR thesis' figures unless a comment says why they differ.
+
+Every field is range-checked when its section is built (so ``load_config`` and ``ocular tree check --config``
+report it at the key's line): the ranges are what the libraries accept (OpenCV's ORB asserts ``scale_factor > 1``
+and ``patch_size >= 2``, FLANN's LSH ``1 <= key_size <= 32``, ...) and what keeps a tick bounded (a huge
+``crop_min_side`` or ``nfeatures`` would allocate gigabytes per frame). NaN and infinities are refused everywhere.
 """
 
 from __future__ import annotations
@@ -15,6 +20,28 @@ from typing import Literal
 from ocular_skill.paths import DEFAULT_CONFIG_FILE as DEFAULT_CONFIG_FILE  # re-exported: the shipped defaults
 from ocular_skill.types import CUES
 from ocular_skill.yamlsupport import YamlError, build_dataclass, load_marked
+
+
+def _number(section: str, name: str, value: object, lo: float | None = None, hi: float | None = None, *,
+            lo_open: bool = False, hi_open: bool = False, why: str = "") -> None:
+    """``ValueError`` naming ``section.name`` unless ``value`` is a finite number in the given interval."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo  # type: ignore[operator]
+    if ok and hi is not None:
+        ok = value < hi if hi_open else value <= hi  # type: ignore[operator]
+    if ok:
+        return
+    if lo is not None and hi is not None:
+        interval = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    elif lo is not None:
+        interval = f"{'>' if lo_open else '>='} {lo:g}"
+    elif hi is not None:
+        interval = f"{'<' if hi_open else '<='} {hi:g}"
+    else:
+        interval = "finite"
+    raise ValueError(f"{section}.{name} must be a finite number {interval}{f' ({why})' if why else ''}, "
+                     f"got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -40,10 +67,14 @@ class RoiConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"roi.{name} must be a finite number >= 0, got {v}")
-        if self.min_points < 0:
-            raise ValueError(f"roi.min_points must be >= 0, got {self.min_points}")
-        if self.crop_min_side < 0:
-            raise ValueError(f"roi.crop_min_side must be >= 0 (0 disables upscaling), got {self.crop_min_side}")
+        for h in self.half_size:
+            _number("roi", "half_size", h, 0, 2.0, lo_open=True, why="metres; an arm's reach around the hand at most")
+        _number("roi", "min_hand_confidence", self.min_hand_confidence, 0, 1)
+        if self.voxel_size != 0:
+            _number("roi", "voxel_size", self.voxel_size, 1e-4, 0.1, why="metres, or 0 for no downsampling")
+        _number("roi", "min_points", self.min_points, 0)
+        _number("roi", "crop_min_side", self.crop_min_side, 0, 1024,
+                why="px; 0 disables upscaling; larger crops cost memory and ORB time on every frame")
 
 
 @dataclass(frozen=True)
@@ -57,6 +88,18 @@ class OrbConfig:
     patch_size: int = 15  # px patch of the oriented BRIEF descriptor
     fast_threshold: int = 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
 
+    def __post_init__(self) -> None:
+        _number("orb", "nfeatures", self.nfeatures, 1, 10_000, why="OpenCV allocates per feature and level")
+        _number("orb", "scale_factor", self.scale_factor, 1, 4, lo_open=True, why="OpenCV ORB asserts > 1")
+        _number("orb", "nlevels", self.nlevels, 1, 32)
+        total = self.scale_factor ** (self.nlevels - 1)
+        if total > 64:
+            raise ValueError(f"orb: scale_factor ** (nlevels - 1) = {total:.3g} shrinks the top pyramid level below "
+                             "a pixel (OpenCV fails); keep it <= 64")
+        _number("orb", "edge_threshold", self.edge_threshold, 0, 255)
+        _number("orb", "patch_size", self.patch_size, 2, 255, why="OpenCV ORB asserts >= 2")
+        _number("orb", "fast_threshold", self.fast_threshold, 0, 255, why="an 8-bit intensity difference")
+
 
 @dataclass(frozen=True)
 class ColourConfig:
@@ -65,6 +108,11 @@ class ColourConfig:
     hue_bins: int = 16  # bins over OpenCV hue 0..180
     saturation_bins: int = 8  # bins over saturation 0..256
     min_value: int = 30  # pixels darker than this (HSV value) are left out: their hue is noise
+
+    def __post_init__(self) -> None:
+        _number("colour", "hue_bins", self.hue_bins, 1, 180, why="OpenCV's 8-bit hue has 180 values")
+        _number("colour", "saturation_bins", self.saturation_bins, 1, 256)
+        _number("colour", "min_value", self.min_value, 0, 255)
 
 
 @dataclass(frozen=True)
@@ -84,10 +132,11 @@ class ShapeConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"shape.{name} must be a finite number > 0, got {v}")
-        if self.max_neighbours < 3:
-            raise ValueError(f"shape.max_neighbours must be >= 3 (normals need 3 points), got {self.max_neighbours}")
-        if self.max_descriptors < 0:
-            raise ValueError(f"shape.max_descriptors must be >= 0 (0: every point), got {self.max_descriptors}")
+        for name in ("normal_radius", "feature_radius"):
+            _number("shape", name, getattr(self, name), 0, 1.0, lo_open=True, why="metres")
+        _number("shape", "max_neighbours", self.max_neighbours, 3, 1000,
+                why="normals need 3 points; PFH is quadratic in them")
+        _number("shape", "max_descriptors", self.max_descriptors, 0, why="0: every point")
         if not (2 <= self.min_neighbours <= self.max_neighbours):
             raise ValueError(
                 f"shape.min_neighbours must be in [2, max_neighbours={self.max_neighbours}], got {self.min_neighbours}"
@@ -113,6 +162,20 @@ class MatchingConfig:
     shape_ratio: float = 0.9  # a 3D descriptor votes if nearer than this times the nearest of any other object
     shape_max_distance: float = 0.0  # open-set limit, sqrt chi2 of unit-mass histograms (0.18 measured; 0: off)
     min_margin: float = 0.05  # best must beat the second best by this (relative) margin, else unknown
+
+    def __post_init__(self) -> None:
+        _number("matching", "lsh_table_number", self.lsh_table_number, 1, 64)
+        _number("matching", "lsh_key_size", self.lsh_key_size, 1, 32, why="FLANN's LSH refuses other key sizes")
+        _number("matching", "lsh_multi_probe_level", self.lsh_multi_probe_level, 0, 3,
+                why="probes grow as key_size ** level")
+        _number("matching", "ratio", self.ratio, 0, 1, lo_open=True)
+        _number("matching", "max_hamming", self.max_hamming, 0, 256, why="bits of a 256-bit ORB descriptor")
+        for name in ("orb_min_score", "colour_min_score", "shape_min_score"):
+            _number("matching", name, getattr(self, name), 0, 1)
+        _number("matching", "orb_min_evidence", self.orb_min_evidence, 0)
+        _number("matching", "shape_ratio", self.shape_ratio, 0, 1, lo_open=True)
+        _number("matching", "shape_max_distance", self.shape_max_distance, 0, why="0: off")
+        _number("matching", "min_margin", self.min_margin, 0, 1, hi_open=True)
 
 
 @dataclass(frozen=True)
@@ -198,6 +261,23 @@ class LearningConfig:
     min_keypoints: int = 0  # and at least this many ORB keypoints (0: texture-poor objects are allowed)
     name_prefix: str = "object_"  # unnamed objects become object_<n>
 
+    def __post_init__(self) -> None:
+        _number("learning", "views", self.views, 1, 1000)
+        _number("learning", "view_interval", self.view_interval, 0, 3600, why="seconds")
+        _number("learning", "timeout", self.timeout, 0, 86400, lo_open=True, why="seconds")
+        if (self.views - 1) * self.view_interval >= self.timeout:
+            raise ValueError(f"learning: {self.views} views {self.view_interval:g} s apart take "
+                             f"{(self.views - 1) * self.view_interval:g} s, not less than timeout {self.timeout:g} s: "
+                             "no cycle could ever finish")
+        _number("learning", "min_points", self.min_points, 0)
+        _number("learning", "min_keypoints", self.min_keypoints, 0)
+        from ocular_skill.store import sanitise_name  # lazy: the store imports this module
+
+        try:
+            sanitise_name(f"{self.name_prefix}1")
+        except ValueError as exc:
+            raise ValueError(f"learning.name_prefix {self.name_prefix!r} cannot start an object name: {exc}") from None
+
 
 @dataclass(frozen=True)
 class RecognitionConfig:
@@ -207,6 +287,10 @@ class RecognitionConfig:
     publish_early: bool = True  # also publish as soon as the vote is decisive
     decisive_confidence: float = 0.7  # vote share that counts as decisive (0.71 = two of the three cues agree)
 
+    def __post_init__(self) -> None:
+        _number("recognition", "publish_period", self.publish_period, 0, 3600, lo_open=True, why="seconds")
+        _number("recognition", "decisive_confidence", self.decisive_confidence, 0, 1)
+
 
 @dataclass(frozen=True)
 class IntakeConfig:
@@ -214,6 +298,10 @@ class IntakeConfig:
 
     max_age: float = 0.5  # seconds; older frames are stale and the intake fails
     max_skeleton_age: float = 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+
+    def __post_init__(self) -> None:
+        _number("intake", "max_age", self.max_age, 0, 3600, lo_open=True, why="seconds")
+        _number("intake", "max_skeleton_age", self.max_skeleton_age, 0, 3600, why="seconds")
 
 
 @dataclass(frozen=True)
@@ -239,6 +327,12 @@ class StoreConfig:
     """Where learned objects live."""
 
     directory: str = "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.directory, str) or not self.directory.strip():
+            raise ValueError(f"store.directory must name a directory, got {self.directory!r}")
+        if "\0" in self.directory:
+            raise ValueError(f"store.directory must not contain a NUL byte, got {self.directory!r}")
 
 
 Reliability = Literal["best_available", "reliable", "best_effort"]
@@ -292,6 +386,11 @@ class OcularConfig:
     sync: SyncConfig = field(default_factory=SyncConfig)
     store: StoreConfig = field(default_factory=StoreConfig)
     ros: RosConfig = field(default_factory=RosConfig)
+
+    def __post_init__(self) -> None:
+        if self.learning.min_keypoints > self.orb.nfeatures:
+            raise ValueError(f"learning.min_keypoints {self.learning.min_keypoints} is more than orb.nfeatures "
+                             f"{self.orb.nfeatures} keypoints: no view could ever be taken")
 
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import reprlib
 import stat
 import types
@@ -344,4 +345,17 @@ def build_dataclass(cls: type, data: Any, what: str) -> Any:
     try:
         return cls(**kwargs)
     except (ValueError, TypeError) as exc:
-        raise YamlError(f"{what}: {exc}", *(data.where() if isinstance(data, MarkedDict) else (None,))) from None
+        where = _blamed_key(data, what, str(exc)) if isinstance(data, MarkedDict) else (None, None, None)
+        raise YamlError(f"{what}: {exc}", *where) from None
+
+
+def _blamed_key(data: MarkedDict, what: str, message: str) -> tuple[str | None, int | None, int | None]:
+    """Where a dataclass's own validation error points: the key it names (``section.key`` first, else the first
+    key named as a word), else the section itself (the culprit may be a default)."""
+    section = what.rsplit(".", 1)[-1]
+    named = [k for k in data if isinstance(k, str) and f"{section}.{k}" in message]
+    if not named:
+        hits = [(m.start(), k) for k in data if isinstance(k, str)
+                for m in [re.search(rf"\b{re.escape(k)}\b", message)] if m]
+        named = [k for _, k in sorted(hits)]
+    return data.where(named[0]) if named else data.where()
