@@ -607,3 +607,30 @@ def test_replay_takes_topic_names_and_the_sync_config(tmp_path, capsys):
     assert "Replayed 4 frames" in capsys.readouterr().out
     assert main(["replay", str(tmp_path / "bag"), "--color-topic", "rgb"]) == 2
     assert "--color-topic must be an absolute topic name" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_zstd_compressed_bags_read_back_identically_and_are_smaller(tmp_path, storage):
+    """`ocular synth`'s default: MCAP chunks (sqlite3: messages) compressed with zstd, a format ros2 bag reads."""
+    frames = session(6)
+    for i, f in enumerate(frames):  # compressible images, as rendered or real ones are (random pixels are not)
+        f.frame.color[:] = i
+        f.frame.depth[:] = 1.0 + i / 10
+    write_session(tmp_path / "plain", frames, storage=storage)
+    write_session(tmp_path / "zstd", frames, storage=storage, compression="zstd")
+    plain, packed = (sum(p.stat().st_size for p in (tmp_path / n).iterdir()) for n in ("plain", "zstd"))
+    assert packed < plain / 3
+    got = list(BagReader(tmp_path / "zstd").frames())
+    assert [g.frame.stamp for g in got] == pytest.approx([f.frame.stamp for f in frames], abs=1e-9)
+    for want, have in zip(frames, got, strict=True):
+        np.testing.assert_array_equal(have.frame.color, want.frame.color)
+        assert have.truth == want.truth
+        assert (have.skeleton and have.skeleton.user_id) == (want.skeleton and want.skeleton.user_id)
+    if storage == "mcap":  # an independent MCAP reader sees zstd chunks and the same messages
+        from mcap.records import Chunk
+        from mcap.stream_reader import StreamReader
+
+        with storage_file(tmp_path / "zstd").open("rb") as fh:
+            records = list(StreamReader(fh, emit_chunks=True, validate_crcs=True).records)
+        chunks = [r for r in records if isinstance(r, Chunk)]
+        assert chunks and {c.compression for c in chunks} == {"zstd"}

@@ -38,8 +38,11 @@ class BagWriter:
     message each, for hand-made bags (tests, tools). Connections are created on first use, so a bag only lists the
     topics it has. On an exception inside the ``with`` block the bag is still closed (readable up to that frame).
 
-    ``compression="zstd"`` (MCAP chunks / sqlite3 messages) makes bags ~3x smaller (0.5 instead of 1.5 MB per
-    640x480 frame) but writing ~2x and reading ~3x slower (benchmarks/bench_bag.py); the default is none.
+    ``compression="zstd"`` (MCAP chunks / sqlite3 messages, zstd level 3 in ``rosbags``' 1 MiB chunks; ros2 bag
+    reads both) makes bags smaller at the price of CPU: ~3x smaller on real frames (0.5 instead of 1.5 MB per 640x480
+    frame, benchmarks/bench_bag.py), only 1.43x on the noisy default synthetic session (3016 -> 2109 MB, 3.2x the
+    writing CPU); reading decompresses every chunk once per pass. The default here is none; ``ocular synth``
+    compresses by default.
     """
 
     def __init__(
