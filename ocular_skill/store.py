@@ -27,7 +27,15 @@ Loading
     ``ObjectStore(directory)`` does not touch the disk (cheap, like a py_trees behaviour's ``__init__``); the
     first access loads the directory, and :meth:`ObjectStore.load_all` (re)loads it explicitly, replacing what
     is in memory. A file that cannot be read (corrupt, truncated, foreign, wrong version, name disagreeing with
-    its file name) is skipped and reported with its path and reason; it never stops the others loading.
+    its file name) is skipped and reported with its path and reason; it never stops the others loading. Each
+    skipped file is logged once per store, however often the store is reloaded (every behaviour that needs the
+    store reloads it at setup). :meth:`ObjectStore.remove_skipped` deletes such a file.
+
+Unicode normalisation
+    Names are NFC on disk and on lookup. A file whose name is in another normalisation (``e`` + combining accent,
+    as files copied from macOS are) is renamed to the NFC name when it is loaded, so a later delete or commit
+    acts on the one file; when the NFC file exists as well, the other one is skipped as a duplicate. If the
+    rename fails (a read-only store) the file is used under its own name.
 
 One process should write a store at a time; another process's changes are seen after ``load_all()``.
 """
@@ -336,6 +344,17 @@ def _replace_file(path: Path, data: bytes) -> None:
 
 
 # -- the store -----------------------------------------------------------------------------------------------
+def _check_directory(d: Path) -> None:
+    """``NotADirectoryError`` when ``d`` or a directory above it exists as something else than a directory."""
+    if d.exists():
+        if not d.is_dir():
+            raise NotADirectoryError(f"object store {d} exists but is not a directory")
+        return
+    for parent in d.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(f"object store {d} cannot be created: {parent} is a file, not a directory")
+            return
 class ObjectStore:
     """Learned objects in ``directory`` (``~`` expanded; default :class:`StoreConfig`'s), one file each.
 
@@ -348,7 +367,9 @@ class ObjectStore:
         self._directory = Path(directory if directory is not None else StoreConfig().directory).expanduser()
         self._now = now
         self._models: dict[str, ObjectModel] = {}
+        self._files: dict[str, Path] = {}  # the file each model was read from (differs from path_for if not NFC)
         self._skipped: list[tuple[Path, str]] = []
+        self._reported: set[tuple[Path, str]] = set()  # skipped files already logged
         self._loaded = False
         self._version = 0
         self._lock = threading.RLock()
@@ -378,15 +399,16 @@ class ObjectStore:
         """(Re)load every ``*.npz`` in the directory, replacing what is in memory; return the skipped files.
 
         A missing directory is an empty store. Each unreadable file is reported as ``(path, reason)`` and
-        skipped; stale temp files left by a crash are removed. Raises ``NotADirectoryError`` if the path exists
-        but is not a directory (nothing could ever be stored there).
+        skipped; stale temp files left by a crash are removed; a file named in another Unicode normalisation is
+        renamed to its NFC name (see the module doc). Raises ``NotADirectoryError`` if the path, or a directory
+        above it, exists but is not a directory (nothing could ever be stored there).
         """
         with self._lock:
             models: dict[str, ObjectModel] = {}
+            files: dict[str, Path] = {}
             skipped: list[tuple[Path, str]] = []
             d = self._directory
-            if d.exists() and not d.is_dir():
-                raise NotADirectoryError(f"object store {d} exists but is not a directory")
+            _check_directory(d)
             if d.is_dir():
                 self._remove_stale_temps()
                 for path in sorted(d.iterdir()):
@@ -403,12 +425,41 @@ class ObjectStore:
                     except Exception as exc:  # whatever a hostile file provokes, the other files still load
                         skipped.append((path, f"unreadable ({type(exc).__name__}: {exc})"))
                         continue
-                    models[model.name] = model
+                    if model.name in models:  # the same name in two normalisations: keep the NFC-named file
+                        keep, drop = (path, files[model.name]) if path.name == file_name(model.name) \
+                            else (files[model.name], path)
+                        skipped.append((drop, f"a second file for object {model.name!r} (its name in another "
+                                              f"Unicode normalisation); the object is read from {keep}"))
+                        if keep is not path:
+                            continue
+                    models[model.name], files[model.name] = model, path
+                self._canonicalise(models, files, skipped)
             for path, reason in skipped:
-                log.warning("object store: skipped %s: %s", path, reason)
-            self._models, self._skipped, self._loaded = models, skipped, True
+                if (path, reason) not in self._reported:
+                    self._reported.add((path, reason))
+                    log.warning("object store: skipped %s: %s", path, reason)
+            self._models, self._files, self._skipped, self._loaded = models, files, skipped, True
             self._version += 1
             return list(skipped)
+
+    def _canonicalise(self, models: dict[str, ObjectModel], files: dict[str, Path],
+                      skipped: list[tuple[Path, str]]) -> None:
+        """Rename files whose names are not NFC to their NFC name (a second file of the same object is skipped)."""
+        for name, path in list(files.items()):
+            canonical = self.path_for(name)
+            if path.name == canonical.name:
+                continue
+            if os.path.lexists(canonical):  # e.g. an unreadable NFC file: neither may overwrite the other
+                skipped.append((path, f"object {name!r} belongs in {canonical.name!r}, which exists too"))
+                del models[name], files[name]
+                continue
+            try:
+                os.rename(path, canonical)
+                _fsync_directory(self._directory)
+                files[name] = canonical
+                log.info("object store: renamed %s to its NFC name %s", path, canonical.name)
+            except OSError as exc:  # read-only store: use the file where it is
+                log.info("object store: cannot rename %s to its NFC name (%s); using it as it is", path, exc)
 
     def _remove_stale_temps(self) -> None:
         cutoff = time.time() - STALE_TEMP_SECONDS  # file ages are wall-clock by nature, not behaviour timing
@@ -522,8 +573,9 @@ class ObjectStore:
         with self._lock:
             model = self.get(name)
             with contextlib.suppress(FileNotFoundError):  # already gone on disk: the goal is reached
-                self.path_for(model.name).unlink()
+                self._files.get(model.name, self.path_for(model.name)).unlink()
             del self._models[model.name]
+            self._files.pop(model.name, None)
             self._version += 1
             _fsync_directory(self._directory)
             return model
@@ -541,7 +593,27 @@ class ObjectStore:
             self._directory.mkdir(parents=True, exist_ok=True)
             _fsync_directory(self._directory.parent)
         _replace_file(path, data)
-        self._models[model.name] = model
+        old = self._files.get(model.name)
+        if old is not None and old != path:  # the object's file had a non-NFC name: the new file replaces it
+            with contextlib.suppress(FileNotFoundError):
+                old.unlink()
+        self._models[model.name], self._files[model.name] = model, path
         self._version += 1
         _fsync_directory(self._directory)
         return model
+
+    def remove_skipped(self, path: str | Path) -> tuple[Path, str]:
+        """Delete a file the last load skipped (given by path or file name); return it with the reason it was
+        skipped. ``KeyError`` naming the skipped files when ``path`` is not one of them."""
+        with self._lock:
+            self._ensure_loaded()
+            wanted = Path(path)
+            for i, (skipped, reason) in enumerate(self._skipped):
+                if wanted == skipped or (wanted.parent == Path(".") and wanted.name == skipped.name):
+                    with contextlib.suppress(FileNotFoundError):
+                        skipped.unlink()
+                    _fsync_directory(self._directory)
+                    del self._skipped[i]
+                    return skipped, reason
+            known = ", ".join(p.name for p, _ in self._skipped) or "none"
+            raise KeyError(f"{path} is not a file the store skipped (skipped: {known})")

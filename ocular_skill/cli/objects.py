@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
@@ -30,8 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("name", metavar="NAME")
     p.set_defaults(func=cmd_show)
 
-    p = actions.add_parser("delete", parents=[common], help="delete an object and its file")
-    p.add_argument("name", metavar="NAME")
+    p = actions.add_parser("delete", parents=[common],
+                           help="delete an object and its file (or an unreadable file `list` shows as skipped)")
+    p.add_argument("name", metavar="NAME", help="an object name, or the file name of a skipped file (x.npz)")
     p.set_defaults(func=cmd_delete)
 
     p = actions.add_parser("delete-view", parents=[common],
@@ -41,13 +46,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_delete_view)
 
 
+@contextlib.contextmanager
+def _quiet_store_log() -> Iterator[None]:
+    """The commands print the skipped files themselves: keep the store's log warnings from repeating them."""
+    logger = logging.getLogger("ocular_skill.store")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
 def _open(args: argparse.Namespace) -> ObjectStore:
     store = ObjectStore(args.store)
     try:
-        store.load_all()
+        with _quiet_store_log():
+            store.load_all()
     except OSError as exc:
         raise UserError(f"cannot read object store {store.directory}: {exc}") from None
     return store
+
+
+def _skipped_file(store: ObjectStore, name: str) -> tuple[Path, str] | None:
+    """The skipped file ``name`` refers to (as an object name or as the file's own name), with its reason."""
+    candidates = {name}
+    with contextlib.suppress(ValueError):
+        candidates.add(store.path_for(name).name)
+    for path, reason in store.skipped:
+        if path.name in candidates or str(path) == name:
+            return path, reason
+    return None
 
 
 def _model(store: ObjectStore, name: str) -> ObjectModel:
@@ -58,7 +87,8 @@ def _model(store: ObjectStore, name: str) -> ObjectModel:
         raise UserError(str(exc)) from None
     for skipped, reason in store.skipped:
         if skipped == path:
-            raise UserError(f"object file {path} could not be read: {reason}")
+            raise UserError(f"object file {path} could not be read: {reason} (remove it with `ocular objects "
+                            f"delete {path.name} --store {store.directory}`)")
     try:
         return store.get(name)
     except KeyError as exc:
@@ -71,6 +101,7 @@ def _print_skipped(store: ObjectStore) -> None:
         print(f"skipped {len(skipped)} file(s) that are not readable object files:")
         for path, reason in skipped:
             print(f"  {path}: {reason}")
+        print(f"  (remove one with `ocular objects delete FILE.npz --store {store.directory}`)")
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -124,6 +155,15 @@ def _flatten(params: dict, prefix: str = "") -> list[tuple[str, str]]:
 
 def cmd_delete(args: argparse.Namespace) -> int:
     store = _open(args)
+    found = _skipped_file(store, args.name)
+    if found is not None:
+        path, reason = found
+        try:
+            store.remove_skipped(path)
+        except OSError as exc:
+            raise UserError(f"cannot delete {path}: {exc}") from None
+        print(f"deleted unreadable object file {path} (it was skipped: {reason})")
+        return 0
     m = _model(store, args.name)
     path = store.path_for(m.name)
     try:
