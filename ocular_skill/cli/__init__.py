@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("demo", "replay", "synth", "play", "tree", "objects")
+SUBCOMMANDS = ("demo", "replay", "synth", "play", "tree", "objects", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

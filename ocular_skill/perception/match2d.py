@@ -180,6 +180,10 @@ class OrbIndex:
             out[:, k, :] = m.knn2(q)
         return out
 
+    def search(self, query: np.ndarray) -> np.ndarray:
+        """The nearest-neighbour search alone (no scoring): what :meth:`scores` spends its time on."""
+        return self.knn(query)
+
     def scores(self, query: np.ndarray) -> np.ndarray:
         """Per-object distinctive-match share in [0, 1] (see the module docstring), in ``objects`` order."""
         return distinctive_scores(self.knn(query), self.cfg.ratio, self.cfg.max_hamming)

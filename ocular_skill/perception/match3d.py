@@ -167,6 +167,10 @@ class ShapeIndex:
             out[s : s + block] = self._nearest(q[s : s + block])
         return out
 
+    def search(self, query: np.ndarray) -> np.ndarray:
+        """The nearest-neighbour search alone (no scoring): what :meth:`scores` spends its time on."""
+        return self.distances(query)
+
     def _nearest(self, q: np.ndarray) -> np.ndarray:
         chi2 = self.cfg.shape_metric == "chi2"
         x = np.sqrt(q) if chi2 else q

@@ -104,7 +104,15 @@ class StoreIndex:
 
     def rank_2d(self, f2d: Features2D) -> tuple[Ranking, Ranking]:
         """(ORB ranking, colour ranking) of one frame's 2D descriptors."""
-        return self.orb_index.rank(f2d.orb.descriptors), self.colour_index.rank(f2d.colour)
+        return self.rank_orb(f2d), self.rank_colour(f2d)
+
+    def rank_orb(self, f2d: Features2D) -> Ranking:
+        """The ORB ranking of one frame's 2D descriptors."""
+        return self.orb_index.rank(f2d.orb.descriptors)
+
+    def rank_colour(self, f2d: Features2D) -> Ranking:
+        """The colour ranking of one frame's 2D descriptors."""
+        return self.colour_index.rank(f2d.colour)
 
     def rank_3d(self, f3d: Features3D) -> Ranking:
         """The 3D ranking of one frame's shape descriptors."""

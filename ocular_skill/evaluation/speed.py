@@ -1,0 +1,614 @@
+"""``ocular bench speed``: where the 30 Hz budget goes, per tick and per stage, at 10 to hundreds of objects.
+
+One run per ``--objects`` value, each in a fresh process (so peak RSS is that scale's own): the built-in synthetic
+session (:mod:`ocular_skill.sim.session`, at most 8 catalogue objects learned live with ``views`` views each) is
+replayed through the default tree with :class:`~ocular_skill.replay.driver.Replayer`, exactly as ``ocular demo``
+replays it, into a store that already holds ``objects - 8`` synthetic objects (random boxes, cans and balls with
+procedural textures, rendered alone in front of the room at ``views`` turns and described by the real pipeline;
+:func:`synthetic_views`). Rendering happens outside the timed region; only ``root.tick_once()`` is a tick.
+
+Timing: ``timer="wall"`` (``time.perf_counter``) or ``"cpu"`` (``time.process_time``, all threads of the process:
+on a machine shared with other work it leaves out the time the process waited for the core). Run it under
+``taskset -c 0`` so OpenCV, Open3D and numpy use one core, as the budget assumes.
+
+What is measured (see :class:`ScaleResult`):
+
+- ticks: p50 / p95 / max of ``root.tick_once()``, overall and per mode (``learn``: a learning cycle captured or
+  committed; ``recognise``: the held gesture is recognise; ``idle``: anything else), and ticks over 33.3 ms.
+- stages: the pure functions the behaviours call, each timed where it is called (:data:`STAGES`): p50 / p95 / max
+  over the ticks in which the stage ran. ``index`` is the rebuild of the per-cue indexes after a store change.
+- per behaviour: the time inside each behaviour's ``step()``.
+- predictions per second per cue: new per-frame predictions per cue over the recognise ticks, at the session's
+  30 Hz.
+- the floor, per recognise tick, re-run on the tick's own inputs right after it (not inside the timed tick):
+  raw OpenCV ORB (``detectAndCompute`` on the same grey crop and mask), the configured matchers' search on the
+  same descriptors (``OrbIndex.search`` / ``ShapeIndex.search``, no scoring or decision) and Open3D normals +
+  FPFH on the same points. ``tick_to_floor_ratio`` = sum of recognise ticks / sum of their floors.
+- ``tree_overhead_ratio``: 1 - (time in the stage functions) / (tick time), over all ticks: what py_trees, the
+  blackboard and the behaviours' own glue cost on top of the work called directly.
+- ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
+  causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
+  recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
+- ``peak_rss_mb``: the process's peak resident memory (``ru_maxrss``) after the run, store building included.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import resource
+import shutil
+import statistics
+import tempfile
+import time
+import zlib
+from collections import defaultdict
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.vocabulary import CUES
+
+BUDGET_MS = 1000.0 / 30.0
+"""One tick at 30 Hz."""
+
+FPS = 30.0
+"""The synthetic session's frame rate."""
+
+SESSION_OBJECTS = 8
+"""Catalogue objects the synthetic session can teach live; more objects come pre-built into the store."""
+
+STAGES = ("intake", "gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d", "match_3d",
+          "vote", "publish", "index", "commit")
+"""Stage names of the table and of ``stages_ms``, in tick order."""
+
+MODES = ("learn", "recognise", "idle")
+
+
+# --------------------------------------------------------------------------------------------- synthetic store
+def synthetic_views(index: int, views: int, config: OcularConfig) -> list[Any]:
+    """``views`` :class:`~ocular_skill.types.ViewDescriptors` of synthetic object ``index``, described by the
+    real pipeline (ROI, ORB + colour, 3D) from renders of it held 1.3 m in front of the camera, turned by
+    360 / views degrees between views, over the session's room. Deterministic for ``index``."""
+    from ocular_skill.perception.pipeline import describe_2d, describe_3d, make_view
+    from ocular_skill.perception.roi import roi_2d, roi_3d
+    from ocular_skill.sim.render import Canvas
+    from ocular_skill.sim.room import render_room
+    from ocular_skill.sim.session import KINECT
+    from ocular_skill.types import RGBDFrame
+
+    rng = np.random.default_rng([zlib.crc32(b"ocular-bench-object"), index])
+    make = _random_object(rng)
+    color, depth, _ = render_room(KINECT)
+    hand = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.05, 0.15), rng.uniform(1.15, 1.45)])
+    elbow = hand + np.array([0.05, 0.22, 0.12])
+    out = []
+    start = rng.uniform(0, 2 * np.pi)
+    for v in range(views):
+        yaw = start + 2 * np.pi * v / views
+        canvas = Canvas(KINECT, color.copy(), depth.copy(), np.zeros(depth.shape, np.uint8))
+        canvas.draw([make(hand, yaw)])
+        frame = RGBDFrame(canvas.color, canvas.depth, KINECT, float(v))
+        roi = roi_3d(frame, hand, elbow, config.roi)
+        if not roi.valid:
+            continue
+        roi = roi_2d(frame, roi, config.roi)
+        f2d, f3d = describe_2d(roi, config, frame.stamp), describe_3d(roi, config, frame.stamp)
+        if len(f3d.shape) == 0:
+            continue
+        out.append(make_view(f2d, f3d, frame.stamp))
+    return out
+
+
+def _random_object(rng: np.random.Generator) -> Callable[[np.ndarray, float], Any]:
+    """A random box, can or ball 8-20 cm with a procedural texture: ``f(hand, yaw) -> primitive`` held there."""
+    from ocular_skill.sim.patterns import blotches, checker, finish, plain, print_label, stripes, texels
+    from ocular_skill.sim.shapes import LABEL_OBJECT, Box, Cylinder, Sphere
+
+    def colour() -> tuple[int, int, int]:
+        return tuple(int(c) for c in rng.integers(20, 245, 3))  # type: ignore[return-value]
+
+    def texture(h: int, w: int) -> Any:
+        kind = int(rng.integers(0, 5))
+        if kind == 0:
+            return plain(h, w, colour(), rng)
+        if kind == 1:
+            img = stripes(h, w, [colour() for _ in range(int(rng.integers(2, 5)))], rng)
+        elif kind == 2:
+            img = checker(h, w, colour(), colour(), int(rng.integers(8, 24)))
+        elif kind == 3:
+            img = blotches(h, w, colour(), colour(), rng, int(rng.integers(8, 20)), float(rng.uniform(0.45, 0.7)))
+        else:
+            img = np.full((h, w, 3), colour(), np.float32)
+            words = ["".join(chr(int(c)) for c in rng.integers(65, 91, int(rng.integers(3, 7))))]
+            img = print_label(img, rng, words, colour(), colour())
+        return finish(img)
+
+    shape = ("box", "cylinder", "sphere")[int(rng.integers(0, 3))]
+    if shape == "box":
+        size = rng.uniform([0.07, 0.08, 0.04], [0.16, 0.20, 0.12])
+        w, h, d = size
+        faces = (texture(texels(h), texels(d)), texture(texels(h), texels(d)), texture(texels(d), texels(w)),
+                 texture(texels(d), texels(w)), texture(texels(h), texels(w)), texture(texels(h), texels(w)))
+
+        def box(hand: np.ndarray, yaw: float) -> Any:
+            c = hand + np.array([0.0, -0.01, min(w, d) / 2 - 0.03])
+            return Box(tuple(float(x) for x in c), (w / 2, h / 2, d / 2), faces, yaw=yaw, label=LABEL_OBJECT)
+
+        return box
+    if shape == "cylinder":
+        dia, hgt = rng.uniform(0.06, 0.11), rng.uniform(0.08, 0.20)
+        side = texture(texels(hgt), texels(np.pi * dia))
+
+        def can(hand: np.ndarray, yaw: float) -> Any:
+            c = hand + np.array([0.0, -0.01, dia / 2 - 0.03])
+            return Cylinder(tuple(float(x) for x in c), dia / 2, hgt / 2, side, caps=colour(), yaw=yaw,
+                            label=LABEL_OBJECT)
+
+        return can
+    dia = rng.uniform(0.07, 0.14)
+    skin = texture(texels(np.pi * dia / 2), texels(np.pi * dia))
+
+    def ball(hand: np.ndarray, yaw: float) -> Any:
+        c = hand + np.array([0.0, -0.01, dia / 2 - 0.03])
+        return Sphere(tuple(float(x) for x in c), dia / 2, skin, yaw=yaw, label=LABEL_OBJECT)
+
+    return ball
+
+
+def build_pool(directory: Path, count: int, views: int, config: OcularConfig,
+               progress: Callable[[str], None] | None = None) -> list[str]:
+    """Commit synthetic objects ``synth_000`` .. into the store at ``directory`` until it holds ``count``; names."""
+    from ocular_skill.perception.pipeline import descriptor_params
+    from ocular_skill.store import ObjectModel, ObjectStore
+
+    store = ObjectStore(directory)
+    names = [f"synth_{i:03d}" for i in range(count)]
+    have = set(store.names())
+    t0 = time.monotonic()
+    for i, name in enumerate(names):
+        if name in have:
+            continue
+        store.commit(ObjectModel(name=name, views=synthetic_views(i, views, config),
+                                 params=descriptor_params(config)))
+        if progress is not None and (i + 1) % 25 == 0:
+            progress(f"  built {i + 1}/{count} synthetic objects ({time.monotonic() - t0:.0f} s)")
+    return names
+
+
+# ---------------------------------------------------------------------------------------------- instrumentation
+def _clock(timer: str) -> Callable[[], float]:
+    if timer == "wall":
+        return time.perf_counter
+    if timer == "cpu":
+        return time.process_time
+    raise ValueError(f"timer must be 'wall' or 'cpu', got {timer!r}")
+
+
+class _Probe:
+    """Timing wrappers around functions and methods, accumulating milliseconds per name for the current tick."""
+
+    def __init__(self, timer: str) -> None:
+        self.now = _clock(timer)
+        self.tick: dict[str, float] = defaultdict(float)
+        self.ran: set[str] = set()
+        self._undo: list[tuple[Any, str, Any, bool]] = []
+        self.depth = 0  # nesting of stage calls: only outermost calls count towards the direct work
+        self.direct = 0.0
+        self.captured: dict[str, Any] = {}
+
+    def wrap(self, owner: Any, attr: str, name: str, *, stage: bool = True,
+             capture: Callable[[tuple[Any, ...], Any], Any] | None = None) -> None:
+        """Replace ``owner.attr`` by a timed wrapper adding to ``tick[name]``; ``capture(args, result)`` keeps
+        a floor input in ``captured[name]``."""
+        had = attr in vars(owner) if isinstance(owner, type) else True
+        original = getattr(owner, attr)
+        probe = self
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            probe.depth += stage
+            t0 = probe.now()
+            try:
+                result = original(*args, **kwargs)
+            finally:
+                dt = (probe.now() - t0) * 1000.0
+                probe.depth -= stage
+                probe.tick[name] += dt
+                probe.ran.add(name)
+                if stage and probe.depth == 0:
+                    probe.direct += dt
+            if capture is not None:
+                probe.captured[name] = capture(args, result)
+            return result
+
+        setattr(owner, attr, timed)
+        self._undo.append((owner, attr, original, had))
+
+    def start_tick(self) -> None:
+        self.tick.clear()
+        self.ran.clear()
+        self.captured.clear()
+        self.direct = 0.0
+
+    def restore(self) -> None:
+        for owner, attr, original, had in reversed(self._undo):
+            if had:
+                setattr(owner, attr, original)
+            else:
+                delattr(owner, attr)
+        self._undo.clear()
+
+
+@contextmanager
+def _instrumented(probe: _Probe, root: Any, context: Any) -> Iterator[None]:
+    """Wrap the stage functions (module attributes and class methods the behaviours call) and every behaviour's
+    ``step``; undone on exit."""
+    from ocular_skill.behaviours import gesture as gesture_mod
+    from ocular_skill.behaviours import roi as roi_mod
+    from ocular_skill.behaviours.base import OcularBehaviour
+    from ocular_skill.perception import pipeline
+    from ocular_skill.perception.gesture import GestureClassifier
+    from ocular_skill.perception.vote import Vote
+
+    def first(args: tuple[Any, ...], result: Any) -> Any:
+        return args
+
+    try:
+        probe.wrap(context.source, "latest", "intake")
+        probe.wrap(GestureClassifier, "update", "gesture")
+        probe.wrap(gesture_mod, "hand_for_side", "gesture")
+        probe.wrap(roi_mod, "roi_3d", "roi_3d")
+        probe.wrap(roi_mod, "roi_2d", "roi_2d")
+        probe.wrap(pipeline, "extract_orb", "orb", capture=first)
+        probe.wrap(pipeline, "colour_histogram", "colour")
+        probe.wrap(pipeline, "shape_descriptors", "descriptors_3d", capture=first)
+        probe.wrap(pipeline.StoreIndex, "rank_orb", "match_2d", capture=lambda a, r: (a[0], a[1]))
+        probe.wrap(pipeline.StoreIndex, "rank_colour", "match_2d")
+        probe.wrap(pipeline.StoreIndex, "rank_3d", "match_3d", capture=lambda a, r: (a[0], a[1]))
+        probe.wrap(pipeline.StoreIndex, "refresh", "index", capture=lambda a, r: r)
+        probe.wrap(Vote, "add", "vote")
+        probe.wrap(Vote, "decide", "vote")
+        probe.wrap(context, "emit", "publish")
+        probe.wrap(context.store, "commit", "commit")
+        for node in root.iterate():
+            if isinstance(node, OcularBehaviour):
+                probe.wrap(node, "step", f"step:{node.name}", stage=False)
+        yield
+    finally:
+        probe.restore()
+
+
+class _Floor:
+    """The floor of one tick: the raw library calls on the tick's own inputs (see the module docstring)."""
+
+    def __init__(self, config: OcularConfig, timer: str) -> None:
+        import cv2
+        import open3d as o3d
+
+        from ocular_skill.perception.features2d import _orb
+
+        self.cv2, self.o3d, self.config = cv2, o3d, config
+        self.orb = _orb(config.orb)
+        self.now = _clock(timer)
+
+    def _time(self, fn: Callable[[], Any]) -> float:
+        t0 = self.now()
+        fn()
+        return (self.now() - t0) * 1000.0
+
+    def measure(self, captured: dict[str, Any]) -> dict[str, float]:
+        """Milliseconds of each raw call whose input this tick captured."""
+        out: dict[str, float] = {}
+        cv2, o3d = self.cv2, self.o3d
+        if "orb" in captured:
+            crop, mask = captured["orb"][0], captured["orb"][1]
+            if crop.size and (mask is None or mask.any()):
+                out["orb"] = self._time(lambda: self.orb.detectAndCompute(cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY),
+                                                                          mask))
+        if "match_2d" in captured:
+            index, f2d = captured["match_2d"]
+            q = f2d.orb.descriptors if hasattr(f2d, "orb") else f2d
+            out["orb_search"] = self._time(lambda: index.orb_index.search(q))
+        if "descriptors_3d" in captured:
+            points = np.asarray(captured["descriptors_3d"][0], np.float64)
+            s = self.config.shape
+            if len(points) >= 10:
+                def fpfh() -> None:
+                    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+                    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=s.normal_radius,
+                                                                              max_nn=s.max_neighbours))
+                    o3d.pipelines.registration.compute_fpfh_feature(
+                        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=s.feature_radius, max_nn=s.max_neighbours))
+
+                out["fpfh"] = self._time(fpfh)
+        if "match_3d" in captured:
+            index, f3d = captured["match_3d"]
+            out["shape_search"] = self._time(lambda: index.shape_index.search(f3d.shape))
+        return out
+
+
+# ---------------------------------------------------------------------------------------------------- results
+def _stats(values: Sequence[float]) -> dict[str, float]:
+    """p50 / p95 / max (0 for no values)."""
+    if not len(values):
+        return {"p50": 0.0, "p95": 0.0, "max": 0.0}
+    a = np.asarray(values, np.float64)
+    return {"p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+
+
+@dataclass
+class ScaleResult:
+    """The figures of one run at one store size (``to_dict`` is what ``--json`` holds per scale)."""
+
+    objects: int
+    views: int
+    frames: int
+    timer: str
+    ticks: dict[str, list[float]] = field(default_factory=dict)  # mode -> tick ms
+    stages: dict[str, list[float]] = field(default_factory=dict)  # stage -> ms in the ticks it ran
+    behaviours: dict[str, dict[str, list[float]]] = field(default_factory=dict)  # mode -> behaviour -> ms per tick
+    predictions: dict[str, int] = field(default_factory=dict)
+    recognise_ticks: int = 0
+    floor_parts: dict[str, list[float]] = field(default_factory=dict)
+    floor_ticks: list[float] = field(default_factory=list)
+    floored_ticks: list[float] = field(default_factory=list)
+    direct_ms: float = 0.0
+    steps_ms: float = 0.0
+    tick_ms_total: float = 0.0
+    commits_ms: list[float] = field(default_factory=list)
+    match_ticks: list[float] = field(default_factory=list)
+    decision_latency_s: float | None = None
+    fused_macro_f1: float | None = None
+    cue_macro_f1: dict[str, float | None] = field(default_factory=dict)
+    peak_rss_mb: float = 0.0
+    setup_s: float = 0.0
+    store_objects: int = 0
+    store_descriptors: dict[str, int] = field(default_factory=dict)
+    answers: int = 0
+
+    @property
+    def all_ticks(self) -> list[float]:
+        return [t for mode in MODES for t in self.ticks.get(mode, [])]
+
+    def summary(self) -> dict[str, Any]:
+        """The issue's JSON figures for this scale."""
+        ticks = self.all_ticks
+        floor_total = sum(self.floor_ticks)
+        return {
+            "tick_ms": _stats(ticks),
+            "over_budget": int(sum(t > BUDGET_MS for t in ticks)),
+            "stages_ms": {s: {k: v for k, v in _stats(self.stages.get(s, [])).items() if k != "max"}
+                          for s in STAGES},
+            "predictions_per_s": {c: self.predictions.get(c, 0) / (self.recognise_ticks / FPS)
+                                  if self.recognise_ticks else 0.0 for c in CUES},
+            "floor_ms": {**{k: statistics.median(v) for k, v in sorted(self.floor_parts.items()) if v},
+                         "tick": statistics.median(self.floor_ticks) if self.floor_ticks else 0.0},
+            "tick_to_floor_ratio": sum(self.floored_ticks) / floor_total if floor_total > 0 else None,
+            "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
+            "peak_rss_mb": self.peak_rss_mb,
+            "commit_ms": max(self.commits_ms) if self.commits_ms else None,
+            "decision_latency_s": self.decision_latency_s,
+        }
+
+    def scale_row(self) -> dict[str, Any]:
+        return {"objects": self.objects, "views": self.views, "tick_ms_p95": _stats(self.all_ticks)["p95"],
+                "match_ms_p95": _stats(self.match_ticks)["p95"]}
+
+
+def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int = 0, timer: str = "wall",
+              config: OcularConfig | None = None, pool: Path | None = None) -> ScaleResult:
+    """Replay the synthetic session into a store of ``objects`` objects and time every tick (module docstring).
+
+    ``pool``: a store directory holding at least ``objects - 8`` synthetic objects (:func:`build_pool`); built
+    in a temporary directory when None.
+    """
+    from ocular_skill.behaviours.base import OcularBehaviour
+    from ocular_skill.replay.driver import Replayer, make_tree, replay_context
+    from ocular_skill.replay.session import learning_matched
+    from ocular_skill.sim.session import generate_session
+    from ocular_skill.store import ObjectStore
+
+    if objects < 1 or views < 1:
+        raise ValueError(f"objects and views must be >= 1, got {objects} and {views}")
+    config = learning_matched(config if config is not None else OcularConfig(), views)
+    live = min(objects, SESSION_OBJECTS)
+    extra = objects - live
+    session = generate_session(objects=live, views=views, seed=seed)
+    n = session.n_frames if frames is None else max(1, min(frames, session.n_frames))
+    result = ScaleResult(objects=objects, views=views, frames=n, timer=timer)
+    with tempfile.TemporaryDirectory(prefix="ocular-bench-speed-") as tmp:
+        store_dir = Path(tmp) / "store"
+        store_dir.mkdir()
+        if extra:
+            source = pool if pool is not None else Path(tmp) / "pool"
+            names = build_pool(source, extra, views, config) if pool is None else \
+                [f"synth_{i:03d}" for i in range(extra)]
+            from ocular_skill.store import file_name
+
+            for name in names:
+                shutil.copy2(source / file_name(name), store_dir / file_name(name))
+        store = ObjectStore(store_dir)
+        context = replay_context(config, store)
+        root = make_tree(None, context)
+        replayer = Replayer(root, context, labels=session.object_names)
+        probe = _Probe(timer)
+        floor = _Floor(config, timer)
+        modes: list[str] = []
+        pending_commit: list[float] = []
+        mode_of_tick: dict[str, list[float]] = {m: [] for m in MODES}
+        stage_values: dict[str, list[float]] = defaultdict(list)
+        behaviour_values: dict[str, dict[str, list[float]]] = {m: defaultdict(list) for m in MODES}
+        steps = [node.name for node in root.iterate() if isinstance(node, OcularBehaviour)]
+        t_setup = time.perf_counter()
+        replayer._set_up_once()  # what run() does first (once): timed apart, so setup is not a tick
+        result.setup_s = time.perf_counter() - t_setup
+        tick_times: list[float] = []
+        original_tick = root.tick_once
+
+        def timed_tick() -> None:
+            probe.start_tick()
+            t0 = probe.now()
+            original_tick()
+            tick_times.append((probe.now() - t0) * 1000.0)
+
+        with _instrumented(probe, root, context):
+            root.tick_once = timed_tick  # type: ignore[method-assign]
+            try:
+                def on_step(info: Any) -> None:
+                    rec = info.record
+                    mode = "learn" if rec.learning is not None else "recognise" if rec.mode == "recognise" else "idle"
+                    modes.append(mode)
+                    dt = tick_times[-1]
+                    mode_of_tick[mode].append(dt)
+                    result.tick_ms_total += dt
+                    result.direct_ms += probe.direct
+                    for s in STAGES:
+                        if s in probe.ran:
+                            stage_values[s].append(probe.tick[s])
+                    for name in steps:
+                        behaviour_values[mode][name].append(probe.tick.get(f"step:{name}", 0.0))
+                    result.steps_ms += sum(v for k, v in probe.tick.items() if k.startswith("step:"))
+                    if "commit" in probe.ran:
+                        pending_commit.append(probe.tick["commit"])
+                    if probe.captured.get("index") and pending_commit:
+                        result.commits_ms.append(pending_commit.pop() + probe.tick["index"])
+                        pending_commit.clear()
+                    match = probe.tick.get("match_2d", 0.0) + probe.tick.get("match_3d", 0.0)
+                    if "match_2d" in probe.ran or "match_3d" in probe.ran:
+                        result.match_ticks.append(match)
+                    if mode == "recognise":
+                        result.recognise_ticks += 1
+                        for cue in CUES:
+                            if getattr(rec, cue) is not None:
+                                result.predictions[cue] = result.predictions.get(cue, 0) + 1
+                        parts = floor.measure(probe.captured)
+                        if parts:
+                            for k, v in parts.items():
+                                result.floor_parts.setdefault(k, []).append(v)
+                            result.floor_ticks.append(sum(parts.values()))
+                            result.floored_ticks.append(dt)
+
+                frames_iter = (session.frame(i) for i in range(n))
+                replay = replayer.run(frames_iter, on_step=on_step)
+            finally:
+                root.tick_once = original_tick  # type: ignore[method-assign]
+        result.ticks = mode_of_tick
+        result.stages = dict(stage_values)
+        result.behaviours = {m: dict(v) for m, v in behaviour_values.items()}
+        result.commits_ms += pending_commit  # a commit with no recognition tick after it (end of the run)
+        result.answers = len(replay.answers)
+        evaluation = replay.evaluation
+        if evaluation is not None:
+            result.decision_latency_s = evaluation.latency.mean
+            result.fused_macro_f1 = evaluation.fused.macro_f1
+            result.cue_macro_f1 = {c: evaluation.systems[c].macro_f1 for c in CUES}
+        result.store_objects = len(store)
+        result.store_descriptors = {
+            "orb": int(sum(len(v.orb) for _, m in store.items() for v in m.views)),
+            "shape": int(sum(len(v.shape) for _, m in store.items() for v in m.views)),
+        }
+    result.peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return result
+
+
+def _run_scale_child(kwargs: dict[str, Any]) -> ScaleResult:
+    return run_scale(**kwargs)
+
+
+def run_speed(objects: Sequence[int], views: int = 10, *, frames: int | None = None, seed: int = 0,
+              timer: str = "wall", config: OcularConfig | None = None, isolate: bool = True,
+              progress: Callable[[str], None] | None = print) -> list[ScaleResult]:
+    """:func:`run_scale` at every store size in ``objects`` (each in a fresh spawned process when ``isolate``,
+    so each peak RSS is its own); the synthetic objects are built once and shared."""
+    if not objects:
+        raise ValueError("objects: give at least one store size")
+    config = config if config is not None else OcularConfig()
+    say = progress or (lambda _msg: None)
+    results: list[ScaleResult] = []
+    with tempfile.TemporaryDirectory(prefix="ocular-bench-pool-") as tmp:
+        pool = Path(tmp)
+        need = max(objects) - SESSION_OBJECTS
+        if need > 0:
+            say(f"building {need} synthetic objects x {views} views for the larger stores ...")
+            t0 = time.monotonic()
+            build_pool(pool, need, views, config, progress=say)
+            say(f"  done in {time.monotonic() - t0:.0f} s")
+        for n in objects:
+            say(f"running the session with {n} objects x {views} views ({timer} time) ...")
+            kwargs = {"objects": n, "views": views, "frames": frames, "seed": seed, "timer": timer,
+                      "config": config, "pool": pool}
+            if isolate:
+                with multiprocessing.get_context("spawn").Pool(1) as workers:
+                    results.append(workers.apply(_run_scale_child, (kwargs,)))
+            else:
+                results.append(run_scale(**kwargs))
+    return results
+
+
+def report_json(results: Sequence[ScaleResult]) -> dict[str, Any]:
+    """The issue's JSON: the figures of the first scale, and the scale table over all of them."""
+    out = results[0].summary()
+    out["objects_scale"] = [r.scale_row() for r in results]
+    return out
+
+
+def _fmt(v: float | None, spec: str = ".1f") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def format_report(results: Sequence[ScaleResult]) -> str:
+    """The printed tables: the first scale in detail, then the scale table."""
+    r = results[0]
+    s = r.summary()
+    lines = [f"ocular bench speed: {r.objects} objects x {r.views} views ({r.store_objects} in the store; "
+             f"{r.store_descriptors.get('orb', 0)} ORB / {r.store_descriptors.get('shape', 0)} 3D descriptors), "
+             f"{r.frames} frames, {r.timer} time, budget {BUDGET_MS:.1f} ms; setup {r.setup_s:.1f} s"]
+    lines.append(f"{'ticks':<12}{'n':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}{'> 33 ms':>9}")
+    for mode in (*MODES, "all"):
+        values = r.all_ticks if mode == "all" else r.ticks.get(mode, [])
+        st = _stats(values)
+        over = sum(t > BUDGET_MS for t in values)
+        lines.append(f"{mode:<12}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}{over:>9}")
+    lines.append("")
+    lines.append(f"{'stage':<16}{'ticks':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}")
+    for stage in STAGES:
+        values = r.stages.get(stage, [])
+        st = _stats(values)
+        lines.append(f"{stage:<16}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}")
+    lines.append("")
+    lines.append("per behaviour, ms per tick (mean / p95):" + "".join(f"{m:>18}" for m in MODES))
+    names = list(next(iter(r.behaviours.values()), {}))
+    for name in names:
+        cells = []
+        for mode in MODES:
+            a = np.asarray(r.behaviours.get(mode, {}).get(name) or [0.0])
+            cells.append(f"{a.mean():9.2f}{np.percentile(a, 95):9.2f}")
+        lines.append(f"  {name:<38}" + "".join(cells))
+    lines.append("")
+    pps = ", ".join(f"{c} {v:.1f}" for c, v in s["predictions_per_s"].items())
+    lines.append(f"predictions per second while recognising: {pps}")
+    floor = ", ".join(f"{k} {v:.2f}" for k, v in s["floor_ms"].items())
+    lines.append(f"floor (median ms): {floor}; recognise ticks / floor = {_fmt(s['tick_to_floor_ratio'], '.2f')}")
+    lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
+                 f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')})")
+    lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
+                 f"peak RSS {s['peak_rss_mb']:.0f} MB")
+    f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
+    lines.append(f"decision latency {_fmt(s['decision_latency_s'], '.2f')} s; fused macro F1 "
+                 f"{_fmt(r.fused_macro_f1, '.2f')} ({f1}); {r.answers} answers")
+    lines.append("")
+    lines.append(f"{'objects':>8}{'views':>7}{'tick p50':>10}{'tick p95':>10}{'tick max':>10}{'> 33 ms':>9}"
+                 f"{'match p50':>11}{'match p95':>11}{'RSS MB':>8}{'commit ms':>11}")
+    for x in results:
+        t, m = _stats(x.all_ticks), _stats(x.match_ticks)
+        over = sum(v > BUDGET_MS for v in x.all_ticks)
+        commit = max(x.commits_ms) if x.commits_ms else None
+        lines.append(f"{x.objects:>8}{x.views:>7}{t['p50']:>10.2f}{t['p95']:>10.2f}{t['max']:>10.2f}{over:>9}"
+                     f"{m['p50']:>11.2f}{m['p95']:>11.2f}{x.peak_rss_mb:>8.0f}{_fmt(commit):>11}")
+    return "\n".join(lines)
+
