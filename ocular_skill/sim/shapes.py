@@ -115,14 +115,15 @@ class Sphere(Primitive):
         ir = 1.0 / self.radius
         nx, ny, nz = (x - cx) * ir, (y - cy) * ir, (z - cz) * ir  # exact unit normals on the surface
         lam = nx * _LX + ny * _LY + nz * _LZ
-        if self.texture.h == 1 and self.texture.w == 1:
-            return lit_solid(tuple(self.texture.image[0, 0]), lam)
+        tex = as_texture(self.texture)  # a Texture since __post_init__; the call keeps the type exact
+        if tex.h == 1 and tex.w == 1:
+            return lit_solid(tuple(tex.image[0, 0]), lam)
         co, si = _rot_y(self.yaw)
         lx = co * nx - si * nz  # R_y(yaw)^T n
         lz = si * nx + co * nz
         u = np.arctan2(lx, -lz) * (1 / (2 * np.pi)) + 0.5
         v = np.arcsin(np.clip(ny, -1, 1)) * (1 / np.pi) + 0.5
-        return lit(self.texture.sample(u, v), lam)
+        return lit(tex.sample(u, v), lam)
 
 
 @dataclass
@@ -314,7 +315,7 @@ class Box(Primitive):
             if (ax == 2 and sg > 0) or (ax == 0 and sg < 0):
                 u = 1.0 - u  # keep the texture unmirrored seen from outside
             v = q[m, va] / (2 * self.half[va]) + 0.5
-            albedo[m] = self.faces[f].sample(u, v)
+            albedo[m] = as_texture(self.faces[f]).sample(u, v)
             nl[m, ax] = sg
         n = np.stack([co * nl[:, 0] + si * nl[:, 2], nl[:, 1], -si * nl[:, 0] + co * nl[:, 2]], axis=1)
         return lit_normals(albedo, n)
@@ -370,7 +371,7 @@ class Cylinder(Primitive):
         nl = np.where(on_cap[:, None], np.stack([0 * qx, np.sign(py), 0 * qx], axis=1), unit(radial))
         u = np.arctan2(qx, -qz) * (1 / (2 * np.pi)) + 0.5
         v = py * (1 / (2 * self.half_height)) + 0.5
-        albedo = self.side.sample(u, v)
+        albedo = as_texture(self.side).sample(u, v)
         albedo[on_cap] = np.asarray(self.caps, _F)
         n = np.stack([co * nl[:, 0] + si * nl[:, 2], nl[:, 1], -si * nl[:, 0] + co * nl[:, 2]], axis=1)
         return lit_normals(albedo, n)
@@ -409,4 +410,4 @@ class Plane(Primitive):
         p = np.stack([x, y, z], axis=1) - np.asarray(self.point, _F)
         u = (p @ np.asarray(self.u_axis, _F)) / self.tile[0]
         v = (p @ np.asarray(self.v_axis, _F)) / self.tile[1]
-        return lit_normals(self.texture.sample(u, v), np.broadcast_to(self._n, p.shape))
+        return lit_normals(as_texture(self.texture).sample(u, v), np.broadcast_to(self._n, p.shape))
