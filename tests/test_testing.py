@@ -31,8 +31,9 @@ TREES = REPO / "trees"
 
 @pytest.fixture(scope="module")
 def full_run(ocular_session):
-    """The default tree over the whole small session (one object, 2 views; about 11 s of ticking)."""
-    return replay(ocular_session)
+    """The default tree over the first 10 s of the small session (one object, 2 views): shown before it is
+    learned, learned, shown again (the whole session is replayed by tests/test_testing_example.py)."""
+    return replay(ocular_session, until=10.0)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +51,7 @@ def interval(session, gesture: str, obj: str | None, after: float = 0.0):
 
 def test_the_small_session_is_learned_and_named_through_the_default_tree(full_run, ocular_session):
     r = full_run
-    assert r.frames == len(ocular_session) == 768 and r.t0 == 0.0
+    assert r.frames == 300 and r.t0 == 0.0 and r.timeline.records[-1].t < 10.0
     assert r.learned == ["red_box"]  # the session's names are the default labels
     learn = interval(ocular_session, "learn", "red_box")
     learned = r.learned_at("red_box")
@@ -76,7 +77,7 @@ def test_the_small_session_is_learned_and_named_through_the_default_tree(full_ru
 def test_answers_and_events_are_in_session_time_like_the_timeline(full_run):
     r = full_run
     published = [(rec.t, rec.published) for rec in r.timeline.records if rec.published is not None]
-    assert [(a.t, a.name) for a in r.answers] == published and len(published) > 10
+    assert [(a.t, a.name) for a in r.answers] == published and len(published) >= 4
     assert r.of_kind("answer") == r.of_kind(EventKind.ANSWER)  # a kind compares equal to its name
     captured = [e.data["stamp"] for e in r.of_kind(EventKind.VIEW_CAPTURED)]
     assert [e.t for e in r.of_kind(EventKind.VIEW_CAPTURED)] == pytest.approx(np.array(captured) - r.t0)

@@ -86,6 +86,7 @@ def replay(
     registry: Any = None,
     namespace: str = "/ocular",
     speed: Speed = "max",
+    until: float | None = None,
     on_step: Callable[[StepInfo], None] | None = None,
 ) -> ReplayResult:
     """Tick ``tree`` once per frame of ``source`` (the clock set to each stamp) and return what it did.
@@ -103,8 +104,11 @@ def replay(
     session sets ``learning.views`` / ``view_interval`` to what it was scripted with. ``store``: an
     ``ObjectStore``, a directory, or None for a fresh temporary one (kept as long as the result). ``labels``
     name the objects learned, in order (default: a synthetic session's object names, else ``object_<n>``).
+    ``until``: replay only the first ``until`` seconds. ``on_step`` is called after every tick.
     """
     src = open_source(source)
+    if until is not None:
+        src.frames = frames_until(src.frames, until)
     tmp = None
     if isinstance(tree, _behaviour_type()):
         if config is not None:
