@@ -5,7 +5,8 @@ Runs three processes on loopback: ``ocular_node`` (``use_sim_time``, an empty te
 --clock`` and a listener here that reads ``/diagnostics`` and the node's answers, and samples the node's CPU time
 from ``/proc``. Without ``--bag`` it renders the default synthetic session (3 objects x 5 views, 65 s) first.
 
-    .venv/bin/python benchmarks/bench_node.py [--bag B] [--rate 1] [--fastdds-profile config/fastdds_shm.xml]
+    .venv/bin/python benchmarks/bench_node.py [--bag B] [--rate 1] [--fastdds-profile config/fastdds_shm.xml] \
+        [-p ros.color_qos:=best_effort ...]
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=1.0, help="ocular play --rate (default 1: real time)")
     p.add_argument("--fastdds-profile", type=Path, help="FASTRTPS_DEFAULT_PROFILES_FILE for the node and the player")
     p.add_argument("--domain", type=int, default=48, help="ROS_DOMAIN_ID (default 48)")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="a node parameter, e.g. -p ros.color_qos:=best_effort (repeatable)")
     args = p.parse_args()
     os.environ.update(ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     if args.fastdds_profile:
@@ -49,20 +52,21 @@ def main() -> int:
             bag = work / "session.mcap"
             print(f"rendering the default synthetic session into {bag} ...", flush=True)
             subprocess.run([str(BIN / "ocular"), "synth", str(bag)], check=True)
-        return run(bag, args.rate, work)
+        return run(bag, args.rate, work, args.param)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def run(bag: Path, rate: float, work: Path) -> int:
+def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
 
     log = open(work / "node.log", "w")  # noqa: SIM115
+    extra = [a for p in params for a in ("-p", p)]
     node = subprocess.Popen([str(BIN / "ocular_node"), "--ros-args", "-p", "use_sim_time:=true", "-p",
-                             f"store.directory:={work / 'objects'}"], stdout=log, stderr=subprocess.STDOUT)
+                             f"store.directory:={work / 'objects'}", *extra], stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     ear = rclpy.create_node("bench_node_listener")
     reports: list[dict[str, dict[str, str]]] = []
