@@ -41,6 +41,9 @@ def main() -> None:
                 out.append(f"  {field.target.id}: {yaml_value(ast.literal_eval(field.value))}{comment}")
         out.append("")
     Path("config/ocular.yaml").write_text("\n".join(out).rstrip() + "\n")
+    from ocular_skill.ros import params  # the ROS parameter file mirrors the same dataclasses
+
+    params.main(["--write"])
 
 
 if __name__ == "__main__":

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import inspect
+import re
+from pathlib import Path
 
 import pytest
 import yaml
@@ -105,3 +108,26 @@ def test_shipped_fastdds_profile_gives_shared_memory_room_for_a_colour_frame():
     assert participant.get("is_default_profile") == "true"
     used = [e.text for e in participant.iterfind(".//f:userTransports/f:transport_id", ns)]
     assert sorted(used) == sorted(transports)
+
+
+@pytest.mark.ros
+def test_readme_running_on_a_robot_names_every_parameter_topic_and_service():
+    from ocular_skill.ros.control import RosControl
+    from ocular_skill.ros.publisher import RosResultPublisher
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = readme.split("## Running on a robot", 1)[1].split("\n## ", 1)[0]
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `(\w+)` \| (.*) \|$", section, re.M)}
+    for f in config_fields():
+        assert f"`{f.key}`" in rows.get(f.section, ""), (
+            f"README 'Running on a robot': add `{f.key}` to the row of `{f.section}` in its parameter table")
+    for p in NODE_PARAMETERS:
+        assert f"`{p.name}`" in section, p.name
+    outputs = ("object", "result", "event", "markers", "object_position", "debug_image")
+    inputs = ("label", "forget", "list", "set_learning")
+    for name in (*outputs, *inputs):
+        assert f"`~/{name}`" in section, name
+    for cls, names in ((RosResultPublisher, outputs), (RosControl, inputs)):  # and they are what the code creates
+        src = inspect.getsource(cls.attach)
+        for name in names:
+            assert f'"{name}"' in src, (cls.__name__, name)
