@@ -74,6 +74,10 @@ gesture:  # LEARN (arm stretched to the camera) vs RECOGNISE (hand near the body
   straightness: 0.9  # with distance_and_straight: (shoulder->hand) / (upper arm + forearm) >= this
   debounce_frames: 5  # consecutive frames a new gesture must persist before it switches (5 = 1/6 s at 30 Hz)
   min_confidence: 0.5  # joint confidence needed to classify at all
+  hand_loss_timeout: 1.0  # seconds (skeleton stamps) the held hand may be lost before another hand is used
+  max_arm_length: 1.0  # metres shoulder->hand; longer is a tracking error, not evidence of a gesture
+  max_reach: 1.5  # metres torso->hand; farther is a tracking error (shoulder offset + the longest arm)
+  max_hand_speed: 10.0  # m/s between skeleton samples; faster is a tracking jump (a throw's peak ~10 m/s)
 
 learning:  # Timed multi-view learning cycles.
   views: 5  # views captured per object (the thesis ran 1, 5 and 10)

@@ -228,8 +228,19 @@ class GestureConfig:
     straightness: float = 0.9  # with distance_and_straight: (shoulder->hand) / (upper arm + forearm) >= this
     debounce_frames: int = 5  # consecutive frames a new gesture must persist before it switches (5 = 1/6 s at 30 Hz)
     min_confidence: float = 0.5  # joint confidence needed to classify at all
+    hand_loss_timeout: float = 1.0  # seconds (skeleton stamps) the held hand may be lost before another hand is used
+    max_arm_length: float = 1.0  # metres shoulder->hand; longer is a tracking error, not evidence of a gesture
+    max_reach: float = 1.5  # metres torso->hand; farther is a tracking error (shoulder offset + the longest arm)
+    max_hand_speed: float = 10.0  # m/s between skeleton samples; faster is a tracking jump (a throw's peak ~10 m/s)
 
     def __post_init__(self) -> None:
+        _number("gesture", "hand_loss_timeout", self.hand_loss_timeout, 0, 60, why="seconds")
+        _number("gesture", "max_arm_length", self.max_arm_length, 0.3, 3.0, why="metres")
+        _number("gesture", "max_reach", self.max_reach, 0.3, 3.0, why="metres")
+        _number("gesture", "max_hand_speed", self.max_hand_speed, 0.5, 100.0, why="m/s")
+        if self.max_reach <= self.learn_enter * self.max_scale:
+            raise ValueError(f"gesture.max_reach {self.max_reach:g} m must exceed the largest LEARN threshold "
+                             f"(learn_enter x max_scale = {self.learn_enter * self.max_scale:g} m)")
         if self.rule not in ("distance", "distance_and_straight"):
             raise ValueError(f"gesture.rule must be 'distance' or 'distance_and_straight', got {self.rule!r}")
         for name in ("learn_enter", "learn_leave", "reference_distance", "min_scale", "max_scale", "straightness"):

@@ -104,9 +104,11 @@ def test_hand_is_held_while_in_a_gesture():
     assert "held right hand missing" in gap.reason
     after = clf.update(person(0.7, 0.3))
     assert (after.mode, after.side, after.changed) == ("learn", "right", False)
-    # Gone for debounce_frames frames: the gesture is dropped, and the hand choice with it.
-    states = run(clf, [person(0.7, 0.9, right_up=False, conf={"right_hand": 0.0})] * 3)
-    assert [s.held for s in states] == ["learn", "learn", "none"] and states[-1].changed
+    # Gone for hand_loss_timeout (1 s of skeleton stamps): the gesture is dropped, and the hand choice with it.
+    lost = person(0.7, 0.9, right_up=False, conf={"right_hand": 0.0})
+    states = run(clf, [dataclasses.replace(lost, stamp=t) for t in (0.0, 0.5, 0.99, 1.0)])
+    assert [s.held for s in states] == ["learn", "learn", "learn", "none"] and states[-1].changed
+    assert "hand_loss_timeout" in states[-1].reason
     states = run(clf, [person(0.3, 0.9, right_up=False)] * 3)  # re-entered: now the (higher) left hand
     assert states[-1].mode == "learn" and states[-1].side == "left"
 
@@ -278,8 +280,9 @@ def spike_positions(
 
 @pytest.mark.shared_data
 def test_single_frame_spikes_in_real_tracks_never_start_learn(utk):
-    debounced = GestureConfig(debounce_frames=UTK_DEBOUNCE)
-    spiked_frames = entered_debounced = entered_bare = learn_bare = 0
+    # the jump rule (max_hand_speed) off, so this measures what debounce alone does against a spike
+    debounced = GestureConfig(debounce_frames=UTK_DEBOUNCE, max_hand_speed=100.0)
+    spiked_frames = entered_debounced = entered_bare = learn_bare = jumps = 0
     for name, track in utk.tracks.items():
         walk = utk.labels[name]["walk"]
         plain = utk.states(UTK_DEBOUNCE)[name]
@@ -295,11 +298,17 @@ def test_single_frame_spikes_in_real_tracks_never_start_learn(utk):
         bare = run(GestureClassifier(dataclasses.replace(debounced, debounce_frames=1)), spiked)
         entered_bare += len(set(entries(bare)) & set(spikes))
         learn_bare += sum(bare[i].held == "learn" for i in spikes)
+        with_jump_rule = run(GestureClassifier(GestureConfig(debounce_frames=1)), spiked)  # no debounce either
+        jumps += sum(with_jump_rule[i].distance is None and "jumped" in with_jump_rule[i].reason for i in spikes)
+        assert not set(entries(with_jump_rule)) & {i for i in spikes if "jumped" in with_jump_rule[i].reason}
     assert spiked_frames >= 40
     assert entered_debounced == 0
     # Without debounce every spike frame is LEARN: measured 137 of 148 start an episode, the other 11 fall in an
     # episode an earlier spike started and hysteresis kept (real hand 0.48-0.6 m from the torso).
     assert learn_bare == spiked_frames and entered_bare >= 0.8 * spiked_frames
+    # The default jump rule (10 m/s) alone rejects the spikes that come soon enough after the frame before (a 0.8 m
+    # jump within 0.08 s; UTKinect rows are 0.07-0.2 s apart): measured 63 of 148.
+    assert jumps >= 0.3 * spiked_frames, (jumps, spiked_frames)
 
 
 def excursion(raw: list[GestureState], i: int) -> int:

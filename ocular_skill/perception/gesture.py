@@ -29,17 +29,29 @@ is no hand to build an ROI around), but it is a gap, not a gesture: it neither c
 pending switch, and the held gesture and hand survive it. Only ``debounce_frames`` consecutive gap frames drop
 the held gesture (``held`` becomes "none", ``changed`` is True); after that a gesture is entered like at the
 start, after ``debounce_frames`` consistent frames. So a single dropped frame never restarts a LEARN gesture.
+
+Hand loss: when the skeleton and torso are there but the held hand is not (trackers lose the hand that holds an
+object: the object hides it), the gap is measured in time, on the skeleton stamps: up to ``hand_loss_timeout``
+seconds the gesture and the hand are held (the other, empty hand is never taken instead). After a longer loss
+the gesture is dropped and may be entered on the other hand; when the lost hand comes back as the higher hand
+for ``debounce_frames`` frames, it wins the gesture back (the hand that holds the object is the raised one).
+
+Impossible joints are no evidence (:func:`~ocular_skill.perception.skeleton.implausible_hand`): a hand or torso
+at or behind the camera, a hand farther than ``max_reach`` from the torso or ``max_arm_length`` from its
+shoulder, or a hand that moved faster than ``max_hand_speed`` since its last plausible sample. Such a hand counts
+as missing (for the held hand: a hand loss), so a tracker's glitch can neither start nor end a gesture.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 from ocular_skill.config import GestureConfig
-from ocular_skill.perception.skeleton import HandSelection, hand_for_side, select_hand
+from ocular_skill.perception.skeleton import MIN_JOINT_DEPTH, HandSelection, hand_for_side, implausible_hand
 from ocular_skill.types import Skeleton
 from ocular_skill.vocabulary import ActiveGesture
 from ocular_skill.vocabulary import GestureMode as Mode
@@ -80,11 +92,12 @@ class _Observation:
 
 
 class _Gap(Exception):
-    """This frame has no usable data (the message says why)."""
+    """This frame has no usable data (the message says why); ``hand_loss``: only the held hand is missing."""
 
-    def __init__(self, reason: str, distance: float | None = None, threshold: float | None = None):
+    def __init__(self, reason: str, distance: float | None = None, threshold: float | None = None, *,
+                 hand_loss: bool = False):
         super().__init__(reason)
-        self.reason, self.distance, self.threshold = reason, distance, threshold
+        self.reason, self.distance, self.threshold, self.hand_loss = reason, distance, threshold, hand_loss
 
 
 def straightness(hand: HandSelection) -> float | None:
@@ -111,16 +124,24 @@ class GestureClassifier:
         self._pending: ActiveGesture | None = None
         self._pending_count = 0
         self._gap_count = 0
+        self._lost_since: float | None = None  # skeleton stamp at which the held hand went missing
+        self._reclaim: Literal["left", "right"] | None = None  # a hand lost too long, which may win back
+        self._reclaim_count = 0
+        self._accepted: dict[str, tuple[float, np.ndarray]] = {}  # last plausible (stamp, position) per hand
 
     # -- per frame ---------------------------------------------------------------------------------------
 
     def update(self, skeleton: Skeleton | None) -> GestureState:
         """Classify one frame (None: the tracker gave no skeleton)."""
+        reclaimed = self._reclaim_hand(skeleton)
         try:
             obs = self._observe(skeleton)
         except _Gap as gap:
-            return self._on_gap(gap)
+            return self._on_gap(gap, skeleton)
         self._gap_count = 0
+        self._lost_since = None
+        if reclaimed:
+            obs = dataclasses.replace(obs, detail=f"{obs.detail}; the {obs.side} hand is back and holds the gesture")
         if obs.mode == self._held:
             self._pending, self._pending_count = None, 0
             return self._state(self._held, obs, f"{obs.detail}; holding {self._held}", changed=False)
@@ -140,7 +161,29 @@ class GestureClassifier:
     def _state(self, mode: Mode, obs: _Observation, reason: str, *, changed: bool) -> GestureState:
         return GestureState(mode, self._held, self._side, obs.distance, obs.threshold, reason, changed)
 
-    def _on_gap(self, gap: _Gap) -> GestureState:
+    def _reclaim_hand(self, skeleton: Skeleton | None) -> bool:
+        """Give the gesture back to a hand lost for too long once it is the higher hand again (True when it does)."""
+        if self._reclaim is None or skeleton is None:
+            return False
+        if self._side == self._reclaim or self._held == "none":
+            if self._side == self._reclaim:
+                self._reclaim = None
+            return False
+        back = self._hand(skeleton, self._reclaim)[0]
+        higher = self._higher(skeleton)
+        if back is None or higher is None or higher.side != self._reclaim:
+            self._reclaim_count = 0
+            return False
+        self._reclaim_count += 1
+        if self._reclaim_count < self.cfg.debounce_frames:
+            return False
+        self._side, self._reclaim, self._reclaim_count = self._reclaim, None, 0
+        self._pending, self._pending_count = None, 0
+        return True
+
+    def _on_gap(self, gap: _Gap, skeleton: Skeleton | None) -> GestureState:
+        if gap.hand_loss and self._held != "none" and skeleton is not None:
+            return self._on_hand_loss(gap, float(skeleton.stamp))
         self._gap_count += 1
         if self._held == "none":
             if self._gap_count >= self.cfg.debounce_frames:
@@ -154,6 +197,40 @@ class GestureClassifier:
         reason = f"{gap.reason} ({self.cfg.debounce_frames} frames without data: {previous} -> none)"
         return GestureState("none", "none", None, gap.distance, gap.threshold, reason, changed=True)
 
+    def _on_hand_loss(self, gap: _Gap, stamp: float) -> GestureState:
+        """The held hand is missing (or impossible) on a frame that has the person: bridged for a time."""
+        if self._lost_since is None:
+            self._lost_since = stamp
+        lost_for = stamp - self._lost_since
+        timeout = self.cfg.hand_loss_timeout
+        if lost_for < timeout:
+            reason = f"{gap.reason} (lost {lost_for:.2f} of {timeout:g} s, still holding {self._held})"
+            return GestureState("none", self._held, self._side, gap.distance, gap.threshold, reason, changed=False)
+        previous, side = self._held, self._side
+        self.reset()
+        self._reclaim = side
+        reason = f"{gap.reason} (lost for {lost_for:.2f} s >= hand_loss_timeout {timeout:g} s: {previous} -> none)"
+        return GestureState("none", "none", None, gap.distance, gap.threshold, reason, changed=True)
+
+    def _hand(self, skeleton: Skeleton, side: str) -> tuple[HandSelection | None, str]:
+        """The ``side`` hand if it is there, confident and physically possible; else None and why not."""
+        cfg = self.cfg
+        hand = hand_for_side(skeleton, side, cfg.min_confidence)
+        if hand is None:
+            return None, f"{side} hand missing or below confidence {cfg.min_confidence}"
+        stamp = float(skeleton.stamp)
+        problem = implausible_hand(hand, max_arm_length=cfg.max_arm_length, max_reach=cfg.max_reach,
+                                   max_speed=cfg.max_hand_speed, previous=self._accepted.get(side), stamp=stamp)
+        if problem is not None:
+            return None, f"{side} hand impossible: {problem}"
+        self._accepted[side] = (stamp, hand.hand)
+        return hand, ""
+
+    def _higher(self, skeleton: Skeleton) -> HandSelection | None:
+        """The higher (smaller optical y) of the usable hands, right on a tie (as ``select_hand``), or None."""
+        hands = [h for h in (self._hand(skeleton, side)[0] for side in ("right", "left")) if h is not None]
+        return min(hands, key=lambda h: float(h.hand[1])) if hands else None
+
     # -- what this frame shows -----------------------------------------------------------------------------
 
     def _observe(self, skeleton: Skeleton | None) -> _Observation:
@@ -163,23 +240,25 @@ class GestureClassifier:
         torso = skeleton.get("torso", cfg.min_confidence)
         if torso is None:
             raise _Gap(f"torso missing or below confidence {cfg.min_confidence}")
+        if torso[2] < MIN_JOINT_DEPTH:
+            raise _Gap(f"torso impossible: {torso[2]:.2f} m deep, at or behind the camera")
         scale = self._scale(float(torso[2]))
         enter, leave = cfg.learn_enter * scale, cfg.learn_leave * scale
         if self._held != "none" and self._side is None:
             raise RuntimeError(f"gesture classifier: '{self._held}' is held without a held hand (inconsistent state)")
         if self._held == "learn" and self._side is not None:
-            hand = hand_for_side(skeleton, self._side, cfg.min_confidence)
+            hand, why = self._hand(skeleton, self._side)
             if hand is None:
-                raise _Gap(f"held {self._side} hand missing or below confidence {cfg.min_confidence}", None, enter)
+                raise _Gap(f"held {why}", None, enter, hand_loss=True)
             d = _distance(hand, torso)
             if d >= leave:
                 return _Observation("learn", hand.side, d, enter, f"{hand.side} hand {d:.2f} m >= leave {leave:.2f}")
             return _Observation("recognise", hand.side, d, enter, f"{hand.side} hand {d:.2f} m < leave {leave:.2f}")
-        higher = select_hand(skeleton, cfg.min_confidence)
+        higher = self._higher(skeleton)
         if self._held == "recognise" and self._side is not None:
-            held = hand_for_side(skeleton, self._side, cfg.min_confidence)
+            held, why = self._hand(skeleton, self._side)
             if held is None:
-                raise _Gap(f"held {self._side} hand missing or below confidence {cfg.min_confidence}", None, enter)
+                raise _Gap(f"held {why}", None, enter, hand_loss=True)
             if higher is not None and higher.side != held.side:
                 learn = self._learn_evidence(higher, torso, enter, unknown_is_gap=False)
                 if learn is not None:
@@ -190,7 +269,9 @@ class GestureClassifier:
             d = _distance(held, torso)
             return _Observation("recognise", held.side, d, enter, f"{held.side} hand {d:.2f} m < enter {enter:.2f}")
         if higher is None:
-            raise _Gap(f"no hand at confidence {cfg.min_confidence}", None, enter)
+            problems = [why for why in (self._hand(skeleton, side)[1] for side in ("right", "left"))
+                        if "impossible" in why]
+            raise _Gap("; ".join(problems) or f"no hand at confidence {cfg.min_confidence}", None, enter)
         learn = self._learn_evidence(higher, torso, enter)
         if learn is not None:
             return learn

@@ -543,3 +543,43 @@ def select_hand(skeleton: Skeleton, min_confidence: float) -> HandSelection | No
     if not candidates:
         return None
     return min(candidates, key=lambda h: float(h.hand[1]))  # min keeps the first (right) on ties
+
+
+MIN_JOINT_DEPTH = 0.1
+"""Metres in front of the camera a tracked joint must be: no RGB-D camera sees (so no tracker can measure) a hand
+closer to the lens, let alone behind it."""
+
+
+def implausible_hand(
+    hand: HandSelection,
+    *,
+    max_arm_length: float,
+    max_reach: float,
+    max_speed: float,
+    previous: tuple[float, np.ndarray] | None = None,
+    stamp: float | None = None,
+    max_gap: float = 0.5,
+) -> str | None:
+    """Why ``hand`` cannot be a real hand (None when it can): behind or at the camera, farther than ``max_reach``
+    from the torso or ``max_arm_length`` from its shoulder, or moved from ``previous`` = (stamp, position) faster
+    than ``max_speed`` m/s (checked only when the samples are 0 < dt <= ``max_gap`` s apart: unstamped or
+    repeated skeletons carry no timing, and after a long gap any position is possible)."""
+    if hand.hand[2] < MIN_JOINT_DEPTH:
+        return f"{hand.side} hand is {hand.hand[2]:.2f} m deep: at or behind the camera"
+    if hand.torso is not None:
+        if hand.torso[2] < MIN_JOINT_DEPTH:
+            return f"torso is {hand.torso[2]:.2f} m deep: at or behind the camera"
+        reach = float(np.linalg.norm(hand.hand - hand.torso))
+        if reach > max_reach:
+            return f"{hand.side} hand is {reach:.2f} m from the torso (a person reaches {max_reach:g} m at most)"
+    if hand.shoulder is not None:
+        arm = float(np.linalg.norm(hand.hand - hand.shoulder))
+        if arm > max_arm_length:
+            return f"{hand.side} arm is {arm:.2f} m long (a human arm is {max_arm_length:g} m at most)"
+    if previous is not None and stamp is not None:
+        dt = stamp - previous[0]
+        if 0 < dt <= max_gap:
+            speed = float(np.linalg.norm(hand.hand - previous[1])) / dt
+            if speed > max_speed:
+                return f"{hand.side} hand jumped at {speed:.1f} m/s (a hand moves {max_speed:g} m/s at most)"
+    return None
