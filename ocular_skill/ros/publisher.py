@@ -134,7 +134,8 @@ class RosResultPublisher:
         """``~/event`` for every event of the skill (its event hook)."""
         self._publish("event", String(data=outgoing.event_json(t, kind, data)))
 
-    def _read(self, key: str) -> Any:
+    def read(self, key: str) -> Any:
+        """The blackboard value of one of :data:`OBSERVED` (None when never written or not attached)."""
         obs = self._observer
         return obs.get(key) if obs is not None and obs.exists(key) else None
 
@@ -148,21 +149,21 @@ class RosResultPublisher:
         """Markers, position and debug image for the frame this tick worked on (once per frame)."""
         if self.node is None:
             return
-        frame = self._read("frame")
+        frame = self.read("frame")
         if not isinstance(frame, RGBDFrame):
             self._clear_markers()
             return
-        roi = self._read("roi_2d")
+        roi = self.read("roi_2d")
         if not (isinstance(roi, Roi) and roi.stamp == frame.stamp):
-            roi = self._read("roi_3d")
+            roi = self.read("roi_3d")
         roi = roi if isinstance(roi, Roi) and roi.valid and roi.stamp == frame.stamp else None
-        hand_sel = self._read("hand")
+        hand_sel = self.read("hand")
         hand = getattr(hand_sel, "hand", None)
-        learning = self._read("learning")
+        learning = self.read("learning")
         learning_text = None
         if isinstance(learning, LearningProgress) and learning.state == "capturing":
             learning_text = f"learning '{learning.name}' {learning.captured}/{learning.total}"
-        result = self._read("result")
+        result = self.read("result")
         label = getattr(result, "label", None)
         confidence = getattr(result, "confidence", None)
         text = outgoing.answer_text(label, confidence, learning_text)
@@ -180,7 +181,7 @@ class RosResultPublisher:
         self._last_roi_stamp = roi.stamp if roi is not None else None
         pub = self._pubs.get("debug_image")
         if pub is not None and pub.get_subscription_count() > 0:  # drawn only while someone watches
-            features = self._read("features_2d")
+            features = self.read("features_2d")
             keypoints = None
             if roi is not None and getattr(features, "stamp", None) == frame.stamp:
                 keypoints = features.orb.keypoints

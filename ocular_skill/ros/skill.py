@@ -174,15 +174,11 @@ class RosSkill(py_trees.decorators.Decorator):
         store = self.context.store
         objects = [(o["name"], o["views"]) for o in learned_objects(store)] if store is not None else []
         learning = None
-        progress = self._read_learning()
+        progress = self.publisher.read("learning")
         if isinstance(progress, LearningProgress) and progress.state == "capturing":
             learning = f"learning '{progress.name}' {progress.captured}/{progress.total}"
         statuses.append(outgoing.skill_status(node_name, objects, self.publisher.last_answer, learning))
         return statuses
-
-    def _read_learning(self) -> Any:
-        obs = self.publisher._observer
-        return obs.get("learning") if obs is not None and obs.exists("learning") else None
 
     def publish_diagnostics(self) -> None:
         if self._diag_pub is None:

@@ -230,6 +230,8 @@ class RosFrameSource:
         since = self.listening_since
         if since is None:
             return []
+        if since <= 0.0 < now:  # use_sim_time: listening began before the first /clock; count from that
+            since = self.listening_since = now
         stalled = []
         for kind, st in self.stats.items():
             if kind == "camera_info" and st.received:
