@@ -33,7 +33,9 @@ class LearningCycle(OcularBehaviour):
     least ``config.learning.min_points`` points (before downsampling) and whose ``features_2d`` have at least
     ``config.learning.min_keypoints`` keypoints, both from this frame; the first view as soon as that holds
     after the start, each next one at the first such frame at or after the previous view + ``view_interval``
-    on the injected clock. A view needs 3D descriptors of its own frame: when the rate-limited
+    on the injected clock. Every view comes from a frame no earlier view of the object came from (by its stamp): a
+    frozen camera, whose last frame the source keeps handing out (or whose driver publishes it again), gives one
+    view, not several. A view needs 3D descriptors of its own frame: when the rate-limited
     ``Descriptors3D`` skipped it, this behaviour computes them for that frame itself. Views are kept in memory
     only; the finished object is written with one ``store.commit``, so nothing half-learned reaches the disk.
 
@@ -91,6 +93,7 @@ class LearningCycle(OcularBehaviour):
         )  # validates: a bad value fails when the tree is built, not mid-run
         self._perception: ModuleType | None = None
         self._last_held: str | None = None
+        self._used: set[float] = set()  # stamps of the frames this cycle's views came from
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -145,6 +148,7 @@ class LearningCycle(OcularBehaviour):
         if name is None:
             name = store.next_free_name(self.context.config.learning.name_prefix)
         self.core.start(name, now)
+        self._used = set()
         data: dict[str, Any] = {"name": name, "views": 0, "total": self.core.total}
         if warning:
             data["warning"] = warning
@@ -175,7 +179,10 @@ class LearningCycle(OcularBehaviour):
             f3d = p.describe_3d(roi, cfg, frame.stamp)  # the rate limiter skipped this frame; a view needs both
         if f3d.shape.shape[0] == 0:
             return "no 3D descriptors on this frame"
+        if frame.stamp in self._used:
+            return f"waiting for a new frame: the camera repeats the frame stamped {frame.stamp:.3f}, already a view"
         core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
+        self._used.add(frame.stamp)
         n = len(core.views)
         self.context.emit(EventKind.VIEW_CAPTURED, name=core.name, views=n, captured=n, total=core.total,
                           stamp=frame.stamp)
@@ -205,3 +212,4 @@ class LearningCycle(OcularBehaviour):
     def _publish_progress(self) -> None:
         progress: LearningProgress = self.core.progress()
         self.write("learning", progress)
+
