@@ -84,7 +84,8 @@ class OcularNode(LifecycleNode):
             self.tree.setup(node=self)  # every behaviour's setup: loads the store, builds the indexes
         except Exception as exc:
             self.error = f"configure failed: {exc}"
-            self.get_logger().error(self.error)
+            if self.context.ok():  # else SIGINT during start-up shut rclpy down: nothing to report
+                self.get_logger().error(self.error)
             self._release()
             return TransitionCallbackReturn.FAILURE
         n = len(self.store)
@@ -149,7 +150,12 @@ def main(argv: list[str] | None = None) -> int:
     """``ocular_node [--ros-args ...]``: run the node until SIGINT."""
     args = sys.argv if argv is None else argv
     rclpy.init(args=args)
-    node = OcularNode()
+    try:
+        node = OcularNode()  # autostart configures and activates here, before spinning
+    except Exception:
+        if not rclpy.ok():  # SIGINT / SIGTERM during start-up: rclpy shut the context down under the transition
+            return 0
+        raise
     # two threads: the subscriptions (their own callback group) take frames while the tree ticks in the other
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)
