@@ -155,8 +155,9 @@ def _kv(key: str, value: Any) -> KeyValue:
     return KeyValue(key=key, value=str(value))
 
 
-def tick_status(node_name: str, tick: TickReport, state: str) -> DiagnosticStatus:
-    """``<node>: tick``: achieved rate against the target, p95, overruns (WARN below 90 % or p95 > period)."""
+def tick_status(node_name: str, tick: TickReport, state: str, frames: int = 0, superseded: int = 0) -> DiagnosticStatus:
+    """``<node>: tick``: achieved rate against the target, p95, overruns (WARN below 90 % or p95 > period), and
+    the RGB-D frames paired so far of which ``superseded`` were replaced by a newer one before a tick took them."""
     period_ms = 1e3 / tick.target_hz
     level = DiagnosticStatus.OK
     message = f"{tick.rate_hz:.1f} Hz of {tick.target_hz:g}, p95 {tick.p95_ms:.1f} ms"
@@ -169,6 +170,7 @@ def tick_status(node_name: str, tick: TickReport, state: str) -> DiagnosticStatu
         _kv("state", state), _kv("rate_hz", tick.rate_hz), _kv("target_hz", tick.target_hz),
         _kv("tick_mean_ms", tick.mean_ms), _kv("tick_p95_ms", tick.p95_ms), _kv("tick_max_ms", tick.max_ms),
         _kv("ticks", tick.ticks), _kv("overruns", tick.overruns), _kv("overruns_recent", tick.overruns_recent),
+        _kv("frames_paired", frames), _kv("frames_superseded", superseded),
     ]
     return DiagnosticStatus(level=level, name=f"{node_name}: tick", message=message, hardware_id=node_name,
                             values=values)

@@ -168,7 +168,8 @@ class RosSkill(py_trees.decorators.Decorator):
         now = self.clock.now() if self.clock.bound else 0.0
         if self.state == "active":
             self.source.check_stalls(now)
-        statuses = [outgoing.tick_status(node_name, self.ticks.report(time.monotonic()), self.state)]
+        statuses = [outgoing.tick_status(node_name, self.ticks.report(time.monotonic()), self.state,
+                                         self.source.frames, self.source.superseded)]
         for kind, report in self.source.reports(now).items():
             statuses.append(outgoing.topic_status(node_name, kind, report, self.state))
         store = self.context.store
