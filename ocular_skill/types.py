@@ -33,6 +33,9 @@ class CameraIntrinsics:
     height: int
 
     def __post_init__(self) -> None:
+        if not all(np.isfinite(v) and abs(v) <= 1e6 for v in (self.fx, self.fy, self.cx, self.cy)):
+            raise ValueError(f"camera intrinsics must be finite pixels (at most 1e6), got fx={self.fx}, fy={self.fy}, "
+                             f"cx={self.cx}, cy={self.cy}")
         if not (self.fx > 0 and self.fy > 0):
             raise ValueError(f"camera intrinsics: focal lengths must be > 0, got fx={self.fx}, fy={self.fy}")
         if not (self.width > 0 and self.height > 0):
