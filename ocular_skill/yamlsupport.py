@@ -16,6 +16,7 @@ whoever expands them (the tree loader) counts what it builds.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 import reprlib
@@ -294,13 +295,15 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
         raise ValueError(f"{what}: expected true or false, got {short_repr(value)}")
     if tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
-            return value
+            return _bounded(value, what)
         if isinstance(value, float) and value.is_integer():
-            return int(value)
+            return _bounded(int(value), what)
         raise ValueError(f"{what}: expected an integer, got {short_repr(value)}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"{what}: expected a finite number, got {value}")
+            return float(_bounded(value, what))
         raise ValueError(f"{what}: expected a number, got {short_repr(value)}")
     if tp is str:
         if isinstance(value, str):
@@ -309,6 +312,21 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
     if isinstance(tp, type) and isinstance(value, tp):
         return value
     raise ValueError(f"{what}: expected {_type_name(tp)}, got {short_repr(value)}")
+
+
+MAX_NUMBER = 1e9
+"""Largest magnitude a number from YAML may have: no tunable or tree parameter is meaningfully larger (a count of
+frames, seconds in a day, pixels), and ``1.0e+23`` or ``.inf`` for one is a typo that would never time out, never
+finish or overflow later."""
+
+
+_Number = typing.TypeVar("_Number", int, float)
+
+
+def _bounded(value: _Number, what: str) -> _Number:
+    if abs(value) > MAX_NUMBER:
+        raise ValueError(f"{what}: {value:g} is out of range (at most {MAX_NUMBER:g} in magnitude)")
+    return value
 
 
 def build_dataclass(cls: type, data: Any, what: str) -> Any:
