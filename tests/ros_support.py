@@ -20,8 +20,34 @@ from typing import Any
 
 import numpy as np
 
-DOMAIN_ID = 40 + os.getpid() % 20
-"""ROS_DOMAIN_ID of this test process (40-59): parallel runs of the suite do not hear each other."""
+DOMAINS = range(40, 60)
+"""ROS domains the node tests may use (test_play.py uses 60-79)."""
+_domain_lock: list[Any] = []
+
+
+def _claim_domain() -> int:
+    """A domain of :data:`DOMAINS` no other test process on this machine holds: the first whose lock file
+    (``/tmp/ocular-ros-domain-<id>.lock``) this process can ``flock``, starting from one derived from the pid. The
+    lock is held until the process exits, so two suites running at once never share a domain (a shared one let a
+    second node and player into the end-to-end tests)."""
+    import fcntl
+
+    start = os.getpid() % len(DOMAINS)
+    for k in range(len(DOMAINS)):
+        domain = DOMAINS[(start + k) % len(DOMAINS)]
+        f = open(Path(tempfile.gettempdir()) / f"ocular-ros-domain-{domain}.lock", "a")  # noqa: SIM115
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_lock.append(f)  # kept open: the lock lives as long as this process
+        return domain
+    raise RuntimeError(f"every ROS domain in {DOMAINS.start}-{DOMAINS.stop - 1} is held by another test process")
+
+
+DOMAIN_ID = _claim_domain()
+"""ROS_DOMAIN_ID of this test process: parallel runs of the suite do not hear each other."""
 
 FRAME_ID = "camera_color_optical_frame"
 
