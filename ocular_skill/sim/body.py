@@ -103,7 +103,7 @@ def _arm(j: dict[str, np.ndarray], side: str, holding: bool) -> list[Primitive]:
     ]
 
 
-def _static_body(j: dict[str, np.ndarray], hand: str) -> list[Primitive]:
+def static_body(j: dict[str, np.ndarray], hand: str) -> list[Primitive]:
     """Primitives of the body that only sway with the torso: trunk, neck, legs and the free arm."""
     t, ls, rs = j["torso"], j["left_shoulder"], j["right_shoulder"]
     lh, rh = j["left_hip"], j["right_hip"]
@@ -136,7 +136,7 @@ class BodyLayer:
 def body_layer(k: CameraIntrinsics, hand: str) -> BodyLayer:
     """The static body (holding arm on ``hand``'s side left out) ray-cast at :data:`TORSO_REF`, cropped."""
     canvas = Canvas(k)
-    canvas.draw(_static_body(ref_joints(hand), hand))
+    canvas.draw(static_body(ref_joints(hand), hand))
     mask = np.isfinite(canvas.depth)
     rows, cols = np.nonzero(mask)
     v0, v1, u0, u1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1

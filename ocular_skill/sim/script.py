@@ -93,7 +93,7 @@ class _State:
     segment: _Segment
     yaw: float
     object_centre: np.ndarray | None
-    sway: np.ndarray  # torso offset from TORSO_REF
+    sway: np.ndarray  # torso offset from TORSO_REF (the session's person_offset included)
 
 
 _CONFIDENCE = {name: 1.0 for name in JOINTS} | {"left_knee": 0.5, "right_knee": 0.5}
@@ -115,6 +115,7 @@ class SessionScript:
         fps: float,
         view_interval: float,
         hand: Literal["right", "left"],
+        person_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         if not 1 <= objects <= len(OBJECT_CATALOGUE):
             raise ValueError(f"generate_session: objects must be 1..{len(OBJECT_CATALOGUE)}, got {objects}")
@@ -128,6 +129,9 @@ class SessionScript:
             raise ValueError(f"generate_session: hand must be 'right' or 'left', got {hand!r}")
         self.seed, self.fps, self.views, self.view_interval = int(seed), float(fps), int(views), float(view_interval)
         self.hand = hand
+        self.person_offset = np.asarray(person_offset, dtype=float).reshape(3)
+        if not np.all(np.isfinite(self.person_offset)):
+            raise ValueError(f"generate_session: person_offset must be 3 finite metres, got {person_offset!r}")
         self.object_names: tuple[str, ...] = OBJECT_CATALOGUE[:objects]
         self.unknown_object = UNKNOWN_OBJECT
         rng = np.random.default_rng([self.seed, 1])
@@ -229,7 +233,7 @@ class SessionScript:
                 0.004 * np.sin(2 * np.pi * 0.37 * t + ph[1]),
                 0.012 * np.sin(2 * np.pi * 0.13 * t + ph[2]),
             ]
-        )
+        ) + self.person_offset
         j = {name: xyz + offset for name, xyz in ref_joints(self.hand).items()}
         j["head"] = j["head"] + np.array([0.006 * np.sin(2 * np.pi * 0.29 * t + ph[3]), 0.0, 0.0])
         s = _min_jerk((t - seg.start) / max(seg.end - seg.start, 1e-9))

@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 
 from ocular_skill.replay.session import SessionFrame, Truth
-from ocular_skill.sim.body import body_layer, moving_body, paste_layer
+from ocular_skill.sim.body import body_layer, moving_body, paste_layer, ref_joints, static_body, two_link
 from ocular_skill.sim.objects import object_primitive
 from ocular_skill.sim.render import Canvas
 from ocular_skill.sim.room import render_room
@@ -64,9 +64,14 @@ class SyntheticSession(SessionScript):
         view_interval: float,
         hand: Literal["right", "left"],
         intrinsics: CameraIntrinsics,
+        person_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        bystander: tuple[float, float, float] | None = None,
     ) -> None:
-        super().__init__(objects, views, seed, fps, view_interval, hand)
+        super().__init__(objects, views, seed, fps, view_interval, hand, person_offset)
         self.intrinsics = intrinsics
+        self.bystander = None if bystander is None else np.asarray(bystander, dtype=float).reshape(3)
+        if self.bystander is not None and not np.all(np.isfinite(self.bystander)):
+            raise ValueError(f"generate_session: bystander must be 3 finite metres, got {bystander!r}")
         self._sensor = KinectSensor(self.seed, intrinsics)
         self._bank: tuple[list[np.ndarray], list[np.ndarray]] | None = None
 
@@ -86,7 +91,11 @@ class SyntheticSession(SessionScript):
         rng = np.random.default_rng([self.seed, 4, index])
         pick = int(rng.integers(0, len(colors)))
         canvas = Canvas(k, colors[pick].copy(), clean_depth.copy(), np.zeros(clean_depth.shape, np.uint8))
-        body = paste_layer(canvas, body_layer(k, self.hand), state.sway)
+        other = None if self.bystander is None else self._draw_bystander(canvas, t)
+        if self.person_offset.any():  # a shifted layer is the wrong size at another depth: cast the body in full
+            body = _union(other, canvas.draw(static_body(state.joints, self.hand)))
+        else:
+            body = _union(other, paste_layer(canvas, body_layer(k, self.hand), state.sway))
         prims = moving_body(state.joints, self.hand, state.object_centre is not None)
         held = state.segment.object
         if held is not None and state.object_centre is not None:
@@ -104,6 +113,18 @@ class SyntheticSession(SessionScript):
         truth = Truth(state.segment.object, state.segment.gesture) if state.segment.tracked else Truth(None, "none")
         frame = SessionFrame(rgbd, self._skeleton(index, t, state), truth)
         return RenderedFrame(frame, canvas.labels)
+
+    def _draw_bystander(self, canvas: Canvas, t: float) -> tuple[int, int, int, int] | None:
+        """A second person, arms hanging, standing ``bystander`` metres from the person's place (and swaying like
+        them), ray-cast in full (not pasted: at another depth a shifted layer would be the wrong size). Drawn before
+        the person, whose static body is pasted over it: the two must not overlap in the image."""
+        offset = self._state(t).sway - self.person_offset + self.bystander
+        joints = {name: xyz + offset for name, xyz in ref_joints(self.hand).items()}
+        side = 1.0 if self.hand == "left" else -1.0
+        target = joints["torso"] + np.array([side * 0.23, 0.28, -0.05])
+        joints[f"{self.hand}_elbow"], joints[f"{self.hand}_wrist"], joints[f"{self.hand}_hand"] = two_link(
+            joints[f"{self.hand}_shoulder"], target, np.array([side * 0.3, 0.0, 1.0]))
+        return canvas.draw(static_body(joints, self.hand) + moving_body(joints, self.hand, holding=False))
 
     def frame(self, index: int) -> SessionFrame:
         """Frame ``index`` as a SessionFrame (RGB-D, skeleton, truth)."""
@@ -130,10 +151,16 @@ def generate_session(
     view_interval: float = 1.0,
     hand: Literal["right", "left"] = "right",
     intrinsics: CameraIntrinsics = KINECT,
+    person_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    bystander: tuple[float, float, float] | None = None,
 ) -> SyntheticSession:
     """The built-in synthetic session: ``objects`` catalogue objects learned with ``views`` views
     ``view_interval`` s apart, then recognised, plus an empty hand and an unknown object (module docstring).
 
+    ``person_offset`` (metres, camera frame) moves the person (joints and pixels; e.g. x = -0.9 puts half of them
+    out of the frame); ``bystander`` adds a second person, arms hanging, that far from the person's place (beside
+    them, not overlapping them in the image). Both are for tests of what sees people without a tracker.
+
     Cheap to call (the timeline only); frames render when taken. Same arguments give identical frames.
     """
-    return SyntheticSession(objects, views, seed, fps, view_interval, hand, intrinsics)
+    return SyntheticSession(objects, views, seed, fps, view_interval, hand, intrinsics, person_offset, bystander)
