@@ -73,6 +73,10 @@
       straightness: 0.9  # with distance_and_straight: (shoulder->hand) / (upper arm + forearm) >= this
       debounce_frames: 5  # consecutive frames a new gesture must persist before it switches (5 = 1/6 s at 30 Hz)
       min_confidence: 0.5  # joint confidence needed to classify at all
+      hand_loss_timeout: 1.0  # seconds (skeleton stamps) the held hand may be lost before another hand is used
+      max_arm_length: 1.0  # metres shoulder->hand; longer is a tracking error, not evidence of a gesture
+      max_reach: 1.5  # metres torso->hand; farther is a tracking error (shoulder offset + the longest arm)
+      max_hand_speed: 10.0  # m/s between skeleton samples; faster is a tracking jump (a throw's peak ~10 m/s)
     learning:  # Timed multi-view learning cycles.
       views: 5  # views captured per object (the thesis ran 1, 5 and 10)
       view_interval: 1.0  # seconds between views, on the injected clock
@@ -87,6 +91,21 @@
     intake:  # Taking frames from a source.
       max_age: 0.5  # seconds; older frames are stale and the intake fails
       max_skeleton_age: 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+    skeleton:  # Where the skeleton comes from: a body tracker, or the person and hand found in the depth image alone.
+      source: "markers"  # markers/tf: a tracker (replay: the bag's); depth: from depth alone; auto: both
+      min_depth: 0.8  # metres; nearer depth is not the person (the working range starts here)
+      max_depth: 3.0  # metres; farther depth is background (the working range ends here)
+      grid_width: 160  # cells; the depth image is subsampled to about this width (640x480 -> step 4)
+      depth_jump: 0.05  # neighbouring cells further apart in depth than this share of their depth are separate
+      drop_horizontal: true  # cells of horizontal surfaces (floor, table tops) split people from what they touch
+      horizontal_angle: 30.0  # degrees between a cell's normal and camera_up within which it is horizontal
+      camera_up: [0.0, -1.0, 0.0]  # the world's up in the camera optical frame
+      min_area: 0.05  # square metres a region needs to be a person (a head and shoulders are ~0.1)
+      torso_below_head: 0.6  # metres from the top of the head down to the torso joint (mid-trunk)
+      torso_behind_surface: 0.07  # metres from the body's front surface back to the torso joint
+      min_reach: 0.12  # metres a hand reaches out of the body (to the camera or past the shoulder) to count
+      second_person: 0.3  # another person-shaped region this share of the person's area makes it ambiguous
+      weak_factor: 0.4  # joint confidences are multiplied by this per weakness (two people, border, no torso)
     sync:  # Frames from image topics by header stamp (bag replay and the ROS node; messages/pairing.py).
       pair_tolerance: 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
       skeleton_max_age: 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this

@@ -315,6 +315,50 @@ class IntakeConfig:
         _number("intake", "max_skeleton_age", self.max_skeleton_age, 0, 3600, why="seconds")
 
 
+SkeletonSource = Literal["markers", "tf", "depth", "auto"]
+"""Where the skeleton comes from (``skeleton.source``); see :class:`SkeletonConfig`."""
+
+
+@dataclass(frozen=True)
+class SkeletonConfig:
+    """Where the skeleton comes from: a body tracker, or the person and hand found in the depth image alone."""
+
+    source: SkeletonSource = "markers"  # markers/tf: a tracker (replay: the bag's); depth: from depth alone; auto: both
+    min_depth: float = 0.8  # metres; nearer depth is not the person (the working range starts here)
+    max_depth: float = 3.0  # metres; farther depth is background (the working range ends here)
+    grid_width: int = 160  # cells; the depth image is subsampled to about this width (640x480 -> step 4)
+    depth_jump: float = 0.05  # neighbouring cells further apart in depth than this share of their depth are separate
+    drop_horizontal: bool = True  # cells of horizontal surfaces (floor, table tops) split people from what they touch
+    horizontal_angle: float = 30.0  # degrees between a cell's normal and camera_up within which it is horizontal
+    camera_up: tuple[float, float, float] = (0.0, -1.0, 0.0)  # the world's up in the camera optical frame
+    min_area: float = 0.05  # square metres a region needs to be a person (a head and shoulders are ~0.1)
+    torso_below_head: float = 0.6  # metres from the top of the head down to the torso joint (mid-trunk)
+    torso_behind_surface: float = 0.07  # metres from the body's front surface back to the torso joint
+    min_reach: float = 0.12  # metres a hand reaches out of the body (to the camera or past the shoulder) to count
+    second_person: float = 0.3  # another person-shaped region this share of the person's area makes it ambiguous
+    weak_factor: float = 0.4  # joint confidences are multiplied by this per weakness (two people, border, no torso)
+
+    def __post_init__(self) -> None:
+        if self.source not in ("markers", "tf", "depth", "auto"):
+            raise ValueError(f"skeleton.source must be 'markers', 'tf', 'depth' or 'auto', got {self.source!r}")
+        _number("skeleton", "min_depth", self.min_depth, 0.1, 20.0, why="metres")
+        _number("skeleton", "max_depth", self.max_depth, 0.1, 20.0, why="metres")
+        if not self.min_depth < self.max_depth:
+            raise ValueError(f"skeleton needs min_depth < max_depth, got {self.min_depth:g} / {self.max_depth:g}")
+        _number("skeleton", "grid_width", self.grid_width, 32, 1280, why="cells; the cost grows with its square")
+        _number("skeleton", "depth_jump", self.depth_jump, 0, 1, lo_open=True, why="a share of the depth")
+        _number("skeleton", "horizontal_angle", self.horizontal_angle, 0, 90, hi_open=True, why="degrees")
+        if len(self.camera_up) != 3 or not all(math.isfinite(v) for v in self.camera_up) \
+                or math.hypot(*self.camera_up) < 1e-6:
+            raise ValueError(f"skeleton.camera_up must be a non-zero direction (3 numbers), got {self.camera_up}")
+        _number("skeleton", "min_area", self.min_area, 0.01, 2.0, why="square metres")
+        _number("skeleton", "torso_below_head", self.torso_below_head, 0.2, 1.2, why="metres")
+        _number("skeleton", "torso_behind_surface", self.torso_behind_surface, 0, 0.3, why="metres")
+        _number("skeleton", "min_reach", self.min_reach, 0.02, 1.0, why="metres")
+        _number("skeleton", "second_person", self.second_person, 0, 1, lo_open=True)
+        _number("skeleton", "weak_factor", self.weak_factor, 0, 1)
+
+
 @dataclass(frozen=True)
 class SyncConfig:
     """Frames from image topics by header stamp (bag replay and the ROS node; messages/pairing.py)."""
@@ -394,6 +438,7 @@ class OcularConfig:
     learning: LearningConfig = field(default_factory=LearningConfig)
     recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
     intake: IntakeConfig = field(default_factory=IntakeConfig)
+    skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
     sync: SyncConfig = field(default_factory=SyncConfig)
     store: StoreConfig = field(default_factory=StoreConfig)
     ros: RosConfig = field(default_factory=RosConfig)

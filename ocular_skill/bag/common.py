@@ -50,6 +50,11 @@ def open_any(path: Path) -> AnyReader:
         reader = AnyReader([path], default_typestore=typestore())
         reader.open()
     except Exception as exc:  # rosbags raises many types (ReaderError, sqlite3, struct, zstd, YAML) for bad files
+        from ocular_skill.bag.salvage import salvage  # an MCAP recording cut short: read what is readable
+
+        salvaged = salvage(path, typestore())
+        if salvaged is not None:
+            return salvaged  # type: ignore[return-value]
         raise BagError(f"{where_file(path)}: not a readable rosbag2 bag (corrupt or truncated?): {exc}") from None
     return reader
 
