@@ -1,0 +1,585 @@
+"""A person and hand finder from depth alone: the :class:`~ocular_skill.types.Skeleton` a body tracker would give,
+for RGB-D cameras that publish none (RealSense, Orbbec, ZED; the Kinect trackers NITE, openni_tracker and the
+Azure Kinect body-tracking SDK are discontinued). Pure numpy plus one OpenCV call; no state but the hand's side.
+
+Per frame, on a grid subsampled to about ``grid_width`` cells across (160x120 for 640x480; :class:`SkeletonConfig`
+names every tunable):
+
+1. Cells: depth within the working range [``min_depth``, ``max_depth``]. With ``drop_horizontal``, cells of
+   horizontal surfaces (normal within ``horizontal_angle`` of ``camera_up``: the floor, table tops) are left out,
+   so a person standing on the floor or touching a table is a region of their own.
+2. Regions: 4-connected cells. Of two neighbours whose depths differ by more than ``depth_jump`` x depth, the
+   farther is cut, so a person in front of a wall or a cabinet never joins it.
+3. People: regions of at least ``min_area`` square metres (true area, the cells' z^2 / (fx fy)) whose top is a
+   head above shoulders: the widest row of the top 0.05-0.2 m is 0.08-0.35 m wide and the widest row 0.25-0.55 m
+   below the top is at least 1.6 times as wide. A cabinet, a monitor or a wall corner is no person. The person is
+   the largest such region; another one of at least ``second_person`` times its area makes it ambiguous.
+4. Torso, robust to arms: in the head's column (+-0.12 m) and 0.35-0.85 m below the top of the head, the median x
+   and depth of the cells, after dropping those more than 5 cm in front of the band's median (an arm or an
+   object held before the chest); y is ``torso_below_head`` below the top; the joint lies
+   ``torso_behind_surface`` behind the surface (trackers put it inside the trunk).
+5. Hands: every cell from the shoulders down to the hips reaches out of the body by the larger of how far it is in
+   front of the torso surface (towards the camera) and how far it is sideways past the shoulders (0.2 m from the
+   torso's x). The hand is the median of the cells within 0.06 m of the furthest reach (the third furthest cell, so
+   a flying pixel is not the hand) and within 0.15 m of that cell; a second hand is looked for 0.3 m away from
+   the first. A hand's side is the side of the torso it is on (the person's right is the camera's -x); a hand
+   straight in front of the torso keeps the side it had. The elbow is 0.3 m from the hand along the arm: towards
+   the median of the arm's cells 0.1-0.35 m from the hand, else towards the shoulder.
+6. Confidences in [0, 1]: the hand's (and its elbow's) grows from 0 at half ``min_reach`` to 1 at ``min_reach``;
+   every joint is multiplied by ``weak_factor`` for each weakness: another person, the region touching the left,
+   right or top border of the image's valid depth (partly out of frame), no torso cells. With the defaults one
+   weakness puts every joint under the 0.5 the gesture needs, so nothing is learned on weak evidence.
+
+Shoulders, neck and head come from the torso and the head with fixed offsets (an adult's); the finder reports
+what it is unsure of through the confidences and :attr:`DepthPerson.reason`, never by raising on a frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from ocular_skill.config import SkeletonConfig
+from ocular_skill.types import CameraIntrinsics, Skeleton
+
+Side = Literal["left", "right"]
+
+HEAD_HALF = 0.10
+"""Metres either side of a column in which it must be the highest of a region's outline to be a head's top."""
+HEAD_BAND = 0.12
+"""Metres below a head's top within which the outline is the head (its width is measured there)."""
+TOP_NOISE = 0.03
+"""Metres a head's outline may rise above its top's column elsewhere in its span (hair, sensor noise)."""
+HEAD_WIDTH = (0.10, 0.30)
+"""Metres a head may be wide (hair and a little noise included)."""
+NECK_ROWS = (0.15, 0.30)
+"""Metres below a head's top where its neck (or chin) is (hair makes a real head up to ~0.27 m tall)."""
+NECK_PAD = 0.05
+"""Metres either side of the head's span in which the neck is measured."""
+NECK_OVER_HEAD = 0.9
+"""The neck's row is at most this share of the head's width."""
+SHOULDERS = (0.15, 0.35, 0.15, 0.45)
+"""A head has a shoulder on one side at least: the outline 0.15-0.35 m beside it, 0.15-0.45 m below its top."""
+SHOULDER_ROWS = (0.25, 0.55)
+"""Metres below a head's top whose widest row (within the shoulders' reach of it) is the shoulders' width."""
+SHOULDER_OVER_HEAD = 1.6
+"""The shoulders are at least this many times as wide as the head."""
+SOLIDITY = 0.9
+"""Share of a head-and-shoulders block that is cells rather than small holes (a body is solid, clutter ragged)."""
+OWN_HALF = 0.15
+"""Metres either side of a head that are its own head, neck and trunk (not an arm beside it, not a neighbour)."""
+FILL = 0.8
+"""Share of its own rows (top to shoulders) a head needs filled between their outermost cells."""
+CONTINUED_ROWS = 2
+"""Grid rows above a region's outline looked at for a surface going on (see ``_continued``)."""
+BODY_DEPTH = 0.15
+"""Metres: a region whose median depth is nearer the far end of the working range than this is not a person (the
+range cuts through them)."""
+TRUNK_CORE = (0.10, 0.30, 0.60)
+"""The trunk's core under a head: within this many metres of its column, this far below its top (metres)."""
+TRUNK_FILL = 0.8
+"""Share of the trunk's core a person fills (people 0.86-1.0 in the tests' data, clutter 0.2-0.7)."""
+HEAD_TOP_ROWS = 0.15
+"""Metres below the top of the head whose cells are the head (its x and depth)."""
+TORSO_BAND = (0.12, 0.35, 0.85)
+"""Torso cells: within this many metres of the head's x, and this far below the top of the head."""
+PROTRUDING = 0.05
+"""Metres in front of the torso band's trunk depth beyond which a cell is an arm or object, not the trunk."""
+TRUNK_PERCENTILE = 75.0
+"""The torso band's trunk depth is this percentile of its depths: an arm across the chest is nearer than the trunk
+and may cover up to half the band (the trunk itself is all of the band's far side)."""
+SHOULDER_HALF = 0.20
+"""Metres from the torso's x to the outside of a shoulder: reaching sideways starts past this."""
+SHOULDER_OFFSET = (0.18, -0.27)
+"""Metres from the torso joint to a shoulder joint (x to the side, y up is negative)."""
+NECK_OFFSET = -0.30
+"""Metres from the torso joint up to the neck."""
+HAND_ROWS = (-0.45, 0.30)
+"""Metres about the torso joint's y (up negative) in which hands are looked for: shoulders to hips."""
+MAX_REACH = 0.9
+"""Metres: a cell reaching further out of the body than an arm can is not a hand (another person, furniture)."""
+HAND_BLOB = (0.06, 0.15)
+"""A hand is the cells within this much reach of the furthest and within this distance of that cell (metres)."""
+SECOND_HAND_APART = 0.30
+"""Metres a second hand must be from the first."""
+HAND_BEHIND_SURFACE = 0.02
+"""Metres from the hand's visible surface back to the hand joint (inside the hand)."""
+FOREARM = 0.30
+"""Metres from the hand joint to the elbow."""
+ARM_CELLS = (0.10, 0.35, 0.04)
+"""Arm cells for the elbow: this far from the hand (min, max), reaching out at least this much (metres)."""
+SIDE_DEADBAND = 0.04
+"""Metres about the torso's x within which a hand keeps the side it had."""
+NEAR_SHARE = 0.05
+"""Share of the view nearer than the working range at which a "no person" reason says someone may be too close."""
+MIN_CELLS = 3
+"""Cells a hand, an arm or a torso band needs."""
+ATTACH_CELLS = 2
+"""Grid cells between the person and a region in front of them that still counts as touching."""
+ATTACH_ROUNDS = 3
+"""Regions attached in a chain (body <- forearm <- hand <- object) at most."""
+ATTACH_MAX_AREA = 0.25
+"""Square metres: a larger region in front of the person is something else (another person, furniture)."""
+ATTACH_MAX_REACH = 1.0
+"""Metres: a region reaching nearer than this in front of the body is no arm (an arm is ~0.7 m)."""
+_KERNEL = np.ones((3, 3), np.uint8)
+
+
+@dataclass(frozen=True)
+class Region:
+    """One candidate region: its true area (m^2), median depth (m), how many heads above shoulders its outline has
+    (people standing close or on one floor may be one region) and which borders of the image's valid depth it
+    touches."""
+
+    area: float
+    depth: float
+    heads: int
+    borders: tuple[str, ...]
+
+    @property
+    def person(self) -> bool:
+        """Whether the region is person-shaped (a head above shoulders at least)."""
+        return self.heads > 0
+
+
+@dataclass(frozen=True, eq=False)
+class DepthPerson:
+    """What :meth:`DepthSkeletonFinder.find` saw in one frame.
+
+    ``skeleton`` is None when no person-shaped region is in the working range; ``reason`` always says what was
+    found and why the confidences are what they are. ``confidence`` is the person's (before the hand's reach),
+    ``weaknesses`` the reasons it was lowered, ``regions`` the candidates (largest first), ``hands`` the sides
+    found, ``reach`` how far each reaches out (m)."""
+
+    skeleton: Skeleton | None
+    reason: str
+    confidence: float = 0.0
+    weaknesses: tuple[str, ...] = ()
+    people: int = 0
+    regions: tuple[Region, ...] = ()
+    hands: tuple[Side, ...] = ()
+    reach: dict[str, float] = field(default_factory=dict)
+
+
+@lru_cache(maxsize=8)
+def _rays(k: CameraIntrinsics, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per grid column x/z and per grid row y/z slopes of the cells' centre pixels."""
+    off = step // 2
+    u = np.arange(off, k.width, step, dtype=np.float32)
+    v = np.arange(off, k.height, step, dtype=np.float32)
+    rx, ry = (u - np.float32(k.cx)) / np.float32(k.fx), (v - np.float32(k.cy)) / np.float32(k.fy)
+    rx.flags.writeable = ry.flags.writeable = False
+    return rx, ry
+
+
+def _unit(v: np.ndarray) -> np.ndarray | None:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 and math.isfinite(n) else None
+
+
+class DepthSkeletonFinder:
+    """Finds the person and their hands in depth images (module doc); keeps only the last hand's side."""
+
+    def __init__(self, config: SkeletonConfig | None = None) -> None:
+        self.config = config if config is not None else SkeletonConfig()
+        up = np.asarray(self.config.camera_up, dtype=np.float32)
+        self._up = up / np.linalg.norm(up)
+        self._cos_horizontal = math.cos(math.radians(self.config.horizontal_angle))
+        self._side: Side | None = None
+
+    def reset(self) -> None:
+        """Forget the hand's side (a new run)."""
+        self._side = None
+
+    # -- the grid ------------------------------------------------------------------------------------------------
+    def step_for(self, width: int) -> int:
+        """Pixels per grid cell for an image ``width`` wide."""
+        return max(1, round(width / self.config.grid_width))
+
+    def find(self, depth: np.ndarray, intrinsics: CameraIntrinsics, stamp: float = 0.0) -> DepthPerson:
+        """The person and their hands in ``depth`` (HxW metres, NaN or 0 = no data) seen with ``intrinsics``."""
+        cfg = self.config
+        d = np.asarray(depth)
+        if d.shape != (intrinsics.height, intrinsics.width):
+            raise ValueError(f"depth image is {d.shape[1] if d.ndim == 2 else d.shape}x"
+                             f"{d.shape[0] if d.ndim == 2 else ''}, intrinsics are "
+                             f"{intrinsics.width}x{intrinsics.height}")
+        step = self.step_for(intrinsics.width)
+        off = step // 2
+        z = np.asarray(d[off::step, off::step], dtype=np.float32)
+        rx, ry = _rays(intrinsics, step)
+        if z.shape != (ry.shape[0], rx.shape[0]):  # pragma: no cover - the slices agree by construction
+            raise AssertionError((z.shape, rx.shape, ry.shape))
+        with np.errstate(invalid="ignore"):
+            data = np.isfinite(z) & (z > 0)
+            z = np.where(data, z, np.float32(np.nan))
+            cells = data & (z >= cfg.min_depth) & (z <= cfg.max_depth)
+        span = f"{cfg.min_depth:g}-{cfg.max_depth:g} m"
+        with np.errstate(invalid="ignore"):
+            near = np.count_nonzero(data & (z < cfg.min_depth)) / max(np.count_nonzero(data), 1)
+        close = f"; {near:.0%} of the view is nearer than {cfg.min_depth:g} m (someone too close?)" \
+            if near >= NEAR_SHARE else ""
+        if not cells.any():
+            return DepthPerson(None, f"no person: no depth within {span}{close}")
+        x = z * rx[None, :]
+        y = z * ry[:, None]
+        keep = cells & ~self._cuts(z)
+        if cfg.drop_horizontal:
+            keep &= ~self._horizontal(x, y, z)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(keep.view(np.uint8), connectivity=4)
+        cell_area = (step / intrinsics.fx) * (step / intrinsics.fy)
+        z0 = np.where(keep, z, 0.0)
+        areas = np.bincount(labels.ravel(), weights=(z0 * z0).ravel(), minlength=n) * cell_area
+        areas[0] = 0.0
+        edges = _valid_edges(data)
+        order = [int(i) for i in np.argsort(-areas) if areas[i] >= cfg.min_area][:8]
+        if not order:
+            largest = float(areas.max()) if n > 1 else 0.0
+            return DepthPerson(None, f"no person: no region of {cfg.min_area:g} m^2 within {span} "
+                                     f"(largest {largest:.2f} m^2){close}")
+        regions: list[Region] = []
+        person_ids: list[int] = []
+        for i in order:
+            x0, y0, w, h, _ = (int(v) for v in stats[i])
+            block = labels[y0 : y0 + h, x0 : x0 + w] == i
+            zm = float(np.median(z[y0 : y0 + h, x0 : x0 + w][block]))
+            heads = 0
+            if zm <= cfg.max_depth - BODY_DEPTH:  # a body cut by the far end of the range is ragged, not a person
+                row_m = zm * step / intrinsics.fy
+                # the box down to the trunk under its top, and its cells not behind the region there: an arm in front
+                # of the trunk, or the trunk itself split off by the cut along such an arm
+                need = max(h, math.ceil(TRUNK_CORE[2] / row_m) + 2)
+                tall = labels[y0 : y0 + need, x0 : x0 + w] == i
+                box = (slice(y0, y0 + need), slice(x0, x0 + w))
+                heads = count_heads(tall, row_m, zm * step / intrinsics.fx, open_below=y0 + need - 1 > edges[3],
+                                    in_front=cells[box] & (z[box] < zm + PROTRUDING),
+                                    continued=self._continued(z, tall, x0, y0))
+            regions.append(Region(float(areas[i]), zm, heads, _borders((x0, y0, w, h), edges)))
+            if heads:
+                person_ids.append(i)
+        if not person_ids:
+            r = regions[0]
+            where = f", touching the {' and '.join(r.borders)} border" if r.borders else ""
+            return DepthPerson(None, f"no person: no region within {span} has a head above shoulders (the largest, "
+                                     f"{r.area:.2f} m^2 at {r.depth:.2f} m{where}, has none){close}",
+                               regions=tuple(regions))
+        main = min(person_ids, key=lambda i: regions[order.index(i)].depth)  # the nearest: who faces the robot
+        info = regions[order.index(main)]
+        weak: list[str] = []
+        people = info.heads + sum(regions[order.index(i)].heads for i in person_ids
+                                  if i != main and regions[order.index(i)].area >= cfg.second_person * info.area)
+        if people > 1:
+            weak.append(f"{people} people in range")
+        if info.borders:
+            weak.append(f"partly out of frame (touches the {' and '.join(info.borders)} border)")
+        counts = np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
+        mean_z = np.bincount(labels.ravel(), weights=z0.ravel(), minlength=n) / counts
+        sel = self._with_attached(labels, main, mean_z, areas)
+        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics)
+
+    def _with_attached(self, labels: np.ndarray, main: int, mean_z: np.ndarray, areas: np.ndarray) -> np.ndarray:
+        """The person's cells plus the small regions that touch them, in front or at their depth: an arm stretched
+        towards the camera and the object in its hand are foreshortened into depth steps larger than ``depth_jump``,
+        so they are regions of their own in front of the body, next to it (or to each other) in the image; and the
+        cut along such an arm may split a part of the body off."""
+        sel = labels == main
+        body_z = float(mean_z[main])
+        attachable = (areas <= ATTACH_MAX_AREA) & (mean_z < body_z + PROTRUDING) & \
+            (mean_z > body_z - ATTACH_MAX_REACH)
+        attachable[0] = attachable[main] = False
+        for _ in range(ATTACH_ROUNDS):
+            ring = cv2.dilate(sel.view(np.uint8), _KERNEL, iterations=ATTACH_CELLS).view(bool) & ~sel
+            touching = np.unique(labels[ring])
+            new = touching[attachable[touching]]
+            if new.size == 0:
+                break
+            attachable[new] = False
+            sel |= np.isin(labels, new)
+        return sel
+
+    def _continued(self, z: np.ndarray, block: np.ndarray, x0: int, y0: int) -> np.ndarray:
+        """Per column of a region's box: whether the cell above its top cell continues its surface (no depth step),
+        i.e. the region's outline there is where the working range or a dropped horizontal surface cut it."""
+        has = block.any(axis=0)
+        top = y0 + block.argmax(axis=0)
+        cols = x0 + np.arange(block.shape[1])
+        z_top = z[top, cols]
+        out = np.zeros(block.shape[1], bool)
+        with np.errstate(invalid="ignore"):
+            for up in range(1, CONTINUED_ROWS + 1):  # a hole or two just above an edge is sensor noise
+                z_above = z[np.maximum(top - up, 0), cols]
+                out |= (top - up >= 0) & (np.abs(z_above - z_top) <= self.config.depth_jump * z_top * up)
+        return has & out
+
+    # -- cells ------------------------------------------------------------------------------------------------------
+    def _cuts(self, z: np.ndarray) -> np.ndarray:
+        """Cells cut off their nearer neighbour: the farther side of every depth step above ``depth_jump``."""
+        jump = np.float32(self.config.depth_jump)
+        cut = np.zeros(z.shape, bool)
+        with np.errstate(invalid="ignore"):
+            a, b = z[:, :-1], z[:, 1:]
+            step = np.abs(a - b) > jump * np.fmin(a, b)
+            cut[:, :-1] |= step & (a > b)
+            cut[:, 1:] |= step & (b > a)
+            a, b = z[:-1], z[1:]
+            step = np.abs(a - b) > jump * np.fmin(a, b)
+            cut[:-1] |= step & (a > b)
+            cut[1:] |= step & (b > a)
+        return cut
+
+    def _horizontal(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Cells on a horizontal surface: their normal (from the neighbours left/right and above/below, on one
+        surface) within ``horizontal_angle`` of ``camera_up``, in patches of at least 3x3 cells."""
+        out = np.zeros(z.shape, bool)
+        if z.shape[0] < 3 or z.shape[1] < 3:
+            return out
+        hx, hy, hz = (a[1:-1, 2:] - a[1:-1, :-2] for a in (x, y, z))
+        vx, vy, vz = (a[2:, 1:-1] - a[:-2, 1:-1] for a in (x, y, z))
+        nx, ny, nz = hy * vz - hz * vy, hz * vx - hx * vz, hx * vy - hy * vx
+        ux, uy, uz = (float(c) for c in self._up)
+        limit = 2 * self.config.depth_jump * z[1:-1, 1:-1]
+        with np.errstate(invalid="ignore"):
+            dot = nx * ux + ny * uy + nz * uz
+            out[1:-1, 1:-1] = ((dot * dot) > (self._cos_horizontal ** 2) * (nx * nx + ny * ny + nz * nz)) & \
+                (np.abs(hz) < limit) & (np.abs(vz) < limit)
+        # a surface, not a rim: the top of a head or a shoulder is horizontal in a row or two of cells only
+        return cv2.morphologyEx(out.view(np.uint8), cv2.MORPH_OPEN, _KERNEL).view(bool)
+
+    # -- the skeleton -----------------------------------------------------------------------------------------------
+    def _skeleton(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, info: Region, weak: list[str],
+                  regions: list[Region], people: int, stamp: float, k: CameraIntrinsics) -> DepthPerson:
+        cfg = self.config
+        top = float(np.partition(y, MIN_CELLS - 1)[MIN_CELLS - 1]) if y.shape[0] >= MIN_CELLS else float(y.min())
+        head = y < top + HEAD_TOP_ROWS
+        x_head = float(np.median(x[head]))
+        head_z = float(np.median(z[head]))
+        torso_y = top + cfg.torso_below_head
+        band = (np.abs(x - x_head) < TORSO_BAND[0]) & (y > top + TORSO_BAND[1]) & (y < top + TORSO_BAND[2])
+        if np.count_nonzero(band) >= MIN_CELLS:
+            zb = z[band]
+            trunk = zb > np.percentile(zb, TRUNK_PERCENTILE) - PROTRUDING
+            surface = float(np.median(zb[trunk]))
+            torso_x = float(np.median(x[band][trunk]))
+        else:
+            weak.append("no torso in view (too close, or the trunk is hidden)")
+            surface, torso_x = head_z, x_head
+        torso = np.array([torso_x, torso_y, surface + cfg.torso_behind_surface])
+        if torso_y > (k.height - 1 - k.cy) / k.fy * surface:
+            weak.append("torso below the image (too close?)")
+        conf = cfg.weak_factor ** len(weak)
+        joints = {"torso": torso, "head": np.array([x_head, top + 0.10, head_z + 0.08]),
+                  "neck": torso + (0.0, NECK_OFFSET, 0.0)}
+        for side, sx in (("left", 1.0), ("right", -1.0)):
+            joints[f"{side}_shoulder"] = torso + (sx * SHOULDER_OFFSET[0], SHOULDER_OFFSET[1], 0.0)
+        confidence = {name: conf for name in joints}
+        hands, reach = self._hands(x, y, z, torso, surface)
+        sides = self._sides([h[0] for h in hands], torso_x)
+        parts = []
+        for (hand, extent, elbow_dir), side in zip(hands, sides, strict=True):
+            r = float(np.clip((extent - cfg.min_reach / 2) / (cfg.min_reach / 2), 0.0, 1.0))
+            if elbow_dir is None:
+                elbow_dir = _unit(joints[f"{side}_shoulder"] - hand)
+                elbow_conf = 0.6
+            else:
+                elbow_conf = 1.0
+            joints[f"{side}_hand"] = hand
+            confidence[f"{side}_hand"] = conf * r
+            if elbow_dir is not None:
+                joints[f"{side}_elbow"] = hand + elbow_dir * FOREARM
+                confidence[f"{side}_elbow"] = conf * r * elbow_conf
+            reach[side] = extent
+            parts.append(f"{side} hand reaching {extent:.2f} m")
+        if len(sides) == 1:
+            self._side = sides[0]
+        skeleton = Skeleton(joints, confidence, stamp=stamp, user_id=0)
+        if not parts:
+            best = reach.get("best", 0.0)
+            parts.append(f"no hand reaches out of the body ({best:.2f} m < {cfg.min_reach / 2:.2f} m)")
+        reach.pop("best", None)
+        what = f"person at {torso[2]:.2f} m, {', '.join(parts)}"
+        reason = f"{what}; unsure: {'; '.join(weak)}" if weak else what
+        return DepthPerson(skeleton, reason, conf, tuple(weak), people, tuple(regions), tuple(sides), reach)
+
+    def _hands(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, torso: np.ndarray, surface: float
+               ) -> tuple[list[tuple[np.ndarray, float, np.ndarray | None]], dict[str, float]]:
+        """Up to two (hand, reach, unit vector towards the elbow or None) extremities, furthest first."""
+        zone = (y > torso[1] + HAND_ROWS[0]) & (y < torso[1] + HAND_ROWS[1])
+        px, py, pz = x[zone], y[zone], z[zone]
+        if px.shape[0] < MIN_CELLS:
+            return [], {"best": 0.0}
+        ext = np.maximum(surface - pz, np.abs(px - torso[0]) - SHOULDER_HALF)
+        ext[ext > MAX_REACH] = -np.inf  # further than an arm reaches: someone or something else
+
+        def dist2(c: np.ndarray) -> np.ndarray:
+            return (px - c[0]) ** 2 + (py - c[1]) ** 2 + (pz - c[2]) ** 2
+
+        def median(m: np.ndarray) -> np.ndarray:
+            return np.array([np.median(px[m]), np.median(py[m]), np.median(pz[m])])
+
+        found: list[tuple[np.ndarray, float, np.ndarray | None]] = []
+        free = np.ones(px.shape[0], bool)
+        best = 0.0
+        for _ in range(2):
+            idx = np.flatnonzero(free)
+            if idx.shape[0] < MIN_CELLS:
+                break
+            tip_i = idx[np.argpartition(-ext[idx], MIN_CELLS - 1)[MIN_CELLS - 1]]  # the third furthest cell
+            extent = float(ext[tip_i])
+            best = max(best, extent)
+            if extent < self.config.min_reach / 2:
+                break
+            tip = np.array([px[tip_i], py[tip_i], pz[tip_i]])
+            blob = free & (ext >= extent - HAND_BLOB[0])
+            blob &= dist2(tip) < HAND_BLOB[1] ** 2
+            if np.count_nonzero(blob) < MIN_CELLS:
+                break
+            hand = median(blob)
+            if found and (hand[0] - torso[0]) * (found[0][0][0] - torso[0]) > 0:
+                break  # on the first hand's side: its own elbow or forearm, not the other hand
+            d2 = dist2(hand)
+            arm = free & (d2 > ARM_CELLS[0] ** 2) & (d2 < ARM_CELLS[1] ** 2) & (ext >= ARM_CELLS[2])
+            elbow_dir = _unit(median(arm) - hand) if np.count_nonzero(arm) >= MIN_CELLS else None
+            hand = hand + (0.0, 0.0, HAND_BEHIND_SURFACE)
+            found.append((hand, extent, elbow_dir))
+            free &= d2 > SECOND_HAND_APART ** 2
+        return found, {"best": best}
+
+    def _sides(self, hands: list[np.ndarray], torso_x: float) -> list[Side]:
+        """The person's side of each hand: the camera's -x is the person's right."""
+        if len(hands) == 2:
+            return ["right", "left"] if hands[0][0] < hands[1][0] else ["left", "right"]
+        if len(hands) == 1:
+            dx = float(hands[0][0]) - torso_x
+            if dx < -SIDE_DEADBAND:
+                return ["right"]
+            if dx > SIDE_DEADBAND:
+                return ["left"]
+            return [self._side or "right"]
+        return []
+
+
+def _valid_edges(data: np.ndarray) -> tuple[int, int, int, int]:
+    """First and last grid column and first and last row holding any depth (the sensor's invalid border excluded)."""
+    cols = np.flatnonzero(data.any(axis=0))
+    rows = np.flatnonzero(data.any(axis=1))
+    return int(cols[0]), int(cols[-1]), int(rows[0]), int(rows[-1])
+
+
+def _borders(bbox: tuple[int, int, int, int], edges: tuple[int, int, int, int]) -> tuple[str, ...]:
+    """The image borders (of valid depth) a region's bounding box touches, the bottom left out (legs end there)."""
+    x0, y0, w, _ = bbox
+    left, right, top, _ = edges
+    out = []
+    if x0 <= left + 1:
+        out.append("left")
+    if x0 + w - 1 >= right - 1:
+        out.append("right")
+    if y0 <= top + 1:
+        out.append("top")
+    return tuple(out)
+
+
+def count_heads(block: np.ndarray, row_m: float, col_m: float, open_below: bool = False,
+                in_front: np.ndarray | None = None, continued: np.ndarray | None = None) -> int:
+    """How many heads above shoulders the top outline of a region's mask has (:func:`find_heads`)."""
+    return len(find_heads(block, row_m, col_m, open_below, in_front, continued))
+
+
+def find_heads(block: np.ndarray, row_m: float, col_m: float, open_below: bool = False,
+               in_front: np.ndarray | None = None, continued: np.ndarray | None = None) -> list[int]:
+    """The columns of the heads above shoulders along the top outline of a region's mask (its bounding box; module
+    doc, step 3).
+
+    ``row_m`` / ``col_m``: metres a grid row / column spans at the region's depth. A head is a column that is the
+    highest of the outline within :data:`HEAD_HALF` either side, whose outline stays within :data:`HEAD_BAND` of
+    it over :data:`HEAD_WIDTH`, with a shoulder (:data:`SHOULDERS`) on at least one side (a person half out of
+    the frame shows one), a solid head and shoulders and a filled trunk core below. ``open_below``: the region is cut
+    by the image's bottom, so the trunk may end there. ``in_front``: cells of the box not behind the region, which
+    count for its trunk (an arm in front hides the trunk, and the cut along the arm may split a part of it off).
+    ``continued``: per column, whether the surface goes on above the outline, which is then where the working
+    range or a dropped floor ends, no head's top. Several people in one region give several heads."""
+    h, w = block.shape
+    has = block.any(axis=0)
+    top = np.where(has, block.argmax(axis=0), h).astype(np.float64) * row_m  # metres below the box's top
+    win = max(1, round(HEAD_HALF / col_m))
+    padded = np.pad(top, win, constant_values=np.inf)
+    lowest = np.lib.stride_tricks.sliding_window_view(padded, 2 * win + 1).min(axis=1)
+    candidates = np.flatnonzero(has & (top <= lowest))
+    near, far = max(1, round(SHOULDERS[0] / col_m)), max(1, round(SHOULDERS[1] / col_m))
+    reach = round(HEAD_WIDTH[1] / col_m) + 1
+    heads: list[int] = []
+    c_next = 0
+    for c in candidates:
+        if c < c_next or (continued is not None and continued[c]):
+            continue  # inside the last candidate's span (a plateau or the same head), or no edge at all
+        y0 = top[c]
+        a, b = max(c - reach, 0), min(c + reach + 1, w)  # a head's span is narrower than this window
+        inside = top[a:b] <= y0 + HEAD_BAND
+        left, right = inside[c - a :: -1], inside[c - a :]
+        lo = c - (int(np.argmin(left)) if not left.all() else c - a + 1) + 1
+        hi = c + (int(np.argmin(right)) if not right.all() else b - c) - 1
+        if (top[lo : hi + 1] < y0 - TOP_NOISE).any():
+            continue  # something higher adjoins it (it is a shoulder beside a head): not a top
+        c_next = hi + 1
+        if not HEAD_WIDTH[0] <= (hi - lo + 1) * col_m <= HEAD_WIDTH[1]:
+            continue
+        head_w = (hi - lo + 1) * col_m
+        # a neck under it: some row 0.15-0.3 m below its top narrower than the head (a ball on a box has none)
+        r0, r1 = math.ceil((y0 + NECK_ROWS[0]) / row_m), int((y0 + NECK_ROWS[1]) / row_m) + 1
+        pad = max(1, round(NECK_PAD / col_m))
+        neck = block[r0:r1, max(lo - pad, 0) : hi + pad + 1]
+        if neck.shape[0] == 0 or neck.sum(axis=1).min() * col_m > NECK_OVER_HEAD * head_w:
+            continue
+        beside = np.concatenate([top[max(c - far, 0) : max(c - near + 1, 0)], top[c + near : c + far + 1]])
+        if not np.any((beside >= y0 + SHOULDERS[2]) & (beside <= y0 + SHOULDERS[3])):
+            continue
+        # and broad shoulders under it: the rows 0.25-0.55 m below its top, within the shoulders' reach of it
+        r0, r1 = math.ceil((y0 + SHOULDER_ROWS[0]) / row_m), int((y0 + SHOULDER_ROWS[1]) / row_m) + 1
+        rows = block[r0:r1, max(c - far, 0) : c + far + 1]
+        if not (rows.size and rows.sum(axis=1).max() * col_m >= SHOULDER_OVER_HEAD * head_w):
+            continue
+        # solid, as a body is (sensor noise on clutter is ragged): from the top to the shoulders few small holes,
+        # and its own head, neck and trunk filled between their outermost cells
+        part = block[round(y0 / row_m) : r1, max(c - far, 0) : c + far + 1]
+        half = max(1, round(OWN_HALF / col_m))
+        own = block[round(y0 / row_m) : r1, max(c - half, 0) : c + half + 1]
+        if not (_solidity(part) >= SOLIDITY and _fill(own) >= FILL):
+            continue
+        # and a trunk under the shoulders: the core below is filled (a region ending there is clutter, unless the
+        # image ends there)
+        r0, r1 = math.ceil((y0 + TRUNK_CORE[1]) / row_m), int((y0 + TRUNK_CORE[2]) / row_m) + 1
+        half = max(1, round(TRUNK_CORE[0] / col_m))
+        trunk = block if in_front is None else block | in_front
+        core = trunk[r0:r1, max(c - half, 0) : c + half + 1]
+        expected = (core.shape[0] if open_below else max(r1 - r0, 1)) * core.shape[1]
+        if expected and np.count_nonzero(core) >= TRUNK_FILL * expected:
+            heads.append(int(c))
+    return heads
+
+
+def _fill(part: np.ndarray) -> float:
+    """Cells over the span between the outermost cells of their row, summed over the rows with cells."""
+    rows = part.any(axis=1)
+    if not rows.any():
+        return 0.0
+    first = np.argmax(part, axis=1)
+    last = part.shape[1] - 1 - np.argmax(part[:, ::-1], axis=1)
+    return float(part.sum() / (last - first + 1)[rows].sum())
+
+
+def _solidity(part: np.ndarray) -> float:
+    """Cells over cells plus small holes (gaps of one or two cells between cells of a row) in a mask; wider gaps
+    (between two people, beside an arm) do not count."""
+    cells = int(np.count_nonzero(part))
+    if cells == 0:
+        return 0.0
+    gap = ~part
+    one = np.count_nonzero(part[:, :-2] & gap[:, 1:-1] & part[:, 2:])
+    two = np.count_nonzero(part[:, :-3] & gap[:, 1:-2] & gap[:, 2:-1] & part[:, 3:])
+    holes = one + 2 * two
+    return cells / (cells + holes)
