@@ -61,3 +61,12 @@ def test_a_whole_bag_is_read_as_before_and_junk_is_still_refused(bag, tmp_path):
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 10)
     with pytest.raises(BagError, match="not a readable rosbag2 bag"):
         BagReader(junk)
+
+
+@pytest.mark.parametrize("bad", ["a\x00b.mcap", "a" * 300 + ".mcap"], ids=["nul", "too_long"])
+def test_replay_refuses_an_impossible_bag_path_with_rc_2(bad, tmp_path, capsys):
+    from ocular_skill import cli
+
+    assert cli.main(["replay", str(tmp_path / bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and ("cannot open" in err or "no such bag" in err) and "\x00" not in err

@@ -44,8 +44,13 @@ def where_file(path: Path) -> str:
 
 def open_any(path: Path) -> AnyReader:
     """An opened ``AnyReader``; :class:`BagError` for a missing, corrupt or truncated bag."""
-    if not path.exists():
-        raise BagError(f"{path}: no such bag (expected a rosbag2 directory or a .mcap/.db3 file)")
+    shown = str(path) if str(path).isprintable() else repr(str(path))
+    try:
+        exists = path.exists()
+    except (OSError, ValueError) as exc:  # a name over the file system's limit, a loop of links
+        raise BagError(f"{shown}: cannot open: {getattr(exc, 'strerror', None) or exc}") from None
+    if not exists or "\0" in str(path):
+        raise BagError(f"{shown}: no such bag (expected a rosbag2 directory or a .mcap/.db3 file)")
     try:
         reader = AnyReader([path], default_typestore=typestore())
         reader.open()
