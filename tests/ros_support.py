@@ -154,9 +154,10 @@ class Camera:
 
 
 # -- the small synthetic bag of the end-to-end tests ---------------------------------------------------------------
-SMALL_BAG_FRAMES = range(90, 310)
-"""3.0-10.3 s of the 1-object, 2-view synthetic session: the person stretches the arm (learn 3.4-7.4 s), then
-shows the object near the body (recognise 8.2-9.7 s). 220 frames, 7.3 s."""
+SMALL_BAG_FRAMES = range(90, 450)
+"""3.0-15.0 s of the 1-object, 2-view synthetic session: the person stretches the arm (learn 3.4-7.4 s), then
+shows the object near the body twice (recognise 8.2-9.7 s and 11.3-14.8 s; the second gives a starved node on a
+loaded machine time for an answer). 360 frames, 12 s."""
 
 _small_bag: list[Path] = []
 

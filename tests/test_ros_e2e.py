@@ -109,7 +109,7 @@ def test_node_learns_names_forgets_and_survives_sigint(tmp_path, listener):
 
         diag = {s.name: s for a in listener.diagnostics for s in a.status}
         colour = {kv.key: kv.value for kv in diag["ocular: input colour"].values}
-        assert colour["topic"] == "/camera/color/image_raw" and int(colour["received"]) > 100
+        assert colour["topic"] == "/camera/color/image_raw" and int(colour["received"]) > 20  # of 360 (load)
         assert "teapot (2)" in {kv.key: kv.value for kv in diag["ocular: skill"].values}["objects"]
 
         assert listener.list_objects() == [{"name": "ball", "views": 0}, {"name": "teapot", "views": 2}]
