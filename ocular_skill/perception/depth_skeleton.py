@@ -10,25 +10,34 @@ names every tunable):
    so a person standing on the floor or touching a table is a region of their own.
 2. Regions: 4-connected cells. Of two neighbours whose depths differ by more than ``depth_jump`` x depth, the
    farther is cut, so a person in front of a wall or a cabinet never joins it.
-3. People: regions of at least ``min_area`` square metres (true area, the cells' z^2 / (fx fy)) whose top is a
-   head above shoulders: the widest row of the top 0.05-0.2 m is 0.08-0.35 m wide and the widest row 0.25-0.55 m
-   below the top is at least 1.6 times as wide. A cabinet, a monitor or a wall corner is no person. The person is
-   the largest such region; another one of at least ``second_person`` times its area makes it ambiguous.
+3. People: regions of at least ``min_area`` square metres (true area, the cells' z^2 / (fx fy)), not cut by the far
+   end of the range, whose top outline has a head above shoulders (:func:`find_heads`): a local top of the outline
+   with a real edge above it (not where the range or a dropped floor ends), 0.1-0.3 m wide 0.12 m below its top,
+   a narrower neck or chin under it, a shoulder beside it, broad shoulders 0.25-0.55 m below its top, solid (few
+   small holes: sensor noise on clutter is ragged) and a filled trunk core 0.3-0.6 m below its top (cells in front,
+   an arm, count). A cabinet, a ball on a box, a desk partition or the floor is no person; people standing close
+   together are one region with several heads. Small regions touching the person in front or at their depth (an arm
+   stretched to the camera is foreshortened into depth steps: its own region, and the object in its hand another)
+   are the person's too. The person is the nearest person-shaped region; more heads in it, or another such region
+   of at least ``second_person`` times its area, is "N people in range".
 4. Torso, robust to arms: in the head's column (+-0.12 m) and 0.35-0.85 m below the top of the head, the median x
-   and depth of the cells, after dropping those more than 5 cm in front of the band's median (an arm or an
-   object held before the chest); y is ``torso_below_head`` below the top; the joint lies
-   ``torso_behind_surface`` behind the surface (trackers put it inside the trunk).
+   and depth of the cells, leaving out those more than 5 cm in front of the band's trunk depth (its 75th percentile:
+   an arm or an object held before the chest is nearer and covers less than half the band); y is
+   ``torso_below_head`` below the top; the joint lies ``torso_behind_surface`` behind the surface (trackers put it
+   inside the trunk).
 5. Hands: every cell from the shoulders down to the hips reaches out of the body by the larger of how far it is in
    front of the torso surface (towards the camera) and how far it is sideways past the shoulders (0.2 m from the
-   torso's x). The hand is the median of the cells within 0.06 m of the furthest reach (the third furthest cell, so
-   a flying pixel is not the hand) and within 0.15 m of that cell; a second hand is looked for 0.3 m away from
-   the first. A hand's side is the side of the torso it is on (the person's right is the camera's -x); a hand
-   straight in front of the torso keeps the side it had. The elbow is 0.3 m from the hand along the arm: towards
-   the median of the arm's cells 0.1-0.35 m from the hand, else towards the shoulder.
+   torso's x). The hand is the median x and y of the cells within 0.06 m of the furthest reach (the third furthest
+   cell, so a flying pixel is not the hand) and within 0.15 m of that cell, 3 cm behind their nearest surface; a
+   second hand is looked for 0.3 m away from the first, on the other side of the torso. A hand's side is the side
+   of the torso it is on (the person's right is the camera's -x); a hand straight in front of it keeps its side.
+   The elbow is 0.3 m from the hand along the arm: towards the median of the arm's cells 0.1-0.35 m from the
+   hand, else towards the shoulder.
 6. Confidences in [0, 1]: the hand's (and its elbow's) grows from 0 at half ``min_reach`` to 1 at ``min_reach``;
    every joint is multiplied by ``weak_factor`` for each weakness: another person, the region touching the left,
-   right or top border of the image's valid depth (partly out of frame), no torso cells. With the defaults one
-   weakness puts every joint under the 0.5 the gesture needs, so nothing is learned on weak evidence.
+   right or top border of the image's valid depth (partly out of frame), no torso cells or the torso below the
+   image (too close). With the defaults one weakness puts every joint under the 0.5 the gesture needs, so nothing
+   is learned on weak evidence. A reach further than an arm (0.9 m) is no hand.
 
 Shoulders, neck and head come from the torso and the head with fixed offsets (an adult's); the finder reports
 what it is unsure of through the confidences and :attr:`DepthPerson.reason`, never by raising on a frame.
@@ -107,8 +116,8 @@ HAND_BLOB = (0.06, 0.15)
 """A hand is the cells within this much reach of the furthest and within this distance of that cell (metres)."""
 SECOND_HAND_APART = 0.30
 """Metres a second hand must be from the first."""
-HAND_BEHIND_SURFACE = 0.02
-"""Metres from the hand's visible surface back to the hand joint (inside the hand)."""
+HAND_BEHIND_SURFACE = 0.03
+"""Metres from the nearest surface of the hand (or of what it holds) back to the hand joint."""
 FOREARM = 0.30
 """Metres from the hand joint to the elbow."""
 ARM_CELLS = (0.10, 0.35, 0.04)
@@ -444,7 +453,9 @@ class DepthSkeletonFinder:
             d2 = dist2(hand)
             arm = free & (d2 > ARM_CELLS[0] ** 2) & (d2 < ARM_CELLS[1] ** 2) & (ext >= ARM_CELLS[2])
             elbow_dir = _unit(median(arm) - hand) if np.count_nonzero(arm) >= MIN_CELLS else None
-            hand = hand + (0.0, 0.0, HAND_BEHIND_SURFACE)
+            # depth: the hand's (or its object's) nearest surface, then into the hand; the blob's median depth
+            # would move with the object's shape (a flat box face against a ball's cap), learning versus recognising
+            hand[2] = float(np.partition(pz[blob], MIN_CELLS - 1)[MIN_CELLS - 1]) + HAND_BEHIND_SURFACE
             found.append((hand, extent, elbow_dir))
             free &= d2 > SECOND_HAND_APART ** 2
         return found, {"best": best}
