@@ -120,6 +120,12 @@ def test_bad_parameter_fails_configure_naming_it(ros):
     assert node.start() and node.config.learning.views == 3
 
 
+def test_invalid_topic_name_fails_configure_naming_the_parameter(ros):
+    node = ros.start(**{"ros.depth_topic": "/camera/depth image"})
+    assert node._state_machine.current_state[1] == "unconfigured"
+    assert "parameter 'ros.depth_topic': '/camera/depth image' is not a valid topic name" in node.error
+
+
 def test_bad_tree_and_config_files_fail_configure(ros, tmp_path):
     node = ros.start(tree=str(tmp_path / "missing.yaml"))
     assert node._state_machine.current_state[1] == "unconfigured" and "parameter 'tree'" in node.error
