@@ -58,6 +58,17 @@ def main() -> int:
 
 
 def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
+    procs: list[subprocess.Popen] = []
+    try:
+        return _run(bag, rate, work, params, procs)
+    finally:
+        for proc in procs:  # an error half-way (or Ctrl-C) must not leave the node or the player running
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+
+
+def _run(bag: Path, rate: float, work: Path, params: list[str], procs: list[subprocess.Popen]) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -67,6 +78,7 @@ def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
     extra = [a for p in params for a in ("-p", p)]
     node = subprocess.Popen([str(BIN / "ocular_node"), "--ros-args", "-p", "use_sim_time:=true", "-p",
                              f"store.directory:={work / 'objects'}", *extra], stdout=log, stderr=subprocess.STDOUT)
+    procs.append(node)
     rclpy.init()
     ear = rclpy.create_node("bench_node_listener")
     reports: list[dict[str, dict[str, str]]] = []
@@ -88,6 +100,7 @@ def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
     time.sleep(1.0)
     play = subprocess.Popen([str(BIN / "ocular"), "play", str(bag), "--clock", "--rate", str(rate), "--delay", "1"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    procs.append(play)
     first = len(reports)
     samples: list[tuple[float, float, int]] = []  # (wall, node CPU s, colour frames received so far)
     while play.poll() is None:
@@ -105,7 +118,12 @@ def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)
     node.send_signal(signal.SIGINT)
-    code = node.wait(30)
+    try:
+        code: int | None = node.wait(30)
+    except subprocess.TimeoutExpired:  # never leave a node behind
+        node.kill()
+        node.wait(10)
+        code = None
     log.close()
     ear.destroy_node()
     rclpy.try_shutdown()
