@@ -20,7 +20,7 @@ import numpy as np
 
 from ocular_skill.bag.reader import BagReader, bag_info
 from ocular_skill.bag.writer import BagWriter
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data"

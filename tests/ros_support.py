@@ -92,7 +92,7 @@ class FrameMessages:
 
 
 def frame_messages(item: Any, stamp_ns: int | None = None) -> FrameMessages:
-    """A :class:`~ocular_skill.replay.session.SessionFrame` as rgb8 + 16UC1 Images, CameraInfo and the Azure
+    """A :class:`~ocular_skill.session.SessionFrame` as rgb8 + 16UC1 Images, CameraInfo and the Azure
     Kinect MarkerArray (the shared builders of :mod:`ocular_skill.messages`, image data passed as bytes)."""
     from ocular_skill.messages.camera_info import camera_info_message
     from ocular_skill.messages.factory import python_message_class

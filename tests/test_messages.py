@@ -25,7 +25,7 @@ from ocular_skill.messages import (
     truth_json,
 )
 from ocular_skill.messages.pairing import SKIP_COLOR_UNPAIRED, SKIP_NO_CAMERA_INFO, StampHistory
-from ocular_skill.replay.session import Truth
+from ocular_skill.session import Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, Skeleton
 
 K = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)

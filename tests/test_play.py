@@ -17,7 +17,7 @@ pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels (rclpy) are not inst
 
 from ocular_skill.bag.writer import write_session
 from ocular_skill.messages import decode_color, header_ns, skeletons_from_markers
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
 pytestmark = pytest.mark.ros

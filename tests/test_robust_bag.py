@@ -10,7 +10,7 @@ import pytest
 from ocular_skill.bag.common import BagError
 from ocular_skill.bag.reader import BagReader, bag_info
 from ocular_skill.bag.writer import write_session
-from ocular_skill.replay.session import SessionFrame
+from ocular_skill.session import SessionFrame
 from ocular_skill.types import CameraIntrinsics
 from tests.robust_scene import person, scene
 

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.sim.objects import OBJECT_CATALOGUE, UNKNOWN_OBJECT
 from ocular_skill.sim.render import Canvas
 from ocular_skill.sim.session import KINECT, generate_session

@@ -17,7 +17,7 @@ from ocular_skill.clock import ManualClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event, EventKind
 from ocular_skill.replay import driver
-from ocular_skill.replay.session import SessionFrame
+from ocular_skill.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.store import ObjectStore
 from ocular_skill.testing import RenderedSession, frames_until, learning_matched, replay, small_session

@@ -73,7 +73,7 @@ from ocular_skill.messages.skeletons import CONFIDENCE_TEXT, Person, transforms
 from ocular_skill.messages.stamps import fmt_ns, header_ns
 from ocular_skill.messages.truth import truth_from_json
 from ocular_skill.perception.skeleton import K4ABT_INDEX, REP155_LINKS
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.vocabulary import closest
 
 __all__ = [

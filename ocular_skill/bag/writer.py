@@ -18,7 +18,7 @@ from ocular_skill.messages.images import DEPTH_ENCODINGS
 from ocular_skill.messages.names import CAMERA_INFO, IMAGE, MARKER_ARRAY, STRING, TF_MESSAGE
 from ocular_skill.messages.stamps import fmt_ns, stamp_to_ns
 from ocular_skill.messages.truth import truth_message
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.types import CameraIntrinsics, Skeleton
 
 SkeletonFormat = Literal["markers", "tf_openni", "tf_rep155"]

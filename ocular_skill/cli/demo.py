@@ -16,7 +16,7 @@ from ocular_skill.cli import UserError
 from ocular_skill.cli.replay import add_run_options, finish, parse_labels, run_session
 from ocular_skill.cli.synth import add_session_options
 from ocular_skill.config import load_config
-from ocular_skill.replay.session import learning_matched
+from ocular_skill.session import learning_matched
 from ocular_skill.yamlsupport import YamlError
 
 

@@ -21,7 +21,7 @@ from ocular_skill.evaluation.report import format_report, write_report
 from ocular_skill.events import EventKind
 from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo, make_tree, replay_context
-from ocular_skill.replay.session import SessionFrame
+from ocular_skill.session import SessionFrame
 from ocular_skill.store import ObjectStore
 from ocular_skill.yamlsupport import YamlError
 

@@ -409,7 +409,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
     """
     from ocular_skill.behaviours.base import OcularBehaviour
     from ocular_skill.replay.driver import Replayer, make_tree, replay_context
-    from ocular_skill.replay.session import learning_matched
+    from ocular_skill.session import learning_matched
     from ocular_skill.sim.session import generate_session
     from ocular_skill.store import ObjectStore
 

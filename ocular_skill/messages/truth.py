@@ -7,7 +7,7 @@ import json
 from typing import Any
 
 from ocular_skill.messages.names import STRING, MessageError, MessageFactory
-from ocular_skill.replay.session import Truth
+from ocular_skill.session import Truth
 from ocular_skill.vocabulary import GESTURE_MODES as GESTURES
 from ocular_skill.vocabulary import closest
 

@@ -28,7 +28,7 @@ from ocular_skill.clock import ManualClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.timeline import Timeline, TimelineRecord
 from ocular_skill.events import Event, EventHook, EventKind
-from ocular_skill.replay.session import SessionFrame
+from ocular_skill.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import UNKNOWN
 from ocular_skill.vocabulary import CUES

@@ -39,7 +39,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from ocular_skill.replay.session import GestureTruth, Truth
+from ocular_skill.session import GestureTruth, Truth
 from ocular_skill.sim.body import POSES, ref_joints, two_link
 from ocular_skill.sim.objects import OBJECT_CATALOGUE, UNKNOWN_OBJECT, object_centre
 from ocular_skill.types import JOINTS, Skeleton

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from ocular_skill.replay.session import SessionFrame, Truth
+from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.sim.body import body_layer, moving_body, paste_layer, ref_joints, static_body, two_link
 from ocular_skill.sim.objects import object_primitive
 from ocular_skill.sim.render import Canvas

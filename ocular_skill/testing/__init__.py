@@ -47,7 +47,7 @@ _WHERE = {
     "HALF_KINECT": "ocular_skill.testing.sessions",
     "ReplayResult": "ocular_skill.replay.driver",
     "Answer": "ocular_skill.replay.driver",
-    "learning_matched": "ocular_skill.replay.session",
+    "learning_matched": "ocular_skill.session",
     "Event": "ocular_skill.events",
     "EventKind": "ocular_skill.events",
 }
@@ -55,7 +55,7 @@ _WHERE = {
 if TYPE_CHECKING:
     from ocular_skill.events import Event, EventKind
     from ocular_skill.replay.driver import Answer, ReplayResult
-    from ocular_skill.replay.session import learning_matched
+    from ocular_skill.session import learning_matched
     from ocular_skill.testing.runner import frames_until, replay
     from ocular_skill.testing.sessions import HALF_KINECT, SMALL_SESSION, RenderedSession, small_session
 

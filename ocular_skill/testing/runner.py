@@ -24,7 +24,7 @@ from ocular_skill.replay.driver import (
     make_tree,
     replay_context,
 )
-from ocular_skill.replay.session import SessionFrame, as_session_frames, learning_matched
+from ocular_skill.session import SessionFrame, as_session_frames, learning_matched
 
 
 class _Source:
@@ -93,7 +93,7 @@ def replay(
 
     ``source``: a rosbag2 bag (path), a synthetic session (``generate_session(...)``, the ``ocular_session``
     fixture, or a dict of ``generate_session`` arguments), a ``BagReader``, or any iterable of
-    :class:`~ocular_skill.replay.session.SessionFrame` / ``(frame, skeleton[, truth])`` / ``RGBDFrame``.
+    :class:`~ocular_skill.session.SessionFrame` / ``(frame, skeleton[, truth])`` / ``RGBDFrame``.
 
     ``tree``: None (``trees/ocular.yaml``), a YAML tree file (node types from ``registry``, default: the global
     registry with the ``ocular_skill.behaviours`` entry points), a builder ``f(context) -> root`` given the

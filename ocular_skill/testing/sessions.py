@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from ocular_skill.replay.session import SessionFrame
+from ocular_skill.session import SessionFrame
 from ocular_skill.types import CameraIntrinsics
 
 HALF_KINECT = CameraIntrinsics(262.5, 262.5, 159.5, 119.5, 320, 240)

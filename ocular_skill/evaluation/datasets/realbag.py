@@ -43,7 +43,7 @@ from ocular_skill.evaluation.datasets.utkinect import (
     read_action_labels,
     read_utkinect,
 )
-from ocular_skill.replay.session import Truth
+from ocular_skill.session import Truth
 from ocular_skill.types import CameraIntrinsics
 
 PCL_FRAMES = (

@@ -1,4 +1,5 @@
-"""What a recorded or synthetic session is made of, independent of the bag format."""
+"""What a recorded or synthetic session is made of (frames, skeletons, ground truth), independent of the bag
+format: the bottom layer, so the bag reader, the simulator and the replay driver share it."""
 
 from __future__ import annotations
 
