@@ -1,6 +1,5 @@
 """The learning cycle: the pure core (ocular_skill.perception.learning) with plain numbers, then the LearningCycle
-behaviour
-ticked alone on a hand-written blackboard (gesture, frame, ROI and descriptors set by the test)."""
+behaviour ticked alone on a hand-written blackboard (gesture, frame, ROI and descriptors set by the test)."""
 
 from __future__ import annotations
 

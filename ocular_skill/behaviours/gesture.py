@@ -24,8 +24,7 @@ class Gesture(OcularBehaviour):
         * ``skeleton`` [r]: :class:`~ocular_skill.types.Skeleton` or None
         * ``gesture`` [w]: :class:`~ocular_skill.perception.gesture.GestureState` of this frame
         * ``hand`` [w]: :class:`~ocular_skill.perception.skeleton.HandSelection` of the held side, None when this frame
-          has
-          no usable hand
+          has no usable hand
 
     Parameters: none (the thresholds are ``config.gesture``).
     """

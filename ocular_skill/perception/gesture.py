@@ -18,8 +18,8 @@ Rule (2014 thesis): the hand-torso distance >= 0.5 m means LEARN, else RECOGNISE
 - Debounce: a different gesture must be observed on ``debounce_frames`` consecutive frames (with data) before
   the state switches; the old system switched on one frame. ``debounce_frames`` counts frames, so it depends on
   the tracker rate (5 frames = 1/6 s at the Kinect's 30 Hz).
-- Hand hold: the hand is chosen (the higher one, :func:`~ocular_skill.perception.skeleton.select_hand`) when a
-  gesture is entered and kept while in it. While in RECOGNISE, entering LEARN is judged on the higher hand (the person may
+- Hand hold: the hand is chosen (the higher one, :func:`~ocular_skill.perception.skeleton.select_hand`) when a gesture
+  is entered and kept while in it. While in RECOGNISE, entering LEARN is judged on the higher hand (the person may
   stretch the other arm); while in LEARN only the held hand counts.
 
 No data: no skeleton, torso or needed hand/arm joint missing or below ``min_confidence``, or the held hand
