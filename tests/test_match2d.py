@@ -432,7 +432,9 @@ def test_core50_reader_errors_name_file_and_row(tmp_path):
     with pytest.raises(ValueError, match=r"MANIFEST\.csv:3: bad row \(object 9 is not in objects\.csv\)"):
         core50.read_manifest(tmp_path)
     (tmp_path / "MANIFEST.csv").write_text(header + "a.png,4,2,5,0,350,350,color,300,2,400,130\n")
-    with pytest.raises(ValueError, match=r"MANIFEST\.csv:2: bad row \(box .* outside"):
+    assert core50.read_manifest(tmp_path)[0].box == (300, 2, 350, 130)  # partly off the frame: clipped
+    (tmp_path / "MANIFEST.csv").write_text(header + "a.png,4,2,5,0,350,350,color,348,2,400,130\n")
+    with pytest.raises(ValueError, match=r"MANIFEST\.csv:2: bad row \(box .* keeps less than"):
         core50.read_manifest(tmp_path)
     (tmp_path / "MANIFEST.csv").write_text(header + "a.png,4,2,5,0,350,350,color,10,20,110,140\n"
                                            "d.png,4,2,5,1,128,128,depth,1,2,129,130\n")

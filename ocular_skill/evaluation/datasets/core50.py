@@ -2,8 +2,10 @@
 
 ``MANIFEST.csv`` lists colour (and a few depth) frames: mostly the official 128x128 crops centred on the object,
 some 350x350 full frames with the official tracker box (``bbox350_*``), which :func:`load_crop` cuts out so every
-frame becomes an object crop. Backgrounds and lighting change between sessions and the hand covers part of the
-object. ``objects.csv`` maps ids to names and categories. Every error names the file and its row (line number).
+frame becomes an object crop. The official boxes may run off the frame (a box starting at -1): they are clipped
+to it; a box that keeps (almost) nothing of the frame is a bad row. Backgrounds and lighting change between
+sessions and the hand covers part of the object. ``objects.csv`` maps ids to names and categories. Every error
+names the file and its row (line number).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ocular_skill.evaluation.datasets.lmo import upscale
+from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, upscale
 
 _REQUIRED = ("path", "session", "object", "frame", "width", "height", "modality")
 _BOX = ("bbox350_xmin", "bbox350_ymin", "bbox350_xmax", "bbox350_ymax")
@@ -76,12 +78,7 @@ def read_manifest(root: str | Path) -> list[Core50Frame]:
                 continue
             try:
                 oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
-                box = None
-                if (w, h) == (350, 350):
-                    x0, y0, x1, y1 = (int(float(rec[k])) for k in _BOX)
-                    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
-                        raise ValueError(f"box {(x0, y0, x1, y1)} is outside the {w}x{h} frame")
-                    box = (x0, y0, x1, y1)
+                box = _box(rec, w, h)[0]
                 if oid not in names:
                     raise ValueError(f"object {oid} is not in objects.csv")
                 name, category = names[oid]
@@ -103,6 +100,50 @@ def read_manifest(root: str | Path) -> list[Core50Frame]:
             except (KeyError, TypeError, ValueError) as err:
                 raise ValueError(f"{manifest}:{line}: bad row ({err})") from None
     return frames
+
+
+def _box(rec: dict[str, str], w: int, h: int) -> tuple[tuple[int, int, int, int] | None, bool]:
+    """The tracker box of a 350x350 frame clipped to it (and whether it was clipped); None for the 128x128 crops,
+    which are already the box's window."""
+    if (w, h) != (350, 350):
+        return None, False
+    return clip_box([float(rec[k]) for k in _BOX], w, h)
+
+
+def read_dataset(root: str | Path) -> Dataset:
+    """The colour frames as accuracy samples (sessions as they are, views ordered by frame number); a row that
+    cannot be used (bad number, unknown object, missing file, a box with nothing inside the frame) is skipped and
+    counted with its line, a box partly off the frame is clipped. CORe50's depth is 8-bit relative (brighter =
+    nearer), not metric, so depth rows are not used (no 3D)."""
+    root = Path(root)
+    names = read_objects(root)
+    manifest = root / "MANIFEST.csv"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"CORe50 manifest not found: {manifest}")
+    out = Dataset("core50", "core50", root)
+    with manifest.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
+        for line, rec in enumerate(reader, start=2):
+            where = f"{manifest}:{line}"
+            if (rec["modality"] or "").strip() != "color":
+                continue
+            try:
+                oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
+                if oid not in names:
+                    raise ValueError(f"object {oid} is not in objects.csv")
+                box, clipped = _box(rec, w, h)
+                path = root / (rec["path"] or "")
+                if not path.is_file():
+                    raise ValueError(f"frame file {path} does not exist")
+                frame = int(rec["frame"])
+                out.samples.append(Sample(object=names[oid][0], session=str(int(rec["session"])), view=frame,
+                                          rgb=path, where=where, box=box, order=float(frame), clipped=clipped))
+            except (KeyError, TypeError, ValueError) as err:
+                out.skipped.append(Skipped(where, str(err)))
+    return out
 
 
 def load_crop(frame: Core50Frame, min_side: int = 0) -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped
 from ocular_skill.evaluation.datasets.samples import upscale as upscale  # re-exported: core50, benchmarks
 
 _REQUIRED = ("object", "view", "rgb_path", "mask_path", "view_azimuth_deg_objframe", "visib_fract")
@@ -71,6 +72,39 @@ def read_manifest(root: str | Path) -> list[LmoView]:
             if not views[-1].object:
                 raise ValueError(f"{manifest}:{line}: empty object name")
     return views
+
+
+def read_dataset(root: str | Path) -> Dataset:
+    """``root/MANIFEST.csv`` as accuracy samples (one session, views ordered by azimuth); a row with a bad number,
+    an empty name or a missing crop or mask file is skipped and counted with its line, never fatal."""
+    root = Path(root)
+    manifest = root / "MANIFEST.csv"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"LM-O manifest not found: {manifest}")
+    out = Dataset("lmo", "lmo", root)
+    with manifest.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
+        for line, rec in enumerate(reader, start=2):
+            where = f"{manifest}:{line}"
+            try:
+                name = (rec["object"] or "").strip()
+                if not name:
+                    raise ValueError("empty object name")
+                crop, mask = root / (rec["rgb_path"] or ""), root / (rec["mask_path"] or "")
+                for what, path in (("crop", crop), ("mask", mask)):
+                    if not path.is_file():
+                        raise ValueError(f"{what} file {path} does not exist")
+                sample = Sample(object=name, session=(rec.get("source") or "lmo").strip(), view=int(rec["view"]),
+                                rgb=crop, mask=mask, where=where, order=float(rec["view_azimuth_deg_objframe"]),
+                                visib_fract=float(rec["visib_fract"]))
+            except (TypeError, ValueError) as err:
+                out.skipped.append(Skipped(where, str(err)))
+                continue
+            out.samples.append(sample)
+    return out
 
 
 def load_view(view: LmoView, min_side: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -1,9 +1,139 @@
-"""What every accuracy dataset reader shares."""
+"""One form for every accuracy dataset: :class:`Sample` rows, the rows skipped (with file and line), and loading.
+
+Each reader (``lmo``, ``core50``, the generic ``manifest``) turns its rows into :class:`Sample` s. A row that
+cannot be used never aborts a run: a box partly off the image is clipped (:func:`clip_box`), anything else
+(unreadable number, missing file, empty box, unknown object) becomes a :class:`Skipped` with its
+``file:line`` and the reason, counted in :attr:`Dataset.skipped`. :func:`load_sample` gives what the ROI stage
+would: an RGB crop, the object mask (None when the dataset has none) and, with metric depth and intrinsics, the
+ROI's 3D points in metres.
+"""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
 import cv2
 import numpy as np
+
+from ocular_skill.config import RoiConfig
+from ocular_skill.perception.roi import voxel_downsample
+from ocular_skill.types import CameraIntrinsics
+
+MIN_BOX_SIDE = 4
+"""Pixels: a box narrower than this after clipping holds no usable crop and its row is skipped."""
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A row left out of a run: ``where`` is ``file:line`` (header = line 1), ``reason`` why in words."""
+
+    where: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.reason}"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One usable row: a view of ``object`` in ``session``.
+
+    ``rgb`` is the colour image (a crop or a whole frame); ``box`` (x0, y0, x1, y1, x1/y1 exclusive, already
+    clipped to the image) cuts the object out of it, None = the whole image. ``mask`` (same size as ``rgb``,
+    non-zero = object) and ``depth`` (same size, ``depth_scale`` metres per unit, 0 = no data) are optional;
+    ``intrinsics`` are those of the whole ``rgb`` image (needed for 3D). ``order`` sorts the views of one
+    object (LM-O: azimuth; others: the view number) when N views are spread over them. ``clipped`` says the
+    box was clipped to the image.
+    """
+
+    object: str
+    session: str
+    view: int
+    rgb: Path
+    where: str
+    box: tuple[int, int, int, int] | None = None
+    mask: Path | None = None
+    depth: Path | None = None
+    depth_scale: float = 0.001
+    intrinsics: tuple[float, float, float, float] | None = None
+    order: float = 0.0
+    visib_fract: float | None = None
+    clipped: bool = False
+
+    @property
+    def has_depth(self) -> bool:
+        return self.depth is not None and self.intrinsics is not None
+
+    @property
+    def key(self) -> str:
+        """A stable identity of the row (file and box): what descriptor caches are keyed by."""
+        return f"{self.rgb}|{self.mask}|{self.depth}|{self.box}|{self.depth_scale}|{self.intrinsics}"
+
+
+@dataclass
+class Dataset:
+    """A dataset read for the accuracy benchmark: its usable samples and every skipped row (``kind``: which
+    reader made it)."""
+
+    name: str
+    kind: str
+    root: Path
+    samples: list[Sample] = field(default_factory=list)
+    skipped: list[Skipped] = field(default_factory=list)
+    learn_session: str | None = None  # the session objects are learned in (cross protocol), None: every one in turn
+
+    @property
+    def objects(self) -> list[str]:
+        return sorted({s.object for s in self.samples})
+
+    @property
+    def sessions(self) -> list[str]:
+        return sorted({s.session for s in self.samples})
+
+    @property
+    def has_depth(self) -> bool:
+        return any(s.has_depth for s in self.samples)
+
+    @property
+    def clipped(self) -> int:
+        return sum(s.clipped for s in self.samples)
+
+
+def clip_box(box: Sequence[float], width: int, height: int) -> tuple[tuple[int, int, int, int], bool]:
+    """(x0, y0, x1, y1) rounded to whole pixels and clipped to a ``width`` x ``height`` image, and whether it was
+    clipped. ValueError when it is not four finite numbers, is inverted, or keeps less than
+    :data:`MIN_BOX_SIDE` pixels a side inside the image (wholly or almost wholly off it)."""
+    if len(box) != 4 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in box):
+        raise ValueError(f"box must be 4 finite numbers x0 y0 x1 y1, got {list(box)}")
+    x0, y0, x1, y1 = (round(v) for v in box)
+    if x1 <= x0 or y1 <= y0:
+        raise ValueError(f"box {(x0, y0, x1, y1)} is empty or inverted (x1 <= x0 or y1 <= y0)")
+    cx0, cy0, cx1, cy1 = max(0, x0), max(0, y0), min(width, x1), min(height, y1)
+    if cx1 - cx0 < MIN_BOX_SIDE or cy1 - cy0 < MIN_BOX_SIDE:
+        raise ValueError(f"box {(x0, y0, x1, y1)} keeps less than {MIN_BOX_SIDE} px a side of the {width}x{height} "
+                         f"image")
+    clipped = (cx0, cy0, cx1, cy1) != (x0, y0, x1, y1)
+    return (cx0, cy0, cx1, cy1), clipped
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of an image file, None if it cannot be read."""
+    im = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    return None if im is None else (int(im.shape[1]), int(im.shape[0]))
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """A sample as the ROI stage would give it: ``crop`` RGB uint8, ``mask`` uint8 0/255 or None (no mask in the
+    data), ``points`` Nx3 float32 metres after voxel downsampling (None without depth), ``n_points_raw``."""
+
+    crop: np.ndarray
+    mask: np.ndarray | None
+    points: np.ndarray | None
+    n_points_raw: int = 0
 
 
 def upscale(crop: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -17,3 +147,66 @@ def upscale(crop: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple[n
     size = (max(min_side, round(w * s)), max(min_side, round(h * s)))
     big = cv2.resize(crop, size, interpolation=cv2.INTER_LINEAR)
     return big, None if mask is None else cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+
+
+def _read(path: Path, flags: int, what: str, where: str) -> np.ndarray:
+    im = cv2.imread(str(path), flags)
+    if im is None:
+        raise FileNotFoundError(f"{where}: cannot read {what} {path}")
+    return im
+
+
+def _depth_mask(depth_m: np.ndarray, roi: RoiConfig) -> np.ndarray:
+    """Pixels whose depth is within the ROI box's depth range around the crop centre's depth: the tree keeps the
+    points in ``hand z - half_size z .. hand z + background_margin``; here the centre's median depth stands for
+    the hand's."""
+    h, w = depth_m.shape
+    centre = depth_m[h // 3 : max(h // 3 + 1, 2 * h // 3), w // 3 : max(w // 3 + 1, 2 * w // 3)]
+    valid = centre[centre > 0]
+    if valid.size == 0:
+        return np.zeros((h, w), bool)
+    z0 = float(np.median(valid))
+    return (depth_m > 0) & (depth_m >= z0 - roi.half_size[2]) & (depth_m <= z0 + roi.background_margin)
+
+
+def load_sample(sample: Sample, roi: RoiConfig) -> Loaded:
+    """Crop, mask and (with depth) 3D points of ``sample``; errors name the row (``sample.where``).
+
+    The crop is cut to ``box`` and upscaled to ``roi.crop_min_side`` like the ROI stage. With depth and
+    intrinsics, the points are the crop's pixels inside the mask (or, without a mask, inside the depth range of
+    the ROI box around the crop centre's depth, which then also becomes the mask) back-projected with the
+    intrinsics and voxel-downsampled with ``roi.voxel_size``.
+    """
+    bgr = _read(sample.rgb, cv2.IMREAD_COLOR, "image", sample.where)
+    h, w = bgr.shape[:2]
+    x0, y0, x1, y1 = sample.box if sample.box is not None else (0, 0, w, h)
+    if x1 > w or y1 > h:
+        raise ValueError(f"{sample.where}: box {sample.box} exceeds the {w}x{h} image {sample.rgb}")
+    rgb = np.ascontiguousarray(cv2.cvtColor(bgr[y0:y1, x0:x1], cv2.COLOR_BGR2RGB))
+    mask = None
+    if sample.mask is not None:
+        m = _read(sample.mask, cv2.IMREAD_GRAYSCALE, "mask", sample.where)
+        if m.shape != (h, w):
+            raise ValueError(f"{sample.where}: mask {sample.mask} is {m.shape[1]}x{m.shape[0]}, image is {w}x{h}")
+        mask = np.where(m[y0:y1, x0:x1] > 0, 255, 0).astype(np.uint8)
+    points = None
+    n_raw = 0
+    if sample.depth is not None and sample.intrinsics is not None:
+        d = _read(sample.depth, cv2.IMREAD_UNCHANGED, "depth", sample.where)
+        if d.ndim == 3:
+            d = d[:, :, 0]
+        if d.shape != (h, w):
+            raise ValueError(f"{sample.where}: depth {sample.depth} is {d.shape[1]}x{d.shape[0]}, image is {w}x{h}")
+        depth_m = d[y0:y1, x0:x1].astype(np.float32) * np.float32(sample.depth_scale)
+        keep = (mask > 0) & (depth_m > 0) if mask is not None else _depth_mask(depth_m, roi)
+        if mask is None:
+            mask = np.where(keep, 255, 0).astype(np.uint8)
+        fx, fy, cx, cy = sample.intrinsics
+        k = CameraIntrinsics(fx, fy, cx - x0, cy - y0, x1 - x0, y1 - y0)
+        cloud = k.depth_to_points(depth_m)[keep]
+        cloud = cloud[np.all(np.isfinite(cloud), axis=1)]
+        n_raw = int(cloud.shape[0])
+        points = voxel_downsample(cloud, roi.voxel_size)[0] if roi.voxel_size > 0 and n_raw else cloud
+        points = points.astype(np.float32)
+    crop, mask = upscale(rgb, mask, roi.crop_min_side)
+    return Loaded(crop, mask, points, n_raw)
