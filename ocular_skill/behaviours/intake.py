@@ -1,36 +1,56 @@
-"""Frame intake: newest RGB-D frame + skeleton from the context's source onto the blackboard."""
+"""Frame intake: newest RGB-D frame from the context's source and its skeleton (a tracker's or from depth) onto the
+blackboard."""
 
 from __future__ import annotations
+
+from collections import Counter
+from typing import Any
 
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.config import SkeletonSource
+from ocular_skill.sources import SkeletonSelector
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Skeleton
 
 
 @register("FrameIntake")
 class FrameIntake(OcularBehaviour):
-    """Copy the source's newest frame and skeleton to the blackboard; never RUNNING.
+    """Copy the source's newest frame and the frame's skeleton to the blackboard; never RUNNING.
 
     SUCCESS with fresh data; FAILURE with a reason when the source has no frame yet, gives something that is not
     a frame / skeleton, or the frame is older than ``max_age`` seconds on the injected clock (a stalled camera
     must not be recognised forever). After a failure ``frame`` and ``skeleton`` are None, so nothing downstream
     works on an old frame.
 
+    The skeleton is chosen by :class:`~ocular_skill.sources.SkeletonSelector` from ``skeleton_source``
+    (``config.skeleton.source``): the tracker's the source gave (``markers`` / ``tf``; None when it is stamped
+    more than ``config.intake.max_skeleton_age`` away from the frame: the tracker stopped, its last pose must not
+    steer the ROI), the person found in the frame's depth image (``depth``), or the tracker's when fresh and else
+    depth (``auto``). Which one it was, and why, is ``skeleton_choice``; the feedback message says it too.
+
     Blackboard:
         * ``frame`` [w]: :class:`~ocular_skill.types.RGBDFrame`
         * ``skeleton`` [w]: :class:`~ocular_skill.types.Skeleton` or None when nobody is tracked
-
-    A skeleton stamped more than ``config.intake.max_skeleton_age`` away from the frame is written as None (the
-    tracker stopped; its last pose must not steer the ROI).
+        * ``skeleton_choice`` [w]: :class:`~ocular_skill.sources.SkeletonChoice` (origin, reason), None after a
+          failure
 
     Parameters:
         * ``max_age`` (float, default ``config.intake.max_age``): seconds after which a frame is stale
+        * ``skeleton_source`` (``markers`` | ``tf`` | ``depth`` | ``auto``, default ``config.skeleton.source``)
     """
 
-    PARAMS = {"max_age": Param(float | None, None, "seconds after which a frame is stale (None: config)")}
-    KEYS = {"frame": "w", "skeleton": "w"}
+    PARAMS = {
+        "max_age": Param(float | None, None, "seconds after which a frame is stale (None: config)"),
+        "skeleton_source": Param(SkeletonSource | None, None,
+                                 "markers | tf | depth | auto: where the skeleton comes from (None: config)"),
+    }
+    KEYS = {"frame": "w", "skeleton": "w", "skeleton_choice": "w"}
+
+    def reset(self) -> None:
+        cfg = self.context.config
+        self.selector = SkeletonSelector(cfg.skeleton, cfg.intake.max_skeleton_age, self.params["skeleton_source"])
 
     def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
@@ -43,6 +63,7 @@ class FrameIntake(OcularBehaviour):
     def step(self) -> Status:
         self.write("frame", None)  # every failure, an exception included, leaves no stale frame behind
         self.write("skeleton", None)
+        self.write("skeleton_choice", None)
         source = self.context.source
         if source is None:
             return self.fail("no frame source")
@@ -63,11 +84,16 @@ class FrameIntake(OcularBehaviour):
             return self.fail(f"newest frame is stamped {-age:.2f} s in the future: do the clock and the frame "
                              "stamps use the same time base (ROS time vs monotonic)?")
         self.write("frame", frame)
-        max_skeleton_age = self.context.config.intake.max_skeleton_age
-        if skeleton is not None and not abs(frame.stamp - skeleton.stamp) <= max_skeleton_age:
-            # a tracker that stopped publishing must not leave its last pose on every later frame
-            self.write("skeleton", None)
-            return self.succeed(f"skeleton dropped: {frame.stamp - skeleton.stamp:.2f} s older than the frame "
-                                f"(max {max_skeleton_age:.2f} s)")
-        self.write("skeleton", skeleton)
-        return self.succeed()
+        choice = self.selector.select(frame, skeleton)
+        self.write("skeleton", choice.skeleton)
+        self.write("skeleton_choice", choice)
+        return self.succeed("" if choice.origin == "tracker" else f"skeleton: {choice.reason}")
+
+
+def skeleton_origins(root: Any) -> tuple[str, Counter[str]] | None:
+    """(the skeleton source, how many frames each origin gave) of the first :class:`FrameIntake` under ``root``
+    since its last setup, or None when the tree has none: what a report says about where skeletons came from."""
+    for node in root.iterate():
+        if isinstance(node, FrameIntake):
+            return node.selector.source, Counter(node.selector.counts)
+    return None

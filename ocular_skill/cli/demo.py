@@ -16,7 +16,8 @@ from ocular_skill.cli import UserError
 from ocular_skill.cli.replay import add_run_options, finish, parse_labels, run_session
 from ocular_skill.cli.synth import add_session_options
 from ocular_skill.config import load_config
-from ocular_skill.session import learning_matched
+from ocular_skill.session import SessionFrame, learning_matched
+from ocular_skill.sources import with_skeleton_source
 from ocular_skill.yamlsupport import YamlError
 
 
@@ -31,7 +32,7 @@ def _main(args: argparse.Namespace) -> int:
     from ocular_skill.sim.session import generate_session
 
     try:
-        config = load_config(args.config)
+        config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
         raise UserError(str(exc)) from None
     # the session's learn stretches are long enough for --views views, so learn exactly that many
@@ -51,7 +52,10 @@ def _main(args: argparse.Namespace) -> int:
     )
     with tempfile.TemporaryDirectory(prefix="ocular-demo-store-") as tmp:
         store_dir = args.store if args.store is not None else Path(tmp)
-        result = run_session(script.frames(), tree=args.tree, config=config, store_dir=store_dir,
+        frames = script.frames()
+        if config.skeleton.source == "depth":  # withheld, not only ignored: the skeleton comes from depth alone
+            frames = (SessionFrame(item.frame, None, item.truth) for item in frames)
+        result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
                              speed=args.speed, total=script.n_frames, quiet=args.quiet,
                              labels=parse_labels(args.labels) if args.labels else script.object_names)
     finish(result, args.report)

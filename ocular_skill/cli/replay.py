@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TextIO
 
+from ocular_skill.behaviours.intake import skeleton_origins
 from ocular_skill.cli import UserError
 from ocular_skill.cli.topics import add_topic_options, topics_from_args
 from ocular_skill.config import OcularConfig, load_config
@@ -22,6 +23,7 @@ from ocular_skill.events import EventKind
 from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo, make_tree, replay_context
 from ocular_skill.session import SessionFrame
+from ocular_skill.sources import SKELETON_SOURCES, origin_summary, with_skeleton_source
 from ocular_skill.store import ObjectStore
 from ocular_skill.yamlsupport import YamlError
 
@@ -46,6 +48,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--labels", default="", metavar="NAME[,NAME...]",
                    help="names for the objects learned, in order (else object_1, object_2, ...)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--skeleton", choices=SKELETON_SOURCES, default=None,
+                   help="skeleton source (default: config skeleton.source): markers/tf = the recorded tracker's, "
+                        "depth = found in the depth image (a recorded skeleton is ignored), auto = the tracker's "
+                        "when fresh, else depth")
 
 
 class Progress:
@@ -159,6 +165,9 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
     report_dir = report_dir.resolve() if report_dir is not None else None  # say exactly where the files went
     timeline = result.timeline
     out.write(f"\nReplayed {result.frames} frames in {result.wall_seconds:.1f} s ({result.fps:.1f} frames/s).\n")
+    origins = skeleton_origins(result.tree) if result.tree is not None else None
+    if origins is not None:
+        out.write(f"Skeleton source {origins[0]}: {origin_summary(origins[1])}.\n")
     evaluation = result.evaluation  # None without ground truth
     if evaluation is not None:
         if report_dir is not None:
@@ -174,11 +183,12 @@ def _main(args: argparse.Namespace) -> int:
     from ocular_skill.bag.reader import BagError, BagReader
 
     try:
-        config = load_config(args.config)
+        config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
         raise UserError(str(exc)) from None
     try:
-        reader = BagReader.from_config(args.bag, topics_from_args(args), config.sync)
+        reader = BagReader.from_config(args.bag, topics_from_args(args), config.sync,
+                                       require_skeleton=config.skeleton.source not in ("depth", "auto"))
         frames = reader.frames()
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)

@@ -47,6 +47,7 @@ from ocular_skill.config import OcularConfig
 BLACKBOARD_KEYS = {
     "frame": "RGBDFrame of this tick (None when the intake failed)",
     "skeleton": "Skeleton of this tick or None",
+    "skeleton_choice": "sources.SkeletonChoice: where the skeleton came from (tracker, depth, none) and why",
     "gesture": "GestureState: mode, held gesture, side, reason",
     "hand": "HandSelection of the held hand, None when this frame has none",
     "roi_3d": "Roi without crop: the box points (None when invalid)",
