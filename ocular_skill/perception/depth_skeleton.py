@@ -556,16 +556,16 @@ def find_heads(block: np.ndarray, row_m: float, col_m: float, open_below: bool =
             continue
         # solid, as a body is (sensor noise on clutter is ragged): from the top to the shoulders few small holes,
         # and its own head, neck and trunk filled between their outermost cells
+        trunk = block if in_front is None else block | in_front  # an arm or object in front hides no body
         part = block[round(y0 / row_m) : r1, max(c - far, 0) : c + far + 1]
         half = max(1, round(OWN_HALF / col_m))
-        own = block[round(y0 / row_m) : r1, max(c - half, 0) : c + half + 1]
+        own = trunk[round(y0 / row_m) : r1, max(c - half, 0) : c + half + 1]
         if not (_solidity(part) >= SOLIDITY and _fill(own) >= FILL):
             continue
         # and a trunk under the shoulders: the core below is filled (a region ending there is clutter, unless the
         # image ends there)
         r0, r1 = math.ceil((y0 + TRUNK_CORE[1]) / row_m), int((y0 + TRUNK_CORE[2]) / row_m) + 1
         half = max(1, round(TRUNK_CORE[0] / col_m))
-        trunk = block if in_front is None else block | in_front
         core = trunk[r0:r1, max(c - half, 0) : c + half + 1]
         expected = (core.shape[0] if open_below else max(r1 - r0, 1)) * core.shape[1]
         if expected and np.count_nonzero(core) >= TRUNK_FILL * expected:
