@@ -202,12 +202,13 @@ def create_ros_subtree(
     listen_on_setup: bool = True,
     diagnostics: bool = True,
     publish: Any = None,
-    skeleton_source: str = "markers",
+    skeleton_source: str | None = None,
 ) -> RosSkill:
     """The skill for a host node: the default subtree (or the YAML ``tree`` file) in a :class:`RosSkill`.
 
     Set it up with the host tree: ``tree.setup(node=host_node)``. ``publish`` is also called with each answer
-    (besides ``<prefix>/object``); ``store`` defaults to ``config.store.directory``."""
+    (besides ``<prefix>/object``); ``store`` defaults to ``config.store.directory``; ``skeleton_source`` to
+    ``config.skeleton.source`` (the tree's intake chooses by the config: pass one only to match a tree's own)."""
     from ocular_skill.tree.loader import load_tree
     from ocular_skill.tree.subtree import build_subtree
 

@@ -10,9 +10,10 @@ A message with a wrong encoding, size or intrinsics is dropped with a warning na
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
 
-Skeleton sources: ``markers`` (``visualization_msgs/MarkerArray``, Azure Kinect body tracking) is the one there is
-today; :data:`SKELETON_SOURCES` and :meth:`RosFrameSource._skeleton_for` are where another (e.g. from depth alone)
-plugs in.
+Skeleton sources (``skeleton.source``, :class:`~ocular_skill.sources.SkeletonSelector` in the tree's intake does the
+choosing): ``markers`` and ``auto`` subscribe to ``ros.skeleton_topic`` (``visualization_msgs/MarkerArray``, Azure
+Kinect body tracking); ``depth`` subscribes to no skeleton topic (the intake finds the person in the depth image);
+``tf`` (TF joint frames) is refused at construction, so configure fails saying why (:func:`tf_unavailable`).
 """
 
 from __future__ import annotations
@@ -30,13 +31,25 @@ from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import FrameSync, SyncedFrame, seconds_to_ns
 from ocular_skill.messages.stamps import header_ns
 from ocular_skill.ros.stats import Throttle, TopicStats
+from ocular_skill.sources import SKELETON_SOURCES
 from ocular_skill.types import RGBDFrame, Skeleton
 
 HISTORY = 60
 """CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz)."""
 
-SKELETON_SOURCES = ("markers",)
-"""Where the skeleton comes from: ``markers`` = a MarkerArray topic (``ros.skeleton_topic``)."""
+SKELETON_TOPIC_SOURCES = ("markers", "auto")
+"""The skeleton sources that subscribe to ``ros.skeleton_topic`` (a MarkerArray topic)."""
+
+
+def tf_unavailable() -> str:
+    """Why the node cannot take ``skeleton.source: tf``."""
+    try:
+        import tf2_msgs.msg  # noqa: F401
+    except ImportError:
+        return ("skeleton.source 'tf' needs tf2_msgs (TF joint frames of openni_tracker or REP-155), which has no pip "
+                "wheel: source a ROS 2 install that has it (ros-jazzy-tf2-msgs), or use markers, depth or auto")
+    return ("skeleton.source 'tf': the node does not subscribe to TF skeletons yet (ocular replay reads them from a "
+            "bag's /tf); use markers, depth or auto")
 
 RELIABILITY = {
     "reliable": ReliabilityPolicy.RELIABLE,
@@ -61,14 +74,19 @@ class RosFrameSource:
     :meth:`attach` binds it to a node; :meth:`listen` / :meth:`unlisten` create and destroy the subscriptions
     (a lifecycle node does so on activate / deactivate); :meth:`detach` releases everything."""
 
-    def __init__(self, config: OcularConfig, skeleton_source: str = "markers") -> None:
+    def __init__(self, config: OcularConfig, skeleton_source: str | None = None) -> None:
+        skeleton_source = config.skeleton.source if skeleton_source is None else skeleton_source
         if skeleton_source not in SKELETON_SOURCES:
             raise ValueError(f"skeleton source must be one of {', '.join(SKELETON_SOURCES)}, got {skeleton_source!r}")
+        if skeleton_source == "tf":
+            raise ValueError(tf_unavailable())
         self.config = config
         self.ros = config.ros
         self.skeleton_source = skeleton_source
         self.topics = {"colour": self.ros.color_topic, "depth": self.ros.depth_topic,
-                       "camera_info": self.ros.camera_info_topic, "skeleton": self.ros.skeleton_topic}
+                       "camera_info": self.ros.camera_info_topic}
+        if skeleton_source in SKELETON_TOPIC_SOURCES:
+            self.topics["skeleton"] = self.ros.skeleton_topic
         self.node: Any = None
         self._lock = threading.Lock()
         self._subs: list[Any] = []
@@ -117,9 +135,9 @@ class RosFrameSource:
     def _skeleton_subscriptions(self) -> list[Any]:
         """The subscriptions the chosen skeleton source needs (none for a source computed from the frame)."""
         r = self.ros
-        if self.skeleton_source == "markers":
+        if self.skeleton_source in SKELETON_TOPIC_SOURCES:
             return [self._subscribe(MarkerArray, r.skeleton_topic, self._on_markers, r.skeleton_qos)]
-        raise AssertionError(self.skeleton_source)  # checked in __init__
+        return []  # depth: the intake finds the person in the depth image
 
     def unlisten(self) -> None:
         """Destroy the subscriptions; the newest frame is forgotten (an old frame must not be ticked on later)."""
