@@ -54,7 +54,7 @@ matching:  # Per-frame matching of each cue against every learned view.
   min_margin: 0.05  # best must beat the second best by this (relative) margin, else unknown
 
 vote:  # The decision over the last frames (the thesis' "system output"); weights are relative (see vote.py).
-  window: 30  # per-frame predictions kept per cue (~1 s at 30 Hz)
+  window: 15  # per-frame predictions kept per cue (0.5 s at 30 Hz; thesis 30, for label fusion)
   weight_orb: 0.6  # thesis: w2d = 0.6 (weights are normalised over the cues with predictions)
   weight_shape: 0.4  # thesis: w3d = 0.4
   weight_colour: 0.4  # the colour cue's own weight (not in the thesis)
@@ -63,6 +63,10 @@ vote:  # The decision over the last frames (the thesis' "system output"); weight
   min_confidence: 0.5  # winner needs this weighted share: one cue alone (ORB 0.43) is not enough
   min_margin: 0.1  # winner must lead the runner-up by this much, else unknown
   min_frames: 5  # fewer predictions than this in the window (all cues together): no decision yet
+  fusion: "scores"  # labels: thesis, label shares; scores: mean cue scores (vote.py)
+  calibration_folds: 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
+  calibration_max_views: 10  # held-out views per object at most (bounds the work after each store change)
+  calibration_slack: 0.7  # per-object threshold = this x the median score of its held-out views
 
 gesture:  # LEARN (arm stretched to the camera) vs RECOGNISE (hand near the body).
   rule: "distance"  # thesis: hand-torso distance only

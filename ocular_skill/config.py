@@ -182,7 +182,7 @@ class MatchingConfig:
 class VoteConfig:
     """The decision over the last frames (the thesis' "system output"); weights are relative (see vote.py)."""
 
-    window: int = 30  # per-frame predictions kept per cue (~1 s at 30 Hz)
+    window: int = 15  # per-frame predictions kept per cue (0.5 s at 30 Hz; thesis 30, for label fusion)
     weight_orb: float = 0.6  # thesis: w2d = 0.6 (weights are normalised over the cues with predictions)
     weight_shape: float = 0.4  # thesis: w3d = 0.4
     weight_colour: float = 0.4  # the colour cue's own weight (not in the thesis)
@@ -191,10 +191,20 @@ class VoteConfig:
     min_confidence: float = 0.5  # winner needs this weighted share: one cue alone (ORB 0.43) is not enough
     min_margin: float = 0.1  # winner must lead the runner-up by this much, else unknown
     min_frames: int = 5  # fewer predictions than this in the window (all cues together): no decision yet
+    fusion: Literal["labels", "scores"] = "scores"  # labels: thesis, label shares; scores: mean cue scores (vote.py)
+    calibration_folds: int = 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
+    calibration_max_views: int = 10  # held-out views per object at most (bounds the work after each store change)
+    calibration_slack: float = 0.7  # per-object threshold = this x the median score of its held-out views
 
     def __post_init__(self) -> None:
         if self.window < 1:
             raise ValueError(f"vote.window must be >= 1, got {self.window}")
+        if self.fusion not in ("labels", "scores"):
+            raise ValueError(f"vote.fusion must be 'labels' or 'scores', got {self.fusion!r}")
+        _number("vote", "calibration_folds", self.calibration_folds, 0, 100, why="0 or 1: no calibration")
+        _number("vote", "calibration_max_views", self.calibration_max_views, 0, 10000, why="0: every view")
+        _number("vote", "calibration_slack", self.calibration_slack, 0, 1, lo_open=True,
+                why="above 1 the threshold would reject most of the object's own views")
         weights = {f"weight_{cue}": getattr(self, f"weight_{cue}") for cue in CUES}
         for name, w in weights.items():
             if not (math.isfinite(w) and w >= 0):

@@ -407,7 +407,7 @@ def stamped(cue: str, label: str, stamp: float) -> Ranking:
 
 
 def test_vote_adds_each_prediction_once_and_resets_per_session(ctx, bb):
-    ctx.config = OcularConfig(vote=VoteConfig(min_frames=3))
+    ctx.config = OcularConfig(vote=VoteConfig(min_frames=3, fusion="labels"))  # confidence: label shares
     node = Vote(context=ctx)
     bb.put(session_start=0.0)
     assert tick(node) == Status.FAILURE and node.feedback_message == "no predictions yet"

@@ -24,8 +24,9 @@ def feed(vote: Vote, cue: str, *runs: tuple[str, int], start: float = 0.0, rate:
     return t
 
 
-BASE = VoteConfig(min_confidence=0.4)
-"""The worked examples below were computed with the threshold at 0.4 (the shipped default is 0.5)."""
+BASE = VoteConfig(min_confidence=0.4, fusion="labels", window=30)
+"""The worked examples below use the thesis' label fusion over 30 frames, with the threshold at 0.4 (the shipped
+defaults: score fusion, window 15, threshold 0.5)."""
 
 
 def cfg(**kw: object) -> VoteConfig:
@@ -313,10 +314,11 @@ def test_config_validation_through_yaml(tmp_path) -> None:
         load_config(path)
 
 
-def test_shipped_default_needs_more_than_one_cue():
-    """Defaults normalise to orb 0.6/1.4 = 0.43, colour and shape 0.29 each: ORB alone (0.43) stays below the
-    0.5 threshold, so an unknown object that only ORB mistakes for 'A' is not reported; ORB + shape (0.71) is."""
-    vote = Vote(VoteConfig())
+def test_label_fusion_default_needs_more_than_one_cue():
+    """Default weights normalise to orb 0.6/1.4 = 0.43, colour and shape 0.29 each: with label fusion ORB alone
+    (0.43) stays below the 0.5 threshold, so an unknown object that only ORB mistakes for 'A' is not reported;
+    ORB + shape (0.71) is."""
+    vote = Vote(VoteConfig(fusion="labels"))
     for i in range(30):
         vote.add("orb", "A", i / 30)
         vote.add("colour", UNKNOWN, i / 30)
@@ -330,3 +332,112 @@ def test_shipped_default_needs_more_than_one_cue():
         vote.add("shape", "A", i / 30)
     d = vote.decide()
     assert d.label == "A" and d.confidence == pytest.approx(1.0 / 1.4)
+
+
+# ------------------------------------------------------------------------------------------- score fusion
+SCORES = VoteConfig(fusion="scores", min_margin=0.1, min_frames=1)
+"""Score fusion with the default weights (orb 0.6, colour 0.4, shape 0.4) and thresholds."""
+
+
+def test_score_fusion_means_each_cues_scores_over_its_window() -> None:
+    """Two orb frames (A 0.2 / B 0.1, then A 0.4 / B 0.0) and one colour frame (A 0.5, B 0.9):
+    m_orb = {A 0.3, B 0.05}, m_colour = {A 0.5, B 0.9}; weights 0.6 / 0.4 over the two active cues:
+      S(A) = 0.6 * 0.3 + 0.4 * 0.5 = 0.38,  S(B) = 0.6 * 0.05 + 0.4 * 0.9 = 0.39.
+    B wins by 0.01 < 0.1 x 0.39: unknown on the relative margin. A third orb frame (A 0.6) makes
+    m_orb(A) = 0.4, S(A) = 0.44 vs S(B) = 0.6 * 0.1 / 3 + 0.36 = 0.38: A leads by 0.06 >= 0.044."""
+    vote = Vote(SCORES)
+    vote.add("orb", "A", 0.0, {"A": 0.2, "B": 0.1})
+    vote.add("orb", UNKNOWN, 0.1, {"A": 0.4, "B": 0.0})
+    vote.add("colour", "B", 0.1, (("B", 0.9), ("A", 0.5)))
+    d = vote.decide()
+    assert d.scores == pytest.approx({"A": 0.38, "B": 0.39})
+    assert d.label == UNKNOWN and "margin" in d.reason
+    vote.add("orb", "A", 0.2, {"A": 0.6, "B": 0.0})
+    d = vote.decide()
+    assert d.scores == pytest.approx({"A": 0.44, "B": 0.38})
+    assert d.label == "A" and d.confidence == pytest.approx(0.44)
+    assert vote.mean_scores("orb") == pytest.approx({"A": 0.4, "B": 0.1 / 3})
+    assert d.parts["orb"].weight == pytest.approx(0.6) and d.parts["colour"].weight == pytest.approx(0.4)
+
+
+def test_score_fusion_uncalibrated_threshold_is_the_cues_own_weighted() -> None:
+    """Without a calibration the winner needs sum v_c min_c: orb 0.6 x 0.05 + colour 0.4 x 0.5 = 0.23 with both
+    cues active (matching defaults); colour alone needs 0.5."""
+    vote = Vote(SCORES)
+    vote.add("orb", "A", 0.0, {"A": 0.05, "B": 0.0})
+    vote.add("colour", "A", 0.0, {"A": 0.44, "B": 0.1})  # S(A) = 0.03 + 0.176 = 0.206 < 0.23
+    d = vote.decide()
+    assert d.label == UNKNOWN and "< 0.23" in d.reason
+    vote.reset()
+    vote.add("colour", "A", 0.0, {"A": 0.5, "B": 0.1})
+    assert vote.decide().label == "A"  # colour alone: 0.5 >= 0.5
+    vote.reset()
+    vote.add("colour", "A", 0.0, {"A": 0.49, "B": 0.1})
+    assert vote.decide().label == UNKNOWN
+
+
+def test_prediction_without_scores_counts_for_its_label() -> None:
+    """An old-style prediction (label only) is score 1 for its label: with label fusion's test window it agrees."""
+    vote = Vote(SCORES)
+    feed(vote, "orb", ("A", 3), (U, 1))
+    assert vote.mean_scores("orb") == pytest.approx({"A": 0.75})
+    assert vote.decide().label == "A"
+
+
+def test_score_fusion_with_a_calibration() -> None:
+    """Calibrated weights replace the configured ones (renormalised over the active cues) and the winner's own
+    threshold for the active cues replaces the fallback."""
+    from ocular_skill.perception.calibration import Calibration
+
+    cal = Calibration(
+        weights={"orb": 0.2, "colour": 0.8, "shape": 0.0},
+        fused_thresholds={"orb+colour": {"A": 0.5, "B": 0.2}, "colour": {"A": 0.6}},
+    )
+    vote = Vote(SCORES)
+    vote.add("orb", "A", 0.0, {"A": 0.5, "B": 0.0})
+    vote.add("colour", "A", 0.0, {"A": 0.5, "B": 0.1})  # S(A) = 0.2 x 0.5 + 0.8 x 0.5 = 0.5, S(B) = 0.08
+    d = vote.decide(calibration=cal)
+    assert d.scores == pytest.approx({"A": 0.5, "B": 0.08})
+    assert d.label == "A" and d.parts["colour"].weight == pytest.approx(0.8)
+    tighter = Calibration(weights=cal.weights, fused_thresholds={"orb+colour": {"A": 0.51}})
+    d = vote.decide(calibration=tighter)
+    assert d.label == UNKNOWN and "calibrated threshold" in d.reason
+    vote.reset()
+    vote.add("colour", "A", 0.0, {"A": 0.55, "B": 0.1})  # colour alone: A's own colour threshold 0.6
+    assert vote.decide(calibration=cal).label == UNKNOWN
+    # an object without a calibrated threshold falls back to the weighted cue thresholds (colour 0.5)
+    vote.reset()
+    vote.add("colour", "B", 0.0, {"A": 0.1, "B": 0.55})
+    assert vote.decide(calibration=cal).label == "B"
+    # label fusion ignores the calibration
+    labels = Vote(VoteConfig(fusion="labels", min_frames=1))
+    labels.add("colour", "A", 0.0, {"A": 0.01})
+    assert labels.decide(calibration=tighter).label == "A"
+
+
+@pytest.mark.parametrize(
+    "scores, match",
+    [
+        ({"A": 1.5}, r"score of 'A' must be a finite number in \[0, 1\]"),
+        ({"A": float("nan")}, "finite number"),
+        ({UNKNOWN: 0.5}, "must name learned objects"),
+        (42, "must map object name"),
+    ],
+)
+def test_bad_scores_raise(scores: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        Vote(SCORES).add("orb", "A", 0.0, scores)  # type: ignore[arg-type]
+
+
+def test_add_ranking_and_bad_calibration() -> None:
+    from ocular_skill.types import Ranking
+
+    vote = Vote(SCORES)
+    vote.add_ranking(Ranking("colour", "A", (("A", 0.9), ("B", 0.2))), 0.0)
+    assert vote.decide().label == "A"
+    with pytest.raises(ValueError, match="expected a Ranking"):
+        vote.add_ranking("A", 0.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="calibration must be a Calibration"):
+        vote.decide(calibration={"weights": {}})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="fusion"):
+        VoteConfig(fusion="mean")  # type: ignore[arg-type]

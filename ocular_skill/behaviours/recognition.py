@@ -48,6 +48,8 @@ class Recognise(OcularBehaviour):
         * ``prediction_orb``, ``prediction_colour``, ``prediction_shape`` [w]: :class:`StampedRanking` (a
           :class:`~ocular_skill.types.Ranking` with the frame's ``stamp``) or None at a session start
         * ``texture`` [w]: object name -> mean ORB keypoints per stored view (for adaptive vote weights)
+        * ``calibration`` [w]: :class:`~ocular_skill.perception.calibration.Calibration` of the store (vote weights
+          and per-object thresholds)
         * ``session_start`` [w]: clock time the current recognition session started
 
     Parameters:
@@ -64,6 +66,7 @@ class Recognise(OcularBehaviour):
         "prediction_colour": "w",
         "prediction_shape": "w",
         "texture": "w",
+        "calibration": "w",
         "session_start": "w",
     }
 
@@ -129,6 +132,7 @@ class Recognise(OcularBehaviour):
             self.write(f"prediction_{cue}", None)
         self._last_2d = self._last_3d = -math.inf
         self.write("texture", dict(self.store_index.texture))
+        self.write("calibration", self.store_index.calibration)
         self.write("session_start", now)
 
 

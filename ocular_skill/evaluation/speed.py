@@ -63,8 +63,8 @@ FPS = 30.0
 SESSION_OBJECTS = 8
 """Catalogue objects the synthetic session can teach live; more objects come pre-built into the store."""
 
-STAGES = ("intake", "gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d", "match_3d",
-          "vote", "publish", "index", "commit")
+STAGES = ("intake", "depth_skeleton", "gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d",
+          "match_3d", "vote", "publish", "index", "commit")
 """Stage names of the table and of ``stages_ms``, in tick order."""
 
 MODES = ("learn", "recognise", "idle")
@@ -252,6 +252,7 @@ def _instrumented(probe: _Probe, root: Any, context: Any) -> Iterator[None]:
     from ocular_skill.behaviours import roi as roi_mod
     from ocular_skill.behaviours.base import OcularBehaviour
     from ocular_skill.perception import pipeline
+    from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder
     from ocular_skill.perception.gesture import GestureClassifier
     from ocular_skill.perception.vote import Vote
 
@@ -260,6 +261,7 @@ def _instrumented(probe: _Probe, root: Any, context: Any) -> Iterator[None]:
 
     try:
         probe.wrap(context.source, "latest", "intake")
+        probe.wrap(DepthSkeletonFinder, "find", "depth_skeleton")  # runs with skeleton.source depth / auto only
         probe.wrap(GestureClassifier, "update", "gesture")
         probe.wrap(gesture_mod, "hand_for_side", "gesture")
         probe.wrap(roi_mod, "roi_3d", "roi_3d")

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ocular_skill.config import OcularConfig
+from ocular_skill.perception.calibration import Calibration, calibrate_index
 from ocular_skill.perception.features2d import OrbFeatures, colour_histogram, extract_orb
 from ocular_skill.perception.features3d import shape_descriptors
 from ocular_skill.perception.match2d import ColourIndex, OrbIndex
@@ -80,6 +81,7 @@ class StoreIndex:
         self.shape_index = ShapeIndex.build({}, cfg.matching)
         self.texture: dict[str, float] = {}
         self.skipped_3d: list[str] = []
+        self.calibration = Calibration.empty()  # weights and per-object thresholds from held-out learned views
 
     @property
     def names(self) -> list[str]:
@@ -99,6 +101,7 @@ class StoreIndex:
         self.colour_index = ColourIndex.build(colour, self.cfg.matching)
         self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching)
         self.texture = {name: m.mean_keypoints for name, m in models}
+        self.calibration = calibrate_index(self, models)  # perception/calibration.py (after the indexes: it ranks)
         self.version = store.version
         return True
 
@@ -107,13 +110,13 @@ class StoreIndex:
         return self.rank_orb(f2d), self.rank_colour(f2d)
 
     def rank_orb(self, f2d: Features2D) -> Ranking:
-        """The ORB ranking of one frame's 2D descriptors."""
-        return self.orb_index.rank(f2d.orb.descriptors)
+        """The ORB ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.orb_index.rank(f2d.orb.descriptors))
 
     def rank_colour(self, f2d: Features2D) -> Ranking:
-        """The colour ranking of one frame's 2D descriptors."""
-        return self.colour_index.rank(f2d.colour)
+        """The colour ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.colour_index.rank(f2d.colour))
 
     def rank_3d(self, f3d: Features3D) -> Ranking:
-        """The 3D ranking of one frame's shape descriptors."""
-        return self.shape_index.rank(f3d.shape)
+        """The 3D ranking of one frame's shape descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.shape_index.rank(f3d.shape))

@@ -30,12 +30,32 @@ mean of its frequencies in [0, 1] (0 if its active weights sum to 0). Objects no
 configured weights; without ``adaptive`` the texture values are ignored (its objects are still listed in
 ``Decision.scores``, at 0 if no cue named them).
 
+Score fusion (``VoteConfig.fusion: scores``, the default). A label throws away how sure a cue was; with score
+fusion every prediction also carries its cue's scores for every object (``Ranking.scores``), and:
+
+- ``m_c(o)``: mean of cue ``c``'s scores for ``o`` over its window (a prediction without scores counts as 1 for
+  its label and 0 for every other object); active cues and their window sizes as above.
+- Weights ``v_c``: from the :class:`~ocular_skill.perception.calibration.Calibration` of the learned views when
+  there is one (weights that rank held-out learned views best, renormalised over the active cues), else the
+  configured (or adaptive) ones normalised as above.
+- ``S(o) = sum_{c in A} v_c * m_c(o)``, in [0, 1].
+- Acceptance: the winner's ``S`` must reach its own calibrated threshold for these active cues
+  (:meth:`~ocular_skill.perception.calibration.Calibration.fused_threshold`: a share of what held-out views of
+  it score). Without one (uncalibrated, or an object learned from one view) it must reach
+  ``sum_{c in A} v_c * min_c``, the weighted mean of the cues' own global thresholds (``matching.orb_min_score``,
+  ``colour_min_score``, ``shape_min_score``): the fused score of a query just at every cue's threshold.
+- Margin: the winner must lead the runner-up by ``min_margin`` times its own score (scores of different cues
+  have different ranges, so the lead is relative). ``min_confidence`` is not used.
+
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
 - no predictions, fewer than ``min_frames`` in all windows together, or only unknowns: UNKNOWN;
 - winner (highest ``S``; equal scores sort by name) below ``min_confidence``: UNKNOWN;
 - winner ahead of the runner-up (0 if there is none) by less than ``min_margin``, or tied with it: UNKNOWN;
 - else the winner, with ``confidence = S(winner)``.
+
+(With score fusion, "below ``min_confidence``" reads "below the winner's acceptance threshold" and the margin is
+relative, as described above.)
 """
 
 from __future__ import annotations
@@ -46,8 +66,9 @@ from collections import Counter, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from ocular_skill.config import VoteConfig
-from ocular_skill.types import UNKNOWN
+from ocular_skill.config import MatchingConfig, VoteConfig
+from ocular_skill.perception.calibration import Calibration
+from ocular_skill.types import UNKNOWN, Ranking
 from ocular_skill.vocabulary import CUES
 
 EPS = 1e-9
@@ -110,17 +131,31 @@ class Decision:
         return self.label != UNKNOWN and self.confidence >= threshold - EPS
 
 
-class Vote:
-    """Sliding-window weighted vote over the per-frame predictions of every cue."""
+_MIN_SCORE = {"orb": "orb_min_score", "colour": "colour_min_score", "shape": "shape_min_score"}
+"""Each cue's global threshold in :class:`MatchingConfig`: the uncalibrated acceptance of score fusion."""
 
-    def __init__(self, cfg: VoteConfig) -> None:
+
+class Vote:
+    """Sliding-window weighted vote over the per-frame predictions of every cue.
+
+    ``matching`` gives the cues' global thresholds that score fusion falls back on without a calibration
+    (default: :class:`MatchingConfig`'s defaults).
+    """
+
+    def __init__(self, cfg: VoteConfig, matching: MatchingConfig | None = None) -> None:
         if not isinstance(cfg, VoteConfig):
             raise TypeError(f"Vote needs a VoteConfig, got {type(cfg).__name__}")
+        if matching is not None and not isinstance(matching, MatchingConfig):
+            raise TypeError(f"Vote: matching must be a MatchingConfig, got {type(matching).__name__}")
         self.cfg = cfg
-        self._windows: dict[str, deque[tuple[str, float]]] = {c: deque(maxlen=cfg.window) for c in CUES}
+        self.matching = matching if matching is not None else MatchingConfig()
+        self._windows: dict[str, deque[tuple[str, float, dict[str, float] | None]]] = {
+            c: deque(maxlen=cfg.window) for c in CUES
+        }
 
-    def add(self, cue: str, label: str, stamp: float) -> None:
-        """Append one per-frame prediction of ``cue`` (``label`` may be UNKNOWN); the oldest beyond ``window`` goes."""
+    def add(self, cue: str, label: str, stamp: float, scores: Mapping[str, float] | None = None) -> None:
+        """Append one per-frame prediction of ``cue`` (``label`` may be UNKNOWN) with, for score fusion, the cue's
+        score of every object (``Ranking.scores`` as a mapping or pairs); the oldest beyond ``window`` goes."""
         window = self._windows.get(cue)
         if window is None:
             raise ValueError(f"vote: unknown cue {cue!r}; known cues: {', '.join(CUES)}")
@@ -128,7 +163,13 @@ class Vote:
             raise ValueError(f"vote: {cue} prediction label must be a non-empty string, got {label!r}")
         if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real) or not math.isfinite(stamp):
             raise ValueError(f"vote: {cue} prediction stamp must be a finite number of seconds, got {stamp!r}")
-        window.append((label, float(stamp)))
+        window.append((label, float(stamp), None if scores is None else _check_scores(cue, scores)))
+
+    def add_ranking(self, ranking: Ranking, stamp: float) -> None:
+        """Append a cue's :class:`~ocular_skill.types.Ranking` (its label and its scores) at ``stamp``."""
+        if not isinstance(ranking, Ranking):
+            raise ValueError(f"vote: expected a Ranking, got {type(ranking).__name__}")
+        self.add(ranking.cue, ranking.label, stamp, dict(ranking.scores))
 
     def reset(self) -> None:
         """Forget every prediction (e.g. when a new object is brought into the hand)."""
@@ -143,7 +184,22 @@ class Vote:
         """Label -> count in ``cue``'s window (UNKNOWN included)."""
         if cue not in self._windows:
             raise ValueError(f"vote: unknown cue {cue!r}; known cues: {', '.join(CUES)}")
-        return dict(Counter(label for label, _ in self._windows[cue]))
+        return dict(Counter(label for label, _, _ in self._windows[cue]))
+
+    def mean_scores(self, cue: str) -> dict[str, float]:
+        """Object -> mean score over ``cue``'s window (score fusion's ``m_c``; a prediction without scores counts
+        1 for its label); every object any prediction scored or named appears."""
+        window = self._windows.get(cue)
+        if window is None:
+            raise ValueError(f"vote: unknown cue {cue!r}; known cues: {', '.join(CUES)}")
+        sums: dict[str, float] = {}
+        for label, _, scores in window:
+            if scores is None:
+                scores = {} if label == UNKNOWN else {label: 1.0}
+            for obj, v in scores.items():
+                sums[obj] = sums.get(obj, 0.0) + v
+        n = len(window)
+        return {obj: v / n for obj, v in sums.items()} if n else {}
 
     def weights_for(self, obj: str, texture: Mapping[str, float] | None = None) -> dict[str, float]:
         """Un-normalised weight per cue for ``obj``: configured, or adapted to its texture (see module doc)."""
@@ -161,18 +217,22 @@ class Vote:
                 out[c] = base[c] + moved * base[c] / others
         return out
 
-    def decide(self, texture: Mapping[str, float] | None = None) -> Decision:
-        """Fuse the windows into one :class:`Decision`; ``texture`` (object -> mean ORB keypoints per view)
-        is used only in adaptive mode."""
+    def decide(self, texture: Mapping[str, float] | None = None, calibration: Calibration | None = None) -> Decision:
+        """Fuse the windows into one :class:`Decision`; ``texture`` (object -> mean ORB keypoints per view) is used
+        only in adaptive mode, ``calibration`` (weights and per-object thresholds) only with score fusion."""
         cfg = self.cfg
         if texture is not None:
             _check_texture(texture)
-        counts = {c: Counter(label for label, _ in w) for c, w in self._windows.items()}
+        if calibration is not None and not isinstance(calibration, Calibration):
+            raise ValueError(f"vote: calibration must be a Calibration, got {type(calibration).__name__}")
+        counts = {c: Counter(label for label, _, _ in w) for c, w in self._windows.items()}
         n = {c: len(w) for c, w in self._windows.items()}
         total = sum(n.values())
-        stamps = [s for w in self._windows.values() for _, s in w]
+        stamps = [s for w in self._windows.values() for _, s, _ in w]
         stamp = max(stamps) if stamps else None
         active = [c for c in CUES if n[c] > 0]
+        scoring = cfg.fusion == "scores"
+        calibrated = calibration.weights_for(active) if scoring and calibration is not None else None
 
         config_sum = sum(float(getattr(cfg, f"weight_{c}")) for c in active)
         parts: dict[str, CuePart] = {}
@@ -181,7 +241,10 @@ class Vote:
                 parts[c] = CuePart(c, UNKNOWN, 0.0, 0, 0.0)
                 continue
             label, count = min(counts[c].items(), key=lambda kv: (-kv[1], kv[0]))
-            weight = float(getattr(cfg, f"weight_{c}")) / config_sum if config_sum > 0 else 0.0
+            if calibrated is not None:
+                weight = calibrated[c]
+            else:
+                weight = float(getattr(cfg, f"weight_{c}")) / config_sum if config_sum > 0 else 0.0
             parts[c] = CuePart(c, label, count / n[c], n[c], weight)
 
         if total == 0:
@@ -191,14 +254,20 @@ class Vote:
                 f"{total} predictions < min_frames {cfg.min_frames}", parts=parts, n_frames=total, stamp=stamp
             )
 
-        objects = {label for c in active for label in counts[c] if label != UNKNOWN}
+        if scoring:
+            means = {c: self.mean_scores(c) for c in active}
+            objects = {obj for c in active for obj in means[c]}
+        else:
+            means = {c: {obj: k / n[c] for obj, k in counts[c].items()} for c in active}
+            objects = {label for c in active for label in counts[c]}
+        objects.discard(UNKNOWN)
         if texture is not None:
             objects |= set(texture) - {UNKNOWN}  # known objects that no cue named score 0
         scores: dict[str, float] = {}
         for obj in sorted(objects):
-            w = self.weights_for(obj, texture)
+            w = calibrated if calibrated is not None else self.weights_for(obj, texture)
             wsum = sum(w[c] for c in active)
-            scores[obj] = sum(w[c] * counts[c][obj] / n[c] for c in active) / wsum if wsum > 0 else 0.0
+            scores[obj] = sum(w[c] * means[c].get(obj, 0.0) for c in active) / wsum if wsum > 0 else 0.0
 
         ranked = sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))
         if not ranked or ranked[0][1] <= EPS:
@@ -208,21 +277,64 @@ class Vote:
             return Decision.unknown(why, scores=scores, parts=parts, n_frames=total, stamp=stamp)
         best, best_score = ranked[0]
         second, second_score = ranked[1] if len(ranked) > 1 else ("", 0.0)
-        if best_score < cfg.min_confidence - EPS:
-            return Decision.unknown(
-                f"best {best!r} {best_score:.2f} < {cfg.min_confidence:.2f}",
-                scores=scores, parts=parts, n_frames=total, stamp=stamp,
-            )
         lead = best_score - second_score
         vs = f"{best!r} {best_score:.2f} vs {second!r} {second_score:.2f}" if second else f"{best!r} {best_score:.2f}"
+        if scoring:
+            need, source = self._acceptance(best, active, texture, calibration, calibrated)
+            need_lead, margin_what = cfg.min_margin * best_score, f"{cfg.min_margin:.2f} x {best_score:.2f}"
+        else:
+            need, source = cfg.min_confidence, ""
+            need_lead, margin_what = cfg.min_margin, f"{cfg.min_margin:.2f}"
+        if best_score < need - EPS:
+            return Decision.unknown(
+                f"best {best!r} {best_score:.2f} < {need:.2f}{source}",
+                scores=scores, parts=parts, n_frames=total, stamp=stamp,
+            )
         if second and lead <= EPS:
             return Decision.unknown(f"{vs}: tie", scores=scores, parts=parts, n_frames=total, stamp=stamp)
-        if lead < cfg.min_margin - EPS:
+        if lead < need_lead - EPS:
             return Decision.unknown(
-                f"{vs}: margin {lead:.2f} < {cfg.min_margin:.2f}",
+                f"{vs}: margin {lead:.2f} < {margin_what}",
                 scores=scores, parts=parts, n_frames=total, stamp=stamp,
             )
         return Decision(best, best_score, scores, parts, total, vs, stamp)
+
+    def _acceptance(
+        self,
+        obj: str,
+        active: list[str],
+        texture: Mapping[str, float] | None,
+        calibration: Calibration | None,
+        calibrated: Mapping[str, float] | None,
+    ) -> tuple[float, str]:
+        """Score fusion: the least fused score ``obj`` needs with these cues active, and where it comes from."""
+        if calibration is not None:
+            tau = calibration.fused_threshold(obj, active)
+            if tau is not None:
+                return tau, f" (its calibrated threshold, {'+'.join(active)})"
+        w = calibrated if calibrated is not None else self.weights_for(obj, texture)
+        wsum = sum(w[c] for c in active)
+        if wsum <= 0:
+            return 0.0, ""
+        floor = sum(w[c] * float(getattr(self.matching, _MIN_SCORE[c])) for c in active) / wsum
+        return floor, " (the cues' own thresholds, weighted)"
+
+
+def _check_scores(cue: str, scores: Mapping[str, float] | object) -> dict[str, float]:
+    """A prediction's scores as object -> finite float in [0, 1] (pairs or a mapping)."""
+    try:
+        items = dict(scores).items()  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        raise ValueError(f"vote: {cue} scores must map object name -> score, got {type(scores).__name__}") from None
+    out: dict[str, float] = {}
+    for obj, value in items:
+        if not isinstance(obj, str) or not obj or obj == UNKNOWN:
+            raise ValueError(f"vote: {cue} scores must name learned objects, got {obj!r}")
+        ok = not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value)
+        if not ok or not -EPS <= value <= 1 + EPS:
+            raise ValueError(f"vote: {cue} score of {obj!r} must be a finite number in [0, 1], got {value!r}")
+        out[obj] = min(1.0, max(0.0, float(value)))
+    return out
 
 
 def _check_texture(texture: Mapping[str, float]) -> None:

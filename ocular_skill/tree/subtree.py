@@ -60,6 +60,7 @@ BLACKBOARD_KEYS = {
     "prediction_colour": "Ranking with stamp: the colour cue's answer for a frame",
     "prediction_shape": "Ranking with stamp: the 3D cue's answer for a frame",
     "texture": "object -> mean ORB keypoints per stored view (adaptive vote weights)",
+    "calibration": "perception.calibration.Calibration: vote weights and per-object thresholds from held-out views",
     "session_start": "clock time the current recognition session started",
     "decision": "vote.Decision over the last frames",
     "result": "PublishedResult: the last published answer",

@@ -1,0 +1,314 @@
+"""Calibration of the cues from the learned views themselves: fusion weights and per-object acceptance thresholds.
+
+Global constants (``matching.colour_min_score``, ``vote.min_confidence``) cannot suit every object: a white box and a
+white cup give each other high colour similarities, a texture-poor object gets ORB scores near 0 even from its own
+views. The only data about an object the skill has are its learned views, so every threshold and weight here is
+measured on them by cross-validation over the views:
+
+Held-out views (:func:`held_out_scores`). With ``K = min(vote.calibration_folds, most views of any object)`` folds,
+fold ``f`` holds out view ``i`` of every object with at least 2 views when ``i % K == f`` (views in learning
+order; objects with one view stay learned in every fold and are never held out), builds the recogniser
+(:class:`~ocular_skill.perception.pipeline.StoreIndex`, the tree's own, with calibration off) over the views
+left, and ranks each held-out view with every cue it has (3D only where the view has descriptors of the
+configured kind). A held-out view is a query the skill has never seen, of an object it knows, under the
+conditions of learning. Each object holds out at most ``vote.calibration_max_views`` views (its first ones in
+fold order), which bounds the cost: one ranking per held-out view and one index build per fold.
+
+From the held-out scores (:func:`calibrate`):
+
+- Fusion weights ``w_c`` per cue (:attr:`Calibration.weights`): the point of the simplex grid (step 0.1) over the
+  cues with held-out scores whose fused score ``F(o) = sum_c w_c s_c(o)`` ranks the held-out views best: most
+  views whose true object has the highest ``F``; ties go to the larger mean relative lead ``(F(true) -
+  F(best other)) / F(true)``, then to the configured weights' direction (nearest). Every single cue is a corner
+  of the grid, so on the held-out views the fusion is never worse than the best cue alone. This is the
+  principled form of the texture-adaptive weights (FR031): a cue that does not separate the objects at hand
+  (ORB on texture-poor objects, colour on objects of one colour) gets little weight because it ranks held-out
+  views badly, not because of a keypoint count.
+- Acceptance thresholds per object, for every cue and for the fusion of every subset of cues
+  (:attr:`Calibration.cue_thresholds`, :attr:`Calibration.fused_thresholds`): ``vote.calibration_slack`` times
+  the median score a held-out view of that object gets for it. A query must look at least that much like the
+  object's own views; what an empty hand or a never-learned object scores for its nearest learned object is
+  judged against that object's own level, not against one constant for all. Objects without held-out views
+  (one view learned) have no threshold and keep the global rule.
+
+With fewer than two views of every object there is nothing to hold out and :meth:`Calibration.empty` (no
+weights, no thresholds) leaves the configured behaviour unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ocular_skill.config import OcularConfig, VoteConfig
+from ocular_skill.types import UNKNOWN, Ranking
+from ocular_skill.vocabulary import CUES
+
+GRID_STEP = 0.1
+"""Resolution of the weight search over the simplex of cues."""
+
+
+class _Model(Protocol):
+    name: str
+    views: list[Any]
+
+
+class _Ranker(Protocol):
+    def refresh(self, store: Any) -> bool: ...
+    def rank_2d(self, f2d: Any) -> tuple[Ranking, Ranking]: ...
+    def rank_3d(self, f3d: Any) -> Ranking: ...
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """One held-out learned view: its ``object`` and, per cue, every learned object's score for it."""
+
+    object: str
+    scores: dict[str, dict[str, float]]
+
+
+def cue_key(cues: Iterable[str]) -> str:
+    """The name of a set of cues, in :data:`CUES` order joined by "+" (e.g. ``"orb+colour"``)."""
+    chosen = set(cues)
+    return "+".join(c for c in CUES if c in chosen)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Fusion weights and per-object thresholds measured on held-out learned views (module doc).
+
+    ``weights``: cue -> weight (sum 1; empty = use the configured weights). ``cue_thresholds``: cue -> object ->
+    least score of that cue for that object. ``fused_thresholds``: :func:`cue_key` of the active cues -> object ->
+    least fused score. ``accuracy``: per cue and ``"fused"``, the held-out views ranked right (top-1).
+    ``n_held_out``: held-out views used.
+    """
+
+    weights: dict[str, float] = field(default_factory=dict)
+    cue_thresholds: dict[str, dict[str, float]] = field(default_factory=dict)
+    fused_thresholds: dict[str, dict[str, float]] = field(default_factory=dict)
+    accuracy: dict[str, float] = field(default_factory=dict)
+    n_held_out: int = 0
+
+    @classmethod
+    def empty(cls) -> Calibration:
+        """No calibration: the configured weights and the global thresholds apply."""
+        return cls()
+
+    @property
+    def calibrated(self) -> bool:
+        return bool(self.weights)
+
+    def weights_for(self, active: Iterable[str]) -> dict[str, float] | None:
+        """Weights over the ``active`` cues renormalised to sum 1, or None when not calibrated (or all are 0)."""
+        if not self.weights:
+            return None
+        w = {c: self.weights.get(c, 0.0) for c in active}
+        total = sum(w.values())
+        return {c: v / total for c, v in w.items()} if total > 0 else None
+
+    def fused_threshold(self, obj: str, active: Iterable[str]) -> float | None:
+        """The least fused score for ``obj`` with these cues active; None when not calibrated for it."""
+        return self.fused_thresholds.get(cue_key(active), {}).get(obj)
+
+    def relabel(self, ranking: Ranking) -> Ranking:
+        """``ranking`` with its label UNKNOWN when its object scores below that object's calibrated threshold
+        for the cue; the cue's own global rule has already decided (this can only turn a label into UNKNOWN)."""
+        if ranking.label == UNKNOWN:
+            return ranking
+        tau = self.cue_thresholds.get(ranking.cue, {}).get(ranking.label)
+        if tau is None:
+            return ranking
+        score = dict(ranking.scores).get(ranking.label, 0.0)
+        if score + 1e-9 >= tau:
+            return ranking
+        return dataclasses.replace(ranking, label=UNKNOWN)
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-able digest (weights, held-out accuracy, thresholds) for reports."""
+        return {
+            "weights": dict(self.weights),
+            "accuracy": dict(self.accuracy),
+            "n_held_out": self.n_held_out,
+            "cue_thresholds": {c: dict(t) for c, t in self.cue_thresholds.items()},
+            "fused_thresholds": {k: dict(t) for k, t in self.fused_thresholds.items()},
+        }
+
+
+class _Views:
+    """A read-only stand-in for the object store over some views of each model (what StoreIndex.refresh reads)."""
+
+    def __init__(self, models: Mapping[str, Any], version: int) -> None:
+        self._models = models
+        self.version = version
+
+    def items(self) -> list[tuple[str, Any]]:
+        return list(self._models.items())
+
+
+def held_out_scores(
+    models: Sequence[tuple[str, _Model]],
+    make_index: Callable[[], _Ranker],
+    cfg: OcularConfig,
+    features_2d: Callable[[Any], Any],
+    features_3d: Callable[[Any], Any | None],
+) -> list[HeldOut]:
+    """Every held-out view's per-cue scores (module doc). ``make_index()`` gives a fresh recogniser with calibration
+    off; ``features_2d`` / ``features_3d`` turn a stored view into the recogniser's query (3D: None when the view
+    cannot be ranked in 3D)."""
+    vc = cfg.vote
+    counts = [len(m.views) for _, m in models]
+    if not counts or max(counts) < 2 or vc.calibration_folds < 2:
+        return []
+    k = min(vc.calibration_folds, max(counts))
+    out: list[HeldOut] = []
+    for fold in range(k):
+        kept: dict[str, Any] = {}
+        queries: list[tuple[str, Any]] = []
+        for name, model in models:
+            views = list(model.views)
+            if len(views) < 2:
+                kept[name] = model
+                continue
+            held = [v for i, v in enumerate(views) if i % k == fold and i // k < _per_fold_cap(vc, k, fold)]
+            ids = {id(v) for v in held}
+            kept[name] = dataclasses.replace(model, views=[v for v in views if id(v) not in ids])
+            queries += [(name, v) for v in held]
+        if not queries:
+            continue
+        index = make_index()
+        index.refresh(_Views(kept, -1 - fold))
+        for name, view in queries:
+            orb, colour = index.rank_2d(features_2d(view))
+            scores = {"orb": dict(orb.scores), "colour": dict(colour.scores)}
+            f3d = features_3d(view)
+            if f3d is not None:
+                scores["shape"] = dict(index.rank_3d(f3d).scores)
+            out.append(HeldOut(name, scores))
+    return out
+
+
+def _per_fold_cap(vc: VoteConfig, k: int, fold: int) -> int:
+    """How many views per object fold ``fold`` may hold out so that an object holds out at most
+    ``calibration_max_views`` over all folds (folds taken in order)."""
+    cap = vc.calibration_max_views
+    if cap <= 0:
+        return 1 << 30
+    return cap // k + (1 if fold < cap % k else 0)
+
+
+def _grid(cues: Sequence[str]) -> list[dict[str, float]]:
+    steps = round(1 / GRID_STEP)
+    out = []
+    for parts in itertools.product(range(steps + 1), repeat=len(cues)):
+        if sum(parts) == steps:
+            out.append({c: p / steps for c, p in zip(cues, parts, strict=True)})
+    return out
+
+
+def _fused(h: HeldOut, weights: Mapping[str, float]) -> dict[str, float] | None:
+    """F(o) over the cues ``h`` has among ``weights`` (renormalised); None if their weights sum to 0."""
+    cues = [c for c in weights if c in h.scores]
+    total = sum(weights[c] for c in cues)
+    if total <= 0:
+        return None
+    objects = set().union(*(h.scores[c] for c in cues))
+    return {o: sum(weights[c] * h.scores[c].get(o, 0.0) for c in cues) / total for o in objects}
+
+
+def _top1(scores: Mapping[str, float]) -> str | None:
+    """The single best object (None if the best is 0 or tied)."""
+    ranked = sorted(scores.items(), key=lambda kv: -kv[1])
+    if not ranked or ranked[0][1] <= 0 or (len(ranked) > 1 and ranked[1][1] >= ranked[0][1]):
+        return None
+    return ranked[0][0]
+
+
+def _rating(held: Sequence[HeldOut], weights: Mapping[str, float]) -> tuple[float, float]:
+    """(share of held-out views ranked right, mean relative lead of the true object) under ``weights``."""
+    right, lead, n = 0, 0.0, 0
+    for h in held:
+        f = _fused(h, weights)
+        if f is None or h.object not in f:
+            continue
+        n += 1
+        right += _top1(f) == h.object
+        own = f[h.object]
+        other = max((v for o, v in f.items() if o != h.object), default=0.0)
+        lead += (own - other) / own if own > 0 else -1.0
+    return (right / n, lead / n) if n else (0.0, 0.0)
+
+
+def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
+    """Weights and thresholds from held-out views (module doc); :meth:`Calibration.empty` when there are none."""
+    if not held:
+        return Calibration.empty()
+    cues = [c for c in CUES if any(c in h.scores for h in held)]
+    accuracy = {c: _rating([h for h in held if c in h.scores], {c: 1.0})[0] for c in cues}
+    chance = 1.0 / max(2, len({h.object for h in held}))
+    reliable = np.array([max(0.0, (accuracy[c] - chance) / (1.0 - chance)) for c in cues])
+    if not reliable.any():
+        reliable = np.array([max(0.0, float(getattr(vc, f"weight_{c}"))) for c in cues])
+    direction = reliable / np.linalg.norm(reliable) if reliable.any() else reliable
+
+    def key(w: dict[str, float]) -> tuple[float, float]:
+        right, _ = _rating(held, w)
+        v = np.array([w[c] for c in cues])
+        closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
+        return (round(right, 9), closeness)
+
+    weights = max(_grid(cues), key=key)
+    accuracy["fused"] = _rating(held, weights)[0]
+    slack = vc.calibration_slack
+    cue_thresholds: dict[str, dict[str, float]] = {}
+    for c in cues:
+        per: dict[str, list[float]] = {}
+        for h in held:
+            if c in h.scores and h.object in h.scores[c]:
+                per.setdefault(h.object, []).append(h.scores[c][h.object])
+        cue_thresholds[c] = {o: slack * float(np.median(v)) for o, v in sorted(per.items())}
+    fused_thresholds: dict[str, dict[str, float]] = {}
+    for r in range(1, len(cues) + 1):
+        for subset in itertools.combinations(cues, r):
+            sub = {c: weights[c] for c in subset}
+            if sum(sub.values()) <= 0:
+                continue
+            per = {}
+            for h in held:
+                if not all(c in h.scores for c in subset):
+                    continue
+                f = _fused(h, sub)
+                if f is not None and h.object in f:
+                    per.setdefault(h.object, []).append(f[h.object])
+            if per:
+                fused_thresholds[cue_key(subset)] = {o: slack * float(np.median(v)) for o, v in sorted(per.items())}
+    return Calibration(weights, cue_thresholds, fused_thresholds, accuracy, len(held))
+
+
+def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibration:
+    """The calibration of a :class:`~ocular_skill.perception.pipeline.StoreIndex` over ``models`` (the store's
+    items): held-out views ranked by fresh indexes of the same class with calibration off. What
+    ``StoreIndex.refresh`` calls; :meth:`Calibration.empty` when ``vote.calibration_folds`` < 2."""
+    cfg: OcularConfig = index.cfg
+    if cfg.vote.calibration_folds < 2 or cfg.vote.fusion != "scores":
+        return Calibration.empty()
+    from ocular_skill.perception.features2d import OrbFeatures
+    from ocular_skill.perception.pipeline import Features2D, Features3D
+
+    off = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0))
+    kind = cfg.shape.descriptor
+
+    def f2d(view: Any) -> Any:
+        return Features2D(OrbFeatures(np.zeros((len(view.orb), 2), np.float32), view.orb), view.colour, view.stamp)
+
+    def f3d(view: Any) -> Any | None:
+        if view.shape_kind != kind or view.shape.size == 0:
+            return None
+        return Features3D(view.shape, view.shape_kind, view.n_points, view.stamp)
+
+    held = held_out_scores(models, lambda: type(index)(off), cfg, f2d, f3d)
+    return calibrate(held, cfg.vote)
