@@ -293,3 +293,46 @@ def test_overrunning_ticks_are_counted_never_queued(ros, frames):
     stats = node.skill.ticks
     assert stats.ticks <= 12 + 3, f"{stats.ticks} ticks for 12 clock steps: missed periods were queued"
     assert stats.overruns >= 1 and stats.report(time.monotonic()).p95_ms > 5.0
+
+
+def test_epoch_stamped_frame_gets_the_skeleton_stamped_exactly_like_it(frames):
+    """Real epoch stamps (1.7e18 ns) do not survive a trip through float seconds: the frame must be matched with
+    the skeleton of its exact stamp, not the tracker's previous sample (the one before it)."""
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.ros.source import RosFrameSource
+
+    stamp = 1_700_000_000_033_333_333
+    assert round(stamp / 1e9 * 1e9) < stamp  # a stamp the float round trip moves earlier
+    earlier, exact = frames(RECOGNISE[0]), frames(RECOGNISE[-1])
+    before = frame_messages_at(earlier, stamp - 20_000_000)
+    now = frame_messages_at(exact, stamp)
+    source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
+    source._on_camera_info(before.camera_info)
+    source._on_markers(before.markers)
+    source._on_markers(now.markers)
+    source._on_color(now.color)
+    source._on_depth(now.depth)
+    frame, skeleton = source.latest()
+    assert frame is not None and skeleton is not None
+    want = skeleton_of(now.markers)
+    np.testing.assert_allclose(skeleton.joints["head"], want.joints["head"])
+    assert not np.allclose(skeleton_of(before.markers).joints["head"], want.joints["head"])
+
+
+def frame_messages_at(m: FrameMessages, stamp_ns: int) -> FrameMessages:
+    """``m`` restamped (every header) at ``stamp_ns``."""
+    import copy
+
+    out = copy.deepcopy(m)
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    for msg in (out.color, out.depth, out.camera_info, *out.markers.markers):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    out.stamp_ns = stamp_ns
+    return out
+
+
+def skeleton_of(markers: Any) -> Any:
+    from ocular_skill.messages import skeletons_from_markers
+
+    (s,) = skeletons_from_markers(markers).skeletons
+    return s

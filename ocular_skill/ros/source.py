@@ -28,7 +28,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.pairing import FrameSync, SyncedFrame, seconds_to_ns
+from ocular_skill.messages.pairing import FrameSync, SyncedFrame
 from ocular_skill.messages.stamps import header_ns
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES
@@ -211,7 +211,7 @@ class RosFrameSource:
                 if not self._taken:
                     self.superseded += 1
                 self._latest, self._taken = synced, False
-                self._latest_stamp_ns = seconds_to_ns(synced.frame.stamp)
+                self._latest_stamp_ns = synced.stamp_ns  # exact: epoch ns do not survive float seconds
                 self.frames += 1
 
     def _on_color(self, msg: Image) -> None:
