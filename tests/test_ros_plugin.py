@@ -95,3 +95,31 @@ def test_host_tree_with_the_skill_on_one_node(tmp_path: Path):
         host.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
+
+
+class _Fixed(py_trees.behaviour.Behaviour):
+    def __init__(self, status: Status) -> None:
+        super().__init__(f"Fixed{status.name}")
+        self.status_to_return = status
+
+    def update(self) -> Status:
+        return self.status_to_return
+
+
+@pytest.mark.parametrize("status", [Status.RUNNING, Status.SUCCESS, Status.FAILURE])
+@pytest.mark.parametrize("parent", [py_trees.composites.Selector, py_trees.composites.Sequence])
+def test_every_tick_is_timed_under_any_composite(parent, status):
+    """A composite stops iterating a child's tick generator once the child yields itself with a deciding status,
+    so code after ``yield from`` in ``tick()`` never runs: every tick must still be counted."""
+    from ocular_skill.behaviours.base import OcularContext
+    from ocular_skill.ros.clock import RosClock
+    from ocular_skill.ros.skill import RosSkill
+    from ocular_skill.ros.source import RosFrameSource
+
+    config = OcularConfig()
+    context = OcularContext(config=config, clock=RosClock(), source=RosFrameSource(config))
+    skill = RosSkill(_Fixed(status), context)
+    tree = py_trees.trees.BehaviourTree(parent("Host", memory=False, children=[skill]))
+    for _ in range(10):
+        tree.tick()
+    assert skill.status == status and skill.ticks.ticks == 10

@@ -71,6 +71,7 @@ class RosSkill(py_trees.decorators.Decorator):
         self.state = "unconfigured"
         self._diag_pub: Any = None
         self._diag_timer: Any = None
+        self._tick_start: float | None = None
         self._user_publish = context.publish
         self._user_hook = context.event_hook
 
@@ -145,11 +146,22 @@ class RosSkill(py_trees.decorators.Decorator):
 
     # -- tick -----------------------------------------------------------------------------------------------------
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
-        start = time.monotonic()
+        self._tick_start = time.monotonic()
         yield from super().tick()
-        self.ticks.record(start, time.monotonic() - start)
 
     def update(self) -> Status:
+        """Publish the tick's outputs and record its timing. Recorded here, not after ``yield from`` in
+        :meth:`tick`: a host's composite stops iterating this generator once it yields a deciding status, and
+        ``Decorator.tick`` always runs ``update()`` before that."""
+        try:
+            self._publish_outputs()
+        finally:
+            start = self._tick_start if self._tick_start is not None else time.monotonic()
+            self._tick_start = None
+            self.ticks.record(start, time.monotonic() - start)
+        return self.decorated.status
+
+    def _publish_outputs(self) -> None:
         self.publisher.frame_id = self.source.frame_id
         try:
             self.publisher.after_tick()
@@ -159,7 +171,6 @@ class RosSkill(py_trees.decorators.Decorator):
             self.feedback_message = f"outputs not published: {type(exc).__name__}: {exc}"
             if self.source.throttle.ready(("outputs", type(exc).__name__), time.monotonic()):
                 self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
-        return self.decorated.status
 
     # -- diagnostics ----------------------------------------------------------------------------------------------
     def diagnostic_statuses(self) -> list[Any]:
