@@ -155,3 +155,23 @@ def test_play_errors_name_the_problem(bag, tmp_path, monkeypatch, capsys):
     assert "play rate must be a finite number > 0" in capsys.readouterr().err
     assert main(["play", str(tmp_path / "missing.mcap"), "--delay", "0"]) == 2
     assert "no such bag" in capsys.readouterr().err
+
+
+def test_play_a_truncated_bag_plays_what_is_readable(bag, tmp_path, monkeypatch, capsys):
+    """A recording cut short (here: its MCAP summary lost; this small bag is one chunk) is played up to the cut;
+    a file with nothing readable is exit 2 naming it."""
+    from ocular_skill.cli import main
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    cut = tmp_path / "cut.mcap"
+    (recorded,) = bag.glob("*.mcap") if bag.is_dir() else [bag]
+    data = recorded.read_bytes()
+    cut.write_bytes(data[: len(data) * 99 // 100])
+    assert main(["play", str(cut), "--rate", "20", "--delay", "0"]) == 0
+    out = capsys.readouterr().out
+    published = int(out.split("Published ")[1].split()[0])
+    assert published == 5 * N, out
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(data[:40])
+    assert main(["play", str(junk), "--delay", "0"]) == 2
+    assert "not a readable rosbag2 bag" in capsys.readouterr().err

@@ -25,7 +25,6 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.highlevel import AnyReader
 
 from ocular_skill.bag.common import BagError, open_any, typestore
 from ocular_skill.messages.factory import python_message_class
@@ -117,7 +116,7 @@ class BagPlayer:
         self.stats = PlayStats()
         reader = open_any(self.path)
         try:
-            if not reader.is2:
+            if not getattr(reader, "is2", True):  # a salvaged (truncated) MCAP is rosbag2
                 raise BagError(f"{self.path}: a ROS 1 bag; ocular play plays rosbag2 (MCAP/sqlite3) bags")
             have = reader.topics
             wanted = list(have) if topics is None else list(topics)
@@ -135,7 +134,8 @@ class BagPlayer:
                     self.stats.skipped_topics[topic] = str(exc)
                     continue
                 self._classes[topic] = cls
-                if field_copy or not _same_definition(reader.typestore, typestore(), msgtype):
+                bag_types = getattr(reader, "typestore", None) or typestore()  # salvaged: the installed one
+                if field_copy or not _same_definition(bag_types, typestore(), msgtype):
                     self._copy.add(topic)
                 self._publishers[topic] = node.create_publisher(cls, topic, self._qos(topic, qos_depth))
             self.stats.converted_topics = sorted(self._copy)
@@ -200,7 +200,7 @@ class BagPlayer:
         return self.stats
 
     def _pass(self, stop: threading.Event) -> None:
-        reader: AnyReader = open_any(self.path)
+        reader = open_any(self.path)
         try:
             conns = [c for c in reader.connections if c.topic in self._publishers]
             wall0 = 0.0
