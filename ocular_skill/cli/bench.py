@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from ocular_skill.cli import UserError
+from ocular_skill.cli.bench_accuracy import register_accuracy
 from ocular_skill.config import load_config
 from ocular_skill.yamlsupport import YamlError
 
@@ -73,12 +74,12 @@ def _speed(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHES = (_register_speed,)
+BENCHES = (_register_speed, register_accuracy)
 """One registration function per ``ocular bench`` subcommand."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="measure the skill: speed (ticks, stages, scale)")
+    p = sub.add_parser("bench", help="measure the skill: speed (ticks, stages, scale), accuracy (datasets)")
     benches = p.add_subparsers(dest="bench", metavar="BENCH", required=True)
     for add in BENCHES:
         add(benches)

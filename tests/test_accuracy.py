@@ -1,0 +1,273 @@
+"""``ocular bench accuracy``: dataset readers (rows clipped or skipped, never fatal), protocols, scoring, the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ocular_skill import cli
+from ocular_skill.config import OcularConfig
+from ocular_skill.evaluation import accuracy as acc
+from ocular_skill.evaluation.datasets import core50, lmo
+from ocular_skill.evaluation.datasets.manifest import open_dataset, read_generic
+from ocular_skill.evaluation.datasets.samples import clip_box, load_sample
+from ocular_skill.perception.foreground import foreground_mask
+from ocular_skill.types import UNKNOWN
+
+# ---------------------------------------------------------------------------------------------- test data
+COLOURS = {"red": (200, 30, 30), "green": (30, 180, 40), "blue": (40, 60, 210), "yellow": (220, 200, 30)}
+
+
+def _object_image(rgb: tuple[int, int, int], k: int, size: int = 96) -> np.ndarray:
+    """A textured patch of one colour on grey, turned a little with ``k`` (a different 'view')."""
+    rng = np.random.default_rng(k)
+    im = np.full((size, size, 3), 110, np.uint8)
+    patch = np.clip(np.array(rgb) + rng.normal(0, 18, (size // 2, size // 2, 3)), 0, 255).astype(np.uint8)
+    for _ in range(12):
+        x, y = rng.integers(0, size // 2 - 8, 2)
+        cv2.rectangle(patch, (int(x), int(y)), (int(x) + 6, int(y) + 6), (255, 255, 255), -1)
+    centre = (size // 2, size // 2)
+    rot = cv2.getRotationMatrix2D((size // 4, size // 4), 15.0 * k, 1.0)
+    patch = cv2.warpAffine(patch, rot, (size // 2, size // 2), borderMode=cv2.BORDER_REFLECT)
+    im[centre[1] - size // 4 : centre[1] + size // 4, centre[0] - size // 4 : centre[0] + size // 4] = patch
+    return im
+
+
+def _write(path: Path, rgb: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+
+def _generic(root: Path, *, views: int = 4, sessions: tuple[str, ...] = ("s1",), bad_rows: bool = True) -> Path:
+    """A generic MANIFEST.csv dataset of coloured objects; with ``bad_rows`` also one row of each bad kind."""
+    rows = ["object,session,view,rgb,mask,bbox"]
+    for name, colour in COLOURS.items():
+        for s in sessions:
+            for k in range(views):
+                rel = f"{name}/{s}_{k}.png"
+                _write(root / rel, _object_image(colour, k + 7 * sessions.index(s)))
+                rows.append(f"{name},{s},{k},{rel},,")
+    if bad_rows:
+        _write(root / "red/off.png", _object_image(COLOURS["red"], 9))
+        rows += [
+            "red,s1,x,red/s1_0.png,,",  # bad view number
+            "red,s1,5,red/missing.png,,",  # missing file
+            "red,s1,6,red/off.png,,-10 -5 60 70",  # partly off the image: clipped
+            "red,s1,7,red/off.png,,200 200 300 300",  # wholly off: skipped
+        ]
+    (root / "MANIFEST.csv").write_text("\n".join(rows) + "\n")
+    return root
+
+
+# ------------------------------------------------------------------------------------------------ readers
+def test_clip_box() -> None:
+    assert clip_box([-1, 4, 100, 80], 96, 96) == ((0, 4, 96, 80), True)
+    assert clip_box([2, 3, 50, 60], 96, 96) == ((2, 3, 50, 60), False)
+    with pytest.raises(ValueError, match="keeps less than"):
+        clip_box([200, 200, 300, 300], 96, 96)
+    with pytest.raises(ValueError, match="empty or inverted"):
+        clip_box([50, 10, 20, 40], 96, 96)
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        clip_box([1, 2, float("nan"), 4], 96, 96)
+
+
+def test_generic_manifest_skips_bad_rows_with_file_and_line(tmp_path) -> None:
+    ds = open_dataset(_generic(tmp_path))
+    assert ds.kind == "manifest" and ds.objects == sorted(COLOURS)
+    assert len(ds.samples) == 4 * 4 + 1 and ds.clipped == 1
+    reasons = {s.where.rsplit(":", 1)[1]: s.reason for s in ds.skipped}
+    manifest = str(tmp_path / "MANIFEST.csv")
+    assert all(s.where.startswith(manifest + ":") for s in ds.skipped)
+    assert set(reasons) == {"18", "19", "21"}
+    assert "invalid literal" in reasons["18"] or "x" in reasons["18"]
+    assert "does not exist" in reasons["19"]
+    assert "keeps less than" in reasons["21"]
+    clipped = next(s for s in ds.samples if s.clipped)
+    assert clipped.box == (0, 0, 60, 70)
+    assert load_sample(clipped, OcularConfig().roi).crop.shape[:2] == (149, 128)  # 70x60 upscaled to 128 px
+    (tmp_path / "MANIFEST.csv").write_text("object,view,rgb\nred,1,a.png\n")
+    with pytest.raises(ValueError, match=r"MANIFEST\.csv:1: missing column\(s\) session"):
+        read_generic(tmp_path)
+
+
+def test_generic_depth_gives_3d_points(tmp_path) -> None:
+    """A flat square 1 m away in 16-bit millimetres: with intrinsics the sample gets 3D points (voxel-downsampled),
+    without them none."""
+    size = 96
+    _write(tmp_path / "o.png", _object_image(COLOURS["red"], 0, size))
+    depth = np.zeros((size, size), np.uint16)
+    depth[24:72, 24:72] = 1000
+    depth[0:10, :] = 2500  # background, outside the box around the centre's depth
+    cv2.imwrite(str(tmp_path / "o_d.png"), depth)
+    (tmp_path / "MANIFEST.csv").write_text(
+        "object,session,view,rgb,depth,depth_scale,fx,fy,cx,cy\n"
+        "red,s,0,o.png,o_d.png,0.001,500,500,48,48\n"
+        "red,s,1,o.png,o_d.png,,,,,\n"
+        "red,s,2,o.png,o_d.png,0.001,500,,48,48\n"
+    )
+    ds = read_generic(tmp_path)
+    assert len(ds.samples) == 2 and "given together" in ds.skipped[0].reason
+    loaded = load_sample(ds.samples[0], OcularConfig().roi)
+    assert loaded.points is not None and loaded.n_points_raw == 48 * 48
+    assert np.allclose(loaded.points[:, 2], 1.0, atol=1e-3)
+    assert loaded.mask is not None and loaded.mask.max() == 255  # the depth band became the mask
+    assert load_sample(ds.samples[1], OcularConfig().roi).points is None
+
+
+def test_core50_box_starting_at_minus_one_is_clipped_not_fatal(tmp_path) -> None:
+    """Real CORe50 tracker boxes run off the 350x350 frame: clipped; a box with nothing inside and an unknown
+    object are skipped with their lines; the strict reader keeps reading too."""
+    (tmp_path / "objects.csv").write_text("object_id,name,category_id,category\n1,plug,1,plug_adapter\n")
+    frame = np.zeros((350, 350, 3), np.uint8)
+    frame[100:200, 0:90] = (200, 40, 40)
+    _write(tmp_path / "objects/01/01/C_01_01_000.png", frame)
+    head = ("path,session,object,frame,has_depth,width,height,source_repo,source_path,source_commit,modality,"
+            "has_color,png_mode,orig_format,bbox350_xmin,bbox350_ymin,bbox350_xmax,bbox350_ymax,duplicates\n")
+    row = "objects/01/01/C_01_01_000.png,{s},{o},0,0,350,350,r,p,c,color,1,RGB,PNG,{box},\n"
+    (tmp_path / "MANIFEST.csv").write_text(
+        head + row.format(s=1, o=1, box="-1,90,126,217") + row.format(s=2, o=1, box="400,400,500,500")
+        + row.format(s=3, o=9, box="0,0,100,100")
+    )
+    ds = core50.read_dataset(tmp_path)
+    assert [s.box for s in ds.samples] == [(0, 90, 126, 217)] and ds.clipped == 1
+    assert [s.where.rsplit(":", 1)[1] for s in ds.skipped] == ["3", "4"]
+    assert "keeps less than" in ds.skipped[0].reason and "not in objects.csv" in ds.skipped[1].reason
+    (tmp_path / "MANIFEST.csv").write_text(head + row.format(s=1, o=1, box="-1,90,126,217"))
+    (frame_row,) = core50.read_manifest(tmp_path)
+    assert frame_row.box == (0, 90, 126, 217)
+    assert core50.load_crop(frame_row).shape == (127, 126, 3)
+    assert open_dataset(tmp_path).kind == "core50"
+
+
+def test_lmo_dataset_skips_rows_instead_of_aborting(tmp_path) -> None:
+    head = "object,view,rgb_path,mask_path,view_azimuth_deg_objframe,visib_fract\n"
+    _write(tmp_path / "ape/rgb/8.png", _object_image(COLOURS["green"], 0))
+    (tmp_path / "ape/mask").mkdir(parents=True)
+    cv2.imwrite(str(tmp_path / "ape/mask/8.png"), np.full((96, 96), 255, np.uint8))
+    (tmp_path / "MANIFEST.csv").write_text(head + "ape,8,ape/rgb/8.png,ape/mask/8.png,10.0,0.9\n"
+                                           "ape,x,ape/rgb/8.png,ape/mask/8.png,20.0,0.9\n"
+                                           "ape,9,ape/rgb/9.png,ape/mask/9.png,20.0,0.9\n")
+    ds = lmo.read_dataset(tmp_path)
+    assert len(ds.samples) == 1 and ds.samples[0].order == 10.0
+    assert [s.where.rsplit(":", 1)[1] for s in ds.skipped] == ["3", "4"]
+    assert open_dataset(tmp_path).kind == "lmo"
+
+
+# ---------------------------------------------------------------------------------------- protocols, score
+def test_protocol_splits(tmp_path) -> None:
+    ds = open_dataset(_generic(tmp_path, views=4, sessions=("s1", "s2"), bad_rows=False))
+    usable = dict.fromkeys(range(len(ds.samples)))
+    (same,) = acc.make_splits(ds, usable, "same", 2)
+    assert all(len(v) == 2 for v in same.learn.values()) and len(same.queries) == 4 * (8 - 2)
+    assert not set(same.queries) & {i for v in same.learn.values() for i in v}
+    cross = acc.make_splits(ds, usable, "cross", 1)
+    assert len(cross) == 2  # two sessions: each learns from one, queries the other
+    for split in cross:
+        for name, idx in split.learn.items():
+            learned_session = ds.samples[idx[0]].session
+            assert all(ds.samples[q].session != learned_session for q in split.queries if ds.samples[q].object == name)
+    opened = acc.make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)
+    assert len(opened) == 3 and all(len(s.unseen) == 1 and len(s.learn) == 3 for s in opened)
+    assert opened == acc.make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)  # seeded
+    for s in opened:
+        (hidden,) = s.unseen
+        assert sum(ds.samples[q].object == hidden for q in s.queries) == 8  # every view of the unseen object
+    with pytest.raises(ValueError, match="unseen < objects"):
+        acc.make_splits(ds, usable, "open", 2, unseen=4)
+    with pytest.raises(ValueError, match="protocol"):
+        acc.make_splits(ds, usable, "weird", 2)
+
+
+def test_score_by_hand() -> None:
+    true = ["a", "a", "b", "b", UNKNOWN, UNKNOWN]
+    pred = ["a", UNKNOWN, "b", "a", UNKNOWN, "b"]
+    top1 = ["a", "b", "b", "a", "a", "b"]
+    s = acc.score(true, pred, top1, ["a", "b"])
+    assert s["labels"] == ["a", "b", UNKNOWN]
+    assert s["confusion"] == [[1, 0, 1], [1, 1, 0], [0, 1, 1]]
+    # a: tp 1, support 2, predicted 2 -> F1 0.5; b: tp 1, support 2, predicted 2 -> 0.5; unknown: 1, 2, 2 -> 0.5
+    assert s["macro_f1"] == pytest.approx(0.5) and s["macro_f1_with_unknown"] == pytest.approx(0.5)
+    assert s["top1"] == pytest.approx(0.5)  # known queries: a->a right, a->b wrong, b->b right, b->a wrong
+    assert s["unknown_rate"] == pytest.approx(2 / 6)
+    assert s["known_rejected"] == pytest.approx(1 / 4) and s["unseen_unknown"] == pytest.approx(1 / 2)
+    assert s["per_object"]["a"]["precision"] == pytest.approx(0.5)
+
+
+def test_foreground_removes_background_border_and_skin() -> None:
+    """A saturated blue object in the centre, a skin-coloured 'hand' beside it, a textured background: the mask
+    keeps most of the object and little of the rest."""
+    rng = np.random.default_rng(0)
+    crop = rng.integers(90, 140, (128, 128, 3), dtype=np.uint8)
+    crop[40:88, 40:88] = (30, 60, 200)
+    crop[60:100, 90:125] = (224, 172, 140)  # skin
+    mask = foreground_mask(crop)
+    assert mask is not None and mask.dtype == np.uint8 and set(np.unique(mask)) <= {0, 255}
+    obj = mask[40:88, 40:88] > 0
+    assert obj.mean() > 0.8
+    assert (mask[60:100, 90:125] > 0).mean() < 0.1
+    assert (mask[:6] > 0).mean() == 0 and (mask[:, :6] > 0).mean() == 0
+    assert foreground_mask(crop, "none") is None
+    centre = foreground_mask(crop, "centre")
+    assert centre is not None and centre[64, 64] == 255 and centre[2, 2] == 0
+    with pytest.raises(ValueError, match="method"):
+        foreground_mask(crop, "magic")  # type: ignore[arg-type]
+    flat = np.full((64, 64, 3), 100, np.uint8)
+    assert foreground_mask(flat) is not None  # degenerate colour models: still a mask (the centre prior)
+
+
+# ------------------------------------------------------------------------------------------------- command
+def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
+    root = _generic(tmp_path / "data", views=4)
+    out = tmp_path / "acc.json"
+    code = cli.main(["bench", "accuracy", "--dataset", str(root), "--views", "1,3", "--json", str(out),
+                     "--plots", str(tmp_path / "plots"), "--cache", str(tmp_path / "cache"), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "3 rows skipped, 1 boxes clipped" in text and "MANIFEST.csv:19" in text
+    data = json.loads(out.read_text())
+    assert data["dataset"] == "data" and data["protocol"] == "same"
+    assert {(r["views"], r["modality"]) for r in data["results"]} == {
+        (n, m) for n in (1, 3) for m in ("orb", "colour", "2d", "fused")}
+    for r in data["results"]:
+        assert {"views", "modality", "macro_f1", "top1", "unknown_rate", "per_object", "confusion",
+                "labels"} <= set(r)
+        assert r["labels"][-1] == UNKNOWN and len(r["confusion"]) == len(r["labels"])
+        assert set(r["per_object"]["red"]) >= {"precision", "recall", "f1"}
+    three = {r["modality"]: r for r in data["results"] if r["views"] == 3}
+    assert three["colour"]["top1"] >= 0.9  # four distinct colours: colour ranks nearly every query right
+    assert three["fused"]["macro_f1"] >= three["orb"]["macro_f1"]
+    assert data["calibration"]["3"][0]["weights"]  # 3 views: calibrated from held-out views
+    assert (tmp_path / "plots" / "confusion_same_3views.png").is_file()
+    assert list((tmp_path / "cache").iterdir())  # descriptors cached
+    code = cli.main(["bench", "accuracy", "--dataset", str(root), "--views", "3", "--protocol", "open",
+                     "--unseen", "1", "--splits", "2", "--window", "2", "--cache", str(tmp_path / "cache"),
+                     "--quiet", "--set", "vote.fusion=labels"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "unseen->unknown" in text and "over 2 splits" in text
+    assert cli.main(["bench", "accuracy", "--dataset", str(tmp_path / "nowhere"), "--quiet"]) == 2
+    assert cli.main(["bench", "accuracy", "--dataset", str(root), "--set", "vote.nothing=1", "--quiet"]) == 2
+    assert "known key" in capsys.readouterr().err
+
+
+@pytest.mark.shared_data
+def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
+    """Both shared datasets are read as they are (LM-O: 700 views of 8 objects; CORe50: 79 colour frames of 35
+    objects, nothing skipped) and run end to end; LM-O with 5 views: fused 2D ranks at least 0.9 of the queries
+    right (measured 0.95) and is not below colour alone."""
+    lmo_root, core_root = shared_data.path("lmo"), shared_data.path("core50")
+    ds = open_dataset(lmo_root)
+    assert (ds.kind, len(ds.samples), len(ds.objects), len(ds.skipped)) == ("lmo", 700, 8, 0)
+    report = acc.run_accuracy(ds, OcularConfig(), views=[5], cache=acc.default_cache())
+    rows = {r["modality"]: r for r in report.results}
+    assert set(rows) == {"orb", "colour", "2d", "fused"}
+    assert rows["fused"]["top1"] >= 0.9 and rows["fused"]["macro_f1"] >= rows["colour"]["macro_f1"]
+    core = open_dataset(core_root)
+    assert (core.kind, len(core.samples), len(core.objects), len(core.skipped)) == ("core50", 79, 35, 0)
+    report = acc.run_accuracy(core, OcularConfig(), views=[1], protocol="cross", foreground="centre",
+                              cache=tmp_path)
+    assert report.results[0]["n_queries"] > 100
