@@ -120,6 +120,22 @@ def test_bad_parameter_fails_configure_naming_it(ros):
     assert node.start() and node.config.learning.views == 3
 
 
+def test_misspelt_parameter_fails_configure_with_did_you_mean(ros):
+    node = ros.start(**{"learning.veiws": 3})
+    assert node._state_machine.current_state[1] == "unconfigured"
+    assert "parameter 'learning.veiws'" in node.error and "did you mean 'learning.views'" in node.error
+
+
+def test_misspelt_section_fails_configure_with_did_you_mean(ros):
+    node = ros.start(**{"learnign.views": 3})
+    assert "parameter 'learnign.views'" in node.error and "did you mean 'learning.views'" in node.error
+
+
+def test_parameters_not_meant_for_the_config_are_left_alone(ros):
+    node = ros.start(**{"qos_overrides./parameter_events.publisher.depth": 100})  # rclpy's own
+    assert node.error is None and node._state_machine.current_state[1] == "active"
+
+
 def test_invalid_topic_name_fails_configure_naming_the_parameter(ros):
     node = ros.start(**{"ros.depth_topic": "/camera/depth image"})
     assert node._state_machine.current_state[1] == "unconfigured"
@@ -336,3 +352,32 @@ def skeleton_of(markers: Any) -> Any:
 
     (s,) = skeletons_from_markers(markers).skeletons
     return s
+
+
+def test_a_callback_error_drops_the_message_and_the_node_goes_on(ros, frames, capfd):
+    """An unexpected exception in a subscription or service callback is a counted drop with a warning, not the
+    end of the executor's spin; strict mode (the tests' default) re-raises it."""
+    from ocular_skill.behaviours.base import strict_mode
+
+    node = ros.start()
+    ros.wait_matched()
+    source = node.skill.source
+
+    def boom(*_: Any) -> None:
+        raise RuntimeError("odd message")
+
+    source._sync.add_camera_info = boom
+    with strict_mode(False):
+        ros.camera.info.publish(frames(RECOGNISE[0]).camera_info)
+        assert ros.spin(lambda: source.stats["camera_info"].dropped, 5.0)
+        node.skill.context.store.items = boom  # the guard wrapped the bound on_list at attach
+        r = ros.call(Trigger, "/ocular/list", Trigger.Request())
+    assert source.stats["camera_info"].dropped == {"callback error: RuntimeError": 1}
+    assert not r.success and "internal error: RuntimeError: odd message" in r.message
+    assert node.skill.control.dropped == {"list": 1}
+    err = capfd.readouterr().err
+    assert "/camera/color/camera_info: dropped: callback error: RuntimeError: odd message" in err
+    assert "~/list: dropped: RuntimeError: odd message" in err
+    with strict_mode(True), pytest.raises(RuntimeError, match="odd message"):
+        ros.camera.info.publish(frames(RECOGNISE[1]).camera_info)
+        ros.spin(lambda: False, 2.0)

@@ -12,7 +12,9 @@ set``). Core parameters are declared at the first configure with the file's valu
 param get`` shows what the skill runs with; on a later configure a parameter still holding the previous file's
 value follows the (possibly changed) file, one set by hand keeps its value. Values are checked by the same
 coercion and invariants as the YAML loader; a bad one fails configure with a :class:`ParameterError` naming the
-parameter. This module does not import rclpy: it works on anything with rclpy's ``Node`` parameter methods.
+parameter, and so does a parameter given for the config that names none of its fields (a misspelt key).
+rclpy is imported only to declare and set parameters (``rcl_interfaces``, ``rclpy.parameter``); the rest works
+on anything with rclpy's ``Node`` parameter methods.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from typing import Any
 from ocular_skill import config as config_module
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.paths import DEFAULT_CONFIG_FILE, share_dir
+from ocular_skill.vocabulary import closest, did_you_mean
 from ocular_skill.yamlsupport import YamlError, build_dataclass
 
 PARAMETER_FILE = share_dir() / "config" / "ocular_ros.yaml"
@@ -207,6 +210,7 @@ class ConfigParameters:
         if not path.is_file():
             raise ParameterError(f"parameter '{self.prefix}config_file': {path} is not a file")
         file_cfg = load_config(path)
+        self._refuse_unknown_overrides()
         file_values = {f.name: to_ros_value(f.default) for f in config_fields(file_cfg)}
         values: dict[str, Any] = {}
         for f in config_fields(file_cfg):
@@ -226,6 +230,26 @@ class ConfigParameters:
             if self.prefix:
                 raise ParameterError(str(exc).replace("parameter ", f"parameter {self.prefix}", 1)) from None
             raise
+
+    def _refuse_unknown_overrides(self) -> None:
+        """:class:`ParameterError` (with did-you-mean) for a parameter given to the node (``--params-file``,
+        ``-p``, ``parameter_overrides``) that is meant for the config but names no field of it: its first dotted
+        part is a config section (or close to one) and the whole name no parameter. rclpy keeps such an override
+        unused and says nothing, so a typo like ``learning.veiws`` would silently run with the default."""
+        overrides = getattr(self.node, "_parameter_overrides", None) or {}  # rclpy has no public getter
+        fields = config_fields()
+        sections = {f.section for f in fields}
+        known = {f.name for f in fields} | {p.name for p in NODE_PARAMETERS}
+        for name in sorted(overrides):
+            if not name.startswith(self.prefix):
+                continue  # plugin mode: the host's own parameters
+            local = name[len(self.prefix):]
+            head = local.split(".", 1)[0]
+            if local in known or "." not in local:
+                continue
+            if head in sections or closest(head, sections) is not None:
+                raise ParameterError(f"parameter '{name}': no such parameter of the skill"
+                                     f"{did_you_mean(local, known)}")
 
     def _declare(self, name: str, default: Any, doc: str, type_doc: str) -> None:
         from rcl_interfaces.msg import ParameterDescriptor
