@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import json
 import logging
+import time
+from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import py_trees
@@ -22,8 +25,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.behaviours.base import OcularContext, is_strict
 from ocular_skill.ros.publisher import topic
+from ocular_skill.ros.stats import Throttle
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +49,9 @@ class RosControl:
         self.node: Any = None
         self._entities: list[tuple[str, Any]] = []
         self._client: py_trees.blackboard.Client | None = None
+        self.dropped: Counter[str] = Counter()
+        """Inputs whose callback raised, by topic or service name (``label``, ``forget``, ``list``, ...)."""
+        self.throttle = Throttle(context.config.ros.warn_period)
 
     def attach(self, node: Any) -> None:
         self.node = node
@@ -55,11 +62,39 @@ class RosControl:
         for key in ("pending_label", LEARNING_ENABLED_KEY):
             self._client.register_key(key=key, access=Access.WRITE)
         self._entities = [
-            ("subscription", node.create_subscription(String, topic(p, "label"), self.on_label, qos)),
-            ("subscription", node.create_subscription(String, topic(p, "forget"), self.on_forget, qos)),
-            ("service", node.create_service(Trigger, topic(p, "list"), self.on_list)),
-            ("service", node.create_service(SetBool, topic(p, "set_learning"), self.on_set_learning)),
+            ("subscription", node.create_subscription(String, topic(p, "label"), self._guard("label", self.on_label),
+                                                      qos)),
+            ("subscription", node.create_subscription(String, topic(p, "forget"),
+                                                      self._guard("forget", self.on_forget), qos)),
+            ("service", node.create_service(Trigger, topic(p, "list"), self._guard("list", self.on_list))),
+            ("service", node.create_service(SetBool, topic(p, "set_learning"),
+                                            self._guard("set_learning", self.on_set_learning))),
         ]
+
+    def _guard(self, name: str, callback: Callable[..., Any]) -> Callable[..., Any]:
+        """``callback`` with a catch-all: an unexpected exception is counted in :attr:`dropped` and logged
+        (throttled) instead of ending the executor's spin, and a service answers ``success=False`` with the
+        error; strict mode re-raises it (as :meth:`~ocular_skill.behaviours.base.OcularBehaviour.update`)."""
+
+        def guarded(*args: Any) -> Any:
+            try:
+                return callback(*args)
+            except Exception as exc:
+                if is_strict():
+                    raise
+                self.dropped[name] += 1
+                what = f"{type(exc).__name__}: {exc}"
+                if self.throttle.ready(name, time.monotonic()):
+                    suppressed = self.throttle.suppressed.pop(name, 0)
+                    more = f" ({suppressed} more since the last warning)" if suppressed else ""
+                    self._logger().warning(f"{topic(self.prefix, name)}: dropped: {what}{more}")
+                if len(args) == 2:  # a service: (request, response)
+                    response = args[1]
+                    response.success, response.message = False, f"internal error: {what}"
+                    return response
+                return None
+
+        return guarded
 
     def detach(self) -> None:
         node, self.node = self.node, None

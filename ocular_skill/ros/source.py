@@ -19,6 +19,7 @@ Kinect body tracking); ``depth`` subscribes to no skeleton topic (the intake fin
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -26,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
+from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import FrameSync, SyncedFrame
@@ -122,21 +124,39 @@ class RosFrameSource:
             self.listening_since = self._now()
         r = self.ros
         self._subs = [
-            self._subscribe(Image, r.color_topic, self._on_color, r.color_qos),
-            self._subscribe(Image, r.depth_topic, self._on_depth, r.depth_qos),
-            self._subscribe(CameraInfo, r.camera_info_topic, self._on_camera_info, r.camera_info_qos),
+            self._subscribe(Image, "colour", self._on_color, r.color_qos),
+            self._subscribe(Image, "depth", self._on_depth, r.depth_qos),
+            self._subscribe(CameraInfo, "camera_info", self._on_camera_info, r.camera_info_qos),
             *self._skeleton_subscriptions(),
         ]
 
-    def _subscribe(self, msg_type: Any, topic: str, callback: Any, reliability: str) -> Any:
-        return self.node.create_subscription(msg_type, topic, callback, qos_profile(reliability, self.ros.qos_depth),
-                                             callback_group=self.group)
+    def _subscribe(self, msg_type: Any, kind: str, callback: Callable[[Any], None], reliability: str) -> Any:
+        return self.node.create_subscription(msg_type, self.topics[kind], self._guard(kind, callback),
+                                             qos_profile(reliability, self.ros.qos_depth), callback_group=self.group)
+
+    def _guard(self, kind: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        """``callback`` with a catch-all: an unexpected exception drops the message (counted in the topic's
+        statistics, a throttled warning) instead of ending the executor's spin; strict mode re-raises it (as
+        :meth:`~ocular_skill.behaviours.base.OcularBehaviour.update` does)."""
+
+        def guarded(msg: Any) -> None:
+            try:
+                callback(msg)
+            except Exception as exc:
+                if is_strict():
+                    raise
+                reason = f"callback error: {type(exc).__name__}"
+                with self._lock:
+                    self.stats[kind].drop(reason)
+                self._warn(kind, reason, str(exc))
+
+        return guarded
 
     def _skeleton_subscriptions(self) -> list[Any]:
         """The subscriptions the chosen skeleton source needs (none for a source computed from the frame)."""
         r = self.ros
         if self.skeleton_source in SKELETON_TOPIC_SOURCES:
-            return [self._subscribe(MarkerArray, r.skeleton_topic, self._on_markers, r.skeleton_qos)]
+            return [self._subscribe(MarkerArray, "skeleton", self._on_markers, r.skeleton_qos)]
         return []  # depth: the intake finds the person in the depth image
 
     def unlisten(self) -> None:
