@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 
 import numpy as np
 import py_trees
@@ -170,3 +171,20 @@ def test_ocular_replay_and_demo_take_skeleton_and_say_which_source_ran(tmp_path,
     with contextlib.redirect_stdout(out):
         assert main(["demo", "--skeleton", "depth", "--quiet", "--report", str(tmp_path / "r")]) == 0
     assert "Skeleton source depth: depth on 45 frames." in out.getvalue()
+
+
+@pytest.mark.slow
+def test_ocular_demo_with_the_skeleton_from_depth_recognises_the_session(tmp_path):
+    """The issue's bar: ``ocular demo --skeleton depth`` (the whole default session, 3 objects x 5 views, the
+    tracker's skeleton withheld) scores fused macro F1 >= 0.85, and says the skeleton came from depth. The one
+    expensive test here (the default session is 1956 frames at 640x480: about a minute on one core)."""
+    import json
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["demo", "--skeleton", "depth", "--quiet", "--report", str(tmp_path / "report")]) == 0
+    text = out.getvalue()
+    assert re.search(r"^Skeleton source depth: depth on 19\d\d frames", text, re.M), text
+    evaluation = json.loads((tmp_path / "report" / "evaluation.json").read_text())
+    assert [o["truth_object"] for o in evaluation["learning"]] == ["red_box", "striped_can", "blue_ball"]
+    assert evaluation["systems"]["fused"]["macro_f1"] >= 0.85
