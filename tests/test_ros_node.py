@@ -381,3 +381,14 @@ def test_a_callback_error_drops_the_message_and_the_node_goes_on(ros, frames, ca
     with strict_mode(True), pytest.raises(RuntimeError, match="odd message"):
         ros.camera.info.publish(frames(RECOGNISE[1]).camera_info)
         ros.spin(lambda: False, 2.0)
+
+
+def test_a_diagnostics_bug_is_not_taken_for_shutting_down(ros):
+    node = ros.start()
+
+    def boom(now: float) -> dict:
+        raise RuntimeError("report bug")
+
+    node.skill.source.reports = boom
+    with pytest.raises(RuntimeError, match="report bug"):
+        node.skill.publish_diagnostics()

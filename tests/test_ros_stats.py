@@ -79,3 +79,39 @@ def test_outgoing_payloads_and_markers():
     assert outgoing.centroid_point(h, np.zeros((0, 3))) is None
     img = outgoing.rgb8_image(h, np.full((4, 6, 3), 7, np.uint8))
     assert (img.width, img.height, img.step, len(img.data)) == (6, 4, 18, 72)
+
+
+def test_tick_report_while_another_thread_records():
+    """A host on a multi-threaded executor may tick (append) while the diagnostics timer reports: no "deque
+    mutated during iteration". A 1 us GIL switch interval makes the race show within a second (6 errors/s
+    measured before the snapshot)."""
+    import sys
+    import threading
+    import time
+
+    stats = TickStats(30.0)
+    stop = threading.Event()
+
+    def tick() -> None:
+        t = 0.0
+        while not stop.is_set():
+            t += 0.001
+            stats.record(t, 0.001)
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    thread = threading.Thread(target=tick, daemon=True)
+    errors = []
+    try:
+        thread.start()
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            try:
+                stats.report(1e9)
+            except RuntimeError as exc:
+                errors.append(str(exc))
+    finally:
+        stop.set()
+        thread.join(5.0)
+        sys.setswitchinterval(interval)
+    assert stats.ticks > 0 and errors == []

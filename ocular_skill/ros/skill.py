@@ -197,10 +197,17 @@ class RosSkill(py_trees.decorators.Decorator):
             return
         header = Header()
         header.stamp = self.node.get_clock().now().to_msg()
+        msg = outgoing.diagnostic_array(header, self.diagnostic_statuses())  # a bug here is not hidden
         try:
-            self._diag_pub.publish(outgoing.diagnostic_array(header, self.diagnostic_statuses()))
-        except Exception as exc:  # shutting down
-            self.feedback_message = f"diagnostics not published: {exc}"
+            self._diag_pub.publish(msg)
+        except Exception as exc:
+            if not self.node.context.ok():
+                return  # shutting down: the publisher's context is gone
+            if is_strict():
+                raise
+            self.feedback_message = f"diagnostics not published: {type(exc).__name__}: {exc}"
+            if self.source.throttle.ready(("diagnostics", type(exc).__name__), time.monotonic()):
+                self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
 
 
 def create_ros_subtree(

@@ -76,10 +76,11 @@ class TickStats:
 
     def report(self, now: float) -> TickReport:
         """Rate and overruns over the last ``window`` s before ``now`` (shorter right after the start)."""
+        recent = list(self.recent)  # a snapshot (atomic under the GIL): a host's tick may append meanwhile
         span = min(self.window, now - self.since) if self.since is not None else 0.0
-        last = [d for s, d in self.recent if s >= now - span]
+        last = [d for s, d in recent if s >= now - span]
         rate = len(last) / span if span > 0 else 0.0
-        d = np.asarray([dur for _, dur in self.recent], dtype=float) * 1e3
+        d = np.asarray([dur for _, dur in recent], dtype=float) * 1e3
         return TickReport(
             rate_hz=rate, target_hz=self.target_hz, ticks=self.ticks,
             mean_ms=float(d.mean()) if d.size else 0.0,
@@ -118,13 +119,11 @@ class TopicStats:
         self.last_stamp: float | None = None
         self.last_receipt: float | None = None
         self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
-        self.stall_reported = False
 
     def receive(self, stamp: float | None, now: float) -> None:
         """A message with header stamp ``stamp`` (None without a header) arrived at node time ``now``."""
         self.received += 1
         self.last_receipt = now
-        self.stall_reported = False
         if stamp is None or not math.isfinite(stamp):
             return
         if self.last_stamp is not None and stamp > self.last_stamp:
