@@ -423,12 +423,10 @@ class RosConfig:
     warn_period: float = 5.0  # seconds between repeats of one warning (per topic and reason)
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "stall_timeout", "warn_period"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ros.{name} must be a finite number > 0, got {v}")
-        if self.qos_depth < 1:
-            raise ValueError(f"ros.qos_depth must be >= 1, got {self.qos_depth}")
+        _number("ros", "rate_hz", self.rate_hz, 0, 1000, lo_open=True, why="a faster tick timer only spins the CPU")
+        for name in ("stall_timeout", "warn_period"):
+            _number("ros", name, getattr(self, name), 0, lo_open=True)
+        _number("ros", "qos_depth", self.qos_depth, 1, 1000, why="messages DDS keeps per subscription")
         for name in ("color_topic", "depth_topic", "camera_info_topic", "skeleton_topic"):
             if not getattr(self, name).strip():
                 raise ValueError(f"ros.{name} must name a topic, got an empty string")
