@@ -11,6 +11,11 @@ histogram and the ORB keypoints. Only then is this used:
   ``MIN_SHARE`` of the crop (it lost the object), the centre ellipse is returned instead.
 - ``"centre"``: the ellipse inscribed in the central ``CENTRE`` of the crop, without skin pixels.
 - ``"none"``: no mask (the whole crop).
+
+Measured on CORe50 cross session, 1 learned view (35 objects, 218 queries, chance 0.03; ``ocular bench accuracy
+--dataset ../shared/data/core50 --protocol cross --views 1 [--foreground none]``): top-1 colour 0.05 without a
+mask, 0.09 with GrabCut; ORB 0.17 / 0.16; fused 0.06 / 0.12. GrabCut costs ~0.2 s per 128x128 crop (cached by
+the benchmark); the tree never needs it, its crops are masked by depth.
 """
 
 from __future__ import annotations
