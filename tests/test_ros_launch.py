@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import ast
+import importlib.util
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+import pytest
 
 from ocular_skill.ros.params import NODE_PARAMETERS, config_fields
 
@@ -72,7 +75,7 @@ def test_launch_file_names_the_package_executable_and_installed_files():
     assert "launch/ocular.launch.py" in installed["share/ocular_skill/launch"]
     # every file the launch file points into the share directory exists and is installed there
     paths = [p for p in (_share_path(n) for n in ast.walk(tree) if isinstance(n, ast.expr)) if p is not None]
-    assert {str(p) for p in paths} == {"config/ocular_ros.yaml", "trees/ocular.yaml"}
+    assert {str(p) for p in paths} == {"config/ocular_ros.yaml"}
     for p in paths:
         assert (REPO / p).is_file(), p
         assert str(p) in installed[f"share/ocular_skill/{p.parent}"], p
@@ -80,15 +83,30 @@ def test_launch_file_names_the_package_executable_and_installed_files():
 
 def test_launch_file_parameters_exist():
     tree = ast.parse(LAUNCH.read_text())
-    (node,) = _calls(tree, "LifecycleNode")
     declared = {c.args[0].value for c in _calls(tree, "DeclareLaunchArgument")}
-    used = {c.args[0].value for c in _calls(tree, "LaunchConfiguration")}
+    used = {c.args[0].value for c in _calls(tree, "arg")}  # arg(name): LaunchConfiguration(name) performed
     assert used <= declared, f"launch arguments used but not declared: {used - declared}"
-    params = _kw(node, "parameters").elts
-    overrides = [p for p in params if isinstance(p, ast.Dict)]
-    names = {k.value for d in overrides for k in d.keys}
+    names = set(_launch_module().launch_overrides("/t.yaml", "true", "false"))
     known = {p.name for p in NODE_PARAMETERS} | {f.name for f in config_fields()} | BUILTIN_PARAMETERS
     assert names and names <= known, f"unknown parameters: {names - known}"
+
+
+def _launch_module():
+    """The launch file as a module (its launch / launch_ros imports are inside the functions that need them)."""
+    spec = importlib.util.spec_from_file_location("ocular_launch", LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_launch_arguments_override_the_params_file_only_when_given():
+    """A ``use_sim_time: true`` or ``tree:`` in the user's params file holds unless the launch argument is given."""
+    overrides = _launch_module().launch_overrides
+    assert overrides("", "", "") == {}
+    assert overrides("/my/tree.yaml", " True ", "") == {"tree": "/my/tree.yaml", "use_sim_time": True}
+    assert overrides("", "", "false") == {"autostart": False}
+    with pytest.raises(ValueError, match="launch argument use_sim_time: expected true or false, got 'yes'"):
+        overrides("", "yes", "")
 
 
 def test_fastdds_profile_is_installed():
