@@ -175,3 +175,45 @@ def test_play_a_truncated_bag_plays_what_is_readable(bag, tmp_path, monkeypatch,
     junk.write_bytes(data[:40])
     assert main(["play", str(junk), "--delay", "0"]) == 2
     assert "not a readable rosbag2 bag" in capsys.readouterr().err
+
+
+def test_player_environment_adds_only_what_the_user_did_not_set():
+    import xml.etree.ElementTree as ET
+
+    from ocular_skill.ros.play import FASTDDS_PROFILE, player_environment
+
+    profile = str(FASTDDS_PROFILE)
+    assert player_environment({}) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                                      "FASTRTPS_DEFAULT_PROFILES_FILE": profile}
+    assert player_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "localhost"}) == {
+        "FASTRTPS_DEFAULT_PROFILES_FILE": profile}
+    assert player_environment({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}) == {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert player_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == {}  # to a robot: no profile unasked
+    # the profile sets transports only: no peers, locators or discovery settings that could reach past the range
+    tags = {el.tag.split("}")[-1] for el in ET.parse(FASTDDS_PROFILE).iter()}
+    assert not tags & {"initialPeersList", "metatrafficUnicastLocatorList", "metatrafficMulticastLocatorList",
+                       "discovery_config", "defaultUnicastLocatorList", "interfaceWhiteList"}, tags
+
+
+def test_the_cli_does_not_import_rclpy():
+    import ast
+
+    import ocular_skill.cli.play as cli_play
+
+    tree = ast.parse(Path(cli_play.__file__).read_text())
+    modules = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    modules |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not {m for m in modules if m.split(".")[0] == "rclpy"}, modules
+
+
+def test_player_node_restores_the_environment(monkeypatch):
+    from ocular_skill.ros.play import player_node
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    with player_node("ocular_play_env_test") as node:
+        assert node.get_name() == "ocular_play_env_test" and node.context.ok()
+        assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ  # set only while rclpy and the node started
+    assert not node.context.ok()

@@ -1,9 +1,11 @@
-"""``ocular play BAG``: publish a rosbag2 bag's messages on their ROS 2 topics (a small ``ros2 bag play``)."""
+"""``ocular play BAG``: publish a rosbag2 bag's messages on their ROS 2 topics (a small ``ros2 bag play``).
+
+rclpy stays in :mod:`ocular_skill.ros.play` (the node, its context and environment: localhost discovery and the
+shared-memory Fast DDS profile unless set, see :func:`~ocular_skill.ros.play.player_environment`)."""
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -28,44 +30,37 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _main(args: argparse.Namespace) -> int:
     try:
-        import rclpy
+        from ocular_skill.ros.play import BagPlayer, player_node
     except ImportError as exc:
         raise UserError(f"ocular play needs rclpy (pip install 'ocular_skill[ros]'): {exc}") from None
     from ocular_skill.bag.common import BagError
-    from ocular_skill.ros.play import BagPlayer
 
     if not (args.delay >= 0):
         raise UserError(f"--delay must be >= 0 seconds, got {args.delay}")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # never announce beyond this machine unasked
-    rclpy.init()
-    node = rclpy.create_node("ocular_play")
-    player = None
-    try:
+    with player_node() as node:
         try:
             player = BagPlayer(node, args.bag, rate=args.rate, clock=args.clock, clock_hz=args.clock_hz,
                                loop=args.loop, topics=args.topics, qos_depth=args.qos_depth)
         except (BagError, ValueError) as exc:
             raise UserError(str(exc)) from None
-        if not args.quiet:
-            for topic, why in player.stats.skipped_topics.items():
-                print(f"not playing {topic}: {why}", file=sys.stderr)
-            print(f"Playing {args.bag}: {len(player.topics)} topics, {player.stats.bag_seconds:.1f} s at rate "
-                  f"{args.rate:g}{' with /clock' if args.clock else ''}{', looping' if args.loop else ''}", flush=True)
-        time.sleep(args.delay)
         try:
-            stats = player.play()
-        except BagError as exc:
-            raise UserError(str(exc)) from None
-        if not args.quiet:
-            total = sum(stats.published.values())
-            print(f"Published {total} messages in {stats.wall_seconds:.1f} s ({stats.passes} pass(es), largest lag "
-                  f"{stats.max_lag_seconds * 1000:.0f} ms)")
-            for topic, n in sorted(stats.published.items()):
-                print(f"  {topic}: {n}")
-    finally:
-        if player is not None:
+            if not args.quiet:
+                for topic, why in player.stats.skipped_topics.items():
+                    print(f"not playing {topic}: {why}", file=sys.stderr)
+                print(f"Playing {args.bag}: {len(player.topics)} topics, {player.stats.bag_seconds:.1f} s at rate "
+                      f"{args.rate:g}{' with /clock' if args.clock else ''}{', looping' if args.loop else ''}",
+                      flush=True)
+            time.sleep(args.delay)
+            try:
+                stats = player.play()
+            except BagError as exc:
+                raise UserError(str(exc)) from None
+            if not args.quiet:
+                total = sum(stats.published.values())
+                print(f"Published {total} messages in {stats.wall_seconds:.1f} s ({stats.passes} pass(es), largest "
+                      f"lag {stats.max_lag_seconds * 1000:.0f} ms)")
+                for topic, n in sorted(stats.published.items()):
+                    print(f"  {topic}: {n}")
+        finally:
             player.close()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
     return 0

@@ -14,11 +14,13 @@ in :attr:`PlayStats.skipped_topics`. QoS: reliable, keep last ``qos_depth`` (``/
 
 from __future__ import annotations
 
+import os
 import re
 import threading
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,8 +31,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ocular_skill.bag.common import BagError, open_any, typestore
 from ocular_skill.messages.factory import python_message_class
 from ocular_skill.messages.stamps import split_ns
+from ocular_skill.paths import share_dir
 
 CLOCK_TOPIC = "/clock"
+PLAYER_NODE = "ocular_play"
+FASTDDS_PROFILE = share_dir() / "config" / "fastdds_shm.xml"
+"""Fast DDS profile with a 16 MB shared-memory segment: a 0.9 MB rgb8 frame does not fit the default one and goes
+over fragmented UDP, where it is lost (see the file's comment). The publisher's side is what needs it."""
 _NESTED = re.compile(r"([A-Za-z0-9_]+/[A-Za-z0-9_]+)")  # rclpy's field types: sequence<geometry_msgs/Point>
 _TYPE_NAME = re.compile(r"[A-Za-z0-9_]+/msg/[A-Za-z0-9_]+")  # rosbags' field definitions: std_msgs/msg/Header
 
@@ -236,3 +243,43 @@ class BagPlayer:
             self.node.destroy_publisher(self._clock_pub)
         self._publishers = {}
         self._clock_pub = None
+
+
+def player_environment(env: dict[str, str]) -> dict[str, str]:
+    """What :func:`player_node` adds to ``env`` (only what the user did not set): discovery on this machine only
+    (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; set it to ``SUBNET`` to play to a robot on another host) and,
+    with that localhost range, :data:`FASTDDS_PROFILE` as ``FASTRTPS_DEFAULT_PROFILES_FILE``. The profile is
+    added only with the localhost range because its UDPv4 transport lists no interfaces: it is not checked here
+    that the range still confines discovery once a profile sets the transports."""
+    added: dict[str, str] = {}
+    if "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env:
+        added["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    localhost = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST").strip().upper() == "LOCALHOST"
+    if localhost and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env and FASTDDS_PROFILE.is_file():
+        added["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+    return added
+
+
+@contextmanager
+def player_node(name: str = PLAYER_NODE) -> Iterator[Node]:
+    """A node of its own rclpy context for :class:`BagPlayer` (``ocular play``), shut down on exit; the
+    environment of :func:`player_environment` is in effect while rclpy and the node start, then restored."""
+    import rclpy
+
+    added = player_environment(dict(os.environ))
+    os.environ.update(added)
+    ctx = rclpy.Context()
+    try:
+        rclpy.init(context=ctx)
+        node = rclpy.create_node(name, context=ctx)
+    except BaseException:
+        rclpy.try_shutdown(context=ctx)
+        raise
+    finally:
+        for key in added:
+            os.environ.pop(key, None)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
