@@ -114,7 +114,7 @@ def timings(cfg: OcularConfig) -> None:
     h = colour_histogram(crop, mask, cfg.colour)
     n_train = sum(len(d) for vs in orb.values() for d in vs)
     print(f"index of 10 objects x 10 views ({n_train} descriptors), query of {len(q)} descriptors:")
-    for matcher in ("flann_lsh", "bruteforce"):
+    for matcher in ("ivf", "bruteforce", "flann_lsh"):
         mcfg = dataclasses.replace(cfg.matching, orb_matcher=matcher)
         t_build = _per_call(lambda mcfg=mcfg: OrbIndex.build(orb, mcfg), 0.5)
         index = OrbIndex.build(orb, mcfg)

@@ -38,7 +38,9 @@
       max_descriptors: 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
       rate_hz: 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
     matching:  # Per-frame matching of each cue against every learned view.
-      orb_matcher: "bruteforce"  # Hamming; exact BF beat LSH up to 50x10 views
+      orb_matcher: "ivf"  # ivf: inverted file of all views; bruteforce: exact
+      orb_probes: 8  # ivf: vocabulary leaves searched per query descriptor (more: closer to exact, slower)
+      orb_words: 0  # ivf: vocabulary leaves (0: one per 48 stored descriptors, retrained as the store grows)
       lsh_table_number: 6  # FLANN LSH tables
       lsh_key_size: 12  # FLANN LSH key bits
       lsh_multi_probe_level: 1  # FLANN LSH multi-probe level
@@ -49,6 +51,7 @@
       colour_metric: "bhattacharyya"  # histogram similarity
       colour_min_score: 0.5  # similarity (1 = identical) below which the colour cue says unknown
       shape_metric: "chi2"  # histogram distance for 3D nearest neighbours
+      shape_checks: 32  # 3D: KD-forest leaves visited per histogram (more: nearer exact, slower; 0: exact search)
       shape_min_score: 0.1  # below this score (share of query descriptors voting) the 3D cue says unknown
       shape_ratio: 0.9  # a 3D descriptor votes if nearer than this times the nearest of any other object
       shape_max_distance: 0.0  # open-set limit, sqrt chi2 of unit-mass histograms (0.18 measured; 0: off)

@@ -147,7 +147,9 @@ class ShapeConfig:
 class MatchingConfig:
     """Per-frame matching of each cue against every learned view."""
 
-    orb_matcher: Literal["flann_lsh", "bruteforce"] = "bruteforce"  # Hamming; exact BF beat LSH up to 50x10 views
+    orb_matcher: Literal["ivf", "bruteforce", "flann_lsh"] = "ivf"  # ivf: inverted file of all views; bruteforce: exact
+    orb_probes: int = 8  # ivf: vocabulary leaves searched per query descriptor (more: closer to exact, slower)
+    orb_words: int = 0  # ivf: vocabulary leaves (0: one per 48 stored descriptors, retrained as the store grows)
     lsh_table_number: int = 6  # FLANN LSH tables
     lsh_key_size: int = 12  # FLANN LSH key bits
     lsh_multi_probe_level: int = 1  # FLANN LSH multi-probe level
@@ -158,6 +160,7 @@ class MatchingConfig:
     colour_metric: Literal["bhattacharyya", "chi2", "intersection"] = "bhattacharyya"  # histogram similarity
     colour_min_score: float = 0.5  # similarity (1 = identical) below which the colour cue says unknown
     shape_metric: Literal["chi2", "l2"] = "chi2"  # histogram distance for 3D nearest neighbours
+    shape_checks: int = 32  # 3D: KD-forest leaves visited per histogram (more: nearer exact, slower; 0: exact search)
     shape_min_score: float = 0.1  # below this score (share of query descriptors voting) the 3D cue says unknown
     shape_ratio: float = 0.9  # a 3D descriptor votes if nearer than this times the nearest of any other object
     shape_max_distance: float = 0.0  # open-set limit, sqrt chi2 of unit-mass histograms (0.18 measured; 0: off)
@@ -170,9 +173,12 @@ class MatchingConfig:
                 why="probes grow as key_size ** level")
         _number("matching", "ratio", self.ratio, 0, 1, lo_open=True)
         _number("matching", "max_hamming", self.max_hamming, 0, 256, why="bits of a 256-bit ORB descriptor")
+        _number("matching", "orb_probes", self.orb_probes, 1, 4096, why="vocabulary leaves searched per descriptor")
+        _number("matching", "orb_words", self.orb_words, 0, 32767, why="0: sized from the store")
         for name in ("orb_min_score", "colour_min_score", "shape_min_score"):
             _number("matching", name, getattr(self, name), 0, 1)
         _number("matching", "orb_min_evidence", self.orb_min_evidence, 0)
+        _number("matching", "shape_checks", self.shape_checks, 0, 100_000, why="0: exact search")
         _number("matching", "shape_ratio", self.shape_ratio, 0, 1, lo_open=True)
         _number("matching", "shape_max_distance", self.shape_max_distance, 0, why="0: off")
         _number("matching", "min_margin", self.min_margin, 0, 1, hi_open=True)

@@ -21,12 +21,32 @@ ratio test at all lets big, busy objects win. LM-O top-1 with 1 / 5 / 10 learned
 distinctive 0.208 / 0.544 / 0.568, global 2-NN 0.208 / 0.462 / 0.497, nearest-neighbour vote 0.199 / 0.450 / 0.539,
 per-object 2-NN 0.092 / 0.250 / 0.382, best single view 0.092 / 0.158 / 0.194, last view only 0.208 / 0.344 /
 0.289. The 2014 system kept only the last view's matches and used L2 on binary descriptors; both are fixed here.
+
+Search (``matching.orb_matcher``; issue 12). The score needs, per query descriptor, only its nearest object, that
+distance and the distance to the nearest descriptor of any *other* object (:class:`NearestPairs`). "bruteforce"
+computes them exactly (one ``cv2.batchDistance`` per object: linear in the store, ~250 ms a frame at 100 objects
+x 10 views). "ivf" (default) files every learned descriptor of every object in ONE inverted file under the leaf
+of a two-level binary vocabulary (:class:`Vocabulary`, k-majority as DBoW2/FBoW build for ORB, about one leaf per
+48 stored descriptors) and compares each query descriptor exactly, vectorised, with the descriptors of its
+``orb_probes`` nearest leaves (found under its 3 nearest coarse words; at most :data:`_MAX_CANDIDATES`
+candidates). The nearest other object is the nearest other-object descriptor among those candidates (none found:
+inf, and the ratio test passes, as in the exact rule whenever no other object is close). Cost per query
+descriptor: C1 + 3 C2 word distances plus the candidates, which grows with the square root of the store. A store
+change re-files only the objects that changed; the vocabulary is retrained when the store has grown 4x and that
+is cheap (:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup). Below
+:data:`_IVF_MIN_DESCRIPTORS` stored descriptors the search is exact. "flann_lsh": one FLANN LSH index per object.
+Measured against the exact search (real LM-O + CORe50 crops, 10 objects x 10 views: 50 queries; 100 objects: 100
+queries; one core): the decided label agrees for 100 % / 98 % of the queries, the top-scored object for 96 % /
+75 %, at 2.0 ms / 4.4 ms per frame instead of 12 ms / 270 ms.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -39,6 +59,40 @@ _FLANN_INDEX_LSH = 6
 _LSH_MIN_TRAIN = 64
 """Objects with fewer learned descriptors are matched by brute force: FLANN LSH asserts when k exceeds the
 training set and returns too few neighbours on tiny sets, while brute force on so few is exact and instant."""
+
+MATCHERS = ("ivf", "bruteforce", "flann_lsh")
+"""``matching.orb_matcher`` values (module docstring)."""
+
+_IVF_MIN_DESCRIPTORS = 512
+"""Below this many stored descriptors the "ivf" backend searches exactly (brute force is then under a millisecond)."""
+
+_LEAF_SIZE = 48
+"""Stored descriptors per vocabulary leaf the automatic vocabulary size aims at."""
+
+_MAX_FINE = 64
+"""Fine words per coarse word at most."""
+
+_MAX_COARSE = 256
+"""Coarse words at most."""
+
+_VOCAB_SAMPLE = 16
+"""Training rows per vocabulary leaf (at most)."""
+
+_COARSE_PROBES = 3
+"""Coarse words whose fine words are searched for a query descriptor's leaves."""
+
+_VOCAB_ITERATIONS = 4
+"""k-majority iterations when training a vocabulary."""
+
+_RETRAIN_BUDGET = 3_000_000
+"""Most Hamming distances a vocabulary retraining may cost inside a store refresh (~15 ms on one core)."""
+
+_MAX_CANDIDATES = 1536
+"""Candidates per query descriptor at most: leaves are searched nearest first until this many were compared
+(the first leaf always), which bounds a query's cost when it falls among many near-identical descriptors."""
+
+_FAR = 1 << 20
+"""A distance no Hamming distance reaches (marks "no other object" in the vectorised reductions)."""
 
 
 def _decide(
@@ -118,75 +172,370 @@ class _ObjectMatcher:
         return out
 
 
+class NearestPairs(NamedTuple):
+    """What the distinctive score needs per query descriptor, from any search: ``best`` the index (into the
+    index's ``objects``) of the object holding its nearest learned descriptor (-1: none found), ``d_best`` that
+    Hamming distance and ``d_other`` the distance to the nearest descriptor of any *other* object (inf: none
+    found; with one object there is none). float32 distances, inf where missing."""
+
+    best: np.ndarray
+    d_best: np.ndarray
+    d_other: np.ndarray
+
+
+def _no_pairs(n: int) -> NearestPairs:
+    return NearestPairs(np.full(n, -1, np.int64), np.full(n, np.inf, np.float32), np.full(n, np.inf, np.float32))
+
+
+def pairs_from_nearest(d1: np.ndarray) -> NearestPairs:
+    """:class:`NearestPairs` from (N, K) nearest distances per object (inf where an object has nothing)."""
+    n, k = d1.shape
+    if n == 0 or k == 0:
+        return _no_pairs(n)
+    best = np.argmin(d1, axis=1)
+    d_best = d1[np.arange(n), best].astype(np.float32)
+    d_other = np.partition(d1, 1, axis=1)[:, 1].astype(np.float32) if k > 1 else np.full(n, np.inf, np.float32)
+    best = np.where(np.isfinite(d_best), best, -1)
+    return NearestPairs(best.astype(np.int64), d_best, d_other)
+
+
+def distinctive_votes(pairs: NearestPairs, n_objects: int, ratio: float, max_hamming: float) -> np.ndarray:
+    """Per-object share of query descriptors voting for it: nearest within ``max_hamming`` and nearer than
+    ``ratio`` x the nearest other object (the module docstring's score, from :class:`NearestPairs`)."""
+    n = len(pairs.best)
+    if n == 0 or n_objects == 0:
+        return np.zeros(n_objects, np.float64)
+    good = (pairs.best >= 0) & (pairs.d_best <= max_hamming) & (pairs.d_best < ratio * pairs.d_other)
+    return np.bincount(pairs.best[good], minlength=n_objects).astype(np.float64) / n
+
+
 def distinctive_scores(knn: np.ndarray, ratio: float, max_hamming: float) -> np.ndarray:
     """Per-object ORB scores from :meth:`OrbIndex.knn` distances (N, K, 2): each query keypoint votes for its
-    nearest object when that distance is <= ``max_hamming`` and < ``ratio`` x the nearest distance of any other
-    object; score = votes / N. With one object the ratio has no competitor and only ``max_hamming`` applies.
-    """
+    nearest object when that distance is <= ``max_hamming`` and < ``ratio`` x the nearest distance of any
+    other object; score = votes / N. With one object the ratio has no competitor and only ``max_hamming``
+    applies."""
     n, k = knn.shape[:2]
-    scores = np.zeros(k, np.float64)
     if n == 0 or k == 0:
-        return scores
-    d1 = knn[:, :, 0]
-    best = np.argmin(d1, axis=1)
-    rows = np.arange(n)
-    d_best = d1[rows, best]
-    if k > 1:
-        others = d1.copy()
-        others[rows, best] = np.inf
-        d_other = others.min(axis=1)
-    else:
-        d_other = np.full(n, np.inf, np.float32)
-    good = np.isfinite(d_best) & (d_best <= max_hamming) & (d_best < ratio * d_other)
-    np.add.at(scores, best[good], 1.0)
-    return scores / n
+        return np.zeros(k, np.float64)
+    return distinctive_votes(pairs_from_nearest(knn[:, :, 0]), k, ratio, max_hamming)
+
+
+def _nearest_exact(query: np.ndarray, trains: Sequence[np.ndarray]) -> np.ndarray:
+    """(N, K) exact nearest Hamming distance from each query descriptor into each train set (inf: empty)."""
+    out = np.full((len(query), len(trains)), np.inf, np.float32)
+    if len(query) == 0:
+        return out
+    for k, train in enumerate(trains):
+        if len(train):
+            d, _ = cv2.batchDistance(query, train, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
+            out[:, k] = d[:, 0]
+    return out
+
+
+# -------------------------------------------------------------------------------------------------- the IVF
+def _nearest_rows(rows: np.ndarray, words: np.ndarray) -> np.ndarray:
+    """Index of the nearest word (Hamming) of every row; (0,) for no rows."""
+    if len(rows) == 0:
+        return np.zeros(0, np.int64)
+    _, idx = cv2.batchDistance(rows, words, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
+    return idx[:, 0].astype(np.int64)
+
+
+def k_majority(rows: np.ndarray, n_words: int, rng: np.random.Generator,
+               iterations: int = _VOCAB_ITERATIONS) -> np.ndarray:
+    """(C, 32) uint8 binary words for ``rows``, C <= ``n_words``: k-majority, the binary k-means of DBoW2/FBoW
+    (assign each row to its nearest word by Hamming distance, then each word's bits become its rows' majority).
+    The initial words are distinct rows drawn with ``rng``; ties of the majority give 0 (deterministic)."""
+    distinct = np.unique(rows, axis=0)
+    if len(distinct) <= n_words:
+        return np.ascontiguousarray(distinct)
+    words = np.ascontiguousarray(distinct[np.sort(rng.choice(len(distinct), n_words, replace=False))])
+    bits = np.unpackbits(rows, axis=1).astype(np.uint16)
+    for _ in range(iterations):
+        owner = _nearest_rows(rows, words)
+        order = np.argsort(owner, kind="stable")
+        counts = np.bincount(owner, minlength=len(words))
+        used = np.flatnonzero(counts)
+        starts = (np.cumsum(counts) - counts)[used]
+        sums = np.add.reduceat(np.take(bits, order, axis=0), starts, axis=0)
+        words[used] = np.packbits(2 * sums > counts[used, None], axis=1)
+    return words
+
+
+def _pow2(x: float, lo: int, hi: int) -> int:
+    return int(min(hi, max(lo, 2 ** round(math.log2(max(x, 1.0))))))
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """A two-level binary vocabulary (a vocabulary tree of depth 2, as DBoW2/FBoW build for ORB): ``coarse``
+    (C1, 32) words, and under each up to C2 ``fine`` words (C1, C2, 32; ``valid`` marks the real ones). A
+    descriptor's leaf is its nearest fine word under its nearest coarse word, numbered ``j * C2 + k``, so filing
+    one costs C1 + C2 distances instead of C1 x C2. ``trained_on``: stored descriptors it was trained for."""
+
+    coarse: np.ndarray
+    fine: np.ndarray
+    valid: np.ndarray
+    trained_on: int
+
+    @property
+    def n_leaves(self) -> int:
+        return int(self.fine.shape[0] * self.fine.shape[1])
+
+    @classmethod
+    def train(cls, desc: np.ndarray, n_leaves: int) -> Vocabulary:
+        """Train on ``desc`` (all stored descriptors; a fixed-seed sample of at most :data:`_VOCAB_SAMPLE` rows
+        per leaf is used) for about ``n_leaves`` leaves (C2 = sqrt, powers of 2)."""
+        rng = np.random.default_rng(0)
+        c2 = _pow2(math.sqrt(n_leaves), 2, _MAX_FINE)
+        c1 = _pow2(n_leaves / c2, 1, _MAX_COARSE)
+        sample = desc
+        if len(desc) > _VOCAB_SAMPLE * c1 * c2:
+            sample = desc[np.sort(rng.choice(len(desc), _VOCAB_SAMPLE * c1 * c2, replace=False))]
+        coarse = k_majority(sample, c1, rng)
+        owner = _nearest_rows(sample, coarse)
+        fine = np.zeros((len(coarse), c2, ORB_DESCRIPTOR_BYTES), np.uint8)
+        valid = np.zeros((len(coarse), c2), bool)
+        for j in range(len(coarse)):
+            words = k_majority(sample[owner == j], c2, rng) if np.any(owner == j) else coarse[j : j + 1]
+            fine[j, : len(words)] = words
+            valid[j, : len(words)] = True
+        return cls(coarse, fine, valid, len(desc))
+
+    def assign(self, rows: np.ndarray) -> np.ndarray:
+        """The leaf of every row (int64)."""
+        j = _nearest_rows(rows, self.coarse)
+        leaf = np.zeros(len(rows), np.int64)
+        c2 = self.fine.shape[1]
+        for w in np.unique(j):
+            sel = np.flatnonzero(j == w)
+            leaf[sel] = w * c2 + _nearest_rows(rows[sel], self.fine[w, self.valid[w]])
+        return leaf
+
+    def probe(self, query: np.ndarray, coarse_probes: int, probes: int) -> np.ndarray:
+        """(N, p) leaves nearest each query descriptor, nearest first: the ``probes`` nearest fine words under its
+        ``coarse_probes`` nearest coarse words (p = ``probes``, fewer when fewer leaves exist)."""
+        c1, c2 = self.fine.shape[:2]
+        p1 = min(coarse_probes, c1)
+        _, j = cv2.batchDistance(query, self.coarse, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=p1)
+        fine64 = self.fine.view(np.uint64)  # (C1, C2, 4)
+        x = np.take(fine64, j, axis=0) ^ np.ascontiguousarray(query).view(np.uint64)[:, None, None, :]
+        d = _hamming_rows(np.bitwise_count(x)).astype(np.int32)  # (N, p1, C2)
+        d[~np.take(self.valid, j, axis=0)] = _FAR
+        d = d.reshape(len(query), p1 * c2)
+        p = min(probes, int(self.valid.sum()), p1 * c2)
+        slot = np.argpartition(d, p - 1, axis=1)[:, :p] if p < p1 * c2 else np.tile(np.arange(p1 * c2), (len(query), 1))
+        slot = np.take_along_axis(slot, np.argsort(np.take_along_axis(d, slot, axis=1), axis=1), axis=1)
+        return np.take_along_axis(j, slot // c2, axis=1) * c2 + slot % c2
+
+
+def _hamming_rows(bits: np.ndarray) -> np.ndarray:
+    """Sum over the last axis (4 popcounts of 64-bit words, each <= 64) as uint32, without widening first."""
+    v = np.ascontiguousarray(bits).view(np.uint32)[..., 0]
+    s = (v & 0x00FF00FF) + ((v >> 8) & 0x00FF00FF)
+    return (s & 0xFFFF) + (s >> 16)
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(s, s + n)`` for every (s, n), vectorised."""
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.cumsum(lengths) - lengths
+    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lengths)
+
+
+class _InvertedFile:
+    """Every learned descriptor filed under its vocabulary leaf, contiguous per leaf (one array for the store)."""
+
+    def __init__(self, vocabulary: Vocabulary, trains: Sequence[np.ndarray], leaves: Sequence[np.ndarray]) -> None:
+        self.vocabulary = vocabulary
+        desc = np.concatenate(trains) if trains else np.zeros((0, ORB_DESCRIPTOR_BYTES), np.uint8)
+        owner = np.repeat(np.arange(len(trains), dtype=np.uint32), [len(t) for t in trains])
+        n_leaves = vocabulary.n_leaves
+        leaf = np.concatenate(leaves).astype(np.int16 if n_leaves < 2**15 else np.int32) if leaves else \
+            np.zeros(0, np.int16)
+        order = np.argsort(leaf, kind="stable")  # radix sort for int16 leaf ids: linear in the store
+        self.desc64 = np.ascontiguousarray(np.take(desc, order, axis=0)).view(np.uint64)  # (S, 4)
+        self.owner = np.take(owner, order)
+        counts = np.bincount(leaf, minlength=n_leaves).astype(np.int64)
+        self.start = np.cumsum(counts) - counts
+        self.count = counts
+
+    def pairs(self, query: np.ndarray, coarse_probes: int, probes: int) -> NearestPairs:
+        """:class:`NearestPairs` over the descriptors filed under each query descriptor's ``probes`` nearest
+        leaves (nearest first, up to :data:`_MAX_CANDIDATES` candidates): exact Hamming distances to those
+        candidates, no Python loop per descriptor or match."""
+        n = len(query)
+        if n == 0 or len(self.owner) == 0:
+            return _no_pairs(n)
+        lists = self.vocabulary.probe(query, coarse_probes, probes)
+        lengths = self.count[lists]  # (N, p), nearest leaf first
+        before = np.cumsum(lengths, axis=1) - lengths
+        lengths = np.where(before < _MAX_CANDIDATES, lengths, 0)  # leaves beyond the budget are not searched
+        per_query = lengths.sum(axis=1)
+        cand = _ranges(self.start[lists].ravel(), lengths.ravel())
+        if len(cand) == 0:
+            return _no_pairs(n)
+        x = np.repeat(np.ascontiguousarray(query).view(np.uint64), per_query, axis=0)
+        np.bitwise_xor(x, np.take(self.desc64, cand, axis=0), out=x)
+        d = _hamming_rows(np.bitwise_count(x))  # uint32, <= 256
+        own = np.take(self.owner, cand)
+        has = per_query > 0
+        seg = (np.cumsum(per_query) - per_query)[has]
+        key = np.minimum.reduceat((d.astype(np.uint64) << np.uint64(32)) | own, seg)  # nearest, then lowest object
+        out = _no_pairs(n)
+        out.best[has] = (key & np.uint64(0xFFFFFFFF)).astype(np.int64)
+        out.d_best[has] = (key >> np.uint64(32)).astype(np.float32)
+        other = np.where(own != np.repeat(out.best.astype(np.uint32), per_query), d, _FAR)
+        d_other = np.minimum.reduceat(other, seg).astype(np.float32)
+        out.d_other[has] = np.where(d_other >= _FAR, np.inf, d_other)
+        return out
+
+
+def _n_leaves(n_desc: int, configured: int) -> int:
+    """Vocabulary leaves: ``configured`` if > 0, else one per :data:`_LEAF_SIZE` stored descriptors (at least 16):
+    with lists of constant length, a query costs ``probes`` short lists plus C1 + coarse_probes x C2 word
+    distances, which grow as the square root of the store."""
+    return configured if configured > 0 else max(16, n_desc // _LEAF_SIZE)
+
+
+def _needs_training(vocabulary: Vocabulary | None, n_desc: int, configured: int) -> bool:
+    """Train a new vocabulary: none yet, or the store outgrew the one in use (x4 since it was trained) and
+    training costs at most :data:`_RETRAIN_BUDGET` distances (so a refresh inside a tick stays short; a bigger
+    store gets its new vocabulary at the next setup)."""
+    if vocabulary is None:
+        return True
+    if configured > 0 or n_desc < 4 * vocabulary.trained_on:
+        return False
+    leaves = _n_leaves(n_desc, configured)
+    c2 = _pow2(math.sqrt(leaves), 2, _MAX_FINE)
+    c1 = _pow2(leaves / c2, 1, _MAX_COARSE)
+    sample = min(n_desc, _VOCAB_SAMPLE * c1 * c2)
+    cost = sample * (c1 + c2) * _VOCAB_ITERATIONS + n_desc * (c1 + c2)
+    return cost <= _RETRAIN_BUDGET
+
+
+@dataclass(frozen=True)
+class _ObjectEntry:
+    """One object's part of an index, reused by the next build while the object's views are the same arrays."""
+
+    views: tuple[np.ndarray, ...]
+    train: np.ndarray
+    vocabulary: Vocabulary | None = None  # the vocabulary ``leaves`` refer to
+    leaves: np.ndarray | None = None  # leaf of each row of ``train``
+
+    def same(self, views: Sequence[np.ndarray]) -> bool:
+        return len(views) == len(self.views) and all(a is b for a, b in zip(views, self.views, strict=True))
 
 
 @dataclass(frozen=True)
 class OrbIndex:
-    """Every learned view's ORB descriptors, one matcher per object; :meth:`rank` scores a frame's query."""
+    """Every learned view's ORB descriptors; :meth:`rank` scores a frame's query (module docstring).
+
+    ``backend``: "ivf" (one inverted file over a binary vocabulary, the default; "bruteforce" below
+    :data:`_IVF_MIN_DESCRIPTORS` stored descriptors), "bruteforce" (exact) or "flann_lsh" (one FLANN LSH
+    index per object). ``n_descriptors``: stored descriptors per object. Build it with :meth:`build`, passing
+    the previous index on a store change so unchanged objects are not indexed again.
+    """
 
     objects: tuple[str, ...]
     cfg: MatchingConfig
-    _matchers: tuple[_ObjectMatcher, ...]
     n_descriptors: tuple[int, ...]
+    backend: str
+    _entries: tuple[_ObjectEntry, ...] = field(repr=False)
+    _ivf: _InvertedFile | None = field(repr=False)
+    _matchers: list[_ObjectMatcher | None] = field(repr=False, default_factory=list)  # per object, lazily
 
     @classmethod
-    def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig) -> OrbIndex:
-        """Index ``views`` (object name -> its views' Nx32 uint8 descriptors); call once per store change."""
-        if cfg.orb_matcher not in ("flann_lsh", "bruteforce"):
-            raise ValueError(f"matching.orb_matcher must be 'flann_lsh' or 'bruteforce', got {cfg.orb_matcher!r}")
-        names, matchers, counts = [], [], []
+    def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig,
+              previous: OrbIndex | None = None) -> OrbIndex:
+        """Index ``views`` (object name -> its views' Nx32 uint8 descriptors); call once per store change.
+
+        With ``previous`` (the index of the store before the change, same config), objects whose views are the
+        very same arrays keep their stacked descriptors and vocabulary words, and the vocabulary is kept unless
+        the store outgrew it (:func:`_needs_training`): a commit costs the new object's share, not the store's.
+        """
+        if cfg.orb_matcher not in MATCHERS:
+            raise ValueError(f"matching.orb_matcher must be one of {', '.join(MATCHERS)}, got {cfg.orb_matcher!r}")
+        if cfg.orb_probes < 1 or cfg.orb_words < 0:
+            raise ValueError(f"matching.orb_probes must be >= 1 and orb_words >= 0, got {cfg.orb_probes}, "
+                             f"{cfg.orb_words}")
+        old = {}
+        if previous is not None and previous.cfg == cfg:
+            old = dict(zip(previous.objects, previous._entries, strict=True))
+        names, entries = [], []
         for name, descs in views.items():
             if isinstance(descs, np.ndarray):
                 raise ValueError(f"OrbIndex: views of '{name}' must be a sequence of per-view arrays, not one array")
-            stacked = [_check_orb(d, f"OrbIndex: object '{name}' view {i}") for i, d in enumerate(descs)]
-            train = np.ascontiguousarray(np.concatenate(stacked)) if stacked else np.zeros((0, 32), np.uint8)
-            names.append(str(name))
-            matchers.append(_ObjectMatcher(train, cfg))
-            counts.append(len(train))
-        return cls(tuple(names), cfg, tuple(matchers), tuple(counts))
+            name = str(name)
+            entry = old.get(name)
+            if entry is None or not entry.same(descs):
+                stacked = [_check_orb(d, f"OrbIndex: object '{name}' view {i}") for i, d in enumerate(descs)]
+                train = np.ascontiguousarray(np.concatenate(stacked)) if stacked else \
+                    np.zeros((0, ORB_DESCRIPTOR_BYTES), np.uint8)
+                entry = _ObjectEntry(tuple(descs), train)
+            names.append(name)
+            entries.append(entry)
+        counts = tuple(len(e.train) for e in entries)
+        total = sum(counts)
+        backend = cfg.orb_matcher
+        if backend == "ivf" and total < _IVF_MIN_DESCRIPTORS:
+            backend = "bruteforce"
+        ivf = None
+        if backend == "ivf":
+            prev_ivf = previous._ivf if previous is not None and previous.cfg == cfg else None
+            vocabulary = prev_ivf.vocabulary if prev_ivf is not None else None
+            if _needs_training(vocabulary, total, cfg.orb_words):
+                vocabulary = Vocabulary.train(np.concatenate([e.train for e in entries]),
+                                              _n_leaves(total, cfg.orb_words))
+            entries = [e if e.vocabulary is vocabulary else
+                       dataclasses.replace(e, vocabulary=vocabulary, leaves=vocabulary.assign(e.train))
+                       for e in entries]
+            ivf = _InvertedFile(vocabulary, [e.train for e in entries], [e.leaves for e in entries])
+        return cls(tuple(names), cfg, counts, backend, tuple(entries), ivf, [None] * len(entries))
 
     @property
     def backends(self) -> tuple[str, ...]:
-        """Per object, the matcher actually used: "flann_lsh", or "bruteforce" (configured, or a tiny training set)."""
-        return tuple("flann_lsh" if m.flann is not None else "bruteforce" for m in self._matchers)
+        """Per object, the matcher used: :attr:`backend`, or "bruteforce" for a FLANN object too small for LSH."""
+        if self.backend != "flann_lsh":
+            return (self.backend,) * len(self.objects)
+        return tuple("flann_lsh" if len(e.train) >= _LSH_MIN_TRAIN else "bruteforce" for e in self._entries)
+
+    @property
+    def n_words(self) -> int:
+        """Leaves of the inverted file's vocabulary (0 unless the backend is "ivf")."""
+        return 0 if self._ivf is None else self._ivf.vocabulary.n_leaves
+
+    def _matcher(self, k: int) -> _ObjectMatcher:
+        m = self._matchers[k]
+        if m is None:
+            cfg = self.cfg if self.backend == "flann_lsh" else dataclasses.replace(self.cfg, orb_matcher="bruteforce")
+            m = self._matchers[k] = _ObjectMatcher(self._entries[k].train, cfg)
+        return m
 
     def knn(self, query: np.ndarray) -> np.ndarray:
-        """(N, K, 2) Hamming distances from each query descriptor to its two nearest in each object (inf: none)."""
+        """(N, K, 2) Hamming distances from each query descriptor to its two nearest in each object (inf: none),
+        by brute force (or each object's FLANN LSH index with that backend): for analyses, not the tick."""
         q = _check_orb(query, "OrbIndex.rank query")
         out = np.full((len(q), len(self.objects), 2), np.inf, np.float32)
-        for k, m in enumerate(self._matchers):
-            out[:, k, :] = m.knn2(q)
+        for k in range(len(self.objects)):
+            out[:, k, :] = self._matcher(k).knn2(q)
         return out
 
-    def search(self, query: np.ndarray) -> np.ndarray:
-        """The nearest-neighbour search alone (no scoring): what :meth:`scores` spends its time on."""
-        return self.knn(query)
+    def search(self, query: np.ndarray) -> NearestPairs:
+        """The search alone (no scoring): nearest object, its distance and the nearest other object's distance
+        per query descriptor, by the index's backend."""
+        q = _check_orb(query, "OrbIndex.rank query")
+        if self.backend == "ivf" and self._ivf is not None:
+            return self._ivf.pairs(q, _COARSE_PROBES, self.cfg.orb_probes)
+        if self.backend == "flann_lsh":
+            return pairs_from_nearest(self.knn(q)[:, :, 0])
+        return pairs_from_nearest(_nearest_exact(q, [e.train for e in self._entries]))
 
     def scores(self, query: np.ndarray) -> np.ndarray:
         """Per-object distinctive-match share in [0, 1] (see the module docstring), in ``objects`` order."""
-        return distinctive_scores(self.knn(query), self.cfg.ratio, self.cfg.max_hamming)
+        return distinctive_votes(self.search(query), len(self.objects), self.cfg.ratio, self.cfg.max_hamming)
 
     def rank(self, query: np.ndarray) -> Ranking:
         """The "orb" ranking of a frame's Nx32 uint8 descriptors; UNKNOWN when none is good or clear enough."""
@@ -231,13 +580,19 @@ def colour_similarity(query: np.ndarray, views: np.ndarray, metric: str) -> np.n
 
 @dataclass(frozen=True)
 class ColourIndex:
-    """Every learned view's colour histogram; an object's similarity is the best over its views."""
+    """Every learned view's colour histogram; an object's similarity is the best over its views.
+
+    One matrix-vector product per query for the default metric (Bhattacharyya: the coefficient is
+    sqrt(views) @ sqrt(query)), then the best view per object by one segmented maximum.
+    """
 
     objects: tuple[str, ...]
     cfg: MatchingConfig
-    _hists: np.ndarray  # V x B, each row normalised to sum 1 (or all zeros)
-    _owner: np.ndarray  # V object indices
+    _hists: np.ndarray  # V x B, each row normalised to sum 1 (or all zeros), object by object
+    _owner: np.ndarray  # V object indices (non-decreasing)
     bins: int
+    _sqrt: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))  # sqrt(_hists)
+    _empty: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, bool))  # all-zero rows
 
     @classmethod
     def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig) -> ColourIndex:
@@ -254,7 +609,8 @@ class ColourIndex:
                 rows.append(a / total if total > 0 else a)
                 owner.append(k)
         hists_arr = np.array(rows, dtype=np.float64).reshape(len(rows), bins or 0)
-        return cls(tuple(names), cfg, hists_arr, np.array(owner, dtype=np.int64), bins or 0)
+        return cls(tuple(names), cfg, hists_arr, np.array(owner, dtype=np.int64), bins or 0, np.sqrt(hists_arr),
+                   hists_arr.sum(axis=1) <= 0)
 
     def scores(self, hist: np.ndarray) -> np.ndarray:
         """Per-object best similarity over its views, in ``objects`` order."""
@@ -265,8 +621,14 @@ class ColourIndex:
         total = q.sum()
         if total <= 0:
             return out
-        sim = colour_similarity(q / total, self._hists, self.cfg.colour_metric)
-        np.maximum.at(out, self._owner, sim)
+        q = q / total
+        if self.cfg.colour_metric == "bhattacharyya":
+            bc = self._sqrt @ np.sqrt(q)
+            sim = np.where(self._empty, 0.0, np.clip(1.0 - np.sqrt(np.clip(1.0 - bc, 0.0, 1.0)), 0.0, 1.0))
+        else:
+            sim = colour_similarity(q, self._hists, self.cfg.colour_metric)
+        starts = np.flatnonzero(np.r_[True, self._owner[1:] != self._owner[:-1]])
+        out[self._owner[starts]] = np.maximum.reduceat(sim, starts)
         return out
 
     def rank(self, hist: np.ndarray) -> Ranking:

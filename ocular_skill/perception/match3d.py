@@ -45,8 +45,8 @@ Metrics (distances, so the ratio test compares like with like):
 - ``"chi2"``: ``sqrt(chi2)`` with ``chi2(x, y) = sum_i (x_i - y_i)^2 / (x_i + y_i)`` (terms with
   ``x_i + y_i = 0`` are 0).
 
-Search: brute-force chi2 costs (query x stored x bins) divisions: 15 s for 786 x 36 000 FPFH, 56 s for PFH
-(benchmarks/bench_3d.py on the 2-CPU dev machine).
+Exact search (:meth:`ShapeIndex.distances`, kept for analyses): brute-force chi2 costs (query x stored x bins)
+divisions: 15 s for 786 x 36 000 FPFH, 56 s for PFH (benchmarks/bench_3d.py on the 2-CPU dev machine).
 Instead, per object, the ``_CANDIDATES`` nearest stored histograms are found with one float32 matrix product
 (``|y|^2 - 2 x.y``, augmented so no extra pass is needed) and then re-ranked with the exact metric in float64.
 For chi2 the candidates come from the Hellinger-type distance ``h(x, y) = sum_i (sqrt(x_i) - sqrt(y_i))^2``,
@@ -55,8 +55,19 @@ which bounds it term by term: ``h <= chi2 <= 2 h`` (since ``(x - y)^2 / (x + y) 
 approximately: measured on 10 objects x 10 views of real ROIs (benchmarks/bench_3d.py), the re-ranked minimum
 equals brute-force chi2 for 97 % (FPFH) / 96 % (PFH) of (query, object) pairs with 4 candidates (about 75 %
 with 1), it exceeds it by 0.09 % on average, and the nearest object was the same for every query descriptor.
-For l2 the candidates are exact up to float32 rounding. Cost is dominated by the matrix product, linear in
-query x stored histograms, hence ``ShapeConfig.max_descriptors``.
+For l2 the candidates are exact up to float32 rounding. That cost is linear in query x stored histograms.
+
+Search in the tick (:meth:`ShapeIndex.search`, what :meth:`~ShapeIndex.scores` uses; issue 12): the vote only
+needs each query histogram's nearest object, that distance, and the nearest *other* object's distance. The
+store's histograms sit in a FLANN randomised KD-forest (``_KD_TREES`` trees, ``matching.shape_checks`` leaves
+visited per query) over the fast space (sqrt of the histograms for chi2, where Euclidean is the Hellinger
+distance); the ``_NEIGHBOURS`` (16) nearest over all objects are re-ranked with the exact metric, and the
+nearest of another object among them is the competitor (none: inf, the ratio test passes, as for the ORB
+cue's inverted file). Small segments (under ``_KD_MIN_ROWS``) and objects learned since the forest was built
+(the tail, up to ``_TAIL_ROWS``) are searched exactly: one matrix product, each object's nearest row, the 4
+nearest objects re-ranked. Cost: the forest's search is bounded by the checks, not by the store (measured on
+synthetic objects, one core: 2.9 ms at 10 objects x 8 views, 3.1 ms at 60; the exact search 3.5 ms at 10 and
+32 ms at 60), with the same top object as the exact search on every held-out view measured.
 
 Decision (as the 2D cues): UNKNOWN if the best score is 0, below ``shape_min_score``, tied with the second, or
 ahead of it by less than ``min_margin`` times the best (relative margin); an empty index or query gives UNKNOWN.
@@ -64,12 +75,15 @@ ahead of it by less than ``min_margin`` times the best (relative margin); an emp
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from ocular_skill.config import MatchingConfig
+from ocular_skill.perception.match2d import NearestPairs
 from ocular_skill.types import Ranking, decide_ranking
 from ocular_skill.vocabulary import FPFH_BINS, PFH_BINS
 
@@ -78,6 +92,23 @@ _CANDIDATES = 4
 
 _BLOCK = 1 << 22
 """Query x stored distances computed per block (bounds memory to ~16 MB of float32)."""
+
+_NEIGHBOURS = 16
+"""Nearest stored histograms (by the fast distance, over all objects) re-ranked with the exact metric per query
+histogram and search segment (see :meth:`ShapeIndex.search`)."""
+
+_EXACT_OBJECTS = 4
+"""Searched exactly, the objects nearest by the fast distance whose nearest rows are re-ranked."""
+
+_KD_MIN_ROWS = 1024
+"""A segment with fewer stored histograms is searched exactly (one matrix product is then cheaper)."""
+
+_KD_TREES = 4
+"""Randomised KD-trees of the FLANN forest."""
+
+_TAIL_ROWS = 16384
+"""Histograms of objects learned since the forest was built that are searched exactly, at most; beyond, the
+forest is rebuilt over everything at the next store change."""
 
 
 def _check_hists(h: np.ndarray, what: str, dim: int | None) -> np.ndarray:
@@ -105,56 +136,171 @@ def chi2_distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class _Entry:
+    """One object's views (checked; empty ones dropped) and their total rows, reused by the next build while its
+    views are the same arrays."""
+
+    views: tuple[np.ndarray, ...]  # as given, for the identity check
+    kept: tuple[np.ndarray, ...]  # the non-empty ones
+    rows: int
+
+    def same(self, views: Sequence[np.ndarray]) -> bool:
+        return len(views) == len(self.views) and all(a is b for a, b in zip(views, self.views, strict=True))
+
+
+def _same_entry(a: _Entry, b: _Entry | None) -> bool:
+    return b is not None and a is b
+
+
+class _Segment:
+    """Some objects' histograms for the search: exactly (matrix product) or with a FLANN randomised KD-forest
+    over the fast space (sqrt of the histograms for chi2: Euclidean there is the Hellinger distance, a lower
+    bound of sqrt chi2; the histograms themselves for l2)."""
+
+    def __init__(self, names: Sequence[str], entries: Sequence[_Entry], chi2: bool, checks: int) -> None:
+        self.names = tuple(names)
+        self.raw = np.concatenate([v for e in entries for v in e.kept]).astype(np.float32, copy=False)
+        self.owner = np.repeat(np.arange(len(entries), dtype=np.int64), [e.rows for e in entries])
+        self.starts = np.cumsum([0] + [e.rows for e in entries])[:-1]  # first row of each object
+        self.fast = np.ascontiguousarray(np.sqrt(self.raw) if chi2 else self.raw, dtype=np.float32)
+        # [y, |y|^2] per row: [-2 x, 1] @ this^T is the squared fast distance up to |x|^2, in one product
+        self.augmented = np.hstack([self.fast, np.einsum("ij,ij->i", self.fast, self.fast)[:, None]])
+        self.checks = checks
+        self.kd = None
+        if checks > 0 and len(self.raw) >= _KD_MIN_ROWS:
+            cv2.setRNGSeed(0)  # FLANN draws its split dimensions from OpenCV's RNG: the same forest every build
+            self.kd = cv2.flann_Index(self.fast, {"algorithm": 1, "trees": _KD_TREES})
+
+    def __len__(self) -> int:
+        return len(self.raw)
+
+    def candidates(self, fast_q: np.ndarray) -> np.ndarray:
+        """(Q, k) candidate rows per query histogram: with the forest its :data:`_NEIGHBOURS` nearest (fast
+        distance) over all objects; exactly, the nearest row of each of the :data:`_EXACT_OBJECTS` nearest
+        objects (one matrix product, a per-object minimum; only these rows are re-ranked)."""
+        if self.kd is not None:
+            k = min(_NEIGHBOURS, len(self.raw))
+            idx, _ = self.kd.knnSearch(fast_q, k, params={"checks": self.checks})
+            idx = idx.astype(np.int64)
+            return np.where(idx < 0, -1, idx)
+        g = np.hstack([-2.0 * fast_q, np.ones((len(fast_q), 1), np.float32)]) @ self.augmented.T
+        ends = np.r_[self.starts[1:], len(self.raw)]
+        nearest = np.empty((len(fast_q), len(self.starts)), np.int64)  # (Q, O) each object's nearest row
+        for o, (lo, hi) in enumerate(zip(self.starts, ends, strict=True)):  # objects of an exact segment: few
+            nearest[:, o] = lo + np.argmin(g[:, lo:hi], axis=1)
+        per_object = np.take_along_axis(g, nearest, axis=1)
+        k = min(_EXACT_OBJECTS, per_object.shape[1])
+        if k == per_object.shape[1]:
+            return nearest
+        objs = np.argpartition(per_object, k - 1, axis=1)[:, :k]
+        return np.take_along_axis(nearest, objs, axis=1)
+
+
+@dataclass(frozen=True)
 class ShapeIndex:
-    """Every learned view's shape histograms, stacked per object; :meth:`rank` scores a frame's query.
+    """Every learned view's shape histograms; :meth:`rank` scores a frame's query.
 
     ``objects``: names in build order; ``n_descriptors``: stored histograms per object (0 if it has none);
-    ``dim``: histogram length (None while nothing is stored).
+    ``dim``: histogram length (None while nothing is stored). Build it with :meth:`build`, passing the previous
+    index on a store change so the objects already indexed are not indexed again.
     """
 
     objects: tuple[str, ...]
     cfg: MatchingConfig
     n_descriptors: tuple[int, ...]
     dim: int | None
-    _stored: np.ndarray = field(repr=False)  # (S, D) all histograms, object by object
-    _search: np.ndarray = field(repr=False)  # (S, D + 1) float32 [-2 y, |y|^2], y = sqrt(hist) for chi2
-    _starts: np.ndarray = field(repr=False)  # (O + 1,) object o holds rows _starts[o]:_starts[o + 1]
+    _entries: tuple[_Entry, ...] = field(repr=False)
+    _base: _Segment | None = field(repr=False)  # the forest built when the index was last built from scratch
+    _tail: _Segment | None = field(repr=False)  # objects not in the base: searched exactly
+    _dead: frozenset[str] = field(repr=False, default=frozenset())  # base objects removed or changed since
 
     @classmethod
-    def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig) -> ShapeIndex:
-        """Index ``views`` (object name -> its views' (M, D) histograms); call once per store change."""
+    def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig,
+              previous: ShapeIndex | None = None) -> ShapeIndex:
+        """Index ``views`` (object name -> its views' (M, D) histograms); call once per store change.
+
+        With ``previous`` (the index before the change, same config) its KD-forest is kept: objects learned
+        since are searched exactly in a tail (up to :data:`_TAIL_ROWS` histograms), objects removed or changed
+        since are left out of its answers; past that (or a quarter of the forest dead), everything is
+        indexed afresh. So a learning commit costs the new object's share, not the store's.
+        """
         if cfg.shape_metric not in ("chi2", "l2"):
             raise ValueError(f"matching.shape_metric must be 'chi2' or 'l2', got {cfg.shape_metric!r}")
         if not (np.isfinite(cfg.shape_max_distance) and cfg.shape_max_distance >= 0):
             raise ValueError(
                 f"matching.shape_max_distance must be a finite number >= 0 (0: no limit), got {cfg.shape_max_distance}"
             )
+        if cfg.shape_checks < 0:
+            raise ValueError(f"matching.shape_checks must be >= 0 (0: exact search), got {cfg.shape_checks}")
+        old = {}
+        if previous is not None and previous.cfg == cfg:
+            old = dict(zip(previous.objects, previous._entries, strict=True))
         names: list[str] = []
-        per_object: list[np.ndarray] = []
-        dim: int | None = None
+        entries: list[_Entry] = []
+        dim: int | None = previous.dim if old else None
         for name, descs in views.items():
             if isinstance(descs, np.ndarray):
                 raise ValueError(f"ShapeIndex: views of '{name}' must be a sequence of per-view arrays, not one array")
-            hists = []
-            for i, d in enumerate(descs):
-                h = _check_hists(d, f"ShapeIndex: object '{name}' view {i}", dim)
-                if len(h):
-                    dim = h.shape[1]
-                    hists.append(h)
-            names.append(str(name))
-            per_object.append(hists)
+            name = str(name)
+            entry = old.get(name)
+            if entry is None or not entry.same(descs):
+                hists = []
+                for i, d in enumerate(descs):
+                    h = _check_hists(d, f"ShapeIndex: object '{name}' view {i}", dim)
+                    if len(h):
+                        dim = h.shape[1]
+                        hists.append(d)  # checked; kept as given (no float64 copy of the store)
+                entry = _Entry(tuple(descs), tuple(hists), sum(len(h) for h in hists))
+            names.append(name)
+            entries.append(entry)
         if len(set(names)) != len(names):
             raise ValueError(f"ShapeIndex: object names must be unique, got {names}")
-        width = dim or 0
-        stacked = [np.concatenate(h) if h else np.zeros((0, width)) for h in per_object]
-        stored = np.concatenate(stacked) if stacked else np.zeros((0, width))
-        y = np.sqrt(stored) if cfg.shape_metric == "chi2" else stored
-        search = np.hstack([-2.0 * y, np.einsum("ij,ij->i", y, y)[:, None]]).astype(np.float32)
-        starts = np.concatenate([[0], np.cumsum([len(s) for s in stacked])]).astype(np.int64)
-        return cls(tuple(names), cfg, tuple(len(s) for s in stacked), dim, stored, search, starts)
+        chi2, checks = cfg.shape_metric == "chi2", cfg.shape_checks
+        with_rows = [(n, e) for n, e in zip(names, entries, strict=True) if e.rows]
+        base, dead = None, frozenset()
+        if old and previous is not None and previous._base is not None:
+            current = dict(with_rows)
+            base = previous._base
+            dead = frozenset(n for n in base.names if n not in current or not _same_entry(current[n], old.get(n)))
+            dead_rows = sum(old[n].rows for n in dead)
+            if dead_rows > len(base) // 4:
+                base, dead = None, frozenset()
+        in_base = set(base.names) - dead if base is not None else set()
+        rest = [(n, e) for n, e in with_rows if n not in in_base]
+        if base is not None and sum(e.rows for _, e in rest) > _TAIL_ROWS:
+            base, dead, in_base, rest = None, frozenset(), set(), with_rows
+        if base is None and rest:
+            base, rest = _Segment([n for n, _ in rest], [e for _, e in rest], chi2, checks), []
+        tail = _Segment([n for n, _ in rest], [e for _, e in rest], chi2, 0) if rest else None
+        counts = tuple(e.rows for e in entries)
+        return cls(tuple(names), cfg, counts, dim, tuple(entries), base, tail, dead)
+
+    @functools.cached_property
+    def _stored(self) -> np.ndarray:
+        """(S, D) all histograms, object by object (for the exact :meth:`distances`)."""
+        width = self.dim or 0
+        rows = [np.asarray(v, np.float64) for e in self._entries for v in e.kept]
+        return np.concatenate(rows) if rows else np.zeros((0, width))
+
+    @functools.cached_property
+    def _search(self) -> np.ndarray:
+        """(S, D + 1) float32 [-2 y, |y|^2], y = sqrt(hist) for chi2 (for the exact :meth:`distances`)."""
+        y = np.sqrt(self._stored) if self.cfg.shape_metric == "chi2" else self._stored
+        return np.hstack([-2.0 * y, np.einsum("ij,ij->i", y, y)[:, None]]).astype(np.float32)
+
+    @functools.cached_property
+    def _starts(self) -> np.ndarray:
+        """(O + 1,): object o holds rows ``_starts[o]:_starts[o + 1]`` of :attr:`_stored`."""
+        return np.concatenate([[0], np.cumsum(self.n_descriptors)]).astype(np.int64)
+
+    @property
+    def backend(self) -> str:
+        """"kdtree" when the bulk of the store is in a FLANN KD-forest, else "exact"."""
+        return "kdtree" if self._base is not None and self._base.kd is not None else "exact"
 
     def distances(self, query: np.ndarray) -> np.ndarray:
-        """(M, O) distance from each query histogram to its nearest stored histogram of each object (inf: none)."""
+        """(M, O) distance from each query histogram to its nearest stored histogram of each object (inf: none),
+        by the exact (per-object candidates) search: for analyses; the tick uses :meth:`search`."""
         n_obj = len(self.objects)
         if isinstance(query, np.ndarray) and query.size == 0:
             return np.full((0, n_obj), np.inf)
@@ -167,9 +313,42 @@ class ShapeIndex:
             out[s : s + block] = self._nearest(q[s : s + block])
         return out
 
-    def search(self, query: np.ndarray) -> np.ndarray:
-        """The nearest-neighbour search alone (no scoring): what :meth:`scores` spends its time on."""
-        return self.distances(query)
+    def search(self, query: np.ndarray) -> NearestPairs:
+        """Per query histogram: the nearest object by the metric, that distance and the nearest other object's.
+
+        Each segment (the KD-forest and the exact tail) gives its :data:`_NEIGHBOURS` nearest histograms by the
+        fast distance, over all its objects; those are re-ranked with the exact metric. When none of them belongs to
+        another object than the nearest, the other distance is inf (no competitor near: the ratio test passes, as
+        it would in the exact search whenever the other objects are farther than the nearest one's own
+        neighbours), as for the ORB cue's inverted file.
+        """
+        n_q = 0 if (isinstance(query, np.ndarray) and query.size == 0) else len(query)
+        out = NearestPairs(np.full(n_q, -1, np.int64), np.full(n_q, np.inf), np.full(n_q, np.inf))
+        if n_q == 0 or self.dim is None:
+            return out
+        q = _check_hists(query, "ShapeIndex.rank query", self.dim)
+        chi2 = self.cfg.shape_metric == "chi2"
+        fast_q = np.ascontiguousarray(np.sqrt(q) if chi2 else q, dtype=np.float32)
+        index = {n: i for i, n in enumerate(self.objects)}
+        cand_raw, cand_owner = [], []
+        for seg in (self._base, self._tail):
+            if seg is None or len(seg) == 0:
+                continue
+            rows = seg.candidates(fast_q)
+            to_global = np.array([-1 if n in self._dead else index.get(n, -1) for n in seg.names], np.int64)
+            owner = np.where(rows >= 0, to_global[seg.owner[np.maximum(rows, 0)]], -1)
+            cand_raw.append(np.take(seg.raw, np.maximum(rows, 0), axis=0).astype(np.float64))
+            cand_owner.append(owner)
+        raw = np.concatenate(cand_raw, axis=1)  # (M, K, D)
+        owner = np.concatenate(cand_owner, axis=1)  # (M, K)
+        dist = chi2_distance(q[:, None, :], raw) if chi2 else np.sqrt(((q[:, None, :] - raw) ** 2).sum(axis=2))
+        dist[owner < 0] = np.inf
+        rows = np.arange(n_q)
+        j = np.argmin(dist, axis=1)
+        d1 = dist[rows, j]
+        best = np.where(np.isfinite(d1), owner[rows, j], -1)
+        other = np.where(owner != best[:, None], dist, np.inf).min(axis=1)
+        return NearestPairs(best, d1, other)
 
     def _nearest(self, q: np.ndarray) -> np.ndarray:
         chi2 = self.cfg.shape_metric == "chi2"
@@ -208,23 +387,16 @@ class ShapeIndex:
 
     def scores(self, query: np.ndarray) -> np.ndarray:
         """Per-object share of the query's descriptors that vote for it (module docstring), in ``objects`` order."""
-        dist = self.distances(query)
-        n, n_obj = dist.shape
+        pairs = self.search(query)
+        n, n_obj = len(pairs.best), len(self.objects)
         scores = np.zeros(n_obj)
         if n == 0 or n_obj == 0:
             return scores
-        best = np.argmin(dist, axis=1)
-        d1 = dist[np.arange(n), best]
-        if n_obj > 1:
-            others = dist.copy()
-            others[np.arange(n), best] = np.inf
-            d2 = others.min(axis=1)
-        else:
-            d2 = np.full(n, np.inf)
-        good = np.isfinite(d1) & (np.isinf(d2) | (d1 < self.cfg.shape_ratio * d2))
+        d1, d2 = pairs.d_best, pairs.d_other
+        good = (pairs.best >= 0) & np.isfinite(d1) & (np.isinf(d2) | (d1 < self.cfg.shape_ratio * d2))
         if self.cfg.shape_max_distance > 0:  # open set: a descriptor like nothing learned votes for nothing
             good &= d1 <= self.cfg.shape_max_distance * self.unit_scale(query)
-        np.add.at(scores, best[good], 1.0)
+        np.add.at(scores, pairs.best[good], 1.0)
         return scores / n
 
     def rank(self, query: np.ndarray) -> Ranking:

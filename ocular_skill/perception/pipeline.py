@@ -67,7 +67,10 @@ def descriptor_params(cfg: OcularConfig) -> dict[str, Any]:
 
 
 class StoreIndex:
-    """Per-cue indexes over every learned view of every object, rebuilt once per change of the store.
+    """Per-cue indexes over every learned view of every object, updated once per change of the store.
+
+    An update reuses what the previous indexes hold for objects whose views did not change (:meth:`OrbIndex.build`,
+    :meth:`ShapeIndex.build` with ``previous``), so a learning commit costs about the new object's share.
 
     Views whose 3D descriptor kind differs from the configured one (an object learned with PFH while the
     skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them.
@@ -97,9 +100,11 @@ class StoreIndex:
         colour = {name: [v.colour for v in m.views] for name, m in models}
         shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
         self.skipped_3d = [name for name, m in models if any(v.shape_kind != kind for v in m.views)]
-        self.orb_index = OrbIndex.build(orb, self.cfg.matching)
+        # the previous indexes keep what did not change: a commit indexes the new object, not the whole store
+        self.orb_index = OrbIndex.build(orb, self.cfg.matching, previous=self.orb_index)
         self.colour_index = ColourIndex.build(colour, self.cfg.matching)
-        self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching)
+        self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching,
+                                            previous=self.shape_index)
         self.texture = {name: m.mean_keypoints for name, m in models}
         self.calibration = calibrate_index(self, models)  # perception/calibration.py (after the indexes: it ranks)
         self.version = store.version
