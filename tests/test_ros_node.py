@@ -299,16 +299,17 @@ def test_label_forget_list_and_set_learning(ros):
 
 
 def test_overrunning_ticks_are_counted_never_queued(ros, frames):
-    """At 200 Hz a tick with a frame takes longer than its 5 ms period: counted as overruns, and the timer skips
-    the missed periods instead of catching up (one tick per /clock step of a frame's 33 ms, not six)."""
-    node = ros.start(**{"ros.rate_hz": 200.0})
+    """At 1000 Hz a tick with a frame takes longer than its 1 ms period (even on a fast idle machine): counted as
+    overruns, and the timer skips the missed periods instead of catching up (one tick per /clock step of a frame's
+    33 ms, not 33)."""
+    node = ros.start(**{"ros.rate_hz": 1000.0})
     ros.wait_matched()
     for i in RECOGNISE[:12]:
         assert ros.feed(frames(i))
         ros.spin(lambda: False, 0.05)  # time for any queued-up ticks to show
     stats = node.skill.ticks
     assert stats.ticks <= 12 + 3, f"{stats.ticks} ticks for 12 clock steps: missed periods were queued"
-    assert stats.overruns >= 1 and stats.report(time.monotonic()).p95_ms > 5.0
+    assert stats.overruns >= 1 and stats.report(time.monotonic()).p95_ms > 1.0
 
 
 def test_epoch_stamped_frame_gets_the_skeleton_stamped_exactly_like_it(frames):
@@ -392,3 +393,33 @@ def test_a_diagnostics_bug_is_not_taken_for_shutting_down(ros):
     node.skill.source.reports = boom
     with pytest.raises(RuntimeError, match="report bug"):
         node.skill.publish_diagnostics()
+
+
+def test_debug_image_is_drawn_once_per_frame_not_per_tick(ros, frames):
+    """Ticks on a repeated frame (the clock runs on, the camera is silent) do not redraw the debug image."""
+    from sensor_msgs.msg import Image
+
+    node = ros.start()
+    got: list = []
+    ros.feeder.create_subscription(Image, "/ocular/debug_image", got.append, 2)
+    ros.wait_matched()
+    pub = node.skill.publisher
+    assert ros.spin(lambda: pub._pubs["debug_image"].get_subscription_count() > 0, 5.0)
+    for i in RECOGNISE[:3]:  # a frame is complete once a later image shows its pairing is the nearest
+        assert ros.feed(frames(i))
+    m = frames(RECOGNISE[2])
+
+    def tick_on(k: int) -> None:  # one tick at k clock steps after the frame, no new frame
+        n = ros.ticks()
+        ros.camera.publish_clock(m.stamp_ns + k * 33_333_333)
+        assert ros.spin(lambda: ros.ticks() > n, 2.0)
+
+    for k in range(1, 20):  # until a tick has drawn a frame (a tick may precede the images' callbacks)
+        if pub.published.get("debug_image", 0):
+            break
+        tick_on(k)
+    drawn = pub.published.get("debug_image", 0)
+    assert drawn >= 1
+    for j in range(k + 1, k + 6):  # five more ticks, no new frame
+        tick_on(j)
+    assert pub.published["debug_image"] == drawn

@@ -72,6 +72,7 @@ class RosResultPublisher:
         self._pubs: dict[str, Any] = {}
         self._observer: py_trees.blackboard.Client | None = None
         self._last_roi_stamp: float | None = None
+        self._last_drawn_stamp: float | None = None
         self._markers_shown = False
         self.frame_id = ""
         self.published: dict[str, int] = {}
@@ -101,6 +102,7 @@ class RosResultPublisher:
                 destroy = getattr(node, "destroy_lifecycle_publisher", None) if hasattr(pub, "on_activate") else None
                 (destroy or node.destroy_publisher)(pub)
         self._pubs = {}
+        self._last_drawn_stamp = None
         if self._observer is not None:
             self._observer.unregister(clear=False)
             self._observer = None
@@ -146,7 +148,8 @@ class RosResultPublisher:
         return h
 
     def after_tick(self) -> None:
-        """Markers, position and debug image for the frame this tick worked on (once per frame)."""
+        """Outputs for the frame this tick worked on: the markers every tick (their lifetime is short), the
+        position once per ROI, the debug image once per frame (a tick on a repeated frame does not redraw it)."""
         if self.node is None:
             return
         frame = self.read("frame")
@@ -180,7 +183,8 @@ class RosResultPublisher:
                     self._publish("object_position", point)
         self._last_roi_stamp = roi.stamp if roi is not None else None
         pub = self._pubs.get("debug_image")
-        if pub is not None and pub.get_subscription_count() > 0:  # drawn only while someone watches
+        if pub is not None and frame.stamp != self._last_drawn_stamp and pub.get_subscription_count() > 0:
+            self._last_drawn_stamp = frame.stamp  # drawn only while someone watches, once per frame
             features = self.read("features_2d")
             keypoints = None
             if roi is not None and getattr(features, "stamp", None) == frame.stamp:
