@@ -1,4 +1,18 @@
-"""Descriptors of the ROI: ORB keypoints + colour histogram of the crop (2D), PFH/FPFH of the cloud (3D)."""
+"""Descriptors of the ROI: ORB keypoints + colour histogram of the crop (2D), PFH/FPFH of the cloud (3D).
+
+Both compute only what the rest of the tree will use this tick (issue 12: the budget is 33 ms per tick on one
+core): while a gesture is held, recognition uses every frame's descriptors, a learning cycle only those of the
+frames it captures. So with the held gesture LEARN, 2D descriptors are computed only on ticks where a view can be
+captured (a cycle capturing with a view due, or a cycle starting), and 3D descriptors never: the
+:class:`~ocular_skill.behaviours.learning.LearningCycle` computes them for the frame it captures (it does when
+``features_3d`` is not of that frame). Without a ``gesture`` on the blackboard (a tree without
+:class:`~ocular_skill.behaviours.gesture.Gesture`) they compute every tick, as before.
+
+Interleaving (``config.shape.interleave``, on by default): while recognising, 2D descriptors skip the ticks on
+which the rate-limited 3D descriptors are due (``shape_due``, written by :class:`Descriptors3D`), but never two
+ticks in a row. At 30 Hz with 3D at 15 Hz the two alternate: every cue still gives 15 predictions a second and
+no tick computes both (ORB + matching on one, FPFH + matching on the other).
+"""
 
 from __future__ import annotations
 
@@ -10,18 +24,47 @@ from py_trees.common import Status
 from ocular_skill.behaviours import perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param
 from ocular_skill.clock import TIME_EPS
+from ocular_skill.perception.gesture import GestureState
+from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.perception.roi import Roi
 from ocular_skill.tree.registry import register
 
 
 class _Describe(OcularBehaviour):
-    """Shared: the perception module is imported in ``setup()``; a tick before that fails with a message."""
+    """Shared: the perception module is imported in ``setup()``; a tick before that fails with a message; and
+    which gesture the frame's descriptors are for (module docstring)."""
 
     NEEDS_SETUP = True
     _perception: ModuleType
 
     def prepare(self, **kwargs: object) -> None:
         self._perception = perception()
+
+    def reset(self) -> None:
+        self._last_held: str | None = None  # last held gesture other than "none" (as LearningCycle tracks it)
+
+    def _held(self) -> str | None:
+        """The held gesture this tick ("learn", "recognise", "none"), None without a ``gesture``; and whether a
+        learning cycle may start now (the held gesture turned to learn, the rule of LearningCycle)."""
+        gesture = self.read("gesture")
+        if not isinstance(gesture, GestureState):
+            self._starting = False
+            return None
+        held = gesture.held
+        self._starting = held == "learn" and self._last_held != "learn"
+        if held != "none":
+            self._last_held = held
+        return held
+
+    def _view_possible(self) -> bool:
+        """Whether the learning cycle can capture a view this tick: it starts now, or it is capturing and the
+        next view is due (``learning`` is its progress as of the previous tick)."""
+        if self._starting:
+            return True
+        progress = self.read("learning")
+        if not isinstance(progress, LearningProgress) or progress.state != "capturing":
+            return False
+        return progress.next_due is not None and self.context.clock.now() + TIME_EPS >= progress.next_due
 
     def _roi(self, key: str, need_crop: bool) -> Roi:
         """The ROI under ``key`` if usable, else a :class:`BehaviourFailure` with the reason it is not."""
@@ -39,18 +82,36 @@ class Descriptors2D(_Describe):
 
     SUCCESS with the features (stamped with the ROI's frame); FAILURE when there is no usable ``roi_2d``, and
     ``features_2d`` is then None. A crop without keypoints is a success (texture-poor objects still have colour).
+    With the held gesture LEARN and no view possible this tick (module docstring) nothing is computed: SUCCESS
+    with feedback "not needed", ``features_2d`` None.
 
     Blackboard:
         * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with a crop
+        * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState` (optional)
+        * ``learning`` [r]: :class:`~ocular_skill.perception.learning.LearningProgress` (optional)
+        * ``shape_due`` [r]: clock time the 3D descriptors are next due (interleaving; optional)
         * ``features_2d`` [w]: :class:`~ocular_skill.perception.pipeline.Features2D` or None
 
-    Parameters: none (``config.orb``, ``config.colour``).
+    Parameters: none (``config.orb``, ``config.colour``, ``config.shape.interleave``).
     """
 
-    KEYS = {"roi_2d": "r", "features_2d": "w"}
+    KEYS = {"roi_2d": "r", "gesture": "r", "learning": "r", "shape_due": "r", "features_2d": "w"}
+
+    def reset(self) -> None:
+        super().reset()
+        self._skipped = False  # the previous tick was left to the 3D descriptors
 
     def step(self) -> Status:
         self.write("features_2d", None)
+        held = self._held()
+        if held == "learn" and not self._view_possible():
+            return self.succeed("not needed")
+        skipped, self._skipped = self._skipped, False
+        if held == "recognise" and self.context.config.shape.interleave and not skipped:
+            due = self.read("shape_due")
+            if isinstance(due, float) and self.context.clock.now() + TIME_EPS >= due:
+                self._skipped = True
+                return self.succeed("interleaved: 3D descriptors this tick")
         roi = self._roi("roi_2d", need_crop=True)
         features = self._perception.describe_2d(roi, self.context.config, roi.stamp)
         self.write("features_2d", features)
@@ -67,10 +128,14 @@ class Descriptors3D(_Describe):
     restarts the schedule at the next run, so bursts never exceed the rate on average). On a skipped tick this
     returns SUCCESS with feedback "rate-limited" and leaves ``features_3d`` as it was: its ``stamp`` tells
     consumers it is older than the frame. FAILURE (and ``features_3d`` None) when there is no usable ``roi_3d``.
+    With the held gesture LEARN nothing is computed (the learning cycle describes the frames it captures): SUCCESS
+    with feedback "not needed", ``features_3d`` None, and the schedule restarts at the next recognising tick.
 
     Blackboard:
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`~ocular_skill.behaviours.roi.Roi3D`
+        * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState` (optional)
         * ``features_3d`` [w]: :class:`~ocular_skill.perception.pipeline.Features3D` or None
+        * ``shape_due`` [w]: clock time of the next 3D slot (-inf: due now), for interleaving
 
     Parameters:
         * ``rate_hz`` (float, default ``config.shape.rate_hz`` = 15, the thesis' measured 3D rate): the most
@@ -78,7 +143,7 @@ class Descriptors3D(_Describe):
     """
 
     PARAMS = {"rate_hz": Param(float | None, None, "3D descriptors per second at most (None: config.shape.rate_hz)")}
-    KEYS = {"roi_3d": "r", "features_3d": "w"}
+    KEYS = {"roi_3d": "r", "gesture": "r", "features_3d": "w", "shape_due": "w"}
 
     def configure(self) -> None:
         rate = self.rate_hz
@@ -90,9 +155,15 @@ class Descriptors3D(_Describe):
         return float(self.param_or("rate_hz", self.context.config.shape.rate_hz))
 
     def reset(self) -> None:
+        super().reset()
         self._next_due = -math.inf  # clock time of the next 3D slot
 
     def step(self) -> Status:
+        if self._held() == "learn":
+            self.write("features_3d", None)
+            self._next_due = -math.inf
+            self.write("shape_due", self._next_due)
+            return self.succeed("not needed")
         try:
             roi = self._roi("roi_3d", need_crop=False)
         except BehaviourFailure:
@@ -103,6 +174,7 @@ class Descriptors3D(_Describe):
             return self.succeed("rate-limited")
         period = 1.0 / self.rate_hz
         self._next_due = self._next_due + period if now - self._next_due < period else now + period
+        self.write("shape_due", self._next_due)
         features = self._perception.describe_3d(roi, self.context.config, roi.stamp)
         self.write("features_3d", features)
         return self.succeed(f"{features.shape.shape[0]} {features.kind} descriptors of {features.n_points} points")

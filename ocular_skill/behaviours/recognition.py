@@ -27,12 +27,13 @@ class StampedRanking(Ranking):
 class Recognise(OcularBehaviour):
     """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.StoreIndex`.
 
-    FAILURE when the held gesture is not recognise, or when this frame brought no 2D descriptors (no hand, bad
+    FAILURE when the held gesture is not recognise, or when this frame brought no descriptors (no hand, bad
     ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_orb`` and ``prediction_colour`` for
-    the frame's 2D features and ``prediction_shape`` only when ``features_3d`` is newer than the last shape
-    prediction (3D is rate-limited). The recogniser is built in ``setup()`` from the context's store (created
-    from ``config.store.directory`` if the context has none; loaded once with ``load_all``); every tick it
-    refreshes, which rebuilds the indexes only when the store's version changed (after a learning commit).
+    the frame's 2D features (when it has them: interleaved ticks bring 3D only) and ``prediction_shape`` only
+    when ``features_3d`` is newer than the last shape prediction (3D is rate-limited). The recogniser is built in
+    ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
+    once with ``load_all``); every tick it refreshes, which updates the indexes only when the store's version
+    changed (after a learning commit).
 
     Recognition sessions: a session starts on the first tick that recognises after the held gesture was not
     recognise, after no tick for more than ``max_gap`` seconds (e.g. a learning cycle ran instead) or after the
@@ -106,17 +107,17 @@ class Recognise(OcularBehaviour):
                 or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)
         self._last_tick = now
-        f2d = self.read("features_2d")
-        if not isinstance(f2d, self._perception.Features2D) or f2d.stamp != frame.stamp:
-            return self.fail("no 2D descriptors for this frame")
+        f2d, f3d = self.read("features_2d"), self.read("features_3d")
+        has_2d = isinstance(f2d, self._perception.Features2D) and f2d.stamp == frame.stamp
+        if not has_2d and not (isinstance(f3d, self._perception.Features3D) and f3d.stamp == frame.stamp):
+            return self.fail("no 2D descriptors for this frame")  # nor 3D ones (interleaved ticks have one kind)
         said = []
-        if f2d.stamp > self._last_2d:
+        if has_2d and f2d.stamp > self._last_2d:
             orb, colour = self.store_index.rank_2d(f2d)
             self.write("prediction_orb", _stamped(orb, f2d.stamp))
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
             self._last_2d = f2d.stamp
             said += [f"orb {orb.label}", f"colour {colour.label}"]
-        f3d = self.read("features_3d")
         if isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d and f3d.stamp >= self._floor:
             shape = self.store_index.rank_3d(f3d)
             self.write("prediction_shape", _stamped(shape, f3d.stamp))

@@ -1,0 +1,64 @@
+"""``ocular bench speed`` with tiny settings: the figures it promises are there and consistent (no timing asserted:
+speed is measured by running the benchmark, never by the suite)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ocular_skill.cli import main
+from ocular_skill.config import OcularConfig
+from ocular_skill.evaluation import speed
+from ocular_skill.vocabulary import CUES
+
+KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
+        "tree_overhead_ratio", "peak_rss_mb", "commit_ms", "decision_latency_s", "objects_scale"}
+
+
+def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
+    out = tmp_path / "speed.json"
+    # 2 objects: the session's own; 9: the session's 8 + 1 synthetic object in the store; 420 frames reach the
+    # first learning cycle (learn ticks, a commit at 2 views) and the recognition after it (14 s of session)
+    rc = main(["bench", "speed", "--objects", "2,9", "--views", "2", "--frames", "420", "--timer", "cpu",
+               "--json", str(out)])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "ticks" in printed and "stage" in printed and "objects" in printed
+    data = json.loads(out.read_text())
+    assert set(data) == KEYS
+    assert set(data["tick_ms"]) == {"p50", "p95", "max"}
+    assert 0 < data["tick_ms"]["p50"] <= data["tick_ms"]["p95"] <= data["tick_ms"]["max"]
+    assert isinstance(data["over_budget"], int) and data["over_budget"] >= 0
+    assert set(data["stages_ms"]) == set(speed.STAGES)
+    assert all(set(v) == {"p50", "p95"} and 0 <= v["p50"] <= v["p95"] for v in data["stages_ms"].values())
+    for stage in ("gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d", "match_3d", "vote"):
+        assert data["stages_ms"][stage]["p50"] > 0, stage  # each ran in these 420 frames
+    assert set(data["predictions_per_s"]) == set(CUES)
+    assert all(0 < v <= speed.FPS for v in data["predictions_per_s"].values())
+    assert data["floor_ms"]["tick"] > 0 and data["tick_to_floor_ratio"] > 0
+    assert 0 <= data["tree_overhead_ratio"] < 1
+    assert data["peak_rss_mb"] > 50
+    assert data["commit_ms"] is not None and data["commit_ms"] > 0  # the red box was learned and committed
+    assert [(r["objects"], r["views"]) for r in data["objects_scale"]] == [(2, 2), (9, 2)]
+    assert all(r["tick_ms_p95"] > 0 and r["match_ms_p95"] > 0 for r in data["objects_scale"])
+
+
+def test_synthetic_objects_are_deterministic_and_described():
+    cfg = OcularConfig()
+    a, b = speed.synthetic_views(3, 2, cfg), speed.synthetic_views(3, 2, cfg)
+    assert len(a) == 2
+    for va, vb in zip(a, b, strict=True):
+        np.testing.assert_array_equal(va.orb, vb.orb)
+        np.testing.assert_array_equal(va.shape, vb.shape)
+        assert va.shape.shape[1] == 33 and va.colour.sum() == pytest.approx(1.0, abs=1e-5)
+    other = speed.synthetic_views(4, 1, cfg)[0]
+    assert not np.array_equal(other.colour, a[0].colour)
+
+
+def test_bench_speed_rejects_bad_arguments(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "speed", "--objects", "0"])
+    assert main(["bench", "speed", "--objects", "2", "--views", "0"]) == 2
+    assert "--views" in capsys.readouterr().err
