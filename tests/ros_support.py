@@ -20,21 +20,21 @@ from typing import Any
 
 import numpy as np
 
-DOMAINS = range(40, 60)
-"""ROS domains the node tests may use (test_play.py uses 60-79)."""
+DOMAINS = range(40, 80)
+"""ROS domains the ROS tests (node, plugin, end-to-end, ``ocular play``) may use."""
 _domain_lock: list[Any] = []
 
 
-def _claim_domain() -> int:
-    """A domain of :data:`DOMAINS` no other test process on this machine holds: the first whose lock file
+def _claim_domain(domains: range = DOMAINS) -> int:
+    """A domain of ``domains`` no other test process on this machine holds: the first whose lock file
     (``/tmp/ocular-ros-domain-<id>.lock``) this process can ``flock``, starting from one derived from the pid. The
     lock is held until the process exits, so two suites running at once never share a domain (a shared one let a
     second node and player into the end-to-end tests)."""
     import fcntl
 
-    start = os.getpid() % len(DOMAINS)
-    for k in range(len(DOMAINS)):
-        domain = DOMAINS[(start + k) % len(DOMAINS)]
+    start = os.getpid() % len(domains)
+    for k in range(len(domains)):
+        domain = domains[(start + k) % len(domains)]
         f = open(Path(tempfile.gettempdir()) / f"ocular-ros-domain-{domain}.lock", "a")  # noqa: SIM115
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -43,11 +43,12 @@ def _claim_domain() -> int:
             continue
         _domain_lock.append(f)  # kept open: the lock lives as long as this process
         return domain
-    raise RuntimeError(f"every ROS domain in {DOMAINS.start}-{DOMAINS.stop - 1} is held by another test process")
+    raise RuntimeError(f"every ROS domain in {domains.start}-{domains.stop - 1} is held by another test process")
 
 
 DOMAIN_ID = _claim_domain()
-"""ROS_DOMAIN_ID of this test process: parallel runs of the suite do not hear each other."""
+"""ROS_DOMAIN_ID of this test process (every ROS test file of it): parallel runs of the suite do not hear each
+other."""
 
 FRAME_ID = "camera_color_optical_frame"
 
@@ -191,7 +192,11 @@ class Process:
     def __init__(self, args: list[str], log: Path) -> None:
         self.log = log
         self._out = open(log, "w")  # noqa: SIM115  # closed in stop()
-        self.proc = subprocess.Popen(args, stdout=self._out, stderr=subprocess.STDOUT, env=ros_env())
+        try:
+            self.proc = subprocess.Popen(args, stdout=self._out, stderr=subprocess.STDOUT, env=ros_env())
+        except BaseException:
+            self._out.close()
+            raise
 
     def output(self) -> str:
         return self.log.read_text(errors="replace")

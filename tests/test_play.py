@@ -7,13 +7,14 @@ import os
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels (rclpy) are not installed")
+
+from ros_support import DOMAIN_ID, spin_until  # one domain claim per test process (loopback only)
 
 from ocular_skill.bag.writer import write_session
 from ocular_skill.messages import decode_color, header_ns, skeletons_from_markers
@@ -22,8 +23,6 @@ from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = int(os.environ.get("OCULAR_PLAY_TEST_DOMAIN_ID", 60 + os.getpid() % 20))
-"""This test process's ROS domain (60-79, apart from the node tests' 40-59); loopback discovery only."""
 K = CameraIntrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
 N = 30
 T0 = 5.0
@@ -61,13 +60,6 @@ def ros():
     executor.shutdown()
     node.destroy_node()
     rclpy.shutdown(context=ctx)
-
-
-def spin_until(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not condition():
-        executor.spin_once(timeout_sec=0.01)
-    return condition()
 
 
 def listen(node, received: dict[str, list]) -> None:

@@ -137,4 +137,5 @@ def test_bad_parameter_value_fails_configure_with_its_name(tmp_path, listener):
         time.sleep(0.5)
         assert "active: listening" not in node.output() and node.proc.poll() is None  # unconfigured, still up
     finally:
-        assert node.interrupt() == 0, node.output()
+        code = node.interrupt()  # asserted after: an assert here would hide the body's failure
+    assert code == 0, node.output()
