@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -123,7 +124,7 @@ def test_ocular_play_in_a_second_process(bag, ros):
     listen(node, received)
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     cmd = [sys.executable, "-c", "import sys; from ocular_skill.cli import main; sys.exit(main())",
-           "play", str(bag), "--rate", "4", "--delay", "3", "--topics", COLOR]
+           "play", str(bag), "--rate", "4", "--delay", "0", "--wait", "30", "--topics", COLOR]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert spin_until(executor, lambda: proc.poll() is not None and len(received[COLOR]) == N, 60.0)
@@ -134,6 +135,7 @@ def test_ocular_play_in_a_second_process(bag, ros):
             proc.communicate()
     assert proc.returncode == 0, err
     assert f"Published {N} messages" in out and f"{COLOR}: {N}" in out
+    assert "no subscriber" not in err  # --wait, not a fixed sleep, let discovery finish before the first message
     assert received[TRUTH] == []  # not asked for
 
 
@@ -147,6 +149,8 @@ def test_play_errors_name_the_problem(bag, tmp_path, monkeypatch, capsys):
     assert "play rate must be a finite number > 0" in capsys.readouterr().err
     assert main(["play", str(tmp_path / "missing.mcap"), "--delay", "0"]) == 2
     assert "no such bag" in capsys.readouterr().err
+    assert main(["play", str(bag), "--wait", "-1"]) == 2
+    assert "--wait must be a finite number of seconds >= 0, got -1" in capsys.readouterr().err
 
 
 def test_play_a_truncated_bag_plays_what_is_readable(bag, tmp_path, monkeypatch, capsys):
@@ -209,3 +213,23 @@ def test_player_node_restores_the_environment(monkeypatch):
         assert node.get_name() == "ocular_play_env_test" and node.context.ok()
         assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ  # set only while rclpy and the node started
     assert not node.context.ok()
+
+
+def test_wait_for_subscribers_names_the_topics_nobody_listens_to(bag, ros):
+    from ocular_skill.ros.play import BagPlayer
+
+    ctx, node, executor = ros
+    import rclpy
+
+    received: dict[str, list] = {}
+    listen(node, received)  # colour, truth, skeleton and /clock: nobody subscribes to depth
+    player_node = rclpy.create_node("ocular_play_wait_test", context=ctx)
+    try:
+        player = BagPlayer(player_node, bag, topics=[COLOR, DEPTH])
+        assert spin_until(executor, lambda: player._publishers[COLOR].get_subscription_count() > 0, 20.0)
+        start = time.monotonic()
+        assert player.wait_for_subscribers(0.5) == [DEPTH]
+        assert time.monotonic() - start >= 0.5
+        player.close()
+    finally:
+        player_node.destroy_node()

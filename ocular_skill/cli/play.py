@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--topics", nargs="+", metavar="TOPIC", default=None, help="play only these topics")
     p.add_argument("--delay", type=float, default=1.0,
                    help="seconds to wait after creating the publishers, for subscribers to connect (default 1)")
+    p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
+                   help="first wait up to SECONDS for every played topic to have a subscriber (default 0: no wait)")
     p.add_argument("--qos-depth", type=int, default=10, help="publisher history depth (reliable; default 10)")
     p.add_argument("--quiet", action="store_true", help="no summary")
     p.set_defaults(func=_main)
@@ -35,8 +37,9 @@ def _main(args: argparse.Namespace) -> int:
         raise UserError(f"ocular play needs rclpy (pip install 'ocular_skill[ros]'): {exc}") from None
     from ocular_skill.bag.common import BagError
 
-    if not (args.delay >= 0):
-        raise UserError(f"--delay must be >= 0 seconds, got {args.delay}")
+    for flag, value in (("--delay", args.delay), ("--wait", args.wait)):
+        if not (value >= 0 and value < float("inf")):
+            raise UserError(f"{flag} must be a finite number of seconds >= 0, got {value}")
     with player_node() as node:
         try:
             player = BagPlayer(node, args.bag, rate=args.rate, clock=args.clock, clock_hz=args.clock_hz,
@@ -50,6 +53,11 @@ def _main(args: argparse.Namespace) -> int:
                 print(f"Playing {args.bag}: {len(player.topics)} topics, {player.stats.bag_seconds:.1f} s at rate "
                       f"{args.rate:g}{' with /clock' if args.clock else ''}{', looping' if args.loop else ''}",
                       flush=True)
+            if args.wait > 0:
+                waiting = player.wait_for_subscribers(args.wait)
+                if waiting and not args.quiet:
+                    print(f"no subscriber after {args.wait:g} s on: {', '.join(waiting)}; playing anyway",
+                          file=sys.stderr)
             time.sleep(args.delay)
             try:
                 stats = player.play()

@@ -168,6 +168,17 @@ class BagPlayer:
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
 
+    def wait_for_subscribers(self, timeout: float, stop: threading.Event | None = None) -> list[str]:
+        """Wait up to ``timeout`` s until every played topic has a subscriber (discovery under load can take
+        seconds; messages published before it are lost to that subscriber); returns the topics still without one."""
+        stop = stop or threading.Event()
+        deadline = time.monotonic() + timeout
+        while True:
+            waiting = sorted(t for t, pub in self._publishers.items() if pub.get_subscription_count() == 0)
+            if not waiting or time.monotonic() >= deadline or stop.is_set():
+                return waiting
+            stop.wait(0.05)
+
     @property
     def topics(self) -> list[str]:
         """The topics that are played."""
