@@ -158,6 +158,8 @@ class LearningCycle(OcularBehaviour):
         """Take a view if one is due and this frame is usable; returns what happened (for the feedback)."""
         core = self.core
         if not core.due(now):
+            if core.next_due is None:  # step() started the cycle, which sets next_due
+                raise RuntimeError("learning: capturing without a next view time")
             return f"next view in {core.next_due - now:.2f} s"
         frame = self.read("frame")
         if not isinstance(frame, RGBDFrame):
@@ -169,6 +171,8 @@ class LearningCycle(OcularBehaviour):
         if roi.n_points_raw < cfg.learning.min_points:
             return f"ROI has {roi.n_points_raw} points < {cfg.learning.min_points}"
         p = self._perception
+        if p is None:
+            raise RuntimeError("learning: the perception module is set in setup(); setup() was not called")
         f2d = self.read("features_2d")
         if not isinstance(f2d, p.Features2D) or f2d.stamp != frame.stamp:
             return "waiting for 2D descriptors of this frame"

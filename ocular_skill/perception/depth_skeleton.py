@@ -230,7 +230,7 @@ class DepthSkeletonFinder:
             cells = data & (z >= cfg.min_depth) & (z <= cfg.max_depth)
         span = f"{cfg.min_depth:g}-{cfg.max_depth:g} m"
         with np.errstate(invalid="ignore"):
-            near = np.count_nonzero(data & (z < cfg.min_depth)) / max(np.count_nonzero(data), 1)
+            near = np.count_nonzero(data & (z < cfg.min_depth)) / max(int(np.count_nonzero(data)), 1)
         close = f"; {near:.0%} of the view is nearer than {cfg.min_depth:g} m (someone too close?)" \
             if near >= NEAR_SHARE else ""
         if not cells.any():
@@ -525,7 +525,7 @@ def find_heads(block: np.ndarray, row_m: float, col_m: float, open_below: bool =
     reach = round(HEAD_WIDTH[1] / col_m) + 1
     heads: list[int] = []
     c_next = 0
-    for c in candidates:
+    for c in candidates.tolist():  # Python ints (the column arithmetic below types as int)
         if c < c_next or (continued is not None and continued[c]):
             continue  # inside the last candidate's span (a plateau or the same head), or no edge at all
         y0 = top[c]

@@ -260,7 +260,12 @@ def _array_confidence(confidence: object, n: int, what: str) -> np.ndarray:
 
 
 def _build(
-    names: Sequence[str], xyz: np.ndarray, confidence: Sequence[float], stamp: float, user_id: int, rotation: np.ndarray
+    names: Sequence[str],
+    xyz: np.ndarray,
+    confidence: Sequence[float] | np.ndarray,
+    stamp: float,
+    user_id: int,
+    rotation: np.ndarray,
 ) -> Skeleton:
     """Rotate (N, 3) ``xyz`` into the optical frame and drop (0, 0, 0) "not tracked" joints."""
     rotated = np.asarray(xyz, dtype=float).reshape(-1, 3) @ rotation.T
@@ -524,7 +529,7 @@ def hand_for_side(skeleton: Skeleton, side: str, min_confidence: float) -> HandS
     if hand is None:
         return None
     return HandSelection(
-        side=side,  # type: ignore[arg-type]
+        side=side,
         hand=hand,
         elbow=skeleton.get(f"{side}_elbow", m),
         shoulder=skeleton.get(f"{side}_shoulder", m),

@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast
 
 import py_trees
 from py_trees.common import Access
@@ -229,7 +229,7 @@ class Replayer:
         """Set the clock and the source to ``item``, tick once, and record what the tree wrote."""
         clock: ManualClock = self.context.clock  # type: ignore[assignment]
         clock.set(max(item.frame.stamp, clock.now()))
-        self.context.source.set(item.frame, item.skeleton)
+        cast(LatestFrameSource, self.context.source).set(item.frame, item.skeleton)  # checked in __init__
         if self._labels and self._read("pending_label") is None:
             self._observer.set("pending_label", self._labels.pop(0))
         self._step_events = []

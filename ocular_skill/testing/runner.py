@@ -11,7 +11,7 @@ import os
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.replay.driver import (
@@ -25,6 +25,9 @@ from ocular_skill.replay.driver import (
     replay_context,
 )
 from ocular_skill.session import SessionFrame, as_session_frames, learning_matched
+
+if TYPE_CHECKING:
+    import py_trees
 
 
 class _Source:
@@ -140,7 +143,7 @@ def replay(
     return result
 
 
-def _behaviour_type() -> type:
+def _behaviour_type() -> type[py_trees.behaviour.Behaviour]:
     import py_trees
 
     return py_trees.behaviour.Behaviour
