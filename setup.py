@@ -10,6 +10,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={PACKAGE: ["py.typed"]},  # PEP 561: the package ships its type hints
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -40,7 +41,7 @@ setup(
             "ros-jazzy-diagnostic-msgs",
             "ros-jazzy-std-srvs",
         ],
-        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100"],
+        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100", "mypy>=1.10"],
     },
     zip_safe=True,
     maintainer="ocular_skill developers",
