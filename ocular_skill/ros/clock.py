@@ -5,6 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 
+def node_seconds(node: Any) -> float:
+    """``node``'s clock (ROS time) in seconds; 0.0 without a node (a source or publisher not attached yet)."""
+    return node.get_clock().now().nanoseconds * 1e-9 if node is not None else 0.0
+
+
 class RosClock:
     """:class:`~ocular_skill.clock.Clock` over an rclpy node's clock, bound when the skill is set up with the node.
 

@@ -32,6 +32,7 @@ from ocular_skill.messages.stamps import split_ns
 from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.perception.roi import Roi
 from ocular_skill.ros import outgoing
+from ocular_skill.ros.clock import node_seconds
 from ocular_skill.types import UNKNOWN, RGBDFrame
 
 log = logging.getLogger(__name__)
@@ -123,7 +124,7 @@ class RosResultPublisher:
             log.debug("cannot publish on %s: %s", key, exc)
 
     def _now(self) -> float:
-        return self.node.get_clock().now().nanoseconds * 1e-9 if self.node is not None else 0.0
+        return node_seconds(self.node)
 
     def publish_decision(self, decision: Any) -> None:
         """``~/object`` and ``~/result`` for one published answer (the skill's ``context.publish``)."""

@@ -36,7 +36,7 @@ from ocular_skill.ros.clock import RosClock
 from ocular_skill.ros.control import RosControl, learned_objects
 from ocular_skill.ros.publisher import RosResultPublisher
 from ocular_skill.ros.source import RosFrameSource
-from ocular_skill.ros.stats import TickStats
+from ocular_skill.ros.stats import Throttle, TickStats
 
 DIAGNOSTICS_PERIOD = 1.0
 """Seconds between ``/diagnostics`` messages (wall time, so a paused ``/clock`` still reports)."""
@@ -72,6 +72,8 @@ class RosSkill(py_trees.decorators.Decorator):
         self._diag_pub: Any = None
         self._diag_timer: Any = None
         self._tick_start: float | None = None
+        self._wall_throttle = Throttle(context.config.ros.warn_period)
+        """Warnings of this decorator (outputs, diagnostics), keyed on wall time; the source's own is on node time."""
         self._user_publish = context.publish
         self._user_hook = context.event_hook
 
@@ -169,7 +171,7 @@ class RosSkill(py_trees.decorators.Decorator):
             if is_strict():
                 raise
             self.feedback_message = f"outputs not published: {type(exc).__name__}: {exc}"
-            if self.source.throttle.ready(("outputs", type(exc).__name__), time.monotonic()):
+            if self._wall_throttle.ready(("outputs", type(exc).__name__), time.monotonic()):
                 self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
 
     # -- diagnostics ----------------------------------------------------------------------------------------------
@@ -206,7 +208,7 @@ class RosSkill(py_trees.decorators.Decorator):
             if is_strict():
                 raise
             self.feedback_message = f"diagnostics not published: {type(exc).__name__}: {exc}"
-            if self.source.throttle.ready(("diagnostics", type(exc).__name__), time.monotonic()):
+            if self._wall_throttle.ready(("diagnostics", type(exc).__name__), time.monotonic()):
                 self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
 
 

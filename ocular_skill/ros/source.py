@@ -32,6 +32,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import FrameSync, SyncedFrame
 from ocular_skill.messages.stamps import header_ns
+from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES
 from ocular_skill.types import RGBDFrame, Skeleton
@@ -194,7 +195,7 @@ class RosFrameSource:
 
     # -- callbacks ------------------------------------------------------------------------------------------------
     def _now(self) -> float:
-        return self.node.get_clock().now().nanoseconds * 1e-9 if self.node is not None else 0.0
+        return node_seconds(self.node)
 
     def _warn(self, kind: str, reason: str, detail: str = "") -> None:
         topic = self.topics[kind]
