@@ -106,6 +106,11 @@ class RosControl:
             self._client.unregister(clear=False)
             self._client = None
 
+    def _writer(self) -> py_trees.blackboard.Client:
+        if self._client is None:  # the callbacks exist only between attach() and detach()
+            raise RuntimeError("ros control: not attached (no blackboard client)")
+        return self._client
+
     def _logger(self) -> Any:
         return self.node.get_logger() if self.node is not None else log
 
@@ -115,7 +120,7 @@ class RosControl:
         if not name:
             self._logger().warning("label: empty name ignored")
             return
-        self._client.set("pending_label", name, overwrite=True)  # the learning cycle checks and consumes it
+        self._writer().set("pending_label", name, overwrite=True)  # the learning cycle checks and consumes it
         self._logger().info(f"the next object learned will be called '{name}'")
 
     def on_forget(self, msg: String) -> None:
@@ -151,7 +156,7 @@ class RosControl:
         return response
 
     def on_set_learning(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        self._client.set(LEARNING_ENABLED_KEY, bool(request.data), overwrite=True)
+        self._writer().set(LEARNING_ENABLED_KEY, bool(request.data), overwrite=True)
         response.success = True
         response.message = f"{self.context.namespace}/{LEARNING_ENABLED_KEY} = {bool(request.data)}"
         return response

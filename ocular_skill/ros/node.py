@@ -110,9 +110,12 @@ class OcularNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         result = super().on_activate(state)  # activates the lifecycle publishers first
-        self.skill.listen()
+        skill = self.skill
+        if skill is None:  # the lifecycle activates only a configured node
+            raise RuntimeError("activate before configure: no skill")
+        skill.listen()
         self._timer = self.create_timer(1.0 / self.config.ros.rate_hz, self._tick)
-        self.get_logger().info(f"active: listening on {', '.join(self.skill.source.topics.values())}")
+        self.get_logger().info(f"active: listening on {', '.join(skill.source.topics.values())}")
         return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -118,7 +118,7 @@ def result_json(decision: Any, stamp: float, trigger: str | None = None) -> str:
     return json.dumps(_finite(payload), sort_keys=True)
 
 
-EVENT_NAMES = {
+EVENT_NAMES: dict[str, str] = {  # EventKind is a str
     EventKind.LEARN_STARTED: "learning started",
     EventKind.VIEW_CAPTURED: "view captured",
     EventKind.LEARN_FINISHED: "learned",

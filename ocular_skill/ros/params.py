@@ -86,6 +86,8 @@ def _inline_comments() -> dict[tuple[str, str], str]:
         if isinstance(node, ast.ClassDef):
             for stmt in node.body:
                 if isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name):
+                    if stmt.end_lineno is None:  # ast.parse sets it on every statement
+                        raise ValueError(f"config.py: no end line for {node.name}.{stmt.target.id}")
                     m = re.search(r"#\s*(.*)$", lines[stmt.end_lineno - 1])
                     out[(node.name, stmt.target.id)] = m.group(1).strip() if m else ""
     return out
