@@ -212,7 +212,7 @@ def _json_params(params: Any, where: str) -> dict[str, Any]:
 def encode_model(model: ObjectModel) -> bytes:
     """The ``.npz`` bytes of ``model`` (validated first, so a bad model never reaches the disk)."""
     name = sanitise_name(model.name)
-    meta = {
+    meta: dict[str, Any] = {
         "format": FORMAT,
         "name": name,
         "created": model.created,
@@ -230,7 +230,7 @@ def encode_model(model: ObjectModel) -> bytes:
         arrays[f"shape_{i}"] = view.shape
     arrays["meta"] = np.frombuffer(json.dumps(meta, allow_nan=False).encode("utf-8"), dtype=np.uint8)
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: a key could be allow_pickle
     return buf.getvalue()
 
 

@@ -111,7 +111,7 @@ class _MarkedLoader(yaml.SafeLoader):
         super().__init__(stream)
         self._open: list[yaml.Node] = []  # the collections being composed, outermost first
 
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         # composing is depth-first, so the collections still open are the chain of parents down to ``parent``
         if parent is None:
             self._open = []
@@ -213,6 +213,8 @@ def _line_column(data: bytes, offset: int) -> tuple[int, int]:
 def loads_marked(text: str, source: str = "<string>") -> Any:
     """Parse YAML text safely, tagging mappings with positions in ``source``; errors are :class:`YamlError`."""
     loader = None
+    line: int | None
+    col: int | None
     try:
         loader = _MarkedLoader(text)  # checks for characters YAML forbids at once
         loader.source = source
@@ -353,7 +355,7 @@ def build_dataclass(cls: type, data: Any, what: str) -> Any:
             raise YamlError(f"{what}.{key}: expected a mapping of its keys, got {short_repr(value)}", *where)
         try:
             if dataclasses.is_dataclass(tp):
-                kwargs[key] = build_dataclass(tp, value, f"{what}.{key}")
+                kwargs[key] = build_dataclass(typing.cast(type, tp), value, f"{what}.{key}")  # a hint: a class
             else:
                 kwargs[key] = coerce(value, tp, f"{what}.{key}")
         except YamlError:

@@ -420,6 +420,8 @@ class _Builder:
         here = f"{scope.file}:{line}" if line is not None else scope.file
 
         if "include" not in data:
+            if not isinstance(subtree, str):  # the caller saw "subtree" in data, and it was checked above
+                raise _error(f"subtree: must be a subtree name, got {short_repr(subtree)}", at("subtree"))
             target_scope, entry = scope, subtree
             site = f"{here} uses subtree '{subtree}'"
             via_include = False
