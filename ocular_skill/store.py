@@ -3,18 +3,7 @@
 What is kept is descriptors only (ORB, colour histogram, 3D descriptors and a few figures per view), never
 images: nothing a person showed the camera can be reconstructed from the store.
 
-File names
-    An object's file is its name with ``%`` and the characters Windows/FAT forbid (``<>:"|?*``) escaped as
-    ``%XX`` (UTF-8 hex), plus ``.npz``: ``milk.npz``, ``what%3F.npz``. Names are NFC-normalised and checked by
-    :func:`sanitise_name` (no separators, no leading dot, no control characters, at most 100 characters).
-
-File format (version :data:`FORMAT_VERSION`), read with ``np.load(allow_pickle=False)`` so loading a file can
-never execute code:
-
-- ``format_version``: 0-d integer array.
-- ``meta``: 1-D uint8 array, the UTF-8 bytes of a JSON object ``{"format": "ocular_skill.object", "name",
-  "created", "updated", "params", "views": [{"shape_kind", "n_points", "stamp"}, ...]}``.
-- per view ``i``: ``orb_i`` (Nx32 uint8), ``colour_i`` (1-D float), ``shape_i`` (MxD float); dtypes are kept.
+File names and the file format are :mod:`ocular_skill.storefile`'s (its names are re-exported here).
 
 Crash safety
     Every change rewrites the object's whole file at once: a temp file ``.<file>.<random>.tmp`` in the same
@@ -44,268 +33,64 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import io
-import json
 import logging
-import math
 import os
 import tempfile
 import threading
 import time
 import unicodedata
-import zipfile
-import zlib
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ocular_skill.config import StoreConfig
+from ocular_skill.storefile import (
+    FORMAT,
+    FORMAT_VERSION,
+    MAX_FILE_NAME_BYTES,
+    MAX_NAME_LENGTH,
+    ORB_BYTES,
+    SHAPE_DIMS,
+    SUFFIX,
+    ObjectModel,
+    StoreFormatError,
+    _check_view,
+    _json_params,
+    encode_model,
+    file_name,
+    read_model,
+    sanitise_name,
+    utc_now,
+)
 from ocular_skill.types import ViewDescriptors
-from ocular_skill.vocabulary import ORB_DESCRIPTOR_BYTES, SHAPE_DESCRIPTOR_BINS
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "MAX_FILE_NAME_BYTES",
+    "MAX_NAME_LENGTH",
+    "ORB_BYTES",
+    "SHAPE_DIMS",
+    "STALE_TEMP_SECONDS",
+    "SUFFIX",
+    "ObjectModel",
+    "ObjectStore",
+    "StoreFormatError",
+    "encode_model",
+    "file_name",
+    "read_model",
+    "sanitise_name",
+    "utc_now",
+]
 
 log = logging.getLogger(__name__)
-
-FORMAT = "ocular_skill.object"
-"""The ``format`` field of every object file's metadata."""
-
-FORMAT_VERSION = 1
-"""The file format this module writes and reads."""
-
-SUFFIX = ".npz"
-MAX_NAME_LENGTH = 100
-"""Longest object name, in characters."""
-
-MAX_FILE_NAME_BYTES = 200
-"""Longest file name (UTF-8 bytes; leaves room for the temp-file affixes under the usual 255-byte limit)."""
 
 STALE_TEMP_SECONDS = 600.0
 """Temp files older than this are taken as left by a crash and removed on load."""
 
-ORB_BYTES = ORB_DESCRIPTOR_BYTES
-SHAPE_DIMS = SHAPE_DESCRIPTOR_BINS
-"""Descriptor length of each 3D descriptor kind."""
-
-_ESCAPED = frozenset('%<>:"|?*')
 _TEMP_SUFFIX = ".tmp"
-
-
-class StoreFormatError(ValueError):
-    """A file in the store directory is not a readable object file of this format (the reason says why)."""
-
-
-# -- names ---------------------------------------------------------------------------------------------------
-def sanitise_name(name: str) -> str:
-    """The canonical (NFC-normalised) form of an object name; ``ValueError`` naming it if it cannot be one.
-
-    Rejected: non-strings, empty names, leading/trailing whitespace, ``/`` or ``\\``, ``.``/``..`` and any
-    leading dot (hidden files, and the temp-file namespace), control/format characters (NUL, newlines, bidi
-    overrides, ...), more than :data:`MAX_NAME_LENGTH` characters, or a file name over
-    :data:`MAX_FILE_NAME_BYTES` bytes.
-    """
-    if not isinstance(name, str):
-        raise ValueError(f"object name must be a string, got {type(name).__name__} {name!r}")
-    canonical = unicodedata.normalize("NFC", name)
-    if not canonical:
-        raise ValueError("object name must not be empty")
-    if canonical != canonical.strip():
-        raise ValueError(f"object name {name!r} must not start or end with whitespace")
-    if "/" in canonical or "\\" in canonical or (os.altsep and os.altsep in canonical):
-        raise ValueError(f"object name {name!r} must not contain a path separator ('/' or '\\')")
-    if canonical.startswith("."):
-        raise ValueError(f"object name {name!r} must not start with '.' (no '.', '..' or hidden files)")
-    bad = [c for c in canonical if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Zl", "Zp")]
-    if bad:
-        raise ValueError(f"object name {name!r} must not contain control characters (found {bad[0]!r})")
-    if len(canonical) > MAX_NAME_LENGTH:
-        raise ValueError(f"object name {name!r} is {len(canonical)} characters long, at most {MAX_NAME_LENGTH}")
-    if len(_escape(canonical).encode("utf-8")) + len(SUFFIX) > MAX_FILE_NAME_BYTES:
-        raise ValueError(f"object name {name!r} makes a file name over {MAX_FILE_NAME_BYTES} bytes")
-    return canonical
-
-
-def _escape(name: str) -> str:
-    return "".join("".join(f"%{b:02X}" for b in c.encode("utf-8")) if c in _ESCAPED else c for c in name)
-
-
-def file_name(name: str) -> str:
-    """The file name an object is stored under (see the module doc); ``ValueError`` for an invalid name."""
-    return _escape(sanitise_name(name)) + SUFFIX
-
-
-def utc_now() -> str:
-    """The current UTC time as ISO-8601 with seconds (``2024-05-01T12:00:00+00:00``), for created/updated."""
-    return datetime.now(UTC).isoformat(timespec="seconds")
-
-
-# -- the model -----------------------------------------------------------------------------------------------
-@dataclass
-class ObjectModel:
-    """One learned object: its views' descriptors and the parameters they were computed with.
-
-    ``created``/``updated`` are ISO-8601 UTC strings (empty until the store first writes the object);
-    ``params`` is JSON (e.g. the relevant config sections as dicts), so tuples come back as lists. Treat a
-    model from the store as read-only: change objects through :class:`ObjectStore`, which replaces the model.
-    """
-
-    name: str
-    created: str = ""
-    updated: str = ""
-    views: list[ViewDescriptors] = field(default_factory=list)
-    params: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_views(self) -> int:
-        return len(self.views)
-
-    @property
-    def mean_keypoints(self) -> float:
-        """Mean ORB keypoints per view (0.0 without views): how textured the object is, for adaptive weights."""
-        if not self.views:
-            return 0.0
-        return float(np.mean([v.n_keypoints for v in self.views]))
-
-
-def _check_view(view: Any, where: str) -> None:
-    """Raise ``ValueError`` (naming ``where``) unless ``view`` is a well-formed :class:`ViewDescriptors`."""
-    if not isinstance(view, ViewDescriptors):
-        raise ValueError(f"{where}: expected ViewDescriptors, got {type(view).__name__}")
-    orb, colour, shape = view.orb, view.colour, view.shape
-    if not isinstance(orb, np.ndarray) or orb.dtype != np.uint8 or orb.ndim != 2 or orb.shape[1] != ORB_BYTES:
-        raise ValueError(f"{where}: orb must be an Nx{ORB_BYTES} uint8 array, got {_describe(orb)}")
-    if not isinstance(colour, np.ndarray) or colour.ndim != 1 or not np.issubdtype(colour.dtype, np.floating):
-        raise ValueError(f"{where}: colour must be a 1-D float array, got {_describe(colour)}")
-    if not isinstance(shape, np.ndarray) or shape.ndim != 2 or not np.issubdtype(shape.dtype, np.floating):
-        raise ValueError(f"{where}: shape must be an MxD float array, got {_describe(shape)}")
-    if view.shape_kind not in SHAPE_DIMS:
-        raise ValueError(f"{where}: shape_kind must be one of {sorted(SHAPE_DIMS)}, got {view.shape_kind!r}")
-    if shape.shape[0] and shape.shape[1] != SHAPE_DIMS[view.shape_kind]:
-        raise ValueError(f"{where}: {view.shape_kind} descriptors have {SHAPE_DIMS[view.shape_kind]} values, "
-                         f"shape is {shape.shape}")
-    if not (np.all(np.isfinite(colour)) and np.all(np.isfinite(shape))):
-        raise ValueError(f"{where}: colour and shape descriptors must be finite (found NaN or inf)")
-    if isinstance(view.n_points, bool) or not isinstance(view.n_points, int | np.integer) or view.n_points < 0:
-        raise ValueError(f"{where}: n_points must be an integer >= 0, got {view.n_points!r}")
-    if isinstance(view.stamp, bool) or not isinstance(view.stamp, float | int | np.number) \
-            or not math.isfinite(float(view.stamp)):
-        raise ValueError(f"{where}: stamp must be a finite number, got {view.stamp!r}")
-
-
-def _describe(a: Any) -> str:
-    return f"{a.dtype} array of shape {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
-
-
-def _json_params(params: Any, where: str) -> dict[str, Any]:
-    """``params`` as it will read back from JSON (tuples become lists); ``ValueError`` if not JSON."""
-    if not isinstance(params, dict):
-        raise ValueError(f"{where}: params must be a dict, got {type(params).__name__}")
-    try:
-        return json.loads(json.dumps(params, allow_nan=False))
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: params must be JSON-serialisable (no NaN): {exc}") from None
-
-
-# -- encoding ------------------------------------------------------------------------------------------------
-def encode_model(model: ObjectModel) -> bytes:
-    """The ``.npz`` bytes of ``model`` (validated first, so a bad model never reaches the disk)."""
-    name = sanitise_name(model.name)
-    meta: dict[str, Any] = {
-        "format": FORMAT,
-        "name": name,
-        "created": model.created,
-        "updated": model.updated,
-        "params": _json_params(model.params, f"object '{name}'"),
-        "views": [],
-    }
-    arrays: dict[str, np.ndarray] = {"format_version": np.array(FORMAT_VERSION, dtype=np.int64)}
-    for i, view in enumerate(model.views):
-        _check_view(view, f"object '{name}' view {i}")
-        meta["views"].append({"shape_kind": view.shape_kind, "n_points": int(view.n_points),
-                              "stamp": float(view.stamp)})
-        arrays[f"orb_{i}"] = view.orb
-        arrays[f"colour_{i}"] = view.colour
-        arrays[f"shape_{i}"] = view.shape
-    arrays["meta"] = np.frombuffer(json.dumps(meta, allow_nan=False).encode("utf-8"), dtype=np.uint8)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: a key could be allow_pickle
-    return buf.getvalue()
-
-
-def read_model(path: str | Path) -> ObjectModel:
-    """Read one object file; :class:`StoreFormatError` (or ``OSError``) saying why it is not a valid one.
-
-    Also checks that the stored name is the one the file name says (a renamed or copied file is refused).
-    """
-    path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            magic = f.read(4)
-            if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # zip signatures (a file, an empty archive)
-                raise StoreFormatError("not an .npz archive (no zip signature)" if magic else "empty file")
-            f.seek(0)
-            archive = np.load(f, allow_pickle=False)
-            if not isinstance(archive, np.lib.npyio.NpzFile):
-                raise StoreFormatError("not an .npz archive")
-            with archive:
-                arrays = {key: archive[key] for key in archive.files}
-    except StoreFormatError:
-        raise
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error) as exc:
-        raise StoreFormatError(f"unreadable .npz ({type(exc).__name__}: {exc})") from None
-    return _decode(arrays, path)
-
-
-def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
-    if "format_version" not in arrays:
-        raise StoreFormatError("not an ocular_skill object file (no 'format_version' array)")
-    fv = arrays["format_version"]
-    if fv.shape != () or not np.issubdtype(fv.dtype, np.integer):
-        raise StoreFormatError(f"'format_version' must be a 0-d integer, got {_describe(fv)}")
-    if int(fv) != FORMAT_VERSION:
-        raise StoreFormatError(f"format version {int(fv)}; this ocular_skill reads version {FORMAT_VERSION}")
-    raw = arrays.get("meta")
-    if raw is None or raw.dtype != np.uint8 or raw.ndim != 1:
-        raise StoreFormatError("missing or malformed 'meta' array (UTF-8 JSON bytes expected)")
-    try:
-        meta = json.loads(raw.tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise StoreFormatError(f"'meta' is not UTF-8 JSON: {exc}") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise StoreFormatError(f"'meta' is not {FORMAT} metadata")
-    for key, kind in (("name", str), ("created", str), ("updated", str), ("params", dict), ("views", list)):
-        if not isinstance(meta.get(key), kind):
-            raise StoreFormatError(f"metadata field '{key}' missing or not a {kind.__name__}")
-    try:
-        expected_file = file_name(meta["name"])
-    except ValueError as exc:
-        raise StoreFormatError(f"stored name is invalid: {exc}") from None
-    actual_file = unicodedata.normalize("NFC", path.name)
-    if expected_file != actual_file:
-        raise StoreFormatError(f"stored name {meta['name']!r} belongs in {expected_file!r}, not {actual_file!r}")
-    n = len(meta["views"])
-    wanted = {"format_version", "meta"} | {f"{cue}_{i}" for i in range(n) for cue in ("orb", "colour", "shape")}
-    missing, extra = sorted(wanted - set(arrays)), sorted(set(arrays) - wanted)
-    if missing:
-        raise StoreFormatError(f"missing arrays {', '.join(missing)} for {n} views")
-    if extra:
-        raise StoreFormatError(f"unexpected arrays {', '.join(extra)}")
-    views = []
-    for i, vm in enumerate(meta["views"]):
-        if not isinstance(vm, dict) or not {"shape_kind", "n_points", "stamp"} <= set(vm):
-            raise StoreFormatError(f"view {i} metadata must have shape_kind, n_points and stamp")
-        view = ViewDescriptors(orb=arrays[f"orb_{i}"], colour=arrays[f"colour_{i}"], shape=arrays[f"shape_{i}"],
-                               shape_kind=vm["shape_kind"], n_points=vm["n_points"], stamp=vm["stamp"])
-        try:
-            _check_view(view, f"view {i}")
-        except ValueError as exc:
-            raise StoreFormatError(str(exc)) from None
-        view.stamp = float(view.stamp)
-        views.append(view)
-    return ObjectModel(name=meta["name"], created=meta["created"], updated=meta["updated"], views=views,
-                       params=meta["params"])
 
 
 # -- writing -------------------------------------------------------------------------------------------------
