@@ -40,7 +40,8 @@ def apply_sets(cfg: OcularConfig, sets: typing.Sequence[str]) -> OcularConfig:
             raise UserError(f"--set {item}: expected SECTION.KEY=VALUE with a known key")
         try:
             value = coerce(yaml.safe_load(raw), typing.get_type_hints(type(sec))[name], key)
-            cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sec, **{name: value})})
+            new_sec = dataclasses.replace(typing.cast(typing.Any, sec), **{name: value})  # a config section instance
+            cfg = dataclasses.replace(cfg, **{section: new_sec})
         except (YamlError, ValueError, yaml.YAMLError) as exc:
             raise UserError(f"--set {item}: {exc}") from None
     return cfg

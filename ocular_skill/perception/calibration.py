@@ -41,7 +41,7 @@ import dataclasses
 import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -54,6 +54,7 @@ GRID_STEP = 0.1
 
 
 class _Model(Protocol):
+    __dataclass_fields__: ClassVar[dict[str, Any]]  # a dataclass (dataclasses.replace copies it)
     name: str
     views: list[Any]
 
@@ -247,7 +248,7 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
     """Weights and thresholds from held-out views (module doc); :meth:`Calibration.empty` when there are none."""
     if not held:
         return Calibration.empty()
-    cues = [c for c in CUES if any(c in h.scores for h in held)]
+    cues: list[str] = [c for c in CUES if any(c in h.scores for h in held)]
     accuracy = {c: _rating([h for h in held if c in h.scores], {c: 1.0})[0] for c in cues}
     chance = 1.0 / max(2, len({h.object for h in held}))
     reliable = np.array([max(0.0, (accuracy[c] - chance) / (1.0 - chance)) for c in cues])

@@ -77,7 +77,9 @@ def foreground_mask(crop: np.ndarray, method: Method = "grabcut") -> np.ndarray 
     init[:, :b] = init[:, -b:] = cv2.GC_BGD
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(cv2.cvtColor(crop, cv2.COLOR_RGB2BGR), init, None, bgd, fgd, ITERATIONS, cv2.GC_INIT_WITH_MASK)
+        # the cv2 stubs want a rect; with GC_INIT_WITH_MASK OpenCV ignores it and takes None
+        cv2.grabCut(cv2.cvtColor(crop, cv2.COLOR_RGB2BGR), init, None, bgd, fgd,  # type: ignore[call-overload]
+                    ITERATIONS, cv2.GC_INIT_WITH_MASK)
     except cv2.error:  # degenerate colour models (a flat crop): keep the prior
         return np.where(fallback, 255, 0).astype(np.uint8)
     mask = np.isin(init, (cv2.GC_FGD, cv2.GC_PR_FGD)) & ~hand

@@ -63,8 +63,9 @@ from __future__ import annotations
 import math
 import numbers
 from collections import Counter, deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 from ocular_skill.config import MatchingConfig, VoteConfig
 from ocular_skill.perception.calibration import Calibration
@@ -302,7 +303,7 @@ class Vote:
     def _acceptance(
         self,
         obj: str,
-        active: list[str],
+        active: Sequence[str],
         texture: Mapping[str, float] | None,
         calibration: Calibration | None,
         calibrated: Mapping[str, float] | None,
@@ -323,7 +324,7 @@ class Vote:
 def _check_scores(cue: str, scores: Mapping[str, float] | object) -> dict[str, float]:
     """A prediction's scores as object -> finite float in [0, 1] (pairs or a mapping)."""
     try:
-        items = dict(scores).items()  # type: ignore[call-overload]
+        items = dict(cast(Any, scores)).items()  # any mapping or pairs: checked below
     except (TypeError, ValueError):
         raise ValueError(f"vote: {cue} scores must map object name -> score, got {type(scores).__name__}") from None
     out: dict[str, float] = {}
