@@ -63,8 +63,9 @@ training set and returns too few neighbours on tiny sets, while brute force on s
 MATCHERS = ("ivf", "bruteforce", "flann_lsh")
 """``matching.orb_matcher`` values (module docstring)."""
 
-_IVF_MIN_DESCRIPTORS = 512
-"""Below this many stored descriptors the "ivf" backend searches exactly (brute force is then under a millisecond)."""
+_IVF_MIN_DESCRIPTORS = 6144
+"""Below this many stored descriptors the "ivf" backend searches exactly: a few milliseconds at most, and the exact
+answer (on LM-O with 5 views per object, 5 165 descriptors, the inverted file ranked 0.530 top-1 against 0.544)."""
 
 _LEAF_SIZE = 48
 """Stored descriptors per vocabulary leaf the automatic vocabulary size aims at."""
