@@ -42,7 +42,7 @@ def _orb(cfg: OrbConfig) -> cv2.ORB:
         cache = _ORB_CACHE.detectors = {}
     orb = cache.get(cfg)
     if orb is None:
-        orb = cv2.ORB_create(
+        orb = cv2.ORB_create(  # type: ignore[attr-defined]  # the cv2 stubs have only cv2.ORB.create
             nfeatures=cfg.nfeatures,
             scaleFactor=cfg.scale_factor,
             nlevels=cfg.nlevels,

@@ -121,10 +121,11 @@ def neighbourhoods(
     q = _check_indices(indices, p.shape[0])
     if q.size == 0:
         return np.zeros((0, 0), np.int64), np.zeros(0, np.int64)
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(p))
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(p))  # type: ignore[call-overload]  # open3d stubs
     if not nns.hybrid_index(float(radius)):
         raise RuntimeError("Open3D could not build the hybrid neighbour index")
-    idx, _, counts = nns.hybrid_search(o3d.core.Tensor(p[q]), float(radius), int(max_nn))
+    # the open3d stubs make Tensor's dtype and device required; both default (from the array, the CPU)
+    idx, _, counts = nns.hybrid_search(o3d.core.Tensor(p[q]), float(radius), int(max_nn))  # type: ignore[call-overload]
     idx, counts = idx.numpy().astype(np.int64), counts.numpy().astype(np.int64)
     k = int(counts.max())
     return idx[:, :k], counts
@@ -364,7 +365,7 @@ def fpfh(points: np.ndarray, normals: np.ndarray, radius: float, max_nn: int) ->
     _check_positive(radius=radius, max_nn=max_nn)
     if p.shape[0] == 0:
         return np.zeros((0, FPFH_BINS), dtype=np.float32)
-    feat = o3d.pipelines.registration.compute_fpfh_feature(
+    feat = o3d.pipelines.registration.compute_fpfh_feature(  # type: ignore[call-arg]  # stubs: indices is optional
         _o3d_cloud(p, nr), o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn))
     )
     return np.asarray(feat.data, dtype=np.float32).T.copy()

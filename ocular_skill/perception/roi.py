@@ -39,6 +39,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any, cast, overload
 
 import cv2
 import numpy as np
@@ -105,7 +106,7 @@ def _vec3(value: object, name: str) -> np.ndarray:
     except (TypeError, ValueError) as err:
         raise ValueError(f"{name} must be 3 numbers (x, y, z in metres), got {value!r}") from err
     if a.shape != (3,):
-        raise ValueError(f"{name} must be 3 numbers (x, y, z in metres), got shape {np.shape(value)}")
+        raise ValueError(f"{name} must be 3 numbers (x, y, z in metres), got shape {np.shape(cast(Any, value))}")
     return a
 
 
@@ -148,6 +149,12 @@ def project_box(intrinsics: CameraIntrinsics, box_min: np.ndarray, box_max: np.n
     return (x0, y0, x1, y1)
 
 
+@overload
+def voxel_downsample(points: np.ndarray, voxel_size: float, colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def voxel_downsample(
+    points: np.ndarray, voxel_size: float, colors: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None]: ...
 def voxel_downsample(
     points: np.ndarray, voxel_size: float, colors: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray | None]:
