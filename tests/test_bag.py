@@ -27,7 +27,7 @@ from ocular_skill.messages.pairing import (
     SKIP_SIZE_MISMATCH,
 )
 from ocular_skill.messages.skeletons import CONFIDENCE_TEXT
-from ocular_skill.perception.skeleton import K4ABT_JOINTS, REP155_LINKS, parse_tf_joint_frame
+from ocular_skill.perception.skeleton_formats import K4ABT_JOINTS, REP155_LINKS, parse_tf_joint_frame
 from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
 

@@ -7,16 +7,18 @@ import pytest
 
 from ocular_skill.evaluation.datasets.utkinect import frame_index, read_action_labels, read_utkinect, sequence_name
 from ocular_skill.perception.skeleton import (
-    K4ABT_JOINTS,
-    KINECT_V1_JOINTS,
     from_k4abt,
     from_kinect_v1,
     from_nite,
     from_tf_frames,
     hand_for_side,
+    select_hand,
+)
+from ocular_skill.perception.skeleton_formats import (
+    K4ABT_JOINTS,
+    KINECT_V1_JOINTS,
     k4abt_confidence,
     parse_tf_joint_frame,
-    select_hand,
     tf_user_id,
 )
 from ocular_skill.types import Skeleton

@@ -72,7 +72,7 @@ from ocular_skill.messages.pairing import (
 from ocular_skill.messages.skeletons import CONFIDENCE_TEXT, Person, transforms
 from ocular_skill.messages.stamps import fmt_ns, header_ns
 from ocular_skill.messages.truth import truth_from_json
-from ocular_skill.perception.skeleton import K4ABT_INDEX, REP155_LINKS
+from ocular_skill.perception.skeleton_formats import K4ABT_INDEX, REP155_LINKS
 from ocular_skill.session import SessionFrame, Truth
 from ocular_skill.vocabulary import closest
 
@@ -104,7 +104,7 @@ log = logging.getLogger(__name__)
 
 
 def k4abt_index() -> dict[str, int]:
-    """Canonical joint -> K4ABT index (a copy of :data:`~ocular_skill.perception.skeleton.K4ABT_INDEX`)."""
+    """Canonical joint -> K4ABT index (a copy of :data:`~ocular_skill.perception.skeleton_formats.K4ABT_INDEX`)."""
     return dict(K4ABT_INDEX)
 
 

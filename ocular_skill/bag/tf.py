@@ -1,7 +1,7 @@
 """TF in a recorded bag: a buffer of every transform, and skeleton samples from joint frames composed over it.
 
 Joint frames are named the openni_tracker way (``left_hand_1``) or the ROS4HRI / REP-155 way (``l_wrist_<id>``)
-(see :func:`~ocular_skill.perception.skeleton.parse_tf_joint_frame`); chains (REP-155's ``body_<id>`` -> ... ->
+(see :func:`~ocular_skill.perception.skeleton_formats.parse_tf_joint_frame`); chains (REP-155's ``body_<id>`` -> ... ->
 joint) are composed. Each joint is expressed in the colour image's frame when the TF tree connects them (an image
 frame is optical by ``sensor_msgs/Image``'s definition), else in its first ancestor outside the body, whose axes are
 "optical" when its name contains ``optical`` and REP-103 body axes (x forward, y left, z up; openni_tracker's
@@ -22,7 +22,8 @@ import numpy as np
 
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.skeletons import Person, Transform, select_person
-from ocular_skill.perception.skeleton import from_tf_frames, parse_tf_joint_frame
+from ocular_skill.perception.skeleton import from_tf_frames
+from ocular_skill.perception.skeleton_formats import parse_tf_joint_frame
 from ocular_skill.types import Skeleton
 
 Axes = Literal["optical", "ros_body"]

@@ -3,7 +3,7 @@
 MarkerArray, the Azure Kinect ROS driver's convention (microsoft/Azure_Kinect_ROS_Driver, ``src/k4a_ros_device.cpp``:
 ``getBodyMarker`` and ``bodyPublisherThread``): every tracked body of one body frame in ONE MarkerArray, one
 ``SPHERE`` marker per joint with ``id = body.id * 100 + joint`` (joint = ``k4abt_joint_id_t`` index,
-:data:`~ocular_skill.perception.skeleton.K4ABT_JOINTS`), ``pose.position`` = k4abt position / 1000 (metres, not
+:data:`~ocular_skill.perception.skeleton_formats.K4ABT_JOINTS`), ``pose.position`` = k4abt position / 1000 (metres, not
 rotated), ``header.frame_id`` = ``<tf_prefix>depth_camera_link``, ``header.stamp`` = the body frame's capture time,
 ``lifetime`` 0.25 s; an empty array when nobody is tracked. The markers carry NO confidence, so joints read as 1.0.
 This project's writer adds one extension the driver never emits: ``text = "confidence=<0..1>"`` when a joint's
@@ -11,8 +11,8 @@ confidence is known (rviz ignores ``text`` on spheres); the reader honours it. M
 action other than ADD are ignored.
 
 TF (``tf2_msgs/TFMessage``): :func:`transforms` lists its transforms; joint frames are named the openni_tracker or
-the REP-155 way (:func:`~ocular_skill.perception.skeleton.parse_tf_joint_frame`); composing chains over time is the
-bag reader's (:mod:`ocular_skill.bag.tf`). :func:`tf_message` writes joints as frames of the camera frame.
+the REP-155 way (:func:`~ocular_skill.perception.skeleton_formats.parse_tf_joint_frame`); composing chains over time is
+the bag reader's (:mod:`ocular_skill.bag.tf`). :func:`tf_message` writes joints as frames of the camera frame.
 
 When a body frame has several people, :func:`select_person` keeps the closest (smallest median joint depth, then the
 lowest id): the person interacting with the robot stands nearest to it.
@@ -30,13 +30,8 @@ import numpy as np
 from ocular_skill.messages.factory import header
 from ocular_skill.messages.names import MARKER_ARRAY, TF_MESSAGE, MessageError, MessageFactory
 from ocular_skill.messages.stamps import header_ns
-from ocular_skill.perception.skeleton import (
-    K4ABT_INDEX,
-    K4ABT_JOINTS,
-    REP155_LINKS,
-    from_k4abt,
-    median_joint_depth,
-)
+from ocular_skill.perception.skeleton import from_k4abt, median_joint_depth
+from ocular_skill.perception.skeleton_formats import K4ABT_INDEX, K4ABT_JOINTS, REP155_LINKS
 from ocular_skill.types import JOINTS, Skeleton
 
 CONFIDENCE_TEXT = "confidence="

@@ -6,8 +6,8 @@ What goes in (all read from ``shared_data_root``, nothing is copied into the rep
   use), the rows inside the labelled interval of ``action`` (default ``push``: an arm stretched forward) plus
   ``pad_s`` either side, converted to the canonical optical frame by
   :func:`~ocular_skill.evaluation.datasets.utkinect.read_utkinect` and written as Azure Kinect K4ABT MarkerArrays
-  (canonical
-  joints at their K4ABT indices, :data:`~ocular_skill.perception.skeleton.K4ABT_INDEX`) or TF (``skeleton_format``).
+  (canonical joints at their K4ABT indices,
+  :data:`~ocular_skill.perception.skeleton_formats.K4ABT_INDEX`) or TF (``skeleton_format``).
   UTKinect's frame indices count its 30 fps RGB stream, so each skeleton row is stamped with the 30 Hz frame it
   belongs to (``index / 30`` s, UTKinect's own clock) and written only there: the ~8-15 Hz skeleton stays at its
   real rate and the reader's nearest-earlier rule gives the frames in between the latest row.

@@ -1,7 +1,8 @@
 """Reader for the UTKinect-Action3D skeletons in ``shared/data/utkinect`` (Xia, Chen & Aggarwal, CVPRW 2012).
 
 ``joints_sXX_eYY.txt``: one row per skeleton, ``<frame index> x1 y1 z1 ... x20 y20 z20``: 20 Kinect SDK v1 joints
-(:data:`~ocular_skill.perception.skeleton.KINECT_V1_JOINTS` order) in metres, skeleton space (y up). Frame indices count
+(:data:`~ocular_skill.perception.skeleton_formats.KINECT_V1_JOINTS` order) in metres, skeleton space (y up).
+Frame indices count
 the 30 fps RGB stream; skeleton rows come every 2-6 indices (~8-15 Hz effective) and an index sometimes appears twice in
 a row. The two rows of a repeated index are different skeleton samples (they differ by 3-10 cm in the median, up to 1.4
 m), both stamped with the RGB frame that was current when they arrived.
@@ -20,7 +21,8 @@ from typing import Literal
 
 import numpy as np
 
-from ocular_skill.perception.skeleton import KINECT_V1_JOINTS, from_kinect_v1
+from ocular_skill.perception.skeleton import from_kinect_v1
+from ocular_skill.perception.skeleton_formats import KINECT_V1_JOINTS
 from ocular_skill.types import Skeleton
 
 UTKINECT_INDEX_RATE_HZ = 30.0
