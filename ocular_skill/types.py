@@ -184,7 +184,7 @@ class Ranking:
         return self.scores[0][1] if self.scores else 0.0
 
 
-def decide_ranking(cue: str, names: Sequence[str], scores: Sequence[float], min_score: float,
+def decide_ranking(cue: str, names: Sequence[str], scores: Sequence[float] | np.ndarray, min_score: float,
                    min_margin: float) -> Ranking:
     """Every object ranked by score (best first, ties by name); the label is :data:`UNKNOWN` unless the best is
     clear: above zero, at least ``min_score``, strictly ahead of the second and by ``min_margin`` x best.

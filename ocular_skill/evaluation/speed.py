@@ -542,7 +542,7 @@ def run_speed(objects: Sequence[int], views: int = 10, *, frames: int | None = N
             say(f"  done in {time.monotonic() - t0:.0f} s")
         for n in objects:
             say(f"running the session with {n} objects x {views} views ({timer} time) ...")
-            kwargs = {"objects": n, "views": views, "frames": frames, "seed": seed, "timer": timer,
+            kwargs: dict[str, Any] = {"objects": n, "views": views, "frames": frames, "seed": seed, "timer": timer,
                       "config": config, "pool": pool}
             if isolate:
                 with multiprocessing.get_context("spawn").Pool(1) as workers:

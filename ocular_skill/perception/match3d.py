@@ -169,7 +169,7 @@ class _Segment:
         self.kd = None
         if checks > 0 and len(self.raw) >= _KD_MIN_ROWS:
             cv2.setRNGSeed(0)  # FLANN draws its split dimensions from OpenCV's RNG: the same forest every build
-            self.kd = cv2.flann_Index(self.fast, {"algorithm": 1, "trees": _KD_TREES})
+            self.kd = cv2.flann_Index(self.fast, {"algorithm": 1, "trees": _KD_TREES})  # type: ignore[attr-defined]  # not in the cv2 stubs
 
     def __len__(self) -> int:
         return len(self.raw)
@@ -237,7 +237,7 @@ class ShapeIndex:
             old = dict(zip(previous.objects, previous._entries, strict=True))
         names: list[str] = []
         entries: list[_Entry] = []
-        dim: int | None = previous.dim if old else None
+        dim: int | None = previous.dim if old and previous is not None else None  # old is empty without previous
         for name, descs in views.items():
             if isinstance(descs, np.ndarray):
                 raise ValueError(f"ShapeIndex: views of '{name}' must be a sequence of per-view arrays, not one array")
@@ -257,6 +257,7 @@ class ShapeIndex:
             raise ValueError(f"ShapeIndex: object names must be unique, got {names}")
         chi2, checks = cfg.shape_metric == "chi2", cfg.shape_checks
         with_rows = [(n, e) for n, e in zip(names, entries, strict=True) if e.rows]
+        dead: frozenset[str]
         base, dead = None, frozenset()
         if old and previous is not None and previous._base is not None:
             current = dict(with_rows)

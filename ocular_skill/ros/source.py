@@ -30,7 +30,7 @@ from visualization_msgs.msg import MarkerArray
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.pairing import FrameSync, SyncedFrame
+from ocular_skill.messages.pairing import FrameSync, ImageKind, SyncedFrame
 from ocular_skill.messages.stamps import header_ns
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
@@ -215,7 +215,7 @@ class RosFrameSource:
             stamp = None
         self.stats[kind].receive(stamp, self._now())
 
-    def _on_image(self, kind: str, msg: Image) -> None:
+    def _on_image(self, kind: ImageKind, msg: Image) -> None:
         with self._lock:
             self._receive(kind, msg)
             try:
