@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import OcularConfig, SkeletonConfig, load_config
-from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder, count_heads
+from ocular_skill.perception.depth_regions import count_heads
+from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder
 from ocular_skill.sim.body import POSES, ref_joints, static_body, two_link
 from ocular_skill.sim.objects import object_primitive
 from ocular_skill.sim.render import Canvas
