@@ -46,7 +46,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import cv2
 import numpy as np
@@ -142,7 +142,7 @@ class _ObjectMatcher:
         self.train = train
         self.flann: cv2.FlannBasedMatcher | None = None
         if cfg.orb_matcher == "flann_lsh" and len(train) >= _LSH_MIN_TRAIN:
-            params = {
+            params: dict[str, bool | int | float | str] = {
                 "algorithm": _FLANN_INDEX_LSH,
                 "table_number": cfg.lsh_table_number,
                 "key_size": cfg.lsh_key_size,
@@ -318,7 +318,8 @@ class Vocabulary:
         ``coarse_probes`` nearest coarse words (p = ``probes``, fewer when fewer leaves exist)."""
         c1, c2 = self.fine.shape[:2]
         p1 = min(coarse_probes, c1)
-        _, j = cv2.batchDistance(query, self.coarse, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=p1)
+        _, nearest = cv2.batchDistance(query, self.coarse, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=p1)
+        j = cast(np.ndarray, nearest)  # (N, p1) int32 indices of the nearest coarse words
         fine64 = self.fine.view(np.uint64)  # (C1, C2, 4)
         x = np.take(fine64, j, axis=0) ^ np.ascontiguousarray(query).view(np.uint64)[:, None, None, :]
         d = _hamming_rows(np.bitwise_count(x)).astype(np.int32)  # (N, p1, C2)
@@ -490,10 +491,13 @@ class OrbIndex:
             if _needs_training(vocabulary, total, cfg.orb_words):
                 vocabulary = Vocabulary.train(np.concatenate([e.train for e in entries]),
                                               _n_leaves(total, cfg.orb_words))
+            if vocabulary is None:  # _needs_training is True without one
+                raise RuntimeError("ORB index: no vocabulary after training")
             entries = [e if e.vocabulary is vocabulary else
                        dataclasses.replace(e, vocabulary=vocabulary, leaves=vocabulary.assign(e.train))
                        for e in entries]
-            ivf = _InvertedFile(vocabulary, [e.train for e in entries], [e.leaves for e in entries])
+            leaves = cast(list[np.ndarray], [e.leaves for e in entries])  # each has leaves under this vocabulary
+            ivf = _InvertedFile(vocabulary, [e.train for e in entries], leaves)
         return cls(tuple(names), cfg, counts, backend, tuple(entries), ivf, [None] * len(entries))
 
     @property
