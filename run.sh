@@ -63,6 +63,7 @@ case "$job" in
   demo) exec .venv/bin/ocular demo "$@" ;;
   ocular) exec .venv/bin/ocular "$@" ;;
   test)
-    .venv/bin/ruff check ocular_skill tests benchmarks scripts
+    .venv/bin/ruff check ocular_skill tests benchmarks scripts launch
+    .venv/bin/mypy   # configuration in pyproject.toml: the whole ocular_skill package
     exec .venv/bin/python -m pytest -q "$@" ;;
 esac

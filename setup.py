@@ -41,7 +41,7 @@ setup(
             "ros-jazzy-diagnostic-msgs",
             "ros-jazzy-std-srvs",
         ],
-        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100", "mypy>=1.10"],
+        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100", "mypy>=1.10", "types-PyYAML"],
     },
     zip_safe=True,
     maintainer="ocular_skill developers",
