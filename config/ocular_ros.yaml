@@ -37,7 +37,7 @@
       min_neighbours: 5  # points with fewer neighbours (itself included) in feature_radius get no descriptor
       max_descriptors: 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
       rate_hz: 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
-      interleave: true  # recognising: 2D descriptors skip the ticks 3D runs on (no tick does both; 15 Hz each)
+      interleave: false  # recognising: 2D skips the ticks 3D runs on (p95 19.5 -> 14.0 ms, demo F1 0.979 -> 0.966)
     matching:  # Per-frame matching of each cue against every learned view.
       orb_matcher: "ivf"  # ivf: inverted file of all views; bruteforce: exact
       orb_probes: 8  # ivf: vocabulary leaves searched per query descriptor (more: closer to exact, slower)

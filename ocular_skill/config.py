@@ -126,7 +126,7 @@ class ShapeConfig:
     min_neighbours: int = 5  # points with fewer neighbours (itself included) in feature_radius get no descriptor
     max_descriptors: int = 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
     rate_hz: float = 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
-    interleave: bool = True  # recognising: 2D descriptors skip the ticks 3D runs on (no tick does both; 15 Hz each)
+    interleave: bool = False  # recognising: 2D skips the ticks 3D runs on (p95 19.5 -> 14.0 ms, demo F1 0.979 -> 0.966)
 
     def __post_init__(self) -> None:
         for name in ("normal_radius", "feature_radius", "rate_hz"):

@@ -8,10 +8,12 @@ captured (a cycle capturing with a view due, or a cycle starting), and 3D descri
 ``features_3d`` is not of that frame). Without a ``gesture`` on the blackboard (a tree without
 :class:`~ocular_skill.behaviours.gesture.Gesture`) they compute every tick, as before.
 
-Interleaving (``config.shape.interleave``, on by default): while recognising, 2D descriptors skip the ticks on
+Interleaving (``config.shape.interleave``, off by default): while recognising, 2D descriptors skip the ticks on
 which the rate-limited 3D descriptors are due (``shape_due``, written by :class:`Descriptors3D`), but never two
 ticks in a row. At 30 Hz with 3D at 15 Hz the two alternate: every cue still gives 15 predictions a second and
-no tick computes both (ORB + matching on one, FPFH + matching on the other).
+no tick computes both (ORB + matching on one, FPFH + matching on the other). Measured with ``ocular bench speed``
+(10 objects x 10 views, one core): tick p95 19.5 -> 14.0 ms, but the fused macro F1 of that session 0.98 -> 0.96
+and ``ocular demo``'s 0.979 -> 0.966 (2D predictions at 15 instead of 30 a second), hence off by default.
 """
 
 from __future__ import annotations
