@@ -12,6 +12,9 @@ import pytest
 from ocular_skill import cli
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation import accuracy as acc
+from ocular_skill.evaluation.accuracy_describe import default_cache
+from ocular_skill.evaluation.accuracy_scoring import score
+from ocular_skill.evaluation.accuracy_splits import make_splits
 from ocular_skill.evaluation.datasets import core50, lmo
 from ocular_skill.evaluation.datasets.manifest import open_dataset, read_generic
 from ocular_skill.evaluation.datasets.samples import clip_box, load_sample
@@ -161,32 +164,32 @@ def test_lmo_dataset_skips_rows_instead_of_aborting(tmp_path) -> None:
 def test_protocol_splits(tmp_path) -> None:
     ds = open_dataset(_generic(tmp_path, views=4, sessions=("s1", "s2"), bad_rows=False))
     usable = dict.fromkeys(range(len(ds.samples)))
-    (same,) = acc.make_splits(ds, usable, "same", 2)
+    (same,) = make_splits(ds, usable, "same", 2)
     assert all(len(v) == 2 for v in same.learn.values()) and len(same.queries) == 4 * (8 - 2)
     assert not set(same.queries) & {i for v in same.learn.values() for i in v}
-    cross = acc.make_splits(ds, usable, "cross", 1)
+    cross = make_splits(ds, usable, "cross", 1)
     assert len(cross) == 2  # two sessions: each learns from one, queries the other
     for split in cross:
         for name, idx in split.learn.items():
             learned_session = ds.samples[idx[0]].session
             assert all(ds.samples[q].session != learned_session for q in split.queries if ds.samples[q].object == name)
-    opened = acc.make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)
+    opened = make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)
     assert len(opened) == 3 and all(len(s.unseen) == 1 and len(s.learn) == 3 for s in opened)
-    assert opened == acc.make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)  # seeded
+    assert opened == make_splits(ds, usable, "open", 2, unseen=1, splits=3, seed=4)  # seeded
     for s in opened:
         (hidden,) = s.unseen
         assert sum(ds.samples[q].object == hidden for q in s.queries) == 8  # every view of the unseen object
     with pytest.raises(ValueError, match="unseen < objects"):
-        acc.make_splits(ds, usable, "open", 2, unseen=4)
+        make_splits(ds, usable, "open", 2, unseen=4)
     with pytest.raises(ValueError, match="protocol"):
-        acc.make_splits(ds, usable, "weird", 2)
+        make_splits(ds, usable, "weird", 2)
 
 
 def test_score_by_hand() -> None:
     true = ["a", "a", "b", "b", UNKNOWN, UNKNOWN]
     pred = ["a", UNKNOWN, "b", "a", UNKNOWN, "b"]
     top1 = ["a", "b", "b", "a", "a", "b"]
-    s = acc.score(true, pred, top1, ["a", "b"])
+    s = score(true, pred, top1, ["a", "b"])
     assert s["labels"] == ["a", "b", UNKNOWN]
     assert s["confusion"] == [[1, 0, 1], [1, 1, 0], [0, 1, 1]]
     # a: tp 1, support 2, predicted 2 -> F1 0.5; b: tp 1, support 2, predicted 2 -> 0.5; unknown: 1, 2, 2 -> 0.5
@@ -262,7 +265,7 @@ def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     lmo_root, core_root = shared_data.path("lmo"), shared_data.path("core50")
     ds = open_dataset(lmo_root)
     assert (ds.kind, len(ds.samples), len(ds.objects), len(ds.skipped)) == ("lmo", 700, 8, 0)
-    report = acc.run_accuracy(ds, OcularConfig(), views=[5], cache=acc.default_cache())
+    report = acc.run_accuracy(ds, OcularConfig(), views=[5], cache=default_cache())
     rows = {r["modality"]: r for r in report.results}
     assert set(rows) == {"orb", "colour", "2d", "fused"}
     assert rows["fused"]["top1"] >= 0.9 and rows["fused"]["macro_f1"] >= rows["colour"]["macro_f1"]

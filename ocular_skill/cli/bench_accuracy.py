@@ -48,7 +48,7 @@ def apply_sets(cfg: OcularConfig, sets: typing.Sequence[str]) -> OcularConfig:
 
 
 def register_accuracy(sub: argparse._SubParsersAction) -> None:
-    from ocular_skill.evaluation.accuracy import PROTOCOLS
+    from ocular_skill.evaluation.accuracy_splits import PROTOCOLS
     from ocular_skill.perception.foreground import METHODS
 
     p = sub.add_parser(
@@ -83,7 +83,9 @@ def register_accuracy(sub: argparse._SubParsersAction) -> None:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    from ocular_skill.evaluation.accuracy import default_cache, format_report, run_accuracy, write_plots
+    from ocular_skill.evaluation.accuracy import run_accuracy
+    from ocular_skill.evaluation.accuracy_describe import default_cache
+    from ocular_skill.evaluation.accuracy_report import format_report, write_plots
     from ocular_skill.evaluation.datasets.manifest import open_dataset
 
     if args.window < 1:
