@@ -83,7 +83,7 @@ import cv2
 import numpy as np
 
 from ocular_skill.config import MatchingConfig
-from ocular_skill.perception.match2d import NearestPairs
+from ocular_skill.perception.orb_index import NearestPairs
 from ocular_skill.types import Ranking, decide_ranking
 from ocular_skill.vocabulary import FPFH_BINS, PFH_BINS
 

@@ -1,0 +1,246 @@
+"""The binary vocabulary and the inverted file behind the "ivf" ORB search of :mod:`ocular_skill.perception.match2d`.
+
+:class:`Vocabulary` (a two-level binary vocabulary trained by :func:`k_majority`, as DBoW2/FBoW build for ORB) and
+:class:`_InvertedFile` (every learned descriptor of every object filed under its leaf), which answers
+:class:`NearestPairs` for the distinctive score; see the ``match2d`` module docstring for the search and its
+measurements.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple, cast
+
+import cv2
+import numpy as np
+
+from ocular_skill.perception.features2d import ORB_DESCRIPTOR_BYTES
+
+_LEAF_SIZE = 48
+"""Stored descriptors per vocabulary leaf the automatic vocabulary size aims at."""
+
+_MAX_FINE = 64
+"""Fine words per coarse word at most."""
+
+_MAX_COARSE = 256
+"""Coarse words at most."""
+
+_VOCAB_SAMPLE = 16
+"""Training rows per vocabulary leaf (at most)."""
+
+_COARSE_PROBES = 3
+"""Coarse words whose fine words are searched for a query descriptor's leaves."""
+
+_VOCAB_ITERATIONS = 4
+"""k-majority iterations when training a vocabulary."""
+
+_RETRAIN_BUDGET = 3_000_000
+"""Most Hamming distances a vocabulary retraining may cost inside a store refresh (~15 ms on one core)."""
+
+_MAX_CANDIDATES = 1536
+"""Candidates per query descriptor at most: leaves are searched nearest first until this many were compared
+(the first leaf always), which bounds a query's cost when it falls among many near-identical descriptors."""
+
+_FAR = 1 << 20
+"""A distance no Hamming distance reaches (marks "no other object" in the vectorised reductions)."""
+
+
+class NearestPairs(NamedTuple):
+    """What the distinctive score needs per query descriptor, from any search: ``best`` the index (into the
+    index's ``objects``) of the object holding its nearest learned descriptor (-1: none found), ``d_best`` that
+    Hamming distance and ``d_other`` the distance to the nearest descriptor of any *other* object (inf: none
+    found; with one object there is none). float32 distances, inf where missing."""
+
+    best: np.ndarray
+    d_best: np.ndarray
+    d_other: np.ndarray
+
+
+def _no_pairs(n: int) -> NearestPairs:
+    return NearestPairs(np.full(n, -1, np.int64), np.full(n, np.inf, np.float32), np.full(n, np.inf, np.float32))
+
+
+def _nearest_rows(rows: np.ndarray, words: np.ndarray) -> np.ndarray:
+    """Index of the nearest word (Hamming) of every row; (0,) for no rows."""
+    if len(rows) == 0:
+        return np.zeros(0, np.int64)
+    _, idx = cv2.batchDistance(rows, words, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
+    return idx[:, 0].astype(np.int64)
+
+
+def k_majority(rows: np.ndarray, n_words: int, rng: np.random.Generator,
+               iterations: int = _VOCAB_ITERATIONS) -> np.ndarray:
+    """(C, 32) uint8 binary words for ``rows``, C <= ``n_words``: k-majority, the binary k-means of DBoW2/FBoW
+    (assign each row to its nearest word by Hamming distance, then each word's bits become its rows' majority).
+    The initial words are distinct rows drawn with ``rng``; ties of the majority give 0 (deterministic)."""
+    distinct = np.unique(rows, axis=0)
+    if len(distinct) <= n_words:
+        return np.ascontiguousarray(distinct)
+    words = np.ascontiguousarray(distinct[np.sort(rng.choice(len(distinct), n_words, replace=False))])
+    bits = np.unpackbits(rows, axis=1).astype(np.uint16)
+    for _ in range(iterations):
+        owner = _nearest_rows(rows, words)
+        order = np.argsort(owner, kind="stable")
+        counts = np.bincount(owner, minlength=len(words))
+        used = np.flatnonzero(counts)
+        starts = (np.cumsum(counts) - counts)[used]
+        sums = np.add.reduceat(np.take(bits, order, axis=0), starts, axis=0)
+        words[used] = np.packbits(2 * sums > counts[used, None], axis=1)
+    return words
+
+
+def _pow2(x: float, lo: int, hi: int) -> int:
+    return int(min(hi, max(lo, 2 ** round(math.log2(max(x, 1.0))))))
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """A two-level binary vocabulary (a vocabulary tree of depth 2, as DBoW2/FBoW build for ORB): ``coarse``
+    (C1, 32) words, and under each up to C2 ``fine`` words (C1, C2, 32; ``valid`` marks the real ones). A
+    descriptor's leaf is its nearest fine word under its nearest coarse word, numbered ``j * C2 + k``, so filing
+    one costs C1 + C2 distances instead of C1 x C2. ``trained_on``: stored descriptors it was trained for."""
+
+    coarse: np.ndarray
+    fine: np.ndarray
+    valid: np.ndarray
+    trained_on: int
+
+    @property
+    def n_leaves(self) -> int:
+        return int(self.fine.shape[0] * self.fine.shape[1])
+
+    @classmethod
+    def train(cls, desc: np.ndarray, n_leaves: int) -> Vocabulary:
+        """Train on ``desc`` (all stored descriptors; a fixed-seed sample of at most :data:`_VOCAB_SAMPLE` rows
+        per leaf is used) for about ``n_leaves`` leaves (C2 = sqrt, powers of 2)."""
+        rng = np.random.default_rng(0)
+        c2 = _pow2(math.sqrt(n_leaves), 2, _MAX_FINE)
+        c1 = _pow2(n_leaves / c2, 1, _MAX_COARSE)
+        sample = desc
+        if len(desc) > _VOCAB_SAMPLE * c1 * c2:
+            sample = desc[np.sort(rng.choice(len(desc), _VOCAB_SAMPLE * c1 * c2, replace=False))]
+        coarse = k_majority(sample, c1, rng)
+        owner = _nearest_rows(sample, coarse)
+        fine = np.zeros((len(coarse), c2, ORB_DESCRIPTOR_BYTES), np.uint8)
+        valid = np.zeros((len(coarse), c2), bool)
+        for j in range(len(coarse)):
+            words = k_majority(sample[owner == j], c2, rng) if np.any(owner == j) else coarse[j : j + 1]
+            fine[j, : len(words)] = words
+            valid[j, : len(words)] = True
+        return cls(coarse, fine, valid, len(desc))
+
+    def assign(self, rows: np.ndarray) -> np.ndarray:
+        """The leaf of every row (int64)."""
+        j = _nearest_rows(rows, self.coarse)
+        leaf = np.zeros(len(rows), np.int64)
+        c2 = self.fine.shape[1]
+        for w in np.unique(j):
+            sel = np.flatnonzero(j == w)
+            leaf[sel] = w * c2 + _nearest_rows(rows[sel], self.fine[w, self.valid[w]])
+        return leaf
+
+    def probe(self, query: np.ndarray, coarse_probes: int, probes: int) -> np.ndarray:
+        """(N, p) leaves nearest each query descriptor, nearest first: the ``probes`` nearest fine words under its
+        ``coarse_probes`` nearest coarse words (p = ``probes``, fewer when fewer leaves exist)."""
+        c1, c2 = self.fine.shape[:2]
+        p1 = min(coarse_probes, c1)
+        _, nearest = cv2.batchDistance(query, self.coarse, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=p1)
+        j = cast(np.ndarray, nearest)  # (N, p1) int32 indices of the nearest coarse words
+        fine64 = self.fine.view(np.uint64)  # (C1, C2, 4)
+        x = np.take(fine64, j, axis=0) ^ np.ascontiguousarray(query).view(np.uint64)[:, None, None, :]
+        d = _hamming_rows(np.bitwise_count(x)).astype(np.int32)  # (N, p1, C2)
+        d[~np.take(self.valid, j, axis=0)] = _FAR
+        d = d.reshape(len(query), p1 * c2)
+        p = min(probes, int(self.valid.sum()), p1 * c2)
+        slot = np.argpartition(d, p - 1, axis=1)[:, :p] if p < p1 * c2 else np.tile(np.arange(p1 * c2), (len(query), 1))
+        slot = np.take_along_axis(slot, np.argsort(np.take_along_axis(d, slot, axis=1), axis=1), axis=1)
+        return np.take_along_axis(j, slot // c2, axis=1) * c2 + slot % c2
+
+
+def _hamming_rows(bits: np.ndarray) -> np.ndarray:
+    """Sum over the last axis (4 popcounts of 64-bit words, each <= 64) as uint32, without widening first."""
+    v = np.ascontiguousarray(bits).view(np.uint32)[..., 0]
+    s = (v & 0x00FF00FF) + ((v >> 8) & 0x00FF00FF)
+    return (s & 0xFFFF) + (s >> 16)
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(s, s + n)`` for every (s, n), vectorised."""
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.cumsum(lengths) - lengths
+    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lengths)
+
+
+class _InvertedFile:
+    """Every learned descriptor filed under its vocabulary leaf, contiguous per leaf (one array for the store)."""
+
+    def __init__(self, vocabulary: Vocabulary, trains: Sequence[np.ndarray], leaves: Sequence[np.ndarray]) -> None:
+        self.vocabulary = vocabulary
+        desc = np.concatenate(trains) if trains else np.zeros((0, ORB_DESCRIPTOR_BYTES), np.uint8)
+        owner = np.repeat(np.arange(len(trains), dtype=np.uint32), [len(t) for t in trains])
+        n_leaves = vocabulary.n_leaves
+        leaf = np.concatenate(leaves).astype(np.int16 if n_leaves < 2**15 else np.int32) if leaves else \
+            np.zeros(0, np.int16)
+        order = np.argsort(leaf, kind="stable")  # radix sort for int16 leaf ids: linear in the store
+        self.desc64 = np.ascontiguousarray(np.take(desc, order, axis=0)).view(np.uint64)  # (S, 4)
+        self.owner = np.take(owner, order)
+        counts = np.bincount(leaf, minlength=n_leaves).astype(np.int64)
+        self.start = np.cumsum(counts) - counts
+        self.count = counts
+
+    def pairs(self, query: np.ndarray, coarse_probes: int, probes: int) -> NearestPairs:
+        """:class:`NearestPairs` over the descriptors filed under each query descriptor's ``probes`` nearest
+        leaves (nearest first, up to :data:`_MAX_CANDIDATES` candidates): exact Hamming distances to those
+        candidates, no Python loop per descriptor or match."""
+        n = len(query)
+        if n == 0 or len(self.owner) == 0:
+            return _no_pairs(n)
+        lists = self.vocabulary.probe(query, coarse_probes, probes)
+        lengths = self.count[lists]  # (N, p), nearest leaf first
+        before = np.cumsum(lengths, axis=1) - lengths
+        lengths = np.where(before < _MAX_CANDIDATES, lengths, 0)  # leaves beyond the budget are not searched
+        per_query = lengths.sum(axis=1)
+        cand = _ranges(self.start[lists].ravel(), lengths.ravel())
+        if len(cand) == 0:
+            return _no_pairs(n)
+        x = np.repeat(np.ascontiguousarray(query).view(np.uint64), per_query, axis=0)
+        np.bitwise_xor(x, np.take(self.desc64, cand, axis=0), out=x)
+        d = _hamming_rows(np.bitwise_count(x))  # uint32, <= 256
+        own = np.take(self.owner, cand)
+        has = per_query > 0
+        seg = (np.cumsum(per_query) - per_query)[has]
+        key = np.minimum.reduceat((d.astype(np.uint64) << np.uint64(32)) | own, seg)  # nearest, then lowest object
+        out = _no_pairs(n)
+        out.best[has] = (key & np.uint64(0xFFFFFFFF)).astype(np.int64)
+        out.d_best[has] = (key >> np.uint64(32)).astype(np.float32)
+        other = np.where(own != np.repeat(out.best.astype(np.uint32), per_query), d, _FAR)
+        d_other = np.minimum.reduceat(other, seg).astype(np.float32)
+        out.d_other[has] = np.where(d_other >= _FAR, np.inf, d_other)
+        return out
+
+
+def _n_leaves(n_desc: int, configured: int) -> int:
+    """Vocabulary leaves: ``configured`` if > 0, else one per :data:`_LEAF_SIZE` stored descriptors (at least 16):
+    with lists of constant length, a query costs ``probes`` short lists plus C1 + coarse_probes x C2 word
+    distances, which grow as the square root of the store."""
+    return configured if configured > 0 else max(16, n_desc // _LEAF_SIZE)
+
+
+def _needs_training(vocabulary: Vocabulary | None, n_desc: int, configured: int) -> bool:
+    """Train a new vocabulary: none yet, or the store outgrew the one in use (x4 since it was trained) and
+    training costs at most :data:`_RETRAIN_BUDGET` distances (so a refresh inside a tick stays short; a bigger
+    store gets its new vocabulary at the next setup)."""
+    if vocabulary is None:
+        return True
+    if configured > 0 or n_desc < 4 * vocabulary.trained_on:
+        return False
+    leaves = _n_leaves(n_desc, configured)
+    c2 = _pow2(math.sqrt(leaves), 2, _MAX_FINE)
+    c1 = _pow2(leaves / c2, 1, _MAX_COARSE)
+    sample = min(n_desc, _VOCAB_SAMPLE * c1 * c2)
+    cost = sample * (c1 + c2) * _VOCAB_ITERATIONS + n_desc * (c1 + c2)
+    return cost <= _RETRAIN_BUDGET
