@@ -53,7 +53,8 @@ def _register_speed(sub: argparse._SubParsersAction) -> None:
 
 
 def _speed(args: argparse.Namespace) -> int:
-    from ocular_skill.evaluation.speed import format_report, report_json, run_speed
+    from ocular_skill.evaluation.speed import run_speed
+    from ocular_skill.evaluation.speed_report import format_report, report_json
 
     if args.views < 1:
         raise UserError(f"--views must be >= 1, got {args.views}")

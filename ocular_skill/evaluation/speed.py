@@ -34,14 +34,12 @@ What is measured (see :class:`ScaleResult`):
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 import resource
 import shutil
 import statistics
 import tempfile
 import time
-import zlib
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -52,6 +50,8 @@ from typing import Any
 import numpy as np
 
 from ocular_skill.config import OcularConfig
+from ocular_skill.evaluation.speed_store import build_pool
+from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
 
 BUDGET_MS = 1000.0 / 30.0
@@ -69,116 +69,6 @@ STAGES = ("intake", "depth_skeleton", "gesture", "roi_3d", "roi_2d", "orb", "col
 
 MODES = ("learn", "recognise", "idle")
 
-
-# --------------------------------------------------------------------------------------------- synthetic store
-def synthetic_views(index: int, views: int, config: OcularConfig) -> list[Any]:
-    """``views`` :class:`~ocular_skill.types.ViewDescriptors` of synthetic object ``index``, described by the
-    real pipeline (ROI, ORB + colour, 3D) from renders of it held 1.3 m in front of the camera, turned by
-    360 / views degrees between views, over the session's room. Deterministic for ``index``."""
-    from ocular_skill.perception.pipeline import describe_2d, describe_3d, make_view
-    from ocular_skill.perception.roi import roi_2d, roi_3d
-    from ocular_skill.sim.render import Canvas
-    from ocular_skill.sim.room import render_room
-    from ocular_skill.sim.session import KINECT
-    from ocular_skill.types import RGBDFrame
-
-    rng = np.random.default_rng([zlib.crc32(b"ocular-bench-object"), index])
-    make = _random_object(rng)
-    color, depth, _ = render_room(KINECT)
-    hand = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.05, 0.15), rng.uniform(1.15, 1.45)])
-    elbow = hand + np.array([0.05, 0.22, 0.12])
-    out = []
-    start = rng.uniform(0, 2 * np.pi)
-    for v in range(views):
-        yaw = start + 2 * np.pi * v / views
-        canvas = Canvas(KINECT, color.copy(), depth.copy(), np.zeros(depth.shape, np.uint8))
-        canvas.draw([make(hand, yaw)])
-        frame = RGBDFrame(canvas.color, canvas.depth, KINECT, float(v))
-        roi = roi_3d(frame, hand, elbow, config.roi)
-        if not roi.valid:
-            continue
-        roi = roi_2d(frame, roi, config.roi)
-        f2d, f3d = describe_2d(roi, config, frame.stamp), describe_3d(roi, config, frame.stamp)
-        if len(f3d.shape) == 0:
-            continue
-        out.append(make_view(f2d, f3d, frame.stamp))
-    return out
-
-
-def _random_object(rng: np.random.Generator) -> Callable[[np.ndarray, float], Any]:
-    """A random box, can or ball 8-20 cm with a procedural texture: ``f(hand, yaw) -> primitive`` held there."""
-    from ocular_skill.sim.patterns import blotches, checker, finish, plain, print_label, stripes, texels
-    from ocular_skill.sim.shapes import LABEL_OBJECT, Box, Cylinder, Sphere
-
-    def colour() -> tuple[int, int, int]:
-        return tuple(int(c) for c in rng.integers(20, 245, 3))  # type: ignore[return-value]
-
-    def texture(h: int, w: int) -> Any:
-        kind = int(rng.integers(0, 5))
-        if kind == 0:
-            return plain(h, w, colour(), rng)
-        if kind == 1:
-            img = stripes(h, w, [colour() for _ in range(int(rng.integers(2, 5)))], rng)
-        elif kind == 2:
-            img = checker(h, w, colour(), colour(), int(rng.integers(8, 24)))
-        elif kind == 3:
-            img = blotches(h, w, colour(), colour(), rng, int(rng.integers(8, 20)), float(rng.uniform(0.45, 0.7)))
-        else:
-            img = np.full((h, w, 3), colour(), np.float32)
-            words = ["".join(chr(int(c)) for c in rng.integers(65, 91, int(rng.integers(3, 7))))]
-            img = print_label(img, rng, words, colour(), colour())
-        return finish(img)
-
-    shape = ("box", "cylinder", "sphere")[int(rng.integers(0, 3))]
-    if shape == "box":
-        size = rng.uniform([0.07, 0.08, 0.04], [0.16, 0.20, 0.12])
-        w, h, d = size
-        faces = (texture(texels(h), texels(d)), texture(texels(h), texels(d)), texture(texels(d), texels(w)),
-                 texture(texels(d), texels(w)), texture(texels(h), texels(w)), texture(texels(h), texels(w)))
-
-        def box(hand: np.ndarray, yaw: float) -> Any:
-            c = hand + np.array([0.0, -0.01, min(w, d) / 2 - 0.03])
-            return Box(tuple(float(x) for x in c), (w / 2, h / 2, d / 2), faces, yaw=yaw, label=LABEL_OBJECT)
-
-        return box
-    if shape == "cylinder":
-        dia, hgt = rng.uniform(0.06, 0.11), rng.uniform(0.08, 0.20)
-        side = texture(texels(hgt), texels(np.pi * dia))
-
-        def can(hand: np.ndarray, yaw: float) -> Any:
-            c = hand + np.array([0.0, -0.01, dia / 2 - 0.03])
-            return Cylinder(tuple(float(x) for x in c), dia / 2, hgt / 2, side, caps=colour(), yaw=yaw,
-                            label=LABEL_OBJECT)
-
-        return can
-    dia = rng.uniform(0.07, 0.14)
-    skin = texture(texels(np.pi * dia / 2), texels(np.pi * dia))
-
-    def ball(hand: np.ndarray, yaw: float) -> Any:
-        c = hand + np.array([0.0, -0.01, dia / 2 - 0.03])
-        return Sphere(tuple(float(x) for x in c), dia / 2, skin, yaw=yaw, label=LABEL_OBJECT)
-
-    return ball
-
-
-def build_pool(directory: Path, count: int, views: int, config: OcularConfig,
-               progress: Callable[[str], None] | None = None) -> list[str]:
-    """Commit synthetic objects ``synth_000`` .. into the store at ``directory`` until it holds ``count``; names."""
-    from ocular_skill.perception.pipeline import descriptor_params
-    from ocular_skill.store import ObjectModel, ObjectStore
-
-    store = ObjectStore(directory)
-    names = [f"synth_{i:03d}" for i in range(count)]
-    have = set(store.names())
-    t0 = time.monotonic()
-    for i, name in enumerate(names):
-        if name in have:
-            continue
-        store.commit(ObjectModel(name=name, views=synthetic_views(i, views, config),
-                                 params=descriptor_params(config)))
-        if progress is not None and (i + 1) % 25 == 0:
-            progress(f"  built {i + 1}/{count} synthetic objects ({time.monotonic() - t0:.0f} s)")
-    return names
 
 
 # ---------------------------------------------------------------------------------------------- instrumentation
@@ -550,67 +440,3 @@ def run_speed(objects: Sequence[int], views: int = 10, *, frames: int | None = N
             else:
                 results.append(run_scale(**kwargs))
     return results
-
-
-def report_json(results: Sequence[ScaleResult]) -> dict[str, Any]:
-    """The issue's JSON: the figures of the first scale, and the scale table over all of them."""
-    out = results[0].summary()
-    out["objects_scale"] = [r.scale_row() for r in results]
-    return out
-
-
-def _fmt(v: float | None, spec: str = ".1f") -> str:
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
-
-
-def format_report(results: Sequence[ScaleResult]) -> str:
-    """The printed tables: the first scale in detail, then the scale table."""
-    r = results[0]
-    s = r.summary()
-    lines = [f"ocular bench speed: {r.objects} objects x {r.views} views ({r.store_objects} in the store; "
-             f"{r.store_descriptors.get('orb', 0)} ORB / {r.store_descriptors.get('shape', 0)} 3D descriptors), "
-             f"{r.frames} frames, {r.timer} time, budget {BUDGET_MS:.1f} ms; setup {r.setup_s:.1f} s"]
-    lines.append(f"{'ticks':<12}{'n':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}{'> 33 ms':>9}")
-    for mode in (*MODES, "all"):
-        values = r.all_ticks if mode == "all" else r.ticks.get(mode, [])
-        st = _stats(values)
-        over = sum(t > BUDGET_MS for t in values)
-        lines.append(f"{mode:<12}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}{over:>9}")
-    lines.append("")
-    lines.append(f"{'stage':<16}{'ticks':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}")
-    for stage in STAGES:
-        values = r.stages.get(stage, [])
-        st = _stats(values)
-        lines.append(f"{stage:<16}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}")
-    lines.append("")
-    lines.append("per behaviour, ms per tick (mean / p95):" + "".join(f"{m:>18}" for m in MODES))
-    names = list(next(iter(r.behaviours.values()), {}))
-    for name in names:
-        cells = []
-        for mode in MODES:
-            a = np.asarray(r.behaviours.get(mode, {}).get(name) or [0.0])
-            cells.append(f"{a.mean():9.2f}{np.percentile(a, 95):9.2f}")
-        lines.append(f"  {name:<38}" + "".join(cells))
-    lines.append("")
-    pps = ", ".join(f"{c} {v:.1f}" for c, v in s["predictions_per_s"].items())
-    lines.append(f"predictions per second while recognising: {pps}")
-    floor = ", ".join(f"{k} {v:.2f}" for k, v in s["floor_ms"].items())
-    lines.append(f"floor (median ms): {floor}; recognise ticks / floor = {_fmt(s['tick_to_floor_ratio'], '.2f')}")
-    lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
-                 f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')})")
-    lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
-                 f"peak RSS {s['peak_rss_mb']:.0f} MB")
-    f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
-    lines.append(f"decision latency {_fmt(s['decision_latency_s'], '.2f')} s; fused macro F1 "
-                 f"{_fmt(r.fused_macro_f1, '.2f')} ({f1}); {r.answers} answers")
-    lines.append("")
-    lines.append(f"{'objects':>8}{'views':>7}{'tick p50':>10}{'tick p95':>10}{'tick max':>10}{'> 33 ms':>9}"
-                 f"{'match p50':>11}{'match p95':>11}{'RSS MB':>8}{'commit ms':>11}")
-    for x in results:
-        t, m = _stats(x.all_ticks), _stats(x.match_ticks)
-        over = sum(v > BUDGET_MS for v in x.all_ticks)
-        commit = max(x.commits_ms) if x.commits_ms else None
-        lines.append(f"{x.objects:>8}{x.views:>7}{t['p50']:>10.2f}{t['p95']:>10.2f}{t['max']:>10.2f}{over:>9}"
-                     f"{m['p50']:>11.2f}{m['p95']:>11.2f}{x.peak_rss_mb:>8.0f}{_fmt(commit):>11}")
-    return "\n".join(lines)
-

@@ -1,0 +1,75 @@
+"""The output of ``ocular bench speed`` (:mod:`ocular_skill.evaluation.speed`): the issue's JSON and the printed
+tables."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ocular_skill.evaluation.speed import BUDGET_MS, MODES, STAGES, ScaleResult, _stats
+
+
+def report_json(results: Sequence[ScaleResult]) -> dict[str, Any]:
+    """The issue's JSON: the figures of the first scale, and the scale table over all of them."""
+    out = results[0].summary()
+    out["objects_scale"] = [r.scale_row() for r in results]
+    return out
+
+
+def _fmt(v: float | None, spec: str = ".1f") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def format_report(results: Sequence[ScaleResult]) -> str:
+    """The printed tables: the first scale in detail, then the scale table."""
+    r = results[0]
+    s = r.summary()
+    lines = [f"ocular bench speed: {r.objects} objects x {r.views} views ({r.store_objects} in the store; "
+             f"{r.store_descriptors.get('orb', 0)} ORB / {r.store_descriptors.get('shape', 0)} 3D descriptors), "
+             f"{r.frames} frames, {r.timer} time, budget {BUDGET_MS:.1f} ms; setup {r.setup_s:.1f} s"]
+    lines.append(f"{'ticks':<12}{'n':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}{'> 33 ms':>9}")
+    for mode in (*MODES, "all"):
+        values = r.all_ticks if mode == "all" else r.ticks.get(mode, [])
+        st = _stats(values)
+        over = sum(t > BUDGET_MS for t in values)
+        lines.append(f"{mode:<12}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}{over:>9}")
+    lines.append("")
+    lines.append(f"{'stage':<16}{'ticks':>6}{'p50 ms':>9}{'p95 ms':>9}{'max ms':>9}")
+    for stage in STAGES:
+        values = r.stages.get(stage, [])
+        st = _stats(values)
+        lines.append(f"{stage:<16}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}")
+    lines.append("")
+    lines.append("per behaviour, ms per tick (mean / p95):" + "".join(f"{m:>18}" for m in MODES))
+    names = list(next(iter(r.behaviours.values()), {}))
+    for name in names:
+        cells = []
+        for mode in MODES:
+            a = np.asarray(r.behaviours.get(mode, {}).get(name) or [0.0])
+            cells.append(f"{a.mean():9.2f}{np.percentile(a, 95):9.2f}")
+        lines.append(f"  {name:<38}" + "".join(cells))
+    lines.append("")
+    pps = ", ".join(f"{c} {v:.1f}" for c, v in s["predictions_per_s"].items())
+    lines.append(f"predictions per second while recognising: {pps}")
+    floor = ", ".join(f"{k} {v:.2f}" for k, v in s["floor_ms"].items())
+    lines.append(f"floor (median ms): {floor}; recognise ticks / floor = {_fmt(s['tick_to_floor_ratio'], '.2f')}")
+    lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
+                 f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')})")
+    lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
+                 f"peak RSS {s['peak_rss_mb']:.0f} MB")
+    f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
+    lines.append(f"decision latency {_fmt(s['decision_latency_s'], '.2f')} s; fused macro F1 "
+                 f"{_fmt(r.fused_macro_f1, '.2f')} ({f1}); {r.answers} answers")
+    lines.append("")
+    lines.append(f"{'objects':>8}{'views':>7}{'tick p50':>10}{'tick p95':>10}{'tick max':>10}{'> 33 ms':>9}"
+                 f"{'match p50':>11}{'match p95':>11}{'RSS MB':>8}{'commit ms':>11}")
+    for x in results:
+        t, m = _stats(x.all_ticks), _stats(x.match_ticks)
+        over = sum(v > BUDGET_MS for v in x.all_ticks)
+        commit = max(x.commits_ms) if x.commits_ms else None
+        lines.append(f"{x.objects:>8}{x.views:>7}{t['p50']:>10.2f}{t['p95']:>10.2f}{t['max']:>10.2f}{over:>9}"
+                     f"{m['p50']:>11.2f}{m['p95']:>11.2f}{x.peak_rss_mb:>8.0f}{_fmt(commit):>11}")
+    return "\n".join(lines)
