@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, upscale
+from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, manifest_rows, upscale
 
 _REQUIRED = ("path", "session", "object", "frame", "width", "height", "modality")
 _BOX = ("bbox350_xmin", "bbox350_ymin", "bbox350_xmax", "bbox350_ymax")
@@ -65,40 +65,33 @@ def read_manifest(root: str | Path) -> list[Core50Frame]:
     root = Path(root)
     names = read_objects(root)
     manifest = root / "MANIFEST.csv"
-    if not manifest.is_file():
-        raise FileNotFoundError(f"CORe50 manifest not found: {manifest}")
     frames: list[Core50Frame] = []
-    with manifest.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
-        if missing:
-            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
-        for line, rec in enumerate(reader, start=2):
-            if rec["modality"].strip() != "color":
-                continue
-            try:
-                oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
-                box = _box(rec, w, h)[0]
-                if oid not in names:
-                    raise ValueError(f"object {oid} is not in objects.csv")
-                name, category = names[oid]
-                frames.append(
-                    Core50Frame(
-                        object_id=oid,
-                        name=name,
-                        category=category,
-                        session=int(rec["session"]),
-                        frame=int(rec["frame"]),
-                        path=root / rec["path"],
-                        width=w,
-                        height=h,
-                        box=box,
-                        manifest=manifest,
-                        row=line,
-                    )
+    for line, rec in manifest_rows(manifest, _REQUIRED, "CORe50"):
+        if rec["modality"].strip() != "color":
+            continue
+        try:
+            oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
+            box = _box(rec, w, h)[0]
+            if oid not in names:
+                raise ValueError(f"object {oid} is not in objects.csv")
+            name, category = names[oid]
+            frames.append(
+                Core50Frame(
+                    object_id=oid,
+                    name=name,
+                    category=category,
+                    session=int(rec["session"]),
+                    frame=int(rec["frame"]),
+                    path=root / rec["path"],
+                    width=w,
+                    height=h,
+                    box=box,
+                    manifest=manifest,
+                    row=line,
                 )
-            except (KeyError, TypeError, ValueError) as err:
-                raise ValueError(f"{manifest}:{line}: bad row ({err})") from None
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{manifest}:{line}: bad row ({err})") from None
     return frames
 
 
@@ -118,31 +111,24 @@ def read_dataset(root: str | Path) -> Dataset:
     root = Path(root)
     names = read_objects(root)
     manifest = root / "MANIFEST.csv"
-    if not manifest.is_file():
-        raise FileNotFoundError(f"CORe50 manifest not found: {manifest}")
     out = Dataset("core50", "core50", root)
-    with manifest.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
-        if missing:
-            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
-        for line, rec in enumerate(reader, start=2):
-            where = f"{manifest}:{line}"
-            if (rec["modality"] or "").strip() != "color":
-                continue
-            try:
-                oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
-                if oid not in names:
-                    raise ValueError(f"object {oid} is not in objects.csv")
-                box, clipped = _box(rec, w, h)
-                path = root / (rec["path"] or "")
-                if not path.is_file():
-                    raise ValueError(f"frame file {path} does not exist")
-                frame = int(rec["frame"])
-                out.samples.append(Sample(object=names[oid][0], session=str(int(rec["session"])), view=frame,
-                                          rgb=path, where=where, box=box, order=float(frame), clipped=clipped))
-            except (KeyError, TypeError, ValueError) as err:
-                out.skipped.append(Skipped(where, str(err)))
+    for line, rec in manifest_rows(manifest, _REQUIRED, "CORe50"):
+        where = f"{manifest}:{line}"
+        if (rec["modality"] or "").strip() != "color":
+            continue
+        try:
+            oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
+            if oid not in names:
+                raise ValueError(f"object {oid} is not in objects.csv")
+            box, clipped = _box(rec, w, h)
+            path = root / (rec["path"] or "")
+            if not path.is_file():
+                raise ValueError(f"frame file {path} does not exist")
+            frame = int(rec["frame"])
+            out.samples.append(Sample(object=names[oid][0], session=str(int(rec["session"])), view=frame,
+                                      rgb=path, where=where, box=box, order=float(frame), clipped=clipped))
+        except (KeyError, TypeError, ValueError) as err:
+            out.skipped.append(Skipped(where, str(err)))
     return out
 
 

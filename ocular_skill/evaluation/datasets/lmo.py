@@ -7,7 +7,6 @@ uint8, masks uint8 0/255. Every error names the manifest file and its row (line 
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped
+from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, manifest_rows
 from ocular_skill.evaluation.datasets.samples import upscale as upscale  # re-exported: core50, benchmarks
 
 _REQUIRED = ("object", "view", "rgb_path", "mask_path", "view_azimuth_deg_objframe", "visib_fract")
@@ -43,34 +42,27 @@ class LmoView:
 def read_manifest(root: str | Path) -> list[LmoView]:
     """All rows of ``root/MANIFEST.csv`` (``root`` is the ``lmo`` folder), in file order."""
     manifest = Path(root) / "MANIFEST.csv"
-    if not manifest.is_file():
-        raise FileNotFoundError(f"LM-O manifest not found: {manifest}")
     views: list[LmoView] = []
-    with manifest.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
-        if missing:
-            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
-        for line, rec in enumerate(reader, start=2):
-            try:
-                elevation = rec.get("view_elevation_deg_objframe") or "nan"
-                views.append(
-                    LmoView(
-                        object=rec["object"].strip(),
-                        view=int(rec["view"]),
-                        crop_path=manifest.parent / rec["rgb_path"],
-                        mask_path=manifest.parent / rec["mask_path"],
-                        azimuth_deg=float(rec["view_azimuth_deg_objframe"]),
-                        elevation_deg=float(elevation),
-                        visib_fract=float(rec["visib_fract"]),
-                        manifest=manifest,
-                        row=line,
-                    )
+    for line, rec in manifest_rows(manifest, _REQUIRED, "LM-O"):
+        try:
+            elevation = rec.get("view_elevation_deg_objframe") or "nan"
+            views.append(
+                LmoView(
+                    object=rec["object"].strip(),
+                    view=int(rec["view"]),
+                    crop_path=manifest.parent / rec["rgb_path"],
+                    mask_path=manifest.parent / rec["mask_path"],
+                    azimuth_deg=float(rec["view_azimuth_deg_objframe"]),
+                    elevation_deg=float(elevation),
+                    visib_fract=float(rec["visib_fract"]),
+                    manifest=manifest,
+                    row=line,
                 )
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"{manifest}:{line}: bad row ({err})") from None
-            if not views[-1].object:
-                raise ValueError(f"{manifest}:{line}: empty object name")
+            )
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{manifest}:{line}: bad row ({err})") from None
+        if not views[-1].object:
+            raise ValueError(f"{manifest}:{line}: empty object name")
     return views
 
 
@@ -79,31 +71,24 @@ def read_dataset(root: str | Path) -> Dataset:
     an empty name or a missing crop or mask file is skipped and counted with its line, never fatal."""
     root = Path(root)
     manifest = root / "MANIFEST.csv"
-    if not manifest.is_file():
-        raise FileNotFoundError(f"LM-O manifest not found: {manifest}")
     out = Dataset("lmo", "lmo", root)
-    with manifest.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in _REQUIRED if c not in (reader.fieldnames or ())]
-        if missing:
-            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)}")
-        for line, rec in enumerate(reader, start=2):
-            where = f"{manifest}:{line}"
-            try:
-                name = (rec["object"] or "").strip()
-                if not name:
-                    raise ValueError("empty object name")
-                crop, mask = root / (rec["rgb_path"] or ""), root / (rec["mask_path"] or "")
-                for what, path in (("crop", crop), ("mask", mask)):
-                    if not path.is_file():
-                        raise ValueError(f"{what} file {path} does not exist")
-                sample = Sample(object=name, session=(rec.get("source") or "lmo").strip(), view=int(rec["view"]),
-                                rgb=crop, mask=mask, where=where, order=float(rec["view_azimuth_deg_objframe"]),
-                                visib_fract=float(rec["visib_fract"]))
-            except (TypeError, ValueError) as err:
-                out.skipped.append(Skipped(where, str(err)))
-                continue
-            out.samples.append(sample)
+    for line, rec in manifest_rows(manifest, _REQUIRED, "LM-O"):
+        where = f"{manifest}:{line}"
+        try:
+            name = (rec["object"] or "").strip()
+            if not name:
+                raise ValueError("empty object name")
+            crop, mask = root / (rec["rgb_path"] or ""), root / (rec["mask_path"] or "")
+            for what, path in (("crop", crop), ("mask", mask)):
+                if not path.is_file():
+                    raise ValueError(f"{what} file {path} does not exist")
+            sample = Sample(object=name, session=(rec.get("source") or "lmo").strip(), view=int(rec["view"]),
+                            rgb=crop, mask=mask, where=where, order=float(rec["view_azimuth_deg_objframe"]),
+                            visib_fract=float(rec["visib_fract"]))
+        except (TypeError, ValueError) as err:
+            out.skipped.append(Skipped(where, str(err)))
+            continue
+        out.samples.append(sample)
     return out
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, image_size
+from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, image_size, manifest_rows
 
 REQUIRED = ("object", "session", "view", "rgb")
 OPTIONAL = ("mask", "bbox", "depth", "depth_scale", "fx", "fy", "cx", "cy")
@@ -86,20 +86,13 @@ def read_generic(root: str | Path) -> Dataset:
     """``root/MANIFEST.csv`` in the generic form (module doc)."""
     root = Path(root)
     manifest = root / "MANIFEST.csv"
-    if not manifest.is_file():
-        raise FileNotFoundError(f"no MANIFEST.csv in {root}")
     out = Dataset(root.name, "manifest", root)
-    with manifest.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in REQUIRED if c not in (reader.fieldnames or ())]
-        if missing:
-            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)} (required: {', '.join(REQUIRED)})")
-        for line, rec in enumerate(reader, start=2):
-            where = f"{manifest}:{line}"
-            try:
-                out.samples.append(_row(root, rec, where))
-            except (TypeError, ValueError) as err:
-                out.skipped.append(Skipped(where, str(err)))
+    for line, rec in manifest_rows(manifest, REQUIRED, "generic"):
+        where = f"{manifest}:{line}"
+        try:
+            out.samples.append(_row(root, rec, where))
+        except (TypeError, ValueError) as err:
+            out.skipped.append(Skipped(where, str(err)))
     return out
 
 

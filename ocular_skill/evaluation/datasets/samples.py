@@ -10,8 +10,9 @@ ROI's 3D points in metres.
 
 from __future__ import annotations
 
+import csv
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,6 +102,19 @@ class Dataset:
     def clipped(self) -> int:
         return sum(s.clipped for s in self.samples)
 
+
+
+def manifest_rows(manifest: Path, required: Sequence[str], what: str) -> Iterator[tuple[int, dict[str, str]]]:
+    """The rows of a dataset's ``MANIFEST.csv`` with their line numbers (the header is line 1), once the file is
+    there and has every ``required`` column: a missing file or column is an error naming the file."""
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{what} manifest not found: {manifest}")
+    with manifest.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in required if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)} (required: {', '.join(required)})")
+        yield from enumerate(reader, start=2)
 
 def clip_box(box: Sequence[float], width: int, height: int) -> tuple[tuple[int, int, int, int], bool]:
     """(x0, y0, x1, y1) rounded to whole pixels and clipped to a ``width`` x ``height`` image, and whether it was
