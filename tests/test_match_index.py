@@ -6,12 +6,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from ocular_skill.perception.orb_index import Vocabulary
 
 from ocular_skill.config import MatchingConfig
 from ocular_skill.perception import match2d as m2
 from ocular_skill.perception.match2d import OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
+from ocular_skill.perception.orb_index import Vocabulary
 from ocular_skill.types import UNKNOWN
 
 CFG = MatchingConfig()
