@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import importlib
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ocular_skill.behaviours.base import OcularContext
 
+if TYPE_CHECKING:
+    from ocular_skill.store import ObjectStore
 
-def ensure_store(context: OcularContext) -> Any:
+
+def ensure_store(context: OcularContext) -> ObjectStore:
     """The context's object store, created from ``config.store.directory`` if it has none yet.
 
     Called from the ``prepare()`` of the behaviours that use the store, so every behaviour of one skill instance

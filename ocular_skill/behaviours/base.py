@@ -32,7 +32,7 @@ from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import py_trees
 from py_trees.common import Access, Status
@@ -43,6 +43,9 @@ from ocular_skill.events import Event
 from ocular_skill.sources import FrameSource
 from ocular_skill.tree.params import Param  # behaviour authors import it from here
 from ocular_skill.yamlsupport import coerce
+
+if TYPE_CHECKING:  # the store module pulls in numpy; the context only names the type
+    from ocular_skill.store import ObjectStore
 
 EVENTS_KEPT = 1000
 """Events an :class:`OcularContext` keeps in memory (about a quarter of an hour of answers)."""
@@ -113,7 +116,7 @@ class OcularContext:
 
     config: OcularConfig = field(default_factory=OcularConfig)
     clock: Clock = field(default_factory=MonotonicClock)
-    store: Any = None
+    store: ObjectStore | None = None
     source: FrameSource | None = None
     publish: typing.Callable[[Any], None] | None = None
     namespace: str = "/ocular"

@@ -131,7 +131,7 @@ class LearningCycle(OcularBehaviour):
         return gesture.held == "learn" and previous != "learn"
 
     def _start(self, now: float) -> None:
-        store = self.context.store
+        store = ensure_store(self.context)
         label, warning = self.read("pending_label"), ""
         name = None
         if label is not None:
@@ -197,7 +197,7 @@ class LearningCycle(OcularBehaviour):
         model = ObjectModel(name=core.name, views=list(core.views),  # type: ignore[arg-type]
                             params=self._perception.descriptor_params(self.context.config))  # type: ignore[union-attr]
         try:
-            self.context.store.commit(model)
+            ensure_store(self.context).commit(model)
         except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
             return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
         core.committed()
