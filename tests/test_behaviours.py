@@ -33,6 +33,7 @@ from ocular_skill.perception.vote import Decision
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.tree import registry
 from ocular_skill.types import UNKNOWN, CameraIntrinsics, Ranking, RGBDFrame, Skeleton
+from tests.robust_scene import scene  # the same card-before-a-wall frame the robustness tests use
 
 NS = "/bt"
 K = CameraIntrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
@@ -65,23 +66,6 @@ def person(reach: float, stamp: float = 0.0, *, right_up: bool = True) -> Skelet
         joints[f"{side}_shoulder"], joints[f"{side}_hand"] = shoulder, hand
         joints[f"{side}_elbow"] = (shoulder + hand) / 2 + (0.0, 0.05, 0.0)
     return Skeleton(joints=joints, stamp=stamp, user_id=1)
-
-
-def scene(hand: np.ndarray, stamp: float = 0.0, k: CameraIntrinsics = K, seed: int = 0) -> RGBDFrame:
-    """A wall at 3 m and a textured 12 x 16 cm card held 3 cm in front of the hand joint."""
-    v, u = np.mgrid[0 : k.height, 0 : k.width].astype(np.float64)
-    rx, ry = (u - k.cx) / k.fx, (v - k.cy) / k.fy
-    depth = np.full((k.height, k.width), 3.0)
-    hx, hy, hz = hand
-    z = hz - 0.03
-    card = (rx * z >= hx - 0.06) & (rx * z <= hx + 0.06) & (ry * z >= hy - 0.08) & (ry * z <= hy + 0.08)
-    depth[card] = z
-    rng = np.random.default_rng(seed)
-    color = np.full((k.height, k.width, 3), 90, np.uint8)
-    texture = rng.integers(0, 256, (k.height // 8 + 1, k.width // 8 + 1, 3), dtype=np.uint8)
-    texture = np.kron(texture, np.ones((8, 8, 1), np.uint8))[: k.height, : k.width]
-    color[card] = texture[card]
-    return RGBDFrame(color, depth.astype(np.float32), k, stamp)
 
 
 def hand_of(skeleton: Skeleton, side: str = "right") -> HandSelection:
