@@ -41,7 +41,9 @@ setup(
             "ros-jazzy-diagnostic-msgs",
             "ros-jazzy-std-srvs",
         ],
-        "test": ["pytest>=7", "ruff>=0.5", "hypothesis>=6.100", "mypy>=1.10", "types-PyYAML"],
+        "test": [
+            "pytest>=7", "ruff>=0.5", "hypothesis>=6.100", "mypy>=1.10", "types-PyYAML", "pytest-rerunfailures>=14",
+        ],
     },
     zip_safe=True,
     maintainer="ocular_skill developers",

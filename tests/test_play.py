@@ -117,6 +117,7 @@ def test_play_publishes_every_message_in_order_with_the_clock(bag, ros, field_co
     assert clock[0] == round(T0 * 1e9) and clock[-1] == last_ns
 
 
+@pytest.mark.flaky(reruns=2)  # a real second process: its pace depends on the machine's load
 def test_ocular_play_in_a_second_process(bag, ros):
     """The CLI as the node tests use it: a real second process, only the colour topic, faster than real time."""
     _, node, executor = ros

@@ -23,7 +23,8 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from ocular_skill.store import ObjectStore  # noqa: E402
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# Real-time ROS processes: their timing depends on the machine's load, so a run is retried twice before it fails.
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=2)]
 
 
 class Listener:

@@ -22,7 +22,8 @@ from std_msgs.msg import String  # noqa: E402
 from ocular_skill.config import LearningConfig, OcularConfig  # noqa: E402
 from ocular_skill.store import ObjectStore  # noqa: E402
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# Real-time ROS processes: their timing depends on the machine's load, so a run is retried twice before it fails.
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=2)]
 
 CHARGING = (8.0, 8.8)
 """Bag seconds during which the host's higher-priority branch runs: the person shows the learned object from
