@@ -298,7 +298,7 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
     if cfg.vote.calibration_folds < 2 or cfg.vote.fusion != "scores":
         return Calibration.empty()
     from ocular_skill.perception.features2d import OrbFeatures
-    from ocular_skill.perception.pipeline import Features2D, Features3D
+    from ocular_skill.perception.store_index import Features2D, Features3D
 
     off = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0))
     kind = cfg.shape.descriptor

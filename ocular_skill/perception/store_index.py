@@ -1,0 +1,102 @@
+"""The recogniser over the object store: one index per cue over every learned view, and the descriptors a frame
+brings to it.
+
+:class:`StoreIndex` ranks a frame's :class:`Features2D` (ORB + colour) and :class:`Features3D` (PFH/FPFH) against
+every object with :mod:`~ocular_skill.perception.match2d` and :mod:`~ocular_skill.perception.match3d`, and holds
+the :mod:`~ocular_skill.perception.calibration` of the store. It needs OpenCV but not Open3D, so a process that only
+matches (the background calibration worker) stays light. Numpy in, numpy out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.perception.calibration import Calibration, calibrate_index
+from ocular_skill.perception.features2d import OrbFeatures
+from ocular_skill.perception.match2d import ColourIndex, OrbIndex
+from ocular_skill.perception.match3d import ShapeIndex
+from ocular_skill.store import ObjectStore
+from ocular_skill.types import Ranking
+
+
+@dataclass(frozen=True)
+class Features2D:
+    """The 2D descriptors of one ROI crop."""
+
+    orb: OrbFeatures
+    colour: np.ndarray
+    stamp: float = 0.0
+
+
+@dataclass(frozen=True)
+class Features3D:
+    """The 3D descriptors of one ROI cloud (``kind`` is "pfh" or "fpfh")."""
+
+    shape: np.ndarray
+    kind: str
+    n_points: int
+    stamp: float = 0.0
+
+
+class StoreIndex:
+    """Per-cue indexes over every learned view of every object, updated once per change of the store.
+
+    An update reuses what the previous indexes hold for objects whose views did not change (:meth:`OrbIndex.build`,
+    :meth:`ShapeIndex.build` with ``previous``), so a learning commit costs about the new object's share.
+
+    Views whose 3D descriptor kind differs from the configured one (an object learned with PFH while the
+    skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them.
+    """
+
+    def __init__(self, cfg: OcularConfig) -> None:
+        self.cfg = cfg
+        self.version: int | None = None
+        self.orb_index = OrbIndex.build({}, cfg.matching)
+        self.colour_index = ColourIndex.build({}, cfg.matching)
+        self.shape_index = ShapeIndex.build({}, cfg.matching)
+        self.texture: dict[str, float] = {}
+        self.skipped_3d: list[str] = []
+        self.calibration = Calibration.empty()  # weights and per-object thresholds from held-out learned views
+
+    @property
+    def names(self) -> list[str]:
+        return sorted(self.texture)
+
+    def refresh(self, store: ObjectStore) -> bool:
+        """Rebuild the indexes if the store changed since the last build; True when it rebuilt."""
+        if self.version == store.version:
+            return False
+        kind = self.cfg.shape.descriptor
+        models = store.items()
+        orb = {name: [v.orb for v in m.views] for name, m in models}
+        colour = {name: [v.colour for v in m.views] for name, m in models}
+        shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
+        self.skipped_3d = [name for name, m in models if any(v.shape_kind != kind for v in m.views)]
+        # the previous indexes keep what did not change: a commit indexes the new object, not the whole store
+        self.orb_index = OrbIndex.build(orb, self.cfg.matching, previous=self.orb_index)
+        self.colour_index = ColourIndex.build(colour, self.cfg.matching)
+        self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching,
+                                            previous=self.shape_index)
+        self.texture = {name: m.mean_keypoints for name, m in models}
+        self.calibration = calibrate_index(self, models)  # perception/calibration.py (after the indexes: it ranks)
+        self.version = store.version
+        return True
+
+    def rank_2d(self, f2d: Features2D) -> tuple[Ranking, Ranking]:
+        """(ORB ranking, colour ranking) of one frame's 2D descriptors."""
+        return self.rank_orb(f2d), self.rank_colour(f2d)
+
+    def rank_orb(self, f2d: Features2D) -> Ranking:
+        """The ORB ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.orb_index.rank(f2d.orb.descriptors))
+
+    def rank_colour(self, f2d: Features2D) -> Ranking:
+        """The colour ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.colour_index.rank(f2d.colour))
+
+    def rank_3d(self, f3d: Features3D) -> Ranking:
+        """The 3D ranking of one frame's shape descriptors (label under the calibrated thresholds)."""
+        return self.calibration.relabel(self.shape_index.rank(f3d.shape))
