@@ -215,7 +215,7 @@ class BagReader:
 
     def _skip(self, reason: str, stream: Stream, stamp: int, detail: str = "") -> None:
         t = self.topics
-        topic = {"colour": t.color, "depth": t.depth, "camera_info": t.camera_info}[stream]
+        topic = {"colour": t.color, "depth": t.depth, "camera_info": t.camera_info, "skeleton": t.skeleton}[stream]
         what = f"{self.path}: topic {topic} at {fmt_ns(stamp)}: {reason}{': ' + detail if detail else ''}"
         if self.strict:
             raise BagError(what)

@@ -8,10 +8,12 @@ The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) 
   the image; ``on_change`` publishers send it once); frames before the first CameraInfo are skipped;
 - the skeleton is the newest sample at or before the frame (never a future one), none when it is older than
   ``sync.skeleton_max_age``; of several people the one :func:`~ocular_skill.messages.skeletons.select_person`
-  picks (``sync.person``).
+  picks (``sync.person``) when nobody is tracked, then that person as long as the tracker sees them
+  (:class:`~ocular_skill.messages.skeletons.PersonTracker`); with ``people.several_sources`` (the node sets it
+  when a second publisher is on the skeleton topic) a body frame of only other people is skipped.
 
 Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
-the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``), the stamp and a detail. An
+the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``skeleton``), the stamp and a detail. An
 unsupported encoding raises :class:`~ocular_skill.messages.names.MessageError` (it would hit every message).
 Pairing holds a colour until it is sure no nearer depth can follow (one frame period of latency live).
 """
@@ -36,7 +38,7 @@ from ocular_skill.messages.images import (
     unsupported_encoding,
 )
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.skeletons import MarkerBodies, select_person, skeletons_from_markers
+from ocular_skill.messages.skeletons import MarkerBodies, PersonTracker, skeletons_from_markers
 from ocular_skill.messages.stamps import fmt_ns, header_ns
 from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
 
@@ -50,8 +52,9 @@ SKIP_SIZE_MISMATCH = "colour and depth sizes differ"
 SKIP_NO_CAMERA_INFO = "no CameraInfo yet"
 SKIP_BAD_CAMERA_INFO = "CameraInfo invalid"
 SKIP_CAMERA_INFO_SIZE = "CameraInfo size differs from the images"
+SKIP_OTHER_PERSON = "skeleton: only people other than the one tracked"
 
-Stream = Literal["colour", "depth", "camera_info"]
+Stream = Literal["colour", "depth", "camera_info", "skeleton"]
 SkipHook = Callable[[str, Stream, int, str], None]
 """``on_skip(reason, stream, stamp_ns, detail)``; it may raise to make skips errors (a strict reader)."""
 
@@ -205,6 +208,8 @@ class FrameSync:
         self.pairer: StampPairer[_Pending] = StampPairer(self.tol_ns, self._skip, max_pending=history)
         self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
         self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
+        self.people = PersonTracker(sync.person)
+        """Which body of the marker arrays is the person (see the module doc)."""
 
     def _skip(self, reason: str, stream: Stream, stamp_ns: int, detail: str = "") -> None:
         if self._hook is not None:
@@ -228,7 +233,12 @@ class FrameSync:
         :class:`MessageError` for a malformed one."""
         bodies = skeletons_from_markers(msg)
         stamp = receive_ns if bodies.stamp_ns is None else bodies.stamp_ns
-        self.add_skeleton(stamp, select_person(bodies.skeletons, self.sync.person))
+        person, others_only = self.people.choose(bodies.skeletons, stamp)
+        if others_only:
+            ids = ", ".join(str(s.user_id) for s in bodies.skeletons)
+            self._skip(SKIP_OTHER_PERSON, "skeleton", stamp, f"bodies {ids}, none near the tracked person's torso")
+        else:
+            self.add_skeleton(stamp, person)
         return bodies
 
     # -- images ---------------------------------------------------------------------------------------------

@@ -15,7 +15,12 @@ the REP-155 way (:func:`~ocular_skill.perception.skeleton_formats.parse_tf_joint
 the bag reader's (:mod:`ocular_skill.bag.tf`). :func:`tf_message` writes joints as frames of the camera frame.
 
 When a body frame has several people, :func:`select_person` keeps the closest (smallest median joint depth, then the
-lowest id): the person interacting with the robot stands nearest to it.
+lowest id): the person interacting with the robot stands nearest to it. Over a stream, :class:`PersonTracker` keeps
+that person: the one chosen when nobody was tracked stays the tracked person while the tracker keeps seeing them
+(a sample within :data:`PERSON_LOST_AFTER_NS`; the same body id, or the torso moving no faster than
+:data:`TORSO_SPEED` plus :data:`TORSO_SLACK`); other bodies in the same array are ignored meanwhile, and so are
+bodies out of that reach from a second publisher on a live topic, so a bystander who steps nearer or a second
+tracker neither moves the gesture hand nor teaches an object.
 """
 
 from __future__ import annotations
@@ -103,6 +108,75 @@ def select_person(skeletons: Sequence[Skeleton], person: Person = "closest") -> 
         return d if math.isfinite(d) else math.inf
 
     return min(skeletons, key=lambda s: (distance(s), s.user_id))
+
+
+PERSON_LOST_AFTER_NS = 1_000_000_000
+"""A tracked person not seen for this long (stamps) is forgotten: the next body frame's person is chosen afresh."""
+TORSO_SPEED = 2.0
+"""m/s a tracked torso may move between two samples (a brisk walk); faster is another body."""
+TORSO_SLACK = 0.3
+"""m a tracked torso may move between two samples beyond :data:`TORSO_SPEED` (tracker jitter); bodies side by side
+are further apart than this."""
+
+
+def _torso(s: Skeleton) -> np.ndarray | None:
+    """The torso joint, else the median of the finite non-zero joints (None when there is none)."""
+    t = s.joints.get("torso")
+    if t is not None and np.all(np.isfinite(t)) and not np.all(t == 0.0):
+        return t
+    pts = [v for v in s.joints.values() if np.all(np.isfinite(v)) and not np.all(v == 0.0)]
+    return np.median(np.asarray(pts), axis=0) if pts else None
+
+
+class PersonTracker:
+    """The one person of a skeleton stream: :meth:`choose` per body frame.
+
+    With nobody tracked (or the tracked person unseen for :data:`PERSON_LOST_AFTER_NS`) the body frame's person is
+    :func:`select_person`'s. After that, of several bodies in one frame the tracked person is kept: the body with
+    their id, else the one whose torso is within reach of theirs (:data:`TORSO_SLACK` + :data:`TORSO_SPEED` x the
+    time since), else :func:`select_person`'s choice. A lone body is the person, unless ``several_sources`` is set
+    (a live topic with more than one publisher: two trackers): then a body out of reach is another person and the
+    frame is skipped."""
+
+    def __init__(self, person: Person = "closest") -> None:
+        if person not in PERSONS:
+            raise ValueError(f"person must be one of {', '.join(PERSONS)}, got {person!r}")
+        self.person: Person = person
+        self.several_sources = False
+        self._torso: np.ndarray | None = None
+        self._user_id: int | None = None
+        self._stamp_ns = 0
+
+    def reset(self) -> None:
+        self._torso, self._user_id = None, None
+
+    def choose(self, skeletons: Sequence[Skeleton], stamp_ns: int) -> tuple[Skeleton | None, bool]:
+        """(the person of this body frame or None, whether the frame held only other people: skip it)."""
+        if not skeletons:
+            return None, False  # the tracker sees nobody
+        chosen: Skeleton | None = None
+        if self._torso is not None and abs(stamp_ns - self._stamp_ns) <= PERSON_LOST_AFTER_NS:
+            reach = TORSO_SLACK + TORSO_SPEED * abs(stamp_ns - self._stamp_ns) * 1e-9
+            near = []
+            for s in skeletons:
+                torso = _torso(s)
+                if torso is not None and (d := float(np.linalg.norm(torso - self._torso))) <= reach:
+                    near.append((d, s.user_id, s))
+            if near:
+                chosen = min(near, key=lambda x: (x[0], x[1]))[2]
+            elif self.several_sources:
+                return None, True
+            else:
+                chosen = next((s for s in skeletons if s.user_id == self._user_id), None)
+                if chosen is None and len(skeletons) == 1:
+                    chosen = skeletons[0]
+        if chosen is None:
+            chosen = select_person(skeletons, self.person)
+        if chosen is not None:
+            torso = _torso(chosen)
+            self._torso = None if torso is None else np.array(torso, dtype=float)
+            self._user_id, self._stamp_ns = chosen.user_id, max(stamp_ns, self._stamp_ns)
+        return chosen, False
 
 
 class Transform(NamedTuple):

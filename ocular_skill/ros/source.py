@@ -10,6 +10,10 @@ A message with a wrong encoding, size or intrinsics is dropped with a warning na
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
 
+Of several people on the skeleton topic the node follows one (:class:`~ocular_skill.messages.skeletons.PersonTracker`:
+the nearest when nobody is tracked, then that person while the tracker sees them); when another node publishes on
+the topic too, arrays holding only other bodies are dropped and counted.
+
 Skeleton sources (``skeleton.source``, :class:`~ocular_skill.sources.SkeletonSelector` in the tree's intake does the
 choosing): ``markers`` and ``auto`` subscribe to ``ros.skeleton_topic`` (``visualization_msgs/MarkerArray``, Azure
 Kinect body tracking); ``depth`` subscribes to no skeleton topic (the intake finds the person in the depth image);
@@ -18,7 +22,9 @@ Kinect body tracking); ``depth`` subscribes to no skeleton topic (the intake fin
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -103,6 +109,7 @@ class RosFrameSource:
         self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY)
         self._latest: SyncedFrame | None = None
         self._latest_stamp_ns = 0
+        self._publishers_checked = -math.inf
         self._taken = True
         self.frame_id = ""
         self.superseded = 0
@@ -250,8 +257,18 @@ class RosFrameSource:
                 self.stats["camera_info"].drop(f"CameraInfo invalid: {got}")
                 self._warn("camera_info", "CameraInfo invalid", got)
 
+    def _several_trackers(self) -> bool:
+        """Whether more than one node publishes on the skeleton topic (asked of the ROS graph at most once a
+        second): then a body far from the tracked person is another person's (see ``PersonTracker``)."""
+        now = time.monotonic()
+        if self.node is not None and now - self._publishers_checked >= 1.0:
+            self._publishers_checked = now
+            self._sync.people.several_sources = self.node.count_publishers(self.topics["skeleton"]) > 1
+        return self._sync.people.several_sources
+
     def _on_markers(self, msg: MarkerArray) -> None:
         with self._lock:
+            self._several_trackers()
             now_ns = self.node.get_clock().now().nanoseconds if self.node is not None else 0
             stamp = header_ns(msg.markers[0]) * 1e-9 if msg.markers else None
             self.stats["skeleton"].receive(stamp, now_ns * 1e-9)
