@@ -211,37 +211,85 @@ def _grid(cues: Sequence[str]) -> list[dict[str, float]]:
     return out
 
 
-def _fused(h: HeldOut, weights: Mapping[str, float]) -> dict[str, float] | None:
-    """F(o) over the cues ``h`` has among ``weights`` (renormalised); None if their weights sum to 0."""
-    cues = [c for c in weights if c in h.scores]
-    total = sum(weights[c] for c in cues)
-    if total <= 0:
-        return None
-    objects = set().union(*(h.scores[c] for c in cues))
-    return {o: sum(weights[c] * h.scores[c].get(o, 0.0) for c in cues) / total for o in objects}
+@dataclass(frozen=True)
+class _Table:
+    """Held-out views as arrays, so that every weighting of the grid is rated by a few array operations:
+    ``scores[c, i, o]`` is cue ``c``'s score of object ``objects[o]`` for view ``i`` (0 where it has none),
+    ``has[c, i]`` whether view ``i`` has cue ``c``, ``scored[c, i, o]`` whether that cue scored that object,
+    ``truth[i]`` the column of the view's own object (-1: not among the scored objects)."""
+
+    cues: tuple[str, ...]
+    objects: tuple[str, ...]
+    scores: np.ndarray
+    has: np.ndarray
+    scored: np.ndarray
+    truth: np.ndarray
+
+    @classmethod
+    def of(cls, held: Sequence[HeldOut], cues: Sequence[str]) -> _Table:
+        objects = sorted({o for h in held for c in cues for o in h.scores.get(c, {})} | {h.object for h in held})
+        col = {o: j for j, o in enumerate(objects)}
+        scores = np.zeros((len(cues), len(held), len(objects)))
+        scored = np.zeros(scores.shape, bool)
+        has = np.zeros((len(cues), len(held)), bool)
+        for i, h in enumerate(held):
+            for k, c in enumerate(cues):
+                if c in h.scores:
+                    has[k, i] = True
+                    for o, v in h.scores[c].items():
+                        scores[k, i, col[o]] = v
+                        scored[k, i, col[o]] = True
+        truth = np.array([col[h.object] for h in held], np.int64).reshape(len(held))
+        return cls(tuple(cues), tuple(objects), scores, has, scored, truth)
+
+    def fused(self, weights: Mapping[str, float], rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(F, ok): ``F[i, o]`` the fused score over the cues view ``i`` has among ``weights`` (renormalised),
+        ``ok[i]`` whether that is defined (its weights sum > 0 and one of those cues scored its own object)."""
+        ks = [self.cues.index(c) for c in weights]
+        w = np.array([weights[c] for c in weights], np.float64)
+        has = self.has[ks] if rows is None else self.has[ks][:, rows]
+        scores = self.scores[ks] if rows is None else self.scores[ks][:, rows]
+        scored = self.scored[ks] if rows is None else self.scored[ks][:, rows]
+        truth = self.truth if rows is None else self.truth[rows]
+        wh = w[:, None] * has  # (C, n)
+        total = wh.sum(axis=0)
+        f = np.einsum("cn,cno->no", wh, scores) / np.where(total > 0, total, 1.0)[:, None]
+        n = len(truth)
+        own = (scored & has[:, :, None]).any(axis=0)[np.arange(n), truth] if n else np.zeros(0, bool)
+        return f, (total > 0) & own
 
 
-def _top1(scores: Mapping[str, float]) -> str | None:
-    """The single best object (None if the best is 0 or tied)."""
-    ranked = sorted(scores.items(), key=lambda kv: -kv[1])
-    if not ranked or ranked[0][1] <= 0 or (len(ranked) > 1 and ranked[1][1] >= ranked[0][1]):
-        return None
-    return ranked[0][0]
+def _rating(table: _Table, weights: Mapping[str, float]) -> tuple[float, float]:
+    """(share of held-out views ranked right, mean relative lead of the true object) under ``weights``: right when
+    the true object's F is above 0 and above every other object's."""
+    f, ok = table.fused(weights)
+    if not ok.any():
+        return (0.0, 0.0)
+    f, truth = f[ok], table.truth[ok]
+    rows = np.arange(len(truth))
+    own = f[rows, truth]
+    others = f.copy()
+    others[rows, truth] = -np.inf
+    other = np.maximum(others.max(axis=1, initial=-np.inf), 0.0) if f.shape[1] > 1 else np.zeros(len(truth))
+    right = (own > 0) & (own > other)
+    lead = np.where(own > 0, (own - other) / np.where(own > 0, own, 1.0), -1.0)
+    return float(right.mean()), float(lead.mean())
 
 
-def _rating(held: Sequence[HeldOut], weights: Mapping[str, float]) -> tuple[float, float]:
-    """(share of held-out views ranked right, mean relative lead of the true object) under ``weights``."""
-    right, lead, n = 0, 0.0, 0
-    for h in held:
-        f = _fused(h, weights)
-        if f is None or h.object not in f:
-            continue
-        n += 1
-        right += _top1(f) == h.object
-        own = f[h.object]
-        other = max((v for o, v in f.items() if o != h.object), default=0.0)
-        lead += (own - other) / own if own > 0 else -1.0
-    return (right / n, lead / n) if n else (0.0, 0.0)
+def _medians(table: _Table, weights: Mapping[str, float], slack: float) -> dict[str, float]:
+    """Per object, ``slack`` x the median fused score (under ``weights``) of its held-out views that have every
+    one of those cues."""
+    ks = [table.cues.index(c) for c in weights]
+    rows = np.flatnonzero(table.has[ks].all(axis=0))
+    if sum(weights.values()) <= 0 or not len(rows):
+        return {}
+    f, ok = table.fused(weights, rows)
+    truth = table.truth[rows]
+    own = f[np.arange(len(rows)), truth]
+    out: dict[str, float] = {}
+    for j in sorted(set(truth[ok].tolist()), key=lambda j: table.objects[j]):
+        out[table.objects[j]] = slack * float(np.median(own[ok & (truth == j)]))
+    return out
 
 
 def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
@@ -249,7 +297,8 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
     if not held:
         return Calibration.empty()
     cues: list[str] = [c for c in CUES if any(c in h.scores for h in held)]
-    accuracy = {c: _rating([h for h in held if c in h.scores], {c: 1.0})[0] for c in cues}
+    table = _Table.of(held, cues)
+    accuracy = {c: _rating(_Table.of([h for h in held if c in h.scores], [c]), {c: 1.0})[0] for c in cues}
     chance = 1.0 / max(2, len({h.object for h in held}))
     reliable = np.array([max(0.0, (accuracy[c] - chance) / (1.0 - chance)) for c in cues])
     if not reliable.any():
@@ -257,36 +306,21 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
     direction = reliable / np.linalg.norm(reliable) if reliable.any() else reliable
 
     def key(w: dict[str, float]) -> tuple[float, float]:
-        right, _ = _rating(held, w)
+        right, _ = _rating(table, w)
         v = np.array([w[c] for c in cues])
         closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
         return (round(right, 9), closeness)
 
     weights = max(_grid(cues), key=key)
-    accuracy["fused"] = _rating(held, weights)[0]
+    accuracy["fused"] = _rating(table, weights)[0]
     slack = vc.calibration_slack
-    cue_thresholds: dict[str, dict[str, float]] = {}
-    for c in cues:
-        per: dict[str, list[float]] = {}
-        for h in held:
-            if c in h.scores and h.object in h.scores[c]:
-                per.setdefault(h.object, []).append(h.scores[c][h.object])
-        cue_thresholds[c] = {o: slack * float(np.median(v)) for o, v in sorted(per.items())}
+    cue_thresholds = {c: _medians(table, {c: 1.0}, slack) for c in cues}
     fused_thresholds: dict[str, dict[str, float]] = {}
     for r in range(1, len(cues) + 1):
         for subset in itertools.combinations(cues, r):
-            sub = {c: weights[c] for c in subset}
-            if sum(sub.values()) <= 0:
-                continue
-            per = {}
-            for h in held:
-                if not all(c in h.scores for c in subset):
-                    continue
-                f = _fused(h, sub)
-                if f is not None and h.object in f:
-                    per.setdefault(h.object, []).append(f[h.object])
+            per = _medians(table, {c: weights[c] for c in subset}, slack)
             if per:
-                fused_thresholds[cue_key(subset)] = {o: slack * float(np.median(v)) for o, v in sorted(per.items())}
+                fused_thresholds[cue_key(subset)] = per
     return Calibration(weights, cue_thresholds, fused_thresholds, accuracy, len(held))
 
 
