@@ -141,3 +141,87 @@ def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path,
     print(f"\nflood: sent {k} frame sets at {sent_hz:.0f} Hz; tick rate {rates} Hz; paired {paired}, superseded "
           f"{superseded}; colour received {colour['received']} of ~{colour['expected']}; "
           f"node RSS {warm[0]:.1f} -> {warm[-1]:.1f} MB (max {max(warm):.1f})")
+
+
+@pytest.fixture(scope="module")
+def full_frames() -> Any:
+    """Frames of the 1-object, 2-view synthetic session by index (rendered once)."""
+    from ocular_skill.sim.session import generate_session
+
+    session = generate_session(objects=1, views=2)
+    cache: dict[int, FrameMessages] = {}
+
+    def get(i: int) -> FrameMessages:
+        if i not in cache:
+            cache[i] = frame_messages(session.frame(i))
+        return cache[i]
+
+    return get
+
+
+def test_sigterm_mid_learn_exits_cleanly_and_keeps_the_store_whole(tmp_path, feeder, full_frames):
+    """The console-script node (sim time) learns 'first', starts learning 'second' and gets SIGTERM after its
+    first view: it exits at once with code 0 and no traceback; the store holds 'first' whole and nothing of
+    'second' (no file, no temp file)."""
+    import json
+    import signal
+
+    from std_msgs.msg import String
+
+    from ocular_skill.store import ObjectStore
+
+    store_dir = tmp_path / "objects"
+    events: list[dict] = []
+    feeder.node.create_subscription(String, "/ocular/event", lambda m: events.append(json.loads(m.data)), 100)
+    label = feeder.node.create_publisher(String, "/ocular/label", 10)
+    node = start_node(tmp_path, "use_sim_time:=true", "learning.views:=2", "learning.view_interval:=0.3")
+    stamp = [20_000_000_000]
+
+    def show(indices: range, until: Any = None) -> bool:
+        for i in indices:
+            stamp[0] += 33_333_333
+            m = copy_at(full_frames(i), stamp[0])
+            feeder.camera.publish(m)
+            feeder.spin(lambda: False, 0.03)
+            if until is not None and until():
+                return True
+        return False
+
+    def of(kind: str, name: str) -> list[dict]:
+        return [e for e in events if e["event"] == kind and e.get("name") == name]
+
+    try:
+        assert feeder.spin(lambda: feeder.camera.matched() and label.get_subscription_count() > 0, 60.0), \
+            node.output()
+        assert node.wait_output("active: listening", 30.0), node.output()
+        label.publish(String(data="first"))
+        assert node.wait_output("will be called 'first'", 10.0), node.output()
+        for _ in range(3):
+            if show(range(96, 150), lambda: bool(of("learn_finished", "first"))):
+                break
+            show(range(50, 76))  # back to recognising, then stretch again
+        assert of("learn_finished", "first"), (events, node.output()[-2000:])
+        show(range(50, 76))
+        label.publish(String(data="second"))
+        assert node.wait_output("will be called 'second'", 10.0), node.output()
+        assert show(range(96, 150), lambda: bool(of("view_captured", "second"))), (events, node.output()[-2000:])
+        assert not of("learn_finished", "second")
+        node.proc.send_signal(signal.SIGTERM)
+        sent = time.monotonic()
+        code = node.proc.wait(15.0)
+        took = time.monotonic() - sent
+    finally:
+        node.stop()
+    assert code == 0, node.output()[-3000:]
+    assert "Traceback" not in node.output(), node.output()[-3000:]
+    print(f"\nSIGTERM mid-learn: exit {code} after {took:.2f} s")
+    files = sorted(p.name for p in store_dir.iterdir())
+    assert files == ["first.npz"], files  # no 'second', no temp file
+    store = ObjectStore(store_dir)
+    assert store.load_all() == [] and store.names() == ["first"] and len(store.get("first").views) == 2
+
+
+def copy_at(m: FrameMessages, stamp_ns: int) -> FrameMessages:
+    """``m`` restamped (every header) at ``stamp_ns``, in place (published at once)."""
+    restamp(m, stamp_ns)
+    return m

@@ -181,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():  # else SIGINT / SIGTERM shut the context down under the executor's wait (an RCLError)
+            raise
     finally:
         node.close()
         executor.shutdown()
