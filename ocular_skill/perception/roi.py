@@ -135,15 +135,21 @@ def project_box(intrinsics: CameraIntrinsics, box_min: np.ndarray, box_max: np.n
         raise ValueError(f"project_box: box_min {lo} exceeds box_max {hi}")
     if hi[2] <= _NEAR:
         return (0, 0, 0, 0)
-    lo = lo.copy()
-    lo[2] = max(lo[2], _NEAR)
-    uv = intrinsics.project((lo + hi) / 2 + _SIGNS * (hi - lo) / 2)
-    (umin, vmin), (umax, vmax) = uv.min(axis=0), uv.max(axis=0)
+    # The 8 corners centre +- half extent, projected as CameraIntrinsics.project does, in Python floats (the same
+    # IEEE arithmetic, without numpy's per-call cost on 8 points).
+    lo_z = max(float(lo[2]), _NEAR)
+    centre = [(float(lo[0]) + float(hi[0])) / 2, (float(lo[1]) + float(hi[1])) / 2, (lo_z + float(hi[2])) / 2]
+    half = [(float(hi[0]) - float(lo[0])) / 2, (float(hi[1]) - float(lo[1])) / 2, (float(hi[2]) - lo_z) / 2]
+    k = intrinsics
+    zs = (centre[2] - half[2], centre[2] + half[2])
+    us = [k.fx * x / z + k.cx for x in (centre[0] - half[0], centre[0] + half[0]) for z in zs]
+    vs = [k.fy * y / z + k.cy for y in (centre[1] - half[1], centre[1] + half[1]) for z in zs]
+    umin, umax, vmin, vmax = min(us), max(us), min(vs), max(vs)
     w, h = intrinsics.width, intrinsics.height
-    x0 = int(np.clip(math.ceil(umin - _EPS_PX), 0, w))
-    y0 = int(np.clip(math.ceil(vmin - _EPS_PX), 0, h))
-    x1 = int(np.clip(math.floor(umax + _EPS_PX) + 1, 0, w))
-    y1 = int(np.clip(math.floor(vmax + _EPS_PX) + 1, 0, h))
+    x0 = min(max(math.ceil(umin - _EPS_PX), 0), w)  # Python ints: np.clip costs microseconds per scalar
+    y0 = min(max(math.ceil(vmin - _EPS_PX), 0), h)
+    x1 = min(max(math.floor(umax + _EPS_PX) + 1, 0), w)
+    y1 = min(max(math.floor(vmax + _EPS_PX) + 1, 0), h)
     if x0 >= x1 or y0 >= y1:
         return (0, 0, 0, 0)
     return (x0, y0, x1, y1)
@@ -185,15 +191,23 @@ def voxel_downsample(
     else:  # sparse over a large extent
         _, inverse, counts = np.unique(lin, return_inverse=True, return_counts=True)
     m = counts.shape[0]
-
-    def mean(values: np.ndarray) -> np.ndarray:
-        sums = np.stack([np.bincount(inverse, weights=values[:, i], minlength=m) for i in range(3)], axis=1)
-        return sums / counts[:, None]
-
-    centroids = mean(p).astype(np.float32)
+    # Per-cell sums of every column (x, y, z and the colour channels) in one bincount over (cell, column) bins;
+    # each bin adds its points in input order, as one bincount per column would.
+    values = p if colors is None else np.concatenate([p, np.asarray(colors, dtype=np.float64)], axis=1)
+    c = values.shape[1]
+    bins = (inverse[:, None] * c + np.arange(c)).ravel()
+    means = np.bincount(bins, weights=values.ravel(), minlength=m * c).reshape(m, c) / counts[:, None]
+    centroids = means[:, :3].astype(np.float32)
     if colors is None:
         return centroids, None
-    return centroids, np.clip(np.rint(mean(np.asarray(colors, dtype=np.float64))), 0, 255).astype(np.uint8)
+    return centroids, np.rint(means[:, 3:]).astype(np.uint8)  # means of uint8 values stay within [0, 255]
+
+
+def _pixels_of(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``image[rows, cols]``; through one flat index when the image is contiguous (a few times cheaper)."""
+    if image.flags.c_contiguous:
+        return image.reshape(-1, image.shape[2])[rows * image.shape[1] + cols]
+    return image[rows, cols]
 
 
 def _upscale(crop: np.ndarray, mask: np.ndarray, min_side: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -292,19 +306,22 @@ def _roi_3d(frame: RGBDFrame, hand: np.ndarray, elbow: np.ndarray | None, cfg: R
     if x0 >= x1:
         return _roi("box outside image", box_min, box_max, stamp=stamp)
 
-    # Back-project only the pixels under the box (same arithmetic as CameraIntrinsics.backproject).
+    # Back-project only the pixels under the box whose depth lies in the box's z range (same arithmetic as
+    # CameraIntrinsics.backproject): the z test on the depth window picks the candidates, x and y are computed
+    # for those alone (a fraction of the window: the box is 10 cm deep), in float64 as before.
     z = frame.depth[y0:y1, x0:x1].astype(np.float64)
-    u = np.arange(x0, x1, dtype=np.float64)[None, :]
-    v = np.arange(y0, y1, dtype=np.float64)[:, None]
     with np.errstate(invalid="ignore"):
-        x = (u - k.cx) * z / k.fx
-        y = (v - k.cy) * z / k.fy
-        keep = (z > 0) & (z >= box_min[2]) & (z <= box_max[2])
-        keep &= (x >= box_min[0]) & (x <= box_max[0]) & (y >= box_min[1]) & (y <= box_max[1])
-        if cfg.drop_background:
-            keep &= z <= hand[2] + cfg.background_margin
-    rows, cols = np.nonzero(keep)
-    pts = np.stack([x[rows, cols], y[rows, cols], z[rows, cols]], axis=1)
+        z_hi = min(box_max[2], hand[2] + cfg.background_margin) if cfg.drop_background else box_max[2]
+        cand = np.flatnonzero((z > 0) & (z >= box_min[2]) & (z <= z_hi))
+    width = x1 - x0
+    zc = z.ravel()[cand]
+    rows, cols = np.divmod(cand, width)
+    xc = ((cols + x0).astype(np.float64) - k.cx) * zc / k.fx
+    yc = ((rows + y0).astype(np.float64) - k.cy) * zc / k.fy
+    inside = (xc >= box_min[0]) & (xc <= box_max[0]) & (yc >= box_min[1]) & (yc <= box_max[1])
+    if not inside.all():
+        cand, rows, cols, xc, yc, zc = cand[inside], rows[inside], cols[inside], xc[inside], yc[inside], zc[inside]
+    pts = np.stack([xc, yc, zc], axis=1)
 
     if cfg.drop_forearm and elbow is not None and np.all(np.isfinite(elbow)) and pts.shape[0]:
         axis = elbow - hand
@@ -316,14 +333,15 @@ def _roi_3d(frame: RGBDFrame, hand: np.ndarray, elbow: np.ndarray | None, cfg: R
             dist = np.linalg.norm(rel - np.clip(s, 0.0, length)[:, None] * a, axis=1)
             arm = (s > cfg.forearm_keep) & (dist <= cfg.forearm_radius)
             if arm.any():
-                keep[rows[arm], cols[arm]] = False
-                rows, cols, pts = rows[~arm], cols[~arm], pts[~arm]
+                cand, rows, cols, pts = cand[~arm], rows[~arm], cols[~arm], pts[~arm]
+    keep = np.zeros(z.shape, bool)
+    keep.ravel()[cand] = True
 
     n_raw = int(pts.shape[0])
     if n_raw < cfg.min_points:
         reason = f"only {n_raw} points in the 3D ROI (min {cfg.min_points})"
         return _roi(reason, box_min, box_max, bbox, n_raw=n_raw, pixels=keep, stamp=stamp)
-    colors = frame.color[y0:y1, x0:x1][rows, cols]
+    colors = _pixels_of(frame.color, rows + y0, cols + x0)
     points = pts.astype(np.float32)
     if cfg.voxel_size > 0 and n_raw:
         points, colors = voxel_downsample(points, cfg.voxel_size, colors)
