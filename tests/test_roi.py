@@ -309,6 +309,24 @@ def test_upscaling_gives_min_side_and_matching_mask():
     assert near.scale == 1.0 and min(near.crop.shape[:2]) > 128
 
 
+def test_upscaling_a_sliver_at_the_border_is_bounded():
+    # a tall box whose projection ends less than a pixel into the image: the crop is 1 x 480 px; scaled until its
+    # short side is 128 it would be 128 x 61,440 px (~31 MB of colour and mask)
+    tall = replace(BARE, half_size=(0.1, 0.5, 0.05))
+    hand = np.array([(0.5 - K.cx) * 1.05 / K.fx - 0.1, 0.0, 1.0])
+    frame = frame_of(render(K, [(WALL, -10, 10, -10, 10, 1.049)])[0])  # column 0 meets the box near its back
+    sliver = extract_roi(frame, hand, None, tall)
+    assert sliver.bbox == (0, 0, 1, 480) and sliver.n_points_raw > 400
+    roi = extract_roi(frame, hand, None, replace(tall, crop_min_side=128))
+    assert roi.valid and roi.crop.shape == (4 * 128, 1, 3) and roi.mask.shape == (4 * 128, 1)
+    assert roi.scale == pytest.approx(4 * 128 / 480)
+    assert roi.crop.nbytes + roi.mask.nbytes < 4096
+    assert roi.mask.any() and set(np.unique(roi.mask)) <= {0, 255}
+    # a sliver already longer than the bound (4 x 100 < 480) keeps its size
+    long = extract_roi(frame, hand, None, replace(tall, crop_min_side=100))
+    assert long.scale == 1.0 and long.crop.shape[:2] == (480, 1)
+
+
 # --- voxel grid ----------------------------------------------------------------------------------------------------
 
 

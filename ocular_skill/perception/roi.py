@@ -31,7 +31,9 @@ matching colour crop and mask from the same frame. :func:`extract_roi` is their 
 :meth:`CameraIntrinsics.depth_to_points`), clipped at the image border, so it holds every pixel whose ray can meet
 the box. The mask marks the crop pixels whose back-projected depth point survived the 3D filters (one pixel per
 point before downsampling). Crops whose shorter side is below ``crop_min_side`` are upscaled, keeping the aspect
-ratio (colour bilinear, mask nearest-neighbour with centre-aligned sampling so mask and colour stay registered).
+ratio (colour bilinear, mask nearest-neighbour with centre-aligned sampling so mask and colour stay registered), but
+never so far that the longer side passes ``MAX_UPSCALED_FACTOR * crop_min_side`` (a thin sliver at the image border
+would otherwise allocate tens of MB).
 """
 
 from __future__ import annotations
@@ -210,14 +212,30 @@ def _pixels_of(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndar
     return image[rows, cols]
 
 
+MAX_UPSCALED_FACTOR = 4
+"""An upscaled crop's longer side stays within ``MAX_UPSCALED_FACTOR * crop_min_side`` (or its own length, if
+longer): a sliver of a crop at the image border (1 x 480 px) scaled until its short side reaches ``crop_min_side``
+would otherwise be 128 x 61,440 px, ~31 MB of colour and mask per frame."""
+
+
 def _upscale(crop: np.ndarray, mask: np.ndarray, min_side: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """Upscale so the shorter side is ``min_side`` (aspect kept); colour bilinear, mask nearest."""
+    """Upscale so the shorter side is ``min_side`` (aspect kept); colour bilinear, mask nearest.
+
+    A sliver is scaled less, only until its longer side reaches the bound of :data:`MAX_UPSCALED_FACTOR` (its
+    shorter side then stays below ``min_side``; a crop that thin has no ORB keypoints to find anyway)."""
     h, w = mask.shape
-    short = min(h, w)
+    short, long = min(h, w), max(h, w)
     if short >= min_side:
         return crop, mask, 1.0
     scale = min_side / short
-    nh, nw = (min_side, max(min_side, round(w * scale))) if h <= w else (max(min_side, round(h * scale)), min_side)
+    bound = max(long, MAX_UPSCALED_FACTOR * min_side)
+    if long * scale > bound:
+        scale = bound / long
+        if scale <= 1.0:
+            return crop, mask, 1.0
+        nh, nw = min(bound, max(1, round(h * scale))), min(bound, max(1, round(w * scale)))
+    else:
+        nh, nw = (min_side, max(min_side, round(w * scale))) if h <= w else (max(min_side, round(h * scale)), min_side)
     crop = cv2.resize(crop, (nw, nh), interpolation=cv2.INTER_LINEAR)
     mask = cv2.resize(mask, (nw, nh), interpolation=cv2.INTER_NEAREST_EXACT)
     return crop, mask, scale
