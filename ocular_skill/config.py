@@ -202,6 +202,7 @@ class VoteConfig:
     calibration_folds: int = 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
     calibration_max_views: int = 10  # held-out views per object at most (bounds the work after each store change)
     calibration_slack: float = 0.7  # per-object threshold = this x the median score of its held-out views
+    calibration_background: bool = True  # calibrate in a low-priority worker process, not in the tick (tree only)
 
     def __post_init__(self) -> None:
         if self.window < 1:

@@ -27,6 +27,7 @@ variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a te
 from __future__ import annotations
 
 import os
+import time
 import typing
 from collections import deque
 from collections.abc import Iterator
@@ -111,7 +112,9 @@ class OcularContext:
     ``config`` holds the tunables, ``clock`` the injected time, ``store`` the object store (created lazily from
     ``config.store.directory`` if None), ``source`` the :class:`~ocular_skill.sources.FrameSource` (anything with
     ``latest()`` returning ``(RGBDFrame | None, Skeleton | None)``), ``publish`` the hook called with each
-    published result, and ``namespace`` the blackboard namespace of this skill instance.
+    published result, and ``namespace`` the blackboard namespace of this skill instance. ``background`` holds
+    the work the behaviours left running off the tick (the store calibration, see
+    :mod:`~ocular_skill.perception.calibration_worker`): anything with ``settle(timeout) -> bool``.
     """
 
     config: OcularConfig = field(default_factory=OcularConfig)
@@ -122,6 +125,7 @@ class OcularContext:
     namespace: str = "/ocular"
     events: deque[tuple[float, str, dict[str, Any]]] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))
     event_hook: typing.Callable[[float, str, dict[str, Any]], None] | None = None
+    background: list[Any] = field(default_factory=list)
 
     def emit(self, kind: str, **data: Any) -> None:
         """Record an event (learn started/finished, answer published, ...) with the clock's time.
@@ -131,6 +135,16 @@ class OcularContext:
         self.events.append(Event(t, kind, data))
         if self.event_hook is not None:
             self.event_hook(t, kind, data)
+
+    def settle(self, timeout: float | None = None) -> bool:
+        """Wait for the background work of this skill instance (what a replay does after every tick, so each
+        result lands on the same tick on every run); False if ``timeout`` seconds passed first."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        for work in list(self.background):
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not work.settle(left):
+                return False
+        return True
 
 
 class OcularBehaviour(py_trees.behaviour.Behaviour):

@@ -33,7 +33,10 @@ class Recognise(OcularBehaviour):
     when ``features_3d`` is newer than the last shape prediction (3D is rate-limited). The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
     once with ``load_all``); every tick it refreshes, which updates the indexes only when the store's version
-    changed (after a learning commit).
+    changed (after a learning commit). With ``vote.calibration_background`` (default) the store's calibration is
+    measured in a worker process (:mod:`~ocular_skill.perception.calibration_worker`): ``calibration`` is written
+    when it lands, a few seconds after a commit, and until then the previous one applies; the recogniser is in
+    ``context.background``, so a replay waits for it after each tick.
 
     Recognition sessions: a session starts on the first tick that recognises after the held gesture was not
     recognise, after no tick for more than ``max_gap`` seconds (e.g. a learning cycle ran instead) or after the
@@ -84,7 +87,17 @@ class Recognise(OcularBehaviour):
         self._perception = perception()
         store = ensure_store(self.context)
         store.load_all()
-        self.store_index = self._perception.StoreIndex(self.context.config)
+        cfg = self.context.config
+        worker = None
+        if cfg.vote.calibration_background:
+            from ocular_skill.perception.calibration_worker import CalibrationWorker
+
+            worker = CalibrationWorker.shared()
+        previous = getattr(self, "store_index", None)
+        if previous in self.context.background:  # set up again: the old recogniser's work is not waited for
+            self.context.background.remove(previous)
+        self.store_index = self._perception.StoreIndex(cfg, worker=worker)
+        self.context.background.append(self.store_index)
         self.store_index.refresh(store)
 
     def reset(self) -> None:
@@ -93,6 +106,7 @@ class Recognise(OcularBehaviour):
         self._last_2d = -math.inf
         self._last_3d = -math.inf
         self._floor = -math.inf  # descriptors older than the session's first frame are not used
+        self._calibration_serial: int | None = None  # the store_index calibration last written
 
     def step(self) -> Status:
         gesture = self.read("gesture")
@@ -106,6 +120,8 @@ class Recognise(OcularBehaviour):
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
                 or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)
+        elif self._calibration_serial != self.store_index.calibration_serial:  # landed from the worker
+            self._write_calibration()
         self._last_tick = now
         f2d, f3d = self.read("features_2d"), self.read("features_3d")
         has_2d = isinstance(f2d, self._perception.Features2D) and f2d.stamp == frame.stamp
@@ -133,8 +149,12 @@ class Recognise(OcularBehaviour):
             self.write(f"prediction_{cue}", None)
         self._last_2d = self._last_3d = -math.inf
         self.write("texture", dict(self.store_index.texture))
-        self.write("calibration", self.store_index.calibration)
+        self._write_calibration()
         self.write("session_start", now)
+
+    def _write_calibration(self) -> None:
+        self.write("calibration", self.store_index.calibration)
+        self._calibration_serial = self.store_index.calibration_serial
 
 
 def _stamped(ranking: Ranking, stamp: float) -> StampedRanking:

@@ -324,12 +324,17 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
     return Calibration(weights, cue_thresholds, fused_thresholds, accuracy, len(held))
 
 
+def calibrates(cfg: OcularConfig) -> bool:
+    """Whether ``cfg`` calibrates at all (score fusion with ``vote.calibration_folds`` >= 2)."""
+    return cfg.vote.calibration_folds >= 2 and cfg.vote.fusion == "scores"
+
+
 def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibration:
     """The calibration of a :class:`~ocular_skill.perception.pipeline.StoreIndex` over ``models`` (the store's
     items): held-out views ranked by fresh indexes of the same class with calibration off. What
     ``StoreIndex.refresh`` calls; :meth:`Calibration.empty` when ``vote.calibration_folds`` < 2."""
     cfg: OcularConfig = index.cfg
-    if cfg.vote.calibration_folds < 2 or cfg.vote.fusion != "scores":
+    if not calibrates(cfg):
         return Calibration.empty()
     from ocular_skill.perception.features2d import OrbFeatures
     from ocular_skill.perception.store_index import Features2D, Features3D

@@ -9,17 +9,22 @@ matches (the background calibration worker) stays light. Numpy in, numpy out.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ocular_skill.config import OcularConfig
-from ocular_skill.perception.calibration import Calibration, calibrate_index
+from ocular_skill.perception.calibration import Calibration, calibrate_index, calibrates
 from ocular_skill.perception.features2d import OrbFeatures
 from ocular_skill.perception.match2d import ColourIndex, OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.store import ObjectStore
 from ocular_skill.types import Ranking
+
+if TYPE_CHECKING:
+    from ocular_skill.perception.calibration_worker import CalibrationWorker
 
 
 @dataclass(frozen=True)
@@ -49,10 +54,24 @@ class StoreIndex:
 
     Views whose 3D descriptor kind differs from the configured one (an object learned with PFH while the
     skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them.
+
+    Calibration (:mod:`~ocular_skill.perception.calibration`) follows every change of the store. Without a
+    ``worker`` it runs inside :meth:`refresh` (what the benchmarks and tools want: the answer at once). With a
+    :class:`~ocular_skill.perception.calibration_worker.CalibrationWorker` (the tree's default,
+    ``vote.calibration_background``) :meth:`refresh` only asks for it and returns; a later :meth:`refresh` installs
+    the answer for the current version (``calibration_serial`` counts installs), and until then ``calibration``
+    stays the previous one. ``calibration_error`` says why the last request failed (the previous calibration
+    stays); :meth:`settle` waits for the answer.
     """
 
-    def __init__(self, cfg: OcularConfig) -> None:
+    def __init__(self, cfg: OcularConfig, worker: CalibrationWorker | None = None) -> None:
         self.cfg = cfg
+        self.worker = worker
+        self._channel = worker.channel() if worker is not None else 0
+        if worker is not None:
+            weakref.finalize(self, worker.forget, self._channel)
+        self.calibration_serial = 0
+        self.calibration_error: str | None = None
         self.version: int | None = None
         self.orb_index = OrbIndex.build({}, cfg.matching)
         self.colour_index = ColourIndex.build({}, cfg.matching)
@@ -66,8 +85,10 @@ class StoreIndex:
         return sorted(self.texture)
 
     def refresh(self, store: ObjectStore) -> bool:
-        """Rebuild the indexes if the store changed since the last build; True when it rebuilt."""
+        """Rebuild the indexes if the store changed since the last build; True when it rebuilt. Also installs a
+        calibration the worker has finished for the current version."""
         if self.version == store.version:
+            self._take_calibration()
             return False
         kind = self.cfg.shape.descriptor
         models = store.items()
@@ -81,9 +102,37 @@ class StoreIndex:
         self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching,
                                             previous=self.shape_index)
         self.texture = {name: m.mean_keypoints for name, m in models}
-        self.calibration = calibrate_index(self, models)  # perception/calibration.py (after the indexes: it ranks)
         self.version = store.version
+        if self.worker is None or not calibrates(self.cfg) or not models:
+            self._install(calibrate_index(self, models))  # after the indexes: it ranks
+        else:
+            self.worker.submit(self._channel, self.cfg, models, store.version)
         return True
+
+    @property
+    def calibrating(self) -> bool:
+        """Whether a calibration of this index is being computed in the worker."""
+        return self.worker is not None and self.worker.busy(self._channel)
+
+    def settle(self, timeout: float | None = None) -> bool:
+        """Wait for the worker's calibration (installed by the next :meth:`refresh`); False on timeout."""
+        return self.worker is None or self.worker.settle(self._channel, timeout)
+
+    def _take_calibration(self) -> None:
+        if self.worker is None:
+            return
+        answer = self.worker.take(self._channel)
+        if answer is None or answer.version != self.version:
+            return
+        if answer.calibration is None:
+            self.calibration_error = answer.error
+        else:
+            self._install(answer.calibration)
+
+    def _install(self, calibration: Calibration) -> None:
+        self.calibration = calibration
+        self.calibration_error = None
+        self.calibration_serial += 1
 
     def rank_2d(self, f2d: Features2D) -> tuple[Ranking, Ranking]:
         """(ORB ranking, colour ranking) of one frame's 2D descriptors."""

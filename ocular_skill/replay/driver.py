@@ -47,6 +47,11 @@ TreeSpec = str | Path | py_trees.behaviour.Behaviour | Callable[[OcularContext],
 tree file). A tree already built is a Behaviour; :func:`context_of` finds its context."""
 
 
+SETTLE_TIMEOUT = 600.0
+"""Seconds a replay waits, after a tick, for the skill's background work (a calibration of 300 objects takes
+minutes on one core)."""
+
+
 class SetupError(RuntimeError):
     """A behaviour's setup() failed (e.g. the store directory is a file); the message names the node."""
 
@@ -234,6 +239,7 @@ class Replayer:
             self._observer.set("pending_label", self._labels.pop(0))
         self._step_events = []
         self.root.tick_once()
+        self._settle()
         events = self._step_events
         gesture, learning, decision = self._read("gesture"), self._read("learning"), self._read("decision")
         orb, colour, shape = (self._new(f"prediction_{c}") for c in CUES)
@@ -267,7 +273,15 @@ class Replayer:
             py_trees.trees.setup(self.root)
         except Exception as exc:
             raise SetupError(f"setting up the tree failed: {type(exc).__name__}: {exc}") from exc
+        self._settle()
         self._set_up = True
+
+    def _settle(self) -> None:
+        """Wait for what the tick left running off the tick (the store calibration), so that its result lands on
+        the next tick on every run: a replay is deterministic whatever the machine's speed."""
+        if not self.context.settle(SETTLE_TIMEOUT):
+            raise RuntimeError(f"the skill's background work (store calibration) did not finish within "
+                               f"{SETTLE_TIMEOUT:.0f} s")
 
     def run(
         self,

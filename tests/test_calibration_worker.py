@@ -1,0 +1,218 @@
+"""The store calibration in a background worker process: same answer as inline, never in the tick, survives a dead
+worker, dies with its parent, and replays wait for it (so they stay deterministic)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.perception.calibration_worker import CalibrationWorker
+from ocular_skill.perception.store_index import StoreIndex
+from ocular_skill.store import ObjectModel, ObjectStore
+from ocular_skill.types import ViewDescriptors
+
+WAIT = 60.0  # seconds: bound on every wait for the worker (it answers in well under a second here)
+
+
+def _view(rng: np.random.Generator, hue: int, k: int) -> ViewDescriptors:
+    colour = np.zeros(128, np.float32)
+    colour[hue], colour[(hue + k) % 128] = 0.9, 0.1
+    return ViewDescriptors(orb=rng.integers(0, 256, (40, 32), dtype=np.uint8), colour=colour,
+                           shape=np.zeros((0, 33), np.float32), shape_kind="fpfh", n_points=0, stamp=float(k))
+
+
+def _commit(store: ObjectStore, rng: np.random.Generator, name: str, hue: int, views: int = 4) -> None:
+    store.commit(ObjectModel(name, views=[_view(rng, hue, k) for k in range(1, views + 1)]))
+
+
+@pytest.fixture()
+def worker() -> Iterator[CalibrationWorker]:
+    w = CalibrationWorker()
+    yield w
+    w.close()
+
+
+def test_worker_answers_what_inline_calibration_gives(tmp_path: Path, worker: CalibrationWorker) -> None:
+    rng = np.random.default_rng(0)
+    store = ObjectStore(tmp_path)
+    for name, hue in (("red", 3), ("blue", 60), ("green", 30)):
+        _commit(store, rng, name, hue)
+    inline = StoreIndex(OcularConfig())
+    inline.refresh(store)
+    assert inline.calibration.calibrated and inline.calibration_serial == 1
+
+    background = StoreIndex(OcularConfig(), worker=worker)
+    assert background.refresh(store)  # the indexes at once ...
+    assert not background.calibration.calibrated  # ... the calibration not yet: it is the worker's
+    assert background.settle(WAIT)
+    assert not background.calibrating
+    assert not background.refresh(store)  # the store did not change: this only installs the answer
+    assert background.calibration == inline.calibration
+    assert background.calibration_serial == 1 and background.calibration_error is None
+    assert worker.started == 1 and worker.pid is not None and worker.pid != os.getpid()
+
+
+def test_a_later_commit_supersedes_the_answer_for_an_older_store(tmp_path: Path, worker: CalibrationWorker) -> None:
+    rng = np.random.default_rng(1)
+    store = ObjectStore(tmp_path)
+    _commit(store, rng, "red", 3)
+    _commit(store, rng, "blue", 60)
+    index = StoreIndex(OcularConfig(), worker=worker)
+    index.refresh(store)
+    _commit(store, rng, "green", 30)  # before the first answer was taken
+    index.refresh(store)
+    assert index.settle(WAIT)
+    index.refresh(store)
+    assert set(index.calibration.cue_thresholds["colour"]) == {"red", "blue", "green"}
+    assert index.calibration_serial == 1  # the answer for the two-object store was never installed
+    inline = StoreIndex(OcularConfig())
+    inline.refresh(store)
+    assert index.calibration == inline.calibration
+
+
+def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """SIGKILL the worker process: the index says why it has no new calibration, keeps the one it had, and the
+    next store change starts a new worker that calibrates again."""
+    rng = np.random.default_rng(2)
+    store = ObjectStore(tmp_path)
+    _commit(store, rng, "red", 3)
+    _commit(store, rng, "blue", 60)
+    index = StoreIndex(OcularConfig(), worker=worker)
+    index.refresh(store)
+    assert index.settle(WAIT)
+    index.refresh(store)
+    first = index.calibration
+    assert first.calibrated
+
+    pid = worker.pid
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    deadline = time.monotonic() + WAIT
+    while worker.pid is not None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    _commit(store, rng, "green", 30, views=30)
+    index.refresh(store)
+    assert index.settle(WAIT)
+    index.refresh(store)
+    if index.calibration_error is not None:  # the request went to the dead worker
+        assert "exited (signal 9)" in index.calibration_error
+        assert index.calibration is first
+        _commit(store, rng, "grey", 90)
+        index.refresh(store)
+        assert index.settle(WAIT)
+        index.refresh(store)
+    assert index.calibration_error is None
+    assert "green" in index.calibration.cue_thresholds["colour"]
+    assert worker.started == 2
+
+
+def test_a_killed_request_is_an_error_not_a_hang(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """Kill the worker while it computes: the waiting request is answered with the exit status."""
+    rng = np.random.default_rng(3)
+    store = ObjectStore(tmp_path)
+    for i in range(12):
+        _commit(store, rng, f"o{i}", 7 * i, views=10)
+    index = StoreIndex(OcularConfig(), worker=worker)
+    index.refresh(store)
+    deadline = time.monotonic() + WAIT
+    while worker.pid is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    os.kill(worker.pid or 0, signal.SIGKILL)
+    assert index.settle(WAIT)
+    index.refresh(store)
+    if index.calibration_serial == 0:  # killed before it answered (the usual case)
+        assert index.calibration_error is not None and "exited (signal 9)" in index.calibration_error
+        assert not index.calibration.calibrated
+
+
+def test_the_worker_dies_with_its_parent(tmp_path: Path) -> None:
+    """A SIGKILLed parent (a killed node) leaves no calibration process behind."""
+    script = textwrap.dedent(f"""
+        import sys, time
+        import numpy as np
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_calibration_worker import _commit
+        from ocular_skill.config import OcularConfig
+        from ocular_skill.perception.calibration_worker import CalibrationWorker
+        from ocular_skill.perception.store_index import StoreIndex
+        from ocular_skill.store import ObjectStore
+        store = ObjectStore({str(tmp_path)!r})
+        rng = np.random.default_rng(4)
+        for i in range(3):
+            _commit(store, rng, f"o{{i}}", 9 * i)
+        worker = CalibrationWorker.shared()
+        index = StoreIndex(OcularConfig(), worker=worker)
+        index.refresh(store)
+        index.settle(60)
+        print(worker.pid, flush=True)
+        time.sleep(120)
+    """)
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        child = int(parent.stdout.readline())
+        assert _alive(child)
+    finally:
+        parent.kill()
+        parent.wait(timeout=WAIT)
+    deadline = time.monotonic() + WAIT
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, counts as gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def test_replay_settles_background_work_after_setup_and_every_tick() -> None:
+    """The replay driver waits for the context's background work after setup and after each tick."""
+    from ocular_skill.replay.driver import Replayer, replay_context
+    from ocular_skill.sim.session import generate_session
+
+    calls: list[float | None] = []
+
+    class Work:
+        def settle(self, timeout: float | None) -> bool:
+            calls.append(timeout)
+            return True
+
+    import py_trees
+
+    context = replay_context()
+    context.background.append(Work())
+    root = py_trees.behaviours.Success(name="root")
+    session = generate_session(objects=1, views=2)
+    frames = [session.frame(i) for i in range(3)]
+    Replayer(root, context).run(frames)
+    assert len(calls) == 1 + 3 and all(t is not None and t > 0 for t in calls)
+
+
+def test_replay_says_when_background_work_never_finishes() -> None:
+    from ocular_skill.replay.driver import Replayer, replay_context
+
+    class Stuck:
+        def settle(self, timeout: float | None) -> bool:
+            return False
+
+    import py_trees
+
+    context = replay_context()
+    context.background.append(Stuck())
+    with pytest.raises(RuntimeError, match="background work"):
+        Replayer(py_trees.behaviours.Success(name="root"), context).run([])
