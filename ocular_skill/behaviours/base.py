@@ -35,9 +35,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
-import py_trees
 from py_trees.common import Access, Status
 
+from ocular_skill.behaviours.lean import LeanBehaviour  # py_trees' tick and blackboard client, leaner
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event
@@ -147,7 +147,7 @@ class OcularContext:
         return True
 
 
-class OcularBehaviour(py_trees.behaviour.Behaviour):
+class OcularBehaviour(LeanBehaviour):
     """Base class: validated params, remappable declared keys, exception-safe ticks. See the module doc."""
 
     PARAMS: ClassVar[dict[str, Param]] = {}

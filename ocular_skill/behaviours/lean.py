@@ -1,0 +1,123 @@
+"""What a tick costs outside the behaviours' own work, made small (issue 12: the tree overhead, the same work
+called directly vs through py_trees, was 9.5 % of the tick at 10 objects).
+
+Two costs dominated, both per node and per tick:
+
+- py_trees' blackboard client: every ``get`` / ``exists`` / ``set`` resolves the absolute name, checks the access
+  sets and goes through ``__getattr__`` / ``__setattr__`` (``exists`` is a ``get``; our ``read`` is an
+  ``exists`` and a ``get``): about 5 µs a read and 3 µs a write on one core here, with 40-50 accesses a tick.
+  :class:`KeyClient` resolves each registered key once (absolute name, remapping, read/write access) and then
+  reads and writes the blackboard's storage directly. It is still the py_trees client: keys are registered with
+  ``register_key`` and show in py_trees' tools; a key the client did not register, nested names (``a.b``), a
+  write without ``overwrite`` and any access while py_trees' activity stream is on take py_trees' own path, so
+  access errors and the activity log are exactly py_trees'.
+- ``Behaviour.tick`` / ``stop`` format two debug strings per node and tick (``f"{status}->{new_status}"``), even
+  when py_trees' logging level drops them, and check the returned status against a fresh ``list(Status)``.
+  :class:`LeanBehaviour` runs the same steps (initialise when not RUNNING, update, an invalid status becomes
+  INVALID, stop when not RUNNING, set the status, yield) and defers to py_trees' own methods whenever py_trees'
+  logging level is DEBUG, so debug output is unchanged.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import py_trees
+from py_trees.blackboard import Blackboard, Client
+from py_trees.common import Access, Status
+
+
+class KeyClient(Client):
+    """A py_trees blackboard client with a direct path for the keys it registered (module docstring)."""
+
+    def __init__(self, *, name: str | None = None, namespace: str | None = None) -> None:
+        super().__init__(name=name, namespace=namespace)
+        object.__setattr__(self, "_routes", {})  # Client.__setattr__ would write a blackboard variable
+
+    def _route(self, name: str) -> tuple[str, bool] | None:
+        """(storage key, writable) of a registered key ``name``; None: py_trees' own path decides."""
+        routes: dict[str, tuple[str, bool]] = object.__getattribute__(self, "_routes")
+        route = routes.get(name)
+        if route is None:
+            if "." in name:
+                return None  # nested attribute access: py_trees resolves it
+            key = Blackboard.absolute_name(self.namespace, name)
+            writable = key in self.write or key in self.exclusive
+            if not writable and key not in self.read:
+                return None  # not registered: py_trees raises its access error
+            route = routes[name] = (self.remappings[key], writable)
+        return route
+
+    def get(self, name: str) -> typing.Any:
+        if Blackboard.activity_stream is None:
+            route = self._route(name)
+            if route is not None:
+                try:
+                    return Blackboard.storage[route[0]]
+                except KeyError:
+                    raise KeyError(f"client '{self.name}' tried to access '{route[0]}' but it does not yet exist "
+                                   "on the blackboard") from None
+        return super().get(name)
+
+    def exists(self, name: str) -> bool:
+        if Blackboard.activity_stream is None:
+            route = self._route(name)
+            if route is not None:
+                return route[0] in Blackboard.storage
+        return super().exists(name)
+
+    def set(self, name: str, value: typing.Any, overwrite: bool = True) -> bool:
+        if overwrite and Blackboard.activity_stream is None:
+            route = self._route(name)
+            if route is not None and route[1]:
+                Blackboard.storage[route[0]] = value
+                return True
+        return super().set(name, value, overwrite)
+
+    def register_key(self, key: str, access: Access, required: bool = False, remap_to: str | None = None) -> None:
+        super().register_key(key=key, access=access, required=required, remap_to=remap_to)
+        object.__getattribute__(self, "_routes").clear()
+
+    def unregister_key(self, key: str, clear: bool = True, update_namespace_cache: bool = True) -> None:
+        super().unregister_key(key, clear=clear, update_namespace_cache=update_namespace_cache)
+        object.__getattribute__(self, "_routes").clear()
+
+
+def _debugging() -> bool:
+    return bool(py_trees.logging.level < py_trees.logging.Level.INFO)
+
+
+class LeanBehaviour(py_trees.behaviour.Behaviour):
+    """A py_trees behaviour whose blackboard clients are :class:`KeyClient` s and whose tick formats no debug
+    strings unless py_trees logs at DEBUG (module docstring)."""
+
+    def attach_blackboard_client(self, name: str | None = None, namespace: str | None = None) -> Client:
+        if name is None:
+            count = len(self.blackboards)
+            name = self.name if count == 0 else f"{self.name}-{count}"
+        client = KeyClient(name=name, namespace=namespace)
+        self.blackboards.append(client)
+        return client
+
+    def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+        if _debugging():
+            yield from super().tick()
+            return
+        if self.status != Status.RUNNING:
+            self.initialise()
+        new_status = self.update()
+        if not isinstance(new_status, Status):
+            self.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{new_status}][{self.name}]")
+            new_status = Status.INVALID
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def stop(self, new_status: Status) -> None:
+        if _debugging():
+            super().stop(new_status)
+            return
+        self.terminate(new_status)
+        self.status = new_status
+        self.iterator = self.tick()

@@ -1,0 +1,129 @@
+"""The lean tick path of the behaviours (ocular_skill.behaviours.lean): py_trees' semantics, less work per tick."""
+
+from __future__ import annotations
+
+import py_trees
+import pytest
+from py_trees.blackboard import ActivityType, Blackboard
+from py_trees.common import Access, Status
+
+from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
+from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour
+
+
+@pytest.fixture(autouse=True)
+def clean_blackboard():
+    Blackboard.clear()
+    yield
+    Blackboard.disable_activity_stream()
+    Blackboard.clear()
+
+
+def client(**keys: Access) -> KeyClient:
+    c = KeyClient(name="c", namespace="/ns")
+    for key, access in keys.items():
+        c.register_key(key=key, access=access)
+    return c
+
+
+def test_registered_keys_read_and_write_the_blackboard_storage():
+    c = client(a=Access.READ, b=Access.WRITE, x=Access.EXCLUSIVE_WRITE)
+    assert not c.exists("a") and not c.exists("b")
+    with pytest.raises(KeyError, match="does not yet exist"):
+        c.get("a")
+    Blackboard.set("/ns/a", 1)
+    assert c.exists("a") and c.get("a") == 1 and c.get("/ns/a") == 1  # relative and absolute names
+    assert c.set("b", 2) and Blackboard.get("/ns/b") == 2 and c.get("b") == 2  # write access reads too
+    assert c.set("x", 3) and Blackboard.get("/ns/x") == 3
+    assert not c.set("b", 4, overwrite=False) and Blackboard.get("/ns/b") == 2  # py_trees' rule, kept
+
+
+def test_access_errors_stay_py_trees_errors():
+    c = client(a=Access.READ)
+    with pytest.raises(AttributeError, match="does not have write access"):
+        c.set("a", 1)
+    with pytest.raises(AttributeError, match="does not have read/write access"):
+        c.get("other")
+    with pytest.raises(AttributeError):
+        c.exists("other")
+    # the routes follow (un)registration: no stale access after a key is dropped or re-registered
+    assert not c.exists("a")
+    c.unregister_key("a")
+    with pytest.raises(AttributeError):
+        c.get("a")
+    c.register_key(key="a", access=Access.WRITE)
+    assert c.set("a", 5) and c.get("a") == 5
+
+
+def test_remapped_key_goes_to_its_target():
+    c = KeyClient(name="c", namespace="/ns")
+    c.register_key(key="a", access=Access.WRITE, remap_to="/elsewhere/a")
+    c.set("a", 7)
+    assert Blackboard.get("/elsewhere/a") == 7 and c.get("a") == 7 and not Blackboard.exists("/ns/a")
+
+
+def test_nested_names_and_the_activity_stream_take_py_trees_path():
+    c = client(obj=Access.WRITE)
+
+    class Box:
+        v = 1
+
+    c.set("obj", Box())
+    assert c.get("obj.v") == 1
+    Blackboard.enable_activity_stream(100)
+    c.set("obj", Box())
+    c.get("obj")
+    kinds = [item.activity_type for item in Blackboard.activity_stream.data]
+    assert kinds == [ActivityType.WRITE.value, ActivityType.ACCESSED.value]  # what py_trees logs for these two accesses
+
+
+class Probe(LeanBehaviour):
+    def __init__(self, results: list[object]) -> None:
+        super().__init__("probe")
+        self.results = results
+        self.calls: list[str] = []
+
+    def initialise(self) -> None:
+        self.calls.append("initialise")
+
+    def update(self) -> Status:
+        self.calls.append("update")
+        return self.results.pop(0)  # type: ignore[return-value]
+
+    def terminate(self, new_status: Status) -> None:
+        self.calls.append(f"terminate {new_status.name}")
+
+
+@pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
+def test_lean_tick_runs_py_trees_lifecycle(debug, monkeypatch):
+    if debug:
+        monkeypatch.setattr(py_trees.logging, "level", py_trees.logging.Level.DEBUG)
+    node = Probe([Status.RUNNING, Status.RUNNING, Status.SUCCESS, "nonsense", Status.FAILURE])
+    statuses = []
+    for _ in range(5):
+        assert list(node.tick()) == [node]
+        statuses.append(node.status)
+    assert statuses == [Status.RUNNING, Status.RUNNING, Status.SUCCESS, Status.INVALID, Status.FAILURE]
+    assert node.calls == ["initialise", "update", "update", "update", "terminate SUCCESS", "initialise", "update",
+                          "terminate INVALID", "initialise", "update", "terminate FAILURE"]
+    node.stop(Status.INVALID)
+    assert node.status == Status.INVALID and node.calls[-1] == "terminate INVALID"
+
+
+def test_ocular_behaviours_use_the_key_client():
+    class Node(OcularBehaviour):
+        KEYS = {"a": "r", "b": "w"}
+
+        def step(self) -> Status:
+            self.write("b", self.read("a", 0) + 1)
+            return Status.SUCCESS
+
+    node = Node(context=OcularContext(namespace="/lean"))
+    assert isinstance(node.blackboard, KeyClient)
+    node.tick_once()
+    assert node.status == Status.SUCCESS and Blackboard.get("/lean/b") == 1
+    Blackboard.set("/lean/a", 41)
+    node.tick_once()
+    assert Blackboard.get("/lean/b") == 42
+    with pytest.raises(AttributeError):
+        node.blackboard.set("a", 0)  # a read key stays read-only
