@@ -111,8 +111,9 @@ _TAIL_ROWS = 16384
 forest is rebuilt over everything at the next store change."""
 
 
-def _check_hists(h: np.ndarray, what: str, dim: int | None) -> np.ndarray:
-    """(M, D) float64, finite and >= 0; any empty array counts as no descriptors."""
+def _check_hists(h: np.ndarray, what: str, dim: int | None, as_float64: bool = True) -> np.ndarray:
+    """(M, D) float64, finite and >= 0; any empty array counts as no descriptors. ``as_float64=False`` checks
+    ``h`` as it is and returns it (a stored view: no float64 copy of the store per build)."""
     if not isinstance(h, np.ndarray):
         raise ValueError(f"{what}: shape descriptors must be a numpy array, got {type(h).__name__}")
     if h.size == 0:
@@ -122,7 +123,7 @@ def _check_hists(h: np.ndarray, what: str, dim: int | None) -> np.ndarray:
     if dim is not None and h.shape[1] != dim:
         raise ValueError(f"{what}: descriptors have {h.shape[1]} values, the index holds {dim} "
                          f"(pfh {PFH_BINS}, fpfh {FPFH_BINS})")
-    out = np.asarray(h, dtype=np.float64)
+    out = np.asarray(h, dtype=np.float64) if as_float64 else h
     if not np.all(np.isfinite(out)) or np.any(out < 0):
         raise ValueError(f"{what}: histograms must be finite and >= 0")
     return out
@@ -155,21 +156,41 @@ def _same_entry(a: _Entry, b: _Entry | None) -> bool:
 class _Segment:
     """Some objects' histograms for the search: exactly (matrix product) or with a FLANN randomised KD-forest
     over the fast space (sqrt of the histograms for chi2: Euclidean there is the Hellinger distance, a lower
-    bound of sqrt chi2; the histograms themselves for l2)."""
+    bound of sqrt chi2; the histograms themselves for l2).
+
+    Memory (issue 12): ``raw`` is the one (S, D) float32 stack of the objects' histograms (for the exact
+    re-ranking). FLANN copies the data it indexes, so a forest segment keeps no fast-space array of its own (it
+    is a build-time temporary); only an exact segment keeps ``augmented``, the fast space with the squared norms,
+    for its matrix product. Row owners are int32."""
 
     def __init__(self, names: Sequence[str], entries: Sequence[_Entry], chi2: bool, checks: int) -> None:
         self.names = tuple(names)
-        self.raw = np.concatenate([v for e in entries for v in e.kept]).astype(np.float32, copy=False)
-        self.owner = np.repeat(np.arange(len(entries), dtype=np.int64), [e.rows for e in entries])
+        self.raw = np.concatenate([v for e in entries for v in e.kept], dtype=np.float32)  # one copy, float32
+        self.owner = np.repeat(np.arange(len(entries), dtype=np.int32), [e.rows for e in entries])
         self.starts = np.cumsum([0] + [e.rows for e in entries])[:-1]  # first row of each object
-        self.fast = np.ascontiguousarray(np.sqrt(self.raw) if chi2 else self.raw, dtype=np.float32)
-        # [y, |y|^2] per row: [-2 x, 1] @ this^T is the squared fast distance up to |x|^2, in one product
-        self.augmented = np.hstack([self.fast, np.einsum("ij,ij->i", self.fast, self.fast)[:, None]])
         self.checks = checks
         self.kd = None
+        self.augmented: np.ndarray | None = None
         if checks > 0 and len(self.raw) >= _KD_MIN_ROWS:
+            fast = np.sqrt(self.raw) if chi2 else self.raw  # float32, C-contiguous (raw is one concatenation)
             cv2.setRNGSeed(0)  # FLANN draws its split dimensions from OpenCV's RNG: the same forest every build
-            self.kd = cv2.flann_Index(self.fast, {"algorithm": 1, "trees": _KD_TREES})  # type: ignore[attr-defined]  # not in the cv2 stubs
+            self.kd = cv2.flann_Index(fast, {"algorithm": 1, "trees": _KD_TREES})  # type: ignore[attr-defined]  # not in the cv2 stubs
+            return
+        # [y, |y|^2] per row: [-2 x, 1] @ this^T is the squared fast distance up to |x|^2, in one product
+        dim = self.raw.shape[1]
+        self.augmented = np.empty((len(self.raw), dim + 1), np.float32)
+        fast = self.augmented[:, :dim]
+        if chi2:
+            np.sqrt(self.raw, out=fast)
+        else:
+            fast[:] = self.raw
+        self.augmented[:, dim] = np.einsum("ij,ij->i", fast, fast)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the arrays this segment keeps in Python (not FLANN's own copy and trees)."""
+        extra = 0 if self.augmented is None else self.augmented.nbytes
+        return self.raw.nbytes + self.owner.nbytes + self.starts.nbytes + extra
 
     def __len__(self) -> int:
         return len(self.raw)
@@ -183,6 +204,8 @@ class _Segment:
             idx, _ = self.kd.knnSearch(fast_q, k, params={"checks": self.checks})
             idx = idx.astype(np.int64)
             return np.where(idx < 0, -1, idx)
+        if self.augmented is None:  # every exact segment keeps it (__init__)
+            raise RuntimeError("an exact 3D search segment without its augmented array")
         g = np.hstack([-2.0 * fast_q, np.ones((len(fast_q), 1), np.float32)]) @ self.augmented.T
         ends = np.r_[self.starts[1:], len(self.raw)]
         nearest = np.empty((len(fast_q), len(self.starts)), np.int64)  # (Q, O) each object's nearest row
@@ -246,7 +269,7 @@ class ShapeIndex:
             if entry is None or not entry.same(descs):
                 hists = []
                 for i, d in enumerate(descs):
-                    h = _check_hists(d, f"ShapeIndex: object '{name}' view {i}", dim)
+                    h = _check_hists(d, f"ShapeIndex: object '{name}' view {i}", dim, as_float64=False)
                     if len(h):
                         dim = h.shape[1]
                         hists.append(d)  # checked; kept as given (no float64 copy of the store)
