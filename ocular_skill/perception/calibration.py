@@ -14,13 +14,27 @@ configured kind). A held-out view is a query the skill has never seen, of an obj
 conditions of learning. Each object holds out at most ``vote.calibration_max_views`` views (its first ones in
 fold order), which bounds the cost: one ranking per held-out view and one index build per fold.
 
+Impostor views (:func:`impostor_scores`). Folds over the objects instead: fold ``f`` leaves every ``i``-th object
+out (``i % K == f``, ``K = min(vote.calibration_folds, objects)``) and ranks a few of its views against the others.
+Such a view is what a never-learned object looks like to the skill: a real object under the conditions of
+learning, that the index does not hold. Its scores are the open-set side of the calibration, and they exist from
+the first view of the second object on, when there is nothing to hold out yet. They matter because the cues'
+scores are of two kinds: colour is an absolute similarity, but ORB's and 3D's are shares of votes between the
+learned objects, so an unknown object gives its nearest learned object as high a share as the object's own
+views do (with two objects learned, the blue ball never shown before got 3D 1.0 and ORB 0.86 for the striped
+can, colour 0.27). Each fold's ORB index starts from the previous one's (its vocabulary is kept, as the tree
+keeps it until the store outgrows it).
+
 From the held-out scores (:func:`calibrate`):
 
 - Fusion weights ``w_c`` per cue (:attr:`Calibration.weights`): the point of the simplex grid (step 0.1) over the
   cues with held-out scores whose fused score ``F(o) = sum_c w_c s_c(o)`` ranks the held-out views best: most
-  views whose true object has the highest ``F``; ties go to the larger mean relative lead ``(F(true) -
-  F(best other)) / F(true)``, then to the configured weights' direction (nearest). Every single cue is a corner
-  of the grid, so on the held-out views the fusion is never worse than the best cue alone. This is the
+  views whose true object has the highest ``F``. Ties (common with few objects, where every cue ranks every view
+  right) go to the fewest open-set errors the vote would make with those weights: held-out views it would reject
+  (below their object's threshold or ahead of the runner-up by less than ``vote.min_margin``) plus impostor
+  views it would accept; then to the impostors' larger mean distance below the level of the object they
+  would be taken for; then to the direction of the cues' held-out accuracy (nearest). Every single cue is a
+  corner of the grid, so on the held-out views the fusion is never worse than the best cue alone. This is the
   principled form of the texture-adaptive weights (FR031): a cue that does not separate the objects at hand
   (ORB on texture-poor objects, colour on objects of one colour) gets little weight because it ranks held-out
   views badly, not because of a keypoint count.
@@ -28,11 +42,15 @@ From the held-out scores (:func:`calibrate`):
   (:attr:`Calibration.cue_thresholds`, :attr:`Calibration.fused_thresholds`): ``vote.calibration_slack`` times
   the median score a held-out view of that object gets for it. A query must look at least that much like the
   object's own views; what an empty hand or a never-learned object scores for its nearest learned object is
-  judged against that object's own level, not against one constant for all. Objects without held-out views
-  (one view learned) have no threshold and keep the global rule.
+  judged against that object's own level, not against one constant for all. An object without held-out views
+  (one view learned) has ``vote.calibration_slack`` times the highest score an impostor view gets for it: the
+  level of the learned object most like it stands in for its own (measured on LM-O, 1 view, vote over 5
+  frames: fused macro F1 0.85 with the global rule, 0.92 with these; learning 6 of the 8, the unseen ones'
+  frames answered unknown 0.93 -> 0.71, known frames rejected 0.20 -> 0.10).
 
-With fewer than two views of every object there is nothing to hold out and :meth:`Calibration.empty` (no
-weights, no thresholds) leaves the configured behaviour unchanged.
+With one view of every object there are no weights: the configured ones apply, and the thresholds are computed
+with them. With a single object learned from one view :meth:`Calibration.empty` leaves the global rule.
+The grid is rated with array operations over all held-out views at once (:class:`_Table`).
 """
 
 from __future__ import annotations
@@ -86,7 +104,7 @@ class Calibration:
     ``weights``: cue -> weight (sum 1; empty = use the configured weights). ``cue_thresholds``: cue -> object ->
     least score of that cue for that object. ``fused_thresholds``: :func:`cue_key` of the active cues -> object ->
     least fused score. ``accuracy``: per cue and ``"fused"``, the held-out views ranked right (top-1).
-    ``n_held_out``: held-out views used.
+    ``n_held_out``: held-out views used; ``n_impostors``: views ranked by an index without their object.
     """
 
     weights: dict[str, float] = field(default_factory=dict)
@@ -94,6 +112,7 @@ class Calibration:
     fused_thresholds: dict[str, dict[str, float]] = field(default_factory=dict)
     accuracy: dict[str, float] = field(default_factory=dict)
     n_held_out: int = 0
+    n_impostors: int = 0
 
     @classmethod
     def empty(cls) -> Calibration:
@@ -135,6 +154,7 @@ class Calibration:
             "weights": dict(self.weights),
             "accuracy": dict(self.accuracy),
             "n_held_out": self.n_held_out,
+            "n_impostors": self.n_impostors,
             "cue_thresholds": {c: dict(t) for c, t in self.cue_thresholds.items()},
             "fused_thresholds": {k: dict(t) for k, t in self.fused_thresholds.items()},
         }
@@ -183,14 +203,56 @@ def held_out_scores(
             continue
         index = make_index()
         index.refresh(_Views(kept, -1 - fold))
-        for name, view in queries:
-            orb, colour = index.rank_2d(features_2d(view))
-            scores = {"orb": dict(orb.scores), "colour": dict(colour.scores)}
-            f3d = features_3d(view)
-            if f3d is not None:
-                scores["shape"] = dict(index.rank_3d(f3d).scores)
-            out.append(HeldOut(name, scores))
+        out += [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
     return out
+
+
+def impostor_scores(
+    models: Sequence[tuple[str, _Model]],
+    make_index: Callable[[], _Ranker],
+    cfg: OcularConfig,
+    features_2d: Callable[[Any], Any],
+    features_3d: Callable[[Any], Any | None],
+) -> list[HeldOut]:
+    """Learned views ranked by a recogniser that does not hold their object: what a never-learned object scores
+    (module doc). With ``K = min(vote.calibration_folds, objects)`` folds, fold ``f`` leaves out every ``i``-th
+    object with ``i % K == f`` (store order) and ranks up to ``ceil(calibration_max_views / K)`` of each one's
+    views (spread over them) against the others: ``K`` index builds and at most one query per object per fold,
+    fewer than :func:`held_out_scores`. Arguments as there; [] with fewer than two objects."""
+    vc = cfg.vote
+    if len(models) < 2 or vc.calibration_folds < 2:
+        return []
+    k = min(vc.calibration_folds, len(models))
+    cap = vc.calibration_max_views
+    per = -(-cap // k) if cap > 0 else 1 << 30
+    out: list[HeldOut] = []
+    for fold in range(k):
+        kept = {name: m for i, (name, m) in enumerate(models) if i % k != fold}
+        queries = [(name, v) for i, (name, m) in enumerate(models) if i % k == fold for v in _spread(m.views, per)]
+        if not kept or not queries:
+            continue
+        index = make_index()
+        index.refresh(_Views(kept, -101 - fold))
+        out += [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
+    return out
+
+
+def _spread(views: Sequence[Any], n: int) -> list[Any]:
+    """At most ``n`` of ``views``, evenly spread over them (all if there are not more)."""
+    if len(views) <= n:
+        return list(views)
+    return [views[(i * len(views)) // n] for i in range(n)]
+
+
+def _rank_view(index: _Ranker, view: Any, features_2d: Callable[[Any], Any],
+               features_3d: Callable[[Any], Any | None]) -> dict[str, dict[str, float]]:
+    """Every cue's scores of one stored view against ``index`` (3D only where the view can be ranked in 3D)."""
+    orb, colour = index.rank_2d(features_2d(view))
+    scores = {"orb": dict(orb.scores), "colour": dict(colour.scores)}
+    f3d = features_3d(view)
+    if f3d is not None:
+        scores["shape"] = dict(index.rank_3d(f3d).scores)
+    return scores
 
 
 def _per_fold_cap(vc: VoteConfig, k: int, fold: int) -> int:
@@ -292,36 +354,100 @@ def _medians(table: _Table, weights: Mapping[str, float], slack: float) -> dict[
     return out
 
 
-def calibrate(held: Sequence[HeldOut], vc: VoteConfig) -> Calibration:
-    """Weights and thresholds from held-out views (module doc); :meth:`Calibration.empty` when there are none."""
-    if not held:
+def _impostor_levels(table: _Table, weights: Mapping[str, float], slack: float) -> dict[str, float]:
+    """Per object, ``slack`` x the highest fused score (under ``weights``) that a view of another object, ranked
+    without its own object, gets for it (views with every one of those cues)."""
+    ks = [table.cues.index(c) for c in weights]
+    rows = np.flatnonzero(table.has[ks].all(axis=0))
+    if sum(weights.values()) <= 0 or not len(rows):
+        return {}
+    f, _ = table.fused(weights, rows)
+    scored = table.scored[ks][:, rows].any(axis=0)  # (n, O): objects the impostor's index held
+    best = np.where(scored, f, -np.inf).max(axis=0)
+    return {o: slack * float(best[j]) for j, o in enumerate(table.objects) if np.isfinite(best[j])}
+
+
+def _leads(f: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """Per row of ``f`` (rows x objects, -inf where not scored), the relative lead ``(F - F2) / F`` of column
+    ``best[i]`` over the best other column (0 if there is none); -inf where ``F`` <= 0."""
+    n = len(best)
+    score = f[np.arange(n), best]
+    others = f.copy()
+    others[np.arange(n), best] = -np.inf
+    second = np.maximum(others.max(axis=1, initial=-np.inf), 0.0) if f.shape[1] > 1 else np.zeros(n)
+    return np.where(score > 0, (score - second) / np.where(score > 0, score, 1.0), -np.inf)
+
+
+def _open_set(table: _Table, impostors: _Table, weights: Mapping[str, float], vc: VoteConfig) -> tuple[float, float]:
+    """How well ``weights`` keep never-learned objects out while taking the learned ones, judged as the vote
+    decides: (share of errors, separation). Errors: held-out views the vote would reject (their object's fused
+    score below its threshold, ``calibration_slack`` x the median of its held-out views, or ahead of the
+    runner-up by less than ``min_margin`` of it) and impostor views it would accept as the object they score
+    best for; over both. Separation: the mean over impostor views of ``(m - F) / m`` (at most 1), ``F`` that
+    object's fused score and ``m`` its median. (0, 0) without impostors."""
+    if not len(impostors.truth):
+        return 0.0, 0.0
+    slack, margin = vc.calibration_slack, vc.min_margin
+    own = _medians(table, weights, 1.0)
+    f, ok = table.fused(weights)
+    rows = np.flatnonzero(ok)
+    truth = table.truth[rows]
+    level = np.array([own.get(table.objects[j], np.nan) for j in truth])
+    taken = (f[rows, truth] >= slack * level - 1e-9) & (_leads(f[rows], truth) >= margin - 1e-9)
+    fi, _ = impostors.fused(weights)
+    fi = np.where((impostors.scored & impostors.has[:, :, None]).any(axis=0), fi, -np.inf)
+    win = fi.argmax(axis=1)
+    level = np.array([own.get(impostors.objects[j], np.nan) for j in win])
+    score = fi[np.arange(len(win)), win]
+    judged = np.isfinite(level) & (level > 0) & np.isfinite(score)
+    if not judged.any():
+        return 0.0, 0.0
+    accepted = (score >= slack * level - 1e-9) & (_leads(fi, win) >= margin - 1e-9)
+    errors = (int((~taken).sum()) + int(accepted[judged].sum())) / (len(rows) + int(judged.sum()))
+    return errors, float(np.minimum(1.0, (level[judged] - score[judged]) / level[judged]).mean())
+
+
+def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldOut] = ()) -> Calibration:
+    """Weights and thresholds from held-out views and impostor views (module doc); :meth:`Calibration.empty` when
+    there are neither."""
+    if not held and not impostors:
         return Calibration.empty()
-    cues: list[str] = [c for c in CUES if any(c in h.scores for h in held)]
-    table = _Table.of(held, cues)
-    accuracy = {c: _rating(_Table.of([h for h in held if c in h.scores], [c]), {c: 1.0})[0] for c in cues}
-    chance = 1.0 / max(2, len({h.object for h in held}))
-    reliable = np.array([max(0.0, (accuracy[c] - chance) / (1.0 - chance)) for c in cues])
-    if not reliable.any():
-        reliable = np.array([max(0.0, float(getattr(vc, f"weight_{c}"))) for c in cues])
-    direction = reliable / np.linalg.norm(reliable) if reliable.any() else reliable
-
-    def key(w: dict[str, float]) -> tuple[float, float]:
-        right, _ = _rating(table, w)
-        v = np.array([w[c] for c in cues])
-        closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
-        return (round(right, 9), closeness)
-
-    weights = max(_grid(cues), key=key)
-    accuracy["fused"] = _rating(table, weights)[0]
+    cues: list[str] = [c for c in CUES if any(c in h.scores for h in [*held, *impostors])]
+    table, imp = _Table.of(held, cues), _Table.of(impostors, cues)
     slack = vc.calibration_slack
-    cue_thresholds = {c: _medians(table, {c: 1.0}, slack) for c in cues}
+    weights: dict[str, float] = {}
+    accuracy: dict[str, float] = {}
+    if held:
+        accuracy = {c: _rating(_Table.of([h for h in held if c in h.scores], [c]), {c: 1.0})[0]
+                    for c in cues if any(c in h.scores for h in held)}
+        chance = 1.0 / max(2, len({h.object for h in held}))
+        reliable = np.array([max(0.0, (accuracy.get(c, 0.0) - chance) / (1.0 - chance)) for c in cues])
+        if not reliable.any():
+            reliable = np.array([max(0.0, float(getattr(vc, f"weight_{c}"))) for c in cues])
+        direction = reliable / np.linalg.norm(reliable) if reliable.any() else reliable
+
+        def key(w: dict[str, float]) -> tuple[float, float, float, float]:
+            right, _ = _rating(table, w)
+            errors, separation = _open_set(table, imp, w, vc)
+            v = np.array([w[c] for c in cues])
+            closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
+            return (round(right, 9), -round(errors, 9), round(separation, 9), closeness)
+
+        weights = max(_grid(cues), key=key)
+        accuracy["fused"] = _rating(table, weights)[0]
+    # the weights the vote will use: the calibrated ones, else the configured ones (renormalised per subset)
+    use = weights or {c: float(getattr(vc, f"weight_{c}")) for c in cues}
+    cue_thresholds = {c: {**_impostor_levels(imp, {c: 1.0}, slack), **_medians(table, {c: 1.0}, slack)}
+                      for c in cues}
     fused_thresholds: dict[str, dict[str, float]] = {}
     for r in range(1, len(cues) + 1):
         for subset in itertools.combinations(cues, r):
-            per = _medians(table, {c: weights[c] for c in subset}, slack)
+            sub = {c: use[c] for c in subset}
+            per = {**_impostor_levels(imp, sub, slack), **_medians(table, sub, slack)}
             if per:
-                fused_thresholds[cue_key(subset)] = per
-    return Calibration(weights, cue_thresholds, fused_thresholds, accuracy, len(held))
+                fused_thresholds[cue_key(subset)] = dict(sorted(per.items()))
+    return Calibration(weights, {c: dict(sorted(t.items())) for c, t in cue_thresholds.items()}, fused_thresholds,
+                       accuracy, len(held), len(impostors))
 
 
 def calibrates(cfg: OcularConfig) -> bool:
@@ -350,5 +476,18 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
             return None
         return Features3D(view.shape, view.shape_kind, view.n_points, view.stamp)
 
-    held = held_out_scores(models, lambda: type(index)(off), cfg, f2d, f3d)
-    return calibrate(held, cfg.vote)
+    last = [index]
+
+    def make_index() -> Any:
+        """A fresh recogniser whose ORB index starts from the last one built: the inverted file's vocabulary
+        (the store's, or the previous fold's) is kept rather than trained again for every fold (the tree keeps
+        it the same way until the store outgrows it), and unchanged objects keep their stacked descriptors."""
+        fresh = type(index)(off)
+        if hasattr(last[0], "orb_index"):
+            fresh.orb_index = last[0].orb_index
+        last[0] = fresh
+        return fresh
+
+    held = held_out_scores(models, make_index, cfg, f2d, f3d)
+    impostors = impostor_scores(models, make_index, cfg, f2d, f3d)
+    return calibrate(held, cfg.vote, impostors)

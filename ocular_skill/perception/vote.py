@@ -41,7 +41,9 @@ fusion every prediction also carries its cue's scores for every object (``Rankin
 - ``S(o) = sum_{c in A} v_c * m_c(o)``, in [0, 1].
 - Acceptance: the winner's ``S`` must reach its own calibrated threshold for these active cues
   (:meth:`~ocular_skill.perception.calibration.Calibration.fused_threshold`: a share of what held-out views of
-  it score). Without one (uncalibrated, or an object learned from one view) it must reach
+  it score; for an object learned from one view, a share of what views of the other learned objects score for
+  it). A calibration without weights (every object learned from one view) carries thresholds computed with the
+  configured weights. Without a threshold (no calibration, or a single object learned) it must reach
   ``sum_{c in A} v_c * min_c``, the weighted mean of the cues' own global thresholds (``matching.orb_min_score``,
   ``colour_min_score``, ``shape_min_score``): the fused score of a query just at every cue's threshold.
 - Margin: the winner must lead the runner-up by ``min_margin`` times its own score (scores of different cues
