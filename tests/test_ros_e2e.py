@@ -111,7 +111,12 @@ def test_node_learns_names_forgets_and_survives_sigint(tmp_path, listener):
         diag = {s.name: s for a in listener.diagnostics for s in a.status}
         colour = {kv.key: kv.value for kv in diag["ocular: input colour"].values}
         assert colour["topic"] == "/camera/color/image_raw" and int(colour["received"]) > 20  # of 360 (load)
-        assert "teapot (2)" in {kv.key: kv.value for kv in diag["ocular: skill"].values}["objects"]
+        skill = {kv.key: kv.value for kv in diag["ocular: skill"].values}
+        assert "teapot (2)" in skill["objects"]
+        # measured in the node's calibration worker process after the commit, not in a tick
+        assert skill["calibration"] == "ready (2 held-out views)", skill
+        workers = _calibration_workers(node.proc.pid)
+        assert len(workers) == 1, workers
 
         assert listener.list_objects() == [{"name": "ball", "views": 0}, {"name": "teapot", "views": 2}]
         listener.forget.publish(String(data="ball"))
@@ -124,6 +129,10 @@ def test_node_learns_names_forgets_and_survives_sigint(tmp_path, listener):
         code = node.interrupt()
     assert code == 0, f"SIGINT must end the node cleanly (exit {code}):\n{node.output()[-3000:]}"
     assert "Traceback" not in node.output(), node.output()
+    deadline = time.monotonic() + 10.0
+    while any(Path(f"/proc/{pid}").exists() for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(Path(f"/proc/{pid}").exists() for pid in workers), "the calibration worker outlived the node"
     store = ObjectStore(store_dir)
     assert store.load_all() == [] and store.names() == ["teapot"] and len(store.get("teapot").views) == 2
 
@@ -140,3 +149,19 @@ def test_bad_parameter_value_fails_configure_with_its_name(tmp_path, listener):
     finally:
         code = node.interrupt()  # asserted after: an assert here would hide the body's failure
     assert code == 0, node.output()
+
+
+def _calibration_workers(parent: int) -> list[int]:
+    """Process ids of the calibration worker processes whose parent is ``parent``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (entry / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"calibration_worker" in cmdline:
+            found.append(int(entry.name))
+    return found

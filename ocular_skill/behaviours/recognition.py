@@ -32,8 +32,8 @@ class Recognise(OcularBehaviour):
     the frame's 2D features (when it has them: interleaved ticks bring 3D only) and ``prediction_shape`` only
     when ``features_3d`` is newer than the last shape prediction (3D is rate-limited). The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
-    once with ``load_all``); every tick it refreshes, which updates the indexes only when the store's version
-    changed (after a learning commit). With ``vote.calibration_background`` (default) the store's calibration is
+    once with ``load_all``); every tick, whatever the gesture, it refreshes, which updates the indexes only when
+    the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the store's calibration is
     measured in a worker process (:mod:`~ocular_skill.perception.calibration_worker`): ``calibration`` is written
     when it lands, a few seconds after a commit, and until then the previous one applies; the recogniser is in
     ``context.background``, so a replay waits for it after each tick.
@@ -109,6 +109,9 @@ class Recognise(OcularBehaviour):
         self._calibration_serial: int | None = None  # the store_index calibration last written
 
     def step(self) -> Status:
+        # every tick, whatever the gesture: the indexes follow a commit at once and its calibration is asked for
+        # (and, when it lands, installed) while the person is still lowering the arm
+        self.store_index.refresh(self.context.store)
         gesture = self.read("gesture")
         held = gesture.held if isinstance(gesture, GestureState) else "none"
         if held != "recognise":
@@ -116,7 +119,6 @@ class Recognise(OcularBehaviour):
             return self.fail(f"held gesture is {held}, not recognise")
         frame = self.require("frame", RGBDFrame)
         now = self.context.clock.now()
-        self.store_index.refresh(self.context.store)
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
                 or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)

@@ -114,6 +114,17 @@ class StoreIndex:
         """Whether a calibration of this index is being computed in the worker."""
         return self.worker is not None and self.worker.busy(self._channel)
 
+    def calibration_state(self) -> str:
+        """The calibration in words, for diagnostics: "measuring", "failed: <why>" (the previous one applies),
+        "ready (<n> held-out views)" or "none" (nothing to hold out, or calibration switched off)."""
+        if self.calibrating:
+            return "measuring"
+        if self.calibration_error is not None:
+            return f"failed: {self.calibration_error}"
+        if self.calibration.calibrated:
+            return f"ready ({self.calibration.n_held_out} held-out views)"
+        return "none"
+
     def settle(self, timeout: float | None = None) -> bool:
         """Wait for the worker's calibration (installed by the next :meth:`refresh`); False on timeout."""
         return self.worker is None or self.worker.settle(self._channel, timeout)

@@ -202,14 +202,18 @@ def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> 
 
 
 def skill_status(node_name: str, objects: Iterable[tuple[str, int]], answer: str | None,
-                 learning: str | None) -> DiagnosticStatus:
-    """``<node>: skill``: learned objects (with view counts), the last answer, learning progress."""
+                 learning: str | None, calibration: str = "") -> DiagnosticStatus:
+    """``<node>: skill``: learned objects (with view counts), the last answer, learning progress, and the state of
+    the store calibration (WARN when it failed: the skill then keeps the previous one)."""
     objects = list(objects)
     names = ", ".join(f"{n} ({v})" for n, v in objects) or "none"
-    message = f"{len(objects)} learned objects" + (f"; {learning}" if learning else "")
+    failed = calibration.startswith("failed")
+    message = (f"{len(objects)} learned objects" + (f"; {learning}" if learning else "")
+               + (f"; calibration {calibration}" if failed else ""))
     values = [_kv("learned_objects", len(objects)), _kv("objects", names), _kv("last_answer", answer or "none"),
-              _kv("learning", learning or "idle")]
-    return DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{node_name}: skill", message=message,
+              _kv("learning", learning or "idle"), _kv("calibration", calibration or "none")]
+    level = DiagnosticStatus.WARN if failed else DiagnosticStatus.OK
+    return DiagnosticStatus(level=level, name=f"{node_name}: skill", message=message,
                             hardware_id=node_name, values=values)
 
 

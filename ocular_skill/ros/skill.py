@@ -191,7 +191,8 @@ class RosSkill(py_trees.decorators.Decorator):
         progress = self.publisher.read("learning")
         if isinstance(progress, LearningProgress) and progress.state == "capturing":
             learning = f"learning '{progress.name}' {progress.captured}/{progress.total}"
-        statuses.append(outgoing.skill_status(node_name, objects, self.publisher.last_answer, learning))
+        statuses.append(outgoing.skill_status(node_name, objects, self.publisher.last_answer, learning,
+                                              calibration_state(self.context.background)))
         return statuses
 
     def publish_diagnostics(self) -> None:
@@ -210,6 +211,11 @@ class RosSkill(py_trees.decorators.Decorator):
             self.feedback_message = f"diagnostics not published: {type(exc).__name__}: {exc}"
             if self._wall_throttle.ready(("diagnostics", type(exc).__name__), time.monotonic()):
                 self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
+
+
+def calibration_state(background: list[Any]) -> str:
+    """The store calibration's state (``StoreIndex.calibration_state``) of the skill's background work."""
+    return "; ".join(w.calibration_state() for w in background if hasattr(w, "calibration_state"))
 
 
 def create_ros_subtree(
