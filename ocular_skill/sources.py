@@ -12,16 +12,34 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import zlib
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, Protocol, get_args, runtime_checkable
+
+import numpy as np
 
 from ocular_skill.config import OcularConfig, SkeletonConfig, SkeletonSource
 from ocular_skill.types import RGBDFrame, Skeleton
 
 if TYPE_CHECKING:
     from ocular_skill.perception.depth_skeleton import DepthPerson, DepthSkeletonFinder
+
+FINGERPRINT_ROWS = 24
+"""Every this-many-th image row is hashed by :func:`frame_fingerprint` (20 of 480 rows): sensor noise changes
+every row of a real frame."""
+
+
+def frame_fingerprint(frame: RGBDFrame) -> tuple[int, int, int, int]:
+    """CRC-32s of every :data:`FINGERPRINT_ROWS`-th row of colour and of depth, with the size (tens of us at
+    640x480): equal for two frames with the same pixels, such as a frozen camera driver re-stamping its last
+    image; a live sensor's noise makes it differ between any two real frames."""
+    step = FINGERPRINT_ROWS
+    h, w = frame.depth.shape
+    return (h, w, zlib.crc32(np.ascontiguousarray(frame.color[::step]).data),
+            zlib.crc32(np.ascontiguousarray(frame.depth[::step]).data))
+
 
 SKELETON_SOURCES: tuple[str, ...] = get_args(SkeletonSource)
 """The values of ``skeleton.source``: ``markers``, ``tf``, ``depth``, ``auto``."""

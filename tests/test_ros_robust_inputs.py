@@ -270,3 +270,25 @@ def test_a_second_person_on_the_skeleton_topic_is_ignored(ros, sessions, how):
     else:
         assert not dropped, dropped
     other.destroy()
+
+
+def test_a_frozen_driver_restamping_its_image_is_dropped_and_reported(ros, sessions):
+    """The same pixels under new stamps (colour and depth) are dropped as repeats, counted with the reason in
+    /diagnostics, and the tree's frame turns stale after intake.max_age while the node keeps ticking."""
+    from ocular_skill.ros.source import SKIP_REPEATED_PIXELS
+
+    node = ros.start()
+    for i in RECOGNISE[:4]:
+        ros.feed(sessions.get("full", i, ros.next_stamp()))
+    for _ in range(24):  # 0.8 s of the driver re-stamping frame RECOGNISE[4]
+        ros.feed(sessions.get("full", RECOGNISE[4], ros.next_stamp()))
+    dropped = node.skill.source.stats["colour"].dropped
+    assert dropped.get(SKIP_REPEATED_PIXELS, 0) >= 20, dropped
+    level, message, values = ros.diagnostics()["ocular: input colour"]
+    assert level == WARN and f"dropped (most: {SKIP_REPEATED_PIXELS})" in message, message
+    assert int(values[f"dropped: {SKIP_REPEATED_PIXELS}"]) == dropped[SKIP_REPEATED_PIXELS], values
+    intake = next(n for n in node.skill.iterate() if n.name == "FrameIntake")
+    assert intake.feedback_message.startswith("newest frame is stale"), intake.feedback_message
+    for i in RECOGNISE[5:10]:  # the driver recovers
+        ros.feed(sessions.get("full", i, ros.next_stamp()))
+    assert ros.blackboard("frame") is not None

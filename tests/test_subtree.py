@@ -197,6 +197,7 @@ def scene(skeleton: Skeleton, stamp: float, seed: int) -> RGBDFrame:
     z = hz - 0.03
     card = (rx * z >= hx - 0.06) & (rx * z <= hx + 0.06) & (ry * z >= hy - 0.08) & (ry * z <= hy + 0.08)
     depth = np.where(card, z, 3.0).astype(np.float32)
+    depth += np.random.default_rng(round(stamp * FPS)).normal(0.0, 0.001, depth.shape).astype(np.float32)  # own noise
     rng = np.random.default_rng(seed)
     texture = np.kron(rng.integers(0, 256, (K.height // 4 + 1, K.width // 4 + 1, 3), dtype=np.uint8),
                       np.ones((4, 4, 1), np.uint8))[: K.height, : K.width]

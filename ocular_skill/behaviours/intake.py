@@ -3,6 +3,7 @@ blackboard."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from typing import Any
 
@@ -10,7 +11,7 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.config import SkeletonSource
-from ocular_skill.sources import SkeletonSelector
+from ocular_skill.sources import SkeletonSelector, frame_fingerprint
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Skeleton
 
@@ -23,6 +24,12 @@ class FrameIntake(OcularBehaviour):
     a frame / skeleton, or the frame is older than ``max_age`` seconds on the injected clock (a stalled camera
     must not be recognised forever). After a failure ``frame`` and ``skeleton`` are None, so nothing downstream
     works on an old frame.
+
+    A frame with a new stamp but the pixels of the previous one (:func:`~ocular_skill.sources.frame_fingerprint`:
+    a frozen camera driver re-stamping its last image) is the same frame: it goes on with the stamp of the first
+    frame that had those pixels, so it turns stale after ``max_age`` like any frozen camera (FAILURE "camera
+    frozen: ...", and one ``camera_frozen`` event per freeze), and a learning cycle, which takes one view per
+    frame stamp, never takes two views of the same pixels. The feedback message says when a frame repeats.
 
     The skeleton is chosen by :class:`~ocular_skill.sources.SkeletonSelector` from ``skeleton_source``
     (``config.skeleton.source``): the tracker's the source gave (``markers`` / ``tf``; None when it is stamped
@@ -51,6 +58,11 @@ class FrameIntake(OcularBehaviour):
     def reset(self) -> None:
         cfg = self.context.config
         self.selector = SkeletonSelector(cfg.skeleton, cfg.intake.max_skeleton_age, self.params["skeleton_source"])
+        self._last_stamp: float | None = None  # of the last frame the source gave
+        self._print: tuple[int, int, int, int] | None = None  # its pixels' fingerprint
+        self._first_stamp = 0.0  # of the first frame with those pixels
+        self.repeats = 0  # frames in a row that repeated them
+        self._frozen_reported = False
 
     def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
@@ -77,8 +89,11 @@ class FrameIntake(OcularBehaviour):
             return self.fail(f"source gave a {type(frame).__name__} as the frame, not an RGBDFrame")
         if skeleton is not None and not isinstance(skeleton, Skeleton):
             return self.fail(f"source gave a {type(skeleton).__name__} as the skeleton, not a Skeleton")
+        frame = self._same_pixels_same_frame(frame)
         age = self.context.clock.now() - frame.stamp
         if not age <= self.max_age:  # also catches a NaN stamp
+            if self.repeats:
+                return self._frozen(age)
             return self.fail(f"newest frame is stale: {age:.2f} s old (max {self.max_age:.2f} s)")
         if age < -self.max_age:
             return self.fail(f"newest frame is stamped {-age:.2f} s in the future: do the clock and the frame "
@@ -87,7 +102,31 @@ class FrameIntake(OcularBehaviour):
         choice = self.selector.select(frame, skeleton)
         self.write("skeleton", choice.skeleton)
         self.write("skeleton_choice", choice)
-        return self.succeed("" if choice.origin == "tracker" else f"skeleton: {choice.reason}")
+        notes = [] if choice.origin == "tracker" else [f"skeleton: {choice.reason}"]
+        if self.repeats:
+            notes.append(f"frame repeats the pixels of the frame stamped {frame.stamp:.3f} ({self.repeats} in a row)")
+        return self.succeed("; ".join(notes))
+
+    def _same_pixels_same_frame(self, frame: RGBDFrame) -> RGBDFrame:
+        """``frame``, or when it repeats the previous frame's pixels under a new stamp, that frame's first stamp."""
+        if frame.stamp == self._last_stamp:
+            return frame if not self.repeats else dataclasses.replace(frame, stamp=self._first_stamp)
+        self._last_stamp = frame.stamp
+        fingerprint = frame_fingerprint(frame)
+        if fingerprint != self._print:
+            self._print, self._first_stamp, self.repeats, self._frozen_reported = fingerprint, frame.stamp, 0, False
+            return frame
+        self.repeats += 1
+        return dataclasses.replace(frame, stamp=self._first_stamp)
+
+    def _frozen(self, age: float) -> Status:
+        reason = (f"camera frozen: {self.repeats} frames with new stamps repeat the pixels of the frame stamped "
+                  f"{self._first_stamp:.3f}, {age:.2f} s ago (max {self.max_age:.2f} s): a driver re-stamping its "
+                  "last image?")
+        if not self._frozen_reported:
+            self._frozen_reported = True
+            self.context.emit("camera_frozen", since=self._first_stamp, repeats=self.repeats, reason=reason)
+        return self.fail(reason)
 
 
 def skeleton_origins(root: Any) -> tuple[str, Counter[str]] | None:

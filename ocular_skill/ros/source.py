@@ -6,6 +6,9 @@ CameraInfo stamped no later than the frame, the newest skeleton at or before the
 takes the frame, so a tracker that lags the camera by a few ms still counts). :meth:`RosFrameSource.latest` gives the
 newest complete frame; frames the tree had no tick for are counted as ``superseded``, never queued.
 
+A frame with the pixels of the previous one under a new stamp (a frozen driver) is dropped and counted too, so the
+tree keeps the earlier frame and finds it stale after ``intake.max_age``.
+
 A message with a wrong encoding, size or intrinsics is dropped with a warning naming the topic and the reason
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
@@ -40,11 +43,15 @@ from ocular_skill.messages.pairing import FrameSync, ImageKind, SyncedFrame
 from ocular_skill.messages.stamps import header_ns
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
-from ocular_skill.sources import SKELETON_SOURCES
+from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
 from ocular_skill.types import RGBDFrame, Skeleton
 
 HISTORY = 60
 """CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz)."""
+
+SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver re-stamping its last image?)"
+"""The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
+the tree keeps the earlier frame, which turns stale after ``intake.max_age``."""
 
 SKELETON_TOPIC_SOURCES = ("markers", "auto")
 """The skeleton sources that subscribe to ``ros.skeleton_topic`` (a MarkerArray topic)."""
@@ -110,6 +117,7 @@ class RosFrameSource:
         self._latest: SyncedFrame | None = None
         self._latest_stamp_ns = 0
         self._publishers_checked = -math.inf
+        self._fingerprint: tuple[int, int, int, int] | None = None
         self._taken = True
         self.frame_id = ""
         self.superseded = 0
@@ -236,6 +244,12 @@ class RosFrameSource:
                 self._warn(kind, f"invalid frame: {exc}")
                 return
             for synced in frames:
+                fingerprint = frame_fingerprint(synced.frame)
+                if fingerprint == self._fingerprint:  # a frozen driver re-stamping its last image: nothing new
+                    self.stats["colour"].drop(SKIP_REPEATED_PIXELS)
+                    self._warn("colour", SKIP_REPEATED_PIXELS, f"stamp {synced.stamp_ns / 1e9:.3f} s")
+                    continue
+                self._fingerprint = fingerprint
                 if not self._taken:
                     self.superseded += 1
                 self._latest, self._taken = synced, False

@@ -1,0 +1,105 @@
+"""A frozen camera driver that re-stamps its last image (same pixels, new stamps) (issue 8)."""
+
+from __future__ import annotations
+
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from ocular_skill import create_subtree
+from ocular_skill.clock import ManualClock
+from ocular_skill.config import IntakeConfig, LearningConfig, OcularConfig
+from ocular_skill.sources import LatestFrameSource, frame_fingerprint
+from ocular_skill.store import ObjectStore
+from ocular_skill.types import RGBDFrame
+from tests.robust_scene import person, scene
+
+RATE = 30.0
+REACH = 0.7  # a stretched arm: LEARN
+
+
+def restamped(frame: RGBDFrame, stamp: float) -> RGBDFrame:
+    """What a frozen driver publishes: the same pixels (new arrays, as decoded from a new message), a new stamp."""
+    return RGBDFrame(frame.color.copy(), frame.depth.copy(), frame.intrinsics, stamp)
+
+
+def test_fingerprint_tells_repeated_pixels_from_a_new_frame():
+    hand = person(REACH, 0.0).joints["right_hand"]
+    a, b = scene(hand, 1.0, noise=1), scene(hand, 1.0, noise=2)
+    assert frame_fingerprint(a) == frame_fingerprint(restamped(a, 2.0))
+    assert frame_fingerprint(a) != frame_fingerprint(b)  # the sensor's noise alone makes a new frame
+    c = restamped(a, 2.0)
+    c.color[::24][0, 0, 0] ^= 1  # one pixel of a hashed row
+    assert frame_fingerprint(a) != frame_fingerprint(c)
+
+
+@pytest.fixture
+def skill(tmp_path):
+    """The whole skill, learning 3 views 0.1 s apart (shorter than intake.max_age 0.5 s)."""
+    config = OcularConfig(learning=LearningConfig(views=3, view_interval=0.1, timeout=5.0),
+                          intake=IntakeConfig(max_age=0.5))
+    clock, source, store = ManualClock(), LatestFrameSource(), ObjectStore(tmp_path / "objects")
+    root = create_subtree(config=config, store=store, clock=clock, source=source)
+    py_trees.trees.setup(root)
+    return root, clock, source, store
+
+
+def _node(root, name: str):
+    return next(n for n in root.iterate() if n.name == name)
+
+
+def test_a_driver_restamping_its_last_image_gives_one_view_and_then_fails_as_frozen(skill):
+    root, clock, source, store = skill
+    hand = person(REACH, 0.0).joints["right_hand"]
+    intake, cycle = _node(root, "FrameIntake"), _node(root, "LearningCycle")
+    frozen = None
+    feedback, statuses, learning = [], [], []
+    for i in range(40):  # 4 live frames, then 36 ticks (1.2 s) of the driver re-stamping the 5th
+        t = i / RATE
+        clock.set(t)
+        if i <= 4:
+            frame = scene(hand, t, noise=i + 1)
+            frozen = frame
+        else:
+            frame = restamped(frozen, t)
+        source.set(frame, person(REACH, t))
+        root.tick_once()
+        feedback.append(intake.feedback_message)
+        statuses.append(intake.status)
+        learning.append(cycle.feedback_message)
+    events = root.ocular_context.events
+    captured = [d for _, k, d in events if k == "view_captured"]
+    assert captured, "the stretched arm should have started a learning cycle and taken views"
+    assert len([d for d in captured if d["stamp"] >= frozen.stamp]) <= 1, captured
+    assert not [d for _, k, d in events if k == "learn_finished"] and store.names() == []
+    assert any("frame repeats the pixels of the frame stamped" in f for f in feedback[5:]), feedback
+    assert any("waiting for a new frame" in f for f in learning), learning
+    # 0.5 s after the frozen frame's first stamp the intake fails, saying why, once as an event
+    assert statuses[-1] == Status.FAILURE and feedback[-1].startswith("camera frozen:"), feedback[-1]
+    assert "repeat the pixels of the frame stamped" in feedback[-1]
+    frozen_events = [d for _, k, d in events if k == "camera_frozen"]
+    assert len(frozen_events) == 1 and frozen_events[0]["since"] == pytest.approx(frozen.stamp)
+    # the camera comes back: the cycle finishes with views of three distinct frames
+    for i in range(40, 60):
+        t = i / RATE
+        clock.set(t)
+        source.set(scene(hand, t, noise=i + 1), person(REACH, t))
+        root.tick_once()
+    ((_, model),) = store.items()
+    assert model.n_views == 3 and len({v.stamp for v in model.views}) == 3
+
+
+def test_a_slow_driver_duplicating_frames_is_not_frozen(skill):
+    """A 15 Hz sensor published at 30 Hz (every frame twice, new stamps): never stale, never 'frozen'."""
+    root, clock, source, _ = skill
+    hand = person(0.25, 0.0).joints["right_hand"]
+    intake = _node(root, "FrameIntake")
+    frame = None
+    for i in range(30):
+        t = i / RATE
+        clock.set(t)
+        frame = scene(hand, t, noise=i + 1) if i % 2 == 0 else restamped(frame, t)
+        source.set(frame, person(0.25, t))
+        root.tick_once()
+        assert intake.status == Status.SUCCESS, intake.feedback_message
+    assert not [k for _, k, _ in root.ocular_context.events if k == "camera_frozen"]
