@@ -1,17 +1,26 @@
-"""A frozen camera driver that re-stamps its last image (same pixels, new stamps) (issue 8)."""
+"""A frozen camera driver that re-stamps its last image (same pixels, new stamps), and FrameIntake's ``max_age``
+checked at tree load (issue 8)."""
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
+import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
 
 from ocular_skill import create_subtree
+from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.behaviours.intake import FrameIntake
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import IntakeConfig, LearningConfig, OcularConfig
 from ocular_skill.sources import LatestFrameSource, frame_fingerprint
 from ocular_skill.store import ObjectStore
+from ocular_skill.tree.loader import load_tree
 from ocular_skill.types import RGBDFrame
+from ocular_skill.yamlsupport import YamlError
 from tests.robust_scene import person, scene
 
 RATE = 30.0
@@ -103,3 +112,21 @@ def test_a_slow_driver_duplicating_frames_is_not_frozen(skill):
         root.tick_once()
         assert intake.status == Status.SUCCESS, intake.feedback_message
     assert not [k for _, k, _ in root.ocular_context.events if k == "camera_frozen"]
+
+
+@pytest.mark.parametrize("bad", ["-1.0", "-0.1", "0.0", ".nan"])
+def test_frame_intake_max_age_must_be_positive_at_tree_load(tmp_path: Path, bad: str):
+    tree = tmp_path / "tree.yaml"
+    tree.write_text(f"root:\n  type: FrameIntake\n  params: {{max_age: {bad}}}\n")
+    with pytest.raises(YamlError, match="max_age") as err:
+        load_tree(tree, OcularContext(source=LatestFrameSource()))
+    assert "tree.yaml:" in str(err.value)
+
+
+def test_frame_intake_max_age_checked_when_built_in_python():
+    with pytest.raises(ValueError, match=r"parameter 'max_age' must be a finite number of seconds > 0, got -2"):
+        FrameIntake(context=OcularContext(), max_age=-2.0)
+    with pytest.raises(ValueError, match="max_age"):
+        FrameIntake(context=OcularContext(), max_age=math.nan)
+    assert FrameIntake(context=OcularContext(), max_age=0.25).max_age == 0.25
+    assert np.isfinite(FrameIntake(context=OcularContext()).max_age)  # None: the config's

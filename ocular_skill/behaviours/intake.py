@@ -4,6 +4,7 @@ blackboard."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter
 from typing import Any
 
@@ -54,6 +55,11 @@ class FrameIntake(OcularBehaviour):
                                  "markers | tf | depth | auto: where the skeleton comes from (None: config)"),
     }
     KEYS = {"frame": "w", "skeleton": "w", "skeleton_choice": "w"}
+
+    def configure(self) -> None:
+        age = self.params["max_age"]
+        if age is not None and not (math.isfinite(age) and age > 0):
+            raise ValueError(f"FrameIntake: parameter 'max_age' must be a finite number of seconds > 0, got {age}")
 
     def reset(self) -> None:
         cfg = self.context.config
