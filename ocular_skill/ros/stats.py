@@ -17,6 +17,14 @@ TICKS_KEPT = 300
 """Tick durations kept for the percentile (10 s at 30 Hz)."""
 INTERVALS_KEPT = 200
 """Stamp intervals kept per topic to estimate the publisher's period."""
+MAX_REASONS = 20
+"""Distinct drop reasons kept per topic; further new ones count as :data:`OTHER_REASONS` (a flood of messages,
+each with its own error text, must not grow the node's memory or its diagnostics)."""
+OTHER_REASONS = "other reasons"
+MAX_THROTTLE_KEYS = 256
+"""Keys a :class:`Throttle` remembers; beyond them those quiet for a period are forgotten, and while all are recent
+new keys are suppressed (counted under :data:`THROTTLE_OVERFLOW`)."""
+THROTTLE_OVERFLOW = "too many distinct warnings"
 
 
 class Throttle:
@@ -33,8 +41,19 @@ class Throttle:
         if last is not None and now - last < self.period and now >= last:
             self.suppressed[key] += 1
             return False
+        if last is None and len(self._last) >= MAX_THROTTLE_KEYS:
+            self._forget_quiet(now)
+            if len(self._last) >= MAX_THROTTLE_KEYS:
+                self.suppressed[THROTTLE_OVERFLOW] += 1
+                return False
         self._last[key] = now
         return True
+
+    def _forget_quiet(self, now: float) -> None:
+        """Drop the keys not let through in the last period (they would pass again anyway)."""
+        self._last = {k: t for k, t in self._last.items() if 0.0 <= now - t < self.period}
+        for k in [k for k in self.suppressed if k not in self._last and k != THROTTLE_OVERFLOW]:
+            del self.suppressed[k]
 
 
 @dataclass(frozen=True)
@@ -134,6 +153,8 @@ class TopicStats:
             self.last_stamp = stamp
 
     def drop(self, reason: str) -> None:
+        if reason not in self.dropped and len(self.dropped) >= MAX_REASONS:
+            reason = OTHER_REASONS
         self.dropped[reason] += 1
 
     def age(self, now: float) -> float | None:
