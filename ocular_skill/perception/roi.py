@@ -193,16 +193,15 @@ def voxel_downsample(
     else:  # sparse over a large extent
         _, inverse, counts = np.unique(lin, return_inverse=True, return_counts=True)
     m = counts.shape[0]
-    # Per-cell sums of every column (x, y, z and the colour channels) in one bincount over (cell, column) bins;
-    # each bin adds its points in input order, as one bincount per column would.
-    values = p if colors is None else np.concatenate([p, np.asarray(colors, dtype=np.float64)], axis=1)
-    c = values.shape[1]
-    bins = (inverse[:, None] * c + np.arange(c)).ravel()
-    means = np.bincount(bins, weights=values.ravel(), minlength=m * c).reshape(m, c) / counts[:, None]
-    centroids = means[:, :3].astype(np.float32)
+
+    def mean(values: np.ndarray) -> np.ndarray:
+        sums = np.stack([np.bincount(inverse, weights=values[:, i], minlength=m) for i in range(3)], axis=1)
+        return sums / counts[:, None]
+
+    centroids = mean(p).astype(np.float32)
     if colors is None:
         return centroids, None
-    return centroids, np.rint(means[:, 3:]).astype(np.uint8)  # means of uint8 values stay within [0, 255]
+    return centroids, np.clip(np.rint(mean(np.asarray(colors, dtype=np.float64))), 0, 255).astype(np.uint8)
 
 
 def _pixels_of(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
