@@ -79,14 +79,14 @@ def k_majority(rows: np.ndarray, n_words: int, rng: np.random.Generator,
     if len(distinct) <= n_words:
         return np.ascontiguousarray(distinct)
     words = np.ascontiguousarray(distinct[np.sort(rng.choice(len(distinct), n_words, replace=False))])
-    bits = np.unpackbits(rows, axis=1).astype(np.uint16)
+    bits = np.unpackbits(rows, axis=1)  # uint8; summed as uint32 (reduceat would widen it to uint64)
     for _ in range(iterations):
         owner = _nearest_rows(rows, words)
         order = np.argsort(owner, kind="stable")
         counts = np.bincount(owner, minlength=len(words))
         used = np.flatnonzero(counts)
         starts = (np.cumsum(counts) - counts)[used]
-        sums = np.add.reduceat(np.take(bits, order, axis=0), starts, axis=0)
+        sums = np.add.reduceat(np.take(bits, order, axis=0), starts, axis=0, dtype=np.uint32)
         words[used] = np.packbits(2 * sums > counts[used, None], axis=1)
     return words
 
