@@ -339,16 +339,18 @@ def test_roi_behaviours_cut_the_box_and_crop_and_clear_them_on_failure(ctx, bb):
 
 
 @needs_perception
-def test_descriptors_2d_and_rate_limited_3d(ctx, bb):
+@pytest.mark.parametrize("next_tick", [False, True], ids=["same_tick", "match_next_tick"])
+def test_descriptors_2d_and_rate_limited_3d(ctx, bb, next_tick):
     from ocular_skill.behaviours.descriptors import Descriptors2D, Descriptors3D
 
-    d2, d3 = Descriptors2D(context=ctx), Descriptors3D(context=ctx)
+    d2, d3 = Descriptors2D(context=ctx), Descriptors3D(context=ctx, match_next_tick=next_tick)
+    assert d3.match_next_tick is next_tick
     d2.setup()
     d3.setup()
     skel = person(0.3)
     hand = hand_of(skel)
     r3, r2 = Roi3D(context=ctx), Roi2D(context=ctx)
-    computed = []
+    computed, handed = [], []
     for i in range(30):
         t = 1.0 + i / 30
         ctx.clock.set(t)
@@ -357,20 +359,59 @@ def test_descriptors_2d_and_rate_limited_3d(ctx, bb):
         assert tick(d2) == Status.SUCCESS
         f2 = bb.value("features_2d")
         assert f2.stamp == t and len(f2.orb) > 10 and f2.colour.sum() == pytest.approx(1.0, abs=1e-4)
+        before = bb.value("features_3d")
         assert tick(d3) == Status.SUCCESS
         f3 = bb.value("features_3d")
-        if d3.feedback_message == "rate-limited":
-            assert f3.stamp < t  # the previous features, their stamp says how old
-        else:
+        if "descriptors of" in d3.feedback_message:
             computed.append(t)
-            assert f3.stamp == t and f3.shape.shape[0] > 0 and f3.kind == ctx.config.shape.descriptor
+        if f3 is not None and f3 is not before:
+            handed.append((t, f3.stamp))
+            assert f3.shape.shape[0] > 0 and f3.kind == ctx.config.shape.descriptor
+        elif f3 is not None:
+            assert f3.stamp < t  # the previous features, their stamp says how old
     assert computed == pytest.approx([1.0 + i / 15 for i in range(15)], abs=1e-9)  # 15 Hz of 30 Hz: every other
+    if next_tick:  # each tick's descriptors reach the blackboard on the next tick, with their own frame's stamp
+        assert [s for _, s in handed] == pytest.approx(computed[:len(handed)]) and len(handed) == 15
+        assert all(t == pytest.approx(s + 1 / 30) for t, s in handed)
+    else:
+        assert handed == [(t, t) for t in computed]
     slow = Descriptors3D(name="slow", context=ctx, rate_hz=5)
-    assert slow.rate_hz == 5.0
+    assert slow.rate_hz == 5.0 and slow.match_next_tick is ctx.config.shape.match_next_tick
     with pytest.raises(ValueError, match="rate_hz"):
         Descriptors3D(name="bad", context=ctx, rate_hz=0)
     bb.put(roi_3d=None)
     assert tick(d3) == Status.FAILURE and bb.value("features_3d") is None
+
+
+@needs_perception
+def test_descriptors_3d_handed_over_next_tick_never_describe_on_a_hand_over_tick(ctx, bb):
+    from ocular_skill.behaviours.descriptors import Descriptors3D
+
+    d3 = Descriptors3D(context=ctx, rate_hz=30, match_next_tick=True)  # a slot on every tick
+    d3.setup()
+    hand = hand_of(person(0.3))
+    r3 = Roi3D(context=ctx)
+    log = []
+    for i in range(8):
+        t = 1.0 + i / 30
+        ctx.clock.set(t)
+        bb.put(frame=scene(hand.hand, t), hand=hand)
+        assert tick(r3) == Status.SUCCESS and tick(d3) == Status.SUCCESS
+        f3 = bb.value("features_3d")
+        log.append(("computed" if "descriptors of" in d3.feedback_message else "handed", f3 and f3.stamp))
+    # the ticks alternate: no tick both computes descriptors and hands the last ones over to matching
+    assert [what for what, _ in log] == ["computed", "handed"] * 4
+    assert [s for what, s in log if what == "handed"] == pytest.approx([1.0 + i / 15 for i in range(4)])
+    # descriptors not yet handed over are dropped when the ROI fails or learning starts: no stale frame later
+    ctx.clock.set(2.0)
+    bb.put(frame=scene(hand.hand, 2.0), hand=hand)
+    assert tick(r3) == Status.SUCCESS and tick(d3) == Status.SUCCESS and "next tick" in d3.feedback_message
+    bb.put(roi_3d=None)
+    assert tick(d3) == Status.FAILURE and bb.value("features_3d") is None
+    ctx.clock.set(2.1)
+    bb.put(frame=scene(hand.hand, 2.1), hand=hand)
+    assert tick(r3) == Status.SUCCESS and tick(d3) == Status.SUCCESS
+    assert "next tick" in d3.feedback_message and bb.value("features_3d") is None  # computed, not handed yet
 
 
 @needs_perception

@@ -170,7 +170,8 @@ def test_the_documented_example_builds(tmp_path, context):
         "Intake", "Descriptors3D", "LearningCycle", "Timeout", "Learn", "EternalGuard", "Recognise", "Selector",
         "Ocular"]
     d3 = next(n for n in root.iterate() if n.name == "Descriptors3D")
-    assert d3.params == {"rate_hz": 10.0} and d3.key_names["features_3d"] == "learn_features_3d"
+    assert d3.params == {"rate_hz": 10.0, "match_next_tick": None}
+    assert d3.key_names["features_3d"] == "learn_features_3d"
     release_tree(root)
 
 

@@ -14,12 +14,20 @@ ticks in a row. At 30 Hz with 3D at 15 Hz the two alternate: every cue still giv
 no tick computes both (ORB + matching on one, FPFH + matching on the other). Measured with ``ocular bench speed``
 (10 objects x 10 views, one core): tick p95 19.5 -> 14.0 ms, but the fused macro F1 of that session 0.98 -> 0.96
 and ``ocular demo``'s 0.979 -> 0.966 (2D predictions at 15 instead of 30 a second), hence off by default.
+
+Hand-over on the next tick (``config.shape.match_next_tick``, on by default): :class:`Descriptors3D` writes the
+descriptors it computed on one tick to the blackboard on the next, so the 3D matching runs there. With 3D at 15 Hz
+of 30 every tick then carries the 2D work and one half of the 3D work (FPFH or its matching, ~4-6 ms each) instead
+of every other tick carrying both; 2D keeps 30 predictions a second, 3D 15, each 3D one a tick (33 ms) later. Same
+run of ``ocular bench speed --objects 10 --timer cpu`` (one core, loaded machine), with the leaner ROI: tick p95
+21.3 -> 17.2 ms, fused macro F1 0.98 both.
 """
 
 from __future__ import annotations
 
 import math
 from types import ModuleType
+from typing import Any
 
 from py_trees.common import Status
 
@@ -133,6 +141,14 @@ class Descriptors3D(_Describe):
     With the held gesture LEARN nothing is computed (the learning cycle describes the frames it captures): SUCCESS
     with feedback "not needed", ``features_3d`` None, and the schedule restarts at the next recognising tick.
 
+    Hand-over on the next tick (``match_next_tick``, default ``config.shape.match_next_tick`` = on): the
+    descriptors computed on a slot's tick are written to ``features_3d`` on the next tick instead, so recognition
+    matches them there (issue 12: computing FPFH and matching it cost ~9 ms together; on one tick with the 2D
+    work they made the slowest tick of all, on two ticks each carries half). The 3D prediction is one tick
+    (33 ms) later and still names its own frame by its ``stamp``; 3D still runs at ``rate_hz`` when that is at
+    most half the tick rate, and a slot falling on a hand-over tick moves to the next tick (so at most every
+    other tick computes). A failure (no usable ROI) or LEARN drops descriptors not yet handed over.
+
     Blackboard:
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`~ocular_skill.behaviours.roi.Roi3D`
         * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState` (optional)
@@ -142,9 +158,13 @@ class Descriptors3D(_Describe):
     Parameters:
         * ``rate_hz`` (float, default ``config.shape.rate_hz`` = 15, the thesis' measured 3D rate): the most
           often per second 3D descriptors are computed
+        * ``match_next_tick`` (bool, default ``config.shape.match_next_tick``): hand the descriptors over on the
+          tick after the one that computed them
     """
 
-    PARAMS = {"rate_hz": Param(float | None, None, "3D descriptors per second at most (None: config.shape.rate_hz)")}
+    PARAMS = {"rate_hz": Param(float | None, None, "3D descriptors per second at most (None: config.shape.rate_hz)"),
+              "match_next_tick": Param(bool | None, None,
+                                       "hand 3D descriptors over on the next tick (None: config.shape)")}
     KEYS = {"roi_3d": "r", "gesture": "r", "features_3d": "w", "shape_due": "w"}
 
     def configure(self) -> None:
@@ -156,12 +176,18 @@ class Descriptors3D(_Describe):
     def rate_hz(self) -> float:
         return float(self.param_or("rate_hz", self.context.config.shape.rate_hz))
 
+    @property
+    def match_next_tick(self) -> bool:
+        return bool(self.param_or("match_next_tick", self.context.config.shape.match_next_tick))
+
     def reset(self) -> None:
         super().reset()
         self._next_due = -math.inf  # clock time of the next 3D slot
+        self._pending: Any = None  # Features3D computed on the previous tick, handed over on this one
 
     def step(self) -> Status:
         if self._held() == "learn":
+            self._pending = None
             self.write("features_3d", None)
             self._next_due = -math.inf
             self.write("shape_due", self._next_due)
@@ -169,14 +195,23 @@ class Descriptors3D(_Describe):
         try:
             roi = self._roi("roi_3d", need_crop=False)
         except BehaviourFailure:
+            self._pending = None
             self.write("features_3d", None)  # only a usable ROI keeps the last (rate-limited) features
             raise
+        handed = self._pending
+        if handed is not None:
+            self._pending = None
+            self.write("features_3d", handed)
         now = self.context.clock.now()
-        if now + TIME_EPS < self._next_due:
-            return self.succeed("rate-limited")
+        if now + TIME_EPS < self._next_due or handed is not None:
+            return self.succeed("rate-limited" if handed is None else "handed over the last tick's descriptors")
         period = 1.0 / self.rate_hz
         self._next_due = self._next_due + period if now - self._next_due < period else now + period
         self.write("shape_due", self._next_due)
         features = self._perception.describe_3d(roi, self.context.config, roi.stamp)
+        if self.match_next_tick:
+            self._pending = features
+            return self.succeed(f"{features.shape.shape[0]} {features.kind} descriptors of {features.n_points} "
+                                "points, handed over next tick")
         self.write("features_3d", features)
         return self.succeed(f"{features.shape.shape[0]} {features.kind} descriptors of {features.n_points} points")
