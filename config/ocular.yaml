@@ -26,6 +26,8 @@ colour:  # Hue-saturation histogram of the masked crop (texture-poor objects sti
   hue_bins: 16  # bins over OpenCV hue 0..180
   saturation_bins: 8  # bins over saturation 0..256
   min_value: 30  # pixels darker than this (HSV value) are left out: their hue is noise
+  grey_bins: 0  # >0: achromatic pixels (dark or unsaturated) counted in this many brightness bins instead
+  grey_saturation: 25  # with grey_bins: pixels less saturated than this are achromatic
 
 shape:  # 3D local descriptors on the ROI cloud.
   descriptor: "fpfh"  # pfh: own numpy PFH (125 bins); fpfh: Open3D (33 bins)
@@ -98,7 +100,7 @@ learning:  # Timed multi-view learning cycles.
   name_prefix: "object_"  # unnamed objects become object_<n>
 
 recognition:  # Publishing the decided object.
-  publish_period: 1.0  # seconds between published answers (the thesis: ~1 s)
+  publish_period: 0.5  # seconds between published answers (the thesis: ~1 s; 0.5 halves the wait)
   publish_early: true  # also publish as soon as the vote is decisive
   decisive_confidence: 0.7  # vote share that counts as decisive (0.71 = two of the three cues agree)
 

@@ -108,11 +108,15 @@ class ColourConfig:
     hue_bins: int = 16  # bins over OpenCV hue 0..180
     saturation_bins: int = 8  # bins over saturation 0..256
     min_value: int = 30  # pixels darker than this (HSV value) are left out: their hue is noise
+    grey_bins: int = 0  # >0: achromatic pixels (dark or unsaturated) counted in this many brightness bins instead
+    grey_saturation: int = 25  # with grey_bins: pixels less saturated than this are achromatic
 
     def __post_init__(self) -> None:
         _number("colour", "hue_bins", self.hue_bins, 1, 180, why="OpenCV's 8-bit hue has 180 values")
         _number("colour", "saturation_bins", self.saturation_bins, 1, 256)
         _number("colour", "min_value", self.min_value, 0, 255)
+        _number("colour", "grey_bins", self.grey_bins, 0, 256, why="0: no grey bins")
+        _number("colour", "grey_saturation", self.grey_saturation, 0, 255)
 
 
 @dataclass(frozen=True)
@@ -313,7 +317,7 @@ class LearningConfig:
 class RecognitionConfig:
     """Publishing the decided object."""
 
-    publish_period: float = 1.0  # seconds between published answers (the thesis: ~1 s)
+    publish_period: float = 0.5  # seconds between published answers (the thesis: ~1 s; 0.5 halves the wait)
     publish_early: bool = True  # also publish as soon as the vote is decisive
     decisive_confidence: float = 0.7  # vote share that counts as decisive (0.71 = two of the three cues agree)
 

@@ -88,9 +88,20 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
 
 
+def colour_bins(cfg: ColourConfig) -> int:
+    """Length of :func:`colour_histogram`'s histogram under ``cfg``."""
+    return cfg.hue_bins * cfg.saturation_bins + cfg.grey_bins
+
+
 def colour_histogram(crop: np.ndarray, mask: np.ndarray | None, cfg: ColourConfig) -> np.ndarray:
     """Hue-saturation histogram (``hue_bins * saturation_bins`` float32, row-major hue x saturation) of the pixels
     that are in ``mask`` and at least ``cfg.min_value`` bright, normalised to sum 1; all zeros if no pixel counts.
+
+    With ``cfg.grey_bins`` > 0 the achromatic pixels (saturation below ``cfg.grey_saturation`` or darker than
+    ``min_value``), whose hue is noise, count instead in ``grey_bins`` brightness (HSV value) bins appended after
+    the hue-saturation ones: black, grey and white objects (phones, a white eggbox) get a histogram that says
+    so rather than a few noisy hue bins or nothing. On CORe50 (cross session, 1 view) colour top-1 rose from
+    0.09 to 0.15 with 8 grey bins below saturation 25, on LM-O from 0.90 / 0.94 / 0.93 to 0.91 / 0.94 / 0.94.
     """
     m = _check_crop(crop, mask, "colour_histogram")
     if cfg.hue_bins < 1 or cfg.saturation_bins < 1:
@@ -98,12 +109,21 @@ def colour_histogram(crop: np.ndarray, mask: np.ndarray | None, cfg: ColourConfi
                          f"{cfg.saturation_bins}")
     hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)  # 8-bit: H in 0..179, S and V in 0..255
     keep = hsv[:, :, 2] >= cfg.min_value
+    grey = None
+    if cfg.grey_bins > 0:
+        grey = ~keep | (hsv[:, :, 1] < cfg.grey_saturation)
+        keep &= ~grey
+        if m is not None:
+            grey &= m != 0
     if m is not None:
         keep &= m != 0
     hist = cv2.calcHist(
         [hsv], [0, 1], keep.astype(np.uint8), [cfg.hue_bins, cfg.saturation_bins], [0, 180, 0, 256]
     ).reshape(-1)
+    if grey is not None:
+        values = cv2.calcHist([hsv], [2], grey.astype(np.uint8), [cfg.grey_bins], [0, 256]).reshape(-1)
+        hist = np.concatenate([hist, values])
     total = float(hist.sum())
     if total <= 0:
-        return np.zeros(cfg.hue_bins * cfg.saturation_bins, np.float32)
+        return np.zeros(colour_bins(cfg), np.float32)
     return (hist / total).astype(np.float32)
