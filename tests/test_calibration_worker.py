@@ -216,3 +216,21 @@ def test_replay_says_when_background_work_never_finishes() -> None:
     context.background.append(Stuck())
     with pytest.raises(RuntimeError, match="background work"):
         Replayer(py_trees.behaviours.Success(name="root"), context).run([])
+
+
+def test_a_forked_process_gets_a_worker_of_its_own() -> None:
+    """The shared worker's thread and child belong to the process that made them: a fork makes a new one."""
+    shared = CalibrationWorker.shared()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: report whether it got a different worker object, then leave at once
+        os.close(read)
+        os.write(write, b"1" if CalibrationWorker.shared() is not shared else b"0")
+        os._exit(0)
+    os.close(write)
+    try:
+        assert os.read(read, 1) == b"1"
+    finally:
+        os.close(read)
+        os.waitpid(pid, 0)
+    assert CalibrationWorker.shared() is shared

@@ -76,12 +76,13 @@ class CalibrationWorker:
         self._conn: Connection | None = None
         self._thread: threading.Thread | None = None
         self.started = 0  # child processes started (a restart after a crash counts)
+        self._pid = os.getpid()  # a forked copy of this process must not use this worker's thread and child
 
     @classmethod
     def shared(cls) -> CalibrationWorker:
-        """The worker of this process, created on first use and closed at exit."""
+        """The worker of this process, created on first use (and anew in a forked child) and closed at exit."""
         with cls._shared_lock:
-            if cls._shared is None or cls._shared._closed:
+            if cls._shared is None or cls._shared._closed or cls._shared._pid != os.getpid():
                 cls._shared = cls()
                 atexit.register(cls._shared.close)
             return cls._shared
