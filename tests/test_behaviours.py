@@ -503,6 +503,7 @@ def test_publish_once_per_period_and_early_when_decisive(ctx, bb):
 
 
 def test_publish_unknown_periodically_and_restart_with_a_new_session(ctx, bb):
+    ctx.config = OcularConfig(recognition=RecognitionConfig(publish_period=1.0))
     node = PublishResult(context=ctx)
     bb.put(session_start=0.0, decision=decided(UNKNOWN, 0.0))
     times = []
