@@ -127,11 +127,13 @@ class GestureClassifier:
         self._reclaim: Literal["left", "right"] | None = None  # a hand lost too long, which may win back
         self._reclaim_count = 0
         self._accepted: dict[str, tuple[float, np.ndarray]] = {}  # last plausible (stamp, position) per hand
+        self._hands: dict[str, tuple[HandSelection | None, str]] = {}  # this frame's judgement per hand
 
     # -- per frame ---------------------------------------------------------------------------------------
 
     def update(self, skeleton: Skeleton | None) -> GestureState:
         """Classify one frame (None: the tracker gave no skeleton)."""
+        self._hands = {}  # this frame's _hand per side
         reclaimed = self._reclaim_hand(skeleton)
         try:
             obs = self._observe(skeleton)
@@ -212,7 +214,16 @@ class GestureClassifier:
         return GestureState("none", "none", None, gap.distance, gap.threshold, reason, changed=True)
 
     def _hand(self, skeleton: Skeleton, side: str) -> tuple[HandSelection | None, str]:
-        """The ``side`` hand if it is there, confident and physically possible; else None and why not."""
+        """The ``side`` hand if it is there, confident and physically possible; else None and why not.
+
+        Judged once per frame and side (a frame asks up to three times): asked again, the same frame's sample
+        would be its own previous one (no speed to check), so the answer is the first one."""
+        known = self._hands.get(side)
+        if known is None:
+            known = self._hands[side] = self._judge_hand(skeleton, side)
+        return known
+
+    def _judge_hand(self, skeleton: Skeleton, side: str) -> tuple[HandSelection | None, str]:
         cfg = self.cfg
         hand = hand_for_side(skeleton, side, cfg.min_confidence)
         if hand is None:
