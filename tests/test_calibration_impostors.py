@@ -142,3 +142,36 @@ def test_store_index_of_one_view_objects_has_impostor_thresholds(tmp_path) -> No
     cal = index.calibration
     assert not cal.calibrated and cal.n_held_out == 0 and cal.n_impostors == 3
     assert set(cal.fused_thresholds[cue_key(["orb", "colour"])]) == {"red", "blue", "green"}
+
+
+def test_calibration_is_the_same_from_a_refreshed_or_a_fresh_index(tmp_path) -> None:
+    """The benchmark calibrates through its refreshed index, the background worker through a fresh one: with an
+    inverted file (more than 6144 ORB descriptors in every fold, so a vocabulary is trained) both must give the same
+    calibration, i.e. the folds never borrow the refreshed index's vocabulary."""
+    from ocular_skill.perception.calibration import calibrate_index
+
+    rng = np.random.default_rng(3)
+    store = ObjectStore(tmp_path)
+    for k, name in enumerate(("a", "b", "c", "d", "e", "f")):
+        proto = rng.integers(0, 256, (600, 32), dtype=np.uint8)
+        views = []
+        for v in range(4):
+            noisy = proto ^ np.packbits(rng.random((600, 256)) < 0.15, axis=1)  # ~38 of 256 bits flipped
+            base = _view(10 * k + 3, v)
+            views.append(dataclasses.replace(base, orb=np.ascontiguousarray(noisy[rng.permutation(600)[:450]])))
+        store.commit(ObjectModel(name, views=views))
+    cfg = OcularConfig()
+    refreshed = StoreIndex(dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0)))
+    refreshed.refresh(store)
+    assert refreshed.orb_index.backend == "ivf"
+    refreshed.cfg = cfg
+    models = store.items()
+    fresh = calibrate_index(StoreIndex(cfg), models)
+    assert calibrate_index(refreshed, models) == fresh
+    # an index whose ORB vocabulary was trained on other descriptors altogether changes nothing either
+    from ocular_skill.perception.match2d import OrbIndex
+
+    junk = rng.integers(0, 256, (12000, 32), dtype=np.uint8)
+    refreshed.orb_index = OrbIndex.build({"x": [junk]}, cfg.matching)
+    assert refreshed.orb_index.backend == "ivf"
+    assert calibrate_index(refreshed, models) == fresh

@@ -476,16 +476,18 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
             return None
         return Features3D(view.shape, view.shape_kind, view.n_points, view.stamp)
 
-    last = [index]
+    last: list[Any] = []
 
     def make_index() -> Any:
-        """A fresh recogniser whose ORB index starts from the last one built: the inverted file's vocabulary
-        (the store's, or the previous fold's) is kept rather than trained again for every fold (the tree keeps
-        it the same way until the store outgrows it), and unchanged objects keep their stacked descriptors."""
+        """A fresh recogniser whose ORB index starts from the previous fold's: the inverted file's vocabulary,
+        trained in the first fold, is kept rather than trained again for every fold (the tree keeps it the same
+        way until the store outgrows it), and unchanged objects keep their stacked descriptors. Never from
+        ``index`` itself, so the answer is the same whether or not ``index`` was refreshed (the background
+        worker's is not)."""
         fresh = type(index)(off)
-        if hasattr(last[0], "orb_index"):
+        if last and hasattr(last[0], "orb_index"):
             fresh.orb_index = last[0].orb_index
-        last[0] = fresh
+        last[:] = [fresh]
         return fresh
 
     held = held_out_scores(models, make_index, cfg, f2d, f3d)
