@@ -103,8 +103,12 @@ _EXACT_OBJECTS = 4
 _KD_MIN_ROWS = 1024
 """A segment with fewer stored histograms is searched exactly (one matrix product is then cheaper)."""
 
-_KD_TREES = 4
-"""Randomised KD-trees of the FLANN forest."""
+_KD_TREES = 2
+"""Randomised KD-trees of the FLANN forest. Each costs about 24 bytes of nodes per stored histogram beside FLANN's
+copy of the data (issue 12: 4 trees over 420 000 FPFH rows, 292 synthetic objects x 10 views, took 217 MB of RSS, 2
+trees 166 MB). With ``shape_checks`` 32, 2 trees gave the exact search's top object for every held-out view (view 0
+of each object against the other 9 views of every object: 92 / 92 and 292 / 292 queries, mean score difference
+< 1e-4, as 4 trees), at 2.4 instead of 3.2 ms per query at 92 objects."""
 
 _TAIL_ROWS = 16384
 """Histograms of objects learned since the forest was built that are searched exactly, at most; beyond, the
