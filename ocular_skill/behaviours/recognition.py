@@ -33,10 +33,10 @@ class Recognise(OcularBehaviour):
     when ``features_3d`` is newer than the last shape prediction (3D is rate-limited). The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
     once with ``load_all``); every tick, whatever the gesture, it refreshes, which updates the indexes only when
-    the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the store's calibration is
-    measured in a worker process (:mod:`~ocular_skill.perception.calibration_worker`): ``calibration`` is written
-    when it lands, a few seconds after a commit, and until then the previous one applies; the recogniser is in
-    ``context.background``, so a replay waits for it after each tick.
+    the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the
+    store's calibration is measured in a worker process (:mod:`~ocular_skill.perception.calibration_worker`):
+    ``calibration`` is written when it lands, a few seconds after a commit, and until then the previous one
+    applies; the recogniser is in ``context.background``, so a replay waits for it after each tick.
 
     Recognition sessions: a session starts on the first tick that recognises after the held gesture was not
     recognise, after no tick for more than ``max_gap`` seconds (e.g. a learning cycle ran instead) or after the
