@@ -53,11 +53,13 @@ from ocular_skill.storefile import (
     MAX_NAME_LENGTH,
     ORB_BYTES,
     SHAPE_DIMS,
+    SHAPE_DTYPE,
     SUFFIX,
     ObjectModel,
     StoreFormatError,
     _check_view,
     _json_params,
+    compact_view,
     encode_model,
     file_name,
     read_model,
@@ -73,11 +75,13 @@ __all__ = [
     "MAX_NAME_LENGTH",
     "ORB_BYTES",
     "SHAPE_DIMS",
+    "SHAPE_DTYPE",
     "STALE_TEMP_SECONDS",
     "SUFFIX",
     "ObjectModel",
     "ObjectStore",
     "StoreFormatError",
+    "compact_view",
     "encode_model",
     "file_name",
     "read_model",
@@ -371,7 +375,9 @@ class ObjectStore:
         if clash:
             raise ValueError(f"object name '{model.name}' differs from existing '{clash[0]}' only in case; "
                              "on case-insensitive file systems they would share one file")
-        model = dataclasses.replace(model, params=_json_params(model.params, f"object '{model.name}'"))
+        model = dataclasses.replace(model, params=_json_params(model.params, f"object '{model.name}'"),
+                                    views=[compact_view(v) if isinstance(v, ViewDescriptors) else v
+                                           for v in model.views])
         data = encode_model(model)
         path = self.path_for(model.name)
         if not self._directory.is_dir():

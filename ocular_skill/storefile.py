@@ -11,13 +11,16 @@ never execute code:
 - ``format_version``: 0-d integer array.
 - ``meta``: 1-D uint8 array, the UTF-8 bytes of a JSON object ``{"format": "ocular_skill.object", "name",
   "created", "updated", "params", "views": [{"shape_kind", "n_points", "stamp"}, ...]}``.
-- per view ``i``: ``orb_i`` (Nx32 uint8), ``colour_i`` (1-D float), ``shape_i`` (MxD float); dtypes are kept.
+- per view ``i``: ``orb_i`` (Nx32 uint8), ``colour_i`` (1-D float), ``shape_i`` (MxD float); dtypes are kept,
+  except that 3D descriptors are kept in memory and written as :data:`SHAPE_DTYPE` (float16; older files' float32
+  ones load as float16 too, see :func:`compact_view`). Any float dtype reads, so older and newer files load alike.
 
 :mod:`ocular_skill.store` (which re-exports these names) writes such files crash-safely and keeps them in memory.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -52,6 +55,13 @@ MAX_FILE_NAME_BYTES = 200
 ORB_BYTES = ORB_DESCRIPTOR_BYTES
 SHAPE_DIMS = SHAPE_DESCRIPTOR_BINS
 """Descriptor length of each 3D descriptor kind."""
+
+SHAPE_DTYPE = np.dtype(np.float16)
+"""dtype of the stored 3D descriptors (issue 12: half of float32's memory, in the store, in what the calibration
+worker is sent, and on disk). FPFH bins are <= 200 (each 11-bin part sums to 200) and PFH's <= 100, far inside
+float16's range; its rounding is at most 1/2048 of a value. The 3D index and the queries stay float32/float64."""
+
+_SHAPE_MAX = float(np.finfo(np.float16).max)
 
 _ESCAPED = frozenset('%<>:"|?*')
 
@@ -155,6 +165,17 @@ def _check_view(view: Any, where: str) -> None:
     if isinstance(view.stamp, bool) or not isinstance(view.stamp, float | int | np.number) \
             or not math.isfinite(float(view.stamp)):
         raise ValueError(f"{where}: stamp must be a finite number, got {view.stamp!r}")
+
+
+def compact_view(view: ViewDescriptors) -> ViewDescriptors:
+    """``view`` with its 3D descriptors as :data:`SHAPE_DTYPE` (the same object when they are already, are not a
+    float array, or hold a value beyond float16's range: then they are kept as they are)."""
+    shape = view.shape
+    if not isinstance(shape, np.ndarray) or shape.dtype == SHAPE_DTYPE or not np.issubdtype(shape.dtype, np.floating):
+        return view
+    if shape.size and not float(np.max(np.abs(shape))) <= _SHAPE_MAX:  # NaN fails too: _check_view names it
+        return view
+    return dataclasses.replace(view, shape=shape.astype(SHAPE_DTYPE))
 
 
 def _describe(a: Any) -> str:
@@ -266,6 +287,6 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
         except ValueError as exc:
             raise StoreFormatError(str(exc)) from None
         view.stamp = float(view.stamp)
-        views.append(view)
+        views.append(compact_view(view))
     return ObjectModel(name=meta["name"], created=meta["created"], updated=meta["updated"], views=views,
                        params=meta["params"])

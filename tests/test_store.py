@@ -21,6 +21,7 @@ from ocular_skill.store import (
     FORMAT_VERSION,
     ObjectModel,
     ObjectStore,
+    compact_view,
     encode_model,
     file_name,
     read_model,
@@ -45,8 +46,9 @@ def make_view(rng: np.random.Generator, n_orb: int = 40, n_shape: int = 25, kind
 
 
 def assert_views_equal(a: list[ViewDescriptors], b: list[ViewDescriptors]) -> None:
+    """``a`` (from the store) holds ``b``'s arrays and dtypes, its 3D descriptors as the store keeps them (float16)."""
     assert len(a) == len(b)
-    for va, vb in zip(a, b, strict=True):
+    for va, vb in zip(a, [compact_view(v) for v in b], strict=True):
         for attr in ("orb", "colour", "shape"):
             xa, xb = getattr(va, attr), getattr(vb, attr)
             assert xa.dtype == xb.dtype, attr
