@@ -62,6 +62,10 @@ def test_an_exact_segment_keeps_the_fast_space_with_its_norms(metric):
     assert seg.augmented.dtype == np.float32 and seg.augmented.shape == (600, 34)
     fast = np.sqrt(seg.raw) if metric == "chi2" else seg.raw
     np.testing.assert_array_equal(seg.augmented[:, :33], fast)
+    half = ShapeIndex.build({k: [v.astype(np.float16) for v in vs] for k, vs in views.items()},
+                            dataclasses.replace(CFG, shape_metric=metric))._base
+    assert half is not None and half.raw.dtype == np.float16 and half.augmented is not None
+    assert half.augmented.dtype == np.float32
     np.testing.assert_allclose(seg.augmented[:, 33], (fast.astype(np.float64) ** 2).sum(axis=1), rtol=1e-5)
 
 
@@ -72,12 +76,14 @@ def test_building_checks_the_stored_views_without_copying_them():
         assert all(a is b for a, b in zip(entry.kept, views[name], strict=True))  # the caller's arrays, as given
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float16])
-def test_views_of_other_float_dtypes_are_indexed_as_float32_with_the_same_answers(dtype):
+@pytest.mark.parametrize(("dtype", "kept"), [(np.float64, np.float32), (np.float16, np.float16)])
+def test_views_of_other_float_dtypes_are_kept_at_most_as_float32_with_the_same_answers(dtype, kept):
+    """float16 views (the store's) stay float16 in the index: widening them would add nothing but bytes."""
     views32 = _views(8, 150, 2, seed=4)
     other = {k: [v.astype(dtype) for v in vs] for k, vs in views32.items()}
     a, b = ShapeIndex.build(views32, CFG), ShapeIndex.build(other, CFG)
-    assert b._base is not None and b._base.raw.dtype == np.float32
+    assert b._base is not None and b._base.raw.dtype == kept and b._base.kd is not None
+    np.testing.assert_array_equal(b._base.raw, np.concatenate([v for vs in other.values() for v in vs]).astype(kept))
     query = _jitter(views32["o5"][1][:80], seed=4)
     assert a.rank(query).label == b.rank(query).label == "o5"
 

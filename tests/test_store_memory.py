@@ -93,7 +93,7 @@ def test_new_files_read_as_the_format_always_did():
         assert int(z["format_version"]) == FORMAT_VERSION == 1 and z["shape_0"].dtype == np.float16
 
 
-def test_the_3d_index_over_a_float16_store_is_float32_and_agrees(tmp_path):
+def test_the_3d_index_over_a_float16_store_stays_float16_and_agrees(tmp_path):
     rng = np.random.default_rng(5)
     centres = [rng.dirichlet(np.full(33, 0.5)) * 200 for _ in range(6)]
 
@@ -110,7 +110,7 @@ def test_the_3d_index_over_a_float16_store_is_float32_and_agrees(tmp_path):
         store.commit(ObjectModel(f"o{i}", views=views))
     half = ShapeIndex.build({n: [v.shape for v in m.views] for n, m in store.items()}, MatchingConfig())
     full = ShapeIndex.build(originals, MatchingConfig())
-    assert half._base is not None and half._base.raw.dtype == np.float32
+    assert half._base is not None and half._base.raw.dtype == np.float16  # as stored: no wider copy
     for i, c in enumerate(centres):
         q = hists(c, 80)
         assert half.rank(q).label == full.rank(q).label == f"o{i}"

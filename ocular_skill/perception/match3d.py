@@ -162,21 +162,25 @@ class _Segment:
     over the fast space (sqrt of the histograms for chi2: Euclidean there is the Hellinger distance, a lower
     bound of sqrt chi2; the histograms themselves for l2).
 
-    Memory (issue 12): ``raw`` is the one (S, D) float32 stack of the objects' histograms (for the exact
-    re-ranking). FLANN copies the data it indexes, so a forest segment keeps no fast-space array of its own (it
-    is a build-time temporary); only an exact segment keeps ``augmented``, the fast space with the squared norms,
-    for its matrix product. Row owners are int32."""
+    Memory (issue 12): ``raw`` is the one (S, D) stack of the objects' histograms (for the exact re-ranking),
+    float16 when every view is (the store keeps them so: nothing is lost), else float32. FLANN copies the data it
+    indexes, so a forest segment keeps no fast-space array of its own (a float32 build-time temporary); only an
+    exact segment keeps ``augmented``, the float32 fast space with the squared norms, for its matrix product. Row
+    owners are int32."""
 
     def __init__(self, names: Sequence[str], entries: Sequence[_Entry], chi2: bool, checks: int) -> None:
         self.names = tuple(names)
-        self.raw = np.concatenate([v for e in entries for v in e.kept], dtype=np.float32)  # one copy, float32
+        kept = [v for e in entries for v in e.kept]
+        dtype = np.float16 if all(v.dtype == np.float16 for v in kept) else np.float32
+        self.raw = np.concatenate(kept, dtype=dtype)  # one copy of the stored histograms
         self.owner = np.repeat(np.arange(len(entries), dtype=np.int32), [e.rows for e in entries])
         self.starts = np.cumsum([0] + [e.rows for e in entries])[:-1]  # first row of each object
         self.checks = checks
         self.kd = None
         self.augmented: np.ndarray | None = None
         if checks > 0 and len(self.raw) >= _KD_MIN_ROWS:
-            fast = np.sqrt(self.raw) if chi2 else self.raw  # float32, C-contiguous (raw is one concatenation)
+            # float32, C-contiguous (raw is one concatenation)
+            fast = np.sqrt(self.raw, dtype=np.float32) if chi2 else self.raw.astype(np.float32, copy=False)
             cv2.setRNGSeed(0)  # FLANN draws its split dimensions from OpenCV's RNG: the same forest every build
             self.kd = cv2.flann_Index(fast, {"algorithm": 1, "trees": _KD_TREES})  # type: ignore[attr-defined]  # not in the cv2 stubs
             return
