@@ -14,7 +14,7 @@ from ocular_skill.evaluation import speed
 from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
-        "tree_overhead_ratio", "peak_rss_mb", "commit_ms", "decision_latency_s", "objects_scale"}
+        "tree_overhead_ratio", "probe_share", "peak_rss_mb", "commit_ms", "decision_latency_s", "objects_scale"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -39,6 +39,7 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert all(0 < v <= speed.FPS for v in data["predictions_per_s"].values())
     assert data["floor_ms"]["tick"] > 0 and data["tick_to_floor_ratio"] > 0
     assert 0 <= data["tree_overhead_ratio"] < 1
+    assert 0 < data["probe_share"] < data["tree_overhead_ratio"]  # the wrappers are part of the overhead measured
     assert data["peak_rss_mb"] > 50
     assert data["commit_ms"] is not None and data["commit_ms"] > 0  # the red box was learned and committed
     assert [(r["objects"], r["views"]) for r in data["objects_scale"]] == [(2, 2), (9, 2)]

@@ -25,7 +25,10 @@ What is measured (see :class:`ScaleResult`):
   same descriptors (``OrbIndex.search`` / ``ShapeIndex.search``, no scoring or decision) and Open3D normals +
   FPFH on the same points. ``tick_to_floor_ratio`` = sum of recognise ticks / sum of their floors.
 - ``tree_overhead_ratio``: 1 - (time in the stage functions) / (tick time), over all ticks: what py_trees, the
-  blackboard and the behaviours' own glue cost on top of the work called directly.
+  blackboard and the behaviours' own glue cost on top of the work called directly. The timing wrappers are part of
+  that tick time too: ``probe_share`` is their own cost (wrapped calls x the CPU time one wrapper with its two timer
+  reads adds to a no-op, measured at the start of the run) over the tick time, so ``tree_overhead_ratio -
+  probe_share`` is about what the tree costs without the measurement.
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
@@ -34,6 +37,7 @@ What is measured (see :class:`ScaleResult`):
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import resource
 import shutil
@@ -84,12 +88,14 @@ class _Probe:
     """Timing wrappers around functions and methods, accumulating milliseconds per name for the current tick."""
 
     def __init__(self, timer: str) -> None:
+        self.timer = timer
         self.now = _clock(timer)
         self.tick: dict[str, float] = defaultdict(float)
         self.ran: set[str] = set()
         self._undo: list[tuple[Any, str, Any, bool]] = []
         self.depth = 0  # nesting of stage calls: only outermost calls count towards the direct work
         self.direct = 0.0
+        self.calls = 0  # wrapped calls this tick
         self.captured: dict[str, Any] = {}
 
     def wrap(self, owner: Any, attr: str, name: str, *, stage: bool = True,
@@ -101,6 +107,7 @@ class _Probe:
         probe = self
 
         def timed(*args: Any, **kwargs: Any) -> Any:
+            probe.calls += 1
             probe.depth += stage
             t0 = probe.now()
             try:
@@ -124,6 +131,29 @@ class _Probe:
         self.ran.clear()
         self.captured.clear()
         self.direct = 0.0
+        self.calls = 0
+
+    def wrapper_cost_ms(self, calls: int = 2000, rounds: int = 5) -> float:
+        """CPU ms one wrapped call adds to the call itself (the wrapper and its two timer reads), measured on a
+        no-op wrapped by a throw-away probe of the same timer (best of ``rounds``)."""
+
+        class Noop:
+            def call(self) -> None:
+                return None
+
+        bare, wrapped = Noop(), Noop()
+        _Probe(self.timer).wrap(wrapped, "call", "noop")
+        best = math.inf
+        for _ in range(rounds):
+            t0 = self.now()
+            for _ in range(calls):
+                bare.call()
+            t1 = self.now()
+            for _ in range(calls):
+                wrapped.call()
+            t2 = self.now()
+            best = min(best, ((t2 - t1) - (t1 - t0)) / calls * 1000.0)
+        return max(best, 0.0)
 
     def restore(self) -> None:
         for owner, attr, original, had in reversed(self._undo):
@@ -251,6 +281,7 @@ class ScaleResult:
     floored_ticks: list[float] = field(default_factory=list)
     direct_ms: float = 0.0
     steps_ms: float = 0.0
+    probe_ms: float = 0.0  # the timing wrappers' own cost inside the ticks (wrapped calls x wrapper_cost_ms)
     tick_ms_total: float = 0.0
     commits_ms: list[float] = field(default_factory=list)
     match_ticks: list[float] = field(default_factory=list)
@@ -282,6 +313,7 @@ class ScaleResult:
                          "tick": statistics.median(self.floor_ticks) if self.floor_ticks else 0.0},
             "tick_to_floor_ratio": sum(self.floored_ticks) / floor_total if floor_total > 0 else None,
             "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
+            "probe_share": self.probe_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "peak_rss_mb": self.peak_rss_mb,
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
             "decision_latency_s": self.decision_latency_s,
@@ -329,6 +361,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         root = make_tree(None, context)
         replayer = Replayer(root, context, labels=session.object_names)
         probe = _Probe(timer)
+        wrapper_ms = probe.wrapper_cost_ms()
         floor = _Floor(config, timer)
         modes: list[str] = []
         pending_commit: list[float] = []
@@ -359,6 +392,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                     mode_of_tick[mode].append(dt)
                     result.tick_ms_total += dt
                     result.direct_ms += probe.direct
+                    result.probe_ms += probe.calls * wrapper_ms
                     for s in STAGES:
                         if s in probe.ran:
                             stage_values[s].append(probe.tick[s])

@@ -57,7 +57,8 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     floor = ", ".join(f"{k} {v:.2f}" for k, v in s["floor_ms"].items())
     lines.append(f"floor (median ms): {floor}; recognise ticks / floor = {_fmt(s['tick_to_floor_ratio'], '.2f')}")
     lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
-                 f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')})")
+                 f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')}; "
+                 f"of the tick, the timing wrappers' own cost: {_fmt(s['probe_share'], '.3f')})")
     lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
                  f"peak RSS {s['peak_rss_mb']:.0f} MB")
     f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
