@@ -127,3 +127,30 @@ def test_ocular_behaviours_use_the_key_client():
     assert Blackboard.get("/lean/b") == 42
     with pytest.raises(AttributeError):
         node.blackboard.set("a", 0)  # a read key stays read-only
+
+
+@pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
+def test_lean_composites_stop_their_children_like_py_trees(debug, monkeypatch):
+    from ocular_skill.tree.composites import Selector, Sequence
+
+    if debug:
+        monkeypatch.setattr(py_trees.logging, "level", py_trees.logging.Level.DEBUG)
+    running, done = Probe([Status.RUNNING] * 3), Probe([Status.SUCCESS] * 3)
+    seq = Sequence("seq", memory=False, children=[done, running])
+    sel = Selector("sel", memory=False, children=[seq])
+    sel.tick_once()
+    assert (sel.status, seq.status, done.status, running.status) == (Status.RUNNING,) * 2 + (Status.SUCCESS,
+                                                                                            Status.RUNNING)
+    sel.stop(Status.INVALID)  # a pre-empting parent: every child down the tree is stopped
+    assert {n.status for n in (sel, seq, done, running)} == {Status.INVALID}
+    assert running.calls[-1] == "terminate INVALID" and done.calls[-1] == "terminate INVALID"
+    assert isinstance(seq, py_trees.composites.Sequence) and isinstance(sel, py_trees.composites.Selector)
+
+
+def test_the_shipped_tree_uses_the_lean_composites():
+    from ocular_skill.tree import composites
+    from ocular_skill.tree.subtree import create_subtree
+
+    kinds = {type(n) for n in create_subtree(namespace="/lean_tree").iterate()}
+    assert {composites.Sequence, composites.Selector} <= kinds
+    assert py_trees.composites.Sequence not in kinds and py_trees.composites.Selector not in kinds

@@ -83,7 +83,8 @@ class KeyClient(Client):
         object.__getattribute__(self, "_routes").clear()
 
 
-def _debugging() -> bool:
+def debugging() -> bool:
+    """Whether py_trees logs at DEBUG (then its own tick and stop run, with their debug strings)."""
     return bool(py_trees.logging.level < py_trees.logging.Level.INFO)
 
 
@@ -100,7 +101,7 @@ class LeanBehaviour(py_trees.behaviour.Behaviour):
         return client
 
     def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
-        if _debugging():
+        if debugging():
             yield from super().tick()
             return
         if self.status != Status.RUNNING:
@@ -115,7 +116,7 @@ class LeanBehaviour(py_trees.behaviour.Behaviour):
         yield self
 
     def stop(self, new_status: Status) -> None:
-        if _debugging():
+        if debugging():
             super().stop(new_status)
             return
         self.terminate(new_status)

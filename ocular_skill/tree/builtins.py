@@ -23,6 +23,7 @@ from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.clock import Clock
+from ocular_skill.tree.composites import Selector, Sequence
 from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison
 from ocular_skill.tree.nodetype import COMPOSITE, DECORATOR, LEAF, Kind, NodeType, RegistryError, factory_node_type
 from ocular_skill.tree.params import REQUIRED, Param
@@ -47,12 +48,12 @@ _MEMORY = Param(bool, REQUIRED, "true: resume at the child that was RUNNING; fal
 
 @_builtin("Sequence", COMPOSITE, {"memory": _MEMORY}, "tick children in order until one does not succeed")
 def _sequence(name: str, context: OcularContext, children: list[Behaviour], memory: bool) -> Behaviour:
-    return py_trees.composites.Sequence(name=name, memory=memory, children=children)
+    return Sequence(name=name, memory=memory, children=children)
 
 
 @_builtin("Selector", COMPOSITE, {"memory": _MEMORY}, "tick children in order until one does not fail")
 def _selector(name: str, context: OcularContext, children: list[Behaviour], memory: bool) -> Behaviour:
-    return py_trees.composites.Selector(name=name, memory=memory, children=children)
+    return Selector(name=name, memory=memory, children=children)
 
 
 ParallelPolicyName = Literal["success_on_all", "success_on_one", "success_on_selected"]

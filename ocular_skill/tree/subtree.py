@@ -43,6 +43,7 @@ from ocular_skill.behaviours.roi import Roi2D, Roi3D
 from ocular_skill.behaviours.vote import Vote
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
+from ocular_skill.tree.composites import Selector, Sequence
 
 BLACKBOARD_KEYS = {
     "frame": "RGBDFrame of this tick (None when the intake failed)",
@@ -70,7 +71,7 @@ BLACKBOARD_KEYS = {
 
 def build_subtree(context: OcularContext) -> Behaviour:
     """The skill's tree (see the module doc) for an existing context; the root keeps it as ``ocular_context``."""
-    perception = py_trees.composites.Sequence(
+    perception = Sequence(
         name="Perception",
         memory=False,
         children=[
@@ -82,17 +83,17 @@ def build_subtree(context: OcularContext) -> Behaviour:
             Descriptors3D(context=context),
         ],
     )
-    recognition = py_trees.composites.Sequence(
+    recognition = Sequence(
         name="Recognition",
         memory=False,
         children=[Recognise(context=context), Vote(context=context), PublishResult(context=context)],
     )
-    root = py_trees.composites.Sequence(
+    root = Sequence(
         name="Ocular",
         memory=False,
         children=[
             py_trees.decorators.FailureIsSuccess(name="Perceive", child=perception),
-            py_trees.composites.Selector(
+            Selector(
                 name="Act", memory=False, children=[LearningCycle(context=context), recognition]
             ),
         ],
