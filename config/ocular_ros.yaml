@@ -40,7 +40,7 @@
       max_descriptors: 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
       rate_hz: 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
       interleave: false  # recognising: 2D skips the ticks 3D runs on (p95 19.5 -> 14.0 ms, demo F1 0.979 -> 0.966)
-      match_next_tick: true  # 3D descriptors reach recognition the tick after they are computed (no tick does both)
+      match_next_tick: true  # 3D descriptors reach recognition the tick after they are computed (not both in one)
     matching:  # Per-frame matching of each cue against every learned view.
       orb_matcher: "ivf"  # ivf: inverted file of all views; bruteforce: exact
       orb_probes: 8  # ivf: vocabulary leaves searched per query descriptor (more: closer to exact, slower)

@@ -131,7 +131,7 @@ class ShapeConfig:
     max_descriptors: int = 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
     rate_hz: float = 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
     interleave: bool = False  # recognising: 2D skips the ticks 3D runs on (p95 19.5 -> 14.0 ms, demo F1 0.979 -> 0.966)
-    match_next_tick: bool = True  # 3D descriptors reach recognition the tick after they are computed (no tick does both)
+    match_next_tick: bool = True  # 3D descriptors reach recognition the tick after they are computed (not both in one)
 
     def __post_init__(self) -> None:
         for name in ("normal_radius", "feature_radius", "rate_hz"):
