@@ -5,8 +5,9 @@ then a fresh recogniser refreshes over it
 
 - inline (``vote.calibration_background: false``): the CPU seconds ``StoreIndex.refresh`` takes with the
   calibration, and without it (the index alone);
-- background (the tree's default): the CPU this process spends in ``refresh`` (the tick's share: the index and
-  the request), the wall seconds until the worker's answer lands, the worker's CPU seconds and its peak RSS.
+- background (the tree's default), for the commit of one more object into the store: the CPU this process spends
+  in ``refresh`` (the tick's share: the incremental index update and the request), the wall seconds until the
+  worker's answer lands, the worker's CPU seconds and its peak RSS. The extra object is deleted afterwards.
 
 Run on one core so the worker competes with this process as it would with the tick:
 ``taskset -c 0 .venv/bin/python benchmarks/bench_calibration.py --objects 10,100``
@@ -21,10 +22,11 @@ import time
 from pathlib import Path
 
 from ocular_skill.config import OcularConfig
-from ocular_skill.evaluation.speed_store import build_pool
+from ocular_skill.evaluation.speed_store import build_pool, synthetic_views
 from ocular_skill.perception.calibration_worker import CalibrationWorker
+from ocular_skill.perception.pipeline import descriptor_params
 from ocular_skill.perception.store_index import StoreIndex
-from ocular_skill.store import ObjectStore
+from ocular_skill.store import ObjectModel, ObjectStore
 
 
 def _worker_stats(pid: int) -> tuple[float, float]:
@@ -35,7 +37,7 @@ def _worker_stats(pid: int) -> tuple[float, float]:
     return cpu, int(hwm.split()[1]) / 1024
 
 
-def measure(store: ObjectStore, config: OcularConfig) -> dict[str, float]:
+def measure(store: ObjectStore, config: OcularConfig, views: int) -> dict[str, float]:
     """The figures of one store (module docstring)."""
     inline_cfg = dataclasses.replace(config, vote=dataclasses.replace(config.vote, calibration_background=False))
     off = dataclasses.replace(config, vote=dataclasses.replace(config.vote, calibration_folds=0))
@@ -48,22 +50,28 @@ def measure(store: ObjectStore, config: OcularConfig) -> dict[str, float]:
     inline_cpu = time.process_time() - t
 
     worker = CalibrationWorker()
+    extra = ObjectModel(name="bench_extra", views=synthetic_views(10_000, views, config),
+                        params=descriptor_params(config))
     try:
-        warm = StoreIndex(config, worker=worker)  # start the child and let it import (once per process)
-        warm.refresh(ObjectStore(store.directory))
-        warm.settle(3600)
-        cpu0 = _worker_stats(worker.pid)[0] if worker.pid else 0.0
         index = StoreIndex(config, worker=worker)
+        index.refresh(store)
+        index.settle(3600)
+        index.refresh(store)
+        assert index.calibration == inline.calibration, "the worker's calibration differs from the inline one"
+        store.commit(extra)  # what a learning cycle does; the next tick's refresh follows it
+        cpu0 = _worker_stats(worker.pid)[0] if worker.pid else 0.0
         t_cpu, t_wall = time.process_time(), time.monotonic()
         index.refresh(store)
         tick_cpu = time.process_time() - t_cpu
         index.settle(3600)
         wall = time.monotonic() - t_wall
         index.refresh(store)
-        assert index.calibration == inline.calibration, "the worker's calibration differs from the inline one"
+        assert index.calibration_error is None and index.calibration_serial == 2, "no calibration after the commit"
         cpu1, rss = _worker_stats(worker.pid) if worker.pid else (0.0, 0.0)
     finally:
         worker.close()
+        if "bench_extra" in store.names():
+            store.delete("bench_extra")
     return {"index_cpu_s": index_cpu, "inline_cpu_s": inline_cpu, "tick_cpu_s": tick_cpu, "answer_wall_s": wall,
             "worker_cpu_s": cpu1 - cpu0, "worker_peak_rss_mb": rss, "held_out": inline.calibration.n_held_out}
 
@@ -76,16 +84,16 @@ def main() -> None:
                         help="where the synthetic stores are built and kept between runs")
     args = parser.parse_args()
     config = OcularConfig()
-    print(f"{'objects':>7} {'held-out':>8} {'index CPU s':>11} {'inline CPU s':>12} {'tick CPU s':>10} "
+    print(f"{'objects':>7} {'held-out':>8} {'index CPU s':>11} {'inline CPU s':>12} {'commit tick CPU s':>17} "
           f"{'answer wall s':>13} {'worker CPU s':>12} {'worker RSS MB':>13}")
     for n in (int(x) for x in args.objects.split(",")):
         directory = args.pool / f"{n}x{args.views}"
         build_pool(directory, n, args.views, config)
         store = ObjectStore(directory)
         store.load_all()
-        f = measure(store, config)
+        f = measure(store, config, args.views)
         print(f"{n:>7} {f['held_out']:>8} {f['index_cpu_s']:>11.3f} {f['inline_cpu_s']:>12.3f} "
-              f"{f['tick_cpu_s']:>10.3f} {f['answer_wall_s']:>13.2f} {f['worker_cpu_s']:>12.2f} "
+              f"{f['tick_cpu_s']:>17.3f} {f['answer_wall_s']:>13.2f} {f['worker_cpu_s']:>12.2f} "
               f"{f['worker_peak_rss_mb']:>13.0f}", flush=True)
 
 
