@@ -67,7 +67,13 @@ cue's inverted file). Small segments (under ``_KD_MIN_ROWS``) and objects learne
 (the tail, up to ``_TAIL_ROWS``) are searched exactly: one matrix product, each object's nearest row, the 4
 nearest objects re-ranked. Cost: the forest's search is bounded by the checks, not by the store (measured on
 synthetic objects, one core: 2.9 ms at 10 objects x 8 views, 3.1 ms at 60; the exact search 3.5 ms at 10 and
-32 ms at 60), with the same top object as the exact search on every held-out view measured.
+32 ms at 60), with the same top object as the exact search on every held-out view measured. In the tree
+(``ocular bench speed``, one core, CPU time) the 3D match stage's p95 is 6.9 ms at 100 objects x 10 views
+(144 000 stored histograms) and 7.3 ms at 300 (432 000).
+
+Memory (issue 12): the index holds one stack of the stored histograms (float16 as the store keeps them) and
+FLANN's float32 copy with its 2 trees: 43 MB of RSS at 92 synthetic objects x 10 views (94 MB with the former
+float32 sqrt and augmented copies and 4 trees); see :class:`_Segment`.
 
 Decision (as the 2D cues): UNKNOWN if the best score is 0, below ``shape_min_score``, tied with the second, or
 ahead of it by less than ``min_margin`` times the best (relative margin); an empty index or query gives UNKNOWN.
