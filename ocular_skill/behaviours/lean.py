@@ -26,6 +26,8 @@ import py_trees
 from py_trees.blackboard import Blackboard, Client
 from py_trees.common import Access, Status
 
+from ocular_skill.allocator import tune
+
 
 class KeyClient(Client):
     """A py_trees blackboard client with a direct path for the keys it registered (module docstring)."""
@@ -90,7 +92,12 @@ def debugging() -> bool:
 
 class LeanBehaviour(py_trees.behaviour.Behaviour):
     """A py_trees behaviour whose blackboard clients are :class:`KeyClient` s and whose tick formats no debug
-    strings unless py_trees logs at DEBUG (module docstring)."""
+    strings unless py_trees logs at DEBUG (module docstring). Building one tunes the process's malloc for the
+    tick once (:func:`ocular_skill.allocator.tune`)."""
+
+    def __init__(self, name: str) -> None:
+        tune()
+        super().__init__(name)
 
     def attach_blackboard_client(self, name: str | None = None, namespace: str | None = None) -> Client:
         if name is None:

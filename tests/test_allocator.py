@@ -1,0 +1,36 @@
+"""The malloc tuning of ocular_skill.allocator, in fresh processes (it acts once per process)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+CODE = "from ocular_skill import allocator; print(allocator.tune(), allocator.tune())"
+
+
+def run(code: str, **env: str) -> str:
+    clean = {k: v for k, v in os.environ.items() if k not in ("OCULAR_MALLOC_TUNING", "MALLOC_MMAP_THRESHOLD_",
+                                                                "MALLOC_TRIM_THRESHOLD_")}
+    out = subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True,
+                         check=True, timeout=120)
+    return out.stdout.strip()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mallopt is glibc's")
+def test_tune_sets_the_thresholds_once_per_process():
+    assert run(CODE) == "tuned tuned"
+
+
+def test_the_user_and_the_environment_win():
+    assert run(CODE, OCULAR_MALLOC_TUNING="0") == "off off"
+    assert run(CODE, MALLOC_TRIM_THRESHOLD_="1000000") == "environment environment"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mallopt is glibc's")
+def test_building_a_behaviour_tunes_the_process():
+    code = ("from ocular_skill import allocator; from ocular_skill.behaviours.gesture import Gesture; "
+            "before = allocator._state; Gesture(); print(before, allocator._state)")
+    assert run(code) == "None tuned"
