@@ -227,6 +227,20 @@ def test_colour_index_empty_and_bad_inputs():
         ColourIndex.build({"a": [-_hist((0, 1.0))]}, CFG)
     with pytest.raises(ValueError, match="colour_metric"):
         ColourIndex.build({}, dataclasses.replace(CFG, colour_metric="emd"))
+    good = [_hist((0, 1.0)), _hist((1, 1.0)), _hist((2, 1.0))]
+    for bad, why in ((np.full(8, np.nan), "finite"), (np.ones((2, 4)), "1-D"), ([0.5] * 8, "1-D"),
+                     (np.zeros(0), "non-empty")):  # checked all at once, still named by object and view
+        with pytest.raises(ValueError, match=rf"object 'b' view 2: .*{why}"):
+            ColourIndex.build({"a": good, "b": [*good[:2], bad]}, CFG)
+
+
+def test_colour_index_built_at_once_equals_view_by_view():
+    rng = np.random.default_rng(3)
+    views = {f"o{i}": [rng.random(8).astype(np.float32) * (i % 3) for _ in range(i % 4)] for i in range(9)}
+    index = ColourIndex.build(views, CFG)
+    rows = [h / h.sum() if h.sum() > 0 else h for hs in views.values() for h in (x.astype(np.float64) for x in hs)]
+    assert np.array_equal(index._hists, np.array(rows, np.float64))
+    assert index._owner.tolist() == [k for k, hs in enumerate(views.values()) for _ in hs]
 
 
 # ------------------------------------------------------------------------------------------------ real data

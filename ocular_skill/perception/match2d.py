@@ -340,6 +340,21 @@ def _check_hist(h: np.ndarray, what: str, length: int | None) -> np.ndarray:
     return a
 
 
+def _check_hists(rows: Sequence[np.ndarray], views: Mapping[str, Sequence[np.ndarray]]) -> np.ndarray:
+    """Every view's histogram (``rows``: ``views``' histograms in order) as one float64 (V, B) array, checked as
+    :func:`_check_hist` checks each: on a bad one, its error naming the object and view. A copy (callers
+    normalise it in place)."""
+    if rows and all(isinstance(h, np.ndarray) and h.ndim == 1 for h in rows) and len({h.size for h in rows}) == 1:
+        block = np.array(rows, dtype=np.float64)
+        if block.shape[1] > 0 and np.isfinite(block).all() and (block >= 0).all():
+            return block
+    length = None
+    for name, hists in views.items():  # empty, or something is wrong: the first bad view names the error
+        for i, h in enumerate(hists):
+            length = _check_hist(h, f"ColourIndex: object '{name}' view {i}", length).size
+    return np.zeros((0, 0), np.float64)  # no views at all
+
+
 def colour_similarity(query: np.ndarray, views: np.ndarray, metric: str) -> np.ndarray:
     """Similarity in [0, 1] (1 = identical) of a normalised histogram to each row of ``views`` (V x B).
 
@@ -383,19 +398,18 @@ class ColourIndex:
     def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig) -> ColourIndex:
         """Index ``views`` (object name -> its views' 1-D histograms, all the same length)."""
         colour_similarity(np.zeros(1), np.zeros((1, 1)), cfg.colour_metric)  # reject a bad metric at build time
-        names, rows, owner = [], [], []
-        bins: int | None = None
-        for k, (name, hists) in enumerate(views.items()):
-            names.append(str(name))
-            for i, h in enumerate(hists):
-                a = _check_hist(h, f"ColourIndex: object '{name}' view {i}", bins)
-                bins = a.size
-                total = a.sum()
-                rows.append(a / total if total > 0 else a)
-                owner.append(k)
-        hists_arr = np.array(rows, dtype=np.float64).reshape(len(rows), bins or 0)
-        return cls(tuple(names), cfg, hists_arr, np.array(owner, dtype=np.int64), bins or 0, np.sqrt(hists_arr),
-                   hists_arr.sum(axis=1) <= 0)
+        names = [str(name) for name in views]
+        rows: list[np.ndarray] = []
+        owner: list[int] = []
+        for k, hists in enumerate(views.values()):
+            rows += hists
+            owner += [k] * len(hists)
+        hists_arr = _check_hists(rows, views)  # every view at once (one numpy pass, not one per view)
+        totals = hists_arr.sum(axis=1, keepdims=True)
+        np.divide(hists_arr, totals, out=hists_arr, where=totals > 0)
+        owners = np.array(owner, dtype=np.int64)
+        bins = hists_arr.shape[1]
+        return cls(tuple(names), cfg, hists_arr, owners, bins, np.sqrt(hists_arr), hists_arr.sum(axis=1) <= 0)
 
     def scores(self, hist: np.ndarray) -> np.ndarray:
         """Per-object best similarity over its views, in ``objects`` order."""
