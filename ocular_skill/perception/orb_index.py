@@ -91,6 +91,22 @@ def k_majority(rows: np.ndarray, n_words: int, rng: np.random.Generator,
     return words
 
 
+_warmed_up = False
+
+
+def warm_up() -> None:
+    """Train and use a tiny vocabulary once per process, so the first real training (the store's first inverted
+    file, built by the refresh after the commit that crosses :data:`_IVF_MIN_DESCRIPTORS`, inside a tick) does
+    not also pay numpy's and OpenCV's first-use costs (``np.unique`` imports ``numpy.ma``): measured on one core,
+    the first training of 8 298 descriptors 29 -> 19 ms (a later one 15 ms); the warm-up costs ~14 ms at setup."""
+    global _warmed_up
+    if _warmed_up:
+        return
+    rows = np.random.default_rng(0).integers(0, 256, (256, ORB_DESCRIPTOR_BYTES), dtype=np.uint8)
+    Vocabulary.train(rows, 16).assign(rows)
+    _warmed_up = True
+
+
 def _pow2(x: float, lo: int, hi: int) -> int:
     return int(min(hi, max(lo, 2 ** round(math.log2(max(x, 1.0))))))
 

@@ -20,6 +20,7 @@ from ocular_skill.perception.calibration import Calibration, calibrate_index, ca
 from ocular_skill.perception.features2d import OrbFeatures
 from ocular_skill.perception.match2d import ColourIndex, OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
+from ocular_skill.perception.orb_index import warm_up
 from ocular_skill.store import ObjectStore
 from ocular_skill.types import Ranking
 
@@ -71,6 +72,7 @@ class StoreIndex:
         if worker is not None:
             weakref.finalize(self, worker.forget, self._channel)
         self.calibration_serial = 0
+        warm_up()  # once per process: the first vocabulary training then costs no first-use overhead in a tick
         self.calibration_error: str | None = None
         self.version: int | None = None
         self.orb_index = OrbIndex.build({}, cfg.matching)
