@@ -128,7 +128,7 @@ sync:  # Frames from image topics by header stamp (bag replay and the ROS node; 
   pair_tolerance: 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
   skeleton_max_age: 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this
   tf_group_window: 0.005  # seconds; TF joint transforms of one body this close form one skeleton sample
-  person: "closest"  # of several people tracked: the nearest, or the lowest id
+  person: "closest"  # who to follow first: nearest or lowest id (then kept)
 
 store:  # Where learned objects live.
   directory: "~/.local/share/ocular_skill/objects"  # one .npz per object; created on first write

@@ -389,7 +389,7 @@ class SyncConfig:
     pair_tolerance: float = 0.02  # seconds; colour and depth further apart are no pair (CameraInfo may lead by this)
     skeleton_max_age: float = 0.5  # seconds; a frame takes the newest earlier skeleton, none when older than this
     tf_group_window: float = 0.005  # seconds; TF joint transforms of one body this close form one skeleton sample
-    person: Literal["closest", "lowest_id"] = "closest"  # of several people tracked: the nearest, or the lowest id
+    person: Literal["closest", "lowest_id"] = "closest"  # who to follow first: nearest or lowest id (then kept)
 
     def __post_init__(self) -> None:
         for name in ("pair_tolerance", "skeleton_max_age", "tf_group_window"):
