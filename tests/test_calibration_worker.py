@@ -35,6 +35,13 @@ def _commit(store: ObjectStore, rng: np.random.Generator, name: str, hue: int, v
     store.commit(ObjectModel(name, views=[_view(rng, hue, k) for k in range(1, views + 1)]))
 
 
+def _follow(index: StoreIndex, store: ObjectStore) -> None:
+    """What the tree's ticks do after a commit: refresh (ask the worker), wait for it, refresh (install)."""
+    index.refresh(store)
+    assert index.settle(WAIT)
+    index.refresh(store)
+
+
 @pytest.fixture()
 def worker() -> Iterator[CalibrationWorker]:
     w = CalibrationWorker()
@@ -70,9 +77,7 @@ def test_a_later_commit_supersedes_the_answer_for_an_older_store(tmp_path: Path,
     index = StoreIndex(OcularConfig(), worker=worker)
     index.refresh(store)
     _commit(store, rng, "green", 30)  # before the first answer was taken
-    index.refresh(store)
-    assert index.settle(WAIT)
-    index.refresh(store)
+    _follow(index, store)
     assert set(index.calibration.cue_thresholds["colour"]) == {"red", "blue", "green"}
     assert index.calibration_serial == 1  # the answer for the two-object store was never installed
     inline = StoreIndex(OcularConfig())
@@ -88,9 +93,7 @@ def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: Calibrat
     _commit(store, rng, "red", 3)
     _commit(store, rng, "blue", 60)
     index = StoreIndex(OcularConfig(), worker=worker)
-    index.refresh(store)
-    assert index.settle(WAIT)
-    index.refresh(store)
+    _follow(index, store)
     first = index.calibration
     assert first.calibrated
 
@@ -101,16 +104,12 @@ def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: Calibrat
     while worker.pid is not None and time.monotonic() < deadline:
         time.sleep(0.01)
     _commit(store, rng, "green", 30, views=30)
-    index.refresh(store)
-    assert index.settle(WAIT)
-    index.refresh(store)
+    _follow(index, store)
     if index.calibration_error is not None:  # the request went to the dead worker
         assert "exited (signal 9)" in index.calibration_error
         assert index.calibration is first
         _commit(store, rng, "grey", 90)
-        index.refresh(store)
-        assert index.settle(WAIT)
-        index.refresh(store)
+        _follow(index, store)
     assert index.calibration_error is None
     assert "green" in index.calibration.cue_thresholds["colour"]
     assert worker.started == 2
