@@ -111,6 +111,21 @@ def frame_messages(item: Any, stamp_ns: int | None = None) -> FrameMessages:
     )
 
 
+def session_frames() -> Callable[[int], FrameMessages]:
+    """Messages of the 1-object, 2-view synthetic session's frame ``i``, rendered on first use and kept."""
+    from ocular_skill.sim.session import generate_session
+
+    session = generate_session(objects=1, views=2)
+    cache: dict[int, FrameMessages] = {}
+
+    def get(i: int) -> FrameMessages:
+        if i not in cache:
+            cache[i] = frame_messages(session.frame(i))
+        return cache[i]
+
+    return get
+
+
 def clock_message(stamp_ns: int) -> Any:
     from rosgraph_msgs.msg import Clock
 

@@ -17,7 +17,14 @@ from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from ros_support import DOMAIN_ID, Camera, FrameMessages, frame_messages, raw_image, spin_until  # noqa: E402
+from ros_support import (  # noqa: E402
+    DOMAIN_ID,
+    Camera,
+    FrameMessages,
+    raw_image,
+    session_frames,
+    spin_until,
+)
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
@@ -32,17 +39,7 @@ LEARN = range(96, 150)
 
 @pytest.fixture(scope="module")
 def frames() -> Any:
-    from ocular_skill.sim.session import generate_session
-
-    session = generate_session(objects=1, views=2)
-    cache: dict[int, FrameMessages] = {}
-
-    def get(i: int) -> FrameMessages:
-        if i not in cache:
-            cache[i] = frame_messages(session.frame(i))
-        return cache[i]
-
-    return get
+    return session_frames()
 
 
 class Harness:

@@ -14,7 +14,16 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from ros_support import DOMAIN_ID, Camera, FrameMessages, Process, frame_messages, spin_until, venv_bin  # noqa: E402
+from ros_support import (  # noqa: E402
+    DOMAIN_ID,
+    Camera,
+    FrameMessages,
+    Process,
+    frame_messages,
+    session_frames,
+    spin_until,
+    venv_bin,
+)
 
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
 
@@ -147,17 +156,7 @@ def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path,
 @pytest.fixture(scope="module")
 def full_frames() -> Any:
     """Frames of the 1-object, 2-view synthetic session by index (rendered once)."""
-    from ocular_skill.sim.session import generate_session
-
-    session = generate_session(objects=1, views=2)
-    cache: dict[int, FrameMessages] = {}
-
-    def get(i: int) -> FrameMessages:
-        if i not in cache:
-            cache[i] = frame_messages(session.frame(i))
-        return cache[i]
-
-    return get
+    return session_frames()
 
 
 def test_sigterm_mid_learn_exits_cleanly_and_keeps_the_store_whole(tmp_path, feeder, full_frames):
