@@ -6,8 +6,10 @@ then a fresh recogniser refreshes over it
 - inline (``vote.calibration_background: false``): the CPU seconds ``StoreIndex.refresh`` takes with the
   calibration, and without it (the index alone);
 - background (the tree's default), for the commit of one more object into the store: the CPU this process spends
-  in ``refresh`` (the tick's share: the incremental index update and the request), the wall seconds until the
-  worker's answer lands, the worker's CPU seconds and its peak RSS. The extra object is deleted afterwards.
+  in ``refresh`` (the commit tick's share: the incremental index update and the request), the CPU this process
+  spends from then until the worker's answer lands (all its threads: the request's pickling on the thread that
+  talks to the worker holds the GIL the tick needs; the next ticks pay it), the wall seconds until the answer
+  lands, the worker's CPU seconds and its peak RSS. The extra object is deleted afterwards.
 
 Run on one core so the worker competes with this process as it would with the tick:
 ``taskset -c 0 .venv/bin/python benchmarks/bench_calibration.py --objects 10,100``
@@ -65,6 +67,7 @@ def measure(store: ObjectStore, config: OcularConfig, views: int) -> dict[str, f
         tick_cpu = time.process_time() - t_cpu
         index.settle(3600)
         wall = time.monotonic() - t_wall
+        parent_cpu = time.process_time() - t_cpu
         index.refresh(store)
         assert index.calibration_error is None and index.calibration_serial == 2, "no calibration after the commit"
         cpu1, rss = _worker_stats(worker.pid) if worker.pid else (0.0, 0.0)
@@ -72,7 +75,8 @@ def measure(store: ObjectStore, config: OcularConfig, views: int) -> dict[str, f
         worker.close()
         if "bench_extra" in store.names():
             store.delete("bench_extra")
-    return {"index_cpu_s": index_cpu, "inline_cpu_s": inline_cpu, "tick_cpu_s": tick_cpu, "answer_wall_s": wall,
+    return {"index_cpu_s": index_cpu, "inline_cpu_s": inline_cpu, "tick_cpu_s": tick_cpu,
+            "parent_cpu_s": parent_cpu, "answer_wall_s": wall,
             "worker_cpu_s": cpu1 - cpu0, "worker_peak_rss_mb": rss, "held_out": inline.calibration.n_held_out}
 
 
@@ -85,7 +89,7 @@ def main() -> None:
     args = parser.parse_args()
     config = OcularConfig()
     print(f"{'objects':>7} {'held-out':>8} {'index CPU s':>11} {'inline CPU s':>12} {'commit tick CPU s':>17} "
-          f"{'answer wall s':>13} {'worker CPU s':>12} {'worker RSS MB':>13}")
+          f"{'until answer CPU s':>18} {'answer wall s':>13} {'worker CPU s':>12} {'worker RSS MB':>13}")
     for n in (int(x) for x in args.objects.split(",")):
         directory = args.pool / f"{n}x{args.views}"
         build_pool(directory, n, args.views, config)
@@ -93,8 +97,8 @@ def main() -> None:
         store.load_all()
         f = measure(store, config, args.views)
         print(f"{n:>7} {f['held_out']:>8} {f['index_cpu_s']:>11.3f} {f['inline_cpu_s']:>12.3f} "
-              f"{f['tick_cpu_s']:>17.3f} {f['answer_wall_s']:>13.2f} {f['worker_cpu_s']:>12.2f} "
-              f"{f['worker_peak_rss_mb']:>13.0f}", flush=True)
+              f"{f['tick_cpu_s']:>17.3f} {f['parent_cpu_s']:>18.3f} {f['answer_wall_s']:>13.2f} "
+              f"{f['worker_cpu_s']:>12.2f} {f['worker_peak_rss_mb']:>13.0f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -85,6 +85,52 @@ def test_a_later_commit_supersedes_the_answer_for_an_older_store(tmp_path: Path,
     assert index.calibration == inline.calibration
 
 
+def test_the_worker_is_sent_only_the_models_that_changed(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """The child mirrors the store: a commit sends the one new (or replaced) model, a delete none, and every
+    answer is still the inline calibration of the whole store; a new child is sent everything again."""
+    rng = np.random.default_rng(7)
+    store = ObjectStore(tmp_path)
+    for name, hue in (("red", 3), ("blue", 60), ("green", 30)):
+        _commit(store, rng, name, hue)
+    index = StoreIndex(OcularConfig(), worker=worker)
+
+    def follow_and_compare(sent: int) -> None:
+        before = worker.sent_models
+        _follow(index, store)
+        assert worker.sent_models - before == sent
+        inline = StoreIndex(OcularConfig())
+        inline.refresh(store)
+        assert index.calibration_error is None and index.calibration == inline.calibration
+
+    follow_and_compare(3)
+    _commit(store, rng, "grey", 90)
+    follow_and_compare(1)
+    _commit(store, rng, "red", 10, views=6)  # replaced: a new model under a known name
+    follow_and_compare(1)
+    store.delete("blue")
+    follow_and_compare(0)
+    assert set(index.calibration.cue_thresholds["colour"]) == {"red", "green", "grey"}
+
+    pid = worker.pid
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    deadline = time.monotonic() + WAIT
+    while worker.pid is not None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    _commit(store, rng, "white", 120)
+    before = worker.sent_models
+    _follow(index, store)
+    if index.calibration_error is not None:  # the request went to the dead child; the next starts a new one
+        _commit(store, rng, "black", 45)
+        before = worker.sent_models
+        _follow(index, store)
+    assert worker.sent_models - before == len(store)  # a new child holds nothing: the whole store
+    assert worker.started == 2
+    inline = StoreIndex(OcularConfig())
+    inline.refresh(store)
+    assert index.calibration_error is None and index.calibration == inline.calibration
+
+
 def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: CalibrationWorker) -> None:
     """SIGKILL the worker process: the index says why it has no new calibration, keeps the one it had, and the
     next store change starts a new worker that calibrates again."""

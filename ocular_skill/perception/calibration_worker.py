@@ -10,11 +10,14 @@ own are measured, which on this machine takes about as long as the CPU time abov
 
 Protocol: a :class:`StoreIndex` :meth:`submits <CalibrationWorker.submit>` ``(config, models, version)`` under its
 channel; only the newest request of a channel waits (a burst of commits calibrates once, for the last). A thread of
-this process sends it to the child (pickled numpy arrays: ~2.5 MB at 10 x 10) and blocks, GIL released, for the
-answer, which :meth:`~CalibrationWorker.take` hands back on a later tick. :meth:`~CalibrationWorker.settle` waits
-for a channel's answer: the replay driver calls it after every tick, so a replay applies each calibration on the
-tick after the commit, on every run alike (deterministic), while a robot's tick never waits. A child that dies
-(killed, out of memory) answers with an error naming its exit status; the next request starts a new one.
+this process sends it to the child and blocks, GIL released, for the answer, which :meth:`~CalibrationWorker.take`
+hands back on a later tick. The child mirrors each channel's models: a request carries the store's object names
+and only the models that are not the very objects sent before (a store replaces a model it changes, never edits
+it), so a commit sends one object rather than the whole store, whose pickling holds the GIL on the tick's core.
+:meth:`~CalibrationWorker.settle` waits for a channel's answer: the replay driver calls it after every tick, so a
+replay applies each calibration on the tick after the commit, on every run alike (deterministic), while a robot's
+tick never waits. A child that dies (killed, out of memory) answers with an error naming its exit status; the
+next request starts a new one, sent every model again.
 
 The child is ``python -m ocular_skill.perception.calibration_worker FD``: it imports the recogniser only (OpenCV,
 not Open3D: ~0.3 s and ~55 MB) and serves requests on the socket ``FD`` until its parent closes it.
@@ -51,6 +54,7 @@ class CalibrationAnswer:
 
 @dataclass(frozen=True)
 class _Request:
+    channel: int
     version: int
     config: Any
     models: list[tuple[str, Any]]
@@ -70,6 +74,9 @@ class CalibrationWorker:
         self._pending: OrderedDict[int, _Request] = OrderedDict()  # channel -> newest request not yet sent
         self._busy: int | None = None  # the channel whose request the child is computing
         self._answers: dict[int, CalibrationAnswer] = {}
+        self._mirrors: dict[int, dict[str, Any]] = {}  # channel -> the models the current child holds, by name
+        self._forgotten: list[int] = []  # channels whose mirror the child is to drop with the next request
+        self.sent_models = 0  # models pickled to a child (the rest of each request were already there)
         self._channels = itertools.count(1)
         self._closed = False
         self._proc: subprocess.Popen[bytes] | None = None
@@ -98,7 +105,7 @@ class CalibrationWorker:
             if self._closed:
                 raise RuntimeError("the calibration worker is closed")
             self._pending.pop(channel, None)
-            self._pending[channel] = _Request(version, config, list(models))
+            self._pending[channel] = _Request(channel, version, config, list(models))
             self._answers.pop(channel, None)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._serve, name="ocular-calibration", daemon=True)
@@ -125,6 +132,8 @@ class CalibrationWorker:
         with self._cond:
             self._pending.pop(channel, None)
             self._answers.pop(channel, None)
+            if self._mirrors.pop(channel, None) is not None:
+                self._forgotten.append(channel)
 
     def close(self) -> None:
         """Stop the child (a calibration in progress is abandoned) and the thread; idempotent."""
@@ -167,7 +176,21 @@ class CalibrationWorker:
     def _ask(self, request: _Request) -> CalibrationAnswer:
         try:
             conn = self._connection()
-            conn.send((request.version, request.config, request.models))
+            with self._cond:  # forget() runs on other threads
+                mirror = self._mirrors.setdefault(request.channel, {})
+                forgotten, self._forgotten = self._forgotten, []
+            names = [name for name, _ in request.models]
+            changed = [(name, model) for name, model in request.models if mirror.get(name) is not model]
+            try:
+                conn.send((request.channel, request.version, request.config, names, changed, forgotten))
+            except BaseException:
+                with self._cond:
+                    self._forgotten.extend(forgotten)
+                raise
+            self.sent_models += len(changed)
+            mirror.update(changed)  # what the child now holds, kept alive here so identity stays meaningful
+            for name in set(mirror) - set(names):
+                del mirror[name]
             version, calibration, error = conn.recv()
             return CalibrationAnswer(version, calibration, error)
         except (EOFError, OSError) as exc:
@@ -193,6 +216,9 @@ class CalibrationWorker:
         finally:
             theirs.close()
         self._conn = Connection(ours.detach())
+        with self._cond:  # a new child holds no models yet
+            self._mirrors.clear()
+            self._forgotten.clear()
         self.started += 1
         return self._conn
 
@@ -220,14 +246,21 @@ def _child_main(fd: int) -> int:
     from ocular_skill.perception.store_index import StoreIndex
 
     conn = Connection(fd)
+    mirrors: dict[int, dict[str, Any]] = {}  # channel -> name -> model, as the parent's mirror of this child
     while True:
         try:
-            version, config, models = conn.recv()
+            channel, version, config, names, changed, forgotten = conn.recv()
         except EOFError:
             return 0
+        for gone in forgotten:
+            mirrors.pop(gone, None)
+        mirror = mirrors.setdefault(channel, {})
+        mirror.update(changed)
+        for name in set(mirror) - set(names):
+            del mirror[name]
         try:
             answer: tuple[int, Calibration | None, str | None] = (
-                version, calibrate_index(StoreIndex(config), models), None)
+                version, calibrate_index(StoreIndex(config), [(name, mirror[name]) for name in names]), None)
         except Exception as exc:
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             answer = (version, None, f"calibration failed: {detail}")
