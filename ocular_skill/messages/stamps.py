@@ -39,3 +39,20 @@ def stamp_to_ns(stamp: float, what: str = "stamp") -> int:
     if not math.isfinite(s) or s < 0 or s >= MAX_SEC:
         raise ValueError(f"{what} must be finite, >= 0 and below 2**31 s (a ROS header stamp), got {stamp!r}")
     return round(s * 1_000_000_000)
+
+
+def serialized_stamp_ns(data: bytes, offset: int = 0) -> int | None:
+    """The ``builtin_interfaces/Time`` at byte ``offset`` of a message's CDR body in the serialised ``data`` (as
+    rclpy's ``raw=True`` subscriptions and bags hold it), without deserialising the message: ``offset`` 0 is the
+    ``header.stamp`` of a message that starts with a Header (Image, CameraInfo), 4 the first element's of a
+    sequence of such (a MarkerArray's first marker). None when ``data`` is too short or not CDR (plain or XCDR2,
+    either byte order)."""
+    import struct
+
+    start = 4 + offset  # the 4-byte encapsulation header; CDR alignment counts from after it
+    if len(data) < start + 8 or data[0] != 0 or data[1] not in (0, 1, 6, 7):  # CDR_BE/LE, CDR2_BE/LE
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, start)
+    if nanosec >= 1_000_000_000:
+        return None
+    return time_ns(sec, nanosec)

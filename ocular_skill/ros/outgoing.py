@@ -177,7 +177,8 @@ def tick_status(node_name: str, tick: TickReport, state: str, frames: int = 0, s
 
 
 def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> DiagnosticStatus:
-    """``<node>: input <kind>``: received vs expected, drops by reason, age; WARN when stalled or dropping."""
+    """``<node>: input <kind>``: received vs expected, drops by reason, messages superseded by a newer one before
+    they were used, age; WARN when stalled or dropping."""
     level, problems = DiagnosticStatus.OK, []
     if state == "active" and report.stalled:
         level = DiagnosticStatus.WARN
@@ -195,7 +196,8 @@ def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> 
     message = "; ".join(problems) if problems else f"{report.received} received"
     values = [_kv("topic", report.topic), _kv("received", report.received),
               _kv("expected", report.expected if report.expected is not None else "n/a"),
-              _kv("age_s", report.age if report.age is not None else float("nan")), _kv("stalled", report.stalled)]
+              _kv("age_s", report.age if report.age is not None else float("nan")), _kv("stalled", report.stalled),
+              _kv("superseded", report.superseded)]
     values += [_kv(f"dropped: {reason}", n) for reason, n in sorted(report.dropped.items())]
     return DiagnosticStatus(level=level, name=f"{node_name}: input {kind}", message=message, hardware_id=node_name,
                             values=values)

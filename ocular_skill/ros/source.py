@@ -13,6 +13,11 @@ A message with a wrong encoding, size or intrinsics is dropped with a warning na
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
 
+Skeleton arrays are taken serialised (``raw``) and decoded only when the tree takes a frame, the newest
+:data:`SKELETONS_DECODED` of them: decoding one Azure Kinect MarkerArray into Python objects takes about 1.3 ms,
+so a flooded skeleton topic would otherwise starve the tick. The older ones are counted as ``superseded`` in the
+topic's statistics (its stamp, read from the serialised header, still counts as received).
+
 Of several people on the skeleton topic the node follows one (:class:`~ocular_skill.messages.skeletons.PersonTracker`:
 the nearest when nobody is tracked, then that person while the tracker sees them); when another node publishes on
 the topic too, arrays holding only other bodies are dropped and counted.
@@ -28,11 +33,13 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
@@ -40,7 +47,7 @@ from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import FrameSync, ImageKind, SyncedFrame
-from ocular_skill.messages.stamps import header_ns
+from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
@@ -52,6 +59,10 @@ HISTORY = 60
 SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver re-stamping its last image?)"
 """The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
 the tree keeps the earlier frame, which turns stale after ``intake.max_age``."""
+
+SKELETONS_DECODED = 3
+"""Serialised skeleton arrays kept for the next frame the tree takes (the newest: the tracker's sample at or before
+the frame and those after it); an older one waiting is superseded, counted and never decoded."""
 
 SKELETON_TOPIC_SOURCES = ("markers", "auto")
 """The skeleton sources that subscribe to ``ros.skeleton_topic`` (a MarkerArray topic)."""
@@ -117,6 +128,7 @@ class RosFrameSource:
         self._latest: SyncedFrame | None = None
         self._latest_stamp_ns = 0
         self._publishers_checked = -math.inf
+        self._raw_markers: deque[tuple[bytes, int]] = deque()
         self._fingerprint: tuple[int, int, int, int] | None = None
         self._taken = True
         self.frame_id = ""
@@ -146,9 +158,11 @@ class RosFrameSource:
             *self._skeleton_subscriptions(),
         ]
 
-    def _subscribe(self, msg_type: Any, kind: str, callback: Callable[[Any], None], reliability: str) -> Any:
+    def _subscribe(self, msg_type: Any, kind: str, callback: Callable[[Any], None], reliability: str,
+                   raw: bool = False) -> Any:
         return self.node.create_subscription(msg_type, self.topics[kind], self._guard(kind, callback),
-                                             qos_profile(reliability, self.ros.qos_depth), callback_group=self.group)
+                                             qos_profile(reliability, self.ros.qos_depth), callback_group=self.group,
+                                             raw=raw)
 
     def _guard(self, kind: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
         """``callback`` with a catch-all: an unexpected exception drops the message (counted in the topic's
@@ -159,20 +173,23 @@ class RosFrameSource:
             try:
                 callback(msg)
             except Exception as exc:
-                if is_strict():
-                    raise
-                reason = f"callback error: {type(exc).__name__}"
-                with self._lock:
-                    self.stats[kind].drop(reason)
-                self._warn(kind, reason, str(exc))
+                self._callback_error(kind, exc)
 
         return guarded
+
+    def _callback_error(self, kind: str, exc: Exception) -> None:
+        if is_strict():
+            raise exc
+        reason = f"callback error: {type(exc).__name__}"
+        with self._lock:
+            self.stats[kind].drop(reason)
+        self._warn(kind, reason, str(exc))
 
     def _skeleton_subscriptions(self) -> list[Any]:
         """The subscriptions the chosen skeleton source needs (none for a source computed from the frame)."""
         r = self.ros
         if self.skeleton_source in SKELETON_TOPIC_SOURCES:
-            return [self._subscribe(MarkerArray, "skeleton", self._on_markers, r.skeleton_qos)]
+            return [self._subscribe(MarkerArray, "skeleton", self._on_raw_markers, r.skeleton_qos, raw=True)]
         return []  # depth: the intake finds the person in the depth image
 
     def unlisten(self) -> None:
@@ -195,6 +212,7 @@ class RosFrameSource:
 
     # -- the FrameSource protocol -------------------------------------------------------------------------------
     def latest(self) -> tuple[RGBDFrame | None, Skeleton | None]:
+        self._decode_markers()
         with self._lock:
             synced = self._latest
             if synced is None:
@@ -280,17 +298,50 @@ class RosFrameSource:
             self._sync.people.several_sources = self.node.count_publishers(self.topics["skeleton"]) > 1
         return self._sync.people.several_sources
 
+    def _now_ns(self) -> int:
+        return self.node.get_clock().now().nanoseconds if self.node is not None else 0
+
     def _on_markers(self, msg: MarkerArray) -> None:
+        """A decoded MarkerArray: received and added to the skeleton history now."""
+        now_ns = self._now_ns()
         with self._lock:
-            self._several_trackers()
-            now_ns = self.node.get_clock().now().nanoseconds if self.node is not None else 0
             stamp = header_ns(msg.markers[0]) * 1e-9 if msg.markers else None
             self.stats["skeleton"].receive(stamp, now_ns * 1e-9)
+            self._add_markers(msg, now_ns)
+
+    def _on_raw_markers(self, data: bytes) -> None:
+        """A serialised MarkerArray: received now (its stamp read from the bytes), decoded when the tree takes a
+        frame (:meth:`_decode_markers`); the oldest waiting beyond :data:`SKELETONS_DECODED` is superseded."""
+        now_ns = self._now_ns()
+        stamp = serialized_stamp_ns(data, 4)  # the first marker's header, after the sequence length
+        with self._lock:
+            self.stats["skeleton"].receive(stamp * 1e-9 if stamp is not None else None, now_ns * 1e-9)
+            self._raw_markers.append((data, now_ns))
+            if len(self._raw_markers) > SKELETONS_DECODED:
+                self._raw_markers.popleft()
+                self.stats["skeleton"].supersede()
+
+    def _decode_markers(self) -> None:
+        """Decode the waiting serialised skeleton arrays (outside the lock: the subscriptions go on meanwhile) and
+        add them to the skeleton history in arrival order."""
+        with self._lock:
+            waiting, self._raw_markers = self._raw_markers, deque()
+        for data, now_ns in waiting:
             try:
-                self._sync.add_markers(msg, now_ns)
-            except MessageError as exc:
-                self.stats["skeleton"].drop(str(exc))
-                self._warn("skeleton", str(exc))
+                msg = deserialize_message(data, MarkerArray)
+                with self._lock:
+                    self._add_markers(msg, now_ns)
+            except Exception as exc:
+                self._callback_error("skeleton", exc)
+
+    def _add_markers(self, msg: MarkerArray, now_ns: int) -> None:
+        """Into the pairing's skeleton history (the caller holds the lock); a malformed array is a counted drop."""
+        self._several_trackers()
+        try:
+            self._sync.add_markers(msg, now_ns)
+        except MessageError as exc:
+            self.stats["skeleton"].drop(str(exc))
+            self._warn("skeleton", str(exc))
 
     # -- health -------------------------------------------------------------------------------------------------
     def check_stalls(self, now: float) -> list[str]:

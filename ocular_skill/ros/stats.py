@@ -119,6 +119,8 @@ class TopicReport:
     dropped: dict[str, int]
     age: float | None
     stalled: bool
+    superseded: int = 0
+    """Messages received but never decoded: a newer one came before the tree needed one (not an error)."""
 
 
 class TopicStats:
@@ -133,6 +135,7 @@ class TopicStats:
         self.topic = topic
         self.stall_timeout = float(stall_timeout)
         self.received = 0
+        self.superseded = 0
         self.dropped: Counter[str] = Counter()
         self.first_stamp: float | None = None
         self.last_stamp: float | None = None
@@ -151,6 +154,10 @@ class TopicStats:
             self.first_stamp = stamp
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
+
+    def supersede(self) -> None:
+        """A received message given up for a newer one before it was used (counted, not a drop)."""
+        self.superseded += 1
 
     def drop(self, reason: str) -> None:
         if reason not in self.dropped and len(self.dropped) >= MAX_REASONS:
@@ -177,4 +184,4 @@ class TopicStats:
 
     def report(self, now: float, since: float) -> TopicReport:
         return TopicReport(self.topic, self.received, self.expected(), dict(self.dropped), self.age(now),
-                           self.stalled(now, since))
+                           self.stalled(now, since), self.superseded)

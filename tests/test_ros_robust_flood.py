@@ -1,0 +1,104 @@
+"""The node's intake under a flooded skeleton topic (issue 8, flooding topics), without a ROS graph: skeleton arrays
+arrive serialised and only the newest are decoded when the tree takes a frame, the rest counted as superseded; the
+stamp of each is read from the serialised bytes. The flood itself (a node process) is in test_ros_robust.py."""
+
+from __future__ import annotations
+
+import copy
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.serialization import serialize_message
+from ros_support import FrameMessages, session_frames
+from sensor_msgs.msg import CameraInfo, Image
+from visualization_msgs.msg import MarkerArray
+
+from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
+
+pytestmark = pytest.mark.ros
+
+RECOGNISE = range(50, 76)
+
+
+@pytest.fixture(scope="module")
+def frames() -> Any:
+    return session_frames()
+
+
+def at(m: FrameMessages, stamp_ns: int) -> FrameMessages:
+    """A copy of ``m`` with every header stamped ``stamp_ns``."""
+    out = copy.deepcopy(m)
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    for msg in (out.color, out.depth, out.camera_info, *out.markers.markers):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    out.stamp_ns = stamp_ns
+    return out
+
+
+def test_the_header_stamp_is_read_from_serialised_messages(frames):
+    m = at(frames(RECOGNISE[0]), 1_700_000_000_033_333_333)  # an epoch stamp: exact, not via float seconds
+    assert serialized_stamp_ns(serialize_message(m.color)) == header_ns(m.color) == m.stamp_ns
+    assert serialized_stamp_ns(serialize_message(m.depth)) == m.stamp_ns
+    assert serialized_stamp_ns(serialize_message(m.camera_info)) == m.stamp_ns
+    assert serialized_stamp_ns(serialize_message(m.markers), 4) == header_ns(m.markers.markers[0]) == m.stamp_ns
+    assert serialized_stamp_ns(serialize_message(MarkerArray()), 4) is None  # empty: no header to read
+    assert serialized_stamp_ns(serialize_message(Image())) == 0 and serialized_stamp_ns(b"") is None
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 12, 5) + bytes(8)
+    assert serialized_stamp_ns(big_endian) == 12_000_000_005
+    assert serialized_stamp_ns(b"\x00\x01\x00\x00" + struct.pack("<iI", 1, 2_000_000_000)) is None  # no Time
+    assert serialized_stamp_ns(b"\x07\x07\x00\x00" + bytes(8)) is None  # not a CDR encapsulation
+    assert serialized_stamp_ns(serialize_message(CameraInfo())) == 0
+
+
+def test_a_flooded_skeleton_topic_decodes_only_the_newest_and_counts_the_rest(frames):
+    """Twelve serialised skeleton arrays before a frame is taken: all received (with their stamps), the newest
+    SKELETONS_DECODED decoded when the tree takes the frame, the older ones superseded; the frame gets the skeleton
+    of its own stamp, not a later or an earlier one."""
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.messages import skeletons_from_markers
+    from ocular_skill.ros.source import SKELETONS_DECODED, RosFrameSource
+
+    source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
+    base, step = 1_700_000_000_000_000_000, 3_333_333  # 300 Hz
+    sent = [at(frames(i), base + k * step) for k, i in enumerate(RECOGNISE[:12])]
+    source._on_camera_info(sent[0].camera_info)
+    for m in sent:
+        source._on_raw_markers(serialize_message(m.markers))
+    frame_at = sent[-2]  # the newest frame has a skeleton after it, as when the tracker is ahead of the camera
+    source._on_color(frame_at.color)
+    source._on_depth(frame_at.depth)
+    st = source.stats["skeleton"]
+    assert st.received == 12 and st.superseded == 12 - SKELETONS_DECODED and not st.dropped
+    assert st.first_stamp == sent[0].stamp_ns * 1e-9 and st.last_stamp == sent[-1].stamp_ns * 1e-9
+    assert len(source._sync.skeletons) == 0  # nothing decoded before the tree takes a frame
+    frame, skeleton = source.latest()
+    assert frame is not None and skeleton is not None and len(source._sync.skeletons) == SKELETONS_DECODED
+    (want,) = skeletons_from_markers(frame_at.markers).skeletons
+    np.testing.assert_allclose(skeleton.joints["head"], want.joints["head"])
+    (later,) = skeletons_from_markers(sent[-1].markers).skeletons
+    assert not np.allclose(later.joints["head"], want.joints["head"])
+    report = source.reports(0.0)["skeleton"]
+    assert report.superseded == 12 - SKELETONS_DECODED and report.received == 12
+
+
+def test_a_skeleton_array_that_cannot_be_decoded_is_a_counted_drop(frames):
+    from ocular_skill.behaviours.base import strict_mode
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.ros.source import RosFrameSource
+
+    source = RosFrameSource(OcularConfig())
+    good = serialize_message(frames(RECOGNISE[0]).markers)
+    source._on_raw_markers(good[:40])  # cut short: the stamp is readable, the array is not
+    with strict_mode(False):
+        assert source.latest() == (None, None)
+    assert source.stats["skeleton"].received == 1
+    (reason,) = source.stats["skeleton"].dropped
+    assert reason.startswith("callback error: ")
+    source._on_raw_markers(good[:40])
+    with strict_mode(True), pytest.raises(Exception):  # noqa: B017  # rclpy's own error type
+        source.latest()
