@@ -33,6 +33,9 @@ SMALL = CameraIntrinsics(262.5, 262.5, 159.5, 119.5, 320, 240)
 """Half-resolution frames: the flood is about the message rate, not the pixels."""
 FLOOD_HZ = 300.0
 """Ten times a camera's rate (what the feeder aims at; a loaded machine gets less, at least twice the tick rate)."""
+FLOODED_TICK_HZ = 20.0
+"""The tick rate (of 30) every per-second report must show while flooded. The node kept 29-31 Hz in every report
+of ten runs at load average 2-4 here; before its intake was reworked it fell to 0-20 Hz in most (see README)."""
 
 
 def rss_mb(pid: int) -> float:
@@ -107,7 +110,8 @@ def start_node(tmp_path: Path, *params: str) -> Process:
 
 def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path, feeder, small_frames):
     """Colour, depth, CameraInfo and skeleton at 300 Hz for 4 s (ten times the camera's rate): the node keeps
-    ticking, /diagnostics says what it dropped and why, and its memory does not grow with the backlog."""
+    ticking at (nearly) its rate on the newest frame, /diagnostics says what it skipped and dropped, and its memory
+    does not grow with the backlog."""
     node = start_node(tmp_path)
     try:
         assert feeder.spin(feeder.camera.matched, 60.0), node.output()
@@ -133,23 +137,23 @@ def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path,
     assert code == 0, node.output()
     assert "Traceback" not in node.output(), node.output()
     assert sent_hz > 2 * 30.0 and len(flood) >= 2, (sent_hz, flood)  # a flood even on a loaded machine
-    ticks = [int(s["ocular: tick"][1]["ticks"]) for s in flood]
-    # the node ticks through the flood, but not at its rate: rclpy's message intake holds the GIL, so a 300 Hz
-    # flood starved the tick to 0-20 Hz in the last runs here (23-30 Hz in earlier ones): see README
-    assert ticks[-1] > ticks[0], f"the node stopped ticking: {ticks}"
+    rates = [float(s["ocular: tick"][1]["rate_hz"]) for s in flood]
+    assert min(rates) >= FLOODED_TICK_HZ, f"the flood starved the tick: {rates} Hz"
     last = flood[-1]
     tick = last["ocular: tick"][1]
     paired, superseded = int(tick["frames_paired"]), int(tick["frames_superseded"])
-    assert paired - superseded <= ticks[-1] + 2, tick  # the tree took the newest frame per tick, none queued
-    assert superseded > 0, tick  # frames that came faster than the ticks were skipped, and counted
+    assert paired - superseded <= int(tick["ticks"]) + 2, tick  # the tree took the newest frame per tick, none queued
+    assert superseded > paired / 2, tick  # most frames came faster than the ticks: skipped for newer ones, counted
+    skeleton = last["ocular: input skeleton"][1]
+    assert int(skeleton["superseded"]) > int(skeleton["received"]) / 2, skeleton  # most never decoded, counted
     colour_message, colour = last["ocular: input colour"]
     if int(colour["received"]) < 0.9 * int(colour["expected"]):  # what the transport's queue dropped is reported
         assert f"received {colour['received']} of ~{colour['expected']} by their stamps" in colour_message, colour
     warm = [mb for t, mb in samples if t >= start + 1.0]
     assert max(warm) - warm[0] < 20.0, f"the node's memory grew under the flood: {samples}"
-    rates = [s["ocular: tick"][1]["rate_hz"] for s in flood]
     print(f"\nflood: sent {k} frame sets at {sent_hz:.0f} Hz; tick rate {rates} Hz; paired {paired}, superseded "
-          f"{superseded}; colour received {colour['received']} of ~{colour['expected']}; "
+          f"{superseded}; colour received {colour['received']} of ~{colour['expected']}; skeleton received "
+          f"{skeleton['received']}, superseded {skeleton['superseded']}; "
           f"node RSS {warm[0]:.1f} -> {warm[-1]:.1f} MB (max {max(warm):.1f})")
 
 

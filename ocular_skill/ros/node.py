@@ -26,7 +26,7 @@ from typing import Any
 
 import py_trees
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ocular_skill.paths import DEFAULT_TREE_FILE
@@ -174,8 +174,13 @@ def main(argv: list[str] | None = None) -> int:
         if not rclpy.ok():  # SIGINT / SIGTERM during start-up: rclpy shut the context down under the transition
             return 0
         raise
-    # two threads: the subscriptions (their own callback group) take frames while the tree ticks in the other
-    executor = MultiThreadedExecutor(num_threads=2)
+    # one thread: each pass of rclpy's executor runs the due timers (the tick) before the subscriptions, so a flood
+    # of messages cannot delay the tick by more than one message per topic, and DDS keeps ros.qos_depth messages
+    # per topic while a tick runs (the intake is cheap: see RosFrameSource). rclpy's MultiThreadedExecutor(2)
+    # starved the tick to 0-20 Hz under a 300 Hz flood: its spinning thread re-submitted the subscriptions of the
+    # busy callback group to the thread pool (up to ~1000 tasks queued ahead of the tick's), and the three Python
+    # threads' contention for the GIL stretched each tick 3-10 times (issue 8).
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()
