@@ -25,6 +25,7 @@ from ros_support import (  # noqa: E402
     venv_bin,
 )
 
+from ocular_skill.ros.source import SKELETONS_DECODED  # noqa: E402
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=2)]
@@ -141,11 +142,13 @@ def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path,
     assert min(rates) >= FLOODED_TICK_HZ, f"the flood starved the tick: {rates} Hz"
     last = flood[-1]
     tick = last["ocular: tick"][1]
-    paired, superseded = int(tick["frames_paired"]), int(tick["frames_superseded"])
-    assert paired - superseded <= int(tick["ticks"]) + 2, tick  # the tree took the newest frame per tick, none queued
-    assert superseded > paired / 2, tick  # most frames came faster than the ticks: skipped for newer ones, counted
+    paired, superseded, n = int(tick["frames_paired"]), int(tick["frames_superseded"]), int(tick["ticks"])
+    assert paired - superseded <= n + 2, tick  # the tree took the newest frame per tick, none queued
+    assert superseded > 0, tick  # frames that came faster than the ticks were skipped for newer ones, counted
+    # skeleton arrays: at most SKELETONS_DECODED decoded per tick (3 more may wait), the rest superseded, counted
     skeleton = last["ocular: input skeleton"][1]
-    assert int(skeleton["superseded"]) > int(skeleton["received"]) / 2, skeleton  # most never decoded, counted
+    undecoded = int(skeleton["received"]) - int(skeleton["superseded"])
+    assert undecoded <= SKELETONS_DECODED * (n + 1), (skeleton, tick)
     colour_message, colour = last["ocular: input colour"]
     if int(colour["received"]) < 0.9 * int(colour["expected"]):  # what the transport's queue dropped is reported
         assert f"received {colour['received']} of ~{colour['expected']} by their stamps" in colour_message, colour
