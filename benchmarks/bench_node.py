@@ -7,6 +7,12 @@ from ``/proc``. Without ``--bag`` it renders the default synthetic session (3 ob
 
     .venv/bin/python benchmarks/bench_node.py [--bag B] [--rate 1] [--fastdds-profile config/fastdds_shm.xml] \
         [-p ros.color_qos:=best_effort ...]
+
+``--flood HZ`` instead floods the node (wall time, no bag) with colour, depth, CameraInfo and skeleton at HZ for
+``--seconds`` (320x240 frames of the synthetic session, as ``tests/test_ros_robust.py``) and reports the tick rate
+it kept, what it received and what it superseded:
+
+    .venv/bin/python benchmarks/bench_node.py --flood 300 [--seconds 4]
 """
 
 from __future__ import annotations
@@ -41,12 +47,18 @@ def main() -> int:
     p.add_argument("--domain", type=int, default=48, help="ROS_DOMAIN_ID (default 48)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="a node parameter, e.g. -p ros.color_qos:=best_effort (repeatable)")
+    p.add_argument("--flood", type=float, metavar="HZ", help="flood the node at HZ frame sets a second instead")
+    p.add_argument("--seconds", type=float, default=4.0, help="how long --flood lasts (default 4)")
     args = p.parse_args()
     os.environ.update(ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     if args.fastdds_profile:
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(args.fastdds_profile.resolve())
     work = Path(tempfile.mkdtemp(prefix="bench_node_", dir="/dev/shm" if Path("/dev/shm").is_dir() else None))
     try:
+        if args.flood:
+            from bench_node_flood import flood
+
+            return flood(args.flood, args.seconds, work, args.param)
         bag = args.bag
         if bag is None:
             bag = work / "session.mcap"
