@@ -207,6 +207,7 @@ class VoteConfig:
     calibration_folds: int = 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
     calibration_max_views: int = 10  # held-out views per object at most (bounds the work after each store change)
     calibration_slack: float = 0.7  # per-object threshold = this x the median score of its held-out views
+    calibration_sightings: int = 8  # synthetic sightings of a one-view object's crop held out for the weights (bench)
     calibration_background: bool = True  # calibrate in a low-priority worker process, not in the tick (tree only)
 
     def __post_init__(self) -> None:
@@ -216,6 +217,7 @@ class VoteConfig:
             raise ValueError(f"vote.fusion must be 'labels' or 'scores', got {self.fusion!r}")
         _number("vote", "calibration_folds", self.calibration_folds, 0, 100, why="0 or 1: no calibration")
         _number("vote", "calibration_max_views", self.calibration_max_views, 0, 10000, why="0: every view")
+        _number("vote", "calibration_sightings", self.calibration_sightings, 0, 100, why="0: none")
         _number("vote", "calibration_slack", self.calibration_slack, 0, 1, lo_open=True,
                 why="above 1 the threshold would reject most of the object's own views")
         weights = {f"weight_{cue}": getattr(self, f"weight_{cue}") for cue in CUES}

@@ -244,6 +244,10 @@ def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
     assert three["colour"]["top1"] >= 0.9  # four distinct colours: colour ranks nearly every query right
     assert three["fused"]["macro_f1"] >= three["orb"]["macro_f1"]
     assert data["calibration"]["3"][0]["weights"]  # 3 views: calibrated from held-out views
+    one = data["calibration"]["1"][0]  # 1 view: from 8 synthetic sightings of each object's learned crop
+    assert one["weights"] and one["n_sightings"] == 4 * 8 and one["n_held_out"] == 0
+    assert data["calibration"]["3"][0]["n_sightings"] == 0  # objects with real held-out views get none
+    assert any("sightings" in p.name for p in (tmp_path / "cache").iterdir())  # cached like the descriptors
     assert (tmp_path / "plots" / "confusion_same_3views.png").is_file()
     assert list((tmp_path / "cache").iterdir())  # descriptors cached
     code = cli.main(["bench", "accuracy", "--dataset", str(root), "--views", "3", "--protocol", "open",

@@ -48,12 +48,13 @@ from typing import Any
 import numpy as np
 
 from ocular_skill.config import OcularConfig
-from ocular_skill.evaluation.accuracy_describe import Described, describe_dataset
+from ocular_skill.evaluation.accuracy_describe import Described, describe_dataset, describe_sightings
 from ocular_skill.evaluation.accuracy_report import AccuracyReport
 from ocular_skill.evaluation.accuracy_scoring import Answers, results_for
 from ocular_skill.evaluation.accuracy_splits import PROTOCOLS, Split, make_splits
 from ocular_skill.evaluation.datasets.samples import Dataset
-from ocular_skill.perception.pipeline import Features3D, StoreIndex, descriptor_params, make_view
+from ocular_skill.perception.calibration import calibrates
+from ocular_skill.perception.pipeline import Features2D, Features3D, StoreIndex, descriptor_params, make_view
 from ocular_skill.perception.vote import Vote
 from ocular_skill.store import ObjectModel, ObjectStore
 from ocular_skill.types import UNKNOWN, Ranking
@@ -105,10 +106,14 @@ def run_split(
     modalities: Sequence[str],
     answers: Answers,
     workdir: Path,
+    sightings: Mapping[int, list[Features2D]] | None = None,
 ) -> None:
-    """Learn ``split`` into a fresh store, rank and vote every query, and append the answers."""
+    """Learn ``split`` into a fresh store, rank and vote every query, and append the answers. ``sightings``: sample
+    index -> synthetic sightings of it, for the calibration of objects learned from that one view."""
     store = learn_store(workdir / f"store{index_no}", split.learn, described, cfg)
     index = StoreIndex(cfg)
+    index.sightings = {name: list(sightings[idx[0]]) for name, idx in split.learn.items()
+                       if len(idx) == 1 and sightings and idx[0] in sightings}
     index.refresh(store)
     calibration = index.calibration
     answers.calibrations.append({"split": split.name, **calibration.summary()})
@@ -171,11 +176,15 @@ def run_accuracy(
     with tempfile.TemporaryDirectory(prefix="ocular-accuracy-") as tmp:
         for n in views:
             runs = make_splits(dataset, described, protocol, n, unseen=unseen, splits=splits, seed=seed)
+            single = {ix[0] for split in runs for ix in split.learn.values() if len(ix) == 1}
+            sightings = describe_sightings(dataset, single, cfg, foreground=foreground, cache=cache) \
+                if single and calibrates(cfg) and cfg.vote.calibration_sightings > 0 else {}
             answers = Answers()
             for k, split in enumerate(runs):
                 if progress is not None:
                     progress(f"{dataset.name} {protocol} {n} view(s): {split.name} ({len(split.queries)} queries)")
-                run_split(split, k, dataset, described, bench_cfg, modalities, answers, Path(tmp) / f"v{n}")
+                run_split(split, k, dataset, described, bench_cfg, modalities, answers, Path(tmp) / f"v{n}",
+                          sightings)
             results += results_for(answers, n, modalities, len(runs))
             calibrations[n] = answers.calibrations
     vc = bench_cfg.vote

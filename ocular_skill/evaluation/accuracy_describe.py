@@ -8,7 +8,7 @@ import json
 import pickle
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,8 @@ from ocular_skill.perception.foreground import METHODS as FOREGROUND_METHODS
 from ocular_skill.perception.foreground import foreground_mask
 from ocular_skill.perception.pipeline import Features2D, Features3D, describe_2d, describe_3d, descriptor_params
 from ocular_skill.perception.roi import Roi
+from ocular_skill.perception.sightings import VERSION as SIGHTINGS_VERSION
+from ocular_skill.perception.sightings import synthetic_sightings
 
 CACHE_VERSION = 1
 
@@ -55,6 +57,44 @@ def _roi(crop: np.ndarray, mask: np.ndarray | None, points: np.ndarray | None, n
     return Roi(points=pts, colors=np.zeros((len(pts), 3), np.uint8), n_points_raw=n_raw,
                box_min=np.zeros(3), box_max=np.zeros(3), bbox=(0, 0, crop.shape[1], crop.shape[0]), crop=crop,
                mask=full, scale=1.0, valid=True, has_crop=True)
+
+
+def sample_sightings(sample: Sample, cfg: OcularConfig, foreground: str = "grabcut") -> list[Features2D]:
+    """``vote.calibration_sightings`` synthetic sightings of ``sample``'s crop and mask as :func:`describe_sample`
+    loads them (:mod:`~ocular_skill.perception.sightings`), seeded by the sample's key."""
+    loaded = load_sample(sample, cfg.roi)
+    mask = loaded.mask if loaded.mask is not None else foreground_mask(loaded.crop, foreground)  # type: ignore[arg-type]
+    seed = int(hashlib.sha1(sample.key.encode()).hexdigest()[:8], 16)
+    return synthetic_sightings(loaded.crop, mask, cfg, cfg.vote.calibration_sightings, seed)
+
+
+def describe_sightings(dataset: Dataset, indices: Iterable[int], cfg: OcularConfig, *, foreground: str = "grabcut",
+                       cache: Path | None = None) -> dict[int, list[Features2D]]:
+    """:func:`sample_sightings` of the samples at ``indices`` (index -> sightings), cached as the descriptors are;
+    a sample that cannot be loaded gets none."""
+    params = json.dumps([descriptor_params(cfg), cfg.vote.calibration_sightings, SIGHTINGS_VERSION], sort_keys=True)
+    cache_file = None
+    stored: dict[str, list[tuple[Any, ...]]] = {}
+    if cache is not None:
+        digest = hashlib.sha1(f"{CACHE_VERSION}|{dataset.root.resolve()}|{params}|{foreground}".encode()).hexdigest()
+        cache_file = cache / f"{dataset.name}-sightings-{digest[:16]}.pkl"
+        stored = _load(cache_file)
+    out: dict[int, list[Features2D]] = {}
+    new = 0
+    for i in sorted(set(indices)):
+        sample = dataset.samples[i]
+        try:
+            key = _sample_key(sample, params, foreground)
+            if key not in stored:
+                stored[key] = [(f.orb.keypoints, f.orb.descriptors, f.colour)
+                               for f in sample_sightings(sample, cfg, foreground)]
+                new += 1
+        except (OSError, ValueError):
+            continue
+        out[i] = [Features2D(OrbFeatures(kp, desc), colour) for kp, desc, colour in stored[key]]
+    if cache_file is not None and new:
+        _save(cache_file, stored)
+    return out
 
 
 def describe_sample(sample: Sample, cfg: OcularConfig, foreground: str = "grabcut") -> Described:
@@ -109,12 +149,7 @@ def describe_dataset(
     if cache is not None:
         digest = hashlib.sha1(f"{CACHE_VERSION}|{dataset.root.resolve()}|{params}|{foreground}".encode()).hexdigest()
         cache_file = cache / f"{dataset.name}-{digest[:16]}.pkl"
-        if cache_file.is_file():
-            try:
-                with cache_file.open("rb") as f:
-                    stored = pickle.load(f)
-            except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError):
-                stored = {}
+        stored = _load(cache_file)
     out: dict[int, Described] = {}
     skipped: list[Skipped] = []
     new = 0
@@ -140,9 +175,25 @@ def describe_dataset(
             progress(f"described {i + 1} of {len(dataset.samples)} samples of {dataset.name}")
             last = time.monotonic()
     if cache_file is not None and new:
-        cache_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache_file.with_suffix(".tmp")
-        with tmp.open("wb") as f:
-            pickle.dump(stored, f, protocol=pickle.HIGHEST_PROTOCOL)
-        tmp.replace(cache_file)
+        _save(cache_file, stored)
     return out, skipped
+
+
+def _load(cache_file: Path) -> dict[str, Any]:
+    """A cache file's entries ({} when absent or unreadable)."""
+    if not cache_file.is_file():
+        return {}
+    try:
+        with cache_file.open("rb") as f:
+            loaded = pickle.load(f)
+        return loaded if isinstance(loaded, dict) else {}
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError):
+        return {}
+
+
+def _save(cache_file: Path, stored: dict[str, Any]) -> None:
+    cache_file.parent.mkdir(parents=True, exist_ok=True)
+    tmp = cache_file.with_suffix(".tmp")
+    with tmp.open("wb") as f:
+        pickle.dump(stored, f, protocol=pickle.HIGHEST_PROTOCOL)
+    tmp.replace(cache_file)

@@ -16,14 +16,11 @@ fold order), which bounds the cost: one ranking per held-out view and one index 
 
 Impostor views (:func:`impostor_scores`). Folds over the objects instead: fold ``f`` leaves every ``i``-th object
 out (``i % K == f``, ``K = min(vote.calibration_folds, objects)``) and ranks a few of its views against the others.
-Such a view is what a never-learned object looks like to the skill: a real object under the conditions of
-learning, that the index does not hold. Its scores are the open-set side of the calibration, and they exist from
-the first view of the second object on, when there is nothing to hold out yet. They matter because the cues'
-scores are of two kinds: colour is an absolute similarity, but ORB's and 3D's are shares of votes between the
-learned objects, so an unknown object gives its nearest learned object as high a share as the object's own
-views do (with two objects learned, the blue ball never shown before got 3D 1.0 and ORB 0.86 for the striped
-can, colour 0.27). Each fold's ORB index starts from the previous one's (its vocabulary is kept, as the tree
-keeps it until the store outgrows it).
+Such a view is what a never-learned object looks like to the skill; its scores are the open-set side of the
+calibration, and exist from the first view of the second object on, when there is nothing to hold out yet. They
+matter because colour is an absolute similarity, but ORB's and 3D's are shares of votes between the learned
+objects, so an unknown object gives its nearest learned object as high a share as the object's own views do.
+Each fold's ORB index starts from the previous one's (its vocabulary is kept, as the tree keeps it).
 
 From the held-out scores (:func:`calibrate`):
 
@@ -34,23 +31,21 @@ From the held-out scores (:func:`calibrate`):
   (below their object's threshold or ahead of the runner-up by less than ``vote.min_margin``) plus impostor
   views it would accept; then to the impostors' larger mean distance below the level of the object they
   would be taken for; then to the direction of the cues' held-out accuracy (nearest). Every single cue is a
-  corner of the grid, so on the held-out views the fusion is never worse than the best cue alone. This is the
-  principled form of the texture-adaptive weights (FR031): a cue that does not separate the objects at hand
-  (ORB on texture-poor objects, colour on objects of one colour) gets little weight because it ranks held-out
-  views badly, not because of a keypoint count.
+  corner of the grid, so on the held-out views the fusion is never worse than the best cue alone (the
+  principled form of FR031's texture-adaptive weights: a cue that ranks held-out views badly gets little weight).
 - Acceptance thresholds per object, for every cue and for the fusion of every subset of cues
   (:attr:`Calibration.cue_thresholds`, :attr:`Calibration.fused_thresholds`): ``vote.calibration_slack`` times
   the median score a held-out view of that object gets for it. A query must look at least that much like the
   object's own views; what an empty hand or a never-learned object scores for its nearest learned object is
   judged against that object's own level, not against one constant for all. An object without held-out views
   (one view learned) has ``vote.calibration_slack`` times the highest score an impostor view gets for it: the
-  level of the learned object most like it stands in for its own (measured on LM-O, 1 view, vote over 5
-  frames: fused macro F1 0.85 with the global rule, 0.92 with these; learning 6 of the 8, the unseen ones'
-  frames answered unknown 0.93 -> 0.71, known frames rejected 0.20 -> 0.10).
+  level of the learned object most like it stands in for its own (LM-O, 1 view, vote over 5 frames: fused macro
+  F1 0.85 with the global rule, 0.92 with these; the open set's unknown 0.93 -> 0.71, known rejected 0.20 -> 0.10).
 
-With one view of every object there are no weights: the configured ones apply, and the thresholds are computed
-with them. With a single object learned from one view :meth:`Calibration.empty` leaves the global rule.
-The grid is rated with array operations over all held-out views at once (:class:`_Table`).
+Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): for an object learned from one view, where its crop
+is at hand (``ocular bench accuracy``; the tree keeps no crops), re-renderings of it are its held-out views for the
+weights, not for its threshold. Without any, the configured weights apply; with one object learned from one view
+:meth:`Calibration.empty` leaves the global rule. The grid is rated with array operations (:class:`_Table`).
 """
 
 from __future__ import annotations
@@ -85,10 +80,12 @@ class _Ranker(Protocol):
 
 @dataclass(frozen=True)
 class HeldOut:
-    """One held-out learned view: its ``object`` and, per cue, every learned object's score for it."""
+    """One held-out learned view: its ``object`` and, per cue, every learned object's score for it; ``synthetic``: a
+    synthetic sighting (rates the weights, sets no threshold)."""
 
     object: str
     scores: dict[str, dict[str, float]]
+    synthetic: bool = False
 
 
 def cue_key(cues: Iterable[str]) -> str:
@@ -104,7 +101,8 @@ class Calibration:
     ``weights``: cue -> weight (sum 1; empty = use the configured weights). ``cue_thresholds``: cue -> object ->
     least score of that cue for that object. ``fused_thresholds``: :func:`cue_key` of the active cues -> object ->
     least fused score. ``accuracy``: per cue and ``"fused"``, the held-out views ranked right (top-1).
-    ``n_held_out``: held-out views used; ``n_impostors``: views ranked by an index without their object.
+    ``n_held_out``: held-out views used; ``n_impostors``: views ranked by an index without their object;
+    ``n_sightings``: synthetic sightings used as held-out views.
     """
 
     weights: dict[str, float] = field(default_factory=dict)
@@ -113,6 +111,7 @@ class Calibration:
     accuracy: dict[str, float] = field(default_factory=dict)
     n_held_out: int = 0
     n_impostors: int = 0
+    n_sightings: int = 0
 
     @classmethod
     def empty(cls) -> Calibration:
@@ -155,6 +154,7 @@ class Calibration:
             "accuracy": dict(self.accuracy),
             "n_held_out": self.n_held_out,
             "n_impostors": self.n_impostors,
+            "n_sightings": self.n_sightings,
             "cue_thresholds": {c: dict(t) for c, t in self.cue_thresholds.items()},
             "fused_thresholds": {k: dict(t) for k, t in self.fused_thresholds.items()},
         }
@@ -414,6 +414,7 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
         return Calibration.empty()
     cues: list[str] = [c for c in CUES if any(c in h.scores for h in [*held, *impostors])]
     table, imp = _Table.of(held, cues), _Table.of(impostors, cues)
+    real = _Table.of([h for h in held if not h.synthetic], cues)  # a sighting sets no threshold (module doc)
     slack = vc.calibration_slack
     weights: dict[str, float] = {}
     accuracy: dict[str, float] = {}
@@ -437,17 +438,18 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
         accuracy["fused"] = _rating(table, weights)[0]
     # the weights the vote will use: the calibrated ones, else the configured ones (renormalised per subset)
     use = weights or {c: float(getattr(vc, f"weight_{c}")) for c in cues}
-    cue_thresholds = {c: {**_impostor_levels(imp, {c: 1.0}, slack), **_medians(table, {c: 1.0}, slack)}
+    cue_thresholds = {c: {**_impostor_levels(imp, {c: 1.0}, slack), **_medians(real, {c: 1.0}, slack)}
                       for c in cues}
     fused_thresholds: dict[str, dict[str, float]] = {}
     for r in range(1, len(cues) + 1):
         for subset in itertools.combinations(cues, r):
             sub = {c: use[c] for c in subset}
-            per = {**_impostor_levels(imp, sub, slack), **_medians(table, sub, slack)}
+            per = {**_impostor_levels(imp, sub, slack), **_medians(real, sub, slack)}
             if per:
                 fused_thresholds[cue_key(subset)] = dict(sorted(per.items()))
+    n_synthetic = sum(h.synthetic for h in held)
     return Calibration(weights, {c: dict(sorted(t.items())) for c, t in cue_thresholds.items()}, fused_thresholds,
-                       accuracy, len(held), len(impostors))
+                       accuracy, len(held) - n_synthetic, len(impostors), n_synthetic)
 
 
 def calibrates(cfg: OcularConfig) -> bool:
@@ -463,6 +465,7 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
     if not calibrates(cfg):
         return Calibration.empty()
     from ocular_skill.perception.features2d import OrbFeatures
+    from ocular_skill.perception.sightings import sighting_scores
     from ocular_skill.perception.store_index import Features2D, Features3D
 
     off = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0))
@@ -491,5 +494,6 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
         return fresh
 
     held = held_out_scores(models, make_index, cfg, f2d, f3d)
+    held += sighting_scores(models, getattr(index, "sightings", {}), make_index, cfg)  # objects with one view
     impostors = impostor_scores(models, make_index, cfg, f2d, f3d)
     return calibrate(held, cfg.vote, impostors)
