@@ -118,8 +118,9 @@ class RosFrameSource:
         self._lock = threading.Lock()
         self._subs: list[Any] = []
         self.group: Any = None
-        """Callback group of the subscriptions: with a multi-threaded executor frames are taken while the tree
-        ticks (the tree, the control services and the timers stay in the node's default group)."""
+        """Callback group of the subscriptions (the tree, the control services and the timers stay in the node's
+        default group), for a host that spins a multi-threaded executor. The node itself spins rclpy's
+        single-threaded one: under a flood the multi-threaded one starved the tick (see ``ocular_skill.ros.node``)."""
         self.throttle = Throttle(self.ros.warn_period)
         self._reset()
 
