@@ -25,7 +25,7 @@ from ros_support import (  # noqa: E402
     venv_bin,
 )
 
-from ocular_skill.ros.source import SKELETONS_DECODED  # noqa: E402
+from ocular_skill.ros.source import SKELETONS_WAITING  # noqa: E402
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=2)]
@@ -145,10 +145,10 @@ def test_flooded_topics_keep_the_tick_rate_count_drops_and_memory_flat(tmp_path,
     paired, superseded, n = int(tick["frames_paired"]), int(tick["frames_superseded"]), int(tick["ticks"])
     assert paired - superseded <= n + 2, tick  # the tree took the newest frame per tick, none queued
     assert superseded > 0, tick  # frames that came faster than the ticks were skipped for newer ones, counted
-    # skeleton arrays: at most SKELETONS_DECODED decoded per tick (3 more may wait), the rest superseded, counted
+    # skeleton arrays: at most one decoded per tick (a few more may wait), the rest superseded and counted
     skeleton = last["ocular: input skeleton"][1]
-    undecoded = int(skeleton["received"]) - int(skeleton["superseded"])
-    assert undecoded <= SKELETONS_DECODED * (n + 1), (skeleton, tick)
+    not_superseded = int(skeleton["received"]) - int(skeleton["superseded"])
+    assert not_superseded <= n + SKELETONS_WAITING, (skeleton, tick)
     colour_message, colour = last["ocular: input colour"]
     if int(colour["received"]) < 0.9 * int(colour["expected"]):  # what the transport's queue dropped is reported
         assert f"received {colour['received']} of ~{colour['expected']} by their stamps" in colour_message, colour

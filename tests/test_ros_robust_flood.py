@@ -1,6 +1,6 @@
 """The node's intake under a flooded skeleton topic (issue 8, flooding topics), without a ROS graph: skeleton arrays
-arrive serialised and only the newest are decoded when the tree takes a frame, the rest counted as superseded; the
-stamp of each is read from the serialised bytes. The flood itself (a node process) is in test_ros_robust.py."""
+arrive serialised and only the one a frame needs is decoded when the tree takes it, the rest counted as superseded;
+the stamp of each is read from the serialised bytes. The flood itself (a node process) is in test_ros_robust.py."""
 
 from __future__ import annotations
 
@@ -56,12 +56,13 @@ def test_the_header_stamp_is_read_from_serialised_messages(frames):
 
 
 def test_a_flooded_skeleton_topic_decodes_only_the_newest_and_counts_the_rest(frames):
-    """Twelve serialised skeleton arrays before a frame is taken: all received (with their stamps), the newest
-    SKELETONS_DECODED decoded when the tree takes the frame, the older ones superseded; the frame gets the skeleton
-    of its own stamp, not a later or an earlier one."""
+    """Twelve serialised skeleton arrays before a frame is taken: all received (with their stamps), SKELETONS_WAITING
+    kept, of which only the frame's (the newest at or before it) is decoded when the tree takes the frame; the one
+    after the frame waits for a later frame, the older ones are superseded. The frame gets the skeleton of its own
+    stamp, not a later or an earlier one."""
     from ocular_skill.config import OcularConfig
     from ocular_skill.messages import skeletons_from_markers
-    from ocular_skill.ros.source import SKELETONS_DECODED, RosFrameSource
+    from ocular_skill.ros.source import SKELETONS_WAITING, RosFrameSource
 
     source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
     base, step = 1_700_000_000_000_000_000, 3_333_333  # 300 Hz
@@ -73,17 +74,23 @@ def test_a_flooded_skeleton_topic_decodes_only_the_newest_and_counts_the_rest(fr
     source._on_color(frame_at.color)
     source._on_depth(frame_at.depth)
     st = source.stats["skeleton"]
-    assert st.received == 12 and st.superseded == 12 - SKELETONS_DECODED and not st.dropped
+    assert st.received == 12 and st.superseded == 12 - SKELETONS_WAITING and not st.dropped
     assert st.first_stamp == sent[0].stamp_ns * 1e-9 and st.last_stamp == sent[-1].stamp_ns * 1e-9
     assert len(source._sync.skeletons) == 0  # nothing decoded before the tree takes a frame
     frame, skeleton = source.latest()
-    assert frame is not None and skeleton is not None and len(source._sync.skeletons) == SKELETONS_DECODED
+    assert frame is not None and skeleton is not None and len(source._sync.skeletons) == 1
     (want,) = skeletons_from_markers(frame_at.markers).skeletons
     np.testing.assert_allclose(skeleton.joints["head"], want.joints["head"])
     (later,) = skeletons_from_markers(sent[-1].markers).skeletons
     assert not np.allclose(later.joints["head"], want.joints["head"])
     report = source.reports(0.0)["skeleton"]
-    assert report.superseded == 12 - SKELETONS_DECODED and report.received == 12
+    assert report.superseded == 12 - 2 and report.received == 12  # all but the frame's and the one after it
+    assert [w[2] for w in source._raw_markers] == [sent[-1].stamp_ns]  # waits for a later frame
+    later = sent[-1]
+    source._on_color(later.color)
+    source._on_depth(later.depth)
+    assert source.latest()[1] is not None and len(source._sync.skeletons) == 2 and not source._raw_markers
+    assert st.superseded == 12 - 2
 
 
 def test_a_skeleton_array_that_cannot_be_decoded_is_a_counted_drop(frames):

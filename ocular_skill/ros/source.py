@@ -13,10 +13,11 @@ A message with a wrong encoding, size or intrinsics is dropped with a warning na
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
 
-Skeleton arrays are taken serialised (``raw``) and decoded only when the tree takes a frame, the newest
-:data:`SKELETONS_DECODED` of them: decoding one Azure Kinect MarkerArray into Python objects takes about 1.3 ms,
-so a flooded skeleton topic would otherwise starve the tick. The older ones are counted as ``superseded`` in the
-topic's statistics (its stamp, read from the serialised header, still counts as received).
+Skeleton arrays are taken serialised (``raw``) and decoded only when the tree takes a frame: the newest stamped at
+or before that frame (the one it is associated with); later ones wait for a later frame (at most
+:data:`SKELETONS_WAITING`). Decoding one Azure Kinect MarkerArray into Python objects takes about 1.3 ms, so a
+flooded skeleton topic would otherwise starve the tick. The others are counted as ``superseded`` in the topic's
+statistics (each stamp, read from the serialised header, still counts as received).
 
 Of several people on the skeleton topic the node follows one (:class:`~ocular_skill.messages.skeletons.PersonTracker`:
 the nearest when nobody is tracked, then that person while the tracker sees them); when another node publishes on
@@ -60,7 +61,7 @@ SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver
 """The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
 the tree keeps the earlier frame, which turns stale after ``intake.max_age``."""
 
-SKELETONS_DECODED = 3
+SKELETONS_WAITING = 3
 """Serialised skeleton arrays kept for the next frame the tree takes (the newest: the tracker's sample at or before
 the frame and those after it); an older one waiting is superseded, counted and never decoded."""
 
@@ -129,7 +130,7 @@ class RosFrameSource:
         self._latest: SyncedFrame | None = None
         self._latest_stamp_ns = 0
         self._publishers_checked = -math.inf
-        self._raw_markers: deque[tuple[bytes, int]] = deque()
+        self._raw_markers: deque[tuple[bytes, int, int | None]] = deque()  # (data, receipt ns, stamp ns)
         self._fingerprint: tuple[int, int, int, int] | None = None
         self._taken = True
         self.frame_id = ""
@@ -312,22 +313,36 @@ class RosFrameSource:
 
     def _on_raw_markers(self, data: bytes) -> None:
         """A serialised MarkerArray: received now (its stamp read from the bytes), decoded when the tree takes a
-        frame (:meth:`_decode_markers`); the oldest waiting beyond :data:`SKELETONS_DECODED` is superseded."""
+        frame (:meth:`_decode_markers`); the oldest waiting beyond :data:`SKELETONS_WAITING` is superseded."""
         now_ns = self._now_ns()
         stamp = serialized_stamp_ns(data, 4)  # the first marker's header, after the sequence length
         with self._lock:
             self.stats["skeleton"].receive(stamp * 1e-9 if stamp is not None else None, now_ns * 1e-9)
-            self._raw_markers.append((data, now_ns))
-            if len(self._raw_markers) > SKELETONS_DECODED:
+            self._raw_markers.append((data, now_ns, stamp))
+            if len(self._raw_markers) > SKELETONS_WAITING:
                 self._raw_markers.popleft()
                 self.stats["skeleton"].supersede()
 
     def _decode_markers(self) -> None:
-        """Decode the waiting serialised skeleton arrays (outside the lock: the subscriptions go on meanwhile) and
-        add them to the skeleton history in arrival order."""
+        """Decode the newest waiting skeleton array stamped at or before the newest frame (any, before the first
+        frame; an empty array, which has no stamp, counts as at the frame) and add it to the skeleton history;
+        those before it are superseded, those after it wait. With several publishers on the topic every one due is
+        decoded (one tracker's array does not supersede another's). Decoded outside the lock: the subscriptions go
+        on meanwhile."""
         with self._lock:
-            waiting, self._raw_markers = self._raw_markers, deque()
-        for data, now_ns in waiting:
+            limit = self._latest_stamp_ns if self._latest is not None else None
+            due: list[tuple[bytes, int, int | None]] = []
+            later: deque[tuple[bytes, int, int | None]] = deque()
+            for w in self._raw_markers:
+                (due if limit is None or w[2] is None or w[2] <= limit else later).append(w)
+            if not due:
+                return
+            self._raw_markers = later
+            if not self._several_trackers():
+                for _ in due[:-1]:
+                    self.stats["skeleton"].supersede()
+                due = due[-1:]
+        for data, now_ns, _stamp in due:
             try:
                 msg = deserialize_message(data, MarkerArray)
                 with self._lock:
