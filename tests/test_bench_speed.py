@@ -26,6 +26,8 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert rc == 0
     printed = capsys.readouterr().out
     assert "ticks" in printed and "stage" in printed and "objects" in printed
+    glue = next(line for line in printed.splitlines() if line.startswith("overhead, us per tick"))
+    assert all(f"{name} " in glue for name in ("FrameIntake", "Gesture", "Recognise", "Vote"))  # where it goes
     data = json.loads(out.read_text())
     assert set(data) == KEYS
     assert set(data["tick_ms"]) == {"p50", "p95", "max"}

@@ -16,8 +16,12 @@ What is measured (see :class:`ScaleResult`):
 - ticks: p50 / p95 / max of ``root.tick_once()``, overall and per mode (``learn``: a learning cycle captured or
   committed; ``recognise``: the held gesture is recognise; ``idle``: anything else), and ticks over 33.3 ms.
 - stages: the pure functions the behaviours call, each timed where it is called (:data:`STAGES`): p50 / p95 / max
-  over the ticks in which the stage ran. ``index`` is the rebuild of the per-cue indexes after a store change.
-- per behaviour: the time inside each behaviour's ``step()``.
+  over the ticks in which the stage ran. ``intake`` is the source's ``latest()``, the CRC of the frame's pixels
+  that tells a frozen camera (:func:`~ocular_skill.sources.frame_fingerprint`) and the choice of the frame's
+  skeleton (:meth:`~ocular_skill.sources.SkeletonSelector.select`; ``depth_skeleton`` is the depth finder it may
+  call); ``index`` is the rebuild of the per-cue indexes after a store change.
+- per behaviour: the time inside each behaviour's ``step()``, and its glue: that time outside the stage
+  functions it called (what the tree overhead holds besides py_trees' own per-tick work outside ``step()``).
 - predictions per second per cue: new per-frame predictions per cue over the recognise ticks, at the session's
   30 Hz.
 - the floor, per recognise tick, re-run on the tick's own inputs right after it (not inside the timed tick):
@@ -95,6 +99,7 @@ class _Probe:
         self._undo: list[tuple[Any, str, Any, bool]] = []
         self.depth = 0  # nesting of stage calls: only outermost calls count towards the direct work
         self.direct = 0.0
+        self.inner: dict[str, float] = defaultdict(float)  # of a non-stage wrapper (a step): stage time inside it
         self.calls = 0  # wrapped calls this tick
         self.captured: dict[str, Any] = {}
 
@@ -109,6 +114,7 @@ class _Probe:
         def timed(*args: Any, **kwargs: Any) -> Any:
             probe.calls += 1
             probe.depth += stage
+            direct0 = probe.direct
             t0 = probe.now()
             try:
                 result = original(*args, **kwargs)
@@ -117,8 +123,11 @@ class _Probe:
                 probe.depth -= stage
                 probe.tick[name] += dt
                 probe.ran.add(name)
-                if stage and probe.depth == 0:
-                    probe.direct += dt
+                if stage:
+                    if probe.depth == 0:
+                        probe.direct += dt
+                else:
+                    probe.inner[name] += probe.direct - direct0
             if capture is not None:
                 probe.captured[name] = capture(args, result)
             return result
@@ -130,6 +139,7 @@ class _Probe:
         self.tick.clear()
         self.ran.clear()
         self.captured.clear()
+        self.inner.clear()
         self.direct = 0.0
         self.calls = 0
 
@@ -169,18 +179,22 @@ def _instrumented(probe: _Probe, root: Any, context: Any) -> Iterator[None]:
     """Wrap the stage functions (module attributes and class methods the behaviours call) and every behaviour's
     ``step``; undone on exit."""
     from ocular_skill.behaviours import gesture as gesture_mod
+    from ocular_skill.behaviours import intake as intake_mod
     from ocular_skill.behaviours import roi as roi_mod
     from ocular_skill.behaviours.base import OcularBehaviour
     from ocular_skill.perception import pipeline
     from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder
     from ocular_skill.perception.gesture import GestureClassifier
     from ocular_skill.perception.vote import Vote
+    from ocular_skill.sources import SkeletonSelector
 
     def first(args: tuple[Any, ...], result: Any) -> Any:
         return args
 
     try:
         probe.wrap(context.source, "latest", "intake")
+        probe.wrap(intake_mod, "frame_fingerprint", "intake")  # the frozen-camera check hashes the pixels
+        probe.wrap(SkeletonSelector, "select", "intake")  # which skeleton: the tracker's, from depth (nested), none
         probe.wrap(DepthSkeletonFinder, "find", "depth_skeleton")  # runs with skeleton.source depth / auto only
         probe.wrap(GestureClassifier, "update", "gesture")
         probe.wrap(gesture_mod, "hand_for_side", "gesture")
@@ -281,6 +295,7 @@ class ScaleResult:
     floored_ticks: list[float] = field(default_factory=list)
     direct_ms: float = 0.0
     steps_ms: float = 0.0
+    glue_ms: dict[str, float] = field(default_factory=dict)  # behaviour -> time in step() outside the stages
     probe_ms: float = 0.0  # the timing wrappers' own cost inside the ticks (wrapped calls x wrapper_cost_ms)
     tick_ms_total: float = 0.0
     commits_ms: list[float] = field(default_factory=list)
@@ -399,6 +414,11 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                     for name in steps:
                         behaviour_values[mode][name].append(probe.tick.get(f"step:{name}", 0.0))
                     result.steps_ms += sum(v for k, v in probe.tick.items() if k.startswith("step:"))
+                    for name in steps:
+                        key = f"step:{name}"
+                        if key in probe.ran:
+                            glue = probe.tick[key] - probe.inner[key]
+                            result.glue_ms[name] = result.glue_ms.get(name, 0.0) + glue
                     if "commit" in probe.ran:
                         pending_commit.append(probe.tick["commit"])
                     if probe.captured.get("index") and pending_commit:

@@ -59,6 +59,13 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
                  f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')}; "
                  f"of the tick, the timing wrappers' own cost: {_fmt(s['probe_share'], '.3f')})")
+    ticks = len(r.all_ticks)
+    if ticks:
+        per_tick = 1000.0 / ticks  # ms over the run -> us per tick
+        glue = ", ".join(f"{k} {v * per_tick:.0f}" for k, v in sorted(r.glue_ms.items(), key=lambda kv: -kv[1]))
+        lines.append(f"overhead, us per tick (mean over all ticks): outside step() "
+                     f"{(r.tick_ms_total - r.steps_ms) * per_tick:.0f}; timing wrappers {r.probe_ms * per_tick:.0f}; "
+                     f"glue inside step() (outside its stages): {glue}")
     lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
                  f"peak RSS {s['peak_rss_mb']:.0f} MB")
     f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
