@@ -278,3 +278,9 @@ def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     report = acc.run_accuracy(core, OcularConfig(), views=[1], protocol="cross", foreground="centre",
                               cache=tmp_path)
     assert report.results[0]["n_queries"] > 100
+    # one view across sessions (GrabCut foreground): the synthetic sightings' weights make the fusion beat ORB,
+    # its best cue (measured 0.24 vs 0.17; with the configured weights colour's larger scores decided: 0.12)
+    report = acc.run_accuracy(core, OcularConfig(), views=[1], protocol="cross", cache=default_cache())
+    top1 = {r["modality"]: r["top1"] for r in report.results}
+    assert top1["fused"] >= top1["orb"] + 0.03 and top1["orb"] > top1["colour"]
+    assert all(c["weights"]["orb"] > 0.6 for c in report.calibrations[1])
