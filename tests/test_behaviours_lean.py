@@ -129,6 +129,34 @@ def test_ocular_behaviours_use_the_key_client():
         node.blackboard.set("a", 0)  # a read key stays read-only
 
 
+
+def test_ocular_behaviour_reads_and_writes_follow_the_client_routes():
+    class Node(OcularBehaviour):
+        KEYS = {"a": "w", "b": "r"}
+
+        def step(self) -> Status:
+            return Status.SUCCESS
+
+    node = Node(context=OcularContext(namespace="/ns"), remap={"b": "other"})
+    assert node.read("b", "unset") == "unset" and node.read("a") is None
+    Blackboard.set("/ns/other", 3)
+    node.write("a", 4)
+    assert node.read("b") == 3 and node.read("a") == 4 and Blackboard.get("/ns/a") == 4
+    with pytest.raises(AttributeError, match="does not have write access"):
+        node.write("b", 0)  # a read key: py_trees' own error, also once its read route is known
+    # a re-registration (here: a remap) is followed at once, not read from a remembered storage key
+    node.blackboard.unregister_key("a", clear=False)
+    with pytest.raises(AttributeError):
+        node.write("a", 5)
+    node.blackboard.register_key(key="a", access=Access.WRITE, remap_to="/elsewhere/a")
+    node.write("a", 6)
+    assert Blackboard.get("/elsewhere/a") == 6 and node.read("a") == 6 and Blackboard.get("/ns/a") == 4
+    Blackboard.enable_activity_stream(100)  # with the activity stream on, py_trees logs every access
+    node.write("a", 7)
+    assert node.read("a") == 7
+    kinds = [item.activity_type for item in Blackboard.activity_stream.data]
+    assert ActivityType.WRITE.value in kinds and ActivityType.READ.value in kinds
+
 @pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
 def test_lean_composites_stop_their_children_like_py_trees(debug, monkeypatch):
     from ocular_skill.tree.composites import Selector, Sequence
@@ -154,3 +182,4 @@ def test_the_shipped_tree_uses_the_lean_composites():
     kinds = {type(n) for n in create_subtree(namespace="/lean_tree").iterate()}
     assert {composites.Sequence, composites.Selector} <= kinds
     assert py_trees.composites.Sequence not in kinds and py_trees.composites.Selector not in kinds
+

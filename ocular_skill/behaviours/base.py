@@ -35,9 +35,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
+from py_trees.blackboard import Blackboard
 from py_trees.common import Access, Status
 
-from ocular_skill.behaviours.lean import LeanBehaviour  # py_trees' tick and blackboard client, leaner
+from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour  # py_trees' tick and blackboard client, leaner
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event
@@ -178,6 +179,11 @@ class OcularBehaviour(LeanBehaviour):
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
         for logical, access in self.KEYS.items():
             self.blackboard.register_key(key=self.key_names[logical], access=ACCESS[access])
+        # logical key -> blackboard storage key, filled on first use (the client empties them on a re-registration):
+        # read() / write() then touch the storage directly instead of through the client's layers (issue 12)
+        bb = self.blackboard
+        self._reads: dict[str, str] = bb.cache() if isinstance(bb, KeyClient) else {}
+        self._writes: dict[str, str] = bb.cache() if isinstance(bb, KeyClient) else {}
 
     def configure(self) -> None:
         """Check the params against the config and set cheap per-instance state (no I/O: that is setup()).
@@ -227,8 +233,21 @@ class OcularBehaviour(LeanBehaviour):
     # -- blackboard access by logical key name (remaps applied) -------------------------------------
     def read(self, key: str, default: Any = None) -> Any:
         """The value of declared key ``key``, or ``default`` when it was never written."""
+        if Blackboard.activity_stream is None:
+            slot = self._reads.get(key) or self._slot(key, False)
+            if slot is not None:
+                return Blackboard.storage.get(slot, default)
         name = self.key_names[key]
         return self.blackboard.get(name) if self.blackboard.exists(name) else default
+
+    def _slot(self, key: str, write: bool) -> str | None:
+        """The storage key of declared key ``key`` (:meth:`KeyClient.slot`), remembered; None: the client's own
+        path (a key it did not register, no write access, not a :class:`KeyClient`: py_trees' errors)."""
+        bb = self.blackboard
+        slot = bb.slot(self.key_names[key], write) if isinstance(bb, KeyClient) else None
+        if slot is not None:
+            (self._writes if write else self._reads)[key] = slot
+        return slot
 
     def read_as(self, key: str, cls: type[T]) -> T | None:
         """The value of declared key ``key`` if it is a ``cls``, None when it is unset or None.
@@ -252,6 +271,11 @@ class OcularBehaviour(LeanBehaviour):
         return value
 
     def write(self, key: str, value: Any) -> None:
+        if Blackboard.activity_stream is None:
+            slot = self._writes.get(key) or self._slot(key, True)
+            if slot is not None:
+                Blackboard.storage[slot] = value
+                return
         self.blackboard.set(self.key_names[key], value, overwrite=True)
 
     # -- tick -------------------------------------------------------------------------------------

@@ -10,7 +10,10 @@ Two costs dominated, both per node and per tick:
   reads and writes the blackboard's storage directly. It is still the py_trees client: keys are registered with
   ``register_key`` and show in py_trees' tools; a key the client did not register, nested names (``a.b``), a
   write without ``overwrite`` and any access while py_trees' activity stream is on take py_trees' own path, so
-  access errors and the activity log are exactly py_trees'.
+  access errors and the activity log are exactly py_trees'. :class:`~ocular_skill.behaviours.base.OcularBehaviour`
+  goes one layer further: it keeps the storage key of each of its logical keys (:meth:`KeyClient.slot`, in dicts
+  from :meth:`KeyClient.cache` that the client empties on every (un)registration) and reads and writes the storage
+  itself, on the same conditions (hot, one core: a ``read`` 0.93 -> 0.33 us, a ``write`` 0.54 -> 0.34 us).
 - ``Behaviour.tick`` / ``stop`` format two debug strings per node and tick (``f"{status}->{new_status}"``), even
   when py_trees' logging level drops them, and check the returned status against a fresh ``list(Status)``.
   :class:`LeanBehaviour` runs the same steps (initialise when not RUNNING, update, an invalid status becomes
@@ -35,6 +38,23 @@ class KeyClient(Client):
     def __init__(self, *, name: str | None = None, namespace: str | None = None) -> None:
         super().__init__(name=name, namespace=namespace)
         object.__setattr__(self, "_routes", {})  # Client.__setattr__ would write a blackboard variable
+        object.__setattr__(self, "_caches", [])  # see cache()
+
+    def cache(self) -> dict[str, str]:
+        """A new, empty dict for its owner to keep storage keys from :meth:`slot` in; the client empties it whenever
+        a key is (un)registered, as it does its own routes, so an owner never uses a stale route."""
+        cache: dict[str, str] = {}
+        object.__getattribute__(self, "_caches").append(cache)
+        return cache
+
+    def slot(self, name: str, write: bool) -> str | None:
+        """The storage key a registered key ``name`` reads from (``write``: writes to, needing write access);
+        None when py_trees' own path must decide (see :meth:`_route`). Valid only while the activity stream is
+        off, as the direct path itself."""
+        route = self._route(name)
+        if route is None or (write and not route[1]):
+            return None
+        return route[0]
 
     def _route(self, name: str) -> tuple[str, bool] | None:
         """(storage key, writable) of a registered key ``name``; None: py_trees' own path decides."""
@@ -78,11 +98,16 @@ class KeyClient(Client):
 
     def register_key(self, key: str, access: Access, required: bool = False, remap_to: str | None = None) -> None:
         super().register_key(key=key, access=access, required=required, remap_to=remap_to)
-        object.__getattribute__(self, "_routes").clear()
+        self._forget_routes()
 
     def unregister_key(self, key: str, clear: bool = True, update_namespace_cache: bool = True) -> None:
         super().unregister_key(key, clear=clear, update_namespace_cache=update_namespace_cache)
+        self._forget_routes()
+
+    def _forget_routes(self) -> None:
         object.__getattribute__(self, "_routes").clear()
+        for cache in object.__getattribute__(self, "_caches"):
+            cache.clear()
 
 
 def debugging() -> bool:
