@@ -9,6 +9,7 @@ from py_trees.common import Access, Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour
+from ocular_skill.tree.decorators import DECORATORS
 
 
 @pytest.fixture(autouse=True)
@@ -182,4 +183,23 @@ def test_the_shipped_tree_uses_the_lean_composites():
     kinds = {type(n) for n in create_subtree(namespace="/lean_tree").iterate()}
     assert {composites.Sequence, composites.Selector} <= kinds
     assert py_trees.composites.Sequence not in kinds and py_trees.composites.Selector not in kinds
+
+
+@pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
+@pytest.mark.parametrize("name", sorted(DECORATORS))
+def test_lean_decorators_tick_and_stop_like_py_trees(name, debug, monkeypatch):
+    if debug:
+        monkeypatch.setattr(py_trees.logging, "level", py_trees.logging.Level.DEBUG)
+    seen = []
+    for cls in (getattr(py_trees.decorators, name), DECORATORS[name]):
+        child = Probe([Status.RUNNING, Status.SUCCESS, Status.FAILURE, "nonsense", Status.RUNNING])
+        node = cls(name="d", child=child)
+        trace = []
+        for _ in range(5):
+            trace.append(([n.name for n in node.tick()], node.status, child.status, node.feedback_message))
+        node.stop(Status.INVALID)  # pre-empted while the child runs: both stop
+        trace.append((child.calls, node.status, child.status))
+        seen.append(trace)
+    assert seen[0] == seen[1]
+    assert isinstance(DECORATORS[name](name="d", child=Probe([])), getattr(py_trees.decorators, name))
 

@@ -25,6 +25,7 @@ from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.clock import Clock
 from ocular_skill.tree.composites import Selector, Sequence
 from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison
+from ocular_skill.tree.decorators import DECORATORS
 from ocular_skill.tree.nodetype import COMPOSITE, DECORATOR, LEAF, Kind, NodeType, RegistryError, factory_node_type
 from ocular_skill.tree.params import REQUIRED, Param
 from ocular_skill.vocabulary import did_you_mean
@@ -157,7 +158,7 @@ for _name, _doc in (
     ("SuccessIsFailure", "report SUCCESS as FAILURE"),
     ("SuccessIsRunning", "report SUCCESS as RUNNING"),
 ):
-    _plain_decorator(_name, getattr(py_trees.decorators, _name), _doc)
+    _plain_decorator(_name, DECORATORS[_name], _doc)  # py_trees' own, with a lean tick
 
 _KEY = Param(BlackboardKey, REQUIRED, "blackboard key (relative keys live under the skill's namespace)")
 _OP = Param(Operator, "==", "comparison operator: ==, !=, <, <=, >, >=, in, not in")

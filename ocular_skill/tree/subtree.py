@@ -29,7 +29,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import py_trees
 from py_trees.behaviour import Behaviour
 
 from ocular_skill.behaviours.base import OcularContext
@@ -44,6 +43,7 @@ from ocular_skill.behaviours.vote import Vote
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.tree.composites import Selector, Sequence
+from ocular_skill.tree.decorators import FailureIsSuccess
 
 BLACKBOARD_KEYS = {
     "frame": "RGBDFrame of this tick (None when the intake failed)",
@@ -92,7 +92,7 @@ def build_subtree(context: OcularContext) -> Behaviour:
         name="Ocular",
         memory=False,
         children=[
-            py_trees.decorators.FailureIsSuccess(name="Perceive", child=perception),
+            FailureIsSuccess(name="Perceive", child=perception),
             Selector(
                 name="Act", memory=False, children=[LearningCycle(context=context), recognition]
             ),
