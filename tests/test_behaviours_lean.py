@@ -203,3 +203,62 @@ def test_lean_decorators_tick_and_stop_like_py_trees(name, debug, monkeypatch):
     assert seen[0] == seen[1]
     assert isinstance(DECORATORS[name](name="d", child=Probe([])), getattr(py_trees.decorators, name))
 
+
+@pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
+def test_iterator_is_a_fresh_tick_after_each_stop(debug, monkeypatch):
+    from ocular_skill.tree.composites import Sequence
+
+    if debug:
+        monkeypatch.setattr(py_trees.logging, "level", py_trees.logging.Level.DEBUG)
+    leaf = Probe([Status.SUCCESS, Status.SUCCESS])
+    seq = Sequence("seq", memory=False, children=[leaf])
+    first = {node.name: node.iterator for node in (leaf, seq)}
+    assert all(node.iterator is first[node.name] for node in (leaf, seq))  # kept until the next stop, as py_trees'
+    seq.tick_once()  # both stopped with SUCCESS
+    for node in (leaf, seq):
+        fresh = node.iterator
+        assert fresh is not first[node.name] and fresh is node.iterator
+    assert [n.name for n in seq.iterator] == ["probe", "seq"]  # iterating it ticks the node, as py_trees' does
+    assert seq.status == Status.SUCCESS
+
+
+def _scripted_tree(kind: str, seed: int) -> tuple[py_trees.behaviour.Behaviour, list[Probe]]:
+    """A two-level tree of ``kind`` ("py_trees" or "lean") Sequences/Selectors over leaves with random statuses."""
+    import random
+
+    from ocular_skill.tree import composites
+
+    rng = random.Random(seed)
+    seq = py_trees.composites.Sequence if kind == "py_trees" else composites.Sequence
+    leaves: list[Probe] = []
+
+    def leaf() -> Probe:
+        node = Probe([rng.choice([Status.SUCCESS, Status.SUCCESS, Status.FAILURE, Status.RUNNING])
+                      for _ in range(40)])
+        node.name = f"leaf{len(leaves)}"
+        leaves.append(node)
+        return node
+
+    inner = [seq(f"s{i}", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
+             for i in range(3)]
+    root = seq("root", memory=rng.random() < 0.5, children=[inner[0], leaf(), inner[1]])
+    sel = py_trees.composites.Selector("sel", memory=False, children=[root, inner[2]])
+    return sel, leaves
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_lean_sequence_ticks_exactly_as_py_trees(seed):
+    traces = []
+    for kind in ("py_trees", "lean"):
+        top, leaves = _scripted_tree(kind, seed)
+        trace = []
+        for tick in range(30):
+            yielded = [n.name for n in top.tick()]
+            nodes = list(top.iterate())
+            trace.append((yielded, [(n.name, n.status, getattr(n, "current_child", None) and n.current_child.name)
+                                    for n in nodes]))
+            if tick == 20:
+                top.stop(Status.INVALID)  # a pre-emption half way
+        trace.append([leaf.calls for leaf in leaves])
+        traces.append(trace)
+    assert traces[0] == traces[1]

@@ -19,6 +19,9 @@ Two costs dominated, both per node and per tick:
   :class:`LeanBehaviour` runs the same steps (initialise when not RUNNING, update, an invalid status becomes
   INVALID, stop when not RUNNING, set the status, yield) and defers to py_trees' own methods whenever py_trees'
   logging level is DEBUG, so debug output is unchanged.
+- Every ``stop`` (a leaf is stopped twice a tick under a Sequence without memory: by the restarting parent and
+  after its own tick) builds a fresh ``tick()`` generator for the ``iterator`` attribute, which py_trees never
+  reads: :class:`LazyIterator` builds it when it is read.
 """
 
 from __future__ import annotations
@@ -110,12 +113,36 @@ class KeyClient(Client):
             cache.clear()
 
 
+_logging = py_trees.logging  # read as _logging.level < _INFO in the tick: debugging() without the call
+_INFO = py_trees.logging.Level.INFO
+
+
 def debugging() -> bool:
     """Whether py_trees logs at DEBUG (then its own tick and stop run, with their debug strings)."""
-    return bool(py_trees.logging.level < py_trees.logging.Level.INFO)
+    return bool(_logging.level < _INFO)
 
 
-class LeanBehaviour(py_trees.behaviour.Behaviour):
+class LazyIterator:
+    """py_trees' ``iterator`` attribute (a fresh ``tick()`` generator, set at every ``stop()``) made on first read
+    instead: a node stopped twice a tick builds no generator nobody iterates (py_trees never reads it). A stop sets
+    ``_iterator`` to None; reading ``iterator`` then gives ``self.tick()``, as py_trees' would be, kept until the
+    next stop."""
+
+    _iterator: typing.Iterator[py_trees.behaviour.Behaviour] | None = None
+
+    @property
+    def iterator(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+        it = self._iterator
+        if it is None:
+            it = self._iterator = self.tick()  # type: ignore[attr-defined]
+        return it
+
+    @iterator.setter
+    def iterator(self, value: typing.Iterator[py_trees.behaviour.Behaviour] | None) -> None:
+        self._iterator = value
+
+
+class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
     """A py_trees behaviour whose blackboard clients are :class:`KeyClient` s and whose tick formats no debug
     strings unless py_trees logs at DEBUG (module docstring). Building one tunes the process's malloc for the
     tick once (:func:`ocular_skill.allocator.tune`)."""
@@ -133,7 +160,7 @@ class LeanBehaviour(py_trees.behaviour.Behaviour):
         return client
 
     def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
-        if debugging():
+        if _logging.level < _INFO:
             yield from super().tick()
             return
         if self.status != Status.RUNNING:
@@ -148,9 +175,9 @@ class LeanBehaviour(py_trees.behaviour.Behaviour):
         yield self
 
     def stop(self, new_status: Status) -> None:
-        if debugging():
+        if _logging.level < _INFO:
             super().stop(new_status)
             return
         self.terminate(new_status)
         self.status = new_status
-        self.iterator = self.tick()
+        self._iterator = None  # LazyIterator: the next read of iterator gives a fresh tick()
