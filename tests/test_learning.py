@@ -4,6 +4,7 @@ behaviour ticked alone on a hand-written blackboard (gesture, frame, ROI and des
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import py_trees
@@ -354,3 +355,21 @@ def test_not_set_up_fails_with_a_message(tmp_path):
     assert node.status == Status.FAILURE and "setup()" in node.feedback_message
     for client in node.blackboards:
         client.unregister(clear=True)
+
+
+def test_progress_is_the_cores_at_every_tick_and_rebuilt_only_when_it_changed(bench):
+    b = bench(learning=LearningConfig(views=2, view_interval=1.0, timeout=3.0))
+    seen = []
+    for t, held, valid in [(0.0, "recognise", True), (0.5, "recognise", True), (1.0, "learn", True),
+                           (1.5, "learn", True), (2.0, "learn", True), (2.5, "recognise", True),
+                           (3.0, "learn", True), (3.5, "recognise", False), (6.5, "recognise", False),
+                           (7.0, "recognise", True)]:
+        b.tick(t, held=held, valid=valid)
+        progress = b.bb.get("learning")
+        assert progress == b.node.core.progress()  # never stale
+        seen.append(progress)
+    assert [p.state for p in seen] == ["idle", "idle", "capturing", "capturing", "committed", "committed",
+                                       "capturing", "capturing", "aborted", "aborted"]
+    # the same record while nothing changed (idle, waiting for the next view, after the end), a new one on a change
+    same = [x is y for x, y in itertools.pairwise(seen)]
+    assert same == [True, False, True, False, True, False, True, False, True]

@@ -94,6 +94,7 @@ class LearningCycle(OcularBehaviour):
         self._perception: ModuleType | None = None
         self._last_held: str | None = None
         self._used: set[float] = set()  # stamps of the frames this cycle's views came from
+        self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -148,6 +149,7 @@ class LearningCycle(OcularBehaviour):
         if name is None:
             name = store.next_free_name(self.context.config.learning.name_prefix)
         self.core.start(name, now)
+        self._progress = None
         self._used = set()
         data: dict[str, Any] = {"name": name, "views": 0, "total": self.core.total}
         if warning:
@@ -186,6 +188,7 @@ class LearningCycle(OcularBehaviour):
         if frame.stamp in self._used:
             return f"waiting for a new frame: the camera repeats the frame stamped {frame.stamp:.3f}, already a view"
         core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
+        self._progress = None
         self._used.add(frame.stamp)
         n = len(core.views)
         self.context.emit(EventKind.VIEW_CAPTURED, name=core.name, views=n, captured=n, total=core.total,
@@ -201,6 +204,7 @@ class LearningCycle(OcularBehaviour):
         except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
             return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
         core.committed()
+        self._progress = None
         self._publish_progress()
         self.context.emit(EventKind.LEARN_FINISHED, name=core.name, views=len(core.views), total=core.total)
         return self.succeed(f"learned '{core.name}' with {len(core.views)} views")
@@ -209,11 +213,16 @@ class LearningCycle(OcularBehaviour):
         core = self.core
         captured = len(core.views)
         core.abort(reason)
+        self._progress = None
         self._publish_progress()
         self.context.emit(EventKind.LEARN_ABORTED, name=core.name, views=captured, total=core.total, reason=reason)
         return self.fail(f"learning '{core.name}' aborted: {reason}")
 
     def _publish_progress(self) -> None:
-        progress: LearningProgress = self.core.progress()
+        """Write the core's progress; the same (frozen) record while the core did not change: only start, a view,
+        the commit and an abort change it, so an idle or waiting tick builds none."""
+        progress = self._progress
+        if progress is None:
+            progress = self._progress = self.core.progress()
         self.write("learning", progress)
 
