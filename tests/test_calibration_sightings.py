@@ -98,8 +98,9 @@ def test_sighting_scores_rank_the_sightings_of_one_view_objects_against_every_vi
 
 
 def test_sightings_set_the_weights_but_the_thresholds_stay_the_impostors() -> None:
-    """ORB ranks every sighting right and colour none: the weights go to ORB, while each object's threshold is
-    still 0.7 x the highest score an impostor gets for it (a sighting of its own crop is too easy a query)."""
+    """ORB ranks every sighting right and colour none: the weights lean to ORB (the configured 0.6 is among those
+    that rank all right), while each object's threshold is still 0.7 x the highest score an impostor gets for it
+    (a sighting of its own crop is too easy a query)."""
     sightings = [HeldOut("A", {"orb": {"A": 0.5, "B": 0.1}, "colour": {"A": 0.4, "B": 0.9}}, synthetic=True),
                  HeldOut("B", {"orb": {"A": 0.0, "B": 0.4}, "colour": {"A": 0.8, "B": 0.5}}, synthetic=True)]
     impostors = [HeldOut("C", {"orb": {"A": 0.2, "B": 0.1}, "colour": {"A": 0.5, "B": 0.6}})]
@@ -112,7 +113,7 @@ def test_sightings_set_the_weights_but_the_thresholds_stay_the_impostors() -> No
     assert cal.fused_thresholds["orb+colour"] == pytest.approx(
         {"A": 0.7 * (w["orb"] * 0.2 + w["colour"] * 0.5), "B": 0.7 * (w["orb"] * 0.1 + w["colour"] * 0.6)})
     real = calibrate([dataclasses.replace(h, synthetic=False) for h in sightings], vc, impostors)
-    assert real.weights == cal.weights and real.cue_thresholds["orb"] == pytest.approx({"A": 0.35, "B": 0.28})
+    assert real.cue_thresholds["orb"] == pytest.approx({"A": 0.35, "B": 0.28})  # real views: their median
 
 
 def test_store_index_calibrates_from_its_sightings(tmp_path) -> None:
@@ -138,3 +139,19 @@ def test_store_index_calibrates_from_its_sightings(tmp_path) -> None:
     assert index.calibration.calibrated and index.calibration.n_sightings == 9
     assert set(index.calibration.weights) == {"orb", "colour"}
     assert index.calibration.cue_thresholds == plain.calibration.cue_thresholds  # the impostors' levels, both
+
+
+def test_with_sightings_alone_ties_go_to_the_configured_weights() -> None:
+    """Both cues rank every sighting right: nothing tells them apart, and the open set cannot be judged at the
+    sightings' own level, so the weights stay the configured ones (0.6 / 0.4); the same scores as real held-out
+    views let the open-set criterion and the cues' held-out accuracy (equal: 0.5 / 0.5) decide instead."""
+    held = [HeldOut("A", {"orb": {"A": 0.5, "B": 0.1}, "colour": {"A": 0.9, "B": 0.5}}, synthetic=True),
+            HeldOut("B", {"orb": {"A": 0.1, "B": 0.4}, "colour": {"A": 0.5, "B": 0.8}}, synthetic=True)]
+    impostors = [HeldOut("C", {"orb": {"A": 0.3, "B": 0.0}, "colour": {"A": 0.4, "B": 0.4}})]
+    vc = VoteConfig()
+    cal = calibrate(held, vc, impostors)
+    assert cal.weights == {"orb": pytest.approx(0.6), "colour": pytest.approx(0.4)}
+    other = calibrate(held, dataclasses.replace(vc, weight_orb=0.2, weight_colour=0.8), impostors)
+    assert other.weights == {"orb": pytest.approx(0.2), "colour": pytest.approx(0.8)}
+    real = calibrate([dataclasses.replace(h, synthetic=False) for h in held], vc, impostors)
+    assert real.weights != cal.weights

@@ -44,8 +44,10 @@ From the held-out scores (:func:`calibrate`):
 
 Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): for an object learned from one view, where its crop
 is at hand (``ocular bench accuracy``; the tree keeps no crops), re-renderings of it are its held-out views for the
-weights, not for its threshold. Without any, the configured weights apply; with one object learned from one view
-:meth:`Calibration.empty` leaves the global rule. The grid is rated with array operations (:class:`_Table`).
+weights, not for its threshold. With sightings alone, ties go straight to the configured weights' direction (the
+open-set errors would be judged at the sightings' level, too high). Without any, the configured weights apply;
+with one object learned from one view :meth:`Calibration.empty` leaves the global rule. The grid is rated with
+array operations (:class:`_Table`).
 """
 
 from __future__ import annotations
@@ -423,13 +425,14 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
                     for c in cues if any(c in h.scores for h in held)}
         chance = 1.0 / max(2, len({h.object for h in held}))
         reliable = np.array([max(0.0, (accuracy.get(c, 0.0) - chance) / (1.0 - chance)) for c in cues])
-        if not reliable.any():
+        judged = bool(len(real.truth))  # only sightings: no real level to judge the open set by (module doc)
+        if not reliable.any() or not judged:
             reliable = np.array([max(0.0, float(getattr(vc, f"weight_{c}"))) for c in cues])
         direction = reliable / np.linalg.norm(reliable) if reliable.any() else reliable
 
         def key(w: dict[str, float]) -> tuple[float, float, float, float]:
             right, _ = _rating(table, w)
-            errors, separation = _open_set(table, imp, w, vc)
+            errors, separation = _open_set(table, imp, w, vc) if judged else (0.0, 0.0)
             v = np.array([w[c] for c in cues])
             closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
             return (round(right, 9), -round(errors, 9), round(separation, 9), closeness)
@@ -475,18 +478,15 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
         return Features2D(OrbFeatures(np.zeros((len(view.orb), 2), np.float32), view.orb), view.colour, view.stamp)
 
     def f3d(view: Any) -> Any | None:
-        if view.shape_kind != kind or view.shape.size == 0:
-            return None
-        return Features3D(view.shape, view.shape_kind, view.n_points, view.stamp)
+        ok = view.shape_kind == kind and view.shape.size > 0
+        return Features3D(view.shape, view.shape_kind, view.n_points, view.stamp) if ok else None
 
     last: list[Any] = []
 
     def make_index() -> Any:
-        """A fresh recogniser whose ORB index starts from the previous fold's: the inverted file's vocabulary,
-        trained in the first fold, is kept rather than trained again for every fold (the tree keeps it the same
-        way until the store outgrows it), and unchanged objects keep their stacked descriptors. Never from
-        ``index`` itself, so the answer is the same whether or not ``index`` was refreshed (the background
-        worker's is not)."""
+        """A fresh recogniser whose ORB index starts from the previous fold's (its vocabulary is kept, as the tree
+        keeps it; unchanged objects keep their stacked descriptors); never from ``index`` itself, so the answer
+        is the same whether or not ``index`` was refreshed (the background worker's is not)."""
         fresh = type(index)(off)
         if last and hasattr(last[0], "orb_index"):
             fresh.orb_index = last[0].orb_index

@@ -19,7 +19,8 @@ Held out in the calibration (``vote.calibration_sightings`` per one-view object,
 the weights where nothing else can. ``ocular bench accuracy``, 1 learned view, 8 sightings per view: on CORe50
 across sessions the sightings are ranked right by ORB 0.74, by colour 0.29 (look-alike colours, relit), weights
 ORB 0.9 (the configured 0.6 trusted colour: its scores are larger), fused top-1 0.12 -> 0.24 (ORB 0.17); on LM-O's
-texture-poor objects ORB 0.91, colour 0.66, weights ORB 0.6 as configured (fused 0.90, colour 0.89, ORB 0.20).
+texture-poor objects ORB 0.91, colour 0.66, weights ORB 0.6 as configured (fused 0.90, colour 0.89, ORB 0.20;
+the weightings that rank the sightings equally well include the configured one, which wins the tie).
 Not modelled: the background (the masks leave it out; the tree's by depth) and the object's other sides.
 """
 
