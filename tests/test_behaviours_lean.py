@@ -262,3 +262,15 @@ def test_lean_sequence_ticks_exactly_as_py_trees(seed):
         trace.append([leaf.calls for leaf in leaves])
         traces.append(trace)
     assert traces[0] == traces[1]
+
+
+def test_deferred_feedback_reads_as_the_formatted_message():
+    node = Probe([Status.SUCCESS])
+    assert node.feedback_message == ""
+    node.defer_feedback("crop {}x{} (x{:.2f})", 128, 96, 1.4567)
+    assert node._feedback == ("crop {}x{} (x{:.2f})", (128, 96, 1.4567))  # nothing formatted until read
+    assert node.feedback_message == "crop 128x96 (x1.46)" and node.feedback_message is node.feedback_message
+    node.defer_feedback("no {braces} to fill")  # without arguments the template is the message, as given
+    assert node.feedback_message == "no {braces} to fill"
+    node.feedback_message = "plain"
+    assert node.feedback_message == "plain"

@@ -303,6 +303,8 @@ class OcularBehaviour(LeanBehaviour):
         self.feedback_message = reason
         return Status.FAILURE
 
-    def succeed(self, message: str = "") -> Status:
-        self.feedback_message = message
+    def succeed(self, message: str = "", *args: Any) -> Status:
+        """Return SUCCESS with ``message`` as the feedback message: ``message.format(*args)`` when ``args`` are
+        given, formatted only when the message is read (:meth:`LeanBehaviour.defer_feedback`)."""
+        self._feedback = (message, args) if args else message  # defer_feedback() without the call
         return Status.SUCCESS

@@ -125,7 +125,7 @@ class Descriptors2D(_Describe):
         roi = self._roi("roi_2d", need_crop=True)
         features = self._perception.describe_2d(roi, self.context.config, roi.stamp)
         self.write("features_2d", features)
-        return self.succeed(f"{len(features.orb)} keypoints")
+        return self.succeed("{} keypoints", len(features.orb))
 
 
 @register("Descriptors3D")
@@ -211,7 +211,7 @@ class Descriptors3D(_Describe):
         features = self._perception.describe_3d(roi, self.context.config, roi.stamp)
         if self.match_next_tick:
             self._pending = features
-            return self.succeed(f"{features.shape.shape[0]} {features.kind} descriptors of {features.n_points} "
-                                "points, handed over next tick")
+            return self.succeed("{} {} descriptors of {} points, handed over next tick", features.shape.shape[0],
+                                features.kind, features.n_points)
         self.write("features_3d", features)
-        return self.succeed(f"{features.shape.shape[0]} {features.kind} descriptors of {features.n_points} points")
+        return self.succeed("{} {} descriptors of {} points", features.shape.shape[0], features.kind, features.n_points)

@@ -47,4 +47,4 @@ class Gesture(OcularBehaviour):
             return self.fail(state.reason)
         if state.mode != "none" and skeleton is not None and state.side is not None:
             self.write("hand", hand_for_side(skeleton, state.side, self.context.config.roi.min_hand_confidence))
-        return self.succeed(f"{state.held}: {state.reason}")
+        return self.succeed("{}: {}", state.held, state.reason)

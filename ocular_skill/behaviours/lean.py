@@ -22,6 +22,9 @@ Two costs dominated, both per node and per tick:
 - Every ``stop`` (a leaf is stopped twice a tick under a Sequence without memory: by the restarting parent and
   after its own tick) builds a fresh ``tick()`` generator for the ``iterator`` attribute, which py_trees never
   reads: :class:`LazyIterator` builds it when it is read.
+- Each behaviour formats a feedback message every tick (floats with ``:.2f``: 0.3-0.6 us hot), which is read only
+  by a display, a log or a test: :meth:`LeanBehaviour.defer_feedback` keeps the template and its arguments and
+  ``feedback_message`` formats them on its first read, to the same string.
 """
 
 from __future__ import annotations
@@ -149,7 +152,25 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str) -> None:
         tune()
+        self._feedback: str | tuple[str, tuple[typing.Any, ...]] = ""
         super().__init__(name)
+
+    @property
+    def feedback_message(self) -> str:
+        """py_trees' feedback message; one given to :meth:`defer_feedback` is formatted on the first read."""
+        message = self._feedback
+        if not isinstance(message, str):
+            message = self._feedback = message[0].format(*message[1])
+        return message
+
+    @feedback_message.setter
+    def feedback_message(self, value: str) -> None:
+        self._feedback = value
+
+    def defer_feedback(self, template: str, *args: typing.Any) -> None:
+        """Set the feedback message to ``template.format(*args)``, formatted when (if ever) it is read; ``args``
+        must be values that do not change in the meantime (numbers, strings)."""
+        self._feedback = (template, args) if args else template
 
     def attach_blackboard_client(self, name: str | None = None, namespace: str | None = None) -> Client:
         if name is None:

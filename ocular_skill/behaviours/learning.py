@@ -116,7 +116,7 @@ class LearningCycle(OcularBehaviour):
         if core.complete:
             return self._commit()
         self._publish_progress()
-        self.feedback_message = f"'{core.name}': {len(core.views)}/{core.total} views; {why}"
+        self.defer_feedback("'{}': {}/{} views; {}", core.name, len(core.views), core.total, why)
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:

@@ -84,7 +84,7 @@ class PublishResult(OcularBehaviour):
               and decision.label != self._last_label):
             trigger = "early"
         else:
-            return self.succeed(f"next answer in {self._next - now:.2f} s")
+            return self.succeed("next answer in {:.2f} s", self._next - now)
         if self.context.publish is not None:
             try:
                 self.context.publish(decision)
@@ -94,4 +94,4 @@ class PublishResult(OcularBehaviour):
         self.write("result", result)
         self.context.emit(EventKind.ANSWER, name=decision.label, confidence=float(decision.confidence), trigger=trigger)
         self._last_label, self._next = decision.label, now + cfg.publish_period
-        return self.succeed(f"published {decision.label} ({decision.confidence:.2f}, {trigger})")
+        return self.succeed("published {} ({:.2f}, {})", decision.label, decision.confidence, trigger)

@@ -38,7 +38,7 @@ class Roi3D(OcularBehaviour):
         if not roi.valid:
             return self.fail(roi.reason)
         self.write("roi_3d", roi)
-        return self.succeed(f"{roi.n_points_raw} points -> {roi.n_points}")
+        return self.succeed("{} points -> {}", roi.n_points_raw, roi.n_points)
 
 
 @register("Roi2D")
@@ -69,4 +69,5 @@ class Roi2D(OcularBehaviour):
             return self.fail(f"3D ROI is from the frame at {roi.stamp:.3f} s, not this one ({frame.stamp:.3f} s)")
         out = roi_2d(frame, roi, self.context.config.roi)
         self.write("roi_2d", out)
-        return self.succeed(f"crop {out.crop.shape[1]}x{out.crop.shape[0]} (x{out.scale:.2f})")
+        height, width = out.crop.shape[:2]
+        return self.succeed("crop {}x{} (x{:.2f})", width, height, out.scale)

@@ -77,4 +77,4 @@ class Vote(OcularBehaviour):
         calibration = self.read_as("calibration", Calibration)
         decision = vote.decide(texture, calibration)
         self.write("decision", decision)
-        return self.succeed(f"{decision.label} ({decision.confidence:.2f}): {decision.reason}")
+        return self.succeed("{} ({:.2f}): {}", decision.label, decision.confidence, decision.reason)
