@@ -139,7 +139,7 @@ class ObjectModel:
         """Mean ORB keypoints per view (0.0 without views): how textured the object is, for adaptive weights."""
         if not self.views:
             return 0.0
-        return float(np.mean([v.n_keypoints for v in self.views]))
+        return sum(v.n_keypoints for v in self.views) / len(self.views)  # np.mean of a list: 20 us an object
 
 
 def _check_view(view: Any, where: str) -> None:
