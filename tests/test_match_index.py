@@ -4,6 +4,7 @@ the incremental rebuild after a store change."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -67,6 +68,45 @@ def test_a_store_change_reindexes_only_what_changed():
     # the same arrays give the same answer whether indexed incrementally or afresh with that vocabulary
     ref = OrbIndex.build(more, dataclasses.replace(CFG, orb_matcher="bruteforce"))
     assert second.rank(query).label == ref.rank(query).label
+
+
+def _filed_rows(ivf: Any) -> list[list[tuple[int, bytes]]]:
+    """Per leaf, the (owner, descriptor) rows filed under it, in a canonical order."""
+    out = []
+    for start, count in zip(ivf.start, ivf.count, strict=True):
+        rows = range(int(start), int(start + count))
+        out.append(sorted((int(ivf.owner[r]), ivf.desc64[r].tobytes()) for r in rows))
+    return out
+
+
+def test_an_updated_inverted_file_is_the_one_built_afresh():
+    """Adding (amid the others' order), replacing and removing objects files only their rows, and the inverted
+    file then holds and answers exactly what one built from scratch over the same objects does."""
+    views = _objects(10, 150, 5, seed=7)
+    index = OrbIndex.build(views, CFG)
+    extra = _objects(3, 150, 5, seed=8)
+    steps = [
+        dict(views, obj04b=extra["obj00"]),  # sorts between obj04 and obj05: later owners shift
+        {**{k: v for k, v in views.items() if k != "obj02"}, "obj04b": extra["obj00"]},  # removed
+        {**{k: v for k, v in views.items() if k != "obj02"}, "obj04b": extra["obj00"], "obj07": extra["obj01"],
+         "aaa": extra["obj02"]},  # replaced, and added first
+    ]
+    rng = np.random.default_rng(9)
+    for step in steps:
+        step = dict(sorted(step.items()))  # the store's order
+        updated = OrbIndex.build(step, CFG, previous=index)
+        assert updated._ivf.vocabulary is index._ivf.vocabulary  # no retraining: the update path
+        afresh = m2._InvertedFile(updated._ivf.vocabulary, [e.train for e in updated._entries],
+                                  [e.leaves for e in updated._entries])
+        assert _filed_rows(updated._ivf) == _filed_rows(afresh)
+        for name in ("obj00", "obj04b", "obj09", "aaa"):
+            if name in step:
+                query = _noisy(step[name][1][:100], rng)
+                got, want = updated._ivf.pairs(query, 3, CFG.orb_probes), afresh.pairs(query, 3, CFG.orb_probes)
+                for a, b in zip(got, want, strict=True):
+                    np.testing.assert_array_equal(a, b)
+                assert updated.rank(query).label == name
+        index = updated
 
 
 def test_vocabulary_is_deterministic_and_files_rows_under_their_nearest_words():

@@ -276,9 +276,23 @@ class OrbIndex:
             entries = [e if e.vocabulary is vocabulary else
                        dataclasses.replace(e, vocabulary=vocabulary, leaves=vocabulary.assign(e.train))
                        for e in entries]
-            leaves = cast(list[np.ndarray], [e.leaves for e in entries])  # each has leaves under this vocabulary
-            ivf = _InvertedFile(vocabulary, [e.train for e in entries], leaves)
+            ivf = cls._filed(entries, vocabulary, previous if prev_ivf is not None else None)
         return cls(tuple(names), cfg, counts, backend, tuple(entries), ivf, [None] * len(entries))
+
+    @staticmethod
+    def _filed(entries: Sequence[_ObjectEntry], vocabulary: Vocabulary, previous: OrbIndex | None) -> _InvertedFile:
+        """The inverted file of ``entries`` (each with leaves under ``vocabulary``): ``previous``'s updated with the
+        entries that are not its own when it has the same vocabulary (a commit files one object), else built."""
+        prev_ivf = previous._ivf if previous is not None else None
+        if previous is None or prev_ivf is None or prev_ivf.vocabulary is not vocabulary:
+            leaves = cast(list[np.ndarray], [e.leaves for e in entries])  # each has leaves under this vocabulary
+            return _InvertedFile(vocabulary, [e.train for e in entries], leaves)
+        where = {id(e): i for i, e in enumerate(entries)}
+        remap = np.array([where.get(id(e), -1) for e in previous._entries], np.int64)
+        kept = {id(e) for e in previous._entries}
+        added = [(i, e) for i, e in enumerate(entries) if id(e) not in kept]
+        return _InvertedFile.updated(prev_ivf, remap, [e.train for _, e in added],
+                                     cast(list[np.ndarray], [e.leaves for _, e in added]), [i for i, _ in added])
 
     @property
     def backends(self) -> tuple[str, ...]:
