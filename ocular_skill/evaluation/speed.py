@@ -32,7 +32,10 @@ What is measured (see :class:`ScaleResult`):
   blackboard and the behaviours' own glue cost on top of the work called directly. The timing wrappers are part of
   that tick time too: ``probe_share`` is their own cost (wrapped calls x the CPU time one wrapper with its two timer
   reads adds to a no-op, measured at the start of the run) over the tick time, so ``tree_overhead_ratio -
-  probe_share`` is about what the tree costs without the measurement.
+  probe_share`` is about what the tree costs without the measurement: a little under it, since part of a
+  wrapper's cost falls between its two timer reads and so counts as stage time, while ``tree_overhead_ratio``
+  itself is over it. With ``timer="cpu"`` a timer read is a system call (about 1.1 us here, a wrapped call about
+  3 us, about 27 wrapped calls a recognise tick); ``timer="wall"`` reads cost about 0.1 us.
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).

@@ -56,9 +56,12 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     lines.append(f"predictions per second while recognising: {pps}")
     floor = ", ".join(f"{k} {v:.2f}" for k, v in s["floor_ms"].items())
     lines.append(f"floor (median ms): {floor}; recognise ticks / floor = {_fmt(s['tick_to_floor_ratio'], '.2f')}")
-    lines.append(f"tree overhead (tick outside the stage functions): {_fmt(s['tree_overhead_ratio'], '.3f')} "
+    overhead, probe = s["tree_overhead_ratio"], s["probe_share"]
+    net = overhead - probe if overhead is not None and probe is not None else None
+    lines.append(f"tree overhead (tick outside the stage functions): {_fmt(overhead, '.3f')} "
                  f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')}; "
-                 f"of the tick, the timing wrappers' own cost: {_fmt(s['probe_share'], '.3f')})")
+                 f"of the tick, the timing wrappers' own cost: {_fmt(s['probe_share'], '.3f')}, so without them "
+                 f"about {_fmt(net, '.3f')})")
     ticks = len(r.all_ticks)
     if ticks:
         per_tick = 1000.0 / ticks  # ms over the run -> us per tick
