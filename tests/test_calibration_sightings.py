@@ -155,3 +155,21 @@ def test_with_sightings_alone_ties_go_to_the_configured_weights() -> None:
     assert other.weights == {"orb": pytest.approx(0.2), "colour": pytest.approx(0.8)}
     real = calibrate([dataclasses.replace(h, synthetic=False) for h in held], vc, impostors)
     assert real.weights != cal.weights
+
+
+def test_in_a_mixed_store_the_open_set_is_judged_at_real_levels_only() -> None:
+    """Object A has real held-out views, B only sightings (of its own crop: too easy, their scores no level for a
+    real sighting). An impostor that scores best for B is not judged against B's sightings (B's threshold is the
+    impostors' own), so how B's sightings score under each cue, as long as they rank right, changes nothing:
+    judged at their levels, the first pair would favour ORB and the second colour."""
+
+    def calibrated(orb: float, colour: float) -> object:
+        held = [HeldOut("A", {"orb": {"A": 0.6, "B": 0.2}, "colour": {"A": 0.5, "B": 0.3}}),
+                HeldOut("A", {"orb": {"A": 0.5, "B": 0.1}, "colour": {"A": 0.4, "B": 0.3}})]
+        held += [HeldOut("B", {"orb": {"A": 0.1, "B": orb}, "colour": {"A": 0.2, "B": colour}}, synthetic=True)] * 2
+        impostors = [HeldOut("C", {"orb": {"A": 0.1, "B": 0.4}, "colour": {"A": 0.1, "B": 0.2}})]
+        return calibrate(held, VoteConfig(), impostors)
+
+    first, second = calibrated(0.9, 0.3), calibrated(0.45, 0.9)
+    assert first.weights == second.weights
+    assert first.cue_thresholds == second.cue_thresholds and first.fused_thresholds == second.fused_thresholds

@@ -432,7 +432,7 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
 
         def key(w: dict[str, float]) -> tuple[float, float, float, float]:
             right, _ = _rating(table, w)
-            errors, separation = _open_set(table, imp, w, vc) if judged else (0.0, 0.0)
+            errors, separation = _open_set(real, imp, w, vc) if judged else (0.0, 0.0)  # at real levels only
             v = np.array([w[c] for c in cues])
             closeness = float(v @ direction / np.linalg.norm(v)) if v.any() else 0.0
             return (round(right, 9), -round(errors, 9), round(separation, 9), closeness)
