@@ -74,7 +74,7 @@ vote:  # The decision over the last frames (the thesis' "system output"); weight
   calibration_folds: 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
   calibration_max_views: 10  # held-out views per object at most (bounds the work after each store change)
   calibration_slack: 0.7  # per-object threshold = this x the median score of its held-out views
-  calibration_sightings: 8  # synthetic sightings of a one-view object's crop held out for the weights (bench)
+  calibration_sightings: 8  # sightings of a one-view object's crop stored with it, held out for the weights
   calibration_background: true  # calibrate in a low-priority worker process, not in the tick (tree only)
 
 gesture:  # LEARN (arm stretched to the camera) vs RECOGNISE (hand near the body).

@@ -207,7 +207,7 @@ class VoteConfig:
     calibration_folds: int = 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
     calibration_max_views: int = 10  # held-out views per object at most (bounds the work after each store change)
     calibration_slack: float = 0.7  # per-object threshold = this x the median score of its held-out views
-    calibration_sightings: int = 8  # synthetic sightings of a one-view object's crop held out for the weights (bench)
+    calibration_sightings: int = 8  # sightings of a one-view object's crop stored with it, held out for the weights
     calibration_background: bool = True  # calibrate in a low-priority worker process, not in the tick (tree only)
 
     def __post_init__(self) -> None:

@@ -340,7 +340,9 @@ class ObjectStore:
         with self._lock:
             model = self.get(name)
             _check_view(view, f"object '{model.name}' new view")
-            return self._write(dataclasses.replace(model, views=[*model.views, view], updated=self._now()))
+            # the sightings described the one view the object had: with two, real views are held out instead
+            return self._write(dataclasses.replace(model, views=[*model.views, view], updated=self._now(),
+                                                   sightings=[]))
 
     def delete_view(self, name: str, index: int) -> ObjectModel:
         """Remove view ``index`` (0-based; later views move down) and write; return the updated model.
@@ -355,7 +357,8 @@ class ObjectStore:
                 raise IndexError(f"object '{model.name}' has {n} view(s); view index {index!r} is not valid "
                                  f"(valid: {valid})")
             views = [v for i, v in enumerate(model.views) if i != index]
-            return self._write(dataclasses.replace(model, views=views, updated=self._now()))
+            # sightings are of the view an object learned from one view had; this one may not be it
+            return self._write(dataclasses.replace(model, views=views, updated=self._now(), sightings=[]))
 
     def delete(self, name: str) -> ObjectModel:
         """Delete an object and its file; return the deleted model. ``KeyError`` if there is none."""

@@ -14,6 +14,9 @@ never execute code:
 - per view ``i``: ``orb_i`` (Nx32 uint8), ``colour_i`` (1-D float), ``shape_i`` (MxD float); dtypes are kept,
   except that 3D descriptors are kept in memory and written as :data:`SHAPE_DTYPE` (float16; older files' float32
   ones load as float16 too, see :func:`compact_view`). Any float dtype reads, so older and newer files load alike.
+- optionally, ``"sightings": K`` in ``meta`` and per sighting ``j``: ``sighting_orb_j`` (Nx32 uint8) and
+  ``sighting_colour_j`` (1-D float): the 2D descriptors of synthetic sightings of an object learned from one view
+  (:class:`~ocular_skill.types.Sighting`). A file without them is an object without sightings.
 
 :mod:`ocular_skill.store` (which re-exports these names) writes such files crash-safely and keeps them in memory.
 """
@@ -35,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ocular_skill.types import ViewDescriptors
+from ocular_skill.types import Sighting, ViewDescriptors
 from ocular_skill.vocabulary import ORB_DESCRIPTOR_BYTES, SHAPE_DESCRIPTOR_BINS
 
 FORMAT = "ocular_skill.object"
@@ -129,6 +132,8 @@ class ObjectModel:
     updated: str = ""
     views: list[ViewDescriptors] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
+    sightings: list[Sighting] = field(default_factory=list)
+    """Synthetic sightings of the learned view of an object learned from one view (calibration input only)."""
 
     @property
     def n_views(self) -> int:
@@ -165,6 +170,18 @@ def _check_view(view: Any, where: str) -> None:
     if isinstance(view.stamp, bool) or not isinstance(view.stamp, float | int | np.number) \
             or not math.isfinite(float(view.stamp)):
         raise ValueError(f"{where}: stamp must be a finite number, got {view.stamp!r}")
+
+
+def _check_sighting(sighting: Any, where: str) -> None:
+    """Raise ``ValueError`` (naming ``where``) unless ``sighting`` is a well-formed :class:`Sighting`."""
+    if not isinstance(sighting, Sighting):
+        raise ValueError(f"{where}: expected Sighting, got {type(sighting).__name__}")
+    orb, colour = sighting.orb, sighting.colour
+    if not isinstance(orb, np.ndarray) or orb.dtype != np.uint8 or orb.ndim != 2 or orb.shape[1] != ORB_BYTES:
+        raise ValueError(f"{where}: orb must be an Nx{ORB_BYTES} uint8 array, got {_describe(orb)}")
+    if not isinstance(colour, np.ndarray) or colour.ndim != 1 or not np.issubdtype(colour.dtype, np.floating) \
+            or not np.all(np.isfinite(colour)):
+        raise ValueError(f"{where}: colour must be a 1-D finite float array, got {_describe(colour)}")
 
 
 def compact_view(view: ViewDescriptors) -> ViewDescriptors:
@@ -212,6 +229,12 @@ def encode_model(model: ObjectModel) -> bytes:
         arrays[f"orb_{i}"] = view.orb
         arrays[f"colour_{i}"] = view.colour
         arrays[f"shape_{i}"] = view.shape
+    for j, sighting in enumerate(model.sightings):
+        _check_sighting(sighting, f"object '{name}' sighting {j}")
+        arrays[f"sighting_orb_{j}"] = sighting.orb
+        arrays[f"sighting_colour_{j}"] = sighting.colour
+    if model.sightings:
+        meta["sightings"] = len(model.sightings)
     arrays["meta"] = np.frombuffer(json.dumps(meta, allow_nan=False).encode("utf-8"), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: a key could be allow_pickle
@@ -270,10 +293,14 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
     if expected_file != actual_file:
         raise StoreFormatError(f"stored name {meta['name']!r} belongs in {expected_file!r}, not {actual_file!r}")
     n = len(meta["views"])
-    wanted = {"format_version", "meta"} | {f"{cue}_{i}" for i in range(n) for cue in ("orb", "colour", "shape")}
+    n_sightings = meta.get("sightings", 0)
+    if isinstance(n_sightings, bool) or not isinstance(n_sightings, int) or n_sightings < 0:
+        raise StoreFormatError(f"metadata field 'sightings' must be an integer >= 0, got {n_sightings!r}")
+    wanted = {"format_version", "meta"} | {f"{cue}_{i}" for i in range(n) for cue in ("orb", "colour", "shape")} \
+        | {f"sighting_{cue}_{j}" for j in range(n_sightings) for cue in ("orb", "colour")}
     missing, extra = sorted(wanted - set(arrays)), sorted(set(arrays) - wanted)
     if missing:
-        raise StoreFormatError(f"missing arrays {', '.join(missing)} for {n} views")
+        raise StoreFormatError(f"missing arrays {', '.join(missing)} for {n} views and {n_sightings} sightings")
     if extra:
         raise StoreFormatError(f"unexpected arrays {', '.join(extra)}")
     views = []
@@ -288,5 +315,13 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
             raise StoreFormatError(str(exc)) from None
         view.stamp = float(view.stamp)
         views.append(compact_view(view))
+    sightings = []
+    for j in range(n_sightings):
+        sighting = Sighting(arrays[f"sighting_orb_{j}"], arrays[f"sighting_colour_{j}"])
+        try:
+            _check_sighting(sighting, f"sighting {j}")
+        except ValueError as exc:
+            raise StoreFormatError(str(exc)) from None
+        sightings.append(sighting)
     return ObjectModel(name=meta["name"], created=meta["created"], updated=meta["updated"], views=views,
-                       params=meta["params"])
+                       params=meta["params"], sightings=sightings)

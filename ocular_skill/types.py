@@ -168,6 +168,16 @@ class ViewDescriptors:
 
 
 @dataclass(frozen=True)
+class Sighting:
+    """The 2D descriptors of one synthetic sighting of an object's learned view (its crop re-rendered as another
+    sighting would show it, :mod:`ocular_skill.perception.sightings`): ``orb`` Nx32 uint8, ``colour`` the 1-D
+    histogram. Kept with an object learned from one view, for the calibration of the cues' weights; never matched."""
+
+    orb: np.ndarray
+    colour: np.ndarray
+
+
+@dataclass(frozen=True)
 class Ranking:
     """One cue's answer for one frame: objects sorted by score (best first) and the decided label.
 

@@ -13,7 +13,7 @@ from ocular_skill.perception.calibration import HeldOut, calibrate
 from ocular_skill.perception.pipeline import StoreIndex
 from ocular_skill.perception.sightings import sighting, sighting_scores, synthetic_sightings
 from ocular_skill.store import ObjectModel, ObjectStore
-from ocular_skill.types import UNKNOWN, Ranking, ViewDescriptors
+from ocular_skill.types import UNKNOWN, Ranking, Sighting, ViewDescriptors
 
 
 def _crop(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -47,7 +47,7 @@ def test_sightings_are_seeded_and_described_with_the_configured_cues() -> None:
     c = synthetic_sightings(crop, mask, cfg, 3, seed=8)
     assert len(a) == 3
     for x, y in zip(a, b, strict=True):
-        assert np.array_equal(x.orb.descriptors, y.orb.descriptors) and np.array_equal(x.colour, y.colour)
+        assert np.array_equal(x.orb, y.orb) and np.array_equal(x.colour, y.colour)
     assert any(not np.array_equal(x.colour, z.colour) for x, z in zip(a, c, strict=True))
     assert all(len(f.orb) > 0 and f.colour.shape == (128,) and abs(float(f.colour.sum()) - 1) < 1e-4 for f in a)
     assert synthetic_sightings(crop, mask, cfg, 0) == []
@@ -83,18 +83,24 @@ class _Recorder:
 
 
 def test_sighting_scores_rank_the_sightings_of_one_view_objects_against_every_view() -> None:
-    models = [("a", ObjectModel("a", views=[_view(1)])), ("b", ObjectModel("b", views=[_view(9), _view(10)])),
-              ("c", ObjectModel("c", views=[_view(20)]))]
+    def seen(name: str, n: int) -> list:
+        return [Sighting(np.zeros((0, 32), np.uint8), np.zeros(128, np.float32)) for _ in range(n)]
+
+    models = [("a", ObjectModel("a", views=[_view(1)], sightings=seen("a", 3))),
+              ("b", ObjectModel("b", views=[_view(9), _view(10)], sightings=seen("b", 3))),
+              ("c", ObjectModel("c", views=[_view(20)], sightings=seen("c", 1)))]
+    owner = {id(s): name for name, m in models for s in m.sightings}
     log: list = []
     cfg = OcularConfig()
     capped = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_max_views=2))
-    sightings = {"a": ["a"] * 3, "b": ["b"] * 3, "c": ["c"]}  # the recorder reads a query as its object's name
-    held = sighting_scores(models, sightings, lambda: _Recorder(log), capped)
+    # the recorder reads a query as its object's name
+    held = sighting_scores(models, lambda: _Recorder(log), capped, lambda s: owner[id(s)])
     assert log == [["a", "b", "c"]]  # one recogniser over every learned view, the sightings' sources included
     # b has 2 views (it has real held-out views): its sightings are not used; a's are capped at 2
     assert [(h.object, h.synthetic, h.scores["orb"]["a"]) for h in held] == [
         ("a", True, 1.0), ("a", True, 1.0), ("c", True, 0.0)]
-    assert sighting_scores(models, {}, lambda: _Recorder([]), cfg) == []
+    bare = [(name, dataclasses.replace(m, sightings=[])) for name, m in models]
+    assert sighting_scores(bare, lambda: _Recorder([]), cfg, lambda s: owner[id(s)]) == []
 
 
 def test_sightings_set_the_weights_but_the_thresholds_stay_the_impostors() -> None:
@@ -125,17 +131,18 @@ def test_store_index_calibrates_from_its_sightings(tmp_path) -> None:
     from ocular_skill.perception.features2d import colour_histogram, extract_orb
 
     store = ObjectStore(tmp_path / "store")
+    bare = ObjectStore(tmp_path / "bare")
     for k, (crop, mask) in enumerate(crops):
         orb, colour = extract_orb(crop, mask, cfg.orb), colour_histogram(crop, mask, cfg.colour)
         view = ViewDescriptors(orb=orb.descriptors, colour=colour, shape=np.zeros((0, 33), np.float32),
                                shape_kind="fpfh", n_points=0, stamp=0.0)
-        store.commit(ObjectModel(f"o{k}", views=[view]))
+        bare.commit(ObjectModel(f"o{k}", views=[view]))
+        store.commit(ObjectModel(f"o{k}", views=[view], sightings=synthetic_sightings(crop, mask, cfg, 3, seed=k)))
     plain = StoreIndex(cfg)
-    plain.refresh(store)
+    plain.refresh(bare)
     assert not plain.calibration.calibrated and plain.calibration.n_sightings == 0
     index = StoreIndex(cfg)
-    index.sightings = {f"o{k}": synthetic_sightings(crop, mask, cfg, 3, seed=k) for k, (crop, mask) in enumerate(crops)}
-    index.refresh(store)
+    index.refresh(ObjectStore(tmp_path / "store"))  # read back from the files: the sightings are stored
     assert index.calibration.calibrated and index.calibration.n_sightings == 9
     assert set(index.calibration.weights) == {"orb", "colour"}
     assert index.calibration.cue_thresholds == plain.calibration.cue_thresholds  # the impostors' levels, both

@@ -152,13 +152,22 @@ class Bench:
         self.node = LearningCycle(context=self.context, **params)
         self.node.setup()
         self.bb = py_trees.blackboard.Client(name="bench", namespace=NS)
-        for key in ("gesture", "frame", "roi_3d", "features_2d", "features_3d", "pending_label", "learning"):
+        for key in ("gesture", "frame", "roi_3d", "roi_2d", "features_2d", "features_3d", "pending_label",
+                    "learning"):
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
         self.rng = np.random.default_rng(0)
         self.frame = RGBDFrame(np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.float32), K, 0.0)
 
-    def tick(self, t: float, held: str = "learn", valid: bool = True, fresh_3d: bool = True) -> Status:
+    def tick(self, t: float, held: str = "learn", valid: bool = True, fresh_3d: bool = True,
+             crop: np.ndarray | None = None) -> Status:
+        """One tick on a frame stamped ``t``; ``crop`` (RGB) is ``roi_2d``'s crop of it, all of it the object."""
         self.clock.set(t)
+        if crop is not None:
+            self.bb.set("roi_2d", Roi(points=np.zeros((0, 3), np.float32), colors=np.zeros((0, 3), np.uint8),
+                                      n_points_raw=0, box_min=np.zeros(3), box_max=np.ones(3),
+                                      bbox=(0, 0, crop.shape[1], crop.shape[0]), crop=crop,
+                                      mask=np.full(crop.shape[:2], 255, np.uint8), scale=1.0, valid=True, stamp=t,
+                                      has_crop=True))
         frame = dataclasses.replace(self.frame, stamp=t)
         self.bb.set("gesture", gesture(held))
         self.bb.set("frame", frame)
@@ -373,3 +382,61 @@ def test_progress_is_the_cores_at_every_tick_and_rebuilt_only_when_it_changed(be
     # the same record while nothing changed (idle, waiting for the next view, after the end), a new one on a change
     same = [x is y for x, y in itertools.pairwise(seen)]
     assert same == [True, False, True, False, True, False, True, False, True]
+
+
+def _textured_crop(seed: int = 0) -> np.ndarray:
+    """A 96x96 RGB crop with blobs and edges ORB finds keypoints on."""
+    rng = np.random.default_rng(seed)
+    crop = np.zeros((96, 96, 3), np.uint8)
+    for _ in range(25):
+        x0, y0 = rng.integers(0, 80, 2)
+        crop[y0:y0 + rng.integers(4, 16), x0:x0 + rng.integers(4, 16)] = rng.integers(0, 256, 3)
+    return crop
+
+
+def test_an_object_learned_from_one_view_keeps_sightings_of_its_crop_described_one_a_tick(bench):
+    """One view: the crop of its frame becomes vote.calibration_sightings sightings, one described per tick after
+    the view, stored with the object (seeded by the frame: the same run stores the same ones); the commit follows
+    on the tick after the last. Without calibration, or with a crop too small to re-render, no sightings."""
+    b = bench(learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
+    n = b.context.config.vote.calibration_sightings
+    assert n == 8
+    crop = _textured_crop()
+    statuses = [b.tick(1.0 + k / FPS, crop=crop) for k in range(n + 2)]
+    assert statuses == [Status.RUNNING] * (n + 1) + [Status.SUCCESS]  # view + its sightings, then the commit
+    assert b.node.feedback_message == "learned 'object_1' with 1 views"
+    model = ObjectStore(b.store.directory).get("object_1")
+    assert model.n_views == 1 and len(model.sightings) == n
+    assert all(s.orb.shape[1] == 32 and s.colour.shape == (128,) for s in model.sightings)
+    assert sum(len(s.orb) for s in model.sightings) > 0
+
+    again = bench(learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
+    for k in range(n + 2):
+        again.tick(1.0 + k / FPS, crop=crop)
+    same = ObjectStore(again.store.directory).get("object_1").sightings
+    assert all(np.array_equal(x.orb, y.orb) and np.array_equal(x.colour, y.colour)
+               for x, y in zip(model.sightings, same, strict=True))
+
+    three = bench()  # three views: real ones are held out instead
+    for t in ticks(1.0, 3.2):
+        three.tick(t, crop=crop)
+    assert ObjectStore(three.store.directory).get("object_1").sightings == []
+
+    small = bench(learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
+    assert small.tick(1.0, crop=np.zeros((1, 1, 3), np.uint8)) == Status.RUNNING
+    assert small.tick(1.0 + 1 / FPS, crop=crop) == Status.SUCCESS  # logged, stored without sightings
+    assert ObjectStore(small.store.directory).get("object_1").sightings == []
+
+
+def test_no_sightings_when_the_store_is_not_calibrated(tmp_path):
+    from ocular_skill.config import VoteConfig
+
+    b = Bench(tmp_path, learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
+    b.context.config = dataclasses.replace(b.context.config, vote=VoteConfig(calibration_folds=0))
+    try:
+        assert b.tick(1.0, crop=_textured_crop()) == Status.SUCCESS  # the view's tick commits it
+        assert ObjectStore(b.store.directory).get("object_1").sightings == []
+    finally:
+        b.bb.unregister(clear=True)
+        for client in b.node.blackboards:
+            client.unregister(clear=False)

@@ -21,13 +21,14 @@ from ocular_skill.store import (
     FORMAT_VERSION,
     ObjectModel,
     ObjectStore,
+    StoreFormatError,
     compact_view,
     encode_model,
     file_name,
     read_model,
     sanitise_name,
 )
-from ocular_skill.types import ViewDescriptors
+from ocular_skill.types import Sighting, ViewDescriptors
 
 PARAMS = {"orb": {"nfeatures": 500, "scale_factor": 1.2}, "roi": {"half_size": (0.1, 0.1, 0.05)}}
 
@@ -100,6 +101,46 @@ def test_file_format_is_plain_npz_with_json_meta(tmp_path, rng):
         meta = json.loads(z["meta"].tobytes().decode("utf-8"))
     assert meta["name"] == "milk" and len(meta["views"]) == 2
     assert set(meta["views"][0]) == {"shape_kind", "n_points", "stamp"}
+
+
+def test_sightings_round_trip_and_change_with_the_views(tmp_path, rng):
+    """An object learned from one view keeps its synthetic sightings (2D descriptors) in its file; a file without
+    them is an object without; a malformed sightings entry is a StoreFormatError naming it; adding or deleting a
+    view drops them (they described the one view the object had)."""
+    seen = [Sighting(rng.integers(0, 256, (12, 32), dtype=np.uint8), rng.random(128).astype(np.float32)),
+            Sighting(np.zeros((0, 32), np.uint8), np.zeros(128, np.float64))]
+    s = ObjectStore(tmp_path)
+    s.commit(ObjectModel("cup", views=[make_view(rng)], sightings=seen))
+    s.commit(ObjectModel("milk", views=[make_view(rng)]))
+    back = ObjectStore(tmp_path)
+    cup = back.get("cup")
+    assert len(cup.sightings) == 2 and back.get("milk").sightings == []
+    for got, want in zip(cup.sightings, seen, strict=True):
+        assert got.orb.dtype == want.orb.dtype and got.colour.dtype == want.colour.dtype
+        np.testing.assert_array_equal(got.orb, want.orb)
+        np.testing.assert_array_equal(got.colour, want.colour)
+    with np.load(tmp_path / "milk.npz", allow_pickle=False) as z:
+        assert not any(k.startswith("sighting") for k in z.files)  # as files written before sightings existed
+
+    with pytest.raises(ValueError, match="sighting 0: orb must be"):
+        s.commit(ObjectModel("bad", views=[make_view(rng)], sightings=[Sighting(np.zeros((3, 31), np.uint8),
+                                                                                 np.zeros(128, np.float32))]))
+    with np.load(tmp_path / "cup.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(arrays["meta"].tobytes().decode("utf-8"))
+    for value, error in ((3, "missing arrays sighting_colour_2, sighting_orb_2"), (-1, "'sightings' must be")):
+        meta["sightings"] = value
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+        bad = tmp_path / "broken" / "cup.npz"
+        bad.parent.mkdir(exist_ok=True)
+        bad.write_bytes(_npz_bytes(**arrays))
+        with pytest.raises(StoreFormatError, match=error):
+            read_model(bad)
+
+    assert s.add_view("cup", make_view(rng)).sightings == []
+    s.commit(ObjectModel("cup", views=[make_view(rng)], sightings=seen))
+    s.commit(ObjectModel("cup", views=[make_view(rng), make_view(rng)], sightings=seen))
+    assert s.delete_view("cup", 0).sightings == []
 
 
 def test_mean_keypoints_and_empty_model():

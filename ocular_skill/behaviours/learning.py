@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
 
@@ -16,7 +17,7 @@ from ocular_skill.perception.learning import LearningCore, LearningProgress
 from ocular_skill.perception.roi import Roi
 from ocular_skill.store import ObjectModel, sanitise_name
 from ocular_skill.tree.registry import register
-from ocular_skill.types import RGBDFrame
+from ocular_skill.types import RGBDFrame, Sighting
 
 
 @register("LearningCycle")
@@ -39,6 +40,12 @@ class LearningCycle(OcularBehaviour):
     ``Descriptors3D`` skipped it, this behaviour computes them for that frame itself. Views are kept in memory
     only; the finished object is written with one ``store.commit``, so nothing half-learned reaches the disk.
 
+    An object learned from one view has no second view the calibration could hold out to weigh the cues, so its
+    crop (``roi_2d`` of the view's frame) is re-rendered as ``config.vote.calibration_sightings`` synthetic
+    sightings (:mod:`ocular_skill.perception.sightings`), one described per tick after the view (a sighting costs
+    about a frame's 2D descriptors: 4-13 ms at 128-300 px crops), and stored with the object; the commit follows
+    on the next tick. None when the store is not calibrated (``pipeline.wants_sightings``).
+
     Once started a cycle runs to completion whatever the gesture does (the person may bring the arm in to turn
     the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when a parent
     pre-empts it (``terminate(INVALID)``), or when the commit fails. A LEARN gesture after it ended starts the
@@ -55,6 +62,7 @@ class LearningCycle(OcularBehaviour):
         * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState`
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame` (its stamp identifies "this frame")
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi`
+        * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with the crop (one-view objects' sightings)
         * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
         * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D` (possibly of an older frame)
         * ``pending_label`` [w]: name for the next object (str or None), read and cleared when a cycle takes it
@@ -76,6 +84,7 @@ class LearningCycle(OcularBehaviour):
         "gesture": "r",
         "frame": "r",
         "roi_3d": "r",
+        "roi_2d": "r",
         "features_2d": "r",
         "features_3d": "r",
         "pending_label": "w",  # read and cleared; plain write access (which reads too), not the exclusive "rw",
@@ -95,6 +104,8 @@ class LearningCycle(OcularBehaviour):
         self._last_held: str | None = None
         self._used: set[float] = set()  # stamps of the frames this cycle's views came from
         self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
+        self._sightings: Iterator[Sighting] | None = None  # describes the sightings of a one-view object's crop
+        self._seen: list[Sighting] = []  # the sightings described so far
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -112,8 +123,16 @@ class LearningCycle(OcularBehaviour):
                 self._publish_progress()
                 return self.fail("idle")
             self._start(now)
+        captured = len(core.views)
         why = self._try_capture(now)
         if core.complete:
+            # the sightings start on the tick after the view's, so no tick describes both
+            if (self._sightings is not None and len(core.views) > captured) or self._describe_sighting():
+                self._publish_progress()
+                self.defer_feedback("'{}': {}/{} views; {}/{} sightings of its crop described", core.name,
+                                    len(core.views), core.total, len(self._seen),
+                                    self._perception.wants_sightings(self.context.config, core.total))  # type: ignore[union-attr]
+                return Status.RUNNING
             return self._commit()
         self._publish_progress()
         self.defer_feedback("'{}': {}/{} views; {}", core.name, len(core.views), core.total, why)
@@ -151,6 +170,7 @@ class LearningCycle(OcularBehaviour):
         self.core.start(name, now)
         self._progress = None
         self._used = set()
+        self._sightings, self._seen = None, []
         data: dict[str, Any] = {"name": name, "views": 0, "total": self.core.total}
         if warning:
             data["warning"] = warning
@@ -190,15 +210,38 @@ class LearningCycle(OcularBehaviour):
         core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
         self._progress = None
         self._used.add(frame.stamp)
+        if core.complete and p.wants_sightings(cfg, core.total):
+            crop = self.read("roi_2d")
+            if isinstance(crop, Roi) and crop.has_crop and crop.stamp == frame.stamp:
+                self._sightings = p.iter_sightings(crop.crop, crop.mask, cfg, seed=int(frame.stamp * 1000) % 2**32)
         n = len(core.views)
         self.context.emit(EventKind.VIEW_CAPTURED, name=core.name, views=n, captured=n, total=core.total,
                           stamp=frame.stamp)
         return f"view {n} captured"
 
+    def _describe_sighting(self) -> bool:
+        """Describe the next sighting of a one-view object's crop, if one is still wanted; False when none is (the
+        commit is due). A crop the sightings cannot use is logged and the object stored without them."""
+        if self._sightings is None:
+            return False
+        wanted = self._perception.wants_sightings(self.context.config, self.core.total)  # type: ignore[union-attr]
+        if len(self._seen) >= wanted:
+            self._sightings = None
+            return False
+        try:
+            self._seen.append(next(self._sightings))
+        except (ValueError, StopIteration) as exc:
+            self.logger.warning(f"{self.name}: no sightings of '{self.core.name}': {exc}")
+            self._sightings, self._seen = None, []
+            return False
+        return True
+
     def _commit(self) -> Status:
         core = self.core
         model = ObjectModel(name=core.name, views=list(core.views),  # type: ignore[arg-type]
-                            params=self._perception.descriptor_params(self.context.config))  # type: ignore[union-attr]
+                            params=self._perception.descriptor_params(self.context.config),  # type: ignore[union-attr]
+                            sightings=list(self._seen))
+        self._sightings, self._seen = None, []
         try:
             ensure_store(self.context).commit(model)
         except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
@@ -213,6 +256,7 @@ class LearningCycle(OcularBehaviour):
         core = self.core
         captured = len(core.views)
         core.abort(reason)
+        self._sightings, self._seen = None, []
         self._progress = None
         self._publish_progress()
         self.context.emit(EventKind.LEARN_ABORTED, name=core.name, views=captured, total=core.total, reason=reason)

@@ -54,10 +54,10 @@ from ocular_skill.evaluation.accuracy_scoring import Answers, results_for
 from ocular_skill.evaluation.accuracy_splits import PROTOCOLS, Split, make_splits
 from ocular_skill.evaluation.datasets.samples import Dataset
 from ocular_skill.perception.calibration import calibrates
-from ocular_skill.perception.pipeline import Features2D, Features3D, StoreIndex, descriptor_params, make_view
+from ocular_skill.perception.pipeline import Features3D, StoreIndex, descriptor_params, make_view
 from ocular_skill.perception.vote import Vote
 from ocular_skill.store import ObjectModel, ObjectStore
-from ocular_skill.types import UNKNOWN, Ranking
+from ocular_skill.types import UNKNOWN, Ranking, Sighting
 from ocular_skill.vocabulary import SHAPE_DESCRIPTOR_BINS
 
 MODALITY_CUES: dict[str, tuple[str, ...]] = {
@@ -77,8 +77,9 @@ def _empty_3d(cfg: OcularConfig) -> Features3D:
 
 
 def learn_store(directory: Path, learn: Mapping[str, Sequence[int]], described: Mapping[int, Described],
-                cfg: OcularConfig) -> ObjectStore:
-    """A real object store in ``directory`` with every object's learned views, committed as the tree commits."""
+                cfg: OcularConfig, sightings: Mapping[int, list[Sighting]] | None = None) -> ObjectStore:
+    """A real object store in ``directory`` with every object's learned views, committed as the tree commits:
+    an object learned from one view with that view's ``sightings`` (sample index -> its synthetic sightings)."""
     store = ObjectStore(directory)
     params = descriptor_params(cfg)
     for name, idx in learn.items():
@@ -86,7 +87,8 @@ def learn_store(directory: Path, learn: Mapping[str, Sequence[int]], described: 
         for k, i in enumerate(idx):
             d = described[i]
             views.append(make_view(d.f2d, d.f3d if d.f3d is not None else _empty_3d(cfg), float(k)))
-        store.commit(ObjectModel(name=name, views=views, params=params))
+        seen = list(sightings.get(idx[0], ())) if sightings and len(idx) == 1 else []
+        store.commit(ObjectModel(name=name, views=views, params=params, sightings=seen))
     return store
 
 
@@ -106,14 +108,12 @@ def run_split(
     modalities: Sequence[str],
     answers: Answers,
     workdir: Path,
-    sightings: Mapping[int, list[Features2D]] | None = None,
+    sightings: Mapping[int, list[Sighting]] | None = None,
 ) -> None:
     """Learn ``split`` into a fresh store, rank and vote every query, and append the answers. ``sightings``: sample
-    index -> synthetic sightings of it, for the calibration of objects learned from that one view."""
-    store = learn_store(workdir / f"store{index_no}", split.learn, described, cfg)
+    index -> synthetic sightings of it, stored with an object learned from that one view (as the tree does)."""
+    store = learn_store(workdir / f"store{index_no}", split.learn, described, cfg, sightings)
     index = StoreIndex(cfg)
-    index.sightings = {name: list(sightings[idx[0]]) for name, idx in split.learn.items()
-                       if len(idx) == 1 and sightings and idx[0] in sightings}
     index.refresh(store)
     calibration = index.calibration
     answers.calibrations.append({"split": split.name, **calibration.summary()})

@@ -24,6 +24,7 @@ from ocular_skill.perception.pipeline import Features2D, Features3D, describe_2d
 from ocular_skill.perception.roi import Roi
 from ocular_skill.perception.sightings import VERSION as SIGHTINGS_VERSION
 from ocular_skill.perception.sightings import synthetic_sightings
+from ocular_skill.types import Sighting
 
 CACHE_VERSION = 1
 
@@ -59,7 +60,7 @@ def _roi(crop: np.ndarray, mask: np.ndarray | None, points: np.ndarray | None, n
                mask=full, scale=1.0, valid=True, has_crop=True)
 
 
-def sample_sightings(sample: Sample, cfg: OcularConfig, foreground: str = "grabcut") -> list[Features2D]:
+def sample_sightings(sample: Sample, cfg: OcularConfig, foreground: str = "grabcut") -> list[Sighting]:
     """``vote.calibration_sightings`` synthetic sightings of ``sample``'s crop and mask as :func:`describe_sample`
     loads them (:mod:`~ocular_skill.perception.sightings`), seeded by the sample's key."""
     loaded = load_sample(sample, cfg.roi)
@@ -69,7 +70,7 @@ def sample_sightings(sample: Sample, cfg: OcularConfig, foreground: str = "grabc
 
 
 def describe_sightings(dataset: Dataset, indices: Iterable[int], cfg: OcularConfig, *, foreground: str = "grabcut",
-                       cache: Path | None = None) -> dict[int, list[Features2D]]:
+                       cache: Path | None = None) -> dict[int, list[Sighting]]:
     """:func:`sample_sightings` of the samples at ``indices`` (index -> sightings), cached as the descriptors are;
     a sample that cannot be loaded gets none."""
     params = json.dumps([descriptor_params(cfg), cfg.vote.calibration_sightings, SIGHTINGS_VERSION], sort_keys=True)
@@ -79,19 +80,18 @@ def describe_sightings(dataset: Dataset, indices: Iterable[int], cfg: OcularConf
         digest = hashlib.sha1(f"{CACHE_VERSION}|{dataset.root.resolve()}|{params}|{foreground}".encode()).hexdigest()
         cache_file = cache / f"{dataset.name}-sightings-{digest[:16]}.pkl"
         stored = _load(cache_file)
-    out: dict[int, list[Features2D]] = {}
+    out: dict[int, list[Sighting]] = {}
     new = 0
     for i in sorted(set(indices)):
         sample = dataset.samples[i]
         try:
             key = _sample_key(sample, params, foreground)
             if key not in stored:
-                stored[key] = [(f.orb.keypoints, f.orb.descriptors, f.colour)
-                               for f in sample_sightings(sample, cfg, foreground)]
+                stored[key] = [(f.orb, f.colour) for f in sample_sightings(sample, cfg, foreground)]
                 new += 1
         except (OSError, ValueError):
             continue
-        out[i] = [Features2D(OrbFeatures(kp, desc), colour) for kp, desc, colour in stored[key]]
+        out[i] = [Sighting(orb, colour) for orb, colour in stored[key]]
     if cache_file is not None and new:
         _save(cache_file, stored)
     return out

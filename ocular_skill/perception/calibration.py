@@ -35,19 +35,18 @@ From the held-out scores (:func:`calibrate`):
   principled form of FR031's texture-adaptive weights: a cue that ranks held-out views badly gets little weight).
 - Acceptance thresholds per object, for every cue and for the fusion of every subset of cues
   (:attr:`Calibration.cue_thresholds`, :attr:`Calibration.fused_thresholds`): ``vote.calibration_slack`` times
-  the median score a held-out view of that object gets for it. A query must look at least that much like the
-  object's own views; what an empty hand or a never-learned object scores for its nearest learned object is
-  judged against that object's own level, not against one constant for all. An object without held-out views
+  the median score a held-out view of that object gets for it: what an empty hand or a never-learned object
+  scores for its nearest learned object is judged against that object's own level. An object without held-out views
   (one view learned) has ``vote.calibration_slack`` times the highest score an impostor view gets for it: the
   level of the learned object most like it stands in for its own (LM-O, 1 view, vote over 5 frames: fused macro
   F1 0.85 with the global rule, 0.92 with these; the open set's unknown 0.93 -> 0.71, known rejected 0.20 -> 0.10).
 
-Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): for an object learned from one view, where its crop
-is at hand (``ocular bench accuracy``; the tree keeps no crops), re-renderings of it are its held-out views for the
-weights, not for its threshold. With sightings alone, ties go straight to the configured weights' direction (the
-open-set errors would be judged at the sightings' level, too high). Without any, the configured weights apply;
-with one object learned from one view :meth:`Calibration.empty` leaves the global rule. The grid is rated with
-array operations (:class:`_Table`).
+Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): an object learned from one view keeps
+re-renderings of its crop (``ObjectModel.sightings``, made by the learning cycle and ``ocular bench accuracy``):
+its held-out views for the weights, never for a threshold nor for the open set, which is judged at real levels
+only (a sighting of the crop itself scores too high); with sightings alone, ties go to the configured weights'
+direction. Without any, the configured weights apply; with one object learned from one view
+:meth:`Calibration.empty` leaves the global rule. The grid is rated with array operations (:class:`_Table`).
 """
 
 from __future__ import annotations
@@ -474,8 +473,9 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
     off = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0))
     kind = cfg.shape.descriptor
 
-    def f2d(view: Any) -> Any:
-        return Features2D(OrbFeatures(np.zeros((len(view.orb), 2), np.float32), view.orb), view.colour, view.stamp)
+    def f2d(view: Any) -> Any:  # a learned view or a sighting (no stamp) as the 2D query a frame would give
+        orb = OrbFeatures(np.zeros((len(view.orb), 2), np.float32), view.orb)
+        return Features2D(orb, view.colour, getattr(view, "stamp", 0.0))
 
     def f3d(view: Any) -> Any | None:
         ok = view.shape_kind == kind and view.shape.size > 0
@@ -494,6 +494,6 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
         return fresh
 
     held = held_out_scores(models, make_index, cfg, f2d, f3d)
-    held += sighting_scores(models, getattr(index, "sightings", {}), make_index, cfg)  # objects with one view
+    held += sighting_scores(models, make_index, cfg, f2d)  # objects with one view: their synthetic sightings
     impostors = impostor_scores(models, make_index, cfg, f2d, f3d)
     return calibrate(held, cfg.vote, impostors)

@@ -12,13 +12,16 @@ import dataclasses
 from typing import Any
 
 from ocular_skill.config import OcularConfig
+from ocular_skill.perception.calibration import calibrates
 from ocular_skill.perception.features2d import colour_histogram, extract_orb
 from ocular_skill.perception.features3d import shape_descriptors
 from ocular_skill.perception.roi import Roi
+from ocular_skill.perception.sightings import iter_sightings
 from ocular_skill.perception.store_index import Features2D, Features3D, StoreIndex
 from ocular_skill.types import ViewDescriptors
 
-__all__ = ["Features2D", "Features3D", "StoreIndex", "describe_2d", "describe_3d", "descriptor_params", "make_view"]
+__all__ = ["Features2D", "Features3D", "StoreIndex", "calibrates", "describe_2d", "describe_3d", "descriptor_params",
+           "iter_sightings", "make_view", "wants_sightings"]
 
 
 def describe_2d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features2D:
@@ -42,3 +45,10 @@ def make_view(f2d: Features2D, f3d: Features3D, stamp: float) -> ViewDescriptors
 def descriptor_params(cfg: OcularConfig) -> dict[str, Any]:
     """The configuration sections that determine descriptors, saved with each object for provenance."""
     return {name: dataclasses.asdict(getattr(cfg, name)) for name in ("roi", "orb", "colour", "shape")}
+
+
+def wants_sightings(cfg: OcularConfig, views: int) -> int:
+    """How many synthetic sightings (:mod:`~ocular_skill.perception.sightings`) of its learned crop an object
+    learned from ``views`` views keeps for the calibration of the weights: ``vote.calibration_sightings`` for one
+    view (nothing real can be held out), else 0; 0 when the store is not calibrated."""
+    return cfg.vote.calibration_sightings if views < 2 and calibrates(cfg) else 0

@@ -26,7 +26,8 @@ Not modelled: the background (the masks leave it out; the tree's by depth) and t
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import itertools
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import cv2
@@ -36,6 +37,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import HeldOut, _spread, _Views
 from ocular_skill.perception.features2d import colour_histogram, extract_orb
 from ocular_skill.perception.store_index import Features2D
+from ocular_skill.types import Sighting
 
 ROTATION = 30.0
 """Degrees of in-plane rotation either way."""
@@ -57,8 +59,8 @@ NOISE = (2.0, 6.0)
 """Range of the sensor noise's standard deviation, grey levels."""
 OCCLUSION = (0.2, 0.4)
 """Range of the occluding rectangle's sides, as shares of the crop's."""
-VERSION = 1
-"""Changes with what a sighting does (the benchmark's cache key)."""
+VERSION = 2
+"""Changes with what a sighting does or holds (the benchmark's cache key; 2: ORB descriptors without keypoints)."""
 
 
 def sighting(crop: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -88,38 +90,46 @@ def sighting(crop: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator
     return img, m
 
 
-def sighting_scores(models: Sequence[tuple[str, Any]], sightings: Mapping[str, Sequence[Features2D]],
-                    make_index: Callable[[], Any], cfg: OcularConfig) -> list[HeldOut]:
-    """The ``sightings`` (object -> 2D queries) of every object of ``models`` with fewer than 2 learned views, at most
-    ``vote.calibration_max_views`` each, ranked in 2D by one recogniser (``make_index()``, calibration off) over
-    every learned view: the held-out views (``synthetic``) of objects that have none; [] when there are none."""
+def sighting_scores(models: Sequence[tuple[str, Any]], make_index: Callable[[], Any], cfg: OcularConfig,
+                    f2d: Callable[[Any], Features2D]) -> list[HeldOut]:
+    """The sightings (``model.sightings``, made 2D queries by ``f2d``) of every object of ``models`` with fewer
+    than 2 learned views, at most ``vote.calibration_max_views`` each, ranked in 2D by one recogniser
+    (``make_index()``, calibration off) over every learned view: the held-out views (``synthetic``) of objects
+    that have none; [] when there are none."""
     cap = cfg.vote.calibration_max_views
-    queries = [(name, f) for name, m in models if len(m.views) < 2
-               for f in _spread(list(sightings.get(name, ())), cap if cap > 0 else 1 << 30)]
+    queries = [(name, s) for name, m in models if len(m.views) < 2
+               for s in _spread(list(getattr(m, "sightings", ())), cap if cap > 0 else 1 << 30)]
     if not queries:
         return []
     index = make_index()
     index.refresh(_Views(dict(models), -201))
     out = []
-    for name, f2d in queries:
-        orb, colour = index.rank_2d(f2d)
+    for name, sighting in queries:
+        orb, colour = index.rank_2d(f2d(sighting))
         out.append(HeldOut(name, {"orb": dict(orb.scores), "colour": dict(colour.scores)}, synthetic=True))
     return out
 
 
 def synthetic_sightings(crop: np.ndarray, mask: np.ndarray | None, cfg: OcularConfig, n: int,
-                        seed: int = 0) -> list[Features2D]:
+                        seed: int = 0) -> list[Sighting]:
     """The 2D descriptors (ORB, colour: the cues' own functions and configuration) of ``n`` sightings of ``crop``
-    seeded by ``seed``."""
+    seeded by ``seed``: the first ``n`` of :func:`iter_sightings`."""
+    return list(itertools.islice(iter_sightings(crop, mask, cfg, seed), n))
+
+
+def iter_sightings(crop: np.ndarray, mask: np.ndarray | None, cfg: OcularConfig, seed: int = 0) -> Iterator[Sighting]:
+    """The 2D descriptors of sightings of ``crop`` (an HxWx3 uint8 RGB crop; ``mask`` HxW, non-zero = object, or
+    None), one per ``next()``: the learning cycle describes one a tick. ``ValueError`` for a malformed crop or
+    mask (at the first ``next()``)."""
     if not isinstance(crop, np.ndarray) or crop.ndim != 3 or crop.shape[2] != 3 or crop.dtype != np.uint8:
         got = f"{crop.dtype} {crop.shape}" if isinstance(crop, np.ndarray) else type(crop).__name__
         raise ValueError(f"synthetic_sightings: crop must be an HxWx3 uint8 RGB array, got {got}")
+    if min(crop.shape[:2]) < 2:
+        raise ValueError(f"synthetic_sightings: crop must be at least 2x2 pixels, got {crop.shape[1]}x{crop.shape[0]}")
     if mask is not None and (not isinstance(mask, np.ndarray) or mask.shape != crop.shape[:2]):
         got = getattr(mask, "shape", type(mask).__name__)
         raise ValueError(f"synthetic_sightings: mask must be HxW = {crop.shape[:2]}, got {got}")
     rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
+    while True:
         img, m = sighting(crop, mask, rng)
-        out.append(Features2D(extract_orb(img, m, cfg.orb), colour_histogram(img, m, cfg.colour)))
-    return out
+        yield Sighting(extract_orb(img, m, cfg.orb).descriptors, colour_histogram(img, m, cfg.colour))

@@ -81,9 +81,6 @@ class StoreIndex:
         self.texture: dict[str, float] = {}
         self.skipped_3d: list[str] = []
         self.calibration = Calibration.empty()  # weights and per-object thresholds from held-out learned views
-        # object -> synthetic sightings of its learned view (perception/sightings.py), for objects learned from one
-        # view, where the learned crop was at hand: calibrated as held-out views (none in the tree: it keeps no crops)
-        self.sightings: dict[str, list[Features2D]] = {}
 
     @property
     def names(self) -> list[str]:
