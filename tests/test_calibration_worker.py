@@ -131,6 +131,28 @@ def test_the_worker_is_sent_only_the_models_that_changed(tmp_path: Path, worker:
     assert index.calibration_error is None and index.calibration == inline.calibration
 
 
+def test_a_channel_forgotten_while_its_request_is_served_leaves_no_mirror(tmp_path: Path,
+                                                                          worker: CalibrationWorker) -> None:
+    """A StoreIndex collected (forget) at any moment of its request's service: the worker keeps no models of it
+    and tells the child to drop its copy with the next request."""
+    rng = np.random.default_rng(8)
+    store = ObjectStore(tmp_path)
+    for i in range(6):
+        _commit(store, rng, f"o{i}", 11 * i, views=6)
+    for delay in (0.0, 0.0005, 0.002, 0.01, 0.05):
+        channel = worker.channel()
+        worker.submit(channel, OcularConfig(), store.items(), store.version)
+        time.sleep(delay)
+        worker.forget(channel)
+        assert worker.settle(channel, WAIT)
+        assert channel not in worker._mirrors, f"forgotten {delay} s after submit, its mirror stayed"
+        assert worker.take(channel) is None
+    index = StoreIndex(OcularConfig(), worker=worker)  # the worker still serves, and the child drops the copies
+    _follow(index, store)
+    assert index.calibration_error is None and index.calibration.calibrated
+    assert worker._forgotten == [] and set(worker._mirrors) == {index._channel}
+
+
 def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: CalibrationWorker) -> None:
     """SIGKILL the worker process: the index says why it has no new calibration, keeps the one it had, and the
     next store change starts a new worker that calibrates again."""

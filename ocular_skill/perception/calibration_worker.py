@@ -76,6 +76,7 @@ class CalibrationWorker:
         self._answers: dict[int, CalibrationAnswer] = {}
         self._mirrors: dict[int, dict[str, Any]] = {}  # channel -> the models the current child holds, by name
         self._forgotten: list[int] = []  # channels whose mirror the child is to drop with the next request
+        self._gone: set[int] = set()  # channels forgotten while their request was with the serving thread
         self.sent_models = 0  # models pickled to a child (the rest of each request were already there)
         self._channels = itertools.count(1)
         self._closed = False
@@ -134,6 +135,8 @@ class CalibrationWorker:
             self._answers.pop(channel, None)
             if self._mirrors.pop(channel, None) is not None:
                 self._forgotten.append(channel)
+            if self._busy == channel:  # its request may create the mirror after this: _serve drops it then
+                self._gone.add(channel)
 
     def close(self) -> None:
         """Stop the child (a calibration in progress is abandoned) and the thread; idempotent."""
@@ -169,7 +172,11 @@ class CalibrationWorker:
             answer = self._ask(request)
             with self._cond:
                 self._busy = None
-                if channel not in self._pending and not self._closed:  # a newer request makes this one stale
+                if channel in self._gone:  # forgotten meanwhile: no answer, and the child drops its mirror
+                    self._gone.discard(channel)
+                    if self._mirrors.pop(channel, None) is not None:
+                        self._forgotten.append(channel)
+                elif channel not in self._pending and not self._closed:  # a newer request makes this one stale
                     self._answers[channel] = answer
                 self._cond.notify_all()
 
