@@ -6,6 +6,7 @@ Loopback only (tests/conftest.py sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
 from __future__ import annotations
 
 import atexit
+import copy
 import os
 import shutil
 import signal
@@ -90,6 +91,21 @@ class FrameMessages:
     depth: Any
     camera_info: Any
     markers: Any
+
+
+def restamp(m: FrameMessages, stamp_ns: int) -> None:
+    """Every header of ``m`` (and its ``stamp_ns``) stamped ``stamp_ns``, in place: for messages published at once."""
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    for msg in (m.color, m.depth, m.camera_info, *m.markers.markers):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    m.stamp_ns = stamp_ns
+
+
+def restamped(m: FrameMessages, stamp_ns: int) -> FrameMessages:
+    """A copy of ``m`` with every header stamped ``stamp_ns`` (``m``, a cached frame, unchanged)."""
+    out = copy.deepcopy(m)
+    restamp(out, stamp_ns)
+    return out
 
 
 def frame_messages(item: Any, stamp_ns: int | None = None) -> FrameMessages:

@@ -22,6 +22,7 @@ from ros_support import (  # noqa: E402
     Camera,
     FrameMessages,
     raw_image,
+    restamped,
     session_frames,
     spin_until,
 )
@@ -318,8 +319,8 @@ def test_epoch_stamped_frame_gets_the_skeleton_stamped_exactly_like_it(frames):
     stamp = 1_700_000_000_033_333_333
     assert round(stamp / 1e9 * 1e9) < stamp  # a stamp the float round trip moves earlier
     earlier, exact = frames(RECOGNISE[0]), frames(RECOGNISE[-1])
-    before = frame_messages_at(earlier, stamp - 20_000_000)
-    now = frame_messages_at(exact, stamp)
+    before = restamped(earlier, stamp - 20_000_000)
+    now = restamped(exact, stamp)
     source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
     source._on_camera_info(before.camera_info)
     source._on_markers(before.markers)
@@ -331,18 +332,6 @@ def test_epoch_stamped_frame_gets_the_skeleton_stamped_exactly_like_it(frames):
     want = skeleton_of(now.markers)
     np.testing.assert_allclose(skeleton.joints["head"], want.joints["head"])
     assert not np.allclose(skeleton_of(before.markers).joints["head"], want.joints["head"])
-
-
-def frame_messages_at(m: FrameMessages, stamp_ns: int) -> FrameMessages:
-    """``m`` restamped (every header) at ``stamp_ns``."""
-    import copy
-
-    out = copy.deepcopy(m)
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    for msg in (out.color, out.depth, out.camera_info, *out.markers.markers):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    out.stamp_ns = stamp_ns
-    return out
 
 
 def skeleton_of(markers: Any) -> Any:

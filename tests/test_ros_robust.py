@@ -20,6 +20,7 @@ from ros_support import (  # noqa: E402
     FrameMessages,
     Process,
     frame_messages,
+    restamp,
     session_frames,
     spin_until,
     venv_bin,
@@ -92,14 +93,6 @@ def small_frames() -> list[FrameMessages]:
 
     session = generate_session(objects=1, views=2, intrinsics=SMALL)
     return [frame_messages(session.frame(i)) for i in range(50, 60)]
-
-
-def restamp(m: FrameMessages, stamp_ns: int) -> None:
-    """Every header of ``m`` stamped ``stamp_ns`` (in place: the messages are published at once)."""
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    for msg in (m.color, m.depth, m.camera_info, *m.markers.markers):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    m.stamp_ns = stamp_ns
 
 
 def start_node(tmp_path: Path, *params: str) -> Process:

@@ -4,7 +4,6 @@ the stamp of each is read from the serialised bytes. The flood itself (a node pr
 
 from __future__ import annotations
 
-import copy
 import struct
 from typing import Any
 
@@ -14,7 +13,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from rclpy.serialization import serialize_message
-from ros_support import FrameMessages, session_frames
+from ros_support import restamped, session_frames
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
@@ -30,18 +29,8 @@ def frames() -> Any:
     return session_frames()
 
 
-def at(m: FrameMessages, stamp_ns: int) -> FrameMessages:
-    """A copy of ``m`` with every header stamped ``stamp_ns``."""
-    out = copy.deepcopy(m)
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    for msg in (out.color, out.depth, out.camera_info, *out.markers.markers):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    out.stamp_ns = stamp_ns
-    return out
-
-
 def test_the_header_stamp_is_read_from_serialised_messages(frames):
-    m = at(frames(RECOGNISE[0]), 1_700_000_000_033_333_333)  # an epoch stamp: exact, not via float seconds
+    m = restamped(frames(RECOGNISE[0]), 1_700_000_000_033_333_333)  # an epoch stamp: exact, not via float seconds
     assert serialized_stamp_ns(serialize_message(m.color)) == header_ns(m.color) == m.stamp_ns
     assert serialized_stamp_ns(serialize_message(m.depth)) == m.stamp_ns
     assert serialized_stamp_ns(serialize_message(m.camera_info)) == m.stamp_ns
@@ -66,7 +55,7 @@ def test_a_flooded_skeleton_topic_decodes_only_the_newest_and_counts_the_rest(fr
 
     source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
     base, step = 1_700_000_000_000_000_000, 3_333_333  # 300 Hz
-    sent = [at(frames(i), base + k * step) for k, i in enumerate(RECOGNISE[:12])]
+    sent = [restamped(frames(i), base + k * step) for k, i in enumerate(RECOGNISE[:12])]
     source._on_camera_info(sent[0].camera_info)
     for m in sent:
         source._on_raw_markers(serialize_message(m.markers))

@@ -5,7 +5,6 @@ bounded; retried twice (the node's timer and the executor run in real time)."""
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,7 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from ros_support import DOMAIN_ID, Camera, FrameMessages, frame_messages, spin_until  # noqa: E402
+from ros_support import DOMAIN_ID, Camera, FrameMessages, frame_messages, restamped, spin_until  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
@@ -48,18 +47,6 @@ class Sessions:
         if key not in self._cache:
             self._cache[key] = frame_messages((self.full if size == "full" else self.half).frame(i))
         return restamped(self._cache[key], stamp_ns)
-
-
-def restamped(m: FrameMessages, stamp_ns: int) -> FrameMessages:
-    """A copy of ``m`` with every header stamped ``stamp_ns``."""
-    out = copy.copy(m)
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    out.color, out.depth, out.camera_info, out.markers = (copy.deepcopy(x) for x in
-                                                          (m.color, m.depth, m.camera_info, m.markers))
-    for msg in (out.color, out.depth, out.camera_info, *out.markers.markers):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    out.stamp_ns = stamp_ns
-    return out
 
 
 @pytest.fixture(scope="module")
