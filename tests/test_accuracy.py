@@ -265,7 +265,8 @@ def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
 def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     """Both shared datasets are read as they are (LM-O: 700 views of 8 objects; CORe50: 79 colour frames of 35
     objects, nothing skipped) and run end to end; LM-O with 5 views: fused 2D ranks at least 0.9 of the queries
-    right (measured 0.95) and is not below colour alone."""
+    right (measured 0.95) and is not below colour alone; CORe50 with one view across sessions: the fusion beats
+    ORB, its best cue, by at least 0.03 top-1, with the weights the sightings give (ORB above the configured 0.6)."""
     lmo_root, core_root = shared_data.path("lmo"), shared_data.path("core50")
     ds = open_dataset(lmo_root)
     assert (ds.kind, len(ds.samples), len(ds.objects), len(ds.skipped)) == ("lmo", 700, 8, 0)
