@@ -17,6 +17,7 @@ from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 from ros_support import (  # noqa: E402
     DOMAIN_ID,
     Camera,
@@ -323,8 +324,8 @@ def test_epoch_stamped_frame_gets_the_skeleton_stamped_exactly_like_it(frames):
     now = restamped(exact, stamp)
     source = RosFrameSource(OcularConfig())  # not attached: the callbacks are called directly
     source._on_camera_info(before.camera_info)
-    source._on_markers(before.markers)
-    source._on_markers(now.markers)
+    source._on_raw_markers(serialize_message(before.markers))  # serialised, as the node's subscription takes them
+    source._on_raw_markers(serialize_message(now.markers))
     source._on_color(now.color)
     source._on_depth(now.depth)
     frame, skeleton = source.latest()

@@ -303,14 +303,6 @@ class RosFrameSource:
     def _now_ns(self) -> int:
         return self.node.get_clock().now().nanoseconds if self.node is not None else 0
 
-    def _on_markers(self, msg: MarkerArray) -> None:
-        """A decoded MarkerArray: received and added to the skeleton history now."""
-        now_ns = self._now_ns()
-        with self._lock:
-            stamp = header_ns(msg.markers[0]) * 1e-9 if msg.markers else None
-            self.stats["skeleton"].receive(stamp, now_ns * 1e-9)
-            self._add_markers(msg, now_ns)
-
     def _on_raw_markers(self, data: bytes) -> None:
         """A serialised MarkerArray: received now (its stamp read from the bytes), decoded when the tree takes a
         frame (:meth:`_decode_markers`); the oldest waiting beyond :data:`SKELETONS_WAITING` is superseded."""
