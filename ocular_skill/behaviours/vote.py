@@ -69,7 +69,8 @@ class Vote(OcularBehaviour):
             if stamp is None:
                 return self.fail(f"prediction_{cue} has no stamp")
             if stamp > last[cue]:
-                vote.add(cue, prediction.label, stamp, dict(prediction.scores))
+                # the ranking's (name, score) pairs as they are: add() reads pairs or a mapping into its own dict
+                vote.add(cue, prediction.label, stamp, prediction.scores)  # type: ignore[arg-type]
                 last[cue] = stamp
         if len(vote) == 0:
             return self.fail("no predictions yet")
