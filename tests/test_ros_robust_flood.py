@@ -98,3 +98,43 @@ def test_a_skeleton_array_that_cannot_be_decoded_is_a_counted_drop(frames):
     source._on_raw_markers(good[:40])
     with strict_mode(True), pytest.raises(Exception):  # noqa: B017  # rclpy's own error type
         source.latest()
+
+
+def head_of(markers: MarkerArray) -> np.ndarray:
+    from ocular_skill.messages import skeletons_from_markers
+
+    (s,) = skeletons_from_markers(markers).skeletons
+    return s.joints["head"]
+
+
+def test_a_frame_paired_while_a_skeleton_decodes_does_not_get_the_older_skeleton(frames, monkeypatch):
+    """A host spinning a multi-threaded executor may pair a newer frame while latest() decodes the skeleton of the
+    frame it took: latest() returns the frame it decoded for, with that frame's skeleton, and the newer frame gets
+    its own on the next call (not the older one while its own waits undecoded)."""
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.ros import source as source_module
+
+    source = source_module.RosFrameSource(OcularConfig())
+    base = 1_700_000_000_000_000_000
+    a, b = restamped(frames(RECOGNISE[0]), base), restamped(frames(RECOGNISE[-1]), base + 33_333_333)
+    assert not np.allclose(head_of(a.markers), head_of(b.markers))
+    source._on_camera_info(a.camera_info)
+    for m in (a, b):
+        source._on_raw_markers(serialize_message(m.markers))
+    source._on_color(a.color)
+    source._on_depth(a.depth)
+    decode = source_module.deserialize_message
+
+    def decode_while_b_is_paired(data: bytes, msg_type: Any) -> Any:
+        monkeypatch.setattr(source_module, "deserialize_message", decode)
+        source._on_color(b.color)  # another executor thread, while the tree's thread decodes
+        source._on_depth(b.depth)
+        return decode(data, msg_type)
+
+    monkeypatch.setattr(source_module, "deserialize_message", decode_while_b_is_paired)
+    for m in (a, b):
+        frame, skeleton = source.latest()
+        assert frame is not None and skeleton is not None
+        assert frame.stamp == pytest.approx(m.stamp_ns * 1e-9, abs=1e-6)
+        np.testing.assert_allclose(skeleton.joints["head"], head_of(m.markers))
+

@@ -128,7 +128,6 @@ class RosFrameSource:
     def _reset(self) -> None:
         self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY)
         self._latest: SyncedFrame | None = None
-        self._latest_stamp_ns = 0
         self._publishers_checked = -math.inf
         self._raw_markers: deque[tuple[bytes, int, int | None]] = deque()  # (data, receipt ns, stamp ns)
         self._fingerprint: tuple[int, int, int, int] | None = None
@@ -214,18 +213,21 @@ class RosFrameSource:
 
     # -- the FrameSource protocol -------------------------------------------------------------------------------
     def latest(self) -> tuple[RGBDFrame | None, Skeleton | None]:
-        self._decode_markers()
+        """The newest frame, taken under the lock, and its skeleton, decoded for that frame's stamp: a frame a
+        host's other executor thread pairs meanwhile waits for the next call (with its own skeleton)."""
         with self._lock:
             synced = self._latest
-            if synced is None:
-                return None, None
-            self._taken = True
+            self._taken = self._taken or synced is not None
+        self._decode_markers(synced.stamp_ns if synced is not None else None)
+        if synced is None:
+            return None, None
+        with self._lock:
             return synced.frame, self._skeleton_for(synced)
 
     def _skeleton_for(self, synced: SyncedFrame) -> Skeleton | None:
         """The frame's skeleton by the chosen source: for markers, re-associated now (a lagging tracker's sample
         for this stamp may have arrived since the frame was paired)."""
-        found = self._sync.skeleton_at(self._latest_stamp_ns)
+        found = self._sync.skeleton_at(synced.stamp_ns)  # exact: epoch ns do not survive float seconds
         return found if found is not None else synced.skeleton
 
     # -- callbacks ------------------------------------------------------------------------------------------------
@@ -273,7 +275,6 @@ class RosFrameSource:
                 if not self._taken:
                     self.superseded += 1
                 self._latest, self._taken = synced, False
-                self._latest_stamp_ns = synced.stamp_ns  # exact: epoch ns do not survive float seconds
                 self.frames += 1
 
     def _on_color(self, msg: Image) -> None:
@@ -315,14 +316,13 @@ class RosFrameSource:
                 self._raw_markers.popleft()
                 self.stats["skeleton"].supersede()
 
-    def _decode_markers(self) -> None:
-        """Decode the newest waiting skeleton array stamped at or before the newest frame (any, before the first
-        frame; an empty array, which has no stamp, counts as at the frame) and add it to the skeleton history;
-        those before it are superseded, those after it wait. With several publishers on the topic every one due is
-        decoded (one tracker's array does not supersede another's). Decoded outside the lock: the subscriptions go
-        on meanwhile."""
+    def _decode_markers(self, limit: int | None) -> None:
+        """Decode the newest waiting skeleton array stamped at or before ``limit`` (the taken frame's stamp; any
+        when None, before the first frame; an empty array, which has no stamp, counts as at the frame) and add it to
+        the skeleton history; those before it are superseded, those after it wait. With several publishers on the
+        topic every one due is decoded (one tracker's array does not supersede another's). Decoded outside the
+        lock: the subscriptions go on meanwhile."""
         with self._lock:
-            limit = self._latest_stamp_ns if self._latest is not None else None
             due: list[tuple[bytes, int, int | None]] = []
             later: deque[tuple[bytes, int, int | None]] = deque()
             for w in self._raw_markers:
