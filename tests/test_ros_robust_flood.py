@@ -138,3 +138,28 @@ def test_a_frame_paired_while_a_skeleton_decodes_does_not_get_the_older_skeleton
         assert frame.stamp == pytest.approx(m.stamp_ns * 1e-9, abs=1e-6)
         np.testing.assert_allclose(skeleton.joints["head"], head_of(m.markers))
 
+
+def test_an_empty_skeleton_array_after_the_frames_own_does_not_supersede_it(frames, monkeypatch):
+    """An empty array (nobody seen; no header, so stamped at receipt) arriving after the person's array stamped at
+    the frame: the frame still gets the person's skeleton, and a frame after the empty array's receipt gets none."""
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.ros.source import RosFrameSource
+
+    source = RosFrameSource(OcularConfig())
+    base = 1_700_000_000_000_000_000
+    a, c = restamped(frames(RECOGNISE[0]), base), restamped(frames(RECOGNISE[-1]), base + 66_666_666)
+    source._on_camera_info(a.camera_info)
+    source._on_raw_markers(serialize_message(a.markers))
+    monkeypatch.setattr(source, "_now_ns", lambda: base + 10_000_000)  # received 10 ms after the frame
+    source._on_raw_markers(serialize_message(MarkerArray()))
+    source._on_color(a.color)
+    source._on_depth(a.depth)
+    frame, skeleton = source.latest()
+    assert frame is not None and skeleton is not None
+    np.testing.assert_allclose(skeleton.joints["head"], head_of(a.markers))
+    st = source.stats["skeleton"]
+    assert st.received == 2 and st.superseded == 0 and not source._raw_markers
+    source._on_color(c.color)
+    source._on_depth(c.depth)
+    frame, skeleton = source.latest()
+    assert frame is not None and frame.stamp == pytest.approx(c.stamp_ns * 1e-9, abs=1e-6) and skeleton is None

@@ -14,10 +14,10 @@ A message with a wrong encoding, size or intrinsics is dropped with a warning na
 ``/diagnostics`` reports with received against expected counts, ages and stalls.
 
 Skeleton arrays are taken serialised (``raw``) and decoded only when the tree takes a frame: the newest stamped at
-or before that frame (the one it is associated with); later ones wait for a later frame (at most
-:data:`SKELETONS_WAITING`). Decoding one Azure Kinect MarkerArray into Python objects takes about 1.3 ms, so a
-flooded skeleton topic would otherwise starve the tick. The others are counted as ``superseded`` in the topic's
-statistics (each stamp, read from the serialised header, still counts as received).
+or before that frame (the one it is associated with) and any empty array (no header) after it; later ones wait for
+a later frame (at most :data:`SKELETONS_WAITING`). Decoding one Azure Kinect MarkerArray into Python objects takes
+about 1.3 ms, so a flooded skeleton topic would otherwise starve the tick. The others are counted as ``superseded``
+in the topic's statistics (each stamp, read from the serialised header, still counts as received).
 
 Of several people on the skeleton topic the node follows one (:class:`~ocular_skill.messages.skeletons.PersonTracker`:
 the nearest when nobody is tracked, then that person while the tracker sees them); when another node publishes on
@@ -318,9 +318,10 @@ class RosFrameSource:
 
     def _decode_markers(self, limit: int | None) -> None:
         """Decode the newest waiting skeleton array stamped at or before ``limit`` (the taken frame's stamp; any
-        when None, before the first frame; an empty array, which has no stamp, counts as at the frame) and add it to
-        the skeleton history; those before it are superseded, those after it wait. With several publishers on the
-        topic every one due is decoded (one tracker's array does not supersede another's). Decoded outside the
+        when None, before the first frame) and the empty arrays after it (an empty array has no header: it counts
+        as at the frame, stamped at receipt, and must not supersede the person's array before it), and add them to
+        the skeleton history; those before are superseded, those after ``limit`` wait. With several publishers on
+        the topic every one due is decoded (one tracker's array does not supersede another's). Decoded outside the
         lock: the subscriptions go on meanwhile."""
         with self._lock:
             due: list[tuple[bytes, int, int | None]] = []
@@ -331,9 +332,10 @@ class RosFrameSource:
                 return
             self._raw_markers = later
             if not self._several_trackers():
-                for _ in due[:-1]:
+                first = max((i for i, w in enumerate(due) if w[2] is not None), default=0)  # the newest stamped
+                for _ in due[:first]:
                     self.stats["skeleton"].supersede()
-                due = due[-1:]
+                due = due[first:]
         for data, now_ns, _stamp in due:
             try:
                 msg = deserialize_message(data, MarkerArray)
