@@ -44,6 +44,20 @@ def test_the_header_stamp_is_read_from_serialised_messages(frames):
     assert serialized_stamp_ns(serialize_message(CameraInfo())) == 0
 
 
+def test_a_sequence_elements_stamp_is_read_from_plain_cdr_only(frames):
+    """rclpy (rmw_fastrtps_cpp, the one RMW here) serialises plain CDR, little-endian. XCDR2 puts a DHEADER (the
+    byte size) before a sequence of structs, so a MarkerArray's first stamp is not 4 bytes into its body there: a
+    CDR2 encapsulation is read at offset 0 only (a Header-first final struct), never misread at 4."""
+    m = frames(RECOGNISE[0])  # a simulated clock's stamp (1.7 s): a misread at 4 would be a valid Time
+    assert serialize_message(m.markers)[:4] == b"\x00\x01\x00\x00"  # CDR_LE, options 0
+    assert serialize_message(m.color)[:4] == b"\x00\x01\x00\x00"
+    sec, nanosec = divmod(m.stamp_ns, 1_000_000_000)
+    xcdr2 = b"\x00\x07\x00\x00" + struct.pack("<IIiI", 200, 1, sec, nanosec)  # DHEADER, length, first stamp
+    assert serialized_stamp_ns(xcdr2, 4) is None  # not the (length, sec) pair read as a stamp
+    assert serialized_stamp_ns(b"\x00\x07\x00\x00" + struct.pack("<iI", sec, nanosec)) == m.stamp_ns
+    assert serialized_stamp_ns(b"\x00\x00\x00\x00" + struct.pack(">IiI", 1, sec, nanosec), 4) == m.stamp_ns
+
+
 def test_a_flooded_skeleton_topic_decodes_only_the_newest_and_counts_the_rest(frames):
     """Twelve serialised skeleton arrays before a frame is taken: all received (with their stamps), SKELETONS_WAITING
     kept, of which only the frame's (the newest at or before it) is decoded when the tree takes the frame; the one

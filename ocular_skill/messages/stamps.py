@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 MAX_SEC = 2**31 - 1
@@ -45,12 +46,15 @@ def serialized_stamp_ns(data: bytes, offset: int = 0) -> int | None:
     """The ``builtin_interfaces/Time`` at byte ``offset`` of a message's CDR body in the serialised ``data`` (as
     rclpy's ``raw=True`` subscriptions and bags hold it), without deserialising the message: ``offset`` 0 is the
     ``header.stamp`` of a message that starts with a Header (Image, CameraInfo), 4 the first element's of a
-    sequence of such (a MarkerArray's first marker). None when ``data`` is too short or not CDR (plain or XCDR2,
-    either byte order)."""
-    import struct
+    sequence of such (a MarkerArray's first marker). None when ``data`` is too short or not CDR.
 
+    Offset 0 reads plain CDR or XCDR2 (final: no DHEADER before a Header-first struct), either byte order. A
+    positive offset reads plain CDR only: XCDR2 puts a DHEADER (the byte size) before a sequence of structs, which
+    moves the element's stamp, and the one RMW here (rmw_fastrtps_cpp) serialises plain CDR only, so no XCDR2 bytes
+    could check a layout; a CDR2 array's stamp is None (received unstamped) rather than a misread one."""
     start = 4 + offset  # the 4-byte encapsulation header; CDR alignment counts from after it
-    if len(data) < start + 8 or data[0] != 0 or data[1] not in (0, 1, 6, 7):  # CDR_BE/LE, CDR2_BE/LE
+    kinds = (0, 1, 6, 7) if offset == 0 else (0, 1)  # CDR_BE/LE, CDR2_BE/LE
+    if len(data) < start + 8 or data[0] != 0 or data[1] not in kinds:
         return None
     sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, start)
     if nanosec >= 1_000_000_000:
