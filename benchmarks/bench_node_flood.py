@@ -55,6 +55,8 @@ def frame_sets() -> list[tuple[Any, Any, Any, Any]]:
 
 
 def restamp(messages: tuple[Any, ...], stamp_ns: int) -> None:
+    """Every header of (colour, depth, CameraInfo, MarkerArray) stamped ``stamp_ns``, in place (tests/ros_support.py
+    has one for FrameMessages; no benchmark imports that module, which claims a test ROS domain when imported)."""
     sec, nanosec = divmod(stamp_ns, 1_000_000_000)
     colour, depth, info, markers = messages
     for msg in (colour, depth, info, *markers.markers):
@@ -118,7 +120,9 @@ def flood(hz: float, seconds: float, work: Path, params: list[str]) -> int:
             node.kill()
             node.wait(10)
         log.close()
-    during = [rep for t, rep in reports if start + 1.0 <= t and rep["ocular: tick"]["state"] == "active"]
+    # the reports of the flood's seconds: not the first (it began mid-second), not those of the unflooded one after
+    during = [rep for t, rep in reports
+              if start + 1.0 <= t <= start + wall + 1.0 and rep["ocular: tick"]["state"] == "active"]
     if not during:
         print("no diagnostics during the flood", file=sys.stderr)
         return 1
@@ -127,7 +131,7 @@ def flood(hz: float, seconds: float, work: Path, params: list[str]) -> int:
         during[-1]["ocular: input skeleton"]
     load = os.getloadavg()
     print(f"flood of {k} frame sets in {wall:.1f} s ({k / wall:.0f} Hz, 320x240); machine load average "
-          f"{load[0]:.1f} (2 cores)")
+          f"{load[0]:.1f} ({os.cpu_count()} cores)")
     print(f"tick rate per report {', '.join(f'{x:.0f}' for x in rates)} Hz of {float(tick['target_hz']):g} (min "
           f"{min(rates):.0f}, median {statistics.median(rates):.0f}); tick mean {float(tick['tick_mean_ms']):.1f} "
           f"ms, p95 {float(tick['tick_p95_ms']):.1f} ms")
