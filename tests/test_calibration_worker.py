@@ -42,6 +42,16 @@ def _follow(index: StoreIndex, store: ObjectStore) -> None:
     index.refresh(store)
 
 
+def _kill(worker: CalibrationWorker) -> None:
+    """SIGKILL the worker's process and wait until the worker sees it gone."""
+    pid = worker.pid
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    deadline = time.monotonic() + WAIT
+    while worker.pid is not None and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 @pytest.fixture()
 def worker() -> Iterator[CalibrationWorker]:
     w = CalibrationWorker()
@@ -111,12 +121,7 @@ def test_the_worker_is_sent_only_the_models_that_changed(tmp_path: Path, worker:
     follow_and_compare(0)
     assert set(index.calibration.cue_thresholds["colour"]) == {"red", "green", "grey"}
 
-    pid = worker.pid
-    assert pid is not None
-    os.kill(pid, signal.SIGKILL)
-    deadline = time.monotonic() + WAIT
-    while worker.pid is not None and time.monotonic() < deadline:
-        time.sleep(0.01)
+    _kill(worker)
     _commit(store, rng, "white", 120)
     before = worker.sent_models
     _follow(index, store)
@@ -165,12 +170,7 @@ def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: Calibrat
     first = index.calibration
     assert first.calibrated
 
-    pid = worker.pid
-    assert pid is not None
-    os.kill(pid, signal.SIGKILL)
-    deadline = time.monotonic() + WAIT
-    while worker.pid is not None and time.monotonic() < deadline:
-        time.sleep(0.01)
+    _kill(worker)
     _commit(store, rng, "green", 30, views=30)
     _follow(index, store)
     if index.calibration_error is not None:  # the request went to the dead worker

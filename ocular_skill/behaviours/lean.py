@@ -125,6 +125,17 @@ def debugging() -> bool:
     return bool(_logging.level < _INFO)
 
 
+def take_status(node: py_trees.behaviour.Behaviour, new_status: typing.Any) -> None:
+    """The end of py_trees' ``Behaviour.tick`` without its debug strings: a status that is not one is logged and
+    becomes INVALID, a finished one stops ``node``, and ``node`` takes it (lean behaviours and decorators)."""
+    if not isinstance(new_status, Status):
+        node.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{new_status}][{node.name}]")
+        new_status = Status.INVALID
+    if new_status != Status.RUNNING:
+        node.stop(new_status)
+    node.status = new_status
+
+
 class LazyIterator:
     """py_trees' ``iterator`` attribute (a fresh ``tick()`` generator, set at every ``stop()``) made on first read
     instead: a node stopped twice a tick builds no generator nobody iterates (py_trees never reads it). A stop sets
@@ -186,13 +197,7 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
             return
         if self.status != Status.RUNNING:
             self.initialise()
-        new_status = self.update()
-        if not isinstance(new_status, Status):
-            self.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{new_status}][{self.name}]")
-            new_status = Status.INVALID
-        if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
+        take_status(self, self.update())
         yield self
 
     def stop(self, new_status: Status) -> None:

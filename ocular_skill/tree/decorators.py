@@ -18,7 +18,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import debugging
+from ocular_skill.behaviours.lean import debugging, take_status
 
 
 class LeanDecorator(py_trees.decorators.Decorator):
@@ -32,13 +32,7 @@ class LeanDecorator(py_trees.decorators.Decorator):
         if self.status != Status.RUNNING:
             self.initialise()
         yield from self.decorated.tick()
-        new_status = self.update()
-        if not isinstance(new_status, Status):
-            self.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{new_status}][{self.name}]")
-            new_status = Status.INVALID
-        if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
+        take_status(self, self.update())
         yield self
 
     def stop(self, new_status: Status) -> None:
