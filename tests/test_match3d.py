@@ -289,8 +289,15 @@ def test_milk_crop_is_recognised_against_the_other_scene_objects(shared_data, de
         r = index.rank(f3.shape_descriptors(crop, shape))
         assert r.scores[0][0] == name, (name, r.scores)
         assert r.best_score > 1.5 * r.scores[1][1], (name, r.scores)
-        # with open-set rejection one crop falls below shape_min_score 0.35: PFH + l2, segment_0 scores 0.32
-        assert r.label == (UNKNOWN if (descriptor, metric, name) == ("pfh", "l2", "segment_0") else name), r.scores
+        # open-set rejection at shape_min_score 0.35: a crop clearly above it is named, one below it is unknown;
+        # two sit at it (PFH segment_0: 0.32 with l2, 0.35-0.36 with chi2, where the score, a share of about 150
+        # described points, moved by two points in one suite run of the fresh-clone CI and not alone) and may be
+        # either, but no crop falls far below it
+        assert r.best_score >= OPEN.shape_min_score - 0.05, r.scores
+        if r.best_score >= OPEN.shape_min_score + 0.02:
+            assert r.label == name, r.scores
+        elif r.best_score < OPEN.shape_min_score:
+            assert r.label == UNKNOWN, r.scores
 
 
 @pytest.mark.shared_data
