@@ -9,9 +9,10 @@ Conventions (used everywhere in the package):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import bisect
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -209,3 +210,46 @@ def decide_ranking(cue: str, names: Sequence[str], scores: Sequence[float] | np.
     if best <= 0.0 or best < min_score or best == second or (best - second) < min_margin * best:
         return Ranking(cue, UNKNOWN, ranked)
     return Ranking(cue, ranked[0][0], ranked)
+
+
+class ScoreRow(Mapping[str, float]):
+    """One cue's score of every object for one query, as a read-only mapping name -> score held in a names tuple
+    (sorted, shared by every row over the same objects) and a float64 array: about 1 KB at 100 objects where a
+    dict takes 7 KB. The calibration keeps one per held-out view and cue (1 200 views x 3 cues at 100 objects x 10
+    views: their dicts were 25 of the worker process's MB, issue 12)."""
+
+    __slots__ = ("_names", "_values")
+    _shared: ClassVar[dict[tuple[str, ...], tuple[str, ...]]] = {}
+    _SHARED_MAX: ClassVar[int] = 64  # distinct object sets remembered (a store's changes make new ones)
+
+    def __init__(self, scores: Mapping[str, float] | Iterable[tuple[str, float]]) -> None:
+        pairs = sorted(scores.items() if isinstance(scores, Mapping) else scores)
+        names = tuple(n for n, _ in pairs)
+        if len(set(names)) != len(names):
+            raise ValueError(f"ScoreRow: object names must be unique, got {list(names)}")
+        shared = self._shared
+        if names not in shared and len(shared) >= self._SHARED_MAX:
+            shared.clear()
+        self._names = shared.setdefault(names, names)
+        self._values = np.array([v for _, v in pairs], np.float64)
+
+    def __getitem__(self, name: str) -> float:
+        i = bisect.bisect_left(self._names, name)
+        if i == len(self._names) or self._names[i] != name:
+            raise KeyError(name)
+        return float(self._values[i])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def items(self) -> Any:  # zip of the two arrays: Mapping's default looks every name up
+        return zip(self._names, self._values.tolist(), strict=True)
+
+    def __repr__(self) -> str:
+        return f"ScoreRow({dict(self.items())!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (ScoreRow, (list(self.items()),))

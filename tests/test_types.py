@@ -1,8 +1,12 @@
-"""The shared decision rule of every cue (types.decide_ranking)."""
+"""The shared decision rule of every cue (types.decide_ranking) and the compact score rows (types.ScoreRow)."""
 
 from __future__ import annotations
 
-from ocular_skill.types import UNKNOWN, decide_ranking
+import pickle
+
+import pytest
+
+from ocular_skill.types import UNKNOWN, ScoreRow, decide_ranking
 
 
 def test_best_clearly_ahead_wins_and_every_object_is_ranked():
@@ -16,3 +20,22 @@ def test_unknown_below_threshold_within_margin_on_a_tie_and_when_empty():
     assert decide_ranking("colour", ["b", "a"], [0.5, 0.5], 0.1, 0.0).label == UNKNOWN  # exact tie, no margin
     assert decide_ranking("orb", [], [], 0.1, 0.1) == decide_ranking("orb", [], [], 0.0, 0.0)
     assert decide_ranking("orb", [], [], 0.1, 0.1).label == UNKNOWN
+
+
+def test_score_row_is_a_read_only_mapping_of_the_scores_it_was_given() -> None:
+    ranking = decide_ranking("orb", ["b", "a", "c"], [0.2, 0.7, 0.1], 0.0, 0.0)
+    row = ScoreRow(ranking.scores)
+    assert dict(row) == {"a": 0.7, "b": 0.2, "c": 0.1} == dict(row.items())
+    assert row["b"] == 0.2 and row.get("z", -1.0) == -1.0 and "c" in row and "z" not in row and len(row) == 3
+    assert list(row) == ["a", "b", "c"]  # sorted by name, whatever the ranking's order
+    with pytest.raises(KeyError):
+        row["z"]
+    assert ScoreRow({"a": 1.0}) == {"a": 1.0}  # Mapping equality with a dict
+    assert pickle.loads(pickle.dumps(row)) == row
+
+
+def test_score_rows_over_the_same_objects_share_one_names_tuple() -> None:
+    one, two = ScoreRow({"x": 1.0, "y": 0.5}), ScoreRow([("y", 0.1), ("x", 0.2)])
+    assert one._names is two._names
+    with pytest.raises(ValueError, match="unique"):
+        ScoreRow([("x", 1.0), ("x", 0.5)])

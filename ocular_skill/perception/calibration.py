@@ -60,7 +60,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from ocular_skill.config import OcularConfig, VoteConfig
-from ocular_skill.types import UNKNOWN, Ranking
+from ocular_skill.types import UNKNOWN, Ranking, ScoreRow
 from ocular_skill.vocabulary import CUES
 
 GRID_STEP = 0.1
@@ -85,7 +85,7 @@ class HeldOut:
     synthetic sighting (rates the weights, sets no threshold)."""
 
     object: str
-    scores: dict[str, dict[str, float]]
+    scores: Mapping[str, Mapping[str, float]]  # per cue a ScoreRow (or a dict)
     synthetic: bool = False
 
 
@@ -246,13 +246,13 @@ def _spread(views: Sequence[Any], n: int) -> list[Any]:
 
 
 def _rank_view(index: _Ranker, view: Any, features_2d: Callable[[Any], Any],
-               features_3d: Callable[[Any], Any | None]) -> dict[str, dict[str, float]]:
+               features_3d: Callable[[Any], Any | None]) -> dict[str, Mapping[str, float]]:
     """Every cue's scores of one stored view against ``index`` (3D only where the view can be ranked in 3D)."""
     orb, colour = index.rank_2d(features_2d(view))
-    scores = {"orb": dict(orb.scores), "colour": dict(colour.scores)}
+    scores: dict[str, Mapping[str, float]] = {"orb": ScoreRow(orb.scores), "colour": ScoreRow(colour.scores)}
     f3d = features_3d(view)
     if f3d is not None:
-        scores["shape"] = dict(index.rank_3d(f3d).scores)
+        scores["shape"] = ScoreRow(index.rank_3d(f3d).scores)
     return scores
 
 

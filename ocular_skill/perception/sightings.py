@@ -37,7 +37,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import HeldOut, _spread, _Views
 from ocular_skill.perception.features2d import colour_histogram, extract_orb
 from ocular_skill.perception.store_index import Features2D
-from ocular_skill.types import Sighting
+from ocular_skill.types import ScoreRow, Sighting
 
 ROTATION = 30.0
 """Degrees of in-plane rotation either way."""
@@ -106,7 +106,7 @@ def sighting_scores(models: Sequence[tuple[str, Any]], make_index: Callable[[], 
     out = []
     for name, sighting in queries:
         orb, colour = index.rank_2d(f2d(sighting))
-        out.append(HeldOut(name, {"orb": dict(orb.scores), "colour": dict(colour.scores)}, synthetic=True))
+        out.append(HeldOut(name, {"orb": ScoreRow(orb.scores), "colour": ScoreRow(colour.scores)}, synthetic=True))
     return out
 
 
