@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import OcularConfig, VoteConfig
-from ocular_skill.perception.calibration import Calibration, HeldOut, calibrate, cue_key, held_out_scores
+from ocular_skill.perception.calibration import Calibration, calibrate, cue_key
+from ocular_skill.perception.held_out import HeldOut, held_out_scores
 from ocular_skill.perception.pipeline import StoreIndex
 from ocular_skill.store import ObjectModel, ObjectStore
 from ocular_skill.types import UNKNOWN, Ranking, ViewDescriptors

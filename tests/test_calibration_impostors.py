@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import OcularConfig, VoteConfig
-from ocular_skill.perception.calibration import (
-    HeldOut,
-    _rating,
-    _Table,
-    calibrate,
-    cue_key,
-    impostor_scores,
-)
+from ocular_skill.perception.calibration import _rating, _Table, calibrate, cue_key
+from ocular_skill.perception.held_out import HeldOut, impostor_scores
 from ocular_skill.perception.pipeline import StoreIndex
 from ocular_skill.perception.vote import Vote
 from ocular_skill.store import ObjectModel, ObjectStore

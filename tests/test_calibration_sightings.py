@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import OcularConfig, VoteConfig
-from ocular_skill.perception.calibration import HeldOut, calibrate
+from ocular_skill.perception.calibration import calibrate
+from ocular_skill.perception.held_out import HeldOut
 from ocular_skill.perception.pipeline import StoreIndex
 from ocular_skill.perception.sightings import sighting, sighting_scores, synthetic_sightings
 from ocular_skill.store import ObjectModel, ObjectStore

@@ -34,8 +34,8 @@ import cv2
 import numpy as np
 
 from ocular_skill.config import OcularConfig
-from ocular_skill.perception.calibration import HeldOut, _spread, _Views
 from ocular_skill.perception.features2d import colour_histogram, extract_orb
+from ocular_skill.perception.held_out import HeldOut, _spread, _Views
 from ocular_skill.perception.store_index import Features2D
 from ocular_skill.types import ScoreRow, Sighting
 
