@@ -14,6 +14,11 @@ trimmed and faulted in again).
 :func:`tune` sets the same two values with ``mallopt`` once per process (the behaviours call it when built).
 Nothing happens off glibc, when the environment already sets either ``MALLOC_*_THRESHOLD_`` variable (the
 user's choice wins), or with ``OCULAR_MALLOC_TUNING=0``.
+
+:func:`release` is the other direction, for batch work between its steps: ``malloc_trim(0)`` hands every free
+page of the heap back to the system. The calibration worker calls it between its folds, each of which builds an
+index of the store and drops the previous one: freed index memory otherwise stays resident (fragmented below
+live blocks), and the worker's peak at 100 objects x 10 views was 153 MB instead of 137 (issue 12).
 """
 
 from __future__ import annotations
@@ -52,11 +57,28 @@ def tune() -> str:
     return _state
 
 
-def _mallopt() -> str:
+def release() -> bool:
+    """Return the heap's free pages to the system (glibc ``malloc_trim(0)``); False off glibc or when nothing was
+    returned. Costs a walk of the heap (milliseconds at a few hundred MB): call it between batch steps, never per
+    tick (the next tick would fault its temporaries in again)."""
+    trim = _libc_function("malloc_trim")
+    if trim is None:
+        return False
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return bool(trim(0))
+
+
+def _libc_function(name: str) -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
+        return getattr(libc, name)
     except (OSError, AttributeError):
+        return None
+
+
+def _mallopt() -> str:
+    mallopt = _libc_function("mallopt")
+    if mallopt is None:
         return "unavailable"
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     ok = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1 and mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1

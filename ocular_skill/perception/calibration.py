@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from ocular_skill.allocator import release
 from ocular_skill.config import OcularConfig, VoteConfig
 from ocular_skill.perception.held_out import HeldOut, _Model, held_out_scores, impostor_scores
 from ocular_skill.types import UNKNOWN, Ranking
@@ -347,11 +348,15 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
     def make_index() -> Any:
         """A fresh recogniser whose ORB index starts from the previous fold's (its vocabulary is kept, as the tree
         keeps it; unchanged objects keep their stacked descriptors); never from ``index`` itself, so the answer
-        is the same whether or not ``index`` was refreshed (the background worker's is not)."""
+        is the same whether or not ``index`` was refreshed (the background worker's is not). The previous fold's
+        other indexes are gone by now: their memory goes back to the system first (:func:`allocator.release`)."""
+        previous_orb = getattr(last[0], "orb_index", None) if last else None
+        last.clear()
+        release()
         fresh = type(index)(off)
-        if last and hasattr(last[0], "orb_index"):
-            fresh.orb_index = last[0].orb_index
-        last[:] = [fresh]
+        if previous_orb is not None:
+            fresh.orb_index = previous_orb
+        last.append(fresh)
         return fresh
 
     held = held_out_scores(models, make_index, cfg, f2d, f3d)

@@ -92,9 +92,7 @@ def held_out_scores(
             queries += [(name, v) for v in held]
         if not queries:
             continue
-        index = make_index()
-        index.refresh(_Views(kept, -1 - fold))
-        out += [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
+        out += _fold(make_index, _Views(kept, -1 - fold), queries, features_2d, features_3d)
     return out
 
 
@@ -122,10 +120,17 @@ def impostor_scores(
         queries = [(name, v) for i, (name, m) in enumerate(models) if i % k == fold for v in _spread(m.views, per)]
         if not kept or not queries:
             continue
-        index = make_index()
-        index.refresh(_Views(kept, -101 - fold))
-        out += [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
+        out += _fold(make_index, _Views(kept, -101 - fold), queries, features_2d, features_3d)
     return out
+
+
+def _fold(make_index: Callable[[], _Ranker], views: _Views, queries: Sequence[tuple[str, Any]],
+          features_2d: Callable[[Any], Any], features_3d: Callable[[Any], Any | None]) -> list[HeldOut]:
+    """One fold: ``queries`` ranked by a fresh recogniser over ``views``, which is dropped on return, so the next
+    fold's ``make_index()`` builds its own without this one alive (and may hand its memory back first)."""
+    index = make_index()
+    index.refresh(views)
+    return [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
 
 
 def _spread(views: Sequence[Any], n: int) -> list[Any]:
