@@ -29,7 +29,6 @@ import atexit
 import contextlib
 import itertools
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -37,9 +36,9 @@ import traceback
 from collections import OrderedDict
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from pathlib import Path
 from typing import Any, ClassVar
 
+from ocular_skill.child_process import child_connection, start_child
 from ocular_skill.perception.calibration import Calibration
 
 
@@ -211,18 +210,7 @@ class CalibrationWorker:
         if self._conn is not None and self._proc is not None and self._proc.poll() is None:
             return self._conn
         self._reap()
-        ours, theirs = socket.socketpair()
-        package_root = str(Path(__file__).resolve().parents[2])  # the child imports this very package
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH", "")) if p)
-        try:
-            self._proc = subprocess.Popen(
-                [sys.executable, "-m", __name__, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
-                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env, close_fds=True,
-            )
-        finally:
-            theirs.close()
-        self._conn = Connection(ours.detach())
+        self._proc, self._conn = start_child(__name__)
         with self._cond:  # a new child holds no models yet
             self._mirrors.clear()
             self._forgotten.clear()
@@ -248,11 +236,10 @@ def _child_main(fd: int) -> int:
     """The child: lowest priority, die with the parent, answer requests until the parent hangs up."""
     with contextlib.suppress(OSError, AttributeError):
         os.nice(19)
-    _die_with_parent()
+    conn = child_connection(fd)
     from ocular_skill.perception.calibration import calibrate_index
     from ocular_skill.perception.store_index import StoreIndex
 
-    conn = Connection(fd)
     mirrors: dict[int, dict[str, Any]] = {}  # channel -> name -> model, as the parent's mirror of this child
     while True:
         try:
@@ -275,17 +262,6 @@ def _child_main(fd: int) -> int:
             conn.send(answer)
         except OSError:
             return 0
-
-
-def _die_with_parent() -> None:
-    """Linux: SIGKILL this process when its parent dies (a killed node leaves no calibration child behind)."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-    import signal
-
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 if __name__ == "__main__":

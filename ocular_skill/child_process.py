@@ -1,0 +1,54 @@
+"""A helper process of this package: ``python -m <module> FD``, talking over a socket pair as a
+:class:`multiprocessing.connection.Connection`.
+
+Started with :mod:`subprocess` rather than :mod:`multiprocessing`, so it works from any process (a daemonic
+``multiprocessing`` worker, as ``ocular bench speed`` runs each scale in, may not start children of its own) and
+imports only what its module imports. Used by the calibration worker and by the benchmark's camera process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+
+def start_child(module: str) -> tuple[subprocess.Popen[bytes], Connection]:
+    """Start ``python -m module FD`` (this interpreter, this package importable, stdin and stdout closed) and
+    return it with this side of the connection; the child serves :func:`child_connection` ``(FD)``."""
+    ours, theirs = socket.socketpair()
+    package_root = str(Path(__file__).resolve().parents[1])  # the child imports this very package
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH", "")) if p)
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", module, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env, close_fds=True,
+        )
+    except BaseException:
+        ours.close()
+        raise
+    finally:
+        theirs.close()
+    return proc, Connection(ours.detach())
+
+
+def child_connection(fd: int) -> Connection:
+    """In the child: the connection to the parent on ``fd``, after making this process die with its parent."""
+    die_with_parent()
+    return Connection(fd)
+
+
+def die_with_parent() -> None:
+    """Linux: SIGKILL this process when its parent dies (a killed node leaves no child behind)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
