@@ -19,13 +19,16 @@ user's choice wins), or with ``OCULAR_MALLOC_TUNING=0``.
 page of the heap back to the system. The calibration worker calls it between its folds, each of which builds an
 index of the store and drops the previous one: freed index memory otherwise stays resident (fragmented below
 live blocks), and the worker's peak at 100 objects x 10 views was 153 MB instead of 137 (issue 12).
+:func:`peak_rss_mb` is what such figures are read with.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
+import sys
 
 MMAP_THRESHOLD = 32 * 1024 * 1024
 """Bytes: allocations below this come from the heap (glibc's own upper bound for the dynamic threshold)."""
@@ -66,6 +69,20 @@ def release() -> bool:
         return False
     trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
     return bool(trim(0))
+
+
+def peak_rss_mb() -> float | None:
+    """This process's peak resident memory so far, MB: Linux's ``VmHWM``, since ``ru_maxrss`` also counts the
+    forked copy of the parent a child was before its ``exec`` (a calibration worker child measured 57 MB there
+    and 72 MB by ``ru_maxrss``); elsewhere ``ru_maxrss``; None where neither exists."""
+    with contextlib.suppress(OSError, StopIteration, ValueError), open("/proc/self/status") as status:
+        return int(next(line.split()[1] for line in status if line.startswith("VmHWM:"))) / 1024.0
+    try:
+        import resource
+    except ImportError:
+        return None
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes (bytes on macOS)
+    return kb / (1024.0 * 1024.0) if sys.platform == "darwin" else kb / 1024.0
 
 
 def _libc_function(name: str) -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]

@@ -77,6 +77,12 @@ def test_worker_answers_what_inline_calibration_gives(tmp_path: Path, worker: Ca
     assert background.calibration == inline.calibration
     assert background.calibration_serial == 1 and background.calibration_error is None
     assert worker.started == 1 and worker.pid is not None and worker.pid != os.getpid()
+    # the child reports its peak RSS with the answer (what ocular bench speed adds to the tree process's own)
+    assert worker.child_peak_rss_mb is not None and worker.child_peak_rss_mb > 30  # it imports numpy and OpenCV
+    if sys.platform.startswith("linux"):
+        status = Path(f"/proc/{worker.pid}/status").read_text()
+        hwm_mb = int(next(line.split()[1] for line in status.splitlines() if line.startswith("VmHWM"))) / 1024
+        assert abs(hwm_mb - worker.child_peak_rss_mb) < 2
 
 
 def test_a_later_commit_supersedes_the_answer_for_an_older_store(tmp_path: Path, worker: CalibrationWorker) -> None:

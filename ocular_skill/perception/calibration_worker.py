@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any, ClassVar
 
+from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.child_process import child_connection, start_child
 from ocular_skill.perception.calibration import Calibration
 
@@ -77,6 +78,7 @@ class CalibrationWorker:
         self._forgotten: list[int] = []  # channels whose mirror the child is to drop with the next request
         self._gone: set[int] = set()  # channels forgotten while their request was with the serving thread
         self.sent_models = 0  # models pickled to a child (the rest of each request were already there)
+        self.child_peak_rss_mb: float | None = None  # the highest peak RSS a child reported with an answer
         self._channels = itertools.count(1)
         self._closed = False
         self._proc: subprocess.Popen[bytes] | None = None
@@ -197,7 +199,9 @@ class CalibrationWorker:
             mirror.update(changed)  # what the child now holds, kept alive here so identity stays meaningful
             for name in set(mirror) - set(names):
                 del mirror[name]
-            version, calibration, error = conn.recv()
+            version, calibration, error, peak_mb = conn.recv()
+            if peak_mb is not None:
+                self.child_peak_rss_mb = max(peak_mb, self.child_peak_rss_mb or 0.0)
             return CalibrationAnswer(version, calibration, error)
         except (EOFError, OSError) as exc:
             status = self._reap()
@@ -259,7 +263,7 @@ def _child_main(fd: int) -> int:
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             answer = (version, None, f"calibration failed: {detail}")
         try:
-            conn.send(answer)
+            conn.send((*answer, peak_rss_mb()))
         except OSError:
             return 0
 
