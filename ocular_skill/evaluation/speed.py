@@ -44,7 +44,6 @@ What is measured (see :class:`ScaleResult`):
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 import resource
 import shutil
@@ -52,8 +51,7 @@ import statistics
 import tempfile
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from ocular_skill.config import OcularConfig
+from ocular_skill.evaluation.speed_probe import Probe, instrumented, timer_clock
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
@@ -82,146 +81,6 @@ MODES = ("learn", "recognise", "idle")
 
 
 
-# ---------------------------------------------------------------------------------------------- instrumentation
-def _clock(timer: str) -> Callable[[], float]:
-    if timer == "wall":
-        return time.perf_counter
-    if timer == "cpu":
-        return time.process_time
-    raise ValueError(f"timer must be 'wall' or 'cpu', got {timer!r}")
-
-
-class _Probe:
-    """Timing wrappers around functions and methods, accumulating milliseconds per name for the current tick."""
-
-    def __init__(self, timer: str) -> None:
-        self.timer = timer
-        self.now = _clock(timer)
-        self.tick: dict[str, float] = defaultdict(float)
-        self.ran: set[str] = set()
-        self._undo: list[tuple[Any, str, Any, bool]] = []
-        self.depth = 0  # nesting of stage calls: only outermost calls count towards the direct work
-        self.direct = 0.0
-        self.inner: dict[str, float] = defaultdict(float)  # of a non-stage wrapper (a step): stage time inside it
-        self.calls = 0  # wrapped calls this tick
-        self.captured: dict[str, Any] = {}
-
-    def wrap(self, owner: Any, attr: str, name: str, *, stage: bool = True,
-             capture: Callable[[tuple[Any, ...], Any], Any] | None = None) -> None:
-        """Replace ``owner.attr`` by a timed wrapper adding to ``tick[name]``; ``capture(args, result)`` keeps
-        a floor input in ``captured[name]``."""
-        had = attr in vars(owner) if isinstance(owner, type) else True
-        original = getattr(owner, attr)
-        probe = self
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            probe.calls += 1
-            probe.depth += stage
-            direct0 = probe.direct
-            t0 = probe.now()
-            try:
-                result = original(*args, **kwargs)
-            finally:
-                dt = (probe.now() - t0) * 1000.0
-                probe.depth -= stage
-                probe.tick[name] += dt
-                probe.ran.add(name)
-                if stage:
-                    if probe.depth == 0:
-                        probe.direct += dt
-                else:
-                    probe.inner[name] += probe.direct - direct0
-            if capture is not None:
-                probe.captured[name] = capture(args, result)
-            return result
-
-        setattr(owner, attr, timed)
-        self._undo.append((owner, attr, original, had))
-
-    def start_tick(self) -> None:
-        self.tick.clear()
-        self.ran.clear()
-        self.captured.clear()
-        self.inner.clear()
-        self.direct = 0.0
-        self.calls = 0
-
-    def wrapper_cost_ms(self, calls: int = 2000, rounds: int = 5) -> float:
-        """CPU ms one wrapped call adds to the call itself (the wrapper and its two timer reads), measured on a
-        no-op wrapped by a throw-away probe of the same timer (best of ``rounds``)."""
-
-        class Noop:
-            def call(self) -> None:
-                return None
-
-        bare, wrapped = Noop(), Noop()
-        _Probe(self.timer).wrap(wrapped, "call", "noop")
-        best = math.inf
-        for _ in range(rounds):
-            t0 = self.now()
-            for _ in range(calls):
-                bare.call()
-            t1 = self.now()
-            for _ in range(calls):
-                wrapped.call()
-            t2 = self.now()
-            best = min(best, ((t2 - t1) - (t1 - t0)) / calls * 1000.0)
-        return max(best, 0.0)
-
-    def restore(self) -> None:
-        for owner, attr, original, had in reversed(self._undo):
-            if had:
-                setattr(owner, attr, original)
-            else:
-                delattr(owner, attr)
-        self._undo.clear()
-
-
-@contextmanager
-def _instrumented(probe: _Probe, root: Any, context: Any) -> Iterator[None]:
-    """Wrap the stage functions (module attributes and class methods the behaviours call) and every behaviour's
-    ``step``; undone on exit."""
-    from ocular_skill.behaviours import gesture as gesture_mod
-    from ocular_skill.behaviours import intake as intake_mod
-    from ocular_skill.behaviours import roi as roi_mod
-    from ocular_skill.behaviours.base import OcularBehaviour
-    from ocular_skill.perception import pipeline
-    from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder
-    from ocular_skill.perception.gesture import GestureClassifier
-    from ocular_skill.perception.vote import Vote
-    from ocular_skill.sources import SkeletonSelector
-
-    def first(args: tuple[Any, ...], result: Any) -> Any:
-        return args
-
-    try:
-        probe.wrap(context.source, "latest", "intake")
-        probe.wrap(intake_mod, "frame_fingerprint", "intake")  # the frozen-camera check hashes the pixels
-        probe.wrap(SkeletonSelector, "select", "intake")  # which skeleton: the tracker's, from depth (nested), none
-        probe.wrap(DepthSkeletonFinder, "find", "depth_skeleton")  # runs with skeleton.source depth / auto only
-        probe.wrap(GestureClassifier, "update", "gesture")
-        probe.wrap(gesture_mod, "hand_for_side", "gesture")
-        probe.wrap(roi_mod, "roi_3d", "roi_3d")
-        probe.wrap(roi_mod, "roi_2d", "roi_2d")
-        probe.wrap(pipeline, "extract_orb", "orb", capture=first)
-        probe.wrap(pipeline, "colour_histogram", "colour")
-        probe.wrap(pipeline, "shape_descriptors", "descriptors_3d", capture=first)
-        probe.wrap(pipeline.StoreIndex, "rank_orb", "match_2d", capture=lambda a, r: (a[0], a[1]))
-        probe.wrap(pipeline.StoreIndex, "rank_colour", "match_2d")
-        probe.wrap(pipeline.StoreIndex, "rank_3d", "match_3d", capture=lambda a, r: (a[0], a[1]))
-        probe.wrap(pipeline.StoreIndex, "refresh", "index", capture=lambda a, r: r)
-        probe.wrap(Vote, "add", "vote")
-        probe.wrap(Vote, "decide", "vote")
-        probe.wrap(context, "emit", "publish")
-        probe.wrap(context.store, "commit", "commit")
-        for node in root.iterate():
-            if isinstance(node, OcularBehaviour):
-                probe.wrap(node, "step", f"step:{node.name}", stage=False)
-        yield
-    finally:
-        probe.restore()
-
-
 class _Floor:
     """The floor of one tick: the raw library calls on the tick's own inputs (see the module docstring)."""
 
@@ -233,7 +92,7 @@ class _Floor:
 
         self.cv2, self.o3d, self.config = cv2, o3d, config
         self.orb = _orb(config.orb)
-        self.now = _clock(timer)
+        self.now = timer_clock(timer)
 
     def _time(self, fn: Callable[[], Any]) -> float:
         t0 = self.now()
@@ -378,7 +237,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         context = replay_context(config, store)
         root = make_tree(None, context)
         replayer = Replayer(root, context, labels=session.object_names)
-        probe = _Probe(timer)
+        probe = Probe(timer)
         wrapper_ms = probe.wrapper_cost_ms()
         floor = _Floor(config, timer)
         modes: list[str] = []
@@ -399,7 +258,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             original_tick()
             tick_times.append((probe.now() - t0) * 1000.0)
 
-        with _instrumented(probe, root, context):
+        with instrumented(probe, root, context):
             root.tick_once = timed_tick  # type: ignore[method-assign]
             try:
                 def on_step(info: Any) -> None:
