@@ -25,12 +25,15 @@
       edge_threshold: 15  # px border without features (OpenCV default 31 finds none on small crops)
       patch_size: 15  # px patch of the oriented BRIEF descriptor
       fast_threshold: 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
-    colour:  # Hue-saturation histogram of the masked crop (texture-poor objects still have colour).
+    colour:  # Hue-saturation (or CIELAB) histogram of the masked crop (texture-poor objects still have colour).
       hue_bins: 16  # bins over OpenCV hue 0..180
       saturation_bins: 8  # bins over saturation 0..256
       min_value: 30  # pixels darker than this (HSV value) are left out: their hue is noise
       grey_bins: 0  # >0: achromatic pixels (dark or unsaturated) counted in this many brightness bins instead
       grey_saturation: 25  # with grey_bins: pixels less saturated than this are achromatic
+      space: "hsv"  # lab: L* x a* x b* grid, hue keys unused (wins across sessions, not in one)
+      lightness_bins: 3  # with space lab: bins over L* 0..256 (8-bit OpenCV Lab)
+      chroma_bins: 8  # with space lab: bins over each of a* and b* 0..256
     shape:  # 3D local descriptors on the ROI cloud.
       descriptor: "fpfh"  # pfh: own numpy PFH (125 bins); fpfh: Open3D (33 bins)
       normal_radius: 0.03  # metres, neighbourhood for normal estimation

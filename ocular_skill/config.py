@@ -103,15 +103,22 @@ class OrbConfig:
 
 @dataclass(frozen=True)
 class ColourConfig:
-    """Hue-saturation histogram of the masked crop (texture-poor objects still have colour)."""
+    """Hue-saturation (or CIELAB) histogram of the masked crop (texture-poor objects still have colour)."""
 
     hue_bins: int = 16  # bins over OpenCV hue 0..180
     saturation_bins: int = 8  # bins over saturation 0..256
     min_value: int = 30  # pixels darker than this (HSV value) are left out: their hue is noise
     grey_bins: int = 0  # >0: achromatic pixels (dark or unsaturated) counted in this many brightness bins instead
     grey_saturation: int = 25  # with grey_bins: pixels less saturated than this are achromatic
+    space: Literal["hsv", "lab"] = "hsv"  # lab: L* x a* x b* grid, hue keys unused (wins across sessions, not in one)
+    lightness_bins: int = 3  # with space lab: bins over L* 0..256 (8-bit OpenCV Lab)
+    chroma_bins: int = 8  # with space lab: bins over each of a* and b* 0..256
 
     def __post_init__(self) -> None:
+        if self.space not in ("hsv", "lab"):
+            raise ValueError(f"colour.space must be hsv or lab, got {self.space!r}")
+        _number("colour", "lightness_bins", self.lightness_bins, 1, 256, why="8-bit L*")
+        _number("colour", "chroma_bins", self.chroma_bins, 1, 64, why="8-bit a*, b*; chroma_bins ** 2 bins")
         _number("colour", "hue_bins", self.hue_bins, 1, 180, why="OpenCV's 8-bit hue has 180 values")
         _number("colour", "saturation_bins", self.saturation_bins, 1, 256)
         _number("colour", "min_value", self.min_value, 0, 255)

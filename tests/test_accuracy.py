@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from ocular_skill import cli
-from ocular_skill.config import OcularConfig
+from ocular_skill.config import ColourConfig, OcularConfig
 from ocular_skill.evaluation import accuracy as acc
 from ocular_skill.evaluation.accuracy_describe import default_cache
 from ocular_skill.evaluation.accuracy_scoring import score
@@ -222,6 +223,22 @@ def test_foreground_removes_background_border_and_skin() -> None:
     assert foreground_mask(flat) is not None  # degenerate colour models: still a mask (the centre prior)
 
 
+@pytest.mark.shared_data
+def test_foreground_gives_one_crop_the_same_mask_whatever_opencv_drew_before(shared_data) -> None:
+    """GrabCut's k-means start draws from OpenCV's global RNG: unseeded, a learned view and the synthetic
+    sightings of it (or a cached and a fresh run) got different masks of the same crop (on these real CORe50
+    crops 6 to 43 pixels; synthetic test crops converged whatever the start)."""
+    core = open_dataset(shared_data.path("core50"))
+    for i in (6, 8, 10, 11, 18):
+        crop = load_sample(core.samples[i], OcularConfig().roi).crop
+        first = foreground_mask(crop)
+        assert first is not None
+        for state in (1, 12345):
+            cv2.setRNGSeed(state)  # OpenCV's global RNG wherever other code left it
+            again = foreground_mask(crop)
+            assert again is not None and np.array_equal(again, first), f"sample {i}"
+
+
 # ------------------------------------------------------------------------------------------------- command
 def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
     root = _generic(tmp_path / "data", views=4)
@@ -266,7 +283,8 @@ def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     """Both shared datasets are read as they are (LM-O: 700 views of 8 objects; CORe50: 79 colour frames of 35
     objects, nothing skipped) and run end to end; LM-O with 5 views: fused 2D ranks at least 0.9 of the queries
     right (measured 0.95) and is not below colour alone; CORe50 with one view across sessions: the fusion beats
-    ORB, its best cue, by at least 0.03 top-1, with the weights the sightings give (ORB above the configured 0.6)."""
+    ORB, its best cue, by at least 0.03 top-1, with the weights the sightings give (ORB above the configured 0.6),
+    and ``colour.space: lab`` lifts colour by at least 0.08 top-1 without losing fused."""
     lmo_root, core_root = shared_data.path("lmo"), shared_data.path("core50")
     ds = open_dataset(lmo_root)
     assert (ds.kind, len(ds.samples), len(ds.objects), len(ds.skipped)) == ("lmo", 700, 8, 0)
@@ -285,3 +303,9 @@ def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     top1 = {r["modality"]: r["top1"] for r in report.results}
     assert top1["fused"] >= top1["orb"] + 0.03 and top1["orb"] > top1["colour"]
     assert all(c["weights"]["orb"] > 0.6 for c in report.calibrations[1])
+    # colour.space lab: the coarse lightness x a* x b* grid survives the new light and background (measured colour
+    # 0.24 vs 0.10, fused 0.28 vs 0.24)
+    lab = dataclasses.replace(OcularConfig(), colour=ColourConfig(space="lab"))
+    report = acc.run_accuracy(core, lab, views=[1], protocol="cross", cache=default_cache())
+    lab_top1 = {r["modality"]: r["top1"] for r in report.results}
+    assert lab_top1["colour"] >= top1["colour"] + 0.08 and lab_top1["fused"] >= top1["fused"]

@@ -1,4 +1,4 @@
-"""ORB extraction and the hue-saturation histogram: shapes, masks, config use, and real small crops."""
+"""ORB extraction and the hue-saturation (or CIELAB) histogram: shapes, masks, config use, and real small crops."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import ColourConfig, OcularConfig, OrbConfig
-from ocular_skill.perception.features2d import _orb, colour_histogram, extract_orb
+from ocular_skill.perception.features2d import _orb, colour_bins, colour_histogram, extract_orb
 
 
 def _texture(h: int = 128, w: int = 128, seed: int = 0) -> np.ndarray:
@@ -125,6 +125,43 @@ def test_histogram_without_pixels_is_all_zeros():
     assert not colour_histogram(_texture(16, 16), np.zeros((16, 16), np.uint8), cfg).any()
     with pytest.raises(ValueError, match="bins"):
         colour_histogram(_texture(16, 16), None, ColourConfig(hue_bins=0))
+
+
+def _lab_bin(rgb: tuple[int, int, int], cfg: ColourConfig) -> int:
+    lab = cv2.cvtColor(np.array([[rgb]], np.uint8), cv2.COLOR_RGB2LAB)[0, 0].astype(int)
+    n = cfg.chroma_bins
+    return (lab[0] * cfg.lightness_bins // 256 * n + lab[1] * n // 256) * n + lab[2] * n // 256
+
+
+def test_lab_space_bins_lightness_and_both_opponent_axes_of_masked_pixels():
+    cfg = ColourConfig(space="lab", lightness_bins=3, chroma_bins=8)
+    crop = np.zeros((10, 40, 3), np.uint8)
+    crop[:, :10] = (255, 0, 0)  # red: high a*
+    crop[:, 10:20] = (0, 0, 255)  # blue: low b*
+    crop[:, 20:30] = (10, 10, 10)  # black: counted (no min_value in lab), the darkest neutral bin
+    crop[:, 30:] = (250, 250, 250)  # white: outside the mask
+    mask = np.full((10, 40), 255, np.uint8)
+    mask[:, 30:] = 0
+    h = colour_histogram(crop, mask, cfg)
+    assert h.shape == (colour_bins(cfg),) == (3 * 8 * 8,) and h.dtype == np.float32
+    assert h.sum() == pytest.approx(1.0)
+    bins = [_lab_bin(c, cfg) for c in ((255, 0, 0), (0, 0, 255), (10, 10, 10), (250, 250, 250))]
+    assert len(set(bins)) == 4  # four colours, four bins
+    assert h[bins[:3]] == pytest.approx([1 / 3] * 3) and h[bins[3]] == 0
+    hsv = colour_histogram(crop, mask, ColourConfig())  # the default is still hue x saturation
+    assert hsv.shape == (ColourConfig().hue_bins * ColourConfig().saturation_bins,)
+    assert not colour_histogram(crop, np.zeros((10, 40), np.uint8), cfg).any()
+    assert colour_histogram(crop, None, cfg).shape == (colour_bins(cfg),)
+
+
+def test_lab_space_config_is_checked():
+    assert colour_bins(ColourConfig(space="lab", lightness_bins=2, chroma_bins=6)) == 72
+    with pytest.raises(ValueError, match=r"colour\.space"):
+        ColourConfig(space="rgb")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="chroma_bins"):
+        ColourConfig(space="lab", chroma_bins=0)
+    with pytest.raises(ValueError, match="lightness_bins"):
+        ColourConfig(lightness_bins=0)
 
 
 # --------------------------------------------------------------------------------------------- real small crops

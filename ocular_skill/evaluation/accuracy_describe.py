@@ -19,6 +19,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, load_sample
 from ocular_skill.perception.features2d import OrbFeatures
 from ocular_skill.perception.foreground import METHODS as FOREGROUND_METHODS
+from ocular_skill.perception.foreground import VERSION as FOREGROUND_VERSION
 from ocular_skill.perception.foreground import foreground_mask
 from ocular_skill.perception.pipeline import Features2D, Features3D, describe_2d, describe_3d, descriptor_params
 from ocular_skill.perception.roi import Roi
@@ -47,7 +48,7 @@ def _file_id(path: Path | None) -> str:
 
 def _sample_key(sample: Sample, params: str, foreground: str) -> str:
     text = "|".join([sample.key, _file_id(sample.rgb), _file_id(sample.mask), _file_id(sample.depth), params,
-                     foreground if sample.mask is None else "mask"])
+                     f"{foreground}/{FOREGROUND_VERSION}" if sample.mask is None else "mask"])
     return hashlib.sha1(text.encode()).hexdigest()
 
 

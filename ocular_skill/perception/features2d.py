@@ -1,4 +1,4 @@
-"""2D descriptors of a masked object crop: ORB keypoints and a hue-saturation colour histogram.
+"""2D descriptors of a masked object crop: ORB keypoints and a hue-saturation (or CIELAB) colour histogram.
 
 Pure functions (numpy in, numpy out). The crop is RGB (see :mod:`ocular_skill.types`); the mask, when given,
 selects the object's pixels (non-zero = object) and has the crop's height and width. ORB finds few keypoints on
@@ -90,7 +90,35 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
 
 def colour_bins(cfg: ColourConfig) -> int:
     """Length of :func:`colour_histogram`'s histogram under ``cfg``."""
+    if cfg.space == "lab":
+        return cfg.lightness_bins * cfg.chroma_bins ** 2
     return cfg.hue_bins * cfg.saturation_bins + cfg.grey_bins
+
+
+def lab_histogram(crop: np.ndarray, mask: np.ndarray | None, cfg: ColourConfig) -> np.ndarray:
+    """``colour.space: lab``: CIELAB histogram (``lightness_bins * chroma_bins ** 2`` float32, row-major
+    L* x a* x b*, uniform bins over OpenCV's 8-bit 0..256 ranges) of every pixel in ``mask``, summing to 1; all
+    zeros if the mask is empty. Called by :func:`colour_histogram`, which checks the crop and mask.
+
+    Why: across sessions (new background, new light) the fine hue of a hue-saturation histogram moves, while a
+    coarse lightness x opponent-colour grid keeps black, grey, white and brown objects apart (there hue is noise)
+    and still tells the main colours. CORe50 cross session, 1 learned view (``ocular bench accuracy --dataset
+    ../shared/data/core50 --protocol cross --views 1 --set colour.space=lab``, 218 queries, 35 objects): colour
+    top-1 0.10 -> 0.24, fused 0.24 -> 0.28 (hsv with 8 grey bins: colour 0.15). On the same splits, the colour
+    ranking alone, finer or coarser grids were no better (3 x 12 x 12: 0.20, 2 x 8 x 8: 0.19, 3 x 6 x 6: 0.22,
+    against 0.22 for 3 x 8 x 8 under the same masks), a grey-world, max-RGB, shades-of-grey or
+    border-referenced normalisation of the crop first was worse (0.11-0.17), and so were opponent (0.21) and
+    chromaticity rg (0.19) grids. Not the default: within one session fine hue wins; LM-O (``--views 1,5,10
+    --window 5``) fused macro F1 0.92 / 0.97 / 0.98 -> 0.75 / 0.87 / 0.97 (colour 0.85 / 0.95 / 0.94 -> 0.71 /
+    0.85 / 0.82), ``ocular demo`` fused macro F1 1.00 -> 0.98 (``--views 1``: 0.94 -> 0.88).
+    """
+    lab = cv2.cvtColor(crop, cv2.COLOR_RGB2LAB)  # 8-bit: L* scaled to 0..255, a* and b* offset by 128
+    n = cfg.chroma_bins
+    hist = cv2.calcHist([lab], [0, 1, 2], mask, [cfg.lightness_bins, n, n], [0, 256, 0, 256, 0, 256]).reshape(-1)
+    total = float(hist.sum())
+    if total <= 0:
+        return np.zeros(colour_bins(cfg), np.float32)
+    return (hist / total).astype(np.float32)
 
 
 def colour_histogram(crop: np.ndarray, mask: np.ndarray | None, cfg: ColourConfig) -> np.ndarray:
@@ -102,8 +130,12 @@ def colour_histogram(crop: np.ndarray, mask: np.ndarray | None, cfg: ColourConfi
     the hue-saturation ones: black, grey and white objects (phones, a white eggbox) get a histogram that says
     so rather than a few noisy hue bins or nothing. On CORe50 (cross session, 1 view) colour top-1 rose from
     0.09 to 0.15 with 8 grey bins below saturation 25, on LM-O from 0.90 / 0.94 / 0.93 to 0.91 / 0.94 / 0.94.
+
+    With ``cfg.space == "lab"`` it is :func:`lab_histogram` instead (better across sessions, worse within one).
     """
     m = _check_crop(crop, mask, "colour_histogram")
+    if cfg.space == "lab":
+        return lab_histogram(crop, m, cfg)
     if cfg.hue_bins < 1 or cfg.saturation_bins < 1:
         raise ValueError(f"colour: hue_bins and saturation_bins must be >= 1, got {cfg.hue_bins}, "
                          f"{cfg.saturation_bins}")

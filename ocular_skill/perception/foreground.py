@@ -15,7 +15,11 @@ histogram and the ORB keypoints. Only then is this used:
 Measured on CORe50 cross session, 1 learned view (35 objects, 218 queries, chance 0.03; ``ocular bench accuracy
 --dataset ../shared/data/core50 --protocol cross --views 1 [--foreground none]``): top-1 colour 0.05 without a
 mask, 0.09 with GrabCut; ORB 0.17 / 0.16; fused 0.06 / 0.12. GrabCut costs ~0.2 s per 128x128 crop (cached by
-the benchmark); the tree never needs it, its crops are masked by depth.
+the benchmark); the tree never needs it, its crops are masked by depth. Tried on the colour cue's top-1 (0.15 with
+8 grey bins, 0.22 with ``colour.space: lab``), none a clear gain, all within the 0.02 that the GrabCut seed alone
+moves it: 8 iterations, margins 0.08 / 0.18, border 0.08, skin as certain background, skin dilated 5 px, the
+largest component only, a 5 px closing, a border-colour background prior, a certain-object centre ellipse (worse:
+0.14 / 0.17); the centre ellipse instead of GrabCut 0.07 / 0.09, the whole crop 0.04 / 0.03.
 """
 
 from __future__ import annotations
@@ -38,6 +42,12 @@ MIN_SHARE = 0.03
 """A GrabCut result keeping less of the crop than this has lost the object: the centre ellipse is used."""
 ITERATIONS = 4
 """GrabCut iterations (more changed little on CORe50 and cost ~40 ms each on a 128x128 crop)."""
+VERSION = 2
+"""Bumped whenever a method's masks change (2: GrabCut seeded): the accuracy bench's descriptor cache keys on it."""
+SEED = 0
+"""OpenCV's RNG is seeded with this before each GrabCut: its k-means start draws from the thread's global RNG,
+so unseeded the same crop got a different mask on every call (381 of 327 680 pixels over 20 CORe50 crops), and a
+learned view and the synthetic sightings of it, or a cached and a fresh run, disagreed with each other."""
 
 
 def skin(crop: np.ndarray) -> np.ndarray:
@@ -76,6 +86,7 @@ def foreground_mask(crop: np.ndarray, method: Method = "grabcut") -> np.ndarray 
     init[:b, :] = init[-b:, :] = cv2.GC_BGD
     init[:, :b] = init[:, -b:] = cv2.GC_BGD
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.setRNGSeed(SEED)  # the same crop always gets the same mask (SEED)
     try:
         # the cv2 stubs want a rect; with GC_INIT_WITH_MASK OpenCV ignores it and takes None
         cv2.grabCut(cv2.cvtColor(crop, cv2.COLOR_RGB2BGR), init, None, bgd, fgd,  # type: ignore[call-overload]
