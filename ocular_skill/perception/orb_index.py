@@ -79,16 +79,34 @@ def k_majority(rows: np.ndarray, n_words: int, rng: np.random.Generator,
     if len(distinct) <= n_words:
         return np.ascontiguousarray(distinct)
     words = np.ascontiguousarray(distinct[np.sort(rng.choice(len(distinct), n_words, replace=False))])
-    bits = np.unpackbits(rows, axis=1)  # uint8; summed as uint32 (reduceat would widen it to uint64)
     for _ in range(iterations):
         owner = _nearest_rows(rows, words)
         order = np.argsort(owner, kind="stable")
         counts = np.bincount(owner, minlength=len(words))
+        sums = _bit_sums(np.take(rows, order, axis=0), owner[order], len(words))
         used = np.flatnonzero(counts)
-        starts = (np.cumsum(counts) - counts)[used]
-        sums = np.add.reduceat(np.take(bits, order, axis=0), starts, axis=0, dtype=np.uint32)
-        words[used] = np.packbits(2 * sums > counts[used, None], axis=1)
+        words[used] = np.packbits(2 * sums[used] > counts[used, None], axis=1)
     return words
+
+
+_SUM_CHUNK = 4096
+"""Rows unpacked to bits at a time by :func:`_bit_sums`."""
+
+
+def _bit_sums(rows: np.ndarray, owner: np.ndarray, n_words: int) -> np.ndarray:
+    """(n_words, 256) uint32: per word, how many of its rows have each bit set; ``rows`` sorted by ``owner``.
+
+    The bits are unpacked and summed :data:`_SUM_CHUNK` rows at a time: ``np.add.reduceat`` with a uint32 result
+    converts its whole input to uint32 first, and unpacking every sampled row at once took 4 + 1 + 1 bytes per row
+    bit: 40 of the 58 MB of temporaries training the vocabulary of 92 objects x 10 views (32 768 sampled rows)
+    allocated, which set the tree process's peak RSS while the store loads (issue 12)."""
+    sums = np.zeros((n_words, rows.shape[1] * 8), np.uint32)
+    for a in range(0, len(rows), _SUM_CHUNK):
+        own = owner[a : a + _SUM_CHUNK]
+        first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])  # each word's first row in the chunk
+        sums[own[first]] += np.add.reduceat(np.unpackbits(rows[a : a + _SUM_CHUNK], axis=1), first, axis=0,
+                                            dtype=np.uint32)
+    return sums
 
 
 _warmed_up = False
