@@ -85,12 +85,16 @@ def peak_rss_mb() -> float | None:
     return kb / (1024.0 * 1024.0) if sys.platform == "darwin" else kb / 1024.0
 
 
+_libc: list[ctypes.CDLL | None] = []  # loaded once: find_library runs ldconfig in a forked child
+
+
 def _libc_function(name: str) -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return getattr(libc, name)
-    except (OSError, AttributeError):
-        return None
+    if not _libc:
+        try:
+            _libc.append(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"))
+        except OSError:
+            _libc.append(None)
+    return getattr(_libc[0], name, None)
 
 
 def _mallopt() -> str:
