@@ -14,7 +14,8 @@ from ocular_skill.evaluation import speed
 from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
-        "tree_overhead_ratio", "probe_share", "peak_rss_mb", "commit_ms", "decision_latency_s", "objects_scale"}
+        "tree_overhead_ratio", "probe_share", "peak_rss_mb", "peak_rss_parts_mb", "commit_ms", "decision_latency_s",
+        "objects_scale"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -42,7 +43,9 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert data["floor_ms"]["tick"] > 0 and data["tick_to_floor_ratio"] > 0
     assert 0 <= data["tree_overhead_ratio"] < 1
     assert 0 < data["probe_share"] < data["tree_overhead_ratio"]  # the wrappers are part of the overhead measured
-    assert data["peak_rss_mb"] > 50
+    parts = data["peak_rss_parts_mb"]
+    assert parts["tree_process"] > 50 and parts["calibration_worker"] > 30  # the commit was calibrated by the worker
+    assert data["peak_rss_mb"] == pytest.approx(parts["tree_process"] + parts["calibration_worker"])
     assert data["commit_ms"] is not None and data["commit_ms"] > 0  # the red box was learned and committed
     assert [(r["objects"], r["views"]) for r in data["objects_scale"]] == [(2, 2), (9, 2)]
     assert all(r["tick_ms_p95"] > 0 and r["match_ms_p95"] > 0 for r in data["objects_scale"])
@@ -65,3 +68,19 @@ def test_bench_speed_rejects_bad_arguments(capsys):
         main(["bench", "speed", "--objects", "0"])
     assert main(["bench", "speed", "--objects", "2", "--views", "0"]) == 2
     assert "--views" in capsys.readouterr().err
+
+
+def test_the_camera_process_renders_the_frames_the_session_renders_in_process():
+    from ocular_skill.evaluation.speed_camera import SessionCamera
+    from ocular_skill.sim.session import generate_session
+
+    session = generate_session(objects=2, views=2, seed=3)
+    with SessionCamera(2, 2, 3) as camera:
+        for index in (0, 150):
+            got, want = camera.frame(index), session.frame(index)
+            np.testing.assert_array_equal(got.frame.color, want.frame.color)
+            np.testing.assert_array_equal(got.frame.depth, want.frame.depth)
+            assert got.frame.stamp == want.frame.stamp and got.truth == want.truth
+        with pytest.raises(RuntimeError, match=f"frame {session.n_frames}: IndexError"):
+            camera.frame(session.n_frames)
+        assert camera.frame(1).frame.stamp == session.frame(1).frame.stamp  # it keeps serving after a bad index

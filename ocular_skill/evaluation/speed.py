@@ -39,13 +39,16 @@ What is measured (see :class:`ScaleResult`):
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
-- ``peak_rss_mb``: the process's peak resident memory (``ru_maxrss``) after the run, store building included.
+- ``peak_rss_mb``: the skill's peak resident memory: the peak of the process that ticks the tree (``VmHWM``,
+  store building included) plus the calibration worker's own peak (the child reports it with each answer), an
+  upper bound of the two together; ``peak_rss_parts_mb`` gives both. The session's frames are rendered in a
+  camera process of their own (:mod:`~ocular_skill.evaluation.speed_camera`), as a robot's come from its camera
+  driver: the renderer's memory is not the skill's.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-import resource
 import shutil
 import statistics
 import tempfile
@@ -58,7 +61,9 @@ from typing import Any
 
 import numpy as np
 
+from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
+from ocular_skill.evaluation.speed_camera import SessionCamera
 from ocular_skill.evaluation.speed_probe import Probe, instrumented, timer_clock
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
@@ -165,7 +170,8 @@ class ScaleResult:
     decision_latency_s: float | None = None
     fused_macro_f1: float | None = None
     cue_macro_f1: dict[str, float | None] = field(default_factory=dict)
-    peak_rss_mb: float = 0.0
+    peak_rss_mb: float = 0.0  # the tree's process
+    worker_peak_rss_mb: float | None = None  # the calibration worker's child (None: it never answered)
     setup_s: float = 0.0
     store_objects: int = 0
     store_descriptors: dict[str, int] = field(default_factory=dict)
@@ -191,7 +197,8 @@ class ScaleResult:
             "tick_to_floor_ratio": sum(self.floored_ticks) / floor_total if floor_total > 0 else None,
             "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "probe_share": self.probe_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
-            "peak_rss_mb": self.peak_rss_mb,
+            "peak_rss_mb": self.peak_rss_mb + (self.worker_peak_rss_mb or 0.0),
+            "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
             "decision_latency_s": self.decision_latency_s,
         }
@@ -209,6 +216,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
     in a temporary directory when None.
     """
     from ocular_skill.behaviours.base import OcularBehaviour
+    from ocular_skill.perception.calibration_worker import CalibrationWorker
     from ocular_skill.replay.driver import Replayer, make_tree, replay_context
     from ocular_skill.session import learning_matched
     from ocular_skill.sim.session import generate_session
@@ -301,8 +309,8 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                             result.floor_ticks.append(sum(parts.values()))
                             result.floored_ticks.append(dt)
 
-                frames_iter = (session.frame(i) for i in range(n))
-                replay = replayer.run(frames_iter, on_step=on_step)
+                with SessionCamera(live, views, seed) as camera:
+                    replay = replayer.run(camera.frames(n), on_step=on_step)
             finally:
                 root.tick_once = original_tick  # type: ignore[method-assign]
         result.ticks = mode_of_tick
@@ -320,7 +328,8 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             "orb": int(sum(len(v.orb) for _, m in store.items() for v in m.views)),
             "shape": int(sum(len(v.shape) for _, m in store.items() for v in m.views)),
         }
-    result.peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    result.peak_rss_mb = peak_rss_mb() or 0.0
+    result.worker_peak_rss_mb = CalibrationWorker.shared().child_peak_rss_mb
     return result
 
 

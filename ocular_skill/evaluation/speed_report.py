@@ -70,7 +70,8 @@ def format_report(results: Sequence[ScaleResult]) -> str:
                      f"{(r.tick_ms_total - r.steps_ms) * per_tick:.0f}; timing wrappers {r.probe_ms * per_tick:.0f}; "
                      f"glue inside step() (outside its stages): {glue}")
     lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
-                 f"peak RSS {s['peak_rss_mb']:.0f} MB")
+                 f"peak RSS {s['peak_rss_mb']:.0f} MB (the tree's process {_fmt(r.peak_rss_mb, '.0f')} + its "
+                 f"calibration worker {_fmt(r.worker_peak_rss_mb, '.0f')}, each its own peak)")
     f1 = ", ".join(f"{c} {_fmt(v, '.2f')}" for c, v in r.cue_macro_f1.items())
     lines.append(f"decision latency {_fmt(s['decision_latency_s'], '.2f')} s; fused macro F1 "
                  f"{_fmt(r.fused_macro_f1, '.2f')} ({f1}); {r.answers} answers")
@@ -81,6 +82,7 @@ def format_report(results: Sequence[ScaleResult]) -> str:
         t, m = _stats(x.all_ticks), _stats(x.match_ticks)
         over = sum(v > BUDGET_MS for v in x.all_ticks)
         commit = max(x.commits_ms) if x.commits_ms else None
+        rss = x.peak_rss_mb + (x.worker_peak_rss_mb or 0.0)
         lines.append(f"{x.objects:>8}{x.views:>7}{t['p50']:>10.2f}{t['p95']:>10.2f}{t['max']:>10.2f}{over:>9}"
-                     f"{m['p50']:>11.2f}{m['p95']:>11.2f}{x.peak_rss_mb:>8.0f}{_fmt(commit):>11}")
+                     f"{m['p50']:>11.2f}{m['p95']:>11.2f}{rss:>8.0f}{_fmt(commit):>11}")
     return "\n".join(lines)
