@@ -91,9 +91,9 @@ class _Floor:
 
     def __init__(self, config: OcularConfig, timer: str) -> None:
         import cv2
-        import open3d as o3d
 
         from ocular_skill.perception.features2d import _orb
+        from ocular_skill.perception.open3d_light import open3d as o3d
 
         self.cv2, self.o3d, self.config = cv2, o3d, config
         self.orb = _orb(config.orb)

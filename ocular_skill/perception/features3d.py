@@ -46,9 +46,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import open3d as o3d
 
 from ocular_skill.config import ShapeConfig
+from ocular_skill.perception.open3d_light import open3d as o3d
 from ocular_skill.vocabulary import FPFH_BINS, PFH_BINS, PFH_SPLIT, SHAPE_DESCRIPTOR_BINS
 
 MIN_POINTS = 10
