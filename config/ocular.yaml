@@ -21,6 +21,7 @@ orb:  # OpenCV ORB detector/extractor on the masked crop.
   edge_threshold: 15  # px border without features (OpenCV default 31 finds none on small crops)
   patch_size: 15  # px patch of the oriented BRIEF descriptor
   fast_threshold: 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
+  min_side: 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
 
 colour:  # Hue-saturation (or CIELAB) histogram of the masked crop (texture-poor objects still have colour).
   hue_bins: 16  # bins over OpenCV hue 0..180

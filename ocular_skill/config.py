@@ -87,6 +87,7 @@ class OrbConfig:
     edge_threshold: int = 15  # px border without features (OpenCV default 31 finds none on small crops)
     patch_size: int = 15  # px patch of the oriented BRIEF descriptor
     fast_threshold: int = 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
+    min_side: int = 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
 
     def __post_init__(self) -> None:
         _number("orb", "nfeatures", self.nfeatures, 1, 10_000, why="OpenCV allocates per feature and level")
@@ -99,6 +100,7 @@ class OrbConfig:
         _number("orb", "edge_threshold", self.edge_threshold, 0, 255)
         _number("orb", "patch_size", self.patch_size, 2, 255, why="OpenCV ORB asserts >= 2")
         _number("orb", "fast_threshold", self.fast_threshold, 0, 255, why="an 8-bit intensity difference")
+        _number("orb", "min_side", self.min_side, 0, 1024, why="px; 0: off; larger crops cost ORB time on every frame")
 
 
 @dataclass(frozen=True)

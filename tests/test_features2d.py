@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import ColourConfig, OcularConfig, OrbConfig
-from ocular_skill.perception.features2d import _orb, colour_bins, colour_histogram, extract_orb
+from ocular_skill.perception.features2d import _orb, _upscaled, colour_bins, colour_histogram, extract_orb
 
 
 def _texture(h: int = 128, w: int = 128, seed: int = 0) -> np.ndarray:
@@ -55,6 +55,29 @@ def test_orb_uses_every_config_field():
     pts = extract_orb(crop, None, dataclasses.replace(base, edge_threshold=31, patch_size=31)).keypoints
     assert pts.min() >= 31 - 1 and pts.max() <= 128 - 31
     assert len(extract_orb(crop, None, dataclasses.replace(base, nlevels=1))) < len(extract_orb(crop, None, base))
+
+
+def test_orb_min_side_detects_on_an_upscaled_crop_and_reports_crop_pixels():
+    crop = _texture()
+    mask = np.zeros((128, 128), np.uint8)
+    mask[:, :64] = 255
+    base = OrbConfig(edge_threshold=31, patch_size=31, nfeatures=500)
+    plain = extract_orb(crop, mask, base)
+    big = extract_orb(crop, mask, dataclasses.replace(base, min_side=256))
+    assert len(big) > 2 * len(plain)  # a 31 px border leaves a 128 px crop only its centre, not a 256 px one
+    assert big.keypoints.min() >= 0 and big.keypoints[:, 0].max() < 64 and big.keypoints[:, 1].max() < 128
+    assert big.keypoints[:, 1].min() < 31 - 1  # the border is 31 px of the upscaled image, 15.5 of the crop
+    same = extract_orb(crop, mask, dataclasses.replace(base, min_side=128))  # already that large: unchanged
+    np.testing.assert_array_equal(same.descriptors, plain.descriptors)
+    np.testing.assert_array_equal(same.keypoints, plain.keypoints)
+
+
+def test_orb_min_side_upscaling_of_a_sliver_is_bounded():
+    gray = np.zeros((10, 480), np.uint8)
+    out, mask, factor = _upscaled(gray, np.full((10, 480), 255, np.uint8), 256)
+    assert out.shape == mask.shape and out.shape[1] <= 4 * 256 and factor == pytest.approx(out.shape[1] / 480)
+    assert _upscaled(np.zeros((10, 2000), np.uint8), None, 256)[2] == 1.0  # already long: not upscaled
+    assert _upscaled(gray, None, 0)[2] == 1.0
 
 
 def test_orb_detector_is_cached_per_config():

@@ -81,11 +81,41 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     if m is not None and not m.any():
         return _empty_features()
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)  # explicit: ORB's own conversion would assume BGR
+    gray, m, factor = _upscaled(gray, m, cfg.min_side)
     kps, desc = _orb(cfg).detectAndCompute(gray, m)
     if desc is None or len(kps) == 0:
         return _empty_features()
-    pts = np.array([kp.pt for kp in kps], dtype=np.float32).reshape(-1, 2)
+    pts = np.array([kp.pt for kp in kps], dtype=np.float32).reshape(-1, 2) / np.float32(factor)
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
+
+
+_MAX_UPSCALED_LONG = 4
+"""``orb.min_side`` upscaling stops when the longer side would pass this many times ``min_side``."""
+
+
+def _upscaled(gray: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """``gray`` (bilinear) and ``mask`` (nearest) upscaled so the shorter side is at least ``min_side`` (0: never),
+    and the factor (1.0: unchanged). ``orb.min_side``: ORB's FAST corners and 31 px BRIEF patches need more pixels
+    than a 128 px hand-held crop has. Only ORB sees the upscaled image (colour, masks and the ROI are unchanged).
+
+    Off by default (0). Measured with ``min_side`` 256, ``patch_size`` 31, ``edge_threshold`` 31, ``fast_threshold``
+    5, ``nfeatures`` 500 (``--set orb.min_side=256 --set orb.patch_size=31 ...``) against the defaults: CORe50
+    (``ocular bench accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03)
+    ORB top-1 0.17 -> 0.29, fused 0.24 -> 0.26 (ORB from 2x crops without the 31 px patches and border: 0.25);
+    LM-O (``--views 1,5,10 --window 5``) fused macro F1 0.92 / 0.97 / 0.98 -> 0.87 / 0.98 / 0.99, ORB 0.06 / 0.67
+    / 0.71 -> 0.12 / 0.65 / 0.75; ORB 1.3 -> 2.9 ms per 128 px crop on one core, and the tick (``ocular bench
+    speed --objects 10 --timer cpu``, same sitting, a loaded machine) p95 19.6 -> 22.8 ms.
+    """
+    short, long = sorted(gray.shape[:2])
+    if min_side <= 0 or short >= min_side or short == 0:
+        return gray, mask, 1.0
+    factor = min(min_side / short, max(1.0, _MAX_UPSCALED_LONG * min_side / long))  # a sliver stays small
+    if factor <= 1.0:
+        return gray, mask, 1.0
+    size = (max(1, round(gray.shape[1] * factor)), max(1, round(gray.shape[0] * factor)))
+    big = cv2.resize(gray, size, interpolation=cv2.INTER_LINEAR)
+    big_mask = None if mask is None else cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+    return big, big_mask, float(size[0]) / gray.shape[1]
 
 
 def colour_bins(cfg: ColourConfig) -> int:
