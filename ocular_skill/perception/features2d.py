@@ -102,6 +102,8 @@ def _upscaled(gray: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple
     5, ``nfeatures`` 500 (``--set orb.min_side=256 --set orb.patch_size=31 ...``) against the defaults: CORe50
     (``ocular bench accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03)
     ORB top-1 0.17 -> 0.29, fused 0.24 -> 0.26 (ORB from 2x crops without the 31 px patches and border: 0.25);
+    with ``matching.ratio`` 0.9 too ORB 0.34, fused 0.33, and with ``colour.space`` lab as well fused 0.38 (LM-O
+    fused macro F1 with the ratio: 0.83 / 0.98 / 0.98);
     LM-O (``--views 1,5,10 --window 5``) fused macro F1 0.92 / 0.97 / 0.98 -> 0.87 / 0.98 / 0.99, ORB 0.06 / 0.67
     / 0.71 -> 0.12 / 0.65 / 0.75; ORB 1.3 -> 2.9 ms per 128 px crop on one core, and the tick (``ocular bench
     speed --objects 10 --timer cpu``, same sitting, a loaded machine) p95 19.6 -> 22.8 ms.
