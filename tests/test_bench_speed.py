@@ -81,6 +81,7 @@ def test_the_camera_process_renders_the_frames_the_session_renders_in_process():
             np.testing.assert_array_equal(got.frame.color, want.frame.color)
             np.testing.assert_array_equal(got.frame.depth, want.frame.depth)
             assert got.frame.stamp == want.frame.stamp and got.truth == want.truth
+            assert got.frame.color.flags.owndata and got.frame.depth.flags.owndata  # not views into the message
         with pytest.raises(RuntimeError, match=f"frame {session.n_frames}: IndexError"):
             camera.frame(session.n_frames)
         assert camera.frame(1).frame.stamp == session.frame(1).frame.stamp  # it keeps serving after a bad index
