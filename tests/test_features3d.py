@@ -262,6 +262,20 @@ def test_fpfh_on_a_sphere_is_rotation_invariant():
     np.testing.assert_allclose(a, b, atol=1e-2)
 
 
+def test_fpfh_of_some_points_equals_those_rows_of_every_point(monkeypatch):
+    rng = np.random.default_rng(RNG_SEED)
+    cloud = _shape_cloud("cylinder", rng)
+    nrm = f3.estimate_normals(cloud, 0.03, 40)
+    full = f3.fpfh(cloud, nrm, 0.03, 40)
+    some = np.sort(rng.choice(len(cloud), 40, replace=False))
+    np.testing.assert_array_equal(f3.fpfh(cloud, nrm, 0.03, 40, indices=some), full[some])
+    assert f3.fpfh(cloud, nrm, 0.03, 40, indices=np.zeros(0, np.int64)).shape == (0, 33)
+    with pytest.raises(ValueError, match="indices"):
+        f3.fpfh(cloud, nrm, 0.03, 40, indices=np.array([len(cloud)]))
+    monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", False)  # an Open3D before 0.19: every row, then the subset
+    np.testing.assert_array_equal(f3.fpfh(cloud, nrm, 0.03, 40, indices=some), full[some])
+
+
 # ---------------------------------------------------------------- shape_descriptors (the pipeline's call)
 
 

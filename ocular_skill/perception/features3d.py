@@ -60,6 +60,8 @@ MIN_NEIGHBOURS = 5
 _TIE = 1e-9  # |n1 . dp| and |n2 . dp| / d closer than this count as a tie (no swap, PCL's exact-tie outcome)
 _PAIR_BLOCK = 1 << 21  # pair slots per block in pfh(): bounds memory (~ 100 MB of temporaries)
 _DENSE_TABLE = 4096  # clouds up to this size look pair bins up in an N x N table, larger ones by sorting
+_FPFH_TAKES_INDICES = "indices" in (o3d.pipelines.registration.compute_fpfh_feature.__doc__ or "")
+"""Open3D 0.19+ describes only the given points (0.18, which setup.py still allows, describes every point)."""
 
 
 def descriptor_dim(kind: str) -> int:
@@ -354,21 +356,30 @@ def _pair_bins(
     return bins, tie & ok
 
 
-def fpfh(points: np.ndarray, normals: np.ndarray, radius: float, max_nn: int) -> np.ndarray:
-    """(N, 33) float32 FPFH of every point via Open3D (``compute_fpfh_feature``, hybrid radius/max_nn search).
+def fpfh(points: np.ndarray, normals: np.ndarray, radius: float, max_nn: int,
+         indices: np.ndarray | None = None) -> np.ndarray:
+    """(N, 33) float32 FPFH of every point via Open3D (``compute_fpfh_feature``, hybrid radius/max_nn search), or
+    (Q, 33) of ``points[indices]`` only, with the whole cloud as their neighbourhood.
 
     Open3D's convention: each 11-bin part sums to 200 (the point's own SPFH, 100, plus the distance-weighted
-    neighbours' SPFHs normalised to 100); points without neighbours get an all-zero row.
+    neighbours' SPFHs normalised to 100); points without neighbours get an all-zero row. With ``indices`` Open3D
+    (0.19 and later) computes the SPFHs of those points and their neighbours only: the same rows as the full
+    computation (issue 12: 2.2 instead of 2.8 ms median, 4.3 instead of 6.1 p95, for the 150 described points of
+    the speed bench's ROIs); an older Open3D computes every row and the rows are taken from it.
     """
     p = _check_cloud(points)
     nr = _check_normals(normals, p.shape[0])
     _check_positive(radius=radius, max_nn=max_nn)
-    if p.shape[0] == 0:
+    q = None if indices is None else _check_indices(indices, p.shape[0])
+    if p.shape[0] == 0 or (q is not None and q.size == 0):
         return np.zeros((0, FPFH_BINS), dtype=np.float32)
-    feat = o3d.pipelines.registration.compute_fpfh_feature(  # type: ignore[call-arg]  # stubs: indices is optional
-        _o3d_cloud(p, nr), o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn))
-    )
-    return np.asarray(feat.data, dtype=np.float32).T.copy()
+    search = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn))
+    if q is not None and _FPFH_TAKES_INDICES:
+        feat = o3d.pipelines.registration.compute_fpfh_feature(_o3d_cloud(p, nr), search, q.tolist())
+        return np.asarray(feat.data, dtype=np.float32).T.copy()
+    feat = o3d.pipelines.registration.compute_fpfh_feature(_o3d_cloud(p, nr), search)  # type: ignore[call-arg]
+    rows = np.asarray(feat.data, dtype=np.float32).T
+    return (rows if q is None else rows[q]).copy()
 
 
 def spread_subset(points: np.ndarray, m: int) -> np.ndarray:
@@ -419,4 +430,4 @@ def shape_descriptors(points: np.ndarray, cfg: ShapeConfig) -> np.ndarray:
         keep = keep[spread_subset(p[keep], cfg.max_descriptors)]
     if cfg.descriptor == "pfh":
         return pfh(p, nr, cfg.feature_radius, cfg.max_neighbours, cfg.min_neighbours, indices=keep)
-    return fpfh(p, nr, cfg.feature_radius, cfg.max_neighbours)[keep]
+    return fpfh(p, nr, cfg.feature_radius, cfg.max_neighbours, indices=keep)
