@@ -33,7 +33,9 @@ candidates). The nearest other object is the nearest other-object descriptor amo
 inf, and the ratio test passes, as in the exact rule whenever no other object is close). Cost per query
 descriptor: C1 + 3 C2 word distances plus the candidates, which grows with the square root of the store. A store
 change re-files only the objects that changed; the vocabulary is retrained when the store has grown 4x and that
-is cheap (:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup). Below
+is cheap (:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup, or the tree's
+:class:`~ocular_skill.perception.store_index.StoreIndex` off the tick once the store is twice what the vocabulary was
+trained on: :mod:`~ocular_skill.perception.index_rebuild`). Below
 :data:`_IVF_MIN_DESCRIPTORS` stored descriptors the search is exact. "flann_lsh": one FLANN LSH index per object.
 Measured against the exact search (real LM-O + CORe50 crops, 10 objects x 10 views: 50 queries; 100 objects: 100
 queries; one core): the decided label agrees for 100 % / 98 % of the queries, the top-scored object for 96 % /
@@ -231,12 +233,14 @@ class OrbIndex:
 
     @classmethod
     def build(cls, views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig,
-              previous: OrbIndex | None = None) -> OrbIndex:
+              previous: OrbIndex | None = None, *, train_vocabulary: bool = True) -> OrbIndex:
         """Index ``views`` (object name -> its views' Nx32 uint8 descriptors); call once per store change.
 
         With ``previous`` (the index of the store before the change, same config), objects whose views are the
         very same arrays keep their stacked descriptors and vocabulary words, and the vocabulary is kept unless
         the store outgrew it (:func:`_needs_training`): a commit costs the new object's share, not the store's.
+        ``train_vocabulary=False`` never trains one here (tens of ms): the previous one is kept however the store
+        grew, and without one the search stays exact, until a build from scratch (``index_rebuild``) trains it.
         """
         if cfg.orb_matcher not in MATCHERS:
             raise ValueError(f"matching.orb_matcher must be one of {', '.join(MATCHERS)}, got {cfg.orb_matcher!r}")
@@ -268,15 +272,18 @@ class OrbIndex:
         if backend == "ivf":
             prev_ivf = previous._ivf if previous is not None and previous.cfg == cfg else None
             vocabulary = prev_ivf.vocabulary if prev_ivf is not None else None
-            if _needs_training(vocabulary, total, cfg.orb_words):
+            if train_vocabulary and _needs_training(vocabulary, total, cfg.orb_words):
                 vocabulary = Vocabulary.train(np.concatenate([e.train for e in entries]),
                                               _n_leaves(total, cfg.orb_words))
-            if vocabulary is None:  # _needs_training is True without one
-                raise RuntimeError("ORB index: no vocabulary after training")
-            entries = [e if e.vocabulary is vocabulary else
-                       dataclasses.replace(e, vocabulary=vocabulary, leaves=vocabulary.assign(e.train))
-                       for e in entries]
-            ivf = cls._filed(entries, vocabulary, previous if prev_ivf is not None else None)
+            if vocabulary is None:
+                if train_vocabulary:  # _needs_training is True without one
+                    raise RuntimeError("ORB index: no vocabulary after training")
+                backend = "bruteforce"  # not trained here: exact until a build from scratch trains one
+            else:
+                entries = [e if e.vocabulary is vocabulary else
+                           dataclasses.replace(e, vocabulary=vocabulary, leaves=vocabulary.assign(e.train))
+                           for e in entries]
+                ivf = cls._filed(entries, vocabulary, previous if prev_ivf is not None else None)
         return cls(tuple(names), cfg, counts, backend, tuple(entries), ivf, [None] * len(entries))
 
     @staticmethod
@@ -293,6 +300,10 @@ class OrbIndex:
         added = [(i, e) for i, e in enumerate(entries) if id(e) not in kept]
         return _InvertedFile.updated(prev_ivf, remap, [e.train for _, e in added],
                                      cast(list[np.ndarray], [e.leaves for _, e in added]), [i for i, _ in added])
+
+    def vocabulary_trained_on(self) -> int | None:
+        """Stored descriptors the "ivf" vocabulary was trained on (None: no vocabulary, another search)."""
+        return None if self._ivf is None else self._ivf.vocabulary.trained_on
 
     @property
     def backends(self) -> tuple[str, ...]:

@@ -65,7 +65,9 @@ distance); the ``_NEIGHBOURS`` (16) nearest over all objects are re-ranked with 
 nearest of another object among them is the competitor (none: inf, the ratio test passes, as for the ORB
 cue's inverted file). Small segments (under ``_KD_MIN_ROWS``) and objects learned since the forest was built
 (the tail, up to ``_TAIL_ROWS``) are searched exactly: one matrix product, each object's nearest row, the 4
-nearest objects re-ranked. Cost: the forest's search is bounded by the checks, not by the store (measured on
+nearest objects re-ranked (the tree's :class:`~ocular_skill.perception.store_index.StoreIndex` builds a new forest
+over everything off the tick once the tail is as large as the forest: :mod:`~ocular_skill.perception.index_rebuild`).
+Cost: the forest's search is bounded by the checks, not by the store (measured on
 synthetic objects, one core: 2.9 ms at 10 objects x 8 views, 3.1 ms at 60; the exact search 3.5 ms at 10 and
 32 ms at 60), with the same top object as the exact search on every held-out view measured. In the tree
 (``ocular bench speed``, one core, CPU time) the 3D match stage's p95 is 6.9 ms at 100 objects x 10 views
@@ -330,6 +332,13 @@ class ShapeIndex:
     def _starts(self) -> np.ndarray:
         """(O + 1,): object o holds rows ``_starts[o]:_starts[o + 1]`` of :attr:`_stored`."""
         return np.concatenate([[0], np.cumsum(self.n_descriptors)]).astype(np.int64)
+
+    def segment_rows(self) -> tuple[int, int]:
+        """(histograms searched exactly in the tail, histograms in the KD-forest): how far the store outgrew the
+        forest it was indexed with (:mod:`~ocular_skill.perception.index_rebuild`)."""
+        forest = len(self._base) if self._base is not None and self._base.kd is not None else 0
+        exact = sum(len(s) for s in (self._base, self._tail) if s is not None) - forest
+        return exact, forest
 
     @property
     def backend(self) -> str:

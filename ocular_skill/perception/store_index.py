@@ -9,6 +9,7 @@ matches (the background calibration worker) stays light. Numpy in, numpy out.
 
 from __future__ import annotations
 
+import time
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -18,6 +19,7 @@ import numpy as np
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import Calibration, calibrate_index, calibrates
 from ocular_skill.perception.features2d import OrbFeatures
+from ocular_skill.perception.index_rebuild import IndexRebuild, fresh_indexes, outgrown
 from ocular_skill.perception.match2d import ColourIndex, OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.perception.orb_index import warm_up
@@ -63,6 +65,14 @@ class StoreIndex:
     the answer for the current version (``calibration_serial`` counts installs), and until then ``calibration``
     stays the previous one. ``calibration_error`` says why the last request failed (the previous calibration
     stays); :meth:`settle` waits for the answer.
+
+    The incremental indexes slow down as a session learns (the ORB vocabulary's leaves fill up, new objects' 3D
+    histograms are searched exactly): once they have :func:`~ocular_skill.perception.index_rebuild.outgrown` the store,
+    fresh ones are built as setup would build them, inside :meth:`refresh` without a worker, else in a low-priority
+    thread (:class:`~ocular_skill.perception.index_rebuild.IndexRebuild`) whose indexes a later :meth:`refresh`
+    installs for the current version (``rebuilds`` counts installs, ``rebuild_error`` says why the last one failed;
+    the incremental indexes then stay); :meth:`settle` waits for it too, so a replay installs it on the tick after
+    the commit on every run alike.
     """
 
     def __init__(self, cfg: OcularConfig, worker: CalibrationWorker | None = None) -> None:
@@ -81,6 +91,9 @@ class StoreIndex:
         self.texture: dict[str, float] = {}
         self.skipped_3d: list[str] = []
         self.calibration = Calibration.empty()  # weights and per-object thresholds from held-out learned views
+        self.rebuilds = 0
+        self.rebuild_error: str | None = None
+        self._rebuild: IndexRebuild | None = None
 
     @property
     def names(self) -> list[str]:
@@ -91,6 +104,7 @@ class StoreIndex:
         calibration the worker has finished for the current version."""
         if self.version == store.version:
             self._take_calibration()
+            self._take_rebuild()
             return False
         kind = self.cfg.shape.descriptor
         models = store.items()
@@ -99,12 +113,20 @@ class StoreIndex:
         shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
         self.skipped_3d = [name for name, m in models if any(v.shape_kind != kind for v in m.views)]
         # the previous indexes keep what did not change: a commit indexes the new object, not the whole store
-        self.orb_index = OrbIndex.build(orb, self.cfg.matching, previous=self.orb_index)
+        # with a worker no vocabulary is trained in the tick: the rebuild below trains it off the tick
+        self.orb_index = OrbIndex.build(orb, self.cfg.matching, previous=self.orb_index,
+                                        train_vocabulary=self.worker is None)
         self.colour_index = ColourIndex.build(colour, self.cfg.matching)
-        self.shape_index = ShapeIndex.build({k: v for k, v in shape.items() if v}, self.cfg.matching,
-                                            previous=self.shape_index)
+        shape = {k: v for k, v in shape.items() if v}
+        self.shape_index = ShapeIndex.build(shape, self.cfg.matching, previous=self.shape_index)
         self.texture = {name: m.mean_keypoints for name, m in models}
         self.version = store.version
+        if outgrown(self.orb_index, self.shape_index):
+            if self.worker is None:
+                self.orb_index, self.shape_index = fresh_indexes(orb, shape, self.cfg.matching)
+                self.rebuilds += 1
+            else:  # one for an older version still running is dropped when it ends (_take_rebuild)
+                self._rebuild = IndexRebuild(store.version, orb, shape, self.cfg.matching)
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
         else:
@@ -118,18 +140,43 @@ class StoreIndex:
 
     def calibration_state(self) -> str:
         """The calibration in words, for diagnostics: "measuring", "failed: <why>" (the previous one applies),
-        "ready (<n> held-out views)" or "none" (nothing to hold out, or calibration switched off)."""
+        "ready (<n> held-out views)" or "none" (nothing to hold out, or calibration switched off); followed by
+        "; index rebuild failed: <why>" when the last background rebuild failed (the incremental indexes apply)."""
         if self.calibrating:
-            return "measuring"
-        if self.calibration_error is not None:
-            return f"failed: {self.calibration_error}"
-        if self.calibration.calibrated:
-            return f"ready ({self.calibration.n_held_out} held-out views)"
-        return "none"
+            state = "measuring"
+        elif self.calibration_error is not None:
+            state = f"failed: {self.calibration_error}"
+        elif self.calibration.calibrated:
+            state = f"ready ({self.calibration.n_held_out} held-out views)"
+        else:
+            state = "none"
+        return state if self.rebuild_error is None else f"{state}; index rebuild failed: {self.rebuild_error}"
 
     def settle(self, timeout: float | None = None) -> bool:
-        """Wait for the worker's calibration (installed by the next :meth:`refresh`); False on timeout."""
-        return self.worker is None or self.worker.settle(self._channel, timeout)
+        """Wait for the worker's calibration and an index rebuild (installed by the next :meth:`refresh`); False on
+        timeout."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        job = self._rebuild
+        if job is not None and not job.wait(timeout):
+            return False
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        return self.worker is None or self.worker.settle(self._channel, left)
+
+    def _take_rebuild(self) -> None:
+        """Install the fresh indexes of a finished rebuild of the current version (drop one of an older version)."""
+        job = self._rebuild
+        if job is None or not job.done():
+            return
+        self._rebuild = None
+        if job.version != self.version:
+            return
+        try:
+            self.orb_index, self.shape_index = job.result()
+        except Exception as exc:  # the incremental indexes stay: a tick never fails for it
+            self.rebuild_error = f"{type(exc).__name__}: {exc}"
+        else:
+            self.rebuilds += 1
+            self.rebuild_error = None
 
     def _take_calibration(self) -> None:
         if self.worker is None:

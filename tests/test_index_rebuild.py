@@ -1,0 +1,165 @@
+"""Fresh indexes for a store that outgrew its incremental ones (issue 12): when, inline without a worker, in a
+background thread with one (installed on the refresh after it ends, which a replay's settle makes deterministic),
+and what a failing or superseded rebuild leaves."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.perception import index_rebuild
+from ocular_skill.perception.calibration_worker import CalibrationWorker
+from ocular_skill.perception.features2d import OrbFeatures
+from ocular_skill.perception.index_rebuild import IndexRebuild, outgrown
+from ocular_skill.perception.match2d import OrbIndex
+from ocular_skill.perception.match3d import ShapeIndex
+from ocular_skill.perception.store_index import Features2D, Features3D, StoreIndex
+from ocular_skill.store import ObjectModel, ObjectStore
+from ocular_skill.types import ViewDescriptors
+
+WAIT = 60.0  # seconds: bound on every wait for a rebuild (it takes well under a second here)
+ORB_ROWS, SHAPE_ROWS, VIEWS = 400, 150, 4  # per view: 1 600 ORB descriptors and 600 histograms per object
+
+# calibration off: these tests are about the indexes (a worker is passed only to make the rebuild a background one)
+CFG = dataclasses.replace(OcularConfig(), vote=dataclasses.replace(OcularConfig().vote, calibration_folds=0))
+
+
+def _object(seed: int) -> list[ViewDescriptors]:
+    """Views sharing the object's own ORB "features" and shape histograms, each slightly perturbed."""
+    rng = np.random.default_rng(seed)
+    orb = rng.integers(0, 256, (ORB_ROWS, 32), dtype=np.uint8)
+    shape = rng.dirichlet(np.full(33, 0.3), SHAPE_ROWS) * 600
+    views = []
+    for k in range(VIEWS):
+        flips = np.zeros((ORB_ROWS, 32), np.uint8)
+        flips[np.arange(ORB_ROWS), rng.integers(0, 32, ORB_ROWS)] = 1 << rng.integers(0, 8, ORB_ROWS).astype(np.uint8)
+        hist = np.abs(shape + rng.normal(0, 2.0, shape.shape)).astype(np.float16)
+        colour = np.full(128, 1 / 128, np.float32)
+        views.append(ViewDescriptors(orb=orb ^ flips, colour=colour, shape=hist, shape_kind="fpfh",
+                                     n_points=SHAPE_ROWS, stamp=float(k)))
+    return views
+
+
+def _commit(store: ObjectStore, k: int) -> None:
+    store.commit(ObjectModel(f"obj{k:02d}", views=_object(k)))
+
+
+def _queries(store: ObjectStore) -> list[tuple[Features2D, Features3D]]:
+    out = []
+    for _, model in store.items():
+        v = model.views[0]
+        orb = OrbFeatures(np.zeros((len(v.orb[::3]), 2), np.float32), v.orb[::3])
+        out.append((Features2D(orb, v.colour), Features3D(np.asarray(v.shape[::2], np.float32), "fpfh", 75)))
+    return out
+
+
+def _same_rankings(index: StoreIndex, store: ObjectStore) -> None:
+    """``index`` ranks as a StoreIndex built from scratch over ``store`` does (what setup would give)."""
+    fresh = StoreIndex(CFG)
+    fresh.refresh(store)
+    for f2d, f3d in _queries(store):
+        assert index.rank_orb(f2d) == fresh.rank_orb(f2d)
+        assert index.rank_3d(f3d) == fresh.rank_3d(f3d)
+
+
+def test_outgrown_when_the_exact_tail_reaches_the_forest_or_the_vocabulary_halves() -> None:
+    cfg = CFG.matching
+    objs = {f"obj{k:02d}": _object(k) for k in range(6)}
+    orb = {n: [v.orb for v in vs] for n, vs in objs.items()}
+    shape = {n: [np.asarray(v.shape) for v in vs] for n, vs in objs.items()}
+    names = list(objs)
+    o, s = OrbIndex.build({n: orb[n] for n in names[:4]}, cfg), ShapeIndex.build({n: shape[n] for n in names[:2]}, cfg)
+    assert s.segment_rows() == (0, 2 * VIEWS * SHAPE_ROWS) and o.vocabulary_trained_on() == 4 * VIEWS * ORB_ROWS
+    assert not outgrown(o, s)
+    s3 = ShapeIndex.build({n: shape[n] for n in names[:3]}, cfg, previous=s)
+    assert s3.segment_rows() == (VIEWS * SHAPE_ROWS, 2 * VIEWS * SHAPE_ROWS) and not outgrown(o, s3)
+    s4 = ShapeIndex.build({n: shape[n] for n in names[:4]}, cfg, previous=s3)
+    assert s4.segment_rows() == (2 * VIEWS * SHAPE_ROWS, 2 * VIEWS * SHAPE_ROWS) and outgrown(o, s4)  # tail = forest
+    o6 = OrbIndex.build(orb, cfg, previous=o)  # 6 of 4 objects' descriptors: the vocabulary is kept (< 4x)
+    assert o6.vocabulary_trained_on() == o.vocabulary_trained_on() and not outgrown(o6, s)
+    o8 = OrbIndex.build({**orb, **{f"x{k}": orb[names[k]] for k in range(2)}}, cfg, previous=o6)  # 2x trained on
+    assert outgrown(o8, s)
+    o16 = OrbIndex.build({**orb, **{f"x{k}": orb[n] for k, n in enumerate(names * 2)}}, cfg, previous=o,
+                         train_vocabulary=False)  # 18 objects' descriptors, 4.5x: trained in the commit unless told not
+    assert o16.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o16, s)
+    two = {n: orb[n] for n in names[:2]}
+    small = OrbIndex.build(two, cfg)
+    assert small.backend == "bruteforce" and not outgrown(small, s)  # too few descriptors for the inverted file
+    untrained = OrbIndex.build(orb, cfg, previous=small, train_vocabulary=False)
+    assert untrained.backend == "bruteforce" and untrained.vocabulary_trained_on() is None and outgrown(untrained, s)
+    assert OrbIndex.build(orb, cfg, previous=small).backend == "ivf"
+    fixed = dataclasses.replace(cfg, orb_words=64)  # a configured vocabulary size is never retrained
+    assert not outgrown(OrbIndex.build(orb, fixed, previous=OrbIndex.build({n: orb[n] for n in names[:2]}, fixed)),
+                        s)
+
+
+def test_without_a_worker_the_refresh_indexes_afresh_at_once(tmp_path: Path) -> None:
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG)
+    for k in range(6):
+        _commit(store, k)
+        rebuilds = index.rebuilds
+        index.refresh(store)
+        assert not outgrown(index.orb_index, index.shape_index)
+        if index.rebuilds > rebuilds:
+            _same_rankings(index, store)
+    assert index.rebuilds >= 2 and index.shape_index.segment_rows()[0] <= index.shape_index.segment_rows()[1]
+
+
+def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_installs(tmp_path: Path) -> None:
+    worker = CalibrationWorker()  # never started: calibration is off (CFG), only the rebuild is in the background
+    try:
+        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+        for k in range(4):
+            _commit(store, k)
+            index.refresh(store)
+            assert index.settle(WAIT)
+            if outgrown(index.orb_index, index.shape_index):  # the incremental indexes until the next refresh
+                assert index.refresh(store) is False  # the same store: only the fresh indexes are installed
+                assert not outgrown(index.orb_index, index.shape_index)
+                _same_rankings(index, store)
+        assert index.rebuilds >= 1 and index.rebuild_error is None and worker.started == 0
+    finally:
+        worker.close()
+
+
+def test_a_rebuild_for_an_older_store_is_dropped_and_a_failing_one_keeps_the_indexes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    worker = CalibrationWorker()
+    try:
+        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+        for k in range(4):
+            _commit(store, k)
+            index.refresh(store)
+        assert index.settle(WAIT)
+        orb, shape = index.orb_index, index.shape_index
+        assert index.version is not None
+        stale = IndexRebuild(index.version - 1, {}, {}, CFG.matching)  # of the store before the last commit
+        index._rebuild = stale
+        assert index.settle(WAIT) and not index.refresh(store)
+        assert index.orb_index is orb and index.shape_index is shape and index._rebuild is None
+
+        release = threading.Event()
+
+        def failing(*_: object) -> tuple[OrbIndex, ShapeIndex]:
+            release.wait(WAIT)
+            raise MemoryError("no room for a second forest")
+
+        monkeypatch.setattr(index_rebuild, "fresh_indexes", failing)
+        _commit(store, 4)
+        index.refresh(store)
+        assert index._rebuild is not None  # outgrown again: a rebuild runs
+        assert not index.settle(0.05)  # a bounded wait says it has not finished
+        rebuilds, orb, shape = index.rebuilds, index.orb_index, index.shape_index
+        release.set()
+        assert index.settle(WAIT)
+        assert index.refresh(store) is False  # never raises out of the tick
+        assert index.rebuild_error == "MemoryError: no room for a second forest" and index.rebuilds == rebuilds
+        assert index.calibration_state() == "none; index rebuild failed: MemoryError: no room for a second forest"
+        assert index.orb_index is orb and index.shape_index is shape
+    finally:
+        worker.close()
