@@ -87,8 +87,7 @@ def test_outgrown_when_the_exact_tail_reaches_the_forest_or_the_vocabulary_halve
     o16 = OrbIndex.build({**orb, **{f"x{k}": orb[n] for k, n in enumerate(names * 2)}}, cfg, previous=o,
                          train_vocabulary=False)  # 18 objects' descriptors, 4.5x: trained in the commit unless told not
     assert o16.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o16, s)
-    two = {n: orb[n] for n in names[:2]}
-    small = OrbIndex.build(two, cfg)
+    small = OrbIndex.build({names[0]: orb[names[0]]}, cfg)
     assert small.backend == "bruteforce" and not outgrown(small, s)  # too few descriptors for the inverted file
     untrained = OrbIndex.build(orb, cfg, previous=small, train_vocabulary=False)
     assert untrained.backend == "bruteforce" and untrained.vocabulary_trained_on() is None and outgrown(untrained, s)

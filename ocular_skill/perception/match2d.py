@@ -73,9 +73,14 @@ training set and returns too few neighbours on tiny sets, while brute force on s
 MATCHERS = ("ivf", "bruteforce", "flann_lsh")
 """``matching.orb_matcher`` values (module docstring)."""
 
-_IVF_MIN_DESCRIPTORS = 6144
-"""Below this many stored descriptors the "ivf" backend searches exactly: a few milliseconds at most, and the exact
-answer (on LM-O with 5 views per object, 5 165 descriptors, the inverted file ranked 0.530 top-1 against 0.544)."""
+_IVF_MIN_DESCRIPTORS = 2048
+"""Below this many stored descriptors the "ivf" backend searches exactly. Issue 12: at 6 144 (before) the exact search
+made the slowest ORB matching of ``ocular bench speed --objects 10``, while its first objects were learned: on that
+session's own stores and queries (one core, p50), exact 3.1 / 5.6 / 7.8 ms at 1 590 / 2 525 / 6 018 descriptors,
+the inverted file 2.7 / 2.8 / 2.1 ms, the same label for 64 / 64, 76 / 80, 110 / 120 queries. LM-O, vote over 5
+frames (``ocular bench accuracy --views 1,5,10 --window 5``): ORB alone at 5 views macro F1 0.666 -> 0.673, top-1
+0.706 -> 0.709 (its store now searched by the inverted file), every fused figure unchanged; ``ocular demo``
+unchanged (fused 1.00, ORB 0.59)."""
 
 
 def _decide(
