@@ -67,34 +67,42 @@ def _same_rankings(index: StoreIndex, store: ObjectStore) -> None:
         assert index.rank_3d(f3d) == fresh.rank_3d(f3d)
 
 
-def test_outgrown_when_the_exact_tail_reaches_the_forest_or_the_vocabulary_halves() -> None:
+def test_outgrown_when_the_exact_tail_reaches_a_quarter_of_the_forest_or_the_store_outgrows_the_vocabulary() -> None:
     cfg = CFG.matching
-    objs = {f"obj{k:02d}": _object(k) for k in range(6)}
+    objs = {f"obj{k:02d}": _object(k) for k in range(10)}
     orb = {n: [v.orb for v in vs] for n, vs in objs.items()}
     shape = {n: [np.asarray(v.shape) for v in vs] for n, vs in objs.items()}
     names = list(objs)
-    o, s = OrbIndex.build({n: orb[n] for n in names[:4]}, cfg), ShapeIndex.build({n: shape[n] for n in names[:2]}, cfg)
-    assert s.segment_rows() == (0, 2 * VIEWS * SHAPE_ROWS) and o.vocabulary_trained_on() == 4 * VIEWS * ORB_ROWS
+    rows = VIEWS * SHAPE_ROWS  # 3D histograms per object
+
+    def first(views: dict[str, list[np.ndarray]], n: int) -> dict[str, list[np.ndarray]]:
+        return {name: views[name] for name in names[:n]}
+
+    o, s = OrbIndex.build(first(orb, 4), cfg), ShapeIndex.build(first(shape, 8), cfg)
+    assert s.segment_rows() == (0, 8 * rows) and o.vocabulary_trained_on() == 4 * VIEWS * ORB_ROWS
     assert not outgrown(o, s)
-    s3 = ShapeIndex.build({n: shape[n] for n in names[:3]}, cfg, previous=s)
-    assert s3.segment_rows() == (VIEWS * SHAPE_ROWS, 2 * VIEWS * SHAPE_ROWS) and not outgrown(o, s3)
-    s4 = ShapeIndex.build({n: shape[n] for n in names[:4]}, cfg, previous=s3)
-    assert s4.segment_rows() == (2 * VIEWS * SHAPE_ROWS, 2 * VIEWS * SHAPE_ROWS) and outgrown(o, s4)  # tail = forest
-    o6 = OrbIndex.build(orb, cfg, previous=o)  # 6 of 4 objects' descriptors: the vocabulary is kept (< 4x)
-    assert o6.vocabulary_trained_on() == o.vocabulary_trained_on() and not outgrown(o6, s)
-    o8 = OrbIndex.build({**orb, **{f"x{k}": orb[names[k]] for k in range(2)}}, cfg, previous=o6)  # 2x trained on
-    assert outgrown(o8, s)
-    o16 = OrbIndex.build({**orb, **{f"x{k}": orb[n] for k, n in enumerate(names * 2)}}, cfg, previous=o,
-                         train_vocabulary=False)  # 18 objects' descriptors, 4.5x: trained in the commit unless told not
-    assert o16.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o16, s)
-    small = OrbIndex.build({names[0]: orb[names[0]]}, cfg)
-    assert small.backend == "bruteforce" and not outgrown(small, s)  # too few descriptors for the inverted file
-    untrained = OrbIndex.build(orb, cfg, previous=small, train_vocabulary=False)
+    s9 = ShapeIndex.build(first(shape, 9), cfg, previous=s)
+    assert s9.segment_rows() == (rows, 8 * rows) and not outgrown(o, s9)  # 600 < a quarter of 4 800
+    s10 = ShapeIndex.build(shape, cfg, previous=s9)
+    assert s10.segment_rows() == (2 * rows, 8 * rows) and outgrown(o, s10)  # 1 200: a quarter, and >= 1 024
+    small = ShapeIndex.build(first(shape, 1), cfg)  # 600 rows: exact, too few for a forest, and not outgrown
+    assert small.segment_rows() == (rows, 0) and not outgrown(o, small)
+    assert outgrown(o, ShapeIndex.build(first(shape, 2), cfg, previous=small))  # 1 200 exact rows: a forest pays
+
+    o5 = OrbIndex.build(first(orb, 5), cfg, previous=o)  # 1.25 x the descriptors: the vocabulary is kept
+    assert o5.vocabulary_trained_on() == o.vocabulary_trained_on() and not outgrown(o5, s)
+    o6 = OrbIndex.build(first(orb, 6), cfg, previous=o5)  # 1.5 x
+    assert o6.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o6, s)
+    o18 = OrbIndex.build({**orb, **{f"x{k}": orb[n] for k, n in enumerate(names[:8])}}, cfg, previous=o,
+                         train_vocabulary=False)  # 4.5 x: trained in the build unless told not to
+    assert o18.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o18, s)
+    one = OrbIndex.build(first(orb, 1), cfg)
+    assert one.backend == "bruteforce" and not outgrown(one, s)  # too few descriptors for the inverted file
+    untrained = OrbIndex.build(orb, cfg, previous=one, train_vocabulary=False)
     assert untrained.backend == "bruteforce" and untrained.vocabulary_trained_on() is None and outgrown(untrained, s)
-    assert OrbIndex.build(orb, cfg, previous=small).backend == "ivf"
+    assert OrbIndex.build(orb, cfg, previous=one).backend == "ivf"
     fixed = dataclasses.replace(cfg, orb_words=64)  # a configured vocabulary size is never retrained
-    assert not outgrown(OrbIndex.build(orb, fixed, previous=OrbIndex.build({n: orb[n] for n in names[:2]}, fixed)),
-                        s)
+    assert not outgrown(OrbIndex.build(orb, fixed, previous=OrbIndex.build(first(orb, 2), fixed)), s)
 
 
 def test_without_a_worker_the_refresh_indexes_afresh_at_once(tmp_path: Path) -> None:

@@ -11,8 +11,8 @@ builds them, as setup would, in a daemon thread at the lowest CPU priority (``ni
 OpenCV releases the GIL while it trains the forest and measures Hamming distances, and the tick keeps ranking with
 the incremental indexes until the fresh ones are installed.
 
-:func:`outgrown` says when: the exact 3D tail holds at least as many histograms as the forest (and at least
-``_KD_MIN_ROWS``), the store holds twice the descriptors the ORB vocabulary was trained on, or enough for the
+:func:`outgrown` says when: the exact 3D tail holds a quarter of the forest's histograms (and at least
+``_KD_MIN_ROWS``), the store holds 1.5 times the descriptors the ORB vocabulary was trained on, or enough for the
 inverted file while the search is still exact because the incremental build trains no vocabulary in the tick
 (``OrbIndex.build(train_vocabulary=False)``).
 """
@@ -31,15 +31,21 @@ from ocular_skill.config import MatchingConfig
 from ocular_skill.perception.match2d import _IVF_MIN_DESCRIPTORS, OrbIndex
 from ocular_skill.perception.match3d import _KD_MIN_ROWS, ShapeIndex
 
-_VOCABULARY_GROWTH = 2
+_VOCABULARY_GROWTH = 1.5
 """An ORB vocabulary trained on N descriptors is retrained in the background once the store holds this many times N
-(its leaves then hold about this many times the descriptors a fresh vocabulary's would)."""
+(its leaves then hold about this many times the descriptors a fresh vocabulary's would, and a query compares that
+many times the candidates)."""
+
+_TAIL_SHARE = 4
+"""The 3D forest is rebuilt in the background once the exact tail holds 1 / this of the forest's histograms: in the
+10 x 10 session (one core, p50 of the 3D match) a forest of 10 293 histograms alone took 4.2 ms, with a tail of 1 500
+/ 3 000 / 4 452 histograms 4.7 / 5.3 / 6.1 ms, while a rebuild costs about 1.3 us of CPU per histogram."""
 
 
 def outgrown(orb: OrbIndex, shape: ShapeIndex) -> bool:
     """Whether indexing the store afresh would make the search cheaper (module doc)."""
     tail, forest = shape.segment_rows()
-    if shape.cfg.shape_checks > 0 and tail >= max(_KD_MIN_ROWS, forest):
+    if shape.cfg.shape_checks > 0 and tail >= max(_KD_MIN_ROWS, forest / _TAIL_SHARE):
         return True
     if orb.backend == "bruteforce" and orb.cfg.orb_matcher == "ivf" and sum(orb.n_descriptors) >= _IVF_MIN_DESCRIPTORS:
         return True  # exact: the incremental build trained no vocabulary

@@ -34,8 +34,8 @@ inf, and the ratio test passes, as in the exact rule whenever no other object is
 descriptor: C1 + 3 C2 word distances plus the candidates, which grows with the square root of the store. A store
 change re-files only the objects that changed; the vocabulary is retrained when the store has grown 4x and that
 is cheap (:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup, or the tree's
-:class:`~ocular_skill.perception.store_index.StoreIndex` off the tick once the store is twice what the vocabulary was
-trained on: :mod:`~ocular_skill.perception.index_rebuild`). Below
+:class:`~ocular_skill.perception.store_index.StoreIndex` off the tick once the store is 1.5 times what the vocabulary
+was trained on: :mod:`~ocular_skill.perception.index_rebuild`). Below
 :data:`_IVF_MIN_DESCRIPTORS` stored descriptors the search is exact. "flann_lsh": one FLANN LSH index per object.
 Measured against the exact search (real LM-O + CORe50 crops, 10 objects x 10 views: 50 queries; 100 objects: 100
 queries; one core): the decided label agrees for 100 % / 98 % of the queries, the top-scored object for 96 % /

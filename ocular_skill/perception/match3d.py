@@ -66,10 +66,10 @@ nearest of another object among them is the competitor (none: inf, the ratio tes
 cue's inverted file). Small segments (under ``_KD_MIN_ROWS``) and objects learned since the forest was built
 (the tail, up to ``_TAIL_ROWS``) are searched exactly: one matrix product, each object's nearest row, the 4
 nearest objects re-ranked (the tree's :class:`~ocular_skill.perception.store_index.StoreIndex` builds a new forest
-over everything off the tick once the tail is as large as the forest: :mod:`~ocular_skill.perception.index_rebuild`).
-Cost: the forest's search is bounded by the checks, not by the store (measured on
-synthetic objects, one core: 2.9 ms at 10 objects x 8 views, 3.1 ms at 60; the exact search 3.5 ms at 10 and
-32 ms at 60), with the same top object as the exact search on every held-out view measured. In the tree
+over everything off the tick once the tail holds a quarter of the forest's histograms:
+:mod:`~ocular_skill.perception.index_rebuild`). Cost: the forest's search is bounded by the checks, not by the
+store (measured on synthetic objects, one core: 2.9 ms at 10 objects x 8 views, 3.1 ms at 60; the exact search
+3.5 ms at 10 and 32 ms at 60), with the same top object as the exact search on every held-out view measured. In the tree
 (``ocular bench speed``, one core, CPU time) the 3D match stage's p95 is 6.9 ms at 100 objects x 10 views
 (144 000 stored histograms) and 7.3 ms at 300 (432 000).
 
