@@ -124,12 +124,32 @@ def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_in
         for k in range(4):
             _commit(store, k)
             index.refresh(store)
-            assert index.settle(WAIT)
+            assert index._rebuild is None or not index._rebuild.started  # never beside the tick that asked for it
+            assert index.settle(WAIT)  # what a replay does after every tick: starts it and waits
             if outgrown(index.orb_index, index.shape_index):  # the incremental indexes until the next refresh
                 assert index.refresh(store) is False  # the same store: only the fresh indexes are installed
                 assert not outgrown(index.orb_index, index.shape_index)
                 _same_rankings(index, store)
         assert index.rebuilds >= 1 and index.rebuild_error is None and worker.started == 0
+    finally:
+        worker.close()
+
+
+def test_on_a_robot_the_next_tick_starts_the_rebuild_and_a_later_one_installs_it(tmp_path: Path) -> None:
+    worker = CalibrationWorker()
+    try:
+        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+        for k in range(3):
+            _commit(store, k)
+            index.refresh(store)
+            job = index._rebuild
+            if job is not None:
+                break
+        assert job is not None and not job.started
+        index.refresh(store)  # the next tick (no settle on a robot)
+        assert job.started and job.wait(WAIT)
+        index.refresh(store)
+        assert index.rebuilds == 1 and index._rebuild is None and not outgrown(index.orb_index, index.shape_index)
     finally:
         worker.close()
 

@@ -9,7 +9,9 @@ histograms sit in the exact tail, 2.7 of the 3D match's 5 ms). Indexing everythi
 (a 2-tree forest over 15 000 histograms ~20 ms, a vocabulary of 256 leaves ~40 ms), so :class:`IndexRebuild`
 builds them, as setup would, in a daemon thread at the lowest CPU priority (``nice`` 19 where the OS allows it):
 OpenCV releases the GIL while it trains the forest and measures Hamming distances, and the tick keeps ranking with
-the incremental indexes until the fresh ones are installed.
+the incremental indexes until the fresh ones are installed. The thread starts after the tick that asked for it: at
+the replay's settle after that tick, else at the next tick's refresh (on a robot it then runs in the time the
+ticks leave, and may hold the GIL for up to the interpreter's switch interval, 5 ms, when a tick wants it).
 
 :func:`outgrown` says when: the exact 3D tail holds a quarter of the forest's histograms (and at least
 ``_KD_MIN_ROWS``), the store holds 1.5 times the descriptors the ORB vocabulary was trained on, or enough for the
@@ -61,10 +63,12 @@ def fresh_indexes(orb_views: Mapping[str, Sequence[np.ndarray]], shape_views: Ma
 
 
 class IndexRebuild:
-    """:func:`fresh_indexes` of one store version, computed in a low-priority daemon thread.
+    """:func:`fresh_indexes` of one store version, computed in a low-priority daemon thread once :meth:`start` ed.
 
     ``version`` is the store version the views are of; :meth:`result` gives the indexes once :meth:`done` (or raises
-    what the build raised), :meth:`wait` blocks until then (False on timeout).
+    what the build raised), :meth:`wait` starts it if need be and blocks until then (False on timeout). The thread
+    is not started on creation: a tick that asks for a rebuild should not share its own remaining work with it
+    (the build holds the GIL between its OpenCV calls; with ``--timer cpu`` the speed bench counted it in that tick).
     """
 
     def __init__(self, version: int, orb_views: Mapping[str, Sequence[np.ndarray]],
@@ -75,7 +79,13 @@ class IndexRebuild:
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, args=(dict(orb_views), dict(shape_views), cfg),
                                         name="ocular-index-rebuild", daemon=True)
-        self._thread.start()
+        self.started = False
+
+    def start(self) -> None:
+        """Start the build (once; later calls do nothing)."""
+        if not self.started:
+            self.started = True
+            self._thread.start()
 
     def _run(self, orb_views: dict[str, Sequence[np.ndarray]], shape_views: dict[str, Sequence[np.ndarray]],
              cfg: MatchingConfig) -> None:
@@ -91,6 +101,7 @@ class IndexRebuild:
         return self._done.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
+        self.start()
         return self._done.wait(timeout)
 
     def result(self) -> tuple[OrbIndex, ShapeIndex]:

@@ -69,10 +69,10 @@ class StoreIndex:
     The incremental indexes slow down as a session learns (the ORB vocabulary's leaves fill up, new objects' 3D
     histograms are searched exactly): once they have :func:`~ocular_skill.perception.index_rebuild.outgrown` the store,
     fresh ones are built as setup would build them, inside :meth:`refresh` without a worker, else in a low-priority
-    thread (:class:`~ocular_skill.perception.index_rebuild.IndexRebuild`) whose indexes a later :meth:`refresh`
-    installs for the current version (``rebuilds`` counts installs, ``rebuild_error`` says why the last one failed;
-    the incremental indexes then stay); :meth:`settle` waits for it too, so a replay installs it on the tick after
-    the commit on every run alike.
+    thread (:class:`~ocular_skill.perception.index_rebuild.IndexRebuild`, started after the tick that asked for it)
+    whose indexes a later :meth:`refresh` installs for the current version (``rebuilds`` counts installs,
+    ``rebuild_error`` says why the last one failed; the incremental indexes then stay); :meth:`settle` starts and
+    waits for it too, so a replay installs it on the tick after the commit on every run alike.
     """
 
     def __init__(self, cfg: OcularConfig, worker: CalibrationWorker | None = None) -> None:
@@ -105,6 +105,8 @@ class StoreIndex:
         if self.version == store.version:
             self._take_calibration()
             self._take_rebuild()
+            if self._rebuild is not None:
+                self._rebuild.start()  # asked for by an earlier tick (settle() starts it sooner in a replay)
             return False
         kind = self.cfg.shape.descriptor
         models = store.items()
@@ -125,7 +127,7 @@ class StoreIndex:
             if self.worker is None:
                 self.orb_index, self.shape_index = fresh_indexes(orb, shape, self.cfg.matching)
                 self.rebuilds += 1
-            else:  # one for an older version still running is dropped when it ends (_take_rebuild)
+            else:  # started after this tick; one for an older version still running is dropped (_take_rebuild)
                 self._rebuild = IndexRebuild(store.version, orb, shape, self.cfg.matching)
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
