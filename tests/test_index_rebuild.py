@@ -59,12 +59,16 @@ def _queries(store: ObjectStore) -> list[tuple[Features2D, Features3D]]:
 
 
 def _same_rankings(index: StoreIndex, store: ObjectStore) -> None:
-    """``index`` ranks as a StoreIndex built from scratch over ``store`` does (what setup would give)."""
+    """Whichever of ``index``'s ORB and 3D indexes was just rebuilt ranks as a StoreIndex built from scratch over
+    ``store`` does (what setup would give); the other may be the incremental one."""
     fresh = StoreIndex(CFG)
     fresh.refresh(store)
+    orb_fresh = index.orb_index.vocabulary_trained_on() == sum(index.orb_index.n_descriptors)
+    shape_fresh = index.shape_index.segment_rows()[0] == 0
+    assert orb_fresh or shape_fresh
     for f2d, f3d in _queries(store):
-        assert index.rank_orb(f2d) == fresh.rank_orb(f2d)
-        assert index.rank_3d(f3d) == fresh.rank_3d(f3d)
+        assert not orb_fresh or index.rank_orb(f2d) == fresh.rank_orb(f2d)
+        assert not shape_fresh or index.rank_3d(f3d) == fresh.rank_3d(f3d)
 
 
 def test_outgrown_when_the_exact_tail_reaches_a_quarter_of_the_forest_or_the_store_outgrows_the_vocabulary() -> None:
@@ -80,29 +84,32 @@ def test_outgrown_when_the_exact_tail_reaches_a_quarter_of_the_forest_or_the_sto
 
     o, s = OrbIndex.build(first(orb, 4), cfg), ShapeIndex.build(first(shape, 8), cfg)
     assert s.segment_rows() == (0, 8 * rows) and o.vocabulary_trained_on() == 4 * VIEWS * ORB_ROWS
-    assert not outgrown(o, s)
+    assert outgrown(o, s) == (False, False)  # (ORB, 3D)
     s9 = ShapeIndex.build(first(shape, 9), cfg, previous=s)
-    assert s9.segment_rows() == (rows, 8 * rows) and not outgrown(o, s9)  # 600 < a quarter of 4 800
+    assert s9.segment_rows() == (rows, 8 * rows) and outgrown(o, s9) == (False, False)  # 600 < a quarter of 4 800
     s10 = ShapeIndex.build(shape, cfg, previous=s9)
-    assert s10.segment_rows() == (2 * rows, 8 * rows) and outgrown(o, s10)  # 1 200: a quarter, and >= 1 024
+    assert s10.segment_rows() == (2 * rows, 8 * rows)
+    assert outgrown(o, s10) == (False, True)  # 1 200: a quarter, and >= 1 024
     small = ShapeIndex.build(first(shape, 1), cfg)  # 600 rows: exact, too few for a forest, and not outgrown
-    assert small.segment_rows() == (rows, 0) and not outgrown(o, small)
-    assert outgrown(o, ShapeIndex.build(first(shape, 2), cfg, previous=small))  # 1 200 exact rows: a forest pays
+    assert small.segment_rows() == (rows, 0) and outgrown(o, small) == (False, False)
+    two = ShapeIndex.build(first(shape, 2), cfg, previous=small)
+    assert outgrown(o, two) == (False, True)  # 1 200 exact rows: a forest pays
 
     o5 = OrbIndex.build(first(orb, 5), cfg, previous=o)  # 1.25 x the descriptors: the vocabulary is kept
-    assert o5.vocabulary_trained_on() == o.vocabulary_trained_on() and not outgrown(o5, s)
+    assert o5.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o5, s) == (False, False)
     o6 = OrbIndex.build(first(orb, 6), cfg, previous=o5)  # 1.5 x
-    assert o6.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o6, s)
+    assert o6.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o6, s) == (True, False)
     o18 = OrbIndex.build({**orb, **{f"x{k}": orb[n] for k, n in enumerate(names[:8])}}, cfg, previous=o,
                          train_vocabulary=False)  # 4.5 x: trained in the build unless told not to
-    assert o18.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o18, s)
+    assert o18.vocabulary_trained_on() == o.vocabulary_trained_on() and outgrown(o18, s) == (True, False)
     one = OrbIndex.build(first(orb, 1), cfg)
-    assert one.backend == "bruteforce" and not outgrown(one, s)  # too few descriptors for the inverted file
+    assert one.backend == "bruteforce" and outgrown(one, s) == (False, False)  # too few for the inverted file
     untrained = OrbIndex.build(orb, cfg, previous=one, train_vocabulary=False)
-    assert untrained.backend == "bruteforce" and untrained.vocabulary_trained_on() is None and outgrown(untrained, s)
+    assert untrained.backend == "bruteforce" and untrained.vocabulary_trained_on() is None
+    assert outgrown(untrained, s) == (True, False)
     assert OrbIndex.build(orb, cfg, previous=one).backend == "ivf"
     fixed = dataclasses.replace(cfg, orb_words=64)  # a configured vocabulary size is never retrained
-    assert not outgrown(OrbIndex.build(orb, fixed, previous=OrbIndex.build(first(orb, 2), fixed)), s)
+    assert outgrown(OrbIndex.build(orb, fixed, previous=OrbIndex.build(first(orb, 2), fixed)), s) == (False, False)
 
 
 def test_without_a_worker_the_refresh_indexes_afresh_at_once(tmp_path: Path) -> None:
@@ -111,10 +118,28 @@ def test_without_a_worker_the_refresh_indexes_afresh_at_once(tmp_path: Path) -> 
         _commit(store, k)
         rebuilds = index.rebuilds
         index.refresh(store)
-        assert not outgrown(index.orb_index, index.shape_index)
+        assert not any(outgrown(index.orb_index, index.shape_index))
         if index.rebuilds > rebuilds:
             _same_rankings(index, store)
     assert index.rebuilds >= 2 and index.shape_index.segment_rows()[0] <= index.shape_index.segment_rows()[1]
+
+
+def test_only_the_outgrown_index_is_rebuilt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fresh 3D forest the store has not outgrown would double its memory (35 MB at 100 objects) for nothing."""
+    import ocular_skill.perception.store_index as store_index
+
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG)
+    monkeypatch.setattr(store_index, "outgrown", lambda orb, shape: (False, False))
+    for k in range(5):
+        _commit(store, k)
+        index.refresh(store)
+    exact, _ = index.shape_index.segment_rows()
+    assert index.rebuilds == 0 and exact > 0 and index.orb_index.vocabulary_trained_on() is not None
+    monkeypatch.setattr(store_index, "outgrown", lambda orb, shape: (True, False))
+    _commit(store, 5)
+    index.refresh(store)
+    assert index.rebuilds == 1 and index.orb_index.vocabulary_trained_on() == 6 * VIEWS * ORB_ROWS  # trained afresh
+    assert index.shape_index.segment_rows()[0] == exact + VIEWS * SHAPE_ROWS  # the incremental 3D index, kept
 
 
 def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_installs(tmp_path: Path) -> None:
@@ -126,9 +151,9 @@ def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_in
             index.refresh(store)
             assert index._rebuild is None or not index._rebuild.started  # never beside the tick that asked for it
             assert index.settle(WAIT)  # what a replay does after every tick: starts it and waits
-            if outgrown(index.orb_index, index.shape_index):  # the incremental indexes until the next refresh
+            if any(outgrown(index.orb_index, index.shape_index)):  # the incremental indexes until the next refresh
                 assert index.refresh(store) is False  # the same store: only the fresh indexes are installed
-                assert not outgrown(index.orb_index, index.shape_index)
+                assert not any(outgrown(index.orb_index, index.shape_index))
                 _same_rankings(index, store)
         assert index.rebuilds >= 1 and index.rebuild_error is None and worker.started == 0
     finally:
@@ -149,7 +174,7 @@ def test_on_a_robot_the_next_tick_starts_the_rebuild_and_a_later_one_installs_it
         index.refresh(store)  # the next tick (no settle on a robot)
         assert job.started and job.wait(WAIT)
         index.refresh(store)
-        assert index.rebuilds == 1 and index._rebuild is None and not outgrown(index.orb_index, index.shape_index)
+        assert index.rebuilds == 1 and index._rebuild is None and not any(outgrown(index.orb_index, index.shape_index))
     finally:
         worker.close()
 

@@ -44,26 +44,30 @@ _TAIL_SHARE = 4
 / 3 000 / 4 452 histograms 4.7 / 5.3 / 6.1 ms, while a rebuild costs about 1.3 us of CPU per histogram."""
 
 
-def outgrown(orb: OrbIndex, shape: ShapeIndex) -> bool:
-    """Whether indexing the store afresh would make the search cheaper (module doc)."""
+def outgrown(orb: OrbIndex, shape: ShapeIndex) -> tuple[bool, bool]:
+    """(whether the ORB index, whether the 3D index) would search faster indexed afresh (module doc)."""
     tail, forest = shape.segment_rows()
-    if shape.cfg.shape_checks > 0 and tail >= max(_KD_MIN_ROWS, forest / _TAIL_SHARE):
-        return True
-    if orb.backend == "bruteforce" and orb.cfg.orb_matcher == "ivf" and sum(orb.n_descriptors) >= _IVF_MIN_DESCRIPTORS:
-        return True  # exact: the incremental build trained no vocabulary
+    shape_stale = shape.cfg.shape_checks > 0 and tail >= max(_KD_MIN_ROWS, forest / _TAIL_SHARE)
+    n_orb = sum(orb.n_descriptors)
     trained_on = orb.vocabulary_trained_on()
-    grown = trained_on is not None and sum(orb.n_descriptors) >= _VOCABULARY_GROWTH * trained_on
-    return grown and orb.cfg.orb_words == 0
+    untrained = orb.backend == "bruteforce" and orb.cfg.orb_matcher == "ivf" and n_orb >= _IVF_MIN_DESCRIPTORS
+    grown = trained_on is not None and orb.cfg.orb_words == 0 and n_orb >= _VOCABULARY_GROWTH * trained_on
+    return untrained or grown, shape_stale
 
 
-def fresh_indexes(orb_views: Mapping[str, Sequence[np.ndarray]], shape_views: Mapping[str, Sequence[np.ndarray]],
-                  cfg: MatchingConfig) -> tuple[OrbIndex, ShapeIndex]:
-    """The indexes a store's views get when built from scratch (what setup builds)."""
-    return OrbIndex.build(orb_views, cfg), ShapeIndex.build(shape_views, cfg)
+def fresh_indexes(orb_views: Mapping[str, Sequence[np.ndarray]] | None,
+                  shape_views: Mapping[str, Sequence[np.ndarray]] | None,
+                  cfg: MatchingConfig) -> tuple[OrbIndex | None, ShapeIndex | None]:
+    """The indexes a store's views get when built from scratch (what setup builds), each only if its views are given
+    (None: that index is kept; rebuilding a 3D forest the store has not outgrown would double its memory for
+    nothing: 35 MB at 100 objects)."""
+    return (None if orb_views is None else OrbIndex.build(orb_views, cfg),
+            None if shape_views is None else ShapeIndex.build(shape_views, cfg))
 
 
 class IndexRebuild:
-    """:func:`fresh_indexes` of one store version, computed in a low-priority daemon thread once :meth:`start` ed.
+    """:func:`fresh_indexes` of one store version (of the views given), computed in a low-priority daemon thread once
+    :meth:`start` ed.
 
     ``version`` is the store version the views are of; :meth:`result` gives the indexes once :meth:`done` (or raises
     what the build raised), :meth:`wait` starts it if need be and blocks until then (False on timeout). The thread
@@ -71,13 +75,14 @@ class IndexRebuild:
     (the build holds the GIL between its OpenCV calls; with ``--timer cpu`` the speed bench counted it in that tick).
     """
 
-    def __init__(self, version: int, orb_views: Mapping[str, Sequence[np.ndarray]],
-                 shape_views: Mapping[str, Sequence[np.ndarray]], cfg: MatchingConfig) -> None:
+    def __init__(self, version: int, orb_views: Mapping[str, Sequence[np.ndarray]] | None,
+                 shape_views: Mapping[str, Sequence[np.ndarray]] | None, cfg: MatchingConfig) -> None:
         self.version = version
         self._done = threading.Event()
-        self._result: tuple[OrbIndex, ShapeIndex] | None = None
+        self._result: tuple[OrbIndex | None, ShapeIndex | None] | None = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, args=(dict(orb_views), dict(shape_views), cfg),
+        views = (None if orb_views is None else dict(orb_views), None if shape_views is None else dict(shape_views))
+        self._thread = threading.Thread(target=self._run, args=(*views, cfg),
                                         name="ocular-index-rebuild", daemon=True)
         self.started = False
 
@@ -87,8 +92,8 @@ class IndexRebuild:
             self.started = True
             self._thread.start()
 
-    def _run(self, orb_views: dict[str, Sequence[np.ndarray]], shape_views: dict[str, Sequence[np.ndarray]],
-             cfg: MatchingConfig) -> None:
+    def _run(self, orb_views: dict[str, Sequence[np.ndarray]] | None,
+             shape_views: dict[str, Sequence[np.ndarray]] | None, cfg: MatchingConfig) -> None:
         lowest_priority()
         try:
             self._result = fresh_indexes(orb_views, shape_views, cfg)
@@ -104,8 +109,8 @@ class IndexRebuild:
         self.start()
         return self._done.wait(timeout)
 
-    def result(self) -> tuple[OrbIndex, ShapeIndex]:
-        """The fresh (ORB, 3D) indexes; raises what the build raised. Only once :meth:`done`."""
+    def result(self) -> tuple[OrbIndex | None, ShapeIndex | None]:
+        """The fresh (ORB, 3D) indexes (None: not rebuilt); raises what the build raised. Only once :meth:`done`."""
         if not self._done.is_set():
             raise RuntimeError("the index rebuild has not finished")
         if self._error is not None:

@@ -67,8 +67,8 @@ class StoreIndex:
     stays); :meth:`settle` waits for the answer.
 
     The incremental indexes slow down as a session learns (the ORB vocabulary's leaves fill up, new objects' 3D
-    histograms are searched exactly): once they have :func:`~ocular_skill.perception.index_rebuild.outgrown` the store,
-    fresh ones are built as setup would build them, inside :meth:`refresh` without a worker, else in a low-priority
+    histograms are searched exactly): once one has :func:`~ocular_skill.perception.index_rebuild.outgrown` the store,
+    a fresh one is built as setup would build it, inside :meth:`refresh` without a worker, else in a low-priority
     thread (:class:`~ocular_skill.perception.index_rebuild.IndexRebuild`, started after the tick that asked for it)
     whose indexes a later :meth:`refresh` installs for the current version (``rebuilds`` counts installs,
     ``rebuild_error`` says why the last one failed; the incremental indexes then stay); :meth:`settle` starts and
@@ -123,12 +123,13 @@ class StoreIndex:
         self.shape_index = ShapeIndex.build(shape, self.cfg.matching, previous=self.shape_index)
         self.texture = {name: m.mean_keypoints for name, m in models}
         self.version = store.version
-        if outgrown(self.orb_index, self.shape_index):
+        orb_stale, shape_stale = outgrown(self.orb_index, self.shape_index)
+        if orb_stale or shape_stale:
+            views = (orb if orb_stale else None, shape if shape_stale else None)
             if self.worker is None:
-                self.orb_index, self.shape_index = fresh_indexes(orb, shape, self.cfg.matching)
-                self.rebuilds += 1
+                self._install_indexes(*fresh_indexes(*views, self.cfg.matching))
             else:  # started after this tick; one for an older version still running is dropped (_take_rebuild)
-                self._rebuild = IndexRebuild(store.version, orb, shape, self.cfg.matching)
+                self._rebuild = IndexRebuild(store.version, *views, self.cfg.matching)
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
         else:
@@ -173,12 +174,20 @@ class StoreIndex:
         if job.version != self.version:
             return
         try:
-            self.orb_index, self.shape_index = job.result()
+            fresh = job.result()
         except Exception as exc:  # the incremental indexes stay: a tick never fails for it
             self.rebuild_error = f"{type(exc).__name__}: {exc}"
         else:
-            self.rebuilds += 1
-            self.rebuild_error = None
+            self._install_indexes(*fresh)
+
+    def _install_indexes(self, orb: OrbIndex | None, shape: ShapeIndex | None) -> None:
+        """Fresh indexes in place of the incremental ones (None: that one is kept)."""
+        if orb is not None:
+            self.orb_index = orb
+        if shape is not None:
+            self.shape_index = shape
+        self.rebuilds += 1
+        self.rebuild_error = None
 
     def _take_calibration(self) -> None:
         if self.worker is None:
