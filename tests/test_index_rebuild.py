@@ -160,6 +160,22 @@ def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_in
         worker.close()
 
 
+def test_the_first_refresh_indexes_the_store_as_setup_always_did(tmp_path: Path) -> None:
+    """With a worker, setup's refresh still trains the vocabulary at once (else every tick until the rebuild would
+    search the whole store exactly: ~250 ms a frame at 100 objects)."""
+    worker = CalibrationWorker()
+    try:
+        store = ObjectStore(tmp_path)
+        for k in range(6):
+            _commit(store, k)
+        index = StoreIndex(CFG, worker=worker)
+        index.refresh(store)
+        assert index.orb_index.backend == "ivf" and index._rebuild is None
+        assert not any(outgrown(index.orb_index, index.shape_index))
+    finally:
+        worker.close()
+
+
 def test_on_a_robot_the_next_tick_starts_the_rebuild_and_a_later_one_installs_it(tmp_path: Path) -> None:
     worker = CalibrationWorker()
     try:

@@ -115,9 +115,10 @@ class StoreIndex:
         shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
         self.skipped_3d = [name for name, m in models if any(v.shape_kind != kind for v in m.views)]
         # the previous indexes keep what did not change: a commit indexes the new object, not the whole store
-        # with a worker no vocabulary is trained in the tick: the rebuild below trains it off the tick
+        # with a worker a commit trains no vocabulary in the tick (the rebuild below does, off the tick); the first
+        # build (setup) does, as it always did: until the rebuild, the search would be exact over the whole store
         self.orb_index = OrbIndex.build(orb, self.cfg.matching, previous=self.orb_index,
-                                        train_vocabulary=self.worker is None)
+                                        train_vocabulary=self.worker is None or self.version is None)
         self.colour_index = ColourIndex.build(colour, self.cfg.matching)
         shape = {k: v for k, v in shape.items() if v}
         self.shape_index = ShapeIndex.build(shape, self.cfg.matching, previous=self.shape_index)
