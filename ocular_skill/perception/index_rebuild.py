@@ -72,7 +72,8 @@ class IndexRebuild:
     ``version`` is the store version the views are of; :meth:`result` gives the indexes once :meth:`done` (or raises
     what the build raised), :meth:`wait` starts it if need be and blocks until then (False on timeout). The thread
     is not started on creation: a tick that asks for a rebuild should not share its own remaining work with it
-    (the build holds the GIL between its OpenCV calls; with ``--timer cpu`` the speed bench counted it in that tick).
+    (the build holds the GIL between its OpenCV calls, and the speed bench's ``--timer cpu`` is the process's CPU
+    time, so it would count the build in that tick).
     """
 
     def __init__(self, version: int, orb_views: Mapping[str, Sequence[np.ndarray]] | None,
