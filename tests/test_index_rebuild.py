@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,14 @@ ORB_ROWS, SHAPE_ROWS, VIEWS = 400, 150, 4  # per view: 1 600 ORB descriptors and
 
 # calibration off: these tests are about the indexes (a worker is passed only to make the rebuild a background one)
 CFG = dataclasses.replace(OcularConfig(), vote=dataclasses.replace(OcularConfig().vote, calibration_folds=0))
+
+
+@pytest.fixture()
+def worker() -> Iterator[CalibrationWorker]:
+    """A worker that is never started (calibration is off in CFG): given, the StoreIndex rebuilds in the background."""
+    w = CalibrationWorker()
+    yield w
+    w.close()
 
 
 def _object(seed: int) -> list[ViewDescriptors]:
@@ -142,92 +151,78 @@ def test_only_the_outgrown_index_is_rebuilt(tmp_path: Path, monkeypatch: pytest.
     assert index.shape_index.segment_rows()[0] == exact + VIEWS * SHAPE_ROWS  # the incremental 3D index, kept
 
 
-def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_installs(tmp_path: Path) -> None:
-    worker = CalibrationWorker()  # never started: calibration is off (CFG), only the rebuild is in the background
-    try:
-        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
-        for k in range(4):
-            _commit(store, k)
-            index.refresh(store)
-            assert index._rebuild is None or not index._rebuild.started  # never beside the tick that asked for it
-            assert index.settle(WAIT)  # what a replay does after every tick: starts it and waits
-            if any(outgrown(index.orb_index, index.shape_index)):  # the incremental indexes until the next refresh
-                assert index.refresh(store) is False  # the same store: only the fresh indexes are installed
-                assert not any(outgrown(index.orb_index, index.shape_index))
-                _same_rankings(index, store)
-        assert index.rebuilds >= 1 and index.rebuild_error is None and worker.started == 0
-    finally:
-        worker.close()
+def test_with_a_worker_the_rebuild_runs_off_the_tick_and_the_refresh_after_it_installs(
+        tmp_path: Path, worker: CalibrationWorker) -> None:
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+    for k in range(4):
+        _commit(store, k)
+        index.refresh(store)
+        assert index._rebuild is None or not index._rebuild.started  # never beside the tick that asked for it
+        assert index.settle(WAIT)  # what a replay does after every tick: starts it and waits
+        if any(outgrown(index.orb_index, index.shape_index)):  # the incremental indexes until the next refresh
+            assert index.refresh(store) is False  # the same store: only the fresh indexes are installed
+            assert not any(outgrown(index.orb_index, index.shape_index))
+            _same_rankings(index, store)
+    assert index.rebuilds >= 1 and index.rebuild_error is None and worker.started == 0
 
 
-def test_the_first_refresh_indexes_the_store_as_setup_always_did(tmp_path: Path) -> None:
+def test_the_first_refresh_indexes_the_store_as_setup_always_did(tmp_path: Path, worker: CalibrationWorker) -> None:
     """With a worker, setup's refresh still trains the vocabulary at once (else every tick until the rebuild would
     search the whole store exactly: ~250 ms a frame at 100 objects)."""
-    worker = CalibrationWorker()
-    try:
-        store = ObjectStore(tmp_path)
-        for k in range(6):
-            _commit(store, k)
-        index = StoreIndex(CFG, worker=worker)
-        index.refresh(store)
-        assert index.orb_index.backend == "ivf" and index._rebuild is None
-        assert not any(outgrown(index.orb_index, index.shape_index))
-    finally:
-        worker.close()
+    store = ObjectStore(tmp_path)
+    for k in range(6):
+        _commit(store, k)
+    index = StoreIndex(CFG, worker=worker)
+    index.refresh(store)
+    assert index.orb_index.backend == "ivf" and index._rebuild is None
+    assert not any(outgrown(index.orb_index, index.shape_index))
 
 
-def test_on_a_robot_the_next_tick_starts_the_rebuild_and_a_later_one_installs_it(tmp_path: Path) -> None:
-    worker = CalibrationWorker()
-    try:
-        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
-        for k in range(3):
-            _commit(store, k)
-            index.refresh(store)
-            job = index._rebuild
-            if job is not None:
-                break
-        assert job is not None and not job.started
-        index.refresh(store)  # the next tick (no settle on a robot)
-        assert job.started and job.wait(WAIT)
+def test_on_a_robot_the_next_tick_starts_the_rebuild_and_a_later_one_installs_it(
+        tmp_path: Path, worker: CalibrationWorker) -> None:
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+    for k in range(3):
+        _commit(store, k)
         index.refresh(store)
-        assert index.rebuilds == 1 and index._rebuild is None and not any(outgrown(index.orb_index, index.shape_index))
-    finally:
-        worker.close()
+        job = index._rebuild
+        if job is not None:
+            break
+    assert job is not None and not job.started
+    index.refresh(store)  # the next tick (no settle on a robot)
+    assert job.started and job.wait(WAIT)
+    index.refresh(store)
+    assert index.rebuilds == 1 and index._rebuild is None and not any(outgrown(index.orb_index, index.shape_index))
 
 
 def test_a_rebuild_for_an_older_store_is_dropped_and_a_failing_one_keeps_the_indexes(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    worker = CalibrationWorker()
-    try:
-        store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
-        for k in range(4):
-            _commit(store, k)
-            index.refresh(store)
-        assert index.settle(WAIT)
-        orb, shape = index.orb_index, index.shape_index
-        assert index.version is not None
-        stale = IndexRebuild(index.version - 1, {}, {}, CFG.matching)  # of the store before the last commit
-        index._rebuild = stale
-        assert index.settle(WAIT) and not index.refresh(store)
-        assert index.orb_index is orb and index.shape_index is shape and index._rebuild is None
-
-        release = threading.Event()
-
-        def failing(*_: object) -> tuple[OrbIndex, ShapeIndex]:
-            release.wait(WAIT)
-            raise MemoryError("no room for a second forest")
-
-        monkeypatch.setattr(index_rebuild, "fresh_indexes", failing)
-        _commit(store, 4)
+        tmp_path: Path, worker: CalibrationWorker, monkeypatch: pytest.MonkeyPatch) -> None:
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG, worker=worker)
+    for k in range(4):
+        _commit(store, k)
         index.refresh(store)
-        assert index._rebuild is not None  # outgrown again: a rebuild runs
-        assert not index.settle(0.05)  # a bounded wait says it has not finished
-        rebuilds, orb, shape = index.rebuilds, index.orb_index, index.shape_index
-        release.set()
-        assert index.settle(WAIT)
-        assert index.refresh(store) is False  # never raises out of the tick
-        assert index.rebuild_error == "MemoryError: no room for a second forest" and index.rebuilds == rebuilds
-        assert index.calibration_state() == "none; index rebuild failed: MemoryError: no room for a second forest"
-        assert index.orb_index is orb and index.shape_index is shape
-    finally:
-        worker.close()
+    assert index.settle(WAIT)
+    orb, shape = index.orb_index, index.shape_index
+    assert index.version is not None
+    stale = IndexRebuild(index.version - 1, {}, {}, CFG.matching)  # of the store before the last commit
+    index._rebuild = stale
+    assert index.settle(WAIT) and not index.refresh(store)
+    assert index.orb_index is orb and index.shape_index is shape and index._rebuild is None
+
+    release = threading.Event()
+
+    def failing(*_: object) -> tuple[OrbIndex, ShapeIndex]:
+        release.wait(WAIT)
+        raise MemoryError("no room for a second forest")
+
+    monkeypatch.setattr(index_rebuild, "fresh_indexes", failing)
+    _commit(store, 4)
+    index.refresh(store)
+    assert index._rebuild is not None  # outgrown again: a rebuild runs
+    assert not index.settle(0.05)  # a bounded wait says it has not finished
+    rebuilds, orb, shape = index.rebuilds, index.orb_index, index.shape_index
+    release.set()
+    assert index.settle(WAIT)
+    assert index.refresh(store) is False  # never raises out of the tick
+    assert index.rebuild_error == "MemoryError: no room for a second forest" and index.rebuilds == rebuilds
+    assert index.calibration_state() == "none; index rebuild failed: MemoryError: no room for a second forest"
+    assert index.orb_index is orb and index.shape_index is shape
