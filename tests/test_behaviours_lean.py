@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import typing
+
 import py_trees
 import pytest
 from py_trees.blackboard import ActivityType, Blackboard
@@ -223,13 +225,17 @@ def test_iterator_is_a_fresh_tick_after_each_stop(debug, monkeypatch):
 
 
 def _scripted_tree(kind: str, seed: int) -> tuple[py_trees.behaviour.Behaviour, list[Probe]]:
-    """A two-level tree of ``kind`` ("py_trees" or "lean") Sequences/Selectors over leaves with random statuses."""
+    """A three-level tree of ``kind`` ("py_trees" or "lean") Sequences, Selectors and a FailureIsSuccess over
+    leaves with random statuses."""
     import random
 
     from ocular_skill.tree import composites
 
     rng = random.Random(seed)
-    seq = py_trees.composites.Sequence if kind == "py_trees" else composites.Sequence
+    lean = kind == "lean"
+    seq = composites.Sequence if lean else py_trees.composites.Sequence
+    sel = composites.Selector if lean else py_trees.composites.Selector
+    failure_is_success = DECORATORS["FailureIsSuccess"] if lean else py_trees.decorators.FailureIsSuccess
     leaves: list[Probe] = []
 
     def leaf() -> Probe:
@@ -241,27 +247,93 @@ def _scripted_tree(kind: str, seed: int) -> tuple[py_trees.behaviour.Behaviour, 
 
     inner = [seq(f"s{i}", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
              for i in range(3)]
-    root = seq("root", memory=rng.random() < 0.5, children=[inner[0], leaf(), inner[1]])
-    sel = py_trees.composites.Selector("sel", memory=False, children=[root, inner[2]])
-    return sel, leaves
+    choice = sel("choice", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
+    root = seq("root", memory=rng.random() < 0.5,
+               children=[inner[0], leaf(), failure_is_success(name="fis", child=inner[1]), choice])
+    top = sel("sel", memory=rng.random() < 0.5, children=[root, inner[2]])
+    return top, leaves
 
 
-@pytest.mark.parametrize("seed", range(12))
-def test_lean_sequence_ticks_exactly_as_py_trees(seed):
-    traces = []
-    for kind in ("py_trees", "lean"):
-        top, leaves = _scripted_tree(kind, seed)
-        trace = []
-        for tick in range(30):
+def _tick_trace(kind: str, seed: int, once: bool) -> list[object]:
+    """Every node's status and current child after each of 30 ticks (a pre-emption after the 21st), the nodes each
+    tick yielded (``once``: None, ticked by ``tick_once``) and every leaf's calls."""
+    top, leaves = _scripted_tree(kind, seed)
+    trace: list[object] = []
+    for tick in range(30):
+        if once:
+            top.tick_once()
+            yielded = None
+        else:
             yielded = [n.name for n in top.tick()]
-            nodes = list(top.iterate())
-            trace.append((yielded, [(n.name, n.status, getattr(n, "current_child", None) and n.current_child.name)
-                                    for n in nodes]))
-            if tick == 20:
-                top.stop(Status.INVALID)  # a pre-emption half way
-        trace.append([leaf.calls for leaf in leaves])
-        traces.append(trace)
-    assert traces[0] == traces[1]
+        trace.append((yielded, [(n.name, n.status, getattr(n, "current_child", None) and n.current_child.name)
+                                for n in top.iterate()]))
+        if tick == 20:
+            top.stop(Status.INVALID)  # a pre-emption half way
+    trace.append([leaf.calls for leaf in leaves])
+    return trace
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_lean_composites_tick_exactly_as_py_trees(seed):
+    assert _tick_trace("lean", seed, once=False) == _tick_trace("py_trees", seed, once=False)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_tick_once_without_generators_ends_as_the_generators_do(seed):
+    def without_yields(trace: list[object]) -> list[object]:
+        return [(None, step[1]) for step in trace[:-1]] + trace[-1:]  # type: ignore[index]
+
+    expected = without_yields(_tick_trace("py_trees", seed, once=False))
+    assert _tick_trace("lean", seed, once=True) == expected
+    assert _tick_trace("py_trees", seed, once=True) == expected  # py_trees' own tick_once, for the record
+
+
+def _tree_trace(tree_class: type[py_trees.trees.BehaviourTree]) -> tuple[object, ...]:
+    """The handler calls, leaf calls and final statuses of 20 ticks of a scripted lean tree in ``tree_class``."""
+    top, leaves = _scripted_tree("lean", 3)
+    tree = tree_class(top)
+    calls: list[object] = []
+    tree.add_pre_tick_handler(lambda t: calls.append(("pre", t.count)))
+    tree.add_post_tick_handler(lambda t: calls.append(("post", t.count, t.root.status)))
+    for _ in range(20):
+        tree.tick(pre_tick_handler=lambda t: calls.append("once before"),
+                  post_tick_handler=lambda t: calls.append("once after"))
+    return calls, [leaf.calls for leaf in leaves], [(n.name, n.status) for n in top.iterate()], tree.count
+
+
+def test_lean_behaviour_tree_ticks_as_py_trees():
+    from ocular_skill.tree.behaviour_tree import LeanBehaviourTree
+
+    assert _tree_trace(LeanBehaviourTree) == _tree_trace(py_trees.trees.BehaviourTree)
+    top, _ = _scripted_tree("lean", 3)
+    tree = LeanBehaviourTree(top)
+    snapshot = py_trees.visitors.SnapshotVisitor()
+    tree.visitors.append(snapshot)  # with a visitor the tick is py_trees' own: it sees every node ticked
+    tree.tick()
+    assert top.id in snapshot.visited and len(snapshot.visited) > 1
+
+
+def test_tick_once_runs_an_overridden_tick():
+    """A subclass that overrides tick() (as a host's wrapper might) is ticked through it by tick_once too."""
+    from ocular_skill.tree import composites
+
+    seen: list[str] = []
+
+    class Traced(Probe):
+        def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+            seen.append(self.name)
+            yield from super().tick()
+
+    class TracedSequence(composites.Sequence):
+        def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+            seen.append(self.name)
+            yield from super().tick()
+
+    leaf = Traced([Status.SUCCESS])
+    inner = TracedSequence("inner", memory=False, children=[leaf])
+    outer = composites.Selector("outer", memory=False, children=[DECORATORS["Inverter"](name="not", child=inner)])
+    outer.tick_once()
+    assert seen == ["inner", "probe"] and outer.status == Status.FAILURE and leaf.status == Status.SUCCESS
 
 
 def test_deferred_feedback_reads_as_the_formatted_message():

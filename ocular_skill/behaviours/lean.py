@@ -125,6 +125,17 @@ def debugging() -> bool:
     return bool(_logging.level < _INFO)
 
 
+def lean_tick_once(node: py_trees.behaviour.Behaviour, cls: type) -> bool:
+    """Whether ``node`` may take ``cls``'s ``tick_once`` without generators: py_trees does not log at DEBUG, and
+    the node's class overrides neither ``tick`` nor ``tick_once`` of ``cls``, or both (a subclass whose own
+    ``tick`` adds work, and no ``tick_once`` doing it too, is ticked through that ``tick`` by py_trees'
+    ``tick_once``)."""
+    if _logging.level < _INFO:
+        return False
+    kind = type(node)
+    return kind.tick is cls.tick or kind.tick_once is not cls.tick_once  # type: ignore[attr-defined]
+
+
 def take_status(node: py_trees.behaviour.Behaviour, new_status: typing.Any) -> None:
     """The end of py_trees' ``Behaviour.tick`` without its debug strings: a status that is not one is logged and
     becomes INVALID, a finished one stops ``node``, and ``node`` takes it (lean behaviours and decorators)."""
@@ -199,6 +210,15 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
             self.initialise()
         take_status(self, self.update())
         yield self
+
+    def tick_once(self) -> None:
+        """The steps of :meth:`tick` without the generator (what a replay and the node call every tick)."""
+        if not lean_tick_once(self, LeanBehaviour):
+            super().tick_once()
+            return
+        if self.status != Status.RUNNING:
+            self.initialise()
+        take_status(self, self.update())
 
     def stop(self, new_status: Status) -> None:
         if _logging.level < _INFO:

@@ -24,7 +24,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import py_trees
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -33,6 +32,7 @@ from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.ros.params import ConfigParameters
 from ocular_skill.ros.skill import RosSkill, create_ros_subtree
 from ocular_skill.store import ObjectStore
+from ocular_skill.tree.behaviour_tree import LeanBehaviourTree
 
 NODE_NAME = "ocular"
 
@@ -45,7 +45,7 @@ class OcularNode(LifecycleNode):
         self.params = ConfigParameters(self)
         self.params.declare_node_parameters()
         self.skill: RosSkill | None = None
-        self.tree: py_trees.trees.BehaviourTree | None = None
+        self.tree: LeanBehaviourTree | None = None
         self.store: ObjectStore | None = None
         self.config: Any = None
         self._timer: Any = None
@@ -81,7 +81,7 @@ class OcularNode(LifecycleNode):
             self.store = ObjectStore(self.config.store.directory)
             self.skill = create_ros_subtree(self.config, self.store, tree=tree_path, prefix="~",
                                             listen_on_setup=False)
-            self.tree = py_trees.trees.BehaviourTree(self.skill)
+            self.tree = LeanBehaviourTree(self.skill)
             self.tree.setup(node=self)  # every behaviour's setup: loads the store, builds the indexes
         except Exception as exc:
             self.error = f"configure failed: {exc}"

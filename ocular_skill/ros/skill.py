@@ -37,12 +37,13 @@ from ocular_skill.ros.control import RosControl, learned_objects
 from ocular_skill.ros.publisher import RosResultPublisher
 from ocular_skill.ros.source import RosFrameSource
 from ocular_skill.ros.stats import Throttle, TickStats
+from ocular_skill.tree.decorators import LeanDecorator
 
 DIAGNOSTICS_PERIOD = 1.0
 """Seconds between ``/diagnostics`` messages (wall time, so a paused ``/clock`` still reports)."""
 
 
-class RosSkill(py_trees.decorators.Decorator):
+class RosSkill(LeanDecorator):
     """The skill's subtree on a ROS node: ticks its child and wires it to topics (see the module doc).
 
     Status is the child's. ``listen_on_setup`` (plugin mode) subscribes in ``setup``; the lifecycle node passes
@@ -150,6 +151,10 @@ class RosSkill(py_trees.decorators.Decorator):
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         self._tick_start = time.monotonic()
         yield from super().tick()
+
+    def tick_once(self) -> None:
+        self._tick_start = time.monotonic()
+        super().tick_once()
 
     def update(self) -> Status:
         """Publish the tick's outputs and record its timing. Recorded here, not after ``yield from`` in

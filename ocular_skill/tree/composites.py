@@ -1,5 +1,6 @@
 """py_trees' ``Sequence`` and ``Selector`` without the debug string each ``stop()`` formats and the generator it
-builds, and a ``Sequence`` tick without its debug string and exception (issue 12: tree overhead).
+builds, ticks without their debug strings (and the Sequence's exception), and a ``tick_once`` without generators
+(issue 12: tree overhead).
 
 A composite without memory is stopped and restarted on every tick, with each of its children, and py_trees'
 ``Sequence.stop`` / ``Selector.stop`` format ``f"...stop()[{status}->{new_status}]"`` for a debug log before doing
@@ -14,8 +15,19 @@ catching the ``IndexError`` (once a tick for a sequence whose children all succe
 :meth:`Sequence.tick` takes the same steps in the same order without either (initialise unless RUNNING, after
 stopping every child that is not INVALID; resume at the current child with memory; tick the children in turn; at
 the first that does not succeed, without memory stop the children after it, then stop with its status or, when
-RUNNING, take it; after the last success, stop with SUCCESS), yielding the same nodes. Selector ticks are
-py_trees' own. The tree files and :func:`~ocular_skill.tree.subtree.create_subtree` build these.
+RUNNING, take it; after the last success, stop with SUCCESS), yielding the same nodes; :meth:`Selector.tick` does
+the same for py_trees' selector (initialise unless RUNNING; with memory resume at the current child and stop the
+ones before it; the first child that runs or succeeds becomes the current child, a change of it stops every child
+of lower priority, and the selector takes its status; when all fail, FAILURE with the last as the current child).
+
+``tick_once`` (what a replay, the benchmark and the standalone node's
+:class:`~ocular_skill.tree.behaviour_tree.LeanBehaviourTree` call every tick) is py_trees' loop over those
+generators; every lean node (these, :class:`~ocular_skill.tree.decorators.LeanDecorator` and
+:class:`~ocular_skill.behaviours.lean.LeanBehaviour`) takes the same steps in its own ``tick_once`` instead,
+calling its children's, without a generator per node and a yield through every level above it for each node
+ticked (``benchmarks/bench_tree_machinery.py`` times both on the default tree, its behaviours' work stubbed). A
+subclass overriding ``tick`` alone is still ticked through it (:func:`~ocular_skill.behaviours.lean.lean_tick_once`).
+The tree files and :func:`~ocular_skill.tree.subtree.create_subtree` build these.
 """
 
 from __future__ import annotations
@@ -25,7 +37,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import LazyIterator, debugging
+from ocular_skill.behaviours.lean import LazyIterator, debugging, lean_tick_once
 
 
 def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
@@ -42,12 +54,54 @@ def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
 
 class Sequence(LazyIterator, py_trees.composites.Sequence):
     """:class:`py_trees.composites.Sequence` with a tick() and stop() that format and build nothing unless
-    debugging (module docstring)."""
+    debugging, and a tick_once() without generators (module docstring)."""
 
     def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
         if debugging():
             yield from super().tick()
             return
+        index = self._start()
+        if index is not None:
+            children = self.children
+            while True:
+                child = children[index]
+                for node in child.tick():
+                    yield node
+                    if node is child and node.status != Status.SUCCESS:
+                        self._decide(index, node.status)
+                        yield self
+                        return
+                index += 1
+                if index >= len(children):
+                    break
+                self.current_child = children[index]
+            self.stop(Status.SUCCESS)
+        yield self
+
+    def tick_once(self) -> None:
+        """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
+        if not lean_tick_once(self, Sequence):
+            super().tick_once()
+            return
+        index = self._start()
+        if index is None:
+            return
+        children = self.children
+        while True:
+            child = children[index]
+            child.tick_once()
+            if child.status != Status.SUCCESS:
+                self._decide(index, child.status)
+                return
+            index += 1
+            if index >= len(children):
+                break
+            self.current_child = children[index]
+        self.stop(Status.SUCCESS)
+
+    def _start(self) -> int | None:
+        """Initialise unless RUNNING (after stopping every child that is not INVALID), resume at the current child
+        with memory; the index of the first child to tick, None when there is none (then stopped with SUCCESS)."""
         children = self.children
         index = 0
         if self.status != Status.RUNNING:
@@ -63,29 +117,20 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
         if not children:
             self.current_child = None
             self.stop(Status.SUCCESS)
-            yield self
-            return
-        while index < len(children):
-            child = children[index]
-            for node in child.tick():
-                yield node
-                if node is child and node.status != Status.SUCCESS:
-                    if not self.memory:  # the rest of the sequence: no dangling runners
-                        for later in children[index + 1:]:
-                            if later.status != Status.INVALID:
-                                later.stop(Status.INVALID)
-                    if node.status != Status.RUNNING:
-                        self.stop(node.status)
-                    else:
-                        self.status = node.status
-                    yield self
-                    return
-            if index + 1 >= len(children):
-                break
-            index += 1
-            self.current_child = children[index]
-        self.stop(Status.SUCCESS)
-        yield self
+            return None
+        return index
+
+    def _decide(self, index: int, status: Status) -> None:
+        """The child at ``index`` did not succeed: without memory stop the children after it (no dangling
+        runners), then stop with its status or, when RUNNING, take it."""
+        if not self.memory:
+            for later in self.children[index + 1:]:
+                if later.status != Status.INVALID:
+                    later.stop(Status.INVALID)
+        if status != Status.RUNNING:
+            self.stop(status)
+        else:
+            self.status = status
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
         if debugging():
@@ -95,7 +140,83 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
 
 
 class Selector(LazyIterator, py_trees.composites.Selector):
-    """:class:`py_trees.composites.Selector` with a stop() that formats and builds nothing unless debugging."""
+    """:class:`py_trees.composites.Selector` with a tick() and stop() that format and build nothing unless
+    debugging, and a tick_once() without generators (module docstring)."""
+
+    def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+        if debugging():
+            yield from super().tick()
+            return
+        start = self._start()
+        if start is not None:
+            index, previous = start
+            for child in self.children[index:]:
+                for node in child.tick():
+                    yield node
+                    if node is child and self._take(child, previous):
+                        yield self
+                        return
+            self._all_failed()
+        yield self
+
+    def tick_once(self) -> None:
+        """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
+        if not lean_tick_once(self, Selector):
+            super().tick_once()
+            return
+        start = self._start()
+        if start is None:
+            return
+        index, previous = start
+        for child in self.children[index:]:
+            child.tick_once()
+            if self._take(child, previous):
+                return
+        self._all_failed()
+
+    def _start(self) -> tuple[int, py_trees.behaviour.Behaviour | None] | None:
+        """Initialise unless RUNNING; with memory stop the children before the current one. (The index of the
+        first child to tick, the current child before this tick), None when there is none (then FAILURE)."""
+        children = self.children
+        if self.status != Status.RUNNING:
+            self.current_child = children[0] if children else None
+            self.initialise()
+        if not children:
+            self.current_child = None
+            self.stop(Status.FAILURE)
+            return None
+        index = 0
+        if self.memory:
+            assert self.current_child is not None  # set whenever there are children
+            index = children.index(self.current_child)
+            for child in children[:index]:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+        return index, self.current_child
+
+    def _take(self, child: py_trees.behaviour.Behaviour, previous: py_trees.behaviour.Behaviour | None) -> bool:
+        """After ``child`` ticked: when it runs or succeeds, it becomes the current child (a change stops every
+        child of lower priority) and the selector takes its status (True); False to go on to the next child."""
+        status = child.status
+        if status != Status.RUNNING and status != Status.SUCCESS:
+            return False
+        self.current_child = child
+        if previous is None or previous != child:  # interrupted: invalidate everything at a lower priority
+            passed = False
+            for other in self.children:
+                if passed and other.status != Status.INVALID:
+                    other.stop(Status.INVALID)
+                passed = passed or other == child
+        if status == Status.SUCCESS:
+            self.stop(status)
+        else:
+            self.status = status
+        return True
+
+    def _all_failed(self) -> None:
+        """Every child failed: FAILURE, with the last child as the current one."""
+        self.stop(Status.FAILURE)
+        self.current_child = self.children[-1] if self.children else None
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
         if debugging():

@@ -18,7 +18,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import debugging, take_status
+from ocular_skill.behaviours.lean import debugging, lean_tick_once, take_status
 
 
 class LeanDecorator(py_trees.decorators.Decorator):
@@ -34,6 +34,16 @@ class LeanDecorator(py_trees.decorators.Decorator):
         yield from self.decorated.tick()
         take_status(self, self.update())
         yield self
+
+    def tick_once(self) -> None:
+        """The steps of :meth:`tick`, with the child's ``tick_once``, without generators."""
+        if not lean_tick_once(self, LeanDecorator):
+            super().tick_once()
+            return
+        if self.status != Status.RUNNING:
+            self.initialise()
+        self.decorated.tick_once()
+        take_status(self, self.update())
 
     def stop(self, new_status: Status) -> None:
         if debugging():
