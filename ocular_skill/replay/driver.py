@@ -25,6 +25,7 @@ from py_trees.common import Access
 
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
 from ocular_skill.clock import ManualClock
+from ocular_skill.collector import freeze_setup, thaw
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.timeline import Timeline, TimelineRecord
 from ocular_skill.events import Event, EventHook, EventKind
@@ -312,6 +313,7 @@ class Replayer:
         start_wall = time.monotonic()
         try:
             self._set_up_once()
+            freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
             for index, item in enumerate(frames):
                 if self.t0 is None:
                     self.t0 = item.frame.stamp
@@ -325,6 +327,7 @@ class Replayer:
                 if on_step is not None:
                     on_step(info)
         finally:
+            thaw()
             self.context.event_hook = user_hook
         t0 = self.t0 if self.t0 is not None else 0.0
         learned = [e.data["name"] for e in run_events if e.kind == EventKind.LEARN_FINISHED]

@@ -28,6 +28,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
+from ocular_skill.collector import freeze_setup, thaw
 from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.ros.params import ConfigParameters
 from ocular_skill.ros.skill import RosSkill, create_ros_subtree
@@ -83,6 +84,7 @@ class OcularNode(LifecycleNode):
                                             listen_on_setup=False)
             self.tree = LeanBehaviourTree(self.skill)
             self.tree.setup(node=self)  # every behaviour's setup: loads the store, builds the indexes
+            freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
         except Exception as exc:
             self.error = f"configure failed: {exc}"
             if self.context.ok():  # else SIGINT during start-up shut rclpy down: nothing to report
@@ -157,6 +159,7 @@ class OcularNode(LifecycleNode):
 
             release_tree(self.skill)  # blackboard clients, so a later configure can build the tree again
         self.skill, self.tree, self.store = None, None, None
+        thaw()  # the released tree is cyclic garbage the collector may now free
 
     def close(self) -> None:
         """Stop and release everything, then destroy the node (SIGINT and tests)."""
