@@ -10,7 +10,7 @@ from py_trees.blackboard import ActivityType, Blackboard
 from py_trees.common import Access, Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, OcularContext
-from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour
+from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour, lean_tick_once
 from ocular_skill.tree.decorators import DECORATORS
 
 
@@ -224,40 +224,74 @@ def test_iterator_is_a_fresh_tick_after_each_stop(debug, monkeypatch):
     assert seq.status == Status.SUCCESS
 
 
-def _scripted_tree(kind: str, seed: int) -> tuple[py_trees.behaviour.Behaviour, list[Probe]]:
-    """A three-level tree of ``kind`` ("py_trees" or "lean") Sequences, Selectors and a FailureIsSuccess over
-    leaves with random statuses."""
+class Recorder:
+    """Mixin recording initialise / update / terminate of any node into one log shared by the whole tree."""
+
+    log: list[str]
+
+    def initialise(self) -> None:
+        self.log.append(f"{self.name} initialise")  # type: ignore[attr-defined]
+        super().initialise()  # type: ignore[misc]
+
+    def terminate(self, new_status: Status) -> None:
+        self.log.append(f"{self.name} terminate {new_status.name}")  # type: ignore[attr-defined]
+        super().terminate(new_status)  # type: ignore[misc]
+
+
+class PlainProbe(py_trees.behaviour.Behaviour):
+    """A plain py_trees leaf with scripted results (the reference trees are py_trees alone)."""
+
+    def __init__(self, results: list[object]) -> None:
+        super().__init__("probe")
+        self.results = results
+
+    def update(self) -> Status:
+        return self.results.pop(0)  # type: ignore[return-value]
+
+
+def _scripted_tree(kind: str, seed: int) -> tuple[py_trees.behaviour.Behaviour, list[str]]:
+    """A three-level tree of Sequences, Selectors and a FailureIsSuccess over leaves with random statuses (now and
+    then not a status at all), and the log every node records its lifecycle into. ``kind``: "py_trees" (py_trees'
+    classes only) or "lean" (the lean classes, every third leaf a plain py_trees one)."""
     import random
 
     from ocular_skill.tree import composites
 
     rng = random.Random(seed)
     lean = kind == "lean"
+    log: list[str] = []
+
+    def recording(base: type, name: str, **kwargs: typing.Any) -> py_trees.behaviour.Behaviour:
+        node = type(f"Recording{base.__name__}", (Recorder, base), {"log": log})(name=name, **kwargs)
+        return typing.cast(py_trees.behaviour.Behaviour, node)
+
     seq = composites.Sequence if lean else py_trees.composites.Sequence
     sel = composites.Selector if lean else py_trees.composites.Selector
     failure_is_success = DECORATORS["FailureIsSuccess"] if lean else py_trees.decorators.FailureIsSuccess
-    leaves: list[Probe] = []
+    count = [0]
 
-    def leaf() -> Probe:
-        node = Probe([rng.choice([Status.SUCCESS, Status.SUCCESS, Status.FAILURE, Status.RUNNING])
-                      for _ in range(40)])
-        node.name = f"leaf{len(leaves)}"
-        leaves.append(node)
-        return node
+    def leaf() -> py_trees.behaviour.Behaviour:
+        results: list[object] = [rng.choice([Status.SUCCESS] * 6 + [Status.FAILURE] * 3 + [Status.RUNNING] * 3
+                                            + ["nonsense"]) for _ in range(40)]
+        base = Probe if lean and count[0] % 3 else PlainProbe
+        node = type(f"Recording{base.__name__}", (Recorder, base), {"log": log})(results)
+        node.name = f"leaf{count[0]}"
+        count[0] += 1
+        return typing.cast(py_trees.behaviour.Behaviour, node)
 
-    inner = [seq(f"s{i}", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
+    inner = [recording(seq, f"s{i}", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
              for i in range(3)]
-    choice = sel("choice", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
-    root = seq("root", memory=rng.random() < 0.5,
-               children=[inner[0], leaf(), failure_is_success(name="fis", child=inner[1]), choice])
-    top = sel("sel", memory=rng.random() < 0.5, children=[root, inner[2]])
-    return top, leaves
+    choice = recording(sel, "choice", memory=rng.random() < 0.5, children=[leaf() for _ in range(rng.randint(0, 3))])
+    root = recording(seq, "root", memory=rng.random() < 0.5,
+                     children=[inner[0], leaf(), recording(failure_is_success, "fis", child=inner[1]), choice])
+    top = recording(sel, "sel", memory=rng.random() < 0.5, children=[root, inner[2]])
+    return top, log
 
 
 def _tick_trace(kind: str, seed: int, once: bool) -> list[object]:
     """Every node's status and current child after each of 30 ticks (a pre-emption after the 21st), the nodes each
-    tick yielded (``once``: None, ticked by ``tick_once``) and every leaf's calls."""
-    top, leaves = _scripted_tree(kind, seed)
+    tick yielded (``once``: None, ticked by ``tick_once``) and the lifecycle log of the whole tree, in order."""
+    top, log = _scripted_tree(kind, seed)
     trace: list[object] = []
     for tick in range(30):
         if once:
@@ -269,7 +303,7 @@ def _tick_trace(kind: str, seed: int, once: bool) -> list[object]:
                                 for n in top.iterate()]))
         if tick == 20:
             top.stop(Status.INVALID)  # a pre-emption half way
-    trace.append([leaf.calls for leaf in leaves])
+    trace.append(log)
     return trace
 
 
@@ -278,19 +312,20 @@ def test_lean_composites_tick_exactly_as_py_trees(seed):
     assert _tick_trace("lean", seed, once=False) == _tick_trace("py_trees", seed, once=False)
 
 
+@pytest.mark.parametrize("debug", [False, True], ids=["lean", "py_trees_debug"])
 @pytest.mark.parametrize("seed", range(16))
-def test_tick_once_without_generators_ends_as_the_generators_do(seed):
-    def without_yields(trace: list[object]) -> list[object]:
-        return [(None, step[1]) for step in trace[:-1]] + trace[-1:]  # type: ignore[index]
-
-    expected = without_yields(_tick_trace("py_trees", seed, once=False))
+def test_tick_once_without_generators_ends_as_the_generators_do(seed, debug, monkeypatch):
+    if debug:
+        monkeypatch.setattr(py_trees.logging, "level", py_trees.logging.Level.DEBUG)
+    expected = [(None, step[1]) for step in _tick_trace("py_trees", seed, once=False)[:-1]]  # type: ignore[index]
+    expected.append(_tick_trace("py_trees", seed, once=False)[-1])
     assert _tick_trace("lean", seed, once=True) == expected
-    assert _tick_trace("py_trees", seed, once=True) == expected  # py_trees' own tick_once, for the record
 
 
 def _tree_trace(tree_class: type[py_trees.trees.BehaviourTree]) -> tuple[object, ...]:
-    """The handler calls, leaf calls and final statuses of 20 ticks of a scripted lean tree in ``tree_class``."""
-    top, leaves = _scripted_tree("lean", 3)
+    """The handler calls, the lifecycle log and the final statuses of 20 ticks of a scripted lean tree in
+    ``tree_class``."""
+    top, log = _scripted_tree("lean", 3)
     tree = tree_class(top)
     calls: list[object] = []
     tree.add_pre_tick_handler(lambda t: calls.append(("pre", t.count)))
@@ -298,13 +333,14 @@ def _tree_trace(tree_class: type[py_trees.trees.BehaviourTree]) -> tuple[object,
     for _ in range(20):
         tree.tick(pre_tick_handler=lambda t: calls.append("once before"),
                   post_tick_handler=lambda t: calls.append("once after"))
-    return calls, [leaf.calls for leaf in leaves], [(n.name, n.status) for n in top.iterate()], tree.count
+    return calls, log, [(n.name, n.status) for n in top.iterate()], tree.count
 
 
 def test_lean_behaviour_tree_ticks_as_py_trees():
     from ocular_skill.tree.behaviour_tree import LeanBehaviourTree
 
     assert _tree_trace(LeanBehaviourTree) == _tree_trace(py_trees.trees.BehaviourTree)
+    assert _tree_trace(LeanBehaviourTree)[-1] == 20
     top, _ = _scripted_tree("lean", 3)
     tree = LeanBehaviourTree(top)
     snapshot = py_trees.visitors.SnapshotVisitor()
@@ -313,8 +349,33 @@ def test_lean_behaviour_tree_ticks_as_py_trees():
     assert top.id in snapshot.visited and len(snapshot.visited) > 1
 
 
+def test_the_shipped_nodes_take_the_lean_tick_once():
+    from ocular_skill.replay.driver import make_tree, replay_context
+
+    nodes = list(make_tree(None, replay_context(namespace="/lean_once")).iterate())
+    assert len(nodes) > 10 and all(lean_tick_once(node) for node in nodes)
+    assert all(lean_tick_once(cls(name="d", child=Probe([]))) for cls in DECORATORS.values())
+    assert not lean_tick_once(py_trees.composites.Sequence("plain", memory=False))
+
+
+def _ticked_through_tick(node: py_trees.behaviour.Behaviour, seen: list[str]) -> py_trees.behaviour.Behaviour:
+    """``node`` under a lean Selector, ticked once by tick_once and once by py_trees' generators; ``seen``
+    must record the same both times."""
+    from ocular_skill.tree import composites
+
+    outer = composites.Selector("outer", memory=False, children=[node])
+    outer.tick_once()
+    once = list(seen)
+    seen.clear()
+    for _ in outer.tick():
+        pass
+    assert seen == once
+    return outer
+
+
 def test_tick_once_runs_an_overridden_tick():
-    """A subclass that overrides tick() (as a host's wrapper might) is ticked through it by tick_once too."""
+    """A subclass overriding tick() alone, also under a class that overrides both (as RosSkill does), and a tick()
+    set on the instance: tick_once goes through them, as py_trees' generators do."""
     from ocular_skill.tree import composites
 
     seen: list[str] = []
@@ -329,11 +390,68 @@ def test_tick_once_runs_an_overridden_tick():
             seen.append(self.name)
             yield from super().tick()
 
-    leaf = Traced([Status.SUCCESS])
-    inner = TracedSequence("inner", memory=False, children=[leaf])
-    outer = composites.Selector("outer", memory=False, children=[DECORATORS["Inverter"](name="not", child=inner)])
-    outer.tick_once()
-    assert seen == ["inner", "probe"] and outer.status == Status.FAILURE and leaf.status == Status.SUCCESS
+    class Both(DECORATORS["Inverter"]):  # type: ignore[misc,valid-type]
+        def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+            seen.append("both")
+            yield from super().tick()
+
+        def tick_once(self) -> None:
+            seen.append("both")
+            super().tick_once()
+
+    class OverBoth(Both):
+        def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+            seen.append("over")
+            yield from super().tick()
+
+    leaf = Traced([Status.SUCCESS] * 2)
+    outer = _ticked_through_tick(TracedSequence("inner", memory=False, children=[leaf]), seen)
+    assert seen == ["inner", "probe"] and outer.status == Status.SUCCESS and leaf.status == Status.SUCCESS
+    seen.clear()
+    _ticked_through_tick(OverBoth(name="over", child=Probe([Status.SUCCESS] * 2)), seen)
+    assert seen == ["over", "both"]
+    seen.clear()
+    _ticked_through_tick(Both(name="both", child=Probe([Status.SUCCESS] * 2)), seen)
+    assert seen == ["both"]
+    seen.clear()
+    probe = Probe([Status.SUCCESS] * 2)
+    plain_tick = probe.tick
+
+    def wrapped() -> typing.Iterator[py_trees.behaviour.Behaviour]:
+        seen.append("wrapped")
+        yield from plain_tick()
+
+    probe.tick = wrapped  # type: ignore[method-assign]
+    _ticked_through_tick(probe, seen)
+    assert seen == ["wrapped"]
+
+
+def test_code_after_a_deciding_yield_never_runs_in_tick_once_either():
+    """py_trees' composites stop iterating a child's tick() once it yields itself with a status they decide on:
+    tick_once stops there too."""
+    from ocular_skill.tree import composites
+
+    after: list[str] = []
+
+    class Late(Probe):
+        def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+            yield from super().tick()
+            after.append(self.name)
+            self.status = Status.SUCCESS
+
+    for once in (False, True):
+        late, later = Late([Status.FAILURE]), Probe([Status.SUCCESS])
+        late.name, later.name = "late", "later"
+        root = composites.Sequence("root", memory=False, children=[late, later])
+        if once:
+            root.tick_once()
+        else:
+            for _ in root.tick():
+                pass
+        assert (after, root.status, later.status) == ([], Status.FAILURE, Status.INVALID)
+    late, later = Late([Status.SUCCESS]), Probe([Status.SUCCESS])  # a success: the sequence iterates on
+    composites.Sequence("root", memory=False, children=[late, later]).tick_once()
+    assert after == ["probe"]
 
 
 def test_deferred_feedback_reads_as_the_formatted_message():

@@ -125,15 +125,38 @@ def debugging() -> bool:
     return bool(_logging.level < _INFO)
 
 
-def lean_tick_once(node: py_trees.behaviour.Behaviour, cls: type) -> bool:
-    """Whether ``node`` may take ``cls``'s ``tick_once`` without generators: py_trees does not log at DEBUG, and
-    the node's class overrides neither ``tick`` nor ``tick_once`` of ``cls``, or both (a subclass whose own
-    ``tick`` adds work, and no ``tick_once`` doing it too, is ticked through that ``tick`` by py_trees'
-    ``tick_once``)."""
-    if _logging.level < _INFO:
+_OWN_TICK_ONCE: dict[type, bool] = {}  # lean_tick_once's answer for a class, once worked out
+
+
+def lean_tick_once(node: py_trees.behaviour.Behaviour) -> bool:
+    """Whether ``node``'s own ``tick_once`` stands for iterating its ``tick()``: py_trees does not log at DEBUG, the
+    instance has no ``tick`` of its own, and in its class's MRO the ``tick_once`` comes from a class at least as
+    derived as the ``tick`` does, and not from py_trees' ``Behaviour`` (whose ``tick_once`` iterates ``tick()``).
+    So a subclass that overrides ``tick`` alone, under a class that overrides both (as ``RosSkill`` does), is
+    ticked through its ``tick``."""
+    if _logging.level < _INFO or "tick" in node.__dict__:
         return False
     kind = type(node)
-    return kind.tick is cls.tick or kind.tick_once is not cls.tick_once  # type: ignore[attr-defined]
+    own = _OWN_TICK_ONCE.get(kind)
+    if own is None:
+        mro = kind.__mro__
+        once = next(i for i, c in enumerate(mro) if "tick_once" in vars(c))
+        tick = next(i for i, c in enumerate(mro) if "tick" in vars(c))
+        own = _OWN_TICK_ONCE[kind] = once <= tick and mro[once] is not py_trees.behaviour.Behaviour
+    return own
+
+
+def tick_child(child: py_trees.behaviour.Behaviour, deciding: typing.Callable[[Status], bool]) -> None:
+    """Tick ``child`` of a composite's ``tick_once`` as that composite's generator tick would: by its own
+    ``tick_once`` when :func:`lean_tick_once`, else by iterating its ``tick()`` until it yields itself with a
+    status the composite decides on (``deciding``), where py_trees' composite stops iterating it (code after that
+    yield never runs)."""
+    if lean_tick_once(child):
+        child.tick_once()
+        return
+    for node in child.tick():
+        if node is child and deciding(node.status):
+            break
 
 
 def take_status(node: py_trees.behaviour.Behaviour, new_status: typing.Any) -> None:
@@ -213,7 +236,7 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
 
     def tick_once(self) -> None:
         """The steps of :meth:`tick` without the generator (what a replay and the node call every tick)."""
-        if not lean_tick_once(self, LeanBehaviour):
+        if not lean_tick_once(self):
             super().tick_once()
             return
         if self.status != Status.RUNNING:

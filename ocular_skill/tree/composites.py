@@ -21,12 +21,15 @@ ones before it; the first child that runs or succeeds becomes the current child,
 of lower priority, and the selector takes its status; when all fail, FAILURE with the last as the current child).
 
 ``tick_once`` (what a replay, the benchmark and the standalone node's
-:class:`~ocular_skill.tree.behaviour_tree.LeanBehaviourTree` call every tick) is py_trees' loop over those
-generators; every lean node (these, :class:`~ocular_skill.tree.decorators.LeanDecorator` and
+:class:`~ocular_skill.tree.behaviour_tree.LeanBehaviourTree` call on the root every tick) is py_trees' loop over
+those generators; every lean node (these, :class:`~ocular_skill.tree.decorators.LeanDecorator` and
 :class:`~ocular_skill.behaviours.lean.LeanBehaviour`) takes the same steps in its own ``tick_once`` instead,
 calling its children's, without a generator per node and a yield through every level above it for each node
 ticked (``benchmarks/bench_tree_machinery.py`` times both on the default tree, its behaviours' work stubbed). A
-subclass overriding ``tick`` alone is still ticked through it (:func:`~ocular_skill.behaviours.lean.lean_tick_once`).
+node whose ``tick`` is its own (a subclass overriding ``tick`` alone, a ``tick`` set on the instance, any plain
+py_trees node) is ticked through that ``tick``, and a composite stops iterating it where py_trees' would
+(:func:`~ocular_skill.behaviours.lean.lean_tick_once`, :func:`~ocular_skill.behaviours.lean.tick_child`). Under a
+plain py_trees root (a host's Selector) the generators run all the way down, as before.
 The tree files and :func:`~ocular_skill.tree.subtree.create_subtree` build these.
 """
 
@@ -37,7 +40,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import LazyIterator, debugging, lean_tick_once
+from ocular_skill.behaviours.lean import LazyIterator, debugging, lean_tick_once, tick_child
 
 
 def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
@@ -50,6 +53,16 @@ def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
     node.terminate(new_status)
     node.status = new_status
     node._iterator = None  # type: ignore[attr-defined]
+
+
+def _unsuccessful(status: Status) -> bool:
+    """A sequence decides on a child that did not succeed."""
+    return status != Status.SUCCESS
+
+
+def _running_or_successful(status: Status) -> bool:
+    """A selector decides on a child that runs or succeeded."""
+    return status == Status.RUNNING or status == Status.SUCCESS
 
 
 class Sequence(LazyIterator, py_trees.composites.Sequence):
@@ -80,7 +93,7 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
 
     def tick_once(self) -> None:
         """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
-        if not lean_tick_once(self, Sequence):
+        if not lean_tick_once(self):
             super().tick_once()
             return
         index = self._start()
@@ -89,7 +102,7 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
         children = self.children
         while True:
             child = children[index]
-            child.tick_once()
+            tick_child(child, _unsuccessful)
             if child.status != Status.SUCCESS:
                 self._decide(index, child.status)
                 return
@@ -161,7 +174,7 @@ class Selector(LazyIterator, py_trees.composites.Selector):
 
     def tick_once(self) -> None:
         """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
-        if not lean_tick_once(self, Selector):
+        if not lean_tick_once(self):
             super().tick_once()
             return
         start = self._start()
@@ -169,7 +182,7 @@ class Selector(LazyIterator, py_trees.composites.Selector):
             return
         index, previous = start
         for child in self.children[index:]:
-            child.tick_once()
+            tick_child(child, _running_or_successful)
             if self._take(child, previous):
                 return
         self._all_failed()

@@ -37,7 +37,7 @@ class LeanDecorator(py_trees.decorators.Decorator):
 
     def tick_once(self) -> None:
         """The steps of :meth:`tick`, with the child's ``tick_once``, without generators."""
-        if not lean_tick_once(self, LeanDecorator):
+        if not lean_tick_once(self):
             super().tick_once()
             return
         if self.status != Status.RUNNING:
