@@ -3,6 +3,7 @@ synthetic frames and /clock): the fast paths of the issue's node tests. Loopback
 
 from __future__ import annotations
 
+import gc
 import json
 import time
 from pathlib import Path
@@ -171,6 +172,7 @@ def test_lifecycle_transitions_through_services(ros, frames):
 
     assert state() == "unconfigured"
     assert change(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+    assert gc.get_freeze_count() > 0  # what configure built is out of the collector's full collections (collector)
     assert change(Transition.TRANSITION_ACTIVATE) and state() == "active"
     ros.wait_matched()
     for i in RECOGNISE[:5]:
@@ -182,6 +184,7 @@ def test_lifecycle_transitions_through_services(ros, frames):
         ros.spin(lambda: False, 0.02)
     assert node.skill.ticks.ticks == ticks and node.skill.publisher.published == published
     assert change(Transition.TRANSITION_CLEANUP) and state() == "unconfigured" and node.skill is None
+    assert gc.get_freeze_count() == 0  # thawed with the released tree
     assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)  # again, cleanly
 
 

@@ -311,9 +311,10 @@ class Replayer:
         self.context.event_hook = collect
         records: list[TimelineRecord] = []
         start_wall = time.monotonic()
+        frozen = False
         try:
             self._set_up_once()
-            freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
+            frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
             for index, item in enumerate(frames):
                 if self.t0 is None:
                     self.t0 = item.frame.stamp
@@ -327,7 +328,8 @@ class Replayer:
                 if on_step is not None:
                     on_step(info)
         finally:
-            thaw()
+            if frozen:
+                thaw()
             self.context.event_hook = user_hook
         t0 = self.t0 if self.t0 is not None else 0.0
         learned = [e.data["name"] for e in run_events if e.kind == EventKind.LEARN_FINISHED]

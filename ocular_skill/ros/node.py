@@ -20,6 +20,7 @@ aborts, the store on disk is as it was after the last commit) and the node destr
 
 from __future__ import annotations
 
+import gc
 import sys
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ class OcularNode(LifecycleNode):
         self.params.declare_node_parameters()
         self.skill: RosSkill | None = None
         self.tree: LeanBehaviourTree | None = None
+        self._frozen = False  # collector.freeze_setup() after configure, thawed when the tree is released
         self.store: ObjectStore | None = None
         self.config: Any = None
         self._timer: Any = None
@@ -84,7 +86,7 @@ class OcularNode(LifecycleNode):
                                             listen_on_setup=False)
             self.tree = LeanBehaviourTree(self.skill)
             self.tree.setup(node=self)  # every behaviour's setup: loads the store, builds the indexes
-            freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
+            self._frozen = freeze_setup()  # no full collection of what setup built inside a tick (collector)
         except Exception as exc:
             self.error = f"configure failed: {exc}"
             if self.context.ok():  # else SIGINT during start-up shut rclpy down: nothing to report
@@ -159,7 +161,10 @@ class OcularNode(LifecycleNode):
 
             release_tree(self.skill)  # blackboard clients, so a later configure can build the tree again
         self.skill, self.tree, self.store = None, None, None
-        thaw()  # the released tree is cyclic garbage the collector may now free
+        if self._frozen:
+            self._frozen = False
+            thaw()
+            gc.collect()  # the released tree is cyclic garbage: freed now, not at some later full collection
 
     def close(self) -> None:
         """Stop and release everything, then destroy the node (SIGINT and tests)."""
