@@ -395,9 +395,9 @@ def test_tick_once_runs_an_overridden_tick():
             seen.append("both")
             yield from super().tick()
 
-        def tick_once(self) -> None:
+        def _tick_once(self) -> None:
             seen.append("both")
-            super().tick_once()
+            super()._tick_once()
 
     class OverBoth(Both):
         def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:

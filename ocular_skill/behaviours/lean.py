@@ -125,35 +125,42 @@ def debugging() -> bool:
     return bool(_logging.level < _INFO)
 
 
-_OWN_TICK_ONCE: dict[type, bool] = {}  # lean_tick_once's answer for a class, once worked out
+_OWN_TICK_ONCE: dict[type, bool] = {}  # _stands_for_tick's answer for a class, once worked out
 
 
-def lean_tick_once(node: py_trees.behaviour.Behaviour) -> bool:
-    """Whether ``node``'s own ``tick_once`` stands for iterating its ``tick()``: py_trees does not log at DEBUG, the
-    instance has no ``tick`` of its own, and in its class's MRO the ``tick_once`` comes from a class at least as
-    derived as the ``tick`` does, and not from py_trees' ``Behaviour`` (whose ``tick_once`` iterates ``tick()``).
-    So a subclass that overrides ``tick`` alone, under a class that overrides both (as ``RosSkill`` does), is
-    ticked through its ``tick``."""
-    if _logging.level < _INFO or "tick" in node.__dict__:
-        return False
-    kind = type(node)
+def _stands_for_tick(kind: type) -> bool:
+    """Whether ``kind``'s ``_tick_once`` (the steps of its ``tick()`` without generators) comes from a class at
+    least as derived as its ``tick`` does; False when it has none."""
     own = _OWN_TICK_ONCE.get(kind)
     if own is None:
         mro = kind.__mro__
-        once = next(i for i, c in enumerate(mro) if "tick_once" in vars(c))
+        once = next((i for i, c in enumerate(mro) if "_tick_once" in vars(c)), None)
         tick = next(i for i, c in enumerate(mro) if "tick" in vars(c))
-        own = _OWN_TICK_ONCE[kind] = once <= tick and mro[once] is not py_trees.behaviour.Behaviour
+        own = _OWN_TICK_ONCE[kind] = once is not None and once <= tick
     return own
 
 
+def lean_tick_once(node: py_trees.behaviour.Behaviour) -> bool:
+    """Whether ``node``'s ``_tick_once`` stands for iterating its ``tick()``: py_trees does not log at DEBUG, the
+    instance has no ``tick`` of its own, and in its class's MRO ``_tick_once`` comes from a class at least as
+    derived as ``tick`` does. So a subclass that overrides ``tick`` alone, also under a class that overrides both
+    (as ``RosSkill`` does), and any plain py_trees node, is ticked through its ``tick``."""
+    if _logging.level < _INFO or "tick" in node.__dict__:
+        return False
+    return _stands_for_tick(type(node))
+
+
 def tick_child(child: py_trees.behaviour.Behaviour, deciding: typing.Callable[[Status], bool]) -> None:
-    """Tick ``child`` of a composite's ``tick_once`` as that composite's generator tick would: by its own
-    ``tick_once`` when :func:`lean_tick_once`, else by iterating its ``tick()`` until it yields itself with a
+    """Tick ``child`` of a composite's ``_tick_once`` as that composite's generator tick would: by the child's
+    ``_tick_once`` when :func:`lean_tick_once`, else by iterating its ``tick()`` until it yields itself with a
     status the composite decides on (``deciding``), where py_trees' composite stops iterating it (code after that
-    yield never runs)."""
-    if lean_tick_once(child):
-        child.tick_once()
-        return
+    yield never runs). A composite calls its children's ``_tick_once``, not ``tick_once``, as py_trees' call
+    their ``tick()``: a ``tick_once`` override matters at the root only, there as in py_trees."""
+    if _logging.level >= _INFO and "tick" not in child.__dict__:  # lean_tick_once without the call
+        own = _OWN_TICK_ONCE.get(type(child))
+        if own or (own is None and _stands_for_tick(type(child))):
+            child._tick_once()  # type: ignore[attr-defined]
+            return
     for node in child.tick():
         if node is child and deciding(node.status):
             break
@@ -235,10 +242,14 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
         yield self
 
     def tick_once(self) -> None:
-        """The steps of :meth:`tick` without the generator (what a replay and the node call every tick)."""
-        if not lean_tick_once(self):
+        """:meth:`_tick_once` when :func:`lean_tick_once`, else py_trees' (iterating :meth:`tick`)."""
+        if lean_tick_once(self):
+            self._tick_once()
+        else:
             super().tick_once()
-            return
+
+    def _tick_once(self) -> None:
+        """The steps of :meth:`tick` without the generator."""
         if self.status != Status.RUNNING:
             self.initialise()
         take_status(self, self.update())

@@ -152,9 +152,9 @@ class RosSkill(LeanDecorator):
         self._tick_start = time.monotonic()
         yield from super().tick()
 
-    def tick_once(self) -> None:
+    def _tick_once(self) -> None:
         self._tick_start = time.monotonic()
-        super().tick_once()
+        super()._tick_once()
 
     def update(self) -> Status:
         """Publish the tick's outputs and record its timing. Recorded here, not after ``yield from`` in

@@ -23,13 +23,14 @@ of lower priority, and the selector takes its status; when all fail, FAILURE wit
 ``tick_once`` (what a replay, the benchmark and the standalone node's
 :class:`~ocular_skill.tree.behaviour_tree.LeanBehaviourTree` call on the root every tick) is py_trees' loop over
 those generators; every lean node (these, :class:`~ocular_skill.tree.decorators.LeanDecorator` and
-:class:`~ocular_skill.behaviours.lean.LeanBehaviour`) takes the same steps in its own ``tick_once`` instead,
-calling its children's, without a generator per node and a yield through every level above it for each node
-ticked (``benchmarks/bench_tree_machinery.py`` times both on the default tree, its behaviours' work stubbed). A
-node whose ``tick`` is its own (a subclass overriding ``tick`` alone, a ``tick`` set on the instance, any plain
-py_trees node) is ticked through that ``tick``, and a composite stops iterating it where py_trees' would
-(:func:`~ocular_skill.behaviours.lean.lean_tick_once`, :func:`~ocular_skill.behaviours.lean.tick_child`). Under a
-plain py_trees root (a host's Selector) the generators run all the way down, as before.
+:class:`~ocular_skill.behaviours.lean.LeanBehaviour`) takes the same steps in its ``_tick_once`` instead, calling
+its children's ``_tick_once`` as py_trees' composites call their ``tick()``, without a generator per node and a
+yield through every level above it for each node ticked (``benchmarks/bench_tree_machinery.py`` times both on the
+default tree, its behaviours' work stubbed). A node whose ``tick`` is its own (a subclass overriding ``tick``
+alone, a ``tick`` set on the instance, any plain py_trees node) is ticked through that ``tick``, and a composite
+stops iterating it where py_trees' would (:func:`~ocular_skill.behaviours.lean.lean_tick_once`,
+:func:`~ocular_skill.behaviours.lean.tick_child`). Under a plain py_trees root (a host's Selector) the generators
+run all the way down, as before.
 The tree files and :func:`~ocular_skill.tree.subtree.create_subtree` build these.
 """
 
@@ -92,10 +93,14 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
         yield self
 
     def tick_once(self) -> None:
-        """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
-        if not lean_tick_once(self):
+        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
+        if lean_tick_once(self):
+            self._tick_once()
+        else:
             super().tick_once()
-            return
+
+    def _tick_once(self) -> None:
+        """The steps of :meth:`tick`, each child ticked by :func:`~ocular_skill.behaviours.lean.tick_child`."""
         index = self._start()
         if index is None:
             return
@@ -173,10 +178,14 @@ class Selector(LazyIterator, py_trees.composites.Selector):
         yield self
 
     def tick_once(self) -> None:
-        """The steps of :meth:`tick`, with each child's ``tick_once``, without generators."""
-        if not lean_tick_once(self):
+        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
+        if lean_tick_once(self):
+            self._tick_once()
+        else:
             super().tick_once()
-            return
+
+    def _tick_once(self) -> None:
+        """The steps of :meth:`tick`, each child ticked by :func:`~ocular_skill.behaviours.lean.tick_child`."""
         start = self._start()
         if start is None:
             return

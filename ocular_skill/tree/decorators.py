@@ -18,7 +18,12 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import debugging, lean_tick_once, take_status
+from ocular_skill.behaviours.lean import debugging, lean_tick_once, take_status, tick_child
+
+
+def _never(status: Status) -> bool:
+    """A decorator ticks its child to the end of the child's tick, whatever its status."""
+    return False
 
 
 class LeanDecorator(py_trees.decorators.Decorator):
@@ -36,13 +41,17 @@ class LeanDecorator(py_trees.decorators.Decorator):
         yield self
 
     def tick_once(self) -> None:
-        """The steps of :meth:`tick`, with the child's ``tick_once``, without generators."""
-        if not lean_tick_once(self):
+        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
+        if lean_tick_once(self):
+            self._tick_once()
+        else:
             super().tick_once()
-            return
+
+    def _tick_once(self) -> None:
+        """The steps of :meth:`tick` without generators (the child ticked to the end, as ``yield from`` does)."""
         if self.status != Status.RUNNING:
             self.initialise()
-        self.decorated.tick_once()
+        tick_child(self.decorated, _never)
         take_status(self, self.update())
 
     def stop(self, new_status: Status) -> None:
