@@ -197,7 +197,18 @@ class LazyIterator:
         self._iterator = value
 
 
-class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
+class LeanTickOnce:
+    """``tick_once`` for the lean nodes: their ``_tick_once`` (the steps of their ``tick`` without generators)
+    when :func:`lean_tick_once`, else py_trees' own (iterating ``tick()``)."""
+
+    def tick_once(self) -> None:
+        if lean_tick_once(self):  # type: ignore[arg-type]
+            self._tick_once()  # type: ignore[attr-defined]
+        else:
+            super().tick_once()  # type: ignore[misc]
+
+
+class LeanBehaviour(LazyIterator, LeanTickOnce, py_trees.behaviour.Behaviour):
     """A py_trees behaviour whose blackboard clients are :class:`KeyClient` s and whose tick formats no debug
     strings unless py_trees logs at DEBUG (module docstring). Building one tunes the process's malloc for the
     tick once (:func:`ocular_skill.allocator.tune`)."""
@@ -240,13 +251,6 @@ class LeanBehaviour(LazyIterator, py_trees.behaviour.Behaviour):
             self.initialise()
         take_status(self, self.update())
         yield self
-
-    def tick_once(self) -> None:
-        """:meth:`_tick_once` when :func:`lean_tick_once`, else py_trees' (iterating :meth:`tick`)."""
-        if lean_tick_once(self):
-            self._tick_once()
-        else:
-            super().tick_once()
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick` without the generator."""

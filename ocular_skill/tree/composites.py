@@ -41,7 +41,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import LazyIterator, debugging, lean_tick_once, tick_child
+from ocular_skill.behaviours.lean import LazyIterator, LeanTickOnce, debugging, tick_child
 
 
 def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
@@ -66,7 +66,7 @@ def _running_or_successful(status: Status) -> bool:
     return status == Status.RUNNING or status == Status.SUCCESS
 
 
-class Sequence(LazyIterator, py_trees.composites.Sequence):
+class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
     """:class:`py_trees.composites.Sequence` with a tick() and stop() that format and build nothing unless
     debugging, and a tick_once() without generators (module docstring)."""
 
@@ -91,13 +91,6 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
                 self.current_child = children[index]
             self.stop(Status.SUCCESS)
         yield self
-
-    def tick_once(self) -> None:
-        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
-        if lean_tick_once(self):
-            self._tick_once()
-        else:
-            super().tick_once()
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick`, each child ticked by :func:`~ocular_skill.behaviours.lean.tick_child`."""
@@ -157,7 +150,7 @@ class Sequence(LazyIterator, py_trees.composites.Sequence):
             _stop(self, new_status)
 
 
-class Selector(LazyIterator, py_trees.composites.Selector):
+class Selector(LazyIterator, LeanTickOnce, py_trees.composites.Selector):
     """:class:`py_trees.composites.Selector` with a tick() and stop() that format and build nothing unless
     debugging, and a tick_once() without generators (module docstring)."""
 
@@ -176,13 +169,6 @@ class Selector(LazyIterator, py_trees.composites.Selector):
                         return
             self._all_failed()
         yield self
-
-    def tick_once(self) -> None:
-        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
-        if lean_tick_once(self):
-            self._tick_once()
-        else:
-            super().tick_once()
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick`, each child ticked by :func:`~ocular_skill.behaviours.lean.tick_child`."""

@@ -18,7 +18,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import debugging, lean_tick_once, take_status, tick_child
+from ocular_skill.behaviours.lean import LeanTickOnce, debugging, take_status, tick_child
 
 
 def _never(status: Status) -> bool:
@@ -26,7 +26,7 @@ def _never(status: Status) -> bool:
     return False
 
 
-class LeanDecorator(py_trees.decorators.Decorator):
+class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
     """A py_trees decorator whose tick and stop format nothing unless debugging (module docstring); subclasses
     keep their ``update()``."""
 
@@ -39,13 +39,6 @@ class LeanDecorator(py_trees.decorators.Decorator):
         yield from self.decorated.tick()
         take_status(self, self.update())
         yield self
-
-    def tick_once(self) -> None:
-        """:meth:`_tick_once` when :func:`~ocular_skill.behaviours.lean.lean_tick_once`, else py_trees'."""
-        if lean_tick_once(self):
-            self._tick_once()
-        else:
-            super().tick_once()
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick` without generators (the child ticked to the end, as ``yield from`` does)."""
