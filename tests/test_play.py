@@ -96,6 +96,7 @@ def test_play_publishes_every_message_in_order_with_the_clock(bag, ros, field_co
         thread = threading.Thread(target=lambda: result.update(stats=player.play()), daemon=True)
         thread.start()
         assert spin_until(executor, lambda: not thread.is_alive() and len(received[COLOR]) == N, 30.0)
+        assert player.wait_for_acks(10.0) == []  # the listener's reliable readers took everything
         last_ns = round((T0 + (N - 1) / 30) * 1e9)  # /clock keeps only the newest: wait for the last one
         spin_until(executor, lambda: len(received[TRUTH]) == N and len(received[SKELETON]) == N and received["/clock"]
                    and received["/clock"][-1].clock.nanosec == last_ns % 10**9, 5.0)
@@ -137,6 +138,7 @@ def test_ocular_play_in_a_second_process(bag, ros):
     assert proc.returncode == 0, err
     assert f"Published {N} messages" in out and f"{COLOR}: {N}" in out
     assert "no subscriber" not in err  # --wait, not a fixed sleep, let discovery finish before the first message
+    assert "not every message acknowledged" not in err  # --wait-acked (default 5 s): nothing left in flight at exit
     assert received[TRUTH] == []  # not asked for
 
 
@@ -152,6 +154,8 @@ def test_play_errors_name_the_problem(bag, tmp_path, monkeypatch, capsys):
     assert "no such bag" in capsys.readouterr().err
     assert main(["play", str(bag), "--wait", "-1"]) == 2
     assert "--wait must be a finite number of seconds >= 0, got -1" in capsys.readouterr().err
+    assert main(["play", str(bag), "--wait-acked", "nan"]) == 2
+    assert "--wait-acked must be a finite number of seconds >= 0, got nan" in capsys.readouterr().err
 
 
 def test_play_a_truncated_bag_plays_what_is_readable(bag, tmp_path, monkeypatch, capsys):
@@ -233,4 +237,48 @@ def test_wait_for_subscribers_names_the_topics_nobody_listens_to(bag, ros):
         assert time.monotonic() - start >= 0.5
         player.close()
     finally:
+        player_node.destroy_node()
+
+
+LISTENER = f"""
+TOPIC = {COLOR!r}
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+rclpy.init()
+node = rclpy.create_node("play_ack_listener")
+node.create_subscription(Image, TOPIC, lambda m: None, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+rclpy.spin(node)
+"""
+
+
+def test_wait_for_acks_names_the_topics_a_stopped_subscriber_did_not_acknowledge(bag, ros):
+    """A reliable subscriber in a process that is stopped acknowledges nothing: the player waits out its timeout
+    and names the topic (``ocular play`` warns with it); once the subscriber runs again everything is acknowledged."""
+    import signal
+
+    import rclpy
+    from ros_support import ros_env
+
+    from ocular_skill.ros.play import BagPlayer
+
+    ctx, _, executor = ros
+    listener = subprocess.Popen([sys.executable, "-c", LISTENER], env=ros_env(), stdout=subprocess.DEVNULL)
+    player_node = rclpy.create_node("ocular_play_ack_test", context=ctx)
+    try:
+        player = BagPlayer(player_node, bag, rate=20.0, topics=[COLOR])
+        assert spin_until(executor, lambda: player._publishers[COLOR].get_subscription_count() > 0, 30.0), \
+            "the listener was never discovered"
+        os.kill(listener.pid, signal.SIGSTOP)
+        assert player.play().published == {COLOR: N}
+        start = time.monotonic()
+        assert player.wait_for_acks(1.0) == [COLOR]
+        assert time.monotonic() - start >= 0.9
+        os.kill(listener.pid, signal.SIGCONT)
+        assert player.wait_for_acks(20.0) == []
+        player.close()
+    finally:
+        os.kill(listener.pid, signal.SIGCONT)
+        listener.kill()
+        listener.communicate(timeout=10)
         player_node.destroy_node()

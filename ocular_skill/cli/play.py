@@ -25,6 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds to wait after creating the publishers, for subscribers to connect (default 1)")
     p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
                    help="first wait up to SECONDS for every played topic to have a subscriber (default 0: no wait)")
+    p.add_argument("--wait-acked", type=float, default=5.0, metavar="SECONDS",
+                   help="at the end, wait up to SECONDS for reliable subscribers to acknowledge every message "
+                        "(default 5; 0: exit at once, dropping what is still in flight)")
     p.add_argument("--qos-depth", type=int, default=10, help="publisher history depth (reliable; default 10)")
     p.add_argument("--quiet", action="store_true", help="no summary")
     p.set_defaults(func=_main)
@@ -37,7 +40,7 @@ def _main(args: argparse.Namespace) -> int:
         raise UserError(f"ocular play needs rclpy (pip install 'ocular_skill[ros]'): {exc}") from None
     from ocular_skill.bag.common import BagError
 
-    for flag, value in (("--delay", args.delay), ("--wait", args.wait)):
+    for flag, value in (("--delay", args.delay), ("--wait", args.wait), ("--wait-acked", args.wait_acked)):
         if not (value >= 0 and value < float("inf")):
             raise UserError(f"{flag} must be a finite number of seconds >= 0, got {value}")
     with player_node() as node:
@@ -63,6 +66,10 @@ def _main(args: argparse.Namespace) -> int:
                 stats = player.play()
             except BagError as exc:
                 raise UserError(str(exc)) from None
+            unacked = player.wait_for_acks(args.wait_acked) if args.wait_acked > 0 else []
+            if unacked and not args.quiet:
+                print(f"not every message acknowledged after {args.wait_acked:g} s on: {', '.join(unacked)}",
+                      file=sys.stderr)
             if not args.quiet:
                 total = sum(stats.published.values())
                 print(f"Published {total} messages in {stats.wall_seconds:.1f} s ({stats.passes} pass(es), largest "

@@ -179,6 +179,21 @@ class BagPlayer:
                 return waiting
             stop.wait(0.05)
 
+    def wait_for_acks(self, timeout: float) -> list[str]:
+        """Wait up to ``timeout`` s in all until every reliable subscriber has acknowledged every message published
+        so far (as ``ros2 bag play --wait-for-all-acked`` does): a player that closes right after its last message
+        otherwise drops the messages still in flight, the last of a short bag; returns the topics not fully
+        acknowledged in time."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout
+        unacked = []
+        for topic, pub in sorted(self._publishers.items()):
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9))):
+                unacked.append(topic)
+        return unacked
+
     @property
     def topics(self) -> list[str]:
         """The topics that are played."""
