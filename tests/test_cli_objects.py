@@ -134,3 +134,26 @@ def test_missing_action_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["objects"])
     assert exc.value.code == 2
+
+
+def test_a_skipped_directory_is_left_to_the_user(capsys, store_dir):
+    """A directory named like an object file is skipped; the suggestion is to remove it by hand (``objects
+    delete`` cannot, and never removes a directory), and ``delete`` refuses it with exit 2, keeping its files."""
+    sub = store_dir / "sub.npz"
+    sub.mkdir()
+    (sub / "keep.txt").write_text("x")
+    code, out, _ = run(capsys, "objects", "list", "--store", str(store_dir))
+    assert code == 0
+    assert f"{sub}: not a regular file (a directory, which ocular never deletes: move it out of the store or " \
+           "remove it by hand)" in out
+    assert "objects delete FILE.npz" not in out  # no readable-file hint when only a directory was skipped
+    for argv in (["delete", "sub.npz"], ["delete", "sub"], ["show", "sub"]):
+        code, out, err = run(capsys, "objects", *argv, "--store", str(store_dir))
+        assert code == 2 and out == "" and err.count("\n") == 1, argv
+        assert "a directory, which ocular never deletes" in err and "objects delete" not in err, argv
+    assert (sub / "keep.txt").read_text() == "x"
+    (store_dir / "broken.npz").write_bytes(b"garbage")  # a file and a directory: the delete hint is for files
+    code, out, _ = run(capsys, "objects", "list", "--store", str(store_dir))
+    assert "(remove a skipped file with `ocular objects delete FILE.npz" in out
+    code, out, _ = run(capsys, "objects", "delete", "broken.npz", "--store", str(store_dir))
+    assert code == 0 and not (store_dir / "broken.npz").exists() and sub.is_dir()

@@ -87,8 +87,7 @@ def _model(store: ObjectStore, name: str) -> ObjectModel:
         raise UserError(str(exc)) from None
     for skipped, reason in store.skipped:
         if skipped == path:
-            raise UserError(f"object file {path} could not be read: {reason} (remove it with `ocular objects "
-                            f"delete {path.name} --store {store.directory}`)")
+            raise UserError(f"object file {path} could not be read: {reason} ({_removal_hint(store, path)})")
     try:
         return store.get(name)
     except KeyError as exc:
@@ -100,8 +99,22 @@ def _print_skipped(store: ObjectStore) -> None:
     if skipped:
         print(f"skipped {len(skipped)} file(s) that are not readable object files:")
         for path, reason in skipped:
-            print(f"  {path}: {reason}")
-        print(f"  (remove one with `ocular objects delete FILE.npz --store {store.directory}`)")
+            print(f"  {path}: {reason}" + (f" ({_removal_hint(store, path)})" if _is_directory(path) else ""))
+        if not all(_is_directory(path) for path, _ in skipped):
+            print(f"  (remove a skipped file with `ocular objects delete FILE.npz --store {store.directory}`)")
+
+
+def _is_directory(path: Path) -> bool:
+    """A directory (not a link to one): `ocular objects delete` never removes a directory, since it may hold
+    anything; a link, pipe or device named like an object file is only unlinked."""
+    return path.is_dir() and not path.is_symlink()
+
+
+def _removal_hint(store: ObjectStore, path: Path) -> str:
+    """How to remove the skipped ``path``: ``ocular objects delete`` for a file, by hand for a directory."""
+    if _is_directory(path):
+        return "a directory, which ocular never deletes: move it out of the store or remove it by hand"
+    return f"remove it with `ocular objects delete {path.name} --store {store.directory}`"
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -158,6 +171,8 @@ def cmd_delete(args: argparse.Namespace) -> int:
     found = _skipped_file(store, args.name)
     if found is not None:
         path, reason = found
+        if _is_directory(path):
+            raise UserError(f"cannot delete {path}: {_removal_hint(store, path)}")
         try:
             store.remove_skipped(path)
         except OSError as exc:
