@@ -125,3 +125,60 @@ def test_check_reports_plugins_that_failed_to_load(ocular, capsys, monkeypatch):
     assert code == 0 and "OK (21 nodes)" in out
     assert "ocular: warning: entry point 'Broken = fake_ocular_absent:Thing' failed to load: ModuleNotFoundError" \
         in err
+
+
+def _dot_nodes_and_edge_ends(path: Path) -> tuple[set[str], list[tuple[str, str]]]:
+    import pydot
+
+    graphs = pydot.graph_from_dot_file(str(path))
+    assert graphs is not None and len(graphs) == 1
+    graph = graphs[0]
+    nodes = {n.get_name() for g in (graph, *graph.get_subgraphs()) for n in g.get_nodes()}
+    return nodes, [(str(e.get_source()), str(e.get_destination())) for e in graph.get_edges()]
+
+
+SHIPPED_TREES = sorted((Path(__file__).parent.parent / "trees").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("tree", [*SHIPPED_TREES, TREES / "collapsed_blackboard.yaml"], ids=lambda p: p.name)
+def test_render_collapsed_decorators_with_blackboard(ocular, capsys, tmp_path, tree):
+    """py_trees' dot_tree alone raises KeyError on this combination (it looks up the drawn node of every
+    behaviour with a blackboard client, the collapsed ones too): every edge must join nodes that are drawn."""
+    out_file = tmp_path / "tree.dot"
+    code, _, err = ocular(capsys, "tree", "render", tree, "-o", out_file, "--collapse-decorators", "--blackboard")
+    assert code == 0, err
+    nodes, edges = _dot_nodes_and_edge_ends(out_file)
+    assert edges and all(a in nodes and b in nodes for a, b in edges), (nodes, edges)
+    assert len(set(edges)) == len(edges)  # two collapsed nodes reading one key: one arrow, not two
+
+
+def test_collapsed_decorator_shows_the_keys_of_its_subtree(ocular, capsys, tmp_path):
+    out_file = tmp_path / "tree.dot"
+    tree = TREES / "collapsed_blackboard.yaml"
+    code, _, err = ocular(capsys, "tree", "render", tree, "-o", out_file, "--collapse-decorators", "--blackboard")
+    assert code == 0, err
+    nodes, edges = _dot_nodes_and_edge_ends(out_file)
+    assert '"Hidden guard"' not in nodes and '"Hidden leaf"' not in nodes and '"Collapsed leaf"' not in nodes
+    assert sorted(e[1] for e in edges if e[0] == '"/ocular/mode"') == ['"Shown guard"', "Outer"]
+    code, _, err = ocular(capsys, "tree", "render", tree, "-o", out_file, "--blackboard")  # not collapsed
+    nodes, edges = _dot_nodes_and_edge_ends(out_file)
+    assert ('"/ocular/mode"', '"Hidden guard"') in edges and ('"/ocular/mode"', "Outer") not in edges
+
+
+@pytest.mark.parametrize("path", ["/tmp", "/dev/zero"])
+def test_check_a_directory_or_device_says_so(ocular, capsys, path):
+    """Not "not found": the reason the config path gives for the same path (yamlsupport.read_text's check)."""
+    code, out, err = ocular(capsys, "tree", "check", path)
+    _, _, config_err = ocular(capsys, "tree", "check", ALL_NODES, "--config", path)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "not found" not in err and err == config_err
+    assert err.startswith(f"ocular: {path}: ") and ("Is a directory" in err or "not a regular file" in err)
+
+
+def test_check_an_included_directory_is_located_at_the_include(ocular, capsys, tmp_path):
+    (tmp_path / "sub").mkdir()
+    top = tmp_path / "top.yaml"
+    top.write_text("root:\n  type: Inverter\n  child: {include: sub}\n")
+    code, _, err = ocular(capsys, "tree", "check", top)
+    assert code == 2 and err.startswith(f"ocular: {top}:3:11: cannot read tree file {tmp_path / 'sub'}: ")
+    assert "not found" not in err

@@ -16,6 +16,7 @@ import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import py_trees
 from py_trees.behaviour import Behaviour
@@ -86,6 +87,74 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def hidden_nodes(root: Behaviour, collapse_decorators: bool) -> dict[Behaviour, Behaviour]:
+    """Every node ``py_trees.display.dot_tree`` leaves out of the drawing -> the drawn ancestor standing for it.
+
+    The rule is dot_tree's own: a decorator's children are not drawn with ``collapse_decorators``, nor are the
+    children of a black box whose ``blackbox_level`` is at most the visibility level (dot_tree's default, DETAIL)."""
+    hidden: dict[Behaviour, Behaviour] = {}
+
+    def visit(node: Behaviour, owner: Behaviour | None) -> None:
+        if owner is not None:
+            hidden[node] = owner
+            child_owner: Behaviour | None = owner
+        elif (collapse_decorators and isinstance(node, py_trees.decorators.Decorator)) or \
+                node.blackbox_level <= py_trees.common.VisibilityLevel.DETAIL:
+            child_owner = node
+        else:
+            child_owner = None
+        for child in node.children:
+            visit(child, child_owner)
+
+    visit(root, None)
+    return hidden
+
+
+def dot_graph(root: Behaviour, *, collapse_decorators: bool, blackboard: bool) -> Any:
+    """``py_trees.display.dot_tree(root, ...)``, whose blackboard part also works on a collapsed tree.
+
+    dot_tree looks up the drawn node of every behaviour with a blackboard client, and fails with a KeyError
+    on one it left out (a collapsed decorator's child): here the clients of the nodes left out are lent to the
+    drawn node standing for them for the call, so a collapsed decorator shows the keys its subtree uses."""
+    hidden = hidden_nodes(root, collapse_decorators) if blackboard else {}
+    saved = {node: node.blackboards for node in {*hidden, *hidden.values()}}
+    try:
+        for node in hidden:
+            node.blackboards = []
+        for node, owner in hidden.items():
+            owner.blackboards = [*owner.blackboards, *saved[node]]
+        graph = py_trees.display.dot_tree(
+            root, collapse_decorators=collapse_decorators, with_blackboard_variables=blackboard
+        )
+    finally:
+        for node, clients in saved.items():
+            node.blackboards = clients
+    if hidden:
+        _drop_duplicate_edges(graph)  # two hidden nodes reading one key: one arrow to the node standing for both
+    return graph
+
+
+def _drop_duplicate_edges(graph: Any) -> None:
+    """Keep one of the edges of a pydot graph that have the same ends and attributes."""
+    def attributes(edge: Any) -> tuple:
+        return tuple(sorted(edge.get_attributes().items()))
+
+    seen: set[tuple] = set()
+    doubled: set[tuple[str, str]] = set()
+    for edge in graph.get_edges():
+        key = (edge.get_source(), edge.get_destination(), attributes(edge))
+        if key in seen:
+            doubled.add(key[:2])
+        seen.add(key)
+    for src, dst in doubled:
+        unique: dict[tuple, Any] = {}
+        for edge in graph.get_edge(src, dst):
+            unique.setdefault(attributes(edge), edge)
+        graph.del_edge(src, dst)
+        for edge in unique.values():
+            graph.add_edge(edge)
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.output)
     fmt = FORMATS.get(out.suffix.lower())
@@ -100,9 +169,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         )
     with offline_context(args.config) as context:
         root = _load(args, context)
-        graph = py_trees.display.dot_tree(
-            root, collapse_decorators=args.collapse_decorators, with_blackboard_variables=args.blackboard
-        )
+        graph = dot_graph(root, collapse_decorators=args.collapse_decorators, blackboard=args.blackboard)
         try:
             graph.write(str(out), format=fmt)
         except FileNotFoundError as exc:

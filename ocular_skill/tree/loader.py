@@ -190,14 +190,20 @@ class _Builder:
         """Parse a tree file once (cached by resolved path)."""
         try:
             resolved = path.resolve()
-            is_file = path.is_file()
+            exists = path.exists()
         except (OSError, ValueError) as exc:  # a NUL byte, a name over the file system's limit, a loop of links
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
             raise _error(f"cannot open tree file {display_path(path)}: {reason}", where) from None
         if resolved not in self._parsed:
-            if not is_file:
+            if not exists:
                 raise _error(f"tree file not found: {display_path(path)}", where)
-            data = load_marked(path)
+            try:
+                data = load_marked(path)  # says why a path that exists cannot be read (a directory, device ...)
+            except YamlError as exc:
+                if exc.line is not None or where[0] == str(path):
+                    raise
+                # an included file that cannot be read at all: located at the include: that names it
+                raise _error(f"cannot read tree file {display_path(path)}: {exc.message}", where) from None
             if data is None:
                 raise YamlError("empty tree file (expected root: and optionally subtrees:)", path, 1)
             self._parsed[resolved] = data
