@@ -4,12 +4,18 @@
 Started with :mod:`subprocess` rather than :mod:`multiprocessing`, so it works from any process (a daemonic
 ``multiprocessing`` worker, as ``ocular bench speed`` runs each scale in, may not start children of its own) and
 imports only what its module imports. Used by the calibration worker and by the benchmark's camera process.
+
+The parent owns the child's shutdown: the child runs in a process group of its own and ignores SIGINT, so a
+terminal's Ctrl-C (SIGINT to the whole foreground group) reaches the parent alone, which then stops the child,
+instead of also raising ``KeyboardInterrupt`` in the child and printing its traceback over the parent's exit. The
+child exits when its connection closes (EOF) and is SIGKILLed if its parent dies first.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -28,6 +34,7 @@ def start_child(module: str) -> tuple[subprocess.Popen[bytes], Connection]:
         proc = subprocess.Popen(
             [sys.executable, "-m", module, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env, close_fds=True,
+            process_group=0,  # not in the terminal's foreground group: Ctrl-C is the parent's to handle
         )
     except BaseException:
         ours.close()
@@ -38,7 +45,9 @@ def start_child(module: str) -> tuple[subprocess.Popen[bytes], Connection]:
 
 
 def child_connection(fd: int) -> Connection:
-    """In the child: the connection to the parent on ``fd``, after making this process die with its parent."""
+    """In the child: the connection to the parent on ``fd``, after making this process ignore SIGINT (the parent
+    stops it) and die with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
     return Connection(fd)
 
@@ -48,7 +57,6 @@ def die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return
     import ctypes
-    import signal
 
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG

@@ -244,6 +244,72 @@ def test_the_worker_dies_with_its_parent(tmp_path: Path) -> None:
     assert not _alive(child)
 
 
+def test_sigint_to_the_worker_process_is_ignored(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """SIGINT sent to the child itself neither kills it nor stops it answering: its parent owns its shutdown."""
+    rng = np.random.default_rng(5)
+    store = ObjectStore(tmp_path)
+    _commit(store, rng, "red", 3)
+    _commit(store, rng, "blue", 60)
+    index = StoreIndex(OcularConfig(), worker=worker)
+    _follow(index, store)
+    pid = worker.pid
+    assert pid is not None
+    os.kill(pid, signal.SIGINT)
+    time.sleep(0.5)  # time for a KeyboardInterrupt to end the child, if it raised one
+    _commit(store, rng, "green", 30)
+    _follow(index, store)
+    assert index.calibration_error is None and "green" in index.calibration.cue_thresholds["colour"]
+    assert worker.pid == pid and worker.started == 1
+
+
+def test_ctrl_c_of_the_parent_prints_no_traceback_from_the_worker(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C (SIGINT to the whole process group) after the worker started: the parent handles it
+    and exits; the child prints no KeyboardInterrupt traceback and keeps serving until the parent stops it."""
+    script = textwrap.dedent(f"""
+        import signal, sys, time
+        import numpy as np
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_calibration_worker import _commit, _follow
+        from ocular_skill.config import OcularConfig
+        from ocular_skill.perception.calibration_worker import CalibrationWorker
+        from ocular_skill.perception.store_index import StoreIndex
+        from ocular_skill.store import ObjectStore
+        store = ObjectStore({str(tmp_path)!r})
+        rng = np.random.default_rng(6)
+        for i in range(3):
+            _commit(store, rng, f"o{{i}}", 9 * i)
+        worker = CalibrationWorker.shared()
+        index = StoreIndex(OcularConfig(), worker=worker)
+        _follow(index, store)
+        pid = worker.pid
+        try:
+            print("ready", flush=True)
+            time.sleep(60)
+        except KeyboardInterrupt:
+            pass
+        time.sleep(0.5)  # time for the child to print a traceback and die, if the SIGINT reached it
+        _commit(store, rng, "late", 50)
+        _follow(index, store)
+        print(index.calibration_error, worker.pid == pid, worker.started, flush=True)
+        sys.exit(130)
+    """)
+    # a session of its own, as a terminal's foreground job is, with SIGINT at its default (not ignored)
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, start_new_session=True)
+    try:
+        assert parent.stdout is not None
+        assert parent.stdout.readline() == "ready\n"
+        os.killpg(parent.pid, signal.SIGINT)
+        out, err = parent.communicate(timeout=WAIT)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(timeout=WAIT)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert out == "None True 1\n" and parent.returncode == 130
+
+
 def _alive(pid: int) -> bool:
     """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, counts as gone)."""
     try:
