@@ -12,6 +12,7 @@ import pytest
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularContext
+from ocular_skill.behaviours.learning import STOPPED_BY_PARENT, stop_with_reason
 from ocular_skill.clock import TIME_EPS as EPS
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import LearningConfig, OcularConfig
@@ -326,10 +327,30 @@ def test_terminate_invalid_aborts_cleanly(bench):
         b.tick(t)
     assert b.node.status == Status.RUNNING and len(b.events("view_captured")) == 2
     b.node.stop(Status.INVALID)
-    assert b.events("learn_aborted")[0]["reason"].startswith("pre-empted")
+    assert b.events("learn_aborted")[0]["reason"] == STOPPED_BY_PARENT
     assert b.store.names() == [] and b.bb.get("learning").state == "aborted"
     b.node.stop(Status.INVALID)  # stopping an idle cycle again is harmless
     assert len(b.events("learn_aborted")) == 1
+
+
+def test_stop_with_reason_names_who_stopped_the_cycle_once(bench):
+    """The lifecycle node stops the tree with its own reason ("node deactivated"); a later plain stop by a parent
+    gets the parent's reason again."""
+    b = bench()
+    parent = py_trees.composites.Sequence("Host", memory=False, children=[b.node])
+    b.tick(0.0, held="recognise")
+    for t in ticks(1.0, 1.5):
+        b.tick(t)
+    assert b.node.core.capturing
+    stop_with_reason(parent, "node deactivated")
+    assert [e["reason"] for e in b.events("learn_aborted")] == ["node deactivated"]
+    for t in ticks(2.0, 2.5):
+        b.tick(t, held="recognise")
+    for t in ticks(2.5, 3.0):
+        b.tick(t, held="learn")  # the next cycle
+    assert b.node.core.capturing
+    b.node.stop(Status.INVALID)
+    assert [e["reason"] for e in b.events("learn_aborted")] == ["node deactivated", STOPPED_BY_PARENT]
 
 
 def test_commit_failure_aborts_and_the_store_is_unchanged(bench, monkeypatch):

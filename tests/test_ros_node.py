@@ -189,7 +189,7 @@ def test_lifecycle_transitions_through_services(ros, frames):
 
 
 def test_learns_over_topics_and_deactivate_mid_cycle_writes_nothing(ros, frames):
-    node = ros.start(**{"learning.views": 3})
+    ros.start(**{"learning.views": 3})
     ros.wait_matched()
     for i in LEARN:
         assert ros.feed(frames(i))
@@ -197,10 +197,11 @@ def test_learns_over_topics_and_deactivate_mid_cycle_writes_nothing(ros, frames)
             break
     started = [e for e in ros.events if e["event"] == "learn_started"]
     assert started and started[0]["total"] == 3, ros.events
-    assert node.trigger_deactivate().name == "SUCCESS"
+    assert ros.call(ChangeState, "/ocular/change_state", ChangeState.Request(
+        transition=Transition(id=Transition.TRANSITION_DEACTIVATE))).success  # as a lifecycle manager does
     assert ros.spin(lambda: any(e["event"] == "learn_aborted" for e in ros.events), 5.0), ros.events
     aborted = next(e for e in ros.events if e["event"] == "learn_aborted")
-    assert "pre-empted" in aborted["reason"] and aborted["views"] >= 1
+    assert aborted["reason"] == "node deactivated" and aborted["views"] >= 1  # no behaviour pre-empted it
     assert ObjectStore(ros.store_dir).load_all() == [] and len(ObjectStore(ros.store_dir)) == 0
     assert not ros.store_dir.exists() or not any(ros.store_dir.iterdir())
 

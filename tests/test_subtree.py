@@ -245,7 +245,7 @@ def test_preemption_by_a_parent_aborts_the_cycle_and_keeps_the_store_consistent(
     assert run.root.status == Status.INVALID and not cycle.core.capturing
     aborted = run.events("learn_aborted")
     assert len(aborted) == 1 and aborted[0][1]["name"] == "object_2" and aborted[0][1]["views"] == 2
-    assert aborted[0][1]["reason"].startswith("pre-empted")
+    assert aborted[0][1]["reason"].startswith("stopped by its parent")
     assert learning.store.names() == ["object_1"]
     # the files: only the previous object, intact, no leftovers of the aborted one
     files = sorted(p.name for p in run.store.directory.iterdir())

@@ -19,6 +19,9 @@ from ocular_skill.store import ObjectModel, sanitise_name
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Sighting
 
+STOPPED_BY_PARENT = "stopped by its parent (a higher-priority branch or the tree being halted)"
+"""The abort reason of a cycle stopped by a plain ``terminate(INVALID)``: who stopped it and why is not known here."""
+
 
 @register("LearningCycle")
 class LearningCycle(OcularBehaviour):
@@ -47,9 +50,10 @@ class LearningCycle(OcularBehaviour):
     on the next tick. None when the store is not calibrated (``pipeline.wants_sightings``).
 
     Once started a cycle runs to completion whatever the gesture does (the person may bring the arm in to turn
-    the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when a parent
-    pre-empts it (``terminate(INVALID)``), or when the commit fails. A LEARN gesture after it ended starts the
-    next object.
+    the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when it is stopped
+    (``terminate(INVALID)``: a higher-priority branch took over, the tree was halted, the node deactivated; the
+    reason says which when whoever stopped it told, see :func:`stop_with_reason`), or when the commit fails. A
+    LEARN gesture after it ended starts the next object.
 
     Status: RUNNING while capturing, SUCCESS on the commit tick, FAILURE otherwise (feedback "idle" when no
     cycle is active, so a parent Selector falls through to recognition; the reason on the tick it aborts).
@@ -106,6 +110,8 @@ class LearningCycle(OcularBehaviour):
         self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
         self._sightings: Iterator[Sighting] | None = None  # describes the sightings of a one-view object's crop
         self._seen: list[Sighting] = []  # the sightings described so far
+        self.stop_reason: str | None = None
+        """The abort reason of the next ``terminate(INVALID)`` (set by :func:`stop_with_reason`); None: a parent's."""
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -140,7 +146,7 @@ class LearningCycle(OcularBehaviour):
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID and self.core.capturing:
-            self._abort("pre-empted by a higher-priority behaviour")
+            self._abort(self.stop_reason or STOPPED_BY_PARENT)
 
     # -- steps ------------------------------------------------------------------------------------------
     def _gesture_starts_learning(self, gesture: Any) -> bool:
@@ -270,3 +276,15 @@ class LearningCycle(OcularBehaviour):
             progress = self._progress = self.core.progress()
         self.write("learning", progress)
 
+
+def stop_with_reason(root: Any, reason: str) -> None:
+    """``root.stop(INVALID)``, with ``reason`` as the abort reason of any learning cycle under ``root`` it stops
+    (the lifecycle node's "node deactivated"), instead of :data:`STOPPED_BY_PARENT`."""
+    cycles = [b for b in root.iterate() if isinstance(b, LearningCycle)]
+    for cycle in cycles:
+        cycle.stop_reason = reason
+    try:
+        root.stop(Status.INVALID)
+    finally:
+        for cycle in cycles:
+            cycle.stop_reason = None

@@ -10,7 +10,7 @@ Transitions (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``, as
   ``use_sim_time`` a ``/clock`` replay is deterministic). A tick that overruns its period is counted; missed
   periods are skipped by the timer, never queued.
 - **deactivate**: stops ticking and unsubscribes; a learning cycle in progress aborts with nothing written (its
-  ``learn_aborted`` event is still published).
+  ``learn_aborted`` event is still published, reason "node deactivated").
 - **cleanup** / **shutdown**: release the tree, the store and everything created on the node.
 
 ``autostart`` (default true) walks the node to active at start-up, so ``ros2 run ocular_skill ocular_node``
@@ -91,7 +91,7 @@ class OcularNode(LifecycleNode):
             self.error = f"configure failed: {exc}"
             if self.context.ok():  # else SIGINT during start-up shut rclpy down: nothing to report
                 self.get_logger().error(self.error)
-            self._release()
+            self._release("node configure failed")
             return TransitionCallbackReturn.FAILURE
         n = len(self.store)
         self.get_logger().info(f"configured: tree {tree_path}, store {self.store.directory} ({n} objects), "
@@ -123,19 +123,19 @@ class OcularNode(LifecycleNode):
         return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_ticking()
+        self._stop_ticking("node deactivated")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
+        self._release("node cleaned up")
         return super().on_cleanup(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
+        self._release("node shutting down")
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
+        self._release("node error: a transition failed")
         return TransitionCallbackReturn.SUCCESS
 
     # -- ticking ----------------------------------------------------------------------------------------------
@@ -143,15 +143,16 @@ class OcularNode(LifecycleNode):
         if self.tree is not None:
             self.tree.tick()
 
-    def _stop_ticking(self) -> None:
+    def _stop_ticking(self, reason: str) -> None:
+        """Stop the timer and the tree; ``reason`` is the ``learn_aborted`` reason of a cycle in progress."""
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
         if self.skill is not None:
-            self.skill.unlisten()  # stops the tree: a learning cycle aborts, nothing half-written
+            self.skill.unlisten(reason)  # stops the tree: a learning cycle aborts, nothing half-written
 
-    def _release(self) -> None:
-        self._stop_ticking()
+    def _release(self, reason: str) -> None:
+        self._stop_ticking(reason)
         if self.tree is not None:
             self.tree.shutdown()  # RosSkill.shutdown releases publishers, services, timers on this node
         elif self.skill is not None:
@@ -168,7 +169,7 @@ class OcularNode(LifecycleNode):
 
     def close(self) -> None:
         """Stop and release everything, then destroy the node (SIGINT and tests)."""
-        self._release()
+        self._release("node shutting down")
         self.destroy_node()
 
 

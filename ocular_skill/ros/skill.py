@@ -29,6 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from ocular_skill.behaviours.base import OcularContext, is_strict
+from ocular_skill.behaviours.learning import stop_with_reason
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.ros import outgoing
@@ -113,16 +114,20 @@ class RosSkill(LeanDecorator):
         self.ticks = TickStats(self.context.config.ros.rate_hz)
         self.state = "active"
 
-    def unlisten(self) -> None:
-        """Stop the tree (a learning cycle aborts, nothing is written) and unsubscribe."""
-        self.stop(Status.INVALID)  # LearningCycle.terminate(INVALID) aborts a cycle in progress
+    def unlisten(self, reason: str | None = None) -> None:
+        """Stop the tree (a learning cycle aborts, nothing is written, its ``learn_aborted`` reason ``reason`` if
+        given) and unsubscribe."""
+        if reason is None:
+            self.stop(Status.INVALID)  # LearningCycle.terminate(INVALID) aborts a cycle in progress
+        else:
+            stop_with_reason(self, reason)
         self.source.unlisten()
         if self.node is not None:
             self.state = "inactive"
 
     def shutdown(self) -> None:
         """Release everything created on the node (py_trees calls this from ``BehaviourTree.shutdown``)."""
-        self.unlisten()
+        self.unlisten("the tree was shut down")
         node, self.node = self.node, None
         if node is not None:
             if self._diag_timer is not None:
