@@ -17,6 +17,7 @@ rclpy = pytest.importorskip("rclpy")
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from ros_support import (  # noqa: E402
@@ -186,6 +187,43 @@ def test_lifecycle_transitions_through_services(ros, frames):
     assert change(Transition.TRANSITION_CLEANUP) and state() == "unconfigured" and node.skill is None
     assert gc.get_freeze_count() == 0  # thawed with the released tree
     assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)  # again, cleanly
+
+
+def test_an_unavailable_transition_is_refused_and_the_node_stays_up(ros, capfd):
+    """rclpy's ~/change_state callback raised out of the executor's spin for a transition not available from the
+    current state (ros2/rclpy#1209), ending the node: now refused with success=False and a warning."""
+    node = ros.start(autostart=False)
+
+    def state() -> str:
+        return ros.call(GetState, "/ocular/get_state", GetState.Request()).current_state.label
+
+    def change(transition: int = 0, label: str = "") -> bool:
+        return ros.call(ChangeState, "/ocular/change_state", ChangeState.Request(
+            transition=Transition(id=transition, label=label))).success
+
+    assert not change(Transition.TRANSITION_ACTIVATE) and state() == "unconfigured"
+    assert "~/change_state: transition 3 ('activate') refused: not available from state 'unconfigured'" in (
+        capfd.readouterr().err)
+    assert not change(label="activate") and state() == "unconfigured"
+    assert not change(10) and state() == "unconfigured"  # a transition state's own transition ('transition_success')
+    assert node.trigger_activate() == TransitionCallbackReturn.FAILURE and state() == "unconfigured"
+    assert "trigger_activate: transition 'activate' refused" in capfd.readouterr().err
+    assert change(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+    assert not change(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+    assert not change(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+    assert change(label="activate") and state() == "active"
+    assert not change(Transition.TRANSITION_INACTIVE_SHUTDOWN) and state() == "active"  # the active one is 7
+    assert node.trigger_configure() == TransitionCallbackReturn.FAILURE and state() == "active"
+
+
+def test_an_activate_after_a_failed_configure_is_refused(ros):
+    """What a lifecycle manager does after a configure failed: the node stays unconfigured and up."""
+    node = ros.start(autostart=False, tree="/nonexistent/tree.yaml")
+    change = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
+    assert not ros.call(ChangeState, "/ocular/change_state", change).success and "parameter 'tree'" in node.error
+    change.transition.id = Transition.TRANSITION_ACTIVATE
+    assert not ros.call(ChangeState, "/ocular/change_state", change).success
+    assert ros.call(GetState, "/ocular/get_state", GetState.Request()).current_state.label == "unconfigured"
 
 
 def test_learns_over_topics_and_deactivate_mid_cycle_writes_nothing(ros, frames):

@@ -13,6 +13,11 @@ Transitions (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``, as
   ``learn_aborted`` event is still published, reason "node deactivated").
 - **cleanup** / **shutdown**: release the tree, the store and everything created on the node.
 
+A transition not available from the current state (activate while unconfigured, a second configure, ...) is
+refused: ``~/change_state`` answers ``success=False``, a ``trigger_*`` call returns ``FAILURE``, the node logs a
+warning naming the transition and the state, and stays up in that state (rclpy's own service callback raised
+out of the executor's spin and ended the process: ros2/rclpy#1209, fixed by #1319 after Jazzy).
+
 ``autostart`` (default true) walks the node to active at start-up, so ``ros2 run ocular_skill ocular_node``
 (or the ``ocular_node`` console script) just works. SIGINT ends it cleanly: the tree is stopped (a learning cycle
 aborts, the store on disk is as it was after the last commit) and the node destroyed.
@@ -54,6 +59,10 @@ class OcularNode(LifecycleNode):
         self._timer: Any = None
         self.error: str | None = None
         """Why the last configure failed (None when it did not)."""
+        service = getattr(self, "_service_change_state", None)  # None without the communication interface
+        if service is not None:
+            self._rclpy_change_state = service.callback
+            service.callback = self._on_change_state
         start = autostart if autostart is not None else self._autostart_parameter()
         if start:
             self.start()
@@ -70,6 +79,54 @@ class OcularNode(LifecycleNode):
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             return False
         return self.trigger_activate() == TransitionCallbackReturn.SUCCESS
+
+    # -- transition requests -----------------------------------------------------------------------------------
+    def _unavailable(self, *, transition_id: int = 0, label: str = "") -> str | None:
+        """Why the transition (by ``label`` if given, as rclpy resolves a request, else by id) cannot be taken
+        from the current state; None when it can."""
+        available = self._state_machine.available_transitions  # (id, label, start id, start, goal id, goal)
+        if any(t[1] == label if label else t[0] == transition_id for t in available):
+            return None
+        state = self._state_machine.current_state[1]
+        if label:
+            what = f"'{label}'"
+        else:
+            known = {t[0]: t[1] for t in self._state_machine.transition_graph}
+            what = f"{transition_id} ('{known[transition_id]}')" if transition_id in known else f"{transition_id}"
+        offered = ", ".join(f"{t[1]} ({t[0]})" for t in available) or "none"
+        return f"transition {what} refused: not available from state '{state}' (available: {offered})"
+
+    def _on_change_state(self, request: Any, response: Any) -> Any:
+        """``~/change_state``: rclpy's callback for an available transition, else ``success=False``."""
+        why = self._unavailable(transition_id=request.transition.id, label=request.transition.label)
+        if why is not None:
+            self.get_logger().warning(f"~/change_state: {why}")
+            response.success = False
+            return response
+        return self._rclpy_change_state(request, response)
+
+    def _trigger(self, label: str, trigger: Any) -> TransitionCallbackReturn:
+        why = self._unavailable(label=label)
+        if why is not None:
+            self.get_logger().warning(f"trigger_{label}: {why}")
+            return TransitionCallbackReturn.FAILURE
+        result: TransitionCallbackReturn = trigger()
+        return result
+
+    def trigger_configure(self) -> TransitionCallbackReturn:
+        return self._trigger("configure", super().trigger_configure)
+
+    def trigger_cleanup(self) -> TransitionCallbackReturn:
+        return self._trigger("cleanup", super().trigger_cleanup)
+
+    def trigger_activate(self) -> TransitionCallbackReturn:
+        return self._trigger("activate", super().trigger_activate)
+
+    def trigger_deactivate(self) -> TransitionCallbackReturn:
+        return self._trigger("deactivate", super().trigger_deactivate)
+
+    def trigger_shutdown(self) -> TransitionCallbackReturn:
+        return self._trigger("shutdown", super().trigger_shutdown)
 
     # -- transitions ------------------------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
