@@ -36,8 +36,8 @@ def _object_image(rgb: tuple[int, int, int], k: int, size: int = 96) -> np.ndarr
         cv2.rectangle(patch, (int(x), int(y)), (int(x) + 6, int(y) + 6), (255, 255, 255), -1)
     centre = (size // 2, size // 2)
     rot = cv2.getRotationMatrix2D((size // 4, size // 4), 15.0 * k, 1.0)
-    patch = cv2.warpAffine(patch, rot, (size // 2, size // 2), borderMode=cv2.BORDER_REFLECT)
-    im[centre[1] - size // 4 : centre[1] + size // 4, centre[0] - size // 4 : centre[0] + size // 4] = patch
+    turned = cv2.warpAffine(patch, rot, (size // 2, size // 2), borderMode=cv2.BORDER_REFLECT)
+    im[centre[1] - size // 4 : centre[1] + size // 4, centre[0] - size // 4 : centre[0] + size // 4] = turned
     return im
 
 
@@ -199,6 +199,13 @@ def test_score_by_hand() -> None:
     assert s["unknown_rate"] == pytest.approx(2 / 6)
     assert s["known_rejected"] == pytest.approx(1 / 4) and s["unseen_unknown"] == pytest.approx(1 / 2)
     assert s["per_object"]["a"]["precision"] == pytest.approx(0.5)
+    # nothing to count is None, as the rates are, not a fabricated 0: a never answered, b never true, no queries
+    s = score(["a", "a"], [UNKNOWN, UNKNOWN], ["a", "a"], ["a", "b"])
+    assert s["per_object"]["a"] == {"precision": None, "recall": 0.0, "f1": 0.0, "support": 2}
+    assert s["per_object"]["b"] == {"precision": None, "recall": None, "f1": None, "support": 0}
+    s = score([], [], [], ["a"])
+    assert s["n_queries"] == 0 and s["macro_f1"] is None and s["top1"] is None
+    assert all(v is None for k in s["labels"] for f, v in s["per_object"][k].items() if f != "support")
 
 
 def test_foreground_removes_background_border_and_skin() -> None:
@@ -276,6 +283,29 @@ def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
     assert cli.main(["bench", "accuracy", "--dataset", str(tmp_path / "nowhere"), "--quiet"]) == 2
     assert cli.main(["bench", "accuracy", "--dataset", str(root), "--set", "vote.nothing=1", "--quiet"]) == 2
     assert "known key" in capsys.readouterr().err
+
+
+def test_bench_accuracy_says_when_no_views_are_left_to_query(tmp_path, capsys) -> None:
+    """More learned views than an object has, or cross on one session: the report says there was nothing to
+    query and why, prints no figures for it (no per-object F1 of 0.00) and the JSON has null, not 0."""
+    root = _generic(tmp_path / "data", views=4, bad_rows=False)
+    out = tmp_path / "acc.json"
+    common = ["--dataset", str(root), "--cache", str(tmp_path / "cache"), "--foreground", "none", "--quiet"]
+    assert cli.main(["bench", "accuracy", *common, "--views", "2,50", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert ("50 learned view(s) per object: no views left to query (each object has only 4 usable view(s), all "
+            "learned with 50 per object)") in text
+    assert "Per object F1 (fused): 2 view(s)\n" in text and "0.00" not in text.split("Per object F1")[1]
+    data = json.loads(out.read_text())
+    assert data["no_queries"] == {"50": "each object has only 4 usable view(s), all learned with 50 per object"}
+    empty = [r for r in data["results"] if r["views"] == 50]
+    assert len(empty) == 4 and all(r["n_queries"] == 0 and r["macro_f1"] is None for r in empty)
+    assert all(v[f] is None for r in empty for v in r["per_object"].values() for f in ("precision", "recall", "f1"))
+    assert all(r["n_queries"] == 8 and r["macro_f1"] is not None for r in data["results"] if r["views"] == 2)
+    assert cli.main(["bench", "accuracy", *common, "--views", "2", "--protocol", "cross"]) == 0
+    text = capsys.readouterr().out
+    assert "2 learned view(s) per object: no views left to query (every object was seen in one session only" in text
+    assert "Per object F1" not in text and "macro F1" not in text
 
 
 @pytest.mark.shared_data

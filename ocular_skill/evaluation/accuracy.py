@@ -29,7 +29,9 @@ Metrics (per number of views and modality, pooled over splits/rounds; :func:`.ac
     known queries whose highest fused score is the true object, whatever the decision), ``unknown_rate`` (all
     queries answered ``unknown``), ``known_rejected`` and ``unseen_unknown`` (the open-set rates), and
     ``ms_per_query`` (ranking with every cue + the vote, descriptors excluded). The open protocol also gives each
-    split's macro F1 and rates, their mean and standard deviation.
+    split's macro F1 and rates, their mean and standard deviation. A figure with nothing to count is None (null
+    in the JSON), never 0: with no queries at all (``--views`` at or above every object's views, or ``cross`` on
+    objects seen in one session) every figure, and the report says why there was nothing to query.
 
 Descriptors (:mod:`~ocular_skill.evaluation.accuracy_describe`) are cached (``--cache DIR``, default
 ``$TMPDIR/ocular-accuracy-cache``) keyed by the files (path, size, mtime), the box and the descriptor
@@ -51,7 +53,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.accuracy_describe import Described, describe_dataset, describe_sightings
 from ocular_skill.evaluation.accuracy_report import AccuracyReport
 from ocular_skill.evaluation.accuracy_scoring import Answers, results_for
-from ocular_skill.evaluation.accuracy_splits import PROTOCOLS, Split, make_splits
+from ocular_skill.evaluation.accuracy_splits import PROTOCOLS, Split, make_splits, no_queries_reason
 from ocular_skill.evaluation.datasets.samples import Dataset
 from ocular_skill.perception.calibration import calibrates
 from ocular_skill.perception.pipeline import Features3D, StoreIndex, descriptor_params, make_view
@@ -173,9 +175,12 @@ def run_accuracy(
     modalities = ["orb", "colour", "2d", *(["3d"] if has_depth else []), "fused"]
     results: list[dict[str, Any]] = []
     calibrations: dict[int, list[dict[str, Any]]] = {}
+    no_queries: dict[int, str] = {}
     with tempfile.TemporaryDirectory(prefix="ocular-accuracy-") as tmp:
         for n in views:
             runs = make_splits(dataset, described, protocol, n, unseen=unseen, splits=splits, seed=seed)
+            if not any(split.queries for split in runs):
+                no_queries[n] = no_queries_reason(dataset, described, protocol, n)
             single = {ix[0] for split in runs for ix in split.learn.values() if len(ix) == 1}
             sightings = describe_sightings(dataset, single, cfg, foreground=foreground, cache=cache) \
                 if single and calibrates(cfg) and cfg.vote.calibration_sightings > 0 else {}
@@ -192,4 +197,4 @@ def run_accuracy(
               "descriptors": descriptor_params(cfg)}
     return AccuracyReport(dataset.name, str(dataset.root), protocol, window, foreground, results,
                           [*dataset.skipped, *skipped], dataset.clipped, len(dataset.samples), dataset.objects,
-                          has_depth, config, calibrations, describe_seconds)
+                          has_depth, config, calibrations, describe_seconds, no_queries)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,8 @@ class AccuracyReport:
     config: dict[str, Any]
     calibrations: dict[int, list[dict[str, Any]]]
     describe_seconds: float
+    no_queries: dict[int, str] = field(default_factory=dict)
+    """Views settings that left no view to query, with the reason (their figures are all None)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -48,6 +50,7 @@ class AccuracyReport:
             "config": self.config,
             "results": self.results,
             "calibration": {str(k): v for k, v in self.calibrations.items()},
+            "no_queries": {str(k): v for k, v in self.no_queries.items()},
         }
 
 
@@ -74,6 +77,10 @@ def format_report(report: AccuracyReport) -> str:
     for n in sorted({r["views"] for r in report.results}):
         rows = [r for r in report.results if r["views"] == n]
         lines.append("")
+        if n in report.no_queries:
+            lines.append(f"{n} learned view(s) per object: no views left to query ({report.no_queries[n]}); "
+                         "nothing measured")
+            continue
         lines.append(f"{n} learned view(s) per object, {rows[0]['n_queries']} queries:")
         head = "  modality  macro F1  incl. unknown  top-1  unknown"
         if open_set:
@@ -95,7 +102,7 @@ def format_report(report: AccuracyReport) -> str:
                              f"{_f(k.get('mean'))} +- {_f(k.get('std'))}")
                 lines.append(f"            over {len(r['splits'])} splits: macro F1 {sp['mean']:.2f} +- "
                              f"{sp['std']:.2f} (min {sp['min']:.2f}){extra}")
-    fused = [r for r in report.results if r["modality"] == "fused"]
+    fused = [r for r in report.results if r["modality"] == "fused" and r["views"] not in report.no_queries]
     if fused:
         names = [x for x in fused[0]["labels"] if x != UNKNOWN]
         lines.append("")
@@ -112,7 +119,7 @@ def write_plots(report: AccuracyReport, directory: Path) -> list[Path]:
 
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    for n in sorted({r["views"] for r in report.results}):
+    for n in sorted({r["views"] for r in report.results} - set(report.no_queries)):  # no queries: no matrix
         rows = [r for r in report.results if r["views"] == n]
         k = len(rows[0]["labels"])
         side = max(3.5, 1.2 + 0.35 * k)

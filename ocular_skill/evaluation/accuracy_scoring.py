@@ -41,7 +41,10 @@ def _rates(true: Sequence[str], pred: Sequence[str]) -> dict[str, float | None]:
 
 def score(true: Sequence[str], pred: Sequence[str], top1: Sequence[str | None],
           learned: Sequence[str]) -> dict[str, Any]:
-    """Confusion matrix, per-object precision/recall/F1, macro F1 (with and without unknown), top-1, rates."""
+    """Confusion matrix, per-object precision/recall/F1, macro F1 (with and without unknown), top-1, rates.
+
+    A figure with nothing to count (0/0: precision of a label never answered, recall of one never true, F1 of
+    one neither; every figure when there are no queries) is None, as the rates are, not 0."""
     names = sorted(set(learned))
     extra = sorted({p for p in pred if p not in names and p != UNKNOWN} | {t for t in true if t not in names
                                                                           and t != UNKNOWN})
@@ -60,7 +63,9 @@ def score(true: Sequence[str], pred: Sequence[str], top1: Sequence[str | None],
         "top1": sum(t == b for t, b in known) / len(known) if known else None,
         **_rates(true, pred),
         "n_queries": len(true),
-        "per_object": {k: {"precision": per[k].precision, "recall": per[k].recall, "f1": per[k].f1,
+        "per_object": {k: {"precision": None if per[k].precision_undefined else per[k].precision,
+                           "recall": None if per[k].recall_undefined else per[k].recall,
+                           "f1": None if per[k].f1_undefined else per[k].f1,
                            "support": per[k].support} for k in labels},
         "confusion": m.tolist(),
         "labels": labels,

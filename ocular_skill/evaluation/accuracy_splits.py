@@ -101,5 +101,22 @@ def make_splits(
     raise ValueError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
 
 
+def no_queries_reason(dataset: Dataset, usable: Mapping[int, Any], protocol: str, views: int) -> str:
+    """Why ``make_splits(dataset, usable, protocol, views)`` left no view to query (for a run whose splits all
+    have empty queries): every view learned, or no other session to query."""
+    objects = _by_object(dataset, usable)
+    if not objects:
+        return "no usable views"
+    if protocol == "cross":
+        if dataset.learn_session is not None:
+            return f"every usable view is of the learning session {dataset.learn_session!r}"
+        return ("every object was seen in one session only; cross learns from one session and queries the "
+                "others")
+    counts = sorted({len(ix) for ix in objects.values()})
+    many = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    each = "the object has" if len(objects) == 1 else "each object has"
+    return f"{each} only {many} usable view(s), all learned with {views} per object"
+
+
 def _session_key(session: str) -> tuple[int, Any]:
     return (0, int(session)) if session.isdigit() else (1, session)
