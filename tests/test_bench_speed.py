@@ -27,6 +27,7 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert rc == 0
     printed = capsys.readouterr().out
     assert "ticks" in printed and "stage" in printed and "objects" in printed
+    assert _behaviour_rows(printed)["Recognise"].count("-") == 0  # every mode ticked in 420 frames
     glue = next(line for line in printed.splitlines() if line.startswith("overhead, us per tick"))
     assert all(f"{name} " in glue for name in ("FrameIntake", "Gesture", "Recognise", "Vote"))  # where it goes
     data = json.loads(out.read_text())
@@ -49,6 +50,33 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert data["commit_ms"] is not None and data["commit_ms"] > 0  # the red box was learned and committed
     assert [(r["objects"], r["views"]) for r in data["objects_scale"]] == [(2, 2), (9, 2)]
     assert all(r["tick_ms_p95"] > 0 and r["match_ms_p95"] > 0 for r in data["objects_scale"])
+
+
+def _behaviour_rows(printed: str) -> dict[str, list[str]]:
+    """The per-behaviour table: behaviour name -> its cells (mean and p95 per mode)."""
+    lines = printed.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("per behaviour, ms per tick"))
+    rows = {}
+    for line in lines[start + 1:]:
+        if not line.strip():
+            break
+        name, *cells = line.split()
+        rows[name] = cells
+    return rows
+
+
+def test_bench_speed_lists_the_behaviours_when_the_run_never_learns(capsys):
+    """60 frames end before the first learning cycle: the per-behaviour table still has every behaviour, with
+    "-" for the learn mode that never ticked (its rows were taken from that mode: the table was empty)."""
+    assert main(["bench", "speed", "--objects", "2", "--views", "2", "--frames", "60", "--timer", "cpu"]) == 0
+    printed = capsys.readouterr().out
+    assert "\nlearn            0 " in printed
+    rows = _behaviour_rows(printed)
+    assert {"FrameIntake", "Gesture", "Recognise", "Vote", "LearningCycle"} <= set(rows)
+    for name, cells in rows.items():
+        assert len(cells) == 6 and cells[:2] == ["-", "-"], name  # learn: no ticks, no figure
+        assert all(c != "-" and float(c) >= 0 for c in cells[2:]), name  # recognise and idle ticked
+    assert float(rows["Recognise"][2]) > 0
 
 
 def test_synthetic_objects_are_deterministic_and_described():

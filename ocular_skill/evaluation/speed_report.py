@@ -44,12 +44,18 @@ def format_report(results: Sequence[ScaleResult]) -> str:
         lines.append(f"{stage:<16}{len(values):>6}{st['p50']:>9.2f}{st['p95']:>9.2f}{st['max']:>9.2f}")
     lines.append("")
     lines.append("per behaviour, ms per tick (mean / p95):" + "".join(f"{m:>18}" for m in MODES))
-    names = list(next(iter(r.behaviours.values()), {}))
+    # every mode that ticked lists every behaviour (0 ms where it did not run), a mode that never ticked none (a
+    # short run may never learn): the rows are all modes' names, and a mode without ticks shows "-", not 0
+    names = list(dict.fromkeys(name for mode in MODES for name in r.behaviours.get(mode, {})))
     for name in names:
         cells = []
         for mode in MODES:
-            a = np.asarray(r.behaviours.get(mode, {}).get(name) or [0.0])
-            cells.append(f"{a.mean():9.2f}{np.percentile(a, 95):9.2f}")
+            ms = r.behaviours.get(mode, {}).get(name)
+            if ms:
+                a = np.asarray(ms)
+                cells.append(f"{a.mean():9.2f}{np.percentile(a, 95):9.2f}")
+            else:
+                cells.append(f"{'-':>9}{'-':>9}")
         lines.append(f"  {name:<38}" + "".join(cells))
     lines.append("")
     pps = ", ".join(f"{c} {v:.1f}" for c, v in s["predictions_per_s"].items())
