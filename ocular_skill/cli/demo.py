@@ -35,8 +35,12 @@ def _main(args: argparse.Namespace) -> int:
         config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
         raise UserError(str(exc)) from None
-    # the session's learn stretches are long enough for --views views, so learn exactly that many
-    config = learning_matched(config, args.views)
+    # the session's learn stretches are long enough for --views views, so learn exactly that many; the learning
+    # section checks the number as it checks learning.views from --config (load_config gives that a YamlError)
+    try:
+        config = learning_matched(config, args.views)
+    except ValueError as exc:
+        raise UserError(f"--views {args.views}: {exc}") from None
     try:
         script = generate_session(objects=args.objects, views=args.views, seed=args.seed)
     except ValueError as exc:

@@ -1,7 +1,10 @@
 """``ocular synth OUT.mcap``: render the built-in synthetic session into a rosbag2 (MCAP) bag.
 
-The bag's MCAP chunks are zstd-compressed by default (``--compression none`` writes faster and replays faster; the
-default 65 s session is 3016 MB uncompressed, 2109 MB compressed: its rendered sensor noise compresses poorly)."""
+OUT is the bag's directory, as ``ros2 bag record -o OUT`` makes it: ``OUT/metadata.yaml`` and the MCAP file
+``OUT/<name of OUT>.mcap``; ``ocular replay`` / ``play`` and ``ros2 bag`` take OUT. Its parent directory must exist
+(as for ``ocular tree render -o``: a mistyped path is not created). The bag's MCAP chunks are zstd-compressed by
+default (``--compression none`` writes faster and replays faster; the default 65 s session is 3016 MB
+uncompressed, 2109 MB compressed, 1.43x: its rendered sensor noise compresses poorly)."""
 
 from __future__ import annotations
 
@@ -10,14 +13,18 @@ import time
 from pathlib import Path
 
 from ocular_skill.cli import UserError
+from ocular_skill.cli.tree import require_output_directory
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help="render the built-in synthetic session (person + objects) into a bag")
-    p.add_argument("out", type=Path, help="output bag (.mcap file; a rosbag2 directory is created beside metadata)")
+    p.add_argument("out", type=Path, help="output bag: a new rosbag2 bag directory OUT holding metadata.yaml and "
+                                          "OUT/<name>.mcap (x.mcap/x.mcap.mcap; replay, play and ros2 bag "
+                                          "take OUT); its parent directory must exist")
     add_session_options(p)
     p.add_argument("--compression", choices=("zstd", "none"), default="zstd",
-                   help="MCAP chunk compression (default zstd: about 3x smaller, read by rosbags and ros2 bag)")
+                   help="MCAP chunk compression (default zstd: 1.43x smaller on this noisy rendered session, "
+                        "2109 instead of 3016 MB at the defaults; read by rosbags and ros2 bag)")
     p.set_defaults(func=_main)
 
 
@@ -32,6 +39,7 @@ def write_synthetic_bag(
     out: Path, objects: int, views: int, seed: int, *, quiet: bool = False, compression: str = "zstd"
 ) -> int:
     """Render the session and write it (MCAP, chunks compressed with ``compression``); returns the number of frames."""
+    from ocular_skill.bag.common import BagError
     from ocular_skill.bag.writer import write_session
     from ocular_skill.sim.session import generate_session
 
@@ -43,17 +51,22 @@ def write_synthetic_bag(
         print(f"Rendering {script.duration:.0f} s of RGB-D frames at 30 Hz: a person learns {objects} objects "
               f"({views} views each), then shows them again, an empty hand and an unknown object.")
     start = time.monotonic()
-    n = write_session(out, script.frames(), compression=compression)
+    try:
+        n = write_session(out, script.frames(), compression=compression)
+    except BagError as exc:  # cannot create the bag directory (permissions, a read-only file system ...)
+        raise UserError(str(exc)) from None
     if not quiet:
-        size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) if out.is_dir() else out.stat().st_size
-        print(f"Wrote {n} frames ({size / 1e6:.0f} MB, compression {compression}) to {out} in "
-              f"{time.monotonic() - start:.1f} s.")
+        files = sorted(f for f in out.iterdir() if f.is_file())
+        size = sum(f.stat().st_size for f in files)
+        print(f"Wrote {n} frames ({size / 1e6:.0f} MB, compression {compression}) in "
+              f"{time.monotonic() - start:.1f} s to the bag directory {out}: {', '.join(f.name for f in files)}.")
     return n
 
 
 def _main(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise UserError(f"{args.out} exists already; remove it or choose another name")
+    require_output_directory(args.out)
     write_synthetic_bag(args.out, args.objects, args.views, args.seed, compression=args.compression)
     return 0
 

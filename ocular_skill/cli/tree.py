@@ -87,6 +87,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def require_output_directory(out: Path) -> None:
+    """UserError unless the directory ``out`` is to be written in exists: a mistyped path is refused, not created
+    (``ocular tree render -o`` and ``ocular synth``)."""
+    if not out.parent.is_dir():
+        raise UserError(f"output directory does not exist: {out.parent}")
+
+
 def hidden_nodes(root: Behaviour, collapse_decorators: bool) -> dict[Behaviour, Behaviour]:
     """Every node ``py_trees.display.dot_tree`` leaves out of the drawing -> the drawn ancestor standing for it.
 
@@ -160,8 +167,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     fmt = FORMATS.get(out.suffix.lower())
     if fmt is None:
         raise UserError(f"cannot tell the format of '{out}': use an extension among {', '.join(FORMATS)}")
-    if not out.parent.is_dir():
-        raise UserError(f"output directory does not exist: {out.parent}")
+    require_output_directory(out)
     if fmt != "raw" and shutil.which("dot") is None:
         raise UserError(
             f"rendering {out.suffix} needs graphviz's 'dot' program, which is not on PATH: install the "
