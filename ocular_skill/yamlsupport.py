@@ -171,11 +171,17 @@ def read_text(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
     (with the line and column of the first bad byte, and what the file seems to be instead).
     """
     try:
-        with open(path, "rb") as f:
-            info = os.fstat(f.fileno())
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a pipe without a writer: no waiting
+        try:
+            info = os.fstat(fd)
             if not stat.S_ISREG(info.st_mode):
                 raise YamlError("not a regular file (a directory, device or pipe cannot be read as YAML)", path)
-            data = f.read(max_bytes + 1)
+            with os.fdopen(fd, "rb") as f:
+                fd = -1  # the file object closes it
+                data = f.read(max_bytes + 1)
+        finally:
+            if fd >= 0:
+                os.close(fd)
     except YamlError:
         raise
     except ValueError as exc:  # a NUL byte in the path, a path the file system encoding cannot express

@@ -170,6 +170,37 @@ def test_a_directory_or_device_is_not_read(tmp_path, context):
     assert time.perf_counter() - t0 < 5
 
 
+def test_a_pipe_without_a_writer_is_refused_at_once(tmp_path, context):
+    """Opening a FIFO for reading waits for a writer: the config and the tree loader open it without waiting and
+    refuse it as not a regular file (a thread, so a regression fails the test instead of hanging the suite)."""
+    import os
+    import threading
+
+    fifo = tmp_path / "tree.yaml"
+    os.mkfifo(fifo)
+    errors: dict[str, Exception] = {}
+
+    def load(name, fn):
+        try:
+            fn()
+        except Exception as exc:  # what the test checks
+            errors[name] = exc
+
+    threads = [threading.Thread(target=load, args=(n, f), daemon=True) for n, f in (
+        ("config", lambda: load_config(fifo)), ("tree", lambda: load_tree(fifo, context)))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(5.0)
+    if any(t.is_alive() for t in threads):
+        with open(fifo, "wb"):  # a writer releases the blocked open, so the thread ends
+            pass
+        pytest.fail("a load of a FIFO waited for a writer")
+    assert set(errors) == {"config", "tree"}
+    for exc in errors.values():
+        assert isinstance(exc, YamlError) and "not a regular file" in str(exc), exc
+
+
 # -- 4. expansion, size --------------------------------------------------------------------------------------
 def test_exponential_subtree_references_stop_at_the_node_limit(tmp_path, context):
     lines = ["subtrees:"] + [f"  s{i}: {{type: Sequence, params: {{memory: false}}, children: "
