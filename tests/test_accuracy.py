@@ -87,7 +87,7 @@ def test_generic_manifest_skips_bad_rows_with_file_and_line(tmp_path) -> None:
     manifest = str(tmp_path / "MANIFEST.csv")
     assert all(s.where.startswith(manifest + ":") for s in ds.skipped)
     assert set(reasons) == {"18", "19", "21"}
-    assert "invalid literal" in reasons["18"] or "x" in reasons["18"]
+    assert reasons["18"] == "column 'view': 'x' is not an integer"
     assert "does not exist" in reasons["19"]
     assert "keeps less than" in reasons["21"]
     clipped = next(s for s in ds.samples if s.clipped)
@@ -96,6 +96,40 @@ def test_generic_manifest_skips_bad_rows_with_file_and_line(tmp_path) -> None:
     (tmp_path / "MANIFEST.csv").write_text("object,view,rgb\nred,1,a.png\n")
     with pytest.raises(ValueError, match=r"MANIFEST\.csv:1: missing column\(s\) session"):
         read_generic(tmp_path)
+
+
+def test_skipped_rows_name_the_column_and_value_or_the_missing_fields(tmp_path) -> None:
+    """A bad number names its column and value; a row shorter than the header says how many fields it has and
+    which required column it lacks (one lacking only optional columns is read, them empty). Every reader."""
+    _write(tmp_path / "a.png", _object_image(COLOURS["red"], 0))
+    (tmp_path / "MANIFEST.csv").write_text(
+        "object,session,view,rgb,mask,bbox\n"
+        "red,s1,0,a.png,,\n"
+        "red,s1,,a.png,,\n"  # empty view
+        "red,s1\n"  # short: no view, no rgb
+        "red,s1,3,a.png\n"  # short, but only of optional columns: read
+        "red,s1,4,a.png,,1 2 x 4\n"
+    )
+    ds = read_generic(tmp_path)
+    assert [s.view for s in ds.samples] == [0, 3]
+    reasons = {s.where.rsplit(":", 1)[1]: s.reason for s in ds.skipped}
+    assert reasons == {"3": "column 'view': '' is not an integer",
+                       "4": "the row has 2 field(s), the header 6: no column 'view', 'rgb'",
+                       "6": "column 'bbox': '1 2 x 4' is not 4 numbers x0 y0 x1 y1"}
+    head = "object,view,rgb_path,mask_path,view_azimuth_deg_objframe,visib_fract\n"
+    (tmp_path / "MANIFEST.csv").write_text(head + "ape,8,a.png,a.png,ten,0.9\n" "ape,9,a.png\n")
+    assert [str(s).split(":", 1)[1] for s in lmo.read_dataset(tmp_path).skipped] == [
+        "2: column 'view_azimuth_deg_objframe': 'ten' is not a number",
+        "3: the row has 3 field(s), the header 6: no column 'mask_path', 'view_azimuth_deg_objframe', 'visib_fract'"]
+    with pytest.raises(ValueError, match=r"MANIFEST\.csv:2: bad row \(column 'view_azimuth_deg_objframe': 'ten'"):
+        lmo.read_manifest(tmp_path)
+    (tmp_path / "objects.csv").write_text("object_id,name,category_id,category\n1,plug,1,plug_adapter\n")
+    head = "path,session,object,frame,width,height,modality,bbox350_xmin,bbox350_ymin,bbox350_xmax,bbox350_ymax\n"
+    (tmp_path / "MANIFEST.csv").write_text(head + "a.png,1,1,x,350,350,color,0,0,90,90\n" "a.png,1,1,0,350,350\n"
+                                           "a.png,1,1,0,350,350,color,0,0\n" "a.png,1,1,0,350,350,depth\n")
+    assert [s.reason for s in core50.read_dataset(tmp_path).skipped] == [
+        "column 'frame': 'x' is not an integer", "the row has 6 field(s), the header 11: no column 'modality'",
+        "the row has 9 field(s), the header 11: no column 'bbox350_xmax', 'bbox350_ymax'"]  # depth rows: not used
 
 
 def test_generic_depth_gives_3d_points(tmp_path) -> None:

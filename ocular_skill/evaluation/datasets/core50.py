@@ -18,7 +18,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, manifest_rows, upscale
+from ocular_skill.evaluation.datasets.samples import (
+    Dataset,
+    Sample,
+    Skipped,
+    check_row,
+    clip_box,
+    float_cell,
+    int_cell,
+    manifest_rows,
+    upscale,
+)
 
 _REQUIRED = ("path", "session", "object", "frame", "width", "height", "modality")
 _BOX = ("bbox350_xmin", "bbox350_ymin", "bbox350_xmax", "bbox350_ymax")
@@ -67,10 +77,11 @@ def read_manifest(root: str | Path) -> list[Core50Frame]:
     manifest = root / "MANIFEST.csv"
     frames: list[Core50Frame] = []
     for line, rec in manifest_rows(manifest, _REQUIRED, "CORe50"):
-        if rec["modality"].strip() != "color":
+        if rec["modality"] is not None and rec["modality"].strip() != "color":
             continue
         try:
-            oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
+            check_row(rec, _REQUIRED)
+            oid, w, h = int_cell(rec, "object"), int_cell(rec, "width"), int_cell(rec, "height")
             box = _box(rec, w, h)[0]
             if oid not in names:
                 raise ValueError(f"object {oid} is not in objects.csv")
@@ -80,8 +91,8 @@ def read_manifest(root: str | Path) -> list[Core50Frame]:
                     object_id=oid,
                     name=name,
                     category=category,
-                    session=int(rec["session"]),
-                    frame=int(rec["frame"]),
+                    session=int_cell(rec, "session"),
+                    frame=int_cell(rec, "frame"),
                     path=root / rec["path"],
                     width=w,
                     height=h,
@@ -100,7 +111,8 @@ def _box(rec: dict[str, str], w: int, h: int) -> tuple[tuple[int, int, int, int]
     which are already the box's window."""
     if (w, h) != (350, 350):
         return None, False
-    return clip_box([float(rec[k]) for k in _BOX], w, h)
+    check_row(rec, _BOX)
+    return clip_box([float_cell(rec, k) for k in _BOX], w, h)
 
 
 def read_dataset(root: str | Path) -> Dataset:
@@ -114,18 +126,19 @@ def read_dataset(root: str | Path) -> Dataset:
     out = Dataset("core50", "core50", root)
     for line, rec in manifest_rows(manifest, _REQUIRED, "CORe50"):
         where = f"{manifest}:{line}"
-        if (rec["modality"] or "").strip() != "color":
+        if rec["modality"] is not None and rec["modality"].strip() != "color":  # None: a short row, skipped below
             continue
         try:
-            oid, w, h = int(rec["object"]), int(rec["width"]), int(rec["height"])
+            check_row(rec, _REQUIRED)
+            oid, w, h = int_cell(rec, "object"), int_cell(rec, "width"), int_cell(rec, "height")
             if oid not in names:
                 raise ValueError(f"object {oid} is not in objects.csv")
             box, clipped = _box(rec, w, h)
             path = root / (rec["path"] or "")
             if not path.is_file():
                 raise ValueError(f"frame file {path} does not exist")
-            frame = int(rec["frame"])
-            out.samples.append(Sample(object=names[oid][0], session=str(int(rec["session"])), view=frame,
+            frame = int_cell(rec, "frame")
+            out.samples.append(Sample(object=names[oid][0], session=str(int_cell(rec, "session")), view=frame,
                                       rgb=path, where=where, box=box, order=float(frame), clipped=clipped))
         except (KeyError, TypeError, ValueError) as err:
             out.skipped.append(Skipped(where, str(err)))

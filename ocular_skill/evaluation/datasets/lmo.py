@@ -14,7 +14,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, manifest_rows
+from ocular_skill.evaluation.datasets.samples import (
+    Dataset,
+    Sample,
+    Skipped,
+    check_row,
+    float_cell,
+    int_cell,
+    manifest_rows,
+)
 from ocular_skill.evaluation.datasets.samples import upscale as upscale  # re-exported: core50, benchmarks
 
 _REQUIRED = ("object", "view", "rgb_path", "mask_path", "view_azimuth_deg_objframe", "visib_fract")
@@ -45,16 +53,16 @@ def read_manifest(root: str | Path) -> list[LmoView]:
     views: list[LmoView] = []
     for line, rec in manifest_rows(manifest, _REQUIRED, "LM-O"):
         try:
-            elevation = rec.get("view_elevation_deg_objframe") or "nan"
+            check_row(rec, _REQUIRED)
             views.append(
                 LmoView(
                     object=rec["object"].strip(),
-                    view=int(rec["view"]),
+                    view=int_cell(rec, "view"),
                     crop_path=manifest.parent / rec["rgb_path"],
                     mask_path=manifest.parent / rec["mask_path"],
-                    azimuth_deg=float(rec["view_azimuth_deg_objframe"]),
-                    elevation_deg=float(elevation),
-                    visib_fract=float(rec["visib_fract"]),
+                    azimuth_deg=float_cell(rec, "view_azimuth_deg_objframe"),
+                    elevation_deg=float_cell(rec, "view_elevation_deg_objframe", float("nan")),
+                    visib_fract=float_cell(rec, "visib_fract"),
                     manifest=manifest,
                     row=line,
                 )
@@ -75,6 +83,7 @@ def read_dataset(root: str | Path) -> Dataset:
     for line, rec in manifest_rows(manifest, _REQUIRED, "LM-O"):
         where = f"{manifest}:{line}"
         try:
+            check_row(rec, _REQUIRED)
             name = (rec["object"] or "").strip()
             if not name:
                 raise ValueError("empty object name")
@@ -82,9 +91,9 @@ def read_dataset(root: str | Path) -> Dataset:
             for what, path in (("crop", crop), ("mask", mask)):
                 if not path.is_file():
                     raise ValueError(f"{what} file {path} does not exist")
-            sample = Sample(object=name, session=(rec.get("source") or "lmo").strip(), view=int(rec["view"]),
-                            rgb=crop, mask=mask, where=where, order=float(rec["view_azimuth_deg_objframe"]),
-                            visib_fract=float(rec["visib_fract"]))
+            sample = Sample(object=name, session=(rec.get("source") or "lmo").strip(), view=int_cell(rec, "view"),
+                            rgb=crop, mask=mask, where=where, order=float_cell(rec, "view_azimuth_deg_objframe"),
+                            visib_fract=float_cell(rec, "visib_fract"))
         except (TypeError, ValueError) as err:
             out.skipped.append(Skipped(where, str(err)))
             continue

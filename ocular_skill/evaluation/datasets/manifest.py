@@ -21,7 +21,16 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from ocular_skill.evaluation.datasets.samples import Dataset, Sample, Skipped, clip_box, image_size, manifest_rows
+from ocular_skill.evaluation.datasets.samples import (
+    Dataset,
+    Sample,
+    Skipped,
+    check_row,
+    clip_box,
+    image_size,
+    int_cell,
+    manifest_rows,
+)
 
 REQUIRED = ("object", "session", "view", "rgb")
 OPTIONAL = ("mask", "bbox", "depth", "depth_scale", "fx", "fy", "cx", "cy")
@@ -34,7 +43,7 @@ def _number(rec: dict[str, str], key: str) -> float | None:
     try:
         return float(raw)
     except ValueError:
-        raise ValueError(f"{key} {raw!r} is not a number") from None
+        raise ValueError(f"column {key!r}: {raw!r} is not a number") from None
 
 
 def _file(root: Path, rec: dict[str, str], key: str) -> Path | None:
@@ -48,11 +57,12 @@ def _file(root: Path, rec: dict[str, str], key: str) -> Path | None:
 
 
 def _row(root: Path, rec: dict[str, str], where: str) -> Sample:
+    check_row(rec, REQUIRED)
     name = (rec.get("object") or "").strip()
     session = (rec.get("session") or "").strip()
     if not name or not session:
         raise ValueError("empty object or session")
-    view = int((rec.get("view") or "").strip())
+    view = int_cell(rec, "view")
     rgb = _file(root, rec, "rgb")
     if rgb is None:
         raise ValueError("empty rgb")
@@ -65,7 +75,7 @@ def _row(root: Path, rec: dict[str, str], where: str) -> Sample:
         try:
             values = [float(v) for v in raw_box.replace(",", " ").replace(";", " ").split()]
         except ValueError:
-            raise ValueError(f"bbox {raw_box!r} is not 4 numbers x0 y0 x1 y1") from None
+            raise ValueError(f"column 'bbox': {raw_box!r} is not 4 numbers x0 y0 x1 y1") from None
         box, clipped = clip_box(values, *size)
     depth = _file(root, rec, "depth")
     scale = _number(rec, "depth_scale")

@@ -116,6 +116,43 @@ def manifest_rows(manifest: Path, required: Sequence[str], what: str) -> Iterato
             raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)} (required: {', '.join(required)})")
         yield from enumerate(reader, start=2)
 
+
+def check_row(rec: dict[str, str], required: Sequence[str]) -> None:
+    """ValueError when the row has fewer fields than the header, so that a ``required`` column is missing: says
+    how many fields it has and which columns (a short row that only lacks optional columns is fine: empty)."""
+    missing = [c for c in required if c in rec and rec[c] is None]  # csv.DictReader fills a short row with None
+    if missing:
+        header = [k for k in rec if k is not None]
+        fields = sum(rec[k] is not None for k in header)
+        raise ValueError(f"the row has {fields} field(s), the header {len(header)}: no column "
+                         + ", ".join(repr(c) for c in missing))
+
+
+def cell(rec: dict[str, str], column: str) -> str:
+    """The stripped text of ``column`` ("" when the row is too short or the header lacks it)."""
+    return (rec.get(column) or "").strip()
+
+
+def int_cell(rec: dict[str, str], column: str) -> int:
+    """``column`` as an integer; ValueError naming the column and the value otherwise."""
+    raw = cell(rec, column)
+    try:
+        return int(raw)
+    except ValueError:
+        raise ValueError(f"column {column!r}: {raw!r} is not an integer") from None
+
+
+def float_cell(rec: dict[str, str], column: str, default: float | None = None) -> float:
+    """``column`` as a number (``default`` when empty, if given); ValueError naming the column and the value."""
+    raw = cell(rec, column)
+    if not raw and default is not None:
+        return default
+    try:
+        return float(raw)
+    except ValueError:
+        raise ValueError(f"column {column!r}: {raw!r} is not a number") from None
+
+
 def clip_box(box: Sequence[float], width: int, height: int) -> tuple[tuple[int, int, int, int], bool]:
     """(x0, y0, x1, y1) rounded to whole pixels and clipped to a ``width`` x ``height`` image, and whether it was
     clipped. ValueError when it is not four finite numbers, is inverted, or keeps less than
