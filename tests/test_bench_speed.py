@@ -96,6 +96,12 @@ def test_bench_speed_rejects_bad_arguments(capsys):
         main(["bench", "speed", "--objects", "0"])
     assert main(["bench", "speed", "--objects", "2", "--views", "0"]) == 2
     assert "--views" in capsys.readouterr().err
+    # what the learning section refuses is refused before any run, in one line (it was a ValueError traceback)
+    for views, why in (("1001", "learning.views must be a finite number in [1, 1000], got 1001"),
+                       ("35", "35 views 1 s apart take 34 s, not less than timeout 30 s")):
+        assert main(["bench", "speed", "--objects", "2", "--views", views, "--frames", "5"]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"ocular: --views {views}: ") and why in err, err
 
 
 def test_the_camera_process_renders_the_frames_the_session_renders_in_process():

@@ -55,15 +55,18 @@ def _register_speed(sub: argparse._SubParsersAction) -> None:
 def _speed(args: argparse.Namespace) -> int:
     from ocular_skill.evaluation.speed import run_speed
     from ocular_skill.evaluation.speed_report import format_report, report_json
+    from ocular_skill.session import learning_matched
 
-    if args.views < 1:
-        raise UserError(f"--views must be >= 1, got {args.views}")
     if args.frames is not None and args.frames < 1:
         raise UserError(f"--frames must be >= 1, got {args.frames}")
     try:
         config = load_config(args.config)
     except (YamlError, OSError) as exc:
         raise UserError(str(exc)) from None
+    try:  # the learning section checks --views as it checks learning.views from --config (as ocular demo does)
+        learning_matched(config, args.views)
+    except ValueError as exc:
+        raise UserError(f"--views {args.views}: {exc}") from None
     results = run_speed(args.objects, args.views, frames=args.frames, seed=args.seed, timer=args.timer,
                         config=config, isolate=args.isolate,
                         progress=lambda msg: print(msg, file=sys.stderr, flush=True))
