@@ -93,3 +93,29 @@ def test_synth_help_gives_the_measured_compression(capsys):
     assert "about 3x" not in text  # zstd on the rendered noise: 3016 -> 2109 MB (ocular_skill.bag.writer.BagWriter)
     assert "1.43x smaller" in text and "2109 instead of 3016 MB" in text
     assert "metadata.yaml" in text and "parent directory must exist" in text
+
+
+def test_an_interrupted_synth_leaves_no_bag(capsys, tmp_path, monkeypatch):
+    """Ctrl-C while rendering: the writer closes the bag on the way out, a valid bag of the first frames that
+    replay would read as a whole session; synth removes its unfinished output and says so (exit 130)."""
+    real = sim_session.generate_session
+
+    def interrupted(*args, **kwargs):
+        session = real(*args, **kwargs)
+        frames = session.frames
+
+        def first_two_then_ctrl_c():
+            for i, frame in enumerate(frames()):
+                if i == 2:
+                    raise KeyboardInterrupt
+                yield frame
+
+        session.frames = first_two_then_ctrl_c
+        return session
+
+    monkeypatch.setattr(sim_session, "generate_session", interrupted)
+    out = tmp_path / "s.mcap"
+    code, _, err = run(capsys, "synth", out, "--objects", "1", "--views", "1", "--compression", "none")
+    assert code == 130
+    assert err == f"ocular: interrupted: removed the unfinished bag {out}\n"
+    assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -9,6 +9,8 @@ uncompressed, 2109 MB compressed, 1.43x: its rendered sensor noise compresses po
 from __future__ import annotations
 
 import argparse
+import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -67,7 +69,15 @@ def _main(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise UserError(f"{args.out} exists already; remove it or choose another name")
     require_output_directory(args.out)
-    write_synthetic_bag(args.out, args.objects, args.views, args.seed, compression=args.compression)
+    try:
+        write_synthetic_bag(args.out, args.objects, args.views, args.seed, compression=args.compression)
+    except KeyboardInterrupt:
+        # the writer closed the bag on the way out: a valid bag of the first frames that replay would take for a
+        # whole session. The directory is this run's own (it did not exist), so it goes.
+        if args.out.is_dir():
+            shutil.rmtree(args.out, ignore_errors=True)
+            print(f"ocular: interrupted: removed the unfinished bag {args.out}", file=sys.stderr)
+        raise
     return 0
 
 
