@@ -25,8 +25,10 @@ from ocular_skill.evaluation.datasets.samples import (
     Dataset,
     Sample,
     Skipped,
+    cell,
     check_row,
     clip_box,
+    float_cell,
     image_size,
     int_cell,
     manifest_rows,
@@ -37,17 +39,12 @@ OPTIONAL = ("mask", "bbox", "depth", "depth_scale", "fx", "fy", "cx", "cy")
 
 
 def _number(rec: dict[str, str], key: str) -> float | None:
-    raw = (rec.get(key) or "").strip()
-    if not raw:
-        return None
-    try:
-        return float(raw)
-    except ValueError:
-        raise ValueError(f"column {key!r}: {raw!r} is not a number") from None
+    """An optional number column: None when empty."""
+    return float_cell(rec, key) if cell(rec, key) else None
 
 
 def _file(root: Path, rec: dict[str, str], key: str) -> Path | None:
-    raw = (rec.get(key) or "").strip()
+    raw = cell(rec, key)
     if not raw:
         return None
     path = root / raw
