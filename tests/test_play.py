@@ -244,17 +244,21 @@ LISTENER = f"""
 TOPIC = {COLOR!r}
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 rclpy.init()
 node = rclpy.create_node("play_ack_listener")
-node.create_subscription(Image, TOPIC, lambda m: None, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(Image, TOPIC, lambda m: None, qos)
+node.create_subscription(Clock, "/clock", lambda m: None, qos)
 rclpy.spin(node)
 """
 
 
 def test_wait_for_acks_names_the_topics_a_stopped_subscriber_did_not_acknowledge(bag, ros):
     """A reliable subscriber in a process that is stopped acknowledges nothing: the player waits out its timeout
-    and names the topic (``ocular play`` warns with it); once the subscriber runs again everything is acknowledged."""
+    and names the topics, ``/clock`` too (``ocular play`` warns with them); once the subscriber runs again everything
+    is acknowledged."""
     import signal
 
     import rclpy
@@ -266,13 +270,14 @@ def test_wait_for_acks_names_the_topics_a_stopped_subscriber_did_not_acknowledge
     listener = subprocess.Popen([sys.executable, "-c", LISTENER], env=ros_env(), stdout=subprocess.DEVNULL)
     player_node = rclpy.create_node("ocular_play_ack_test", context=ctx)
     try:
-        player = BagPlayer(player_node, bag, rate=20.0, topics=[COLOR])
-        assert spin_until(executor, lambda: player._publishers[COLOR].get_subscription_count() > 0, 30.0), \
+        player = BagPlayer(player_node, bag, rate=20.0, clock=True, topics=[COLOR])
+        pubs = (player._publishers[COLOR], player._clock_pub)
+        assert spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in pubs), 30.0), \
             "the listener was never discovered"
         os.kill(listener.pid, signal.SIGSTOP)
         assert player.play().published == {COLOR: N}
         start = time.monotonic()
-        assert player.wait_for_acks(1.0) == [COLOR]
+        assert player.wait_for_acks(1.0) == [COLOR, "/clock"]
         assert time.monotonic() - start >= 0.9
         os.kill(listener.pid, signal.SIGCONT)
         assert player.wait_for_acks(20.0) == []

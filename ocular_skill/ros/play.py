@@ -35,6 +35,8 @@ from ocular_skill.paths import share_dir
 
 CLOCK_TOPIC = "/clock"
 PLAYER_NODE = "ocular_play"
+ACK_SLICE = 0.1
+"""Seconds of one blocking rmw wait for acknowledgements (:meth:`BagPlayer.wait_for_acks`)."""
 FASTDDS_PROFILE = share_dir() / "config" / "fastdds_shm.xml"
 """Fast DDS profile with a 16 MB shared-memory segment: a 0.9 MB rgb8 frame does not fit the default one and goes
 over fragmented UDP, where it is lost (see the file's comment). The publisher's side is what needs it."""
@@ -183,15 +185,24 @@ class BagPlayer:
         """Wait up to ``timeout`` s in all until every reliable subscriber has acknowledged every message published
         so far (as ``ros2 bag play --wait-for-all-acked`` does): a player that closes right after its last message
         otherwise drops the messages still in flight, the last of a short bag; returns the topics not fully
-        acknowledged in time."""
+        acknowledged in time, ``/clock`` too when it is published (a ``use_sim_time`` node that misses the last
+        clock message stops a clock period short of the bag's end). It waits in slices of at most
+        :data:`ACK_SLICE` s, so a Ctrl-C (``KeyboardInterrupt``) is not held up by rmw's blocking wait."""
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + timeout
+        pubs = dict(self._publishers)
+        if self._clock_pub is not None:
+            pubs[CLOCK_TOPIC] = self._clock_pub
         unacked = []
-        for topic, pub in sorted(self._publishers.items()):
-            left = max(0.0, deadline - time.monotonic())
-            if not pub.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9))):
-                unacked.append(topic)
+        for topic, pub in sorted(pubs.items()):
+            while True:
+                left = max(0.0, deadline - time.monotonic())
+                if pub.wait_for_all_acked(Duration(nanoseconds=round(min(left, ACK_SLICE) * 1e9))):
+                    break
+                if left <= ACK_SLICE:
+                    unacked.append(topic)
+                    break
         return unacked
 
     @property
