@@ -208,23 +208,30 @@ def test_a_killed_request_is_an_error_not_a_hang(tmp_path: Path, worker: Calibra
         assert not index.calibration.calibrated
 
 
-def test_the_worker_dies_with_its_parent(tmp_path: Path) -> None:
-    """A SIGKILLed parent (a killed node) leaves no calibration process behind."""
-    script = textwrap.dedent(f"""
-        import sys, time
+def _parent_script(store_dir: Path, seed: int, body: str) -> str:
+    """A Python script for a parent process of its own: a store of 3 objects in ``store_dir``, the shared
+    ``worker`` and an ``index`` using it, then ``body`` (its own indentation removed)."""
+    return textwrap.dedent(f"""
+        import signal, sys, time
         import numpy as np
         sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from test_calibration_worker import _commit
+        from test_calibration_worker import _commit, _follow
         from ocular_skill.config import OcularConfig
         from ocular_skill.perception.calibration_worker import CalibrationWorker
         from ocular_skill.perception.store_index import StoreIndex
         from ocular_skill.store import ObjectStore
-        store = ObjectStore({str(tmp_path)!r})
-        rng = np.random.default_rng(4)
+        store = ObjectStore({str(store_dir)!r})
+        rng = np.random.default_rng({seed})
         for i in range(3):
             _commit(store, rng, f"o{{i}}", 9 * i)
         worker = CalibrationWorker.shared()
         index = StoreIndex(OcularConfig(), worker=worker)
+    """) + textwrap.dedent(body)
+
+
+def test_the_worker_dies_with_its_parent(tmp_path: Path) -> None:
+    """A SIGKILLed parent (a killed node) leaves no calibration process behind."""
+    script = _parent_script(tmp_path, 4, """
         index.refresh(store)
         index.settle(60)
         print(worker.pid, flush=True)
@@ -265,22 +272,8 @@ def test_sigint_to_the_worker_process_is_ignored(tmp_path: Path, worker: Calibra
 def test_ctrl_c_of_the_parent_prints_no_traceback_from_the_worker(tmp_path: Path) -> None:
     """A terminal's Ctrl-C (SIGINT to the whole process group) after the worker started: the parent handles it
     and exits; the child prints no KeyboardInterrupt traceback and keeps serving until the parent stops it."""
-    script = textwrap.dedent(f"""
-        import signal, sys, time
-        import numpy as np
+    script = _parent_script(tmp_path, 6, """
         signal.signal(signal.SIGINT, signal.default_int_handler)
-        sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from test_calibration_worker import _commit, _follow
-        from ocular_skill.config import OcularConfig
-        from ocular_skill.perception.calibration_worker import CalibrationWorker
-        from ocular_skill.perception.store_index import StoreIndex
-        from ocular_skill.store import ObjectStore
-        store = ObjectStore({str(tmp_path)!r})
-        rng = np.random.default_rng(6)
-        for i in range(3):
-            _commit(store, rng, f"o{{i}}", 9 * i)
-        worker = CalibrationWorker.shared()
-        index = StoreIndex(OcularConfig(), worker=worker)
         _follow(index, store)
         pid = worker.pid
         try:
