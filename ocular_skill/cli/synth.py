@@ -1,10 +1,11 @@
 """``ocular synth OUT.mcap``: render the built-in synthetic session into a rosbag2 (MCAP) bag.
 
 OUT is the bag's directory, as for ``ros2 bag record -o OUT``: ``OUT/metadata.yaml`` and the MCAP file
-``OUT/<name of OUT>.mcap`` (ros2 bag names it ``OUT_0.mcap``); ``ocular replay`` / ``play`` and ``ros2 bag`` take OUT. Its parent directory must exist
-(as for ``ocular tree render -o``: a mistyped path is not created). The bag's MCAP chunks are zstd-compressed by
-default (``--compression none`` writes faster and replays faster; the default 65 s session is 3016 MB
-uncompressed, 2109 MB compressed, 1.43x: its rendered sensor noise compresses poorly)."""
+``OUT/<name of OUT>.mcap`` (ros2 bag names it ``OUT_0.mcap``); ``ocular replay`` / ``play`` and ``ros2 bag``
+take OUT. Its parent directory must exist (as for ``ocular tree render -o``: a mistyped path is not created).
+The bag's MCAP chunks are zstd-compressed by default (``--compression none`` writes faster and replays faster;
+the default 65 s session is 3016 MB uncompressed, 2109 MB compressed, 1.43x: its rendered sensor noise
+compresses poorly)."""
 
 from __future__ import annotations
 
