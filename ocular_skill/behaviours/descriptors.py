@@ -13,7 +13,11 @@ which the rate-limited 3D descriptors are due (``shape_due``, written by :class:
 ticks in a row. At 30 Hz with 3D at 15 Hz the two alternate: every cue still gives 15 predictions a second and
 no tick computes both (ORB + matching on one, FPFH + matching on the other). Measured with ``ocular bench speed``
 (10 objects x 10 views, one core): tick p95 19.5 -> 14.0 ms, but the fused macro F1 of that session 0.98 -> 0.96
-and ``ocular demo``'s 0.979 -> 0.966 (2D predictions at 15 instead of 30 a second), hence off by default.
+and ``ocular demo``'s 0.979 -> 0.966 (2D predictions at 15 instead of 30 a second), hence off by default. Again
+with the calibrated fusion (``speed.run_scale(10, 10, timer="cpu")`` with ``shape: {interleave: true}``, two runs
+alternating with the default, the other core busy): p95 17.2 / 18.1 -> 11.6 / 12.3 ms, but fused macro F1
+0.987 -> 0.967, decision latency 0.34 -> 0.47 s, 2D predictions 29.8 -> 14.9 a second; ``ocular demo`` 1.00 ->
+0.99, latency 0.27 -> 0.33 s mean: still off by default.
 
 Hand-over on the next tick (``config.shape.match_next_tick``, on by default): :class:`Descriptors3D` writes the
 descriptors it computed on one tick to the blackboard on the next, so the 3D matching runs there. With 3D at 15 Hz
