@@ -183,10 +183,10 @@ class BagPlayer:
 
     def wait_for_acks(self, timeout: float) -> list[str]:
         """Wait up to ``timeout`` s in all until every reliable subscriber has acknowledged every message published
-        so far (as ``ros2 bag play --wait-for-all-acked`` does): a player that closes right after its last message
-        otherwise drops the messages still in flight, the last of a short bag; returns the topics not fully
-        acknowledged in time, ``/clock`` too when it is published (a ``use_sim_time`` node that misses the last
-        clock message stops a clock period short of the bag's end). It waits in slices of at most
+        so far (as ``ros2 bag play --wait-for-all-acked`` does), ``/clock`` too when it is published (a
+        ``use_sim_time`` node that misses the last clock message stops a clock period short of the bag's end): a
+        player that closes right after its last message can drop the messages still in flight, the last of a short
+        bag. Returns the topics not fully acknowledged in time. It waits in slices of at most
         :data:`ACK_SLICE` s, so a Ctrl-C (``KeyboardInterrupt``) is not held up by rmw's blocking wait."""
         from rclpy.duration import Duration
 
