@@ -46,8 +46,12 @@ def start_child(module: str) -> tuple[subprocess.Popen[bytes], Connection]:
 
 def child_connection(fd: int) -> Connection:
     """In the child: the connection to the parent on ``fd``, after making this process ignore SIGINT (the parent
-    stops it) and die with its parent."""
+    stops it) and SIGTTOU, and die with its parent. SIGTTOU: the child is in a background process group, so under
+    ``stty tostop`` its first write to the terminal (a warning on the stderr it shares) would stop it, and its
+    parent would wait for an answer that never comes; ignored, the write goes through."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGTTOU"):
+        signal.signal(signal.SIGTTOU, signal.SIG_IGN)
     die_with_parent()
     return Connection(fd)
 

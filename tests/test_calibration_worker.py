@@ -251,6 +251,22 @@ def test_the_worker_dies_with_its_parent(tmp_path: Path) -> None:
     assert not _alive(child)
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads the signal masks in /proc")
+def test_the_worker_ignores_sigint_and_sigttou(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """Its parent stops it (SIGINT), and a write to the terminal from its background process group must not stop
+    it under ``stty tostop`` (SIGTTOU): both are in the child's ignored-signal mask."""
+    rng = np.random.default_rng(7)
+    store = ObjectStore(tmp_path)
+    _commit(store, rng, "red", 3)
+    index = StoreIndex(OcularConfig(), worker=worker)
+    _follow(index, store)
+    assert worker.pid is not None
+    status = Path(f"/proc/{worker.pid}/status").read_text()
+    ignored = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
+    for sig in (signal.SIGINT, signal.SIGTTOU):
+        assert ignored >> (sig - 1) & 1, sig.name
+
+
 def test_sigint_to_the_worker_process_is_ignored(tmp_path: Path, worker: CalibrationWorker) -> None:
     """SIGINT sent to the child itself neither kills it nor stops it answering: its parent owns its shutdown."""
     rng = np.random.default_rng(5)
