@@ -44,6 +44,11 @@ from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
 
 SKIP_COLOR_BACKWARDS = "colour: header stamp went backwards or repeated"
 SKIP_DEPTH_BACKWARDS = "depth: header stamp went backwards or repeated"
+SKIP_STAMPS_JUMPED = "header stamps jumped back: pairing restarted (a restarted camera driver, a looped bag?)"
+STAMP_JUMP_BACK = 1.0
+"""Seconds a live image stream's stamp may step back and still be a late message (dropped); a larger step back is
+a new time base (a restarted driver, ``ocular play --loop``, the frames after one stamped far in the future), and
+pairing starts again from it instead of dropping every later frame as "went backwards"."""
 SKIP_COLOR_DATA = "colour: data length does not match step x height"
 SKIP_DEPTH_DATA = "depth: data length does not match step x height"
 SKIP_COLOR_UNPAIRED = "colour: no depth within pair_tolerance"
@@ -100,17 +105,23 @@ class StampPairer(Generic[T]):
     """One-to-one nearest-stamp pairing of two streams (colour, depth) within a tolerance, in arrival order.
 
     :meth:`add` returns the pairs that became certain; :meth:`flush` ends the streams. ``max_pending`` (live use)
-    bounds each queue: beyond it the oldest message is given up as unpaired."""
+    bounds each queue: beyond it the oldest message is given up as unpaired. ``jump_back_ns`` (live use): a stamp
+    more than that before its stream's previous one restarts pairing from it (:meth:`_restart`); None (a bag): it
+    is dropped like any stamp going backwards."""
 
-    def __init__(self, tolerance_ns: int, on_skip: SkipHook, max_pending: int | None = None) -> None:
+    def __init__(self, tolerance_ns: int, on_skip: SkipHook, max_pending: int | None = None,
+                 jump_back_ns: int | None = None) -> None:
         self.tol = tolerance_ns
         self.on_skip = on_skip
         self.max_pending = max_pending
+        self.jump_back_ns = jump_back_ns
         self.queues: dict[str, deque[tuple[int, T]]] = {"colour": deque(), "depth": deque()}
         self.last = {"colour": -1, "depth": -1}
 
     def add(self, kind: ImageKind, stamp_ns: int, item: T) -> list[tuple[T, T]]:
         """Queue one message (skipped when its stamp is not after the previous of its stream)."""
+        if self.jump_back_ns is not None and self.last[kind] - stamp_ns > self.jump_back_ns:
+            self._restart(kind, stamp_ns)
         if stamp_ns <= self.last[kind]:
             reason = SKIP_COLOR_BACKWARDS if kind == "colour" else SKIP_DEPTH_BACKWARDS
             self.on_skip(reason, kind, stamp_ns, f"after {fmt_ns(self.last[kind])}")
@@ -125,6 +136,20 @@ class StampPairer(Generic[T]):
             reason = SKIP_COLOR_UNPAIRED if kind == "colour" else SKIP_DEPTH_UNPAIRED
             self.on_skip(reason, kind, stamp, f"no {other} arrived")
         return out
+
+    def _restart(self, kind: ImageKind, stamp_ns: int) -> None:
+        """A new time base at ``stamp_ns``: queued messages stamped after it (the old time base's) are given up as
+        unpaired, and each stream's "previous stamp" is what remains queued of it (so the other stream's first
+        message of the new time base is taken too)."""
+        self.on_skip(SKIP_STAMPS_JUMPED, kind, stamp_ns, f"{fmt_ns(stamp_ns)} after {fmt_ns(self.last[kind])}")
+        for k, q in self.queues.items():
+            kept = [(s, m) for s, m in q if s <= stamp_ns]
+            for s, _ in q:
+                if s > stamp_ns:
+                    self.on_skip(SKIP_COLOR_UNPAIRED if k == "colour" else SKIP_DEPTH_UNPAIRED, k, s,  # type: ignore[arg-type]
+                                 "the stamps jumped back")
+            self.queues[k] = deque(kept)
+            self.last[k] = kept[-1][0] if kept else -1
 
     def flush(self) -> list[tuple[T, T]]:
         """End of both streams: the remaining certain pairs; the rest is skipped as unpaired."""
@@ -194,10 +219,12 @@ class FrameSync:
     Feed the side streams (:meth:`add_camera_info`, :meth:`add_markers` / :meth:`add_skeleton`) and the images
     (:meth:`add_image`, which returns the frames that became complete); :meth:`flush` at the end of a recording.
     ``history`` bounds the CameraInfo and skeleton histories and the pairing queues for live streams (None: keep
-    all, for a bag whose side topics are read first)."""
+    all, for a bag whose side topics are read first); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
+    restarts pairing when an image stream's stamps step back further (None: such images are dropped)."""
 
     def __init__(
-        self, sync: SyncConfig = DEFAULT_SYNC, *, on_skip: SkipHook | None = None, history: int | None = None
+        self, sync: SyncConfig = DEFAULT_SYNC, *, on_skip: SkipHook | None = None, history: int | None = None,
+        jump_back: float | None = None,
     ) -> None:
         self.sync = sync
         self.tol_ns = seconds_to_ns(sync.pair_tolerance)
@@ -205,7 +232,9 @@ class FrameSync:
         self.skipped: Counter[str] = Counter()
         """Messages/frames skipped so far, by reason (``SKIP_*``)."""
         self._hook = on_skip
-        self.pairer: StampPairer[_Pending] = StampPairer(self.tol_ns, self._skip, max_pending=history)
+        self.pairer: StampPairer[_Pending] = StampPairer(
+            self.tol_ns, self._skip, max_pending=history,
+            jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back))
         self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
         self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
         self.people = PersonTracker(sync.person)

@@ -47,7 +47,7 @@ from visualization_msgs.msg import MarkerArray
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.pairing import FrameSync, ImageKind, SyncedFrame
+from ocular_skill.messages.pairing import STAMP_JUMP_BACK, FrameSync, ImageKind, SyncedFrame
 from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
@@ -126,7 +126,8 @@ class RosFrameSource:
         self._reset()
 
     def _reset(self) -> None:
-        self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY)
+        self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY,
+                               jump_back=STAMP_JUMP_BACK)
         self._latest: SyncedFrame | None = None
         self._publishers_checked = -math.inf
         self._raw_markers: deque[tuple[bytes, int, int | None]] = deque()  # (data, receipt ns, stamp ns)

@@ -1,0 +1,89 @@
+"""Live image streams whose stamps jump back (a restarted driver, a looped bag, frames after one stamped far in
+the future): pairing restarts from the new time base instead of dropping every later frame as "went backwards"."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ocular_skill.messages.pairing import (
+    SKIP_COLOR_BACKWARDS,
+    SKIP_COLOR_UNPAIRED,
+    SKIP_STAMPS_JUMPED,
+    STAMP_JUMP_BACK,
+    StampPairer,
+)
+from ocular_skill.types import CameraIntrinsics
+
+MS = 1_000_000
+S = 1_000_000_000
+HOUR = 3600 * S
+
+
+def pairer(jump_back_ns: int | None) -> tuple[StampPairer[int], list[tuple[str, str, int]]]:
+    skips: list[tuple[str, str, int]] = []
+    return StampPairer(10 * MS, lambda reason, stream, stamp, detail: skips.append((reason, stream, stamp)),
+                       max_pending=60, jump_back_ns=jump_back_ns), skips
+
+
+def feed(p: StampPairer[int], stamps: list[int]) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    for s in stamps:
+        out += p.add("colour", s, s)
+        out += p.add("depth", s + 2 * MS, s + 2 * MS)
+    return out
+
+
+def stream(start_ns: int, n: int) -> list[int]:
+    return [start_ns + i * 33 * MS for i in range(n)]
+
+
+def test_after_one_frame_stamped_an_hour_ahead_the_stream_pairs_again():
+    p, skips = pairer(round(STAMP_JUMP_BACK * S))
+    assert len(feed(p, stream(100 * S, 5))) == 4  # the last colour waits for a nearer depth
+    feed(p, [100 * S + HOUR])
+    got = feed(p, stream(101 * S, 10))
+    assert len(got) >= 8 and all(c < 102 * S for c, _ in got[-8:])
+    assert sum(r == SKIP_STAMPS_JUMPED for r, _, _ in skips) == 1  # once: both streams restart with it
+    assert not any(r == SKIP_COLOR_BACKWARDS for r, _, _ in skips)
+
+
+def test_a_looped_recording_pairs_on_its_second_pass_and_a_late_message_is_still_dropped():
+    p, skips = pairer(round(STAMP_JUMP_BACK * S))
+    first = feed(p, stream(10 * S, 60))
+    second = feed(p, stream(10 * S, 60))  # the clock jumped back 2 s to the start
+    assert len(first) == 59 and len(second) >= 58
+    assert p.add("colour", 10 * S + 30 * 33 * MS, 0) == []  # 1 s back: late, not a new time base
+    assert skips[-1][0] == SKIP_COLOR_BACKWARDS
+    assert (SKIP_COLOR_UNPAIRED, "colour", 10 * S + 59 * 33 * MS) in skips  # the first pass's last, given up
+
+
+def test_without_jump_back_a_bag_drops_every_frame_after_the_jump_as_before():
+    p, skips = pairer(None)
+    feed(p, stream(100 * S, 5) + [100 * S + HOUR])
+    assert feed(p, stream(101 * S, 10)) == []
+    assert sum(r == SKIP_COLOR_BACKWARDS for r, _, _ in skips) == 10
+
+
+@pytest.mark.ros
+def test_the_node_source_pairs_again_after_a_frame_from_the_future():
+    pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels are not installed")
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.messages import camera_info_message, color_message, depth_message, python_message_class
+    from ocular_skill.ros.source import RosFrameSource
+
+    k = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
+    rng = np.random.default_rng(1)
+    source = RosFrameSource(OcularConfig(), skeleton_source="depth")  # no node: callbacks fed directly
+    f = python_message_class
+
+    def frame(stamp_ns: int) -> None:
+        source._on_camera_info(camera_info_message(f, k, stamp_ns, "cam"))
+        source._on_depth(depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), stamp_ns, "cam"))
+        source._on_color(color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), stamp_ns, "cam"))
+
+    for s in stream(100 * S, 3) + [100 * S + HOUR] + stream(101 * S, 5):
+        frame(s)
+    synced = source._latest
+    assert synced is not None and 101 * S < synced.stamp_ns < 102 * S
+    assert [source.stats[s].dropped[SKIP_STAMPS_JUMPED] for s in ("colour", "depth")] == [0, 1]  # depth came first
