@@ -87,3 +87,28 @@ def test_the_node_source_pairs_again_after_a_frame_from_the_future():
     synced = source._latest
     assert synced is not None and 101 * S < synced.stamp_ns < 102 * S
     assert [source.stats[s].dropped[SKIP_STAMPS_JUMPED] for s in ("colour", "depth")] == [0, 1]  # depth came first
+
+
+@pytest.mark.ros
+def test_a_looped_stream_gets_its_camera_info_and_skeletons_on_the_second_pass():
+    """The CameraInfo and skeleton histories are full of the first pass's stamps when the stamps jump back: they
+    are forgotten, so the second pass's own are kept (a full history evicts the oldest by stamp: every new one)."""
+    pytest.importorskip("sensor_msgs.msg", reason="the ROS 2 Jazzy message wheels are not installed")
+    from ocular_skill.config import SyncConfig
+    from ocular_skill.messages import FrameSync, camera_info_message, color_message, depth_message
+    from ocular_skill.messages import python_message_class as f
+    from ocular_skill.types import JOINTS, Skeleton
+
+    k = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
+    rng = np.random.default_rng(2)
+    sync = FrameSync(SyncConfig(), history=60, jump_back=STAMP_JUMP_BACK)
+    person = Skeleton(joints={n: np.array([0.0, 0.0, 1.5]) for n in JOINTS}, confidence={n: 1.0 for n in JOINTS},
+                      stamp=0.0, user_id=1)
+    got = []
+    for s in stream(10 * S, 90) + stream(10 * S, 90):  # 3 s, twice
+        sync.add_camera_info(camera_info_message(f, k, s, "cam"))
+        sync.add_skeleton(s, person)
+        got += sync.add_image("depth", depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), s, "cam"))
+        got += sync.add_image("colour", color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "cam"))
+    assert len(got) >= 175, sync.skipped
+    assert all(g.skeleton is not None for g in got[95:]), sync.skipped

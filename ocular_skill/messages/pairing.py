@@ -95,6 +95,12 @@ class StampHistory(Generic[V]):
         if self.maxlen is not None and len(self.stamps) > self.maxlen:
             del self.stamps[0], self.values[0]
 
+    def drop_after(self, stamp_ns: int) -> None:
+        """Forget the entries stamped after ``stamp_ns`` (an old time base's, when the stamps jumped back: a full
+        history of them would evict every new entry at once, as the oldest by stamp)."""
+        i = bisect.bisect_right(self.stamps, stamp_ns)
+        del self.stamps[i:], self.values[i:]
+
     def at_or_before(self, stamp_ns: int) -> tuple[int, V] | None:
         """(stamp, value) of the newest entry stamped at or before ``stamp_ns``, or None."""
         i = bisect.bisect_right(self.stamps, stamp_ns) - 1
@@ -115,6 +121,8 @@ class StampPairer(Generic[T]):
         self.on_skip = on_skip
         self.max_pending = max_pending
         self.jump_back_ns = jump_back_ns
+        self.restarts = 0
+        """Times the stamps jumped back and pairing restarted."""
         self.queues: dict[str, deque[tuple[int, T]]] = {"colour": deque(), "depth": deque()}
         self.last = {"colour": -1, "depth": -1}
 
@@ -141,6 +149,7 @@ class StampPairer(Generic[T]):
         """A new time base at ``stamp_ns``: queued messages stamped after it (the old time base's) are given up as
         unpaired, and each stream's "previous stamp" is what remains queued of it (so the other stream's first
         message of the new time base is taken too)."""
+        self.restarts += 1
         self.on_skip(SKIP_STAMPS_JUMPED, kind, stamp_ns, f"{fmt_ns(stamp_ns)} after {fmt_ns(self.last[kind])}")
         for k, q in self.queues.items():
             kept = [(s, m) for s, m in q if s <= stamp_ns]
@@ -282,7 +291,12 @@ class FrameSync:
         if problem is not None:
             self._skip(SKIP_COLOR_DATA if kind == "colour" else SKIP_DEPTH_DATA, kind, stamp, problem)
             return []
-        return self._frames(self.pairer.add(kind, stamp, _Pending(msg, layout)))
+        restarts = self.pairer.restarts
+        pairs = self.pairer.add(kind, stamp, _Pending(msg, layout))
+        if self.pairer.restarts != restarts:  # a new time base: the CameraInfo and skeletons of the old one go
+            self.infos.drop_after(stamp + self.tol_ns)
+            self.skeletons.drop_after(stamp)
+        return self._frames(pairs)
 
     def flush(self) -> list[SyncedFrame]:
         """End of the recording: the last frames (unpaired messages are skipped)."""
