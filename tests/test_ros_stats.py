@@ -33,7 +33,7 @@ def test_topic_stats_expected_from_stamps_counts_losses():
     assert st.received == len(stamps)
     assert st.expected() == pytest.approx(300, abs=3)
     rep = st.report(now=len(stamps) * 0.05, since=0.0)
-    assert rep.received < 0.5 * rep.expected and not rep.stalled
+    assert rep.expected is not None and rep.received < 0.5 * rep.expected and not rep.stalled
 
 
 def test_topic_stall_before_and_after_messages():
@@ -75,7 +75,7 @@ def test_outgoing_payloads_and_markers():
     assert text.type == Marker.TEXT_VIEW_FACING and text.text == "cup 0.80"
     assert text.pose.position.y == pytest.approx(0.1 - outgoing.TEXT_ABOVE_HAND)  # above the hand (optical -y)
     p = outgoing.centroid_point(h, np.array([[0, 0, 1], [0.2, 0, 1], [np.nan, 0, 0]], float))
-    assert (p.point.x, p.point.z) == (pytest.approx(0.1), pytest.approx(1.0))
+    assert p is not None and (p.point.x, p.point.z) == (pytest.approx(0.1), pytest.approx(1.0))
     assert outgoing.centroid_point(h, np.zeros((0, 3))) is None
     img = outgoing.rgb8_image(h, np.full((4, 6, 3), 7, np.uint8))
     assert (img.width, img.height, img.step, len(img.data)) == (6, 4, 18, 72)
@@ -115,3 +115,14 @@ def test_tick_report_while_another_thread_records():
         thread.join(5.0)
         sys.setswitchinterval(interval)
     assert stats.ticks > 0 and errors == []
+
+
+def test_expected_counts_survive_a_frame_stamped_ahead_and_a_restarted_time_base():
+    """One frame stamped an hour ahead must not make every later report a 99 % loss, and a looped bag (stamps back
+    to the start) must not stop the expected count growing."""
+    st = TopicStats("/camera/color/image_raw", stall_timeout=1.0)
+    stamps = [100 + i / 30 for i in range(60)] + [100 + 3600.0] + [102 + i / 30 for i in range(60)]
+    stamps += [100 + i / 30 for i in range(60)]  # the clock jumped back to the start
+    for k, s in enumerate(stamps):
+        st.receive(s, now=k / 30)
+    assert st.expected() == pytest.approx(len(stamps), abs=35)  # the hour counts as 1 s of frames, not 108000

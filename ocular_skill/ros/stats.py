@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ocular_skill.messages.pairing import STAMP_JUMP_BACK
+
 TICKS_KEPT = 300
 """Tick durations kept for the percentile (10 s at 30 Hz)."""
 INTERVALS_KEPT = 200
@@ -126,9 +128,12 @@ class TopicReport:
 class TopicStats:
     """Reception of one input topic.
 
-    ``expected`` is estimated from the header stamps: the span between the first and last stamp divided by the
-    publisher's period, taken as the 10th percentile of recent stamp intervals (robust to lost messages, which
-    only lengthen intervals). ``received`` against ``expected`` shows what a lossy transport drops.
+    ``expected`` is estimated from the header stamps: the span they covered divided by the publisher's period,
+    taken as the 10th percentile of recent stamp intervals (robust to lost messages, which only lengthen
+    intervals). ``received`` against ``expected`` shows what a lossy transport drops. A step forward longer than
+    :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK` adds only that much to the span (a paused publisher, or
+    one frame stamped far ahead, is not transport loss), and a step back longer than it starts a new time base
+    (a restarted driver, a looped bag) whose span adds to the old one's.
     """
 
     def __init__(self, topic: str, stall_timeout: float) -> None:
@@ -139,6 +144,8 @@ class TopicStats:
         self.dropped: Counter[str] = Counter()
         self.first_stamp: float | None = None
         self.last_stamp: float | None = None
+        self.span = 0.0  # seconds the stamps covered (see the class doc)
+        self.bases = 0  # time bases seen (each one's first message is expected too)
         self.last_receipt: float | None = None
         self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
 
@@ -148,11 +155,14 @@ class TopicStats:
         self.last_receipt = now
         if stamp is None or not math.isfinite(stamp):
             return
-        if self.last_stamp is not None and stamp > self.last_stamp:
-            self.intervals.append(stamp - self.last_stamp)
         if self.first_stamp is None:
             self.first_stamp = stamp
-        if self.last_stamp is None or stamp > self.last_stamp:
+        if self.last_stamp is None or self.last_stamp - stamp > STAMP_JUMP_BACK:  # the first, or a new time base
+            self.last_stamp = stamp
+            self.bases += 1
+        elif stamp > self.last_stamp:
+            self.intervals.append(stamp - self.last_stamp)
+            self.span += min(stamp - self.last_stamp, STAMP_JUMP_BACK)
             self.last_stamp = stamp
 
     def supersede(self) -> None:
@@ -175,12 +185,12 @@ class TopicStats:
         return now - ref > self.stall_timeout
 
     def expected(self) -> int | None:
-        if self.first_stamp is None or self.last_stamp is None or len(self.intervals) < 5:
+        if self.last_stamp is None or len(self.intervals) < 5:
             return None
         period = float(np.percentile(np.asarray(self.intervals), 10))
         if period <= 0:
             return None
-        return round((self.last_stamp - self.first_stamp) / period) + 1
+        return round(self.span / period) + self.bases
 
     def report(self, now: float, since: float) -> TopicReport:
         return TopicReport(self.topic, self.received, self.expected(), dict(self.dropped), self.age(now),
