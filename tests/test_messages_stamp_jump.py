@@ -112,3 +112,25 @@ def test_a_looped_stream_gets_its_camera_info_and_skeletons_on_the_second_pass()
         got += sync.add_image("colour", color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "cam"))
     assert len(got) >= 175, sync.skipped
     assert all(g.skeleton is not None for g in got[95:]), sync.skipped
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(("height", "width", "step", "data", "detail"), [
+    (0, 0, 0, b"", "image is 0x0"),
+    (2, 3, 8, bytes(16), "step 8 is less than width 3 x 3 bytes per pixel"),
+    (2, 3, 9, bytes(17), "data is 17 bytes, step 9 x height 2 = 18"),
+])
+def test_a_bad_image_buffer_is_skipped_under_a_reason_that_fits_every_case(height, width, step, data, detail):
+    """The reason /diagnostics counts (one key for every buffer problem) must not say "data length" when the
+    size or the step is what is wrong; the detail says which."""
+    pytest.importorskip("sensor_msgs.msg", reason="the ROS 2 Jazzy message wheels are not installed")
+    from sensor_msgs.msg import Image
+
+    from ocular_skill.messages import FrameSync
+    from ocular_skill.messages.pairing import SKIP_COLOR_DATA
+
+    skips: list[tuple[str, str]] = []
+    sync = FrameSync(on_skip=lambda reason, stream, stamp, d: skips.append((reason, d)), history=4)
+    assert sync.add_image("colour", Image(height=height, width=width, encoding="rgb8", step=step, data=data)) == []
+    assert skips == [(SKIP_COLOR_DATA, detail)]
+    assert "size" in SKIP_COLOR_DATA and "step" in SKIP_COLOR_DATA

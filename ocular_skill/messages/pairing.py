@@ -49,8 +49,8 @@ STAMP_JUMP_BACK = 1.0
 """Seconds a live image stream's stamp may step back and still be a late message (dropped); a larger step back is
 a new time base (a restarted driver, ``ocular play --loop``, the frames after one stamped far in the future), and
 pairing starts again from it instead of dropping every later frame as "went backwards"."""
-SKIP_COLOR_DATA = "colour: data length does not match step x height"
-SKIP_DEPTH_DATA = "depth: data length does not match step x height"
+SKIP_COLOR_DATA = "colour: size, step and data length disagree"
+SKIP_DEPTH_DATA = "depth: size, step and data length disagree"
 SKIP_COLOR_UNPAIRED = "colour: no depth within pair_tolerance"
 SKIP_DEPTH_UNPAIRED = "depth: no colour within pair_tolerance"
 SKIP_SIZE_MISMATCH = "colour and depth sizes differ"
