@@ -134,3 +134,24 @@ def test_a_bad_image_buffer_is_skipped_under_a_reason_that_fits_every_case(heigh
     assert sync.add_image("colour", Image(height=height, width=width, encoding="rgb8", step=step, data=data)) == []
     assert skips == [(SKIP_COLOR_DATA, detail)]
     assert "size" in SKIP_COLOR_DATA and "step" in SKIP_COLOR_DATA
+
+
+@pytest.mark.ros
+def test_a_frame_stamped_zero_keeps_a_camera_info_sent_once():
+    """An on-change CameraInfo publisher sends it once; a glitch frame stamped 0 restarts the pairing, which keeps
+    the camera's intrinsics for the frames after it."""
+    pytest.importorskip("sensor_msgs.msg", reason="the ROS 2 Jazzy message wheels are not installed")
+    from ocular_skill.config import SyncConfig
+    from ocular_skill.messages import FrameSync, camera_info_message, color_message, depth_message
+    from ocular_skill.messages import python_message_class as f
+
+    k = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
+    rng = np.random.default_rng(3)
+    sync = FrameSync(SyncConfig(), history=60, jump_back=STAMP_JUMP_BACK)
+    sync.add_camera_info(camera_info_message(f, k, 10 * S, "cam"))
+    got = []
+    for s in stream(10 * S, 10) + [0] + stream(11 * S, 10):
+        got += sync.add_image("depth", depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), s, "cam"))
+        got += sync.add_image("colour", color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "cam"))
+    assert sum(g.stamp_ns >= 11 * S for g in got) >= 9, sync.skipped
+    assert all(g.frame.intrinsics == k for g in got)

@@ -294,9 +294,18 @@ class FrameSync:
         restarts = self.pairer.restarts
         pairs = self.pairer.add(kind, stamp, _Pending(msg, layout))
         if self.pairer.restarts != restarts:  # a new time base: the CameraInfo and skeletons of the old one go
-            self.infos.drop_after(stamp + self.tol_ns)
-            self.skeletons.drop_after(stamp)
+            self._new_time_base(stamp)
         return self._frames(pairs)
+
+    def _new_time_base(self, stamp_ns: int) -> None:
+        """Forget the CameraInfo and skeleton samples stamped after ``stamp_ns``; the camera's newest CameraInfo
+        is kept, re-stamped ``stamp_ns`` (an on-change publisher sends it once: a glitch frame stamped 0 must not
+        lose it)."""
+        newest = self.infos.values[-1] if self.infos.values else None
+        self.infos.drop_after(stamp_ns + self.tol_ns)
+        if newest is not None and (not self.infos.values or self.infos.values[-1] is not newest):
+            self.infos.add(stamp_ns, newest)
+        self.skeletons.drop_after(stamp_ns)
 
     def flush(self) -> list[SyncedFrame]:
         """End of the recording: the last frames (unpaired messages are skipped)."""
