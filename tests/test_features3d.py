@@ -300,6 +300,20 @@ def test_shape_descriptors_dims_small_clouds_nan_and_sparse_points():
         ShapeConfig(min_neighbours=1)
 
 
+def test_spread_subset_follows_the_z_order_curve_of_its_definition():
+    """The table look-up gives the Morton order of the bit-by-bit definition (bit b of axis a to bit 3b + a)."""
+    rng = np.random.default_rng(RNG_SEED)
+    for cloud in (rng.normal(size=(500, 3)), _shape_cloud("cylinder", rng), np.c_[np.arange(60.0), np.zeros((60, 2))]):
+        lo, span = cloud.min(axis=0), np.ptp(cloud, axis=0)
+        cell = np.floor((cloud - lo) / np.where(span > 0, span, 1.0) * 1023.999).astype(np.int64)
+        code = [sum(((int(c[axis]) >> bit) & 1) << (3 * bit + axis) for bit in range(10) for axis in range(3))
+                for c in cell]
+        order = np.argsort(np.array(code, dtype=np.uint64), kind="stable")
+        for m in (7, 40):
+            expected = np.sort(order[((np.arange(m) + 0.5) * len(cloud) / m).astype(np.int64)])
+            assert np.array_equal(f3.spread_subset(cloud, m), expected)
+
+
 def test_max_descriptors_describes_a_spread_subset_with_the_whole_cloud_as_surface():
     rng = np.random.default_rng(RNG_SEED)
     cloud = _shape_cloud("cylinder", rng)
