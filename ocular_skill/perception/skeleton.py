@@ -7,7 +7,8 @@ person's *own* left/right, xyz in metres in the camera OPTICAL frame (x right, y
 Every adapter is a proper rotation (or, for left-handed sources, a documented reflection plus a left/right
 label swap) of the tracker's axes, so bone lengths are preserved. Joints a tracker reports at exactly (0, 0, 0)
 are its "not tracked" sentinel (Kinect SDK v1, NITE) and are left out: a joint at the sensor's origin cannot be
-real. Adapters validate shapes, names and ranges and raise ``ValueError`` saying what was wrong.
+real; so are joints with a NaN or infinite coordinate (a tracker's lost joint), the others of the body kept.
+Adapters validate shapes, names and ranges and raise ``ValueError`` saying what was wrong.
 
 The trackers' conventions and their sources are in :mod:`ocular_skill.perception.skeleton_formats`.
 """
@@ -115,11 +116,14 @@ def _build(
     user_id: int,
     rotation: np.ndarray,
 ) -> Skeleton:
-    """Rotate (N, 3) ``xyz`` into the optical frame and drop (0, 0, 0) "not tracked" joints."""
-    rotated = np.asarray(xyz, dtype=float).reshape(-1, 3) @ rotation.T
-    tracked = ~np.all(rotated == 0.0, axis=1)
-    joints = {name: rotated[i] for i, name in enumerate(names) if tracked[i]}
-    conf = {name: float(confidence[i]) for i, name in enumerate(names) if tracked[i]}
+    """Rotate (N, 3) ``xyz`` into the optical frame, leaving out the untracked joints: (0, 0, 0) and those with a
+    NaN or infinite coordinate (trackers mark a lost joint so; left out before rotating, as inf x 0 would be NaN
+    with a RuntimeWarning)."""
+    a = np.asarray(xyz, dtype=float).reshape(-1, 3)
+    tracked = np.flatnonzero(np.all(np.isfinite(a), axis=1) & ~np.all(a == 0.0, axis=1)).tolist()
+    rotated = a[tracked] @ rotation.T
+    joints = {names[i]: rotated[k] for k, i in enumerate(tracked)}
+    conf = {names[i]: float(confidence[i]) for i in tracked}
     return Skeleton(joints=joints, confidence=conf, stamp=stamp, user_id=int(user_id))
 
 
