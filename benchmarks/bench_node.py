@@ -6,7 +6,11 @@ Runs three processes on loopback: ``ocular_node`` (``use_sim_time``, an empty te
 from ``/proc``. Without ``--bag`` it renders the default synthetic session (3 objects x 5 views, 65 s) first.
 
     .venv/bin/python benchmarks/bench_node.py [--bag B] [--rate 1] [--fastdds-profile config/fastdds_shm.xml] \
-        [-p ros.color_qos:=best_effort ...]
+        [-p ros.color_qos:=best_effort ...] [--prefill N [--prefill-views 10]] [--node-cpus 0]
+
+``--prefill N`` commits N synthetic objects (those of ``ocular bench speed``'s larger stores) into the node's store
+before it starts, so it recognises among N + the session's objects; ``--node-cpus`` runs the node alone under
+``taskset -c`` (the player and this listener stay on the other cores), as the 30 Hz budget assumes one core.
 
 ``--flood HZ`` instead floods the node (wall time, no bag) with colour, depth, CameraInfo and skeleton at HZ for
 ``--seconds`` (320x240 frames of the synthetic session, as ``tests/test_ros_robust.py``) and reports the tick rate
@@ -39,6 +43,15 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _cpus(spec: str) -> set[int]:
+    """The CPUs of a taskset list such as ``0`` or ``0,2-3``."""
+    out: set[int] = set()
+    for part in spec.split(","):
+        lo, _, hi = part.partition("-")
+        out.update(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bag", type=Path, help="bag to play (default: render the default synthetic session)")
@@ -49,7 +62,13 @@ def main() -> int:
                    help="a node parameter, e.g. -p ros.color_qos:=best_effort (repeatable)")
     p.add_argument("--flood", type=float, metavar="HZ", help="flood the node at HZ frame sets a second instead")
     p.add_argument("--seconds", type=float, default=4.0, help="how long --flood lasts (default 4)")
+    p.add_argument("--prefill", type=int, default=0, metavar="N",
+                   help="synthetic objects in the node's store before it starts (default 0: an empty store)")
+    p.add_argument("--prefill-views", type=int, default=10, help="views of each --prefill object (default 10)")
+    p.add_argument("--node-cpus", metavar="LIST", help="run the node under taskset -c LIST (e.g. 0)")
     args = p.parse_args()
+    if args.prefill < 0 or args.prefill_views < 1:
+        p.error("--prefill must be >= 0 and --prefill-views >= 1")
     os.environ.update(ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     if args.fastdds_profile:
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(args.fastdds_profile.resolve())
@@ -64,15 +83,22 @@ def main() -> int:
             bag = work / "session.mcap"
             print(f"rendering the default synthetic session into {bag} ...", flush=True)
             subprocess.run([str(BIN / "ocular"), "synth", str(bag)], check=True)
-        return run(bag, args.rate, work, args.param)
+        if args.prefill:
+            from ocular_skill.config import OcularConfig
+            from ocular_skill.evaluation.speed_store import build_pool
+
+            print(f"committing {args.prefill} synthetic objects x {args.prefill_views} views into the store ...",
+                  flush=True)
+            build_pool(work / "objects", args.prefill, args.prefill_views, OcularConfig())
+        return run(bag, args.rate, work, args.param, args.node_cpus)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
+def run(bag: Path, rate: float, work: Path, params: list[str], node_cpus: str | None = None) -> int:
     procs: list[subprocess.Popen] = []
     try:
-        return _run(bag, rate, work, params, procs)
+        return _run(bag, rate, work, params, procs, node_cpus)
     finally:
         for proc in procs:  # an error half-way (or Ctrl-C) must not leave the node or the player running
             if proc.poll() is None:
@@ -80,7 +106,8 @@ def run(bag: Path, rate: float, work: Path, params: list[str]) -> int:
                 proc.wait(10)
 
 
-def _run(bag: Path, rate: float, work: Path, params: list[str], procs: list[subprocess.Popen]) -> int:
+def _run(bag: Path, rate: float, work: Path, params: list[str], procs: list[subprocess.Popen],
+         node_cpus: str | None) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -88,7 +115,10 @@ def _run(bag: Path, rate: float, work: Path, params: list[str], procs: list[subp
 
     log = open(work / "node.log", "w")  # noqa: SIM115
     extra = [a for p in params for a in ("-p", p)]
-    node = subprocess.Popen([str(BIN / "ocular_node"), "--ros-args", "-p", "use_sim_time:=true", "-p",
+    pin = ["taskset", "-c", node_cpus] if node_cpus else []
+    if node_cpus:
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)) - _cpus(node_cpus) or {0})  # player + listener
+    node = subprocess.Popen([*pin, str(BIN / "ocular_node"), "--ros-args", "-p", "use_sim_time:=true", "-p",
                              f"store.directory:={work / 'objects'}", *extra], stdout=log, stderr=subprocess.STDOUT)
     procs.append(node)
     rclpy.init()
