@@ -77,3 +77,42 @@ def test_an_azure_kinect_marker_with_a_non_finite_position_is_an_untracked_joint
         (sk,) = skeletons_from_markers(msg).skeletons
     assert sk.user_id == 4 and not {"left_hand", "right_hand"} & set(sk.joints)
     assert_person(sk, [n for n in PERSON if not n.endswith("_hand")])
+
+
+@pytest.mark.parametrize("scale", [1e6, 1e30, 1e300])
+def test_k4abt_positions_too_large_even_for_millimetres_are_implausible_not_millimetres(scale):
+    """1e30 was refused as 'positions look like millimetres (median depth > 20)': a misleading unit hint; the
+    message says they are implausible and gives the median depth."""
+    with no_warning(), pytest.raises(ValueError, match="K4ABT: positions are implausible: median joint depth") as err:
+        from_k4abt(k4abt_positions("optical") * scale, 0.0, 1)
+    assert "millimetres (median" not in str(err.value) and f"{2.0 * scale:.3g}" in str(err.value)
+
+
+def test_k4abt_millimetres_keep_the_millimetres_hint_with_the_depth():
+    with pytest.raises(ValueError, match=r"look like millimetres \(median depth 2000 > 20\); pass metres"):
+        from_k4abt(k4abt_positions("optical") * 1000.0, 0.0, 1)
+    sparse = np.zeros((32, 3))  # only a few joints tracked: the (0, 0, 0) untracked ones do not hide the unit
+    sparse[[1, 3, 26]] = k4abt_positions("optical")[[1, 3, 26]] * 1000.0
+    with pytest.raises(ValueError, match="look like millimetres"):
+        from_k4abt(sparse, 0.0, 1)
+
+
+@pytest.mark.parametrize(("units", "value", "shown"), [
+    ("auto", 1e30, "depth 1e+30 is over 100 m even read as millimetres"),
+    ("mm", 1e30, "depth 1e+30 mm is over 100 m"),
+    ("m", 150.0, "depth 150 m is over 100 m"),
+])
+def test_nite_positions_beyond_any_tracker_range_are_implausible(units, value, shown):
+    with no_warning(), pytest.raises(ValueError, match="NITE skeleton: positions are implausible") as err:
+        from_nite({"torso": (0.0, 0.0, value), "head": (0.0, -0.5, value)}, None, 0.0, units=units)
+    assert shown in str(err.value)
+
+
+def test_a_lone_non_physical_joint_is_left_out_without_an_overflow_warning():
+    """One joint at 1e200 m among a real body: the distances to it would overflow (RuntimeWarning); it is left
+    out like a NaN joint."""
+    p = k4abt_positions("optical")
+    p[K4ABT_JOINTS.index("HAND_RIGHT")] = (1e200, -1e200, 1e200)
+    with no_warning():
+        sk = from_k4abt(p, 0.0, 1)
+    assert "right_hand" not in sk.joints and "left_hand" in sk.joints

@@ -39,6 +39,13 @@ from ocular_skill.vocabulary import closest
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")
 
+MAX_PLAUSIBLE_DEPTH = 100.0
+"""Metres: no body tracker sees a person farther away (RGB-D cameras reach about 10 m). A median joint depth
+beyond it is refused as implausible, not as a unit mistake, when it is too large even read as millimetres."""
+MAX_JOINT_COORDINATE = 1e6
+"""Metres: a joint coordinate beyond it is non-physical and left out like a NaN one (distances of such joints
+would overflow into inf with a RuntimeWarning)."""
+
 
 def swap_side(name: str) -> str:
     """``left_hand`` <-> ``right_hand``; names without a side are returned unchanged."""
@@ -117,10 +124,11 @@ def _build(
     rotation: np.ndarray,
 ) -> Skeleton:
     """Rotate (N, 3) ``xyz`` into the optical frame, leaving out the untracked joints: (0, 0, 0) and those with a
-    NaN or infinite coordinate (trackers mark a lost joint so; left out before rotating, as inf x 0 would be NaN
-    with a RuntimeWarning)."""
+    NaN, infinite or non-physical (> :data:`MAX_JOINT_COORDINATE`) coordinate (trackers mark a lost joint with
+    NaN; left out before rotating, as inf x 0 would be NaN with a RuntimeWarning)."""
     a = np.asarray(xyz, dtype=float).reshape(-1, 3)
-    tracked = np.flatnonzero(np.all(np.isfinite(a), axis=1) & ~np.all(a == 0.0, axis=1)).tolist()
+    physical = np.all(np.abs(a) <= MAX_JOINT_COORDINATE, axis=1)  # False for NaN too
+    tracked = np.flatnonzero(physical & ~np.all(a == 0.0, axis=1)).tolist()
     rotated = a[tracked] @ rotation.T
     joints = {names[i]: rotated[k] for k, i in enumerate(tracked)}
     conf = {names[i]: float(confidence[i]) for i in tracked}
@@ -140,7 +148,21 @@ def _build_named(
 def median_joint_depth(joints: Mapping[str, np.ndarray]) -> float:
     """Median |z| of the finite, non-(0, 0, 0) joints (NaN when there is none): how far away a person is."""
     z = [abs(v[2]) for v in joints.values() if np.all(np.isfinite(v)) and not np.all(v == 0.0)]
-    return float(np.median(z)) if z else float("nan")
+    return _median(z) if z else float("nan")
+
+
+def _median(values: Sequence[float] | np.ndarray) -> float:
+    """The median; inf when the middle two of near-float-max values overflow their mean (no RuntimeWarning)."""
+    with np.errstate(over="ignore"):
+        return float(np.median(values))
+
+
+def _implausible_depth(what: str, depth: float, unit: str = "") -> str:
+    """Why a body ``depth`` away (in ``unit``; "" when the unit is unknown) cannot be a person: for positions far
+    too large to be millimetres, which the millimetres hint would mislead about."""
+    over = f"over {MAX_PLAUSIBLE_DEPTH:g} m" + ("" if unit else " even read as millimetres")
+    return (f"{what}: positions are implausible: median joint depth {depth:.3g}{' ' + unit if unit else ''} is "
+            f"{over} (a body tracker sees people up to about 10 m away)")
 
 
 def from_nite(
@@ -161,7 +183,8 @@ def from_nite(
 
     ``units``: NITE itself reports millimetres, pi_tracker metres. ``"auto"`` decides from the median joint
     depth (a tracked person is 0.5-8 m away): below 10 is metres, above 300 is millimetres, anything between is
-    rejected as ambiguous. Names are the canonical ones (``head``, ``left_hand``, ...); NITE confidences (0, 0.5,
+    rejected as ambiguous; beyond :data:`MAX_PLAUSIBLE_DEPTH` (in the given units, as millimetres for ``"auto"``) as
+    implausible. Names are the canonical ones (``head``, ``left_hand``, ...); NITE confidences (0, 0.5,
     1) are already in [0, 1].
     """
     what = "NITE skeleton"
@@ -182,8 +205,10 @@ def from_nite(
         conf[name] = _check_confidence(c, f"{what} confidence of '{name}'")
     if units not in ("m", "mm", "auto"):
         raise ValueError(f"{what}: units must be 'm', 'mm' or 'auto', got {units!r}")
+    depth = median_joint_depth(parsed)
+    if math.isfinite(depth) and depth * (1.0 if units == "m" else 0.001) > MAX_PLAUSIBLE_DEPTH:
+        raise ValueError(_implausible_depth(what, depth, "" if units == "auto" else units))
     if units == "auto":
-        depth = median_joint_depth(parsed)
         if not math.isfinite(depth):
             raise ValueError(f"{what}: cannot detect units, no joint has a finite non-zero position")
         if depth < 10.0:
@@ -238,7 +263,9 @@ def from_k4abt(
     positions already transformed into a REP-103 body frame of the camera (x forward, y left, z up, e.g.
     ``camera_base``). SPINE_NAVEL becomes ``torso``; the pelvis, clavicles, hand tips, thumbs, ankles, nose, eyes
     and ears have no canonical joint. ``confidence``: 32 values in [0, 1] (see :func:`.k4abt_confidence`), None
-    when the source has none (the ROS markers carry none). Millimetre input is rejected (median |z| > 20).
+    when the source has none (the ROS markers carry none). Millimetre input is rejected (median |z| of the tracked
+    joints > 20), and so is, as implausible, a median |z| too large even for millimetres (> :data:`MAX_PLAUSIBLE_DEPTH`
+    in mm).
     """
     what = "K4ABT"
     s = _check_stamp(stamp, what)
@@ -247,9 +274,13 @@ def from_k4abt(
     p = _positions(positions, len(K4ABT_JOINTS), what)
     c = _array_confidence(confidence, len(K4ABT_JOINTS), what)
     depth_axis = 2 if frame == "optical" else 0
-    finite = np.all(np.isfinite(p), axis=1)
-    if finite.any() and float(np.median(np.abs(p[finite, depth_axis]))) > 20.0:
-        raise ValueError(f"{what}: positions look like millimetres (median depth > 20); pass metres (divide by 1000)")
+    finite = np.all(np.isfinite(p), axis=1) & ~np.all(p == 0.0, axis=1)
+    depth = _median(np.abs(p[finite, depth_axis])) if finite.any() else 0.0
+    if depth > MAX_PLAUSIBLE_DEPTH * 1000.0:
+        raise ValueError(_implausible_depth(what, depth))
+    if depth > 20.0:
+        raise ValueError(
+            f"{what}: positions look like millimetres (median depth {depth:.0f} > 20); pass metres (divide by 1000)")
     index, names = _K4ABT_INDEX
     return _build(names, p[index], c[index], s, int(body_id), np.eye(3) if frame == "optical" else _ROS_BODY)
 
