@@ -13,7 +13,9 @@ The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) 
   when a second publisher is on the skeleton topic) a body frame of only other people is skipped.
 
 Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
-the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``skeleton``), the stamp and a detail. An
+the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``skeleton``), the stamp and a detail. A
+frame whose CameraInfo is invalid is a ``colour`` skip (:data:`SKIP_BAD_CAMERA_INFO`, one per frame lost): the invalid
+CameraInfo message itself is the caller's to count, once, with :meth:`FrameSync.add_camera_info`'s reason. An
 unsupported encoding raises :class:`~ocular_skill.messages.names.MessageError` (it would hit every message).
 Pairing holds a colour until it is sure no nearer depth can follow (one frame period of latency live).
 """
@@ -257,7 +259,8 @@ class FrameSync:
     # -- side streams ---------------------------------------------------------------------------------------
 
     def add_camera_info(self, msg: Any) -> CameraIntrinsics | str:
-        """Record a CameraInfo (its intrinsics, or why they are invalid: frames using it are skipped)."""
+        """Record a CameraInfo (its intrinsics, or why they are invalid: frames using it are skipped, as ``colour``
+        skips; counting the bad message itself is the caller's)."""
         got = intrinsics_or_reason(msg)
         self.infos.add(header_ns(msg), got)
         return got
@@ -335,8 +338,8 @@ class FrameSync:
             self._skip(SKIP_NO_CAMERA_INFO, "camera_info", stamp, first)
             return None
         info_stamp, intrinsics = found
-        if isinstance(intrinsics, str):
-            self._skip(SKIP_BAD_CAMERA_INFO, "camera_info", info_stamp, intrinsics)
+        if isinstance(intrinsics, str):  # the CameraInfo itself is counted where it arrives (add_camera_info's caller)
+            self._skip(SKIP_BAD_CAMERA_INFO, "colour", stamp, f"CameraInfo at {fmt_ns(info_stamp)}: {intrinsics}")
             return None
         if (intrinsics.width, intrinsics.height) != (cm.width, cm.height):
             detail = f"CameraInfo {intrinsics.width}x{intrinsics.height}, images {cm.width}x{cm.height}"

@@ -47,7 +47,7 @@ from visualization_msgs.msg import MarkerArray
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.pairing import STAMP_JUMP_BACK, FrameSync, ImageKind, SyncedFrame
+from ocular_skill.messages.pairing import SKIP_BAD_CAMERA_INFO, STAMP_JUMP_BACK, FrameSync, ImageKind, SyncedFrame
 from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
@@ -289,9 +289,9 @@ class RosFrameSource:
         with self._lock:
             self._receive("camera_info", msg)
             got = self._sync.add_camera_info(msg)
-            if isinstance(got, str):
-                self.stats["camera_info"].drop(f"CameraInfo invalid: {got}")
-                self._warn("camera_info", "CameraInfo invalid", got)
+            if isinstance(got, str):  # counted once here; the frames it spoils are colour drops (FrameSync's)
+                self.stats["camera_info"].drop(f"{SKIP_BAD_CAMERA_INFO}: {got}")
+                self._warn("camera_info", SKIP_BAD_CAMERA_INFO, got)
 
     def _several_trackers(self) -> bool:
         """Whether more than one node publishes on the skeleton topic (asked of the ROS graph at most once a
