@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -192,7 +193,8 @@ def _run(bag: Path, rate: float, work: Path, params: list[str], procs: list[subp
                       if line.strip().startswith("/camera/color/image_raw:")), "?")
     print(f"colour frames received {colour['received']} of {published} published "
           f"(~{colour['expected']} expected from the stamps of those received)")
-    print(f"learned {learned}; {len(answers)} answers on /ocular/object; node exit code {code}")
+    said = ", ".join(f"{name} {n}" for name, n in Counter(answers).most_common())
+    print(f"learned {learned}; {len(answers)} answers on /ocular/object ({said or 'none'}); node exit code {code}")
     print(next((line for line in play_out.splitlines() if line.startswith("Published")), play_out.strip()))
     return 0
 
