@@ -10,7 +10,11 @@ The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) 
   ``sync.skeleton_max_age``; of several people the one :func:`~ocular_skill.messages.skeletons.select_person`
   picks (``sync.person``) when nobody is tracked, then that person as long as the tracker sees them
   (:class:`~ocular_skill.messages.skeletons.PersonTracker`); with ``people.several_sources`` (the node sets it
-  when a second publisher is on the skeleton topic) a body frame of only other people is skipped.
+  when a second publisher is on the skeleton topic) a body frame of only other people is skipped;
+- live (``jump_back``), a skeleton sample stamped far behind the camera's time base (more than ``jump_back`` before
+  its newest image on arrival and before the next frame) is skipped as :data:`SKIP_SKELETON_TIME_BASE`: the tracker
+  restarted on a new time base while the camera kept its own. When the camera's stamps jump back, pairing restarts
+  and the old time base's CameraInfo and skeletons are forgotten.
 
 Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
 the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``skeleton``), the stamp and a detail. A
@@ -60,6 +64,9 @@ SKIP_NO_CAMERA_INFO = "no CameraInfo yet"
 SKIP_BAD_CAMERA_INFO = "CameraInfo invalid"
 SKIP_CAMERA_INFO_SIZE = "CameraInfo size differs from the images"
 SKIP_OTHER_PERSON = "skeleton: only people other than the one tracked"
+SKIP_SKELETON_TIME_BASE = "skeleton: stamped far before the camera's images (a tracker restarted on its own time base?)"
+"""Live: a skeleton stamped more than :data:`STAMP_JUMP_BACK` (or ``skeleton_max_age``) before the camera's newest
+image when it came and before the next frame paired after it: it can never be a frame's skeleton."""
 
 Stream = Literal["colour", "depth", "camera_info", "skeleton"]
 SkipHook = Callable[[str, Stream, int, str], None]
@@ -248,6 +255,9 @@ class FrameSync:
             jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back))
         self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
         self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
+        self._behind_ns = None if jump_back is None else max(seconds_to_ns(jump_back), self.skeleton_max_age_ns)
+        self._behind: deque[int] = deque(maxlen=history)
+        """Stamps of skeleton samples that came far behind the camera's newest image, for the next frame to judge."""
         self.people = PersonTracker(sync.person)
         """Which body of the marker arrays is the person (see the module doc)."""
 
@@ -267,7 +277,23 @@ class FrameSync:
 
     def add_skeleton(self, stamp_ns: int, skeleton: Skeleton | None) -> None:
         """Record one tracker sample (None: nobody tracked at ``stamp_ns``)."""
+        self._add_skeleton(stamp_ns, skeleton, stamped=True)
+
+    def _add_skeleton(self, stamp_ns: int, skeleton: Skeleton | None, stamped: bool) -> None:
+        """Record a sample; a stamped one far behind the camera's newest image waits for the next frame to tell a
+        tracker on another time base (skipped then) from a camera about to restart with it (a looped bag)."""
+        camera = max(self.pairer.last.values())
+        if stamped and self._behind_ns is not None and camera >= 0 and camera - stamp_ns > self._behind_ns:
+            self._behind.append(stamp_ns)
         self.skeletons.add(stamp_ns, skeleton)
+
+    def _judge_behind(self, frame_ns: int, limit_ns: int) -> None:
+        """Skip the samples that came far behind the camera and are so before the frame paired after them too."""
+        for stamp in self._behind:
+            if frame_ns - stamp > limit_ns:
+                self._skip(SKIP_SKELETON_TIME_BASE, "skeleton", stamp,
+                           f"stamped {fmt_ns(stamp)}, the camera's frame {fmt_ns(frame_ns)}")
+        self._behind.clear()
 
     def add_markers(self, msg: Any, receive_ns: int) -> MarkerBodies:
         """Record an Azure Kinect MarkerArray (an empty one, which has no header, at ``receive_ns``); raises
@@ -279,7 +305,7 @@ class FrameSync:
             ids = ", ".join(str(s.user_id) for s in bodies.skeletons)
             self._skip(SKIP_OTHER_PERSON, "skeleton", stamp, f"bodies {ids}, none near the tracked person's torso")
         else:
-            self.add_skeleton(stamp, person)
+            self._add_skeleton(stamp, person, stamped=bodies.stamp_ns is not None)  # an empty array: at receipt
         return bodies
 
     # -- images ---------------------------------------------------------------------------------------------
@@ -298,6 +324,8 @@ class FrameSync:
         pairs = self.pairer.add(kind, stamp, _Pending(msg, layout))
         if self.pairer.restarts != restarts:  # a new time base: the CameraInfo and skeletons of the old one go
             self._new_time_base(stamp)
+        if pairs and self._behind and self._behind_ns is not None:
+            self._judge_behind(header_ns(pairs[0][0].msg), self._behind_ns)
         return self._frames(pairs)
 
     def _new_time_base(self, stamp_ns: int) -> None:
