@@ -116,3 +116,27 @@ def test_a_bag_keeps_its_skeletons_whatever_their_stamps():
         sync.add_image("depth", depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), s, "cam"))
         sync.add_image("colour", color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "cam"))
     assert not [r for r in sync.skipped if r.startswith("skeleton")]
+
+
+def test_after_a_looped_bag_restarts_the_person_tracked_stays_when_a_bystander_comes_nearer():
+    """The person tracker's stamp was the old time base's newest: on the new pass every array looked like a
+    person unseen for seconds, so the nearest body was taken each time, a bystander stepping nearer included."""
+    pytest.importorskip("visualization_msgs.msg", reason="the ROS 2 Jazzy message wheels are not installed")
+    from ocular_skill.messages import marker_array_message
+    from ocular_skill.messages import python_message_class as f
+
+    def body(x: float, z: float, user_id: int) -> Skeleton:
+        torso = np.array([x, 0.1, z])
+        return Skeleton(joints={"torso": torso, "head": torso + (0.0, -0.5, 0.0)}, user_id=user_id)
+
+    live = Live()
+    for s in stream(10 * S, 90):  # 3 s: the person alone
+        live.sync.add_markers(marker_array_message(f, [body(0.0, 2.0, 1)], s, "cam"), receive_ns=s)
+        live.image(s)
+    first = len(live.frames)
+    for i, s in enumerate(stream(10 * S, 60)):  # the bag loops; after 0.5 s a bystander stands nearer
+        people = [body(0.0, 2.0, 1)] + ([body(0.9, 1.5, 2)] if i >= 15 else [])
+        live.sync.add_markers(marker_array_message(f, people, s, "cam"), receive_ns=s)
+        live.image(s)
+    second = [g for g in live.frames[first:] if g.skeleton is not None]
+    assert len(second) > 50 and {g.skeleton.user_id for g in second} == {1}

@@ -14,7 +14,7 @@ The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) 
 - live (``jump_back``), a skeleton sample stamped far behind the camera's time base (more than ``jump_back`` before
   its newest image on arrival and before the next frame) is skipped as :data:`SKIP_SKELETON_TIME_BASE`: the tracker
   restarted on a new time base while the camera kept its own. When the camera's stamps jump back, pairing restarts
-  and the old time base's CameraInfo and skeletons are forgotten.
+  and the old time base's CameraInfo, skeletons and tracked person are forgotten.
 
 Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
 the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``skeleton``), the stamp and a detail. A
@@ -329,14 +329,15 @@ class FrameSync:
         return self._frames(pairs)
 
     def _new_time_base(self, stamp_ns: int) -> None:
-        """Forget the CameraInfo and skeleton samples stamped after ``stamp_ns``; the camera's newest CameraInfo
-        is kept, re-stamped ``stamp_ns`` (an on-change publisher sends it once: a glitch frame stamped 0 must not
-        lose it)."""
+        """Forget the CameraInfo and skeleton samples stamped after ``stamp_ns`` and the tracked person (chosen
+        afresh); the camera's newest CameraInfo is kept, re-stamped ``stamp_ns`` (an on-change publisher sends it
+        once: a glitch frame stamped 0 must not lose it)."""
         newest = self.infos.values[-1] if self.infos.values else None
         self.infos.drop_after(stamp_ns + self.tol_ns)
         if newest is not None and (not self.infos.values or self.infos.values[-1] is not newest):
             self.infos.add(stamp_ns, newest)
         self.skeletons.drop_after(stamp_ns)
+        self.people.reset()
 
     def flush(self) -> list[SyncedFrame]:
         """End of the recording: the last frames (unpaired messages are skipped)."""

@@ -148,7 +148,9 @@ class PersonTracker:
         self._stamp_ns = 0
 
     def reset(self) -> None:
-        self._torso, self._user_id = None, None
+        """Forget the tracked person and the stamp of their last sample (a new time base: that stamp is meaningless
+        there, and kept it made every later sample look like a person unseen for seconds)."""
+        self._torso, self._user_id, self._stamp_ns = None, None, 0
 
     def choose(self, skeletons: Sequence[Skeleton], stamp_ns: int) -> tuple[Skeleton | None, bool]:
         """(the person of this body frame or None, whether the frame held only other people: skip it)."""
