@@ -21,7 +21,9 @@ Failures: ``step`` returns FAILURE with a reason (:meth:`~OcularBehaviour.fail`)
 :meth:`~OcularBehaviour.require`; either way FAILURE with the reason as ``feedback_message``. Any other exception
 is a programming error: in production it becomes FAILURE with the exception as ``feedback_message`` (and a
 warning), so one bad frame never takes the tree down; in strict mode (:func:`set_strict`, or the environment
-variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a test fails on it.
+variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a test fails on it. Each behaviour
+counts the ticks it failed (``failures``) and of those the exceptions (``exceptions``, ``last_exception``): the
+ROS node's ``/diagnostics`` reports them per period, so a bug is told from control-flow FAILURE.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ STRICT_ENV = "OCULAR_STRICT"
 _strict: bool | None = None
 
 T = TypeVar("T")
+_FAILURE = Status.FAILURE  # an Enum member read from its class costs ~0.3 us on Python 3.11; a global ~0.02 us
 
 
 def set_strict(on: bool | None) -> None:
@@ -175,6 +178,12 @@ class OcularBehaviour(LeanBehaviour):
         self.key_names = {k: remap.get(k, k) for k in self.KEYS}
         self.configure()  # before any key is registered: a bad value leaves no blackboard client behind
         self.is_set_up = False
+        self.failures = 0
+        """Ticks that returned FAILURE, ever (``/diagnostics`` reports the change over each period)."""
+        self.exceptions = 0
+        """Ticks whose unexpected exception became FAILURE (production mode), ever; ``last_exception`` the last's
+        ``feedback_message``. A count, so a monitor tells a bug from a plain FAILURE without parsing messages."""
+        self.last_exception = ""
         self.reset()
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
         for logical, access in self.KEYS.items():
@@ -281,17 +290,22 @@ class OcularBehaviour(LeanBehaviour):
     # -- tick -------------------------------------------------------------------------------------
     def update(self) -> Status:
         if self.NEEDS_SETUP and not self.is_set_up:
+            self.failures += 1
             return self.fail(NOT_SET_UP)
         try:
-            return self.step()
+            status = self.step()
         except BehaviourFailure as failure:  # expected: bad input, unavailable resource
-            return self.fail(str(failure))
+            status = self.fail(str(failure))
         except Exception as exc:  # a programming error: re-raised in strict mode, else the tree goes on
             if is_strict():
                 raise
-            self.feedback_message = f"{type(exc).__name__}: {exc}"
+            self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
+            self.exceptions += 1
             self.logger.warning(f"{self.name}: {self.feedback_message}")
-            return Status.FAILURE
+            status = Status.FAILURE
+        if status is _FAILURE:  # counted for /diagnostics: an identity check a tick, an increment on FAILURE
+            self.failures += 1
+        return status
 
     def step(self) -> Status:
         """One non-blocking tick; subclasses implement this (raise :class:`BehaviourFailure` or return
