@@ -1,5 +1,6 @@
-"""The counters of ``OcularBehaviour.update`` that ``<node>: tree`` in /diagnostics reports: the ticks a behaviour
-failed, and of those the unexpected exceptions (a bug, turned into FAILURE in production)."""
+"""``<node>: tree`` in /diagnostics: each behaviour's last status and feedback, the ticks it failed over the
+period, and unexpected exceptions (a bug, turned into FAILURE in production) raising the level; the status
+builder alone and the counters of ``OcularBehaviour.update``."""
 
 from __future__ import annotations
 
@@ -9,6 +10,14 @@ import pytest
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import NOT_SET_UP, BehaviourFailure, OcularBehaviour, strict_mode
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+
+from ocular_skill.ros.outgoing import MESSAGE_PART, BehaviourReport, tree_status  # noqa: E402
+
+B = BehaviourReport
 
 
 class Scripted(OcularBehaviour):
@@ -20,6 +29,10 @@ class Scripted(OcularBehaviour):
         if isinstance(self.next, BaseException):
             raise self.next
         return self.next
+
+
+def values(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
 
 
 # -- OcularBehaviour's counters ----------------------------------------------------------------------------------
@@ -55,3 +68,65 @@ def test_strict_mode_raises_without_counting_an_exception_and_not_set_up_is_a_fa
     h = Heavy(name="h")
     assert h.update() == Status.FAILURE and h.feedback_message == NOT_SET_UP
     assert (h.failures, h.exceptions) == (1, 0)
+
+
+# -- the status builder ------------------------------------------------------------------------------------------
+NOBODY_IN_VIEW = [  # the default tree's shape, a tick with no depth in the ROI box
+    B("OcularRos", "FAILURE", ""), B("Ocular", "FAILURE", ""), B("Perceive", "SUCCESS", "failure is success"),
+    B("Perception", "FAILURE", ""), B("FrameIntake", "SUCCESS", "", 0),
+    B("Roi3D", "FAILURE", "no depth in the box", 30),
+    B("Roi2D", "INVALID", "", 0), B("Act", "FAILURE", ""), B("LearningCycle", "FAILURE", "idle", 30),
+    B("Recognition", "FAILURE", ""), B("Recognise", "FAILURE", "no ROI", 30), B("Vote", "INVALID", "", 0),
+]
+ROI3D, RECOGNISE = 5, 10
+
+
+def test_plain_failures_are_ok_and_the_message_says_where_the_tick_stopped_and_what_failed_under_it():
+    s = tree_status("ocular", NOBODY_IN_VIEW, 30, "active", tip=RECOGNISE, hidden=[ROI3D])
+    assert s.name == "ocular: tree" and s.hardware_id == "ocular"
+    assert s.level == DiagnosticStatus.OK  # FAILURE is the tree's control flow
+    assert s.message == "FAILURE at Recognise: no ROI; also failed: Roi3D: no depth in the box"
+    v = values(s)
+    assert (v["ticks"], v["tip"], v["exceptions"]) == ("30", "Recognise", "0")
+    assert v["Roi3D"] == "FAILURE: no depth in the box (failed 30 of 30 ticks)"
+    assert v["LearningCycle"] == "FAILURE: idle (failed 30 of 30 ticks)"
+    assert v["Perceive"] == "SUCCESS: failure is success" and v["Act"] == "FAILURE"  # py_trees' nodes: no count
+    assert v["Roi2D"] == "INVALID (failed 0 of 30 ticks)"
+    assert [kv.key for kv in s.values][3:] == [b.name for b in NOBODY_IN_VIEW]  # tree order, root first
+    # the tip's own failure is not repeated, and nothing hidden says nothing more
+    assert tree_status("ocular", NOBODY_IN_VIEW, 30, "active", tip=ROI3D, hidden=[ROI3D]).message == (
+        "FAILURE at Roi3D: no depth in the box")
+
+
+def test_an_exception_warns_naming_the_behaviour_and_its_message_and_on_every_tick_is_an_error():
+    rows = list(NOBODY_IN_VIEW)
+    rows[ROI3D] = B("Roi3D", "FAILURE", "no depth in the box", 30, 4, "IndexError: index 3 is out of bounds")
+    s = tree_status("ocular", rows, 30, "active", tip=RECOGNISE, hidden=[ROI3D])
+    assert s.level == DiagnosticStatus.WARN
+    assert s.message == "Roi3D raised in 4 of 30 ticks: IndexError: index 3 is out of bounds"
+    v = values(s)
+    assert v["exceptions"] == "4"
+    assert v["Roi3D"] == ("FAILURE: no depth in the box (failed 30 of 30 ticks, 4 by an exception, the last "
+                          "IndexError: index 3 is out of bounds)")
+    msg = "ZeroDivisionError: division by zero"
+    rows[RECOGNISE] = B("Recognise", "FAILURE", msg, 30, 30, msg)  # every tick of the period raised
+    s = tree_status("ocular", rows, 30, "active", tip=RECOGNISE)
+    assert s.level == DiagnosticStatus.ERROR
+    assert s.message == f"Recognise raised in 30 of 30 ticks: {msg} (and 1 more behaviour raised)"
+    assert values(s)["Recognise"] == f"FAILURE: {msg} (failed 30 of 30 ticks, 30 by an exception)"
+
+
+def test_repeated_names_long_feedback_and_a_node_not_ticking():
+    long = "a\nvery " + "long " * 100
+    rows = [B("Root", "FAILURE", ""), B("tip", "SUCCESS", "", 0), B("Check", "SUCCESS", "ok", 0),
+            B("Check", "FAILURE", long, 3)]
+    s = tree_status("ocular", rows, 3, "active", tip=3)
+    assert "\n" not in s.message and len(s.message) == len("FAILURE at Check #2: ") + MESSAGE_PART
+    assert s.message.startswith("FAILURE at Check #2: a very long long") and s.message.endswith("...")
+    v = values(s)
+    assert v["tip"] == "Check #2" and v["tip #2"] == "SUCCESS (failed 0 of 3 ticks)"
+    assert v["Check"] == "SUCCESS: ok (failed 0 of 3 ticks)" and v["Check #2"].startswith("FAILURE: a\nvery long")
+    assert tree_status("ocular", rows, 0, "inactive", tip=3).message == "inactive: not ticking"
+    fresh = [B("Root", "INVALID", "")]
+    assert tree_status("ocular", fresh, 0, "active").message == "INVALID: not ticked yet"
+    assert tree_status("ocular", [], 0, "active").message == "INVALID: not ticked yet"

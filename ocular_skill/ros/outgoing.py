@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Iterable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -217,6 +217,84 @@ def skill_status(node_name: str, objects: Iterable[tuple[str, int]], answer: str
     level = DiagnosticStatus.WARN if failed else DiagnosticStatus.OK
     return DiagnosticStatus(level=level, name=f"{node_name}: skill", message=message,
                             hardware_id=node_name, values=values)
+
+
+class BehaviourReport(NamedTuple):
+    """One behaviour of the tree for ``<node>: tree``: its name, last status (``"FAILURE"``, ...) and
+    ``feedback_message``, and over the diagnostics period the ticks it failed (None: it does not count them, a
+    py_trees composite or builtin) and of those the unexpected exceptions its tick turned into FAILURE, with the
+    last one's message (:class:`~ocular_skill.behaviours.base.OcularBehaviour`'s ``failures`` / ``exceptions``)."""
+
+    name: str
+    status: str
+    feedback: str
+    failures: int | None = None
+    exceptions: int = 0
+    exception: str = ""
+
+
+MESSAGE_PART = 160
+"""Characters of one behaviour's feedback in a status message (the values hold it whole)."""
+
+
+def _line(text: str, limit: int = MESSAGE_PART) -> str:
+    """``text`` on one line, cut to ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _said(key: str, b: BehaviourReport) -> str:
+    return f"{key}: {_line(b.feedback)}" if b.feedback else key
+
+
+def tree_status(node_name: str, behaviours: Sequence[BehaviourReport], ticks: int, state: str,
+                tip: int | None = None, hidden: Sequence[int] = ()) -> DiagnosticStatus:
+    """``<node>: tree``: what each behaviour last said, in tree order (``behaviours[0]`` the root).
+
+    The message is where the last tick stopped, the root's status at its ``tip`` (index in ``behaviours``: the
+    deepest node the tick reached, py_trees' ``tip()``) with its feedback, then ``also failed:`` the behaviours at
+    ``hidden`` (failures a decorator turned into another status, e.g. perception under ``FailureIsSuccess``).
+    FAILURE is a behaviour tree's control flow (no one teaching, no one in view), so it stays OK. An unexpected
+    exception a behaviour's tick turned into FAILURE over the ``ticks`` of the period is a bug: the message names
+    the behaviour that raised most and its exception; WARN, or ERROR when it raised on every tick of the period
+    (that step never works, so nothing after it does either). A name the tree repeats is keyed ``Check #2``."""
+    seen = {"ticks": 1, "tip": 1, "exceptions": 1}  # a behaviour named "tip" becomes "tip #2"
+    keys = []
+    for b in behaviours:
+        seen[b.name] = seen.get(b.name, 0) + 1
+        keys.append(b.name if seen[b.name] == 1 else f"{b.name} #{seen[b.name]}")
+    level, root = DiagnosticStatus.OK, behaviours[0].status if behaviours else "INVALID"
+    raised = [i for i, b in enumerate(behaviours) if b.exceptions]
+    if raised:
+        worst = max(raised, key=lambda i: behaviours[i].exceptions)  # the first in tree order of those
+        n = behaviours[worst].exceptions
+        level = DiagnosticStatus.ERROR if ticks and n >= ticks else DiagnosticStatus.WARN
+        message = f"{keys[worst]} raised in {n} of {ticks} ticks: {_line(behaviours[worst].exception)}"
+        if len(raised) > 1:
+            message += f" (and {len(raised) - 1} more behaviour{'s' if len(raised) > 2 else ''} raised)"
+    elif state != "active":
+        message = f"{state}: not ticking"
+    elif tip is None:
+        message = f"{root}: not ticked yet" if root == "INVALID" else root
+    else:
+        message = f"{root} at {_said(keys[tip], behaviours[tip])}"
+        also = [_said(keys[i], behaviours[i]) for i in hidden if i != tip]
+        if also:
+            message += "; also failed: " + "; ".join(also)
+    values = [_kv("ticks", ticks), _kv("tip", keys[tip] if tip is not None else "none"),
+              _kv("exceptions", sum(b.exceptions for b in behaviours))]
+    for key, b in zip(keys, behaviours, strict=True):
+        value = f"{b.status}: {b.feedback}" if b.feedback else b.status
+        if b.failures is not None:
+            value += f" (failed {b.failures} of {ticks} ticks"
+            if b.exceptions:
+                value += f", {b.exceptions} by an exception"
+                if b.exception != b.feedback:
+                    value += f", the last {b.exception}"
+            value += ")"
+        values.append(_kv(key, value))
+    return DiagnosticStatus(level=level, name=f"{node_name}: tree", message=message, hardware_id=node_name,
+                            values=values)
 
 
 def diagnostic_array(header: Header, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
