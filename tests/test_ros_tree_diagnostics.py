@@ -1,9 +1,13 @@
 """``<node>: tree`` in /diagnostics: each behaviour's last status and feedback, the ticks it failed over the
 period, and unexpected exceptions (a bug, turned into FAILURE in production) raising the level; the status
-builder alone and the counters of ``OcularBehaviour.update``."""
+builder alone, the counters of ``OcularBehaviour.update``, the real tree under a ``RosSkill`` without a ROS graph,
+and the lifecycle node publishing it. Loopback only; every wait bounded."""
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -13,7 +17,7 @@ from ocular_skill.behaviours.base import NOT_SET_UP, BehaviourFailure, OcularBeh
 
 rclpy = pytest.importorskip("rclpy")
 
-from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 
 from ocular_skill.ros.outgoing import MESSAGE_PART, BehaviourReport, tree_status  # noqa: E402
 
@@ -130,3 +134,107 @@ def test_repeated_names_long_feedback_and_a_node_not_ticking():
     fresh = [B("Root", "INVALID", "")]
     assert tree_status("ocular", fresh, 0, "active").message == "INVALID: not ticked yet"
     assert tree_status("ocular", [], 0, "active").message == "INVALID: not ticked yet"
+
+
+# -- RosSkill over the real tree, without a ROS graph ------------------------------------------------------------
+def test_ros_skill_reports_the_real_tree_per_period_and_an_exception_of_a_real_behaviour(tmp_path: Path):
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.ros.skill import create_ros_subtree
+
+    config = OcularConfig()
+    config = dataclasses.replace(config, store=dataclasses.replace(config.store, directory=str(tmp_path)))
+    skill = create_ros_subtree(config)
+    skill.state = "active"
+    for _ in range(3):
+        skill.tick_once()
+    s = skill.tree_status("ocular")
+    v = values(s)
+    assert s.level == DiagnosticStatus.OK and v["ticks"] == "3"
+    assert v["FrameIntake"] == "FAILURE: no frame received yet (failed 3 of 3 ticks)"
+    assert v["Recognise"] == f"FAILURE: {NOT_SET_UP} (failed 3 of 3 ticks)"  # not set up: no node
+    assert s.message == f"FAILURE at Recognise: {NOT_SET_UP}; also failed: FrameIntake: no frame received yet"
+    assert list(v)[3:6] == ["OcularRos", "Ocular", "Perceive"]
+
+    intake: Any = next(b for b in skill.iterate() if b.name == "FrameIntake")
+    intake.step = lambda: 1 / 0  # a programming error in a real behaviour
+    with strict_mode(False):
+        skill.tick_once()
+        skill.tick_once()
+    s = skill.tree_status("ocular")
+    assert values(s)["ticks"] == "2"  # counted since the previous status
+    assert values(s)["FrameIntake"] == ("FAILURE: ZeroDivisionError: division by zero (failed 2 of 2 ticks, "
+                                        "2 by an exception)")
+    assert s.level == DiagnosticStatus.ERROR
+    assert s.message == "FrameIntake raised in 2 of 2 ticks: ZeroDivisionError: division by zero"
+    s = skill.tree_status("ocular")  # nothing ticked since: nothing raised in this period
+    assert s.level == DiagnosticStatus.OK and values(s)["ticks"] == "0"
+    assert values(s)["FrameIntake"].endswith("(failed 0 of 0 ticks)")
+
+
+# -- the lifecycle node ------------------------------------------------------------------------------------------
+@pytest.mark.ros
+def test_the_node_publishes_the_tree_status_with_a_failing_behaviours_feedback(tmp_path: Path):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from ros_support import DOMAIN_ID, Camera, session_frames, spin_until
+
+    from ocular_skill.ros.node import OcularNode
+
+    frames = session_frames()
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    executor = SingleThreadedExecutor(context=ctx)
+    feeder = rclpy.create_node("ocular_tree_diag_feeder", context=ctx)
+    executor.add_node(feeder)
+    camera = Camera(feeder)
+    got: list[DiagnosticStatus] = []
+
+    def listen(msg: DiagnosticArray) -> None:
+        got.extend(s for s in msg.status if s.name == "ocular: tree")
+
+    feeder.create_subscription(DiagnosticArray, "/diagnostics", listen, 20)
+    node = OcularNode(context=ctx, autostart=True, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("store.directory", value=str(tmp_path / "objects"))])
+    executor.add_node(node)
+    skill = node.skill
+    assert skill is not None
+    try:
+        assert spin_until(executor, camera.matched, 10.0), "the node's subscriptions never matched the feeder"
+        def ticked_past(n: int) -> Callable[[], bool]:
+            return lambda: skill.ticks.ticks > n
+
+        def feed(indices: range) -> None:
+            for i in indices:
+                n = skill.ticks.ticks
+                camera.publish(frames(i))
+                assert spin_until(executor, ticked_past(n), 2.0), f"no tick after frame {i}"
+
+        feed(range(20, 30))  # 0.7-1.0 s: a body tracker's skeleton is not there yet, nobody teaching
+        del got[:]
+        assert spin_until(executor, lambda: bool(got), 3.0), "no 'ocular: tree' status in /diagnostics"
+        s = got[-1]
+        v = values(s)
+        assert s.level == DiagnosticStatus.OK
+        assert s.message == ("FAILURE at Recognise: held gesture is none, not recognise; "
+                             "also failed: Gesture: no skeleton")
+        assert v["tip"] == "Recognise" and v["exceptions"] == "0"
+        assert v["Gesture"].startswith("FAILURE: no skeleton (failed ")
+        assert v["LearningCycle"].startswith("FAILURE: idle (failed ")
+        assert v["FrameIntake"].startswith("SUCCESS")
+
+        gesture: Any = next(b for b in skill.iterate() if b.name == "Gesture")
+        wrists: dict[str, Status] = {}
+        gesture.step = lambda: wrists["wrist"]  # a programming error: production turns it into FAILURE
+        with strict_mode(False):
+            feed(range(30, 40))
+            del got[:]
+            assert spin_until(executor, lambda: bool(got), 3.0), "no 'ocular: tree' status in /diagnostics"
+        s = got[-1]
+        assert s.level in (DiagnosticStatus.WARN, DiagnosticStatus.ERROR)  # ERROR when no tick before it counted
+        assert s.message.startswith("Gesture raised in ") and s.message.endswith(" ticks: KeyError: 'wrist'")
+        assert values(s)["Gesture"].startswith("FAILURE: KeyError: 'wrist' (failed ")
+    finally:
+        node.close()
+        feeder.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)

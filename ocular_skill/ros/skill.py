@@ -28,7 +28,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
-from ocular_skill.behaviours.base import OcularContext, is_strict
+from ocular_skill.behaviours.base import OcularBehaviour, OcularContext, is_strict
 from ocular_skill.behaviours.learning import stop_with_reason
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.learning import LearningProgress
@@ -78,6 +78,10 @@ class RosSkill(LeanDecorator):
         """Warnings of this decorator (outputs, diagnostics), keyed on wall time; the source's own is on node time."""
         self._user_publish = context.publish
         self._user_hook = context.event_hook
+        self._counted: dict[py_trees.behaviour.Behaviour, tuple[int, int]] = {}
+        """Each ocular behaviour's (failures, exceptions) at the previous ``<node>: tree`` status."""
+        self._counted_ticks = 0
+        """``self.ticks.ticks`` then."""
 
     # -- setup / shutdown ---------------------------------------------------------------------------------------
     def setup(self, **kwargs: Any) -> None:
@@ -186,7 +190,7 @@ class RosSkill(LeanDecorator):
 
     # -- diagnostics ----------------------------------------------------------------------------------------------
     def diagnostic_statuses(self) -> list[Any]:
-        """The ``/diagnostics`` statuses now: tick, one per input topic, the skill."""
+        """The ``/diagnostics`` statuses now: tick, one per input topic, the skill, the tree."""
         node_name = self.node.get_name() if self.node is not None else "ocular"
         now = self.clock.now() if self.clock.bound else 0.0
         if self.state == "active":
@@ -203,7 +207,35 @@ class RosSkill(LeanDecorator):
             learning = f"learning '{progress.name}' {progress.captured}/{progress.total}"
         statuses.append(outgoing.skill_status(node_name, objects, self.publisher.last_answer, learning,
                                               calibration_state(self.context.background)))
+        statuses.append(self.tree_status(node_name))
         return statuses
+
+    def tree_status(self, node_name: str) -> outgoing.DiagnosticStatus:
+        """``<node>: tree`` (:func:`~ocular_skill.ros.outgoing.tree_status`): this decorator and every behaviour
+        under it as the last tick left them, the failures and exceptions counted since the previous call. Read
+        from the behaviours' own state here, at 1 Hz: the tick's only part is the counting in
+        ``OcularBehaviour.update``."""
+        ticks = self.ticks.ticks - self._counted_ticks
+        if ticks < 0:  # listen() restarted the tick count
+            ticks = self.ticks.ticks
+        self._counted_ticks = self.ticks.ticks
+        nodes = list(walk(self))
+        index = {id(node): i for i, node in enumerate(nodes)}
+        rows: list[outgoing.BehaviourReport] = []
+        counted: dict[py_trees.behaviour.Behaviour, tuple[int, int]] = {}
+        for node in nodes:
+            if isinstance(node, OcularBehaviour):  # it counts its failures (py_trees' own nodes do not)
+                before = self._counted.get(node, (0, 0))
+                counted[node] = (node.failures, node.exceptions)
+                rows.append(outgoing.BehaviourReport(
+                    node.name, node.status.name, node.feedback_message, node.failures - before[0],
+                    node.exceptions - before[1], node.last_exception))
+            else:
+                rows.append(outgoing.BehaviourReport(node.name, node.status.name, str(node.feedback_message)))
+        self._counted = counted
+        tip = self.tip()
+        hidden = [index[id(t)] for t in hidden_failures(nodes)]
+        return outgoing.tree_status(node_name, rows, ticks, self.state, index.get(id(tip)), hidden)
 
     def publish_diagnostics(self) -> None:
         if self._diag_pub is None:
@@ -221,6 +253,25 @@ class RosSkill(LeanDecorator):
             self.feedback_message = f"diagnostics not published: {type(exc).__name__}: {exc}"
             if self._wall_throttle.ready(("diagnostics", type(exc).__name__), time.monotonic()):
                 self.node.get_logger().warning(f"{self.name}: {self.feedback_message}")
+
+
+def walk(root: py_trees.behaviour.Behaviour) -> Iterator[py_trees.behaviour.Behaviour]:
+    """``root`` and its descendants in tree order, each parent before its children (py_trees' ``iterate()``
+    gives the children first; a status reads top-down, as the tree is drawn)."""
+    yield root
+    for child in root.children:
+        yield from walk(child)
+
+
+def hidden_failures(nodes: list[py_trees.behaviour.Behaviour]) -> Iterator[py_trees.behaviour.Behaviour]:
+    """Where a decorator turned its child's FAILURE into another status (perception under ``FailureIsSuccess``),
+    the child's tip: the failure the root's status does not show."""
+    for node in nodes:
+        if (isinstance(node, py_trees.decorators.Decorator) and node.decorated.status == Status.FAILURE
+                and node.status != Status.FAILURE):
+            tip = node.decorated.tip()
+            if tip is not None:
+                yield tip
 
 
 def calibration_state(background: list[Any]) -> str:
