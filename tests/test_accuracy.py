@@ -214,6 +214,10 @@ def test_protocol_splits(tmp_path) -> None:
     for s in opened:
         (hidden,) = s.unseen
         assert sum(ds.samples[q].object == hidden for q in s.queries) == 8  # every view of the unseen object
+    # the splits leave out different objects, all C(4, 2) = 6 sets when more are asked for
+    for n, want in ((5, 5), (6, 6), (20, 6)):
+        hidden_sets = [s.unseen for s in make_splits(ds, usable, "open", 2, unseen=2, splits=n, seed=0)]
+        assert len(hidden_sets) == len(set(hidden_sets)) == want
     with pytest.raises(ValueError, match="unseen < objects"):
         make_splits(ds, usable, "open", 2, unseen=4)
     with pytest.raises(ValueError, match="protocol"):

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -54,7 +55,10 @@ def make_splits(
     splits: int = 5,
     seed: int = 0,
 ) -> list[Split]:
-    """The runs of ``protocol`` with ``views`` learned views per object (module doc), over the usable samples."""
+    """The runs of ``protocol`` with ``views`` learned views per object (module doc), over the usable samples.
+
+    ``open``: ``splits`` seeded draws of ``unseen`` objects to leave unlearned, all different (every one of the
+    C(objects, unseen) sets when there are fewer)."""
     samples = dataset.samples
     objects = _by_object(dataset, usable)
 
@@ -71,9 +75,14 @@ def make_splits(
         if not 1 <= unseen < len(names):
             raise ValueError(f"open set needs 1 <= unseen < objects ({len(names)}), got unseen {unseen}")
         rng = np.random.default_rng(seed)
-        out = []
-        for k in range(splits):
+        out: list[Split] = []
+        drawn: set[frozenset[str]] = set()
+        while len(out) < min(splits, math.comb(len(names), unseen)):
             hidden = frozenset(str(x) for x in rng.choice(names, size=unseen, replace=False))
+            if hidden in drawn:  # a repeated draw would count one split twice in the mean and spread
+                continue
+            drawn.add(hidden)
+            k = len(out)
             learn = {o: spread(objects[o], views, order) for o in names if o not in hidden}
             taken = {i for ix in learn.values() for i in ix}
             queries = sorted(i for ix in objects.values() for i in ix if i not in taken)
