@@ -47,16 +47,21 @@ def test_update_counts_failures_and_tells_an_exception_from_an_expected_failure(
         assert b.update() == Status.FAILURE
         assert (b.failures, b.exceptions) == (1, 1)
         assert b.last_exception == b.feedback_message == "ZeroDivisionError: division by zero"
+        assert b.last_failure == b.last_exception
         b.next = BehaviourFailure("no depth in the box")  # expected: a failure, not an exception
         assert b.update() == Status.FAILURE and b.feedback_message == "no depth in the box"
         b.next = Status.FAILURE
+        b.defer_feedback("only {} points in the 3D ROI", 3)
         b.update()
         b.next = Status.SUCCESS
+        b.feedback_message = "fine"
         assert b.update() == Status.SUCCESS
         b.next = Status.RUNNING
         b.update()
     assert (b.failures, b.exceptions) == (3, 1)
-    assert b.last_exception == "ZeroDivisionError: division by zero"  # kept after later ticks said otherwise
+    # kept after later ticks said otherwise
+    assert b.last_exception == "ZeroDivisionError: division by zero"
+    assert b.last_failure == "only 3 points in the 3D ROI" and b.feedback_message == "fine"
 
 
 def test_strict_mode_raises_without_counting_an_exception_and_not_set_up_is_a_failure():
@@ -71,7 +76,7 @@ def test_strict_mode_raises_without_counting_an_exception_and_not_set_up_is_a_fa
 
     h = Heavy(name="h")
     assert h.update() == Status.FAILURE and h.feedback_message == NOT_SET_UP
-    assert (h.failures, h.exceptions) == (1, 0)
+    assert (h.failures, h.exceptions, h.last_failure) == (1, 0, NOT_SET_UP)
 
 
 # -- the status builder ------------------------------------------------------------------------------------------
@@ -96,6 +101,10 @@ def test_plain_failures_are_ok_and_the_message_says_where_the_tick_stopped_and_w
     assert v["LearningCycle"] == "FAILURE: idle (failed 30 of 30 ticks)"
     assert v["Perceive"] == "SUCCESS: failure is success" and v["Act"] == "FAILURE"  # py_trees' nodes: no count
     assert v["Roi2D"] == "INVALID (failed 0 of 30 ticks)"
+    rows = list(NOBODY_IN_VIEW)  # a failure now and then says why, after later ticks said something else
+    rows[ROI3D] = B("Roi3D", "SUCCESS", "5704 points -> 338", 1, failure="only 0 points in the 3D ROI (min 50)")
+    assert values(tree_status("ocular", rows, 30, "active", tip=RECOGNISE))["Roi3D"] == (
+        "SUCCESS: 5704 points -> 338 (failed 1 of 30 ticks, last: only 0 points in the 3D ROI (min 50))")
     assert [kv.key for kv in s.values][3:] == [b.name for b in NOBODY_IN_VIEW]  # tree order, root first
     # the tip's own failure is not repeated, and nothing hidden says nothing more
     assert tree_status("ocular", NOBODY_IN_VIEW, 30, "active", tip=ROI3D, hidden=[ROI3D]).message == (
@@ -110,14 +119,14 @@ def test_an_exception_warns_naming_the_behaviour_and_its_message_and_on_every_ti
     assert s.message == "Roi3D raised in 4 of 30 ticks: IndexError: index 3 is out of bounds"
     v = values(s)
     assert v["exceptions"] == "4"
-    assert v["Roi3D"] == ("FAILURE: no depth in the box (failed 30 of 30 ticks, 4 by an exception, the last "
+    assert v["Roi3D"] == ("FAILURE: no depth in the box (failed 30 of 30 ticks; 4 raised, last: "
                           "IndexError: index 3 is out of bounds)")
     msg = "ZeroDivisionError: division by zero"
     rows[RECOGNISE] = B("Recognise", "FAILURE", msg, 30, 30, msg)  # every tick of the period raised
     s = tree_status("ocular", rows, 30, "active", tip=RECOGNISE)
     assert s.level == DiagnosticStatus.ERROR
     assert s.message == f"Recognise raised in 30 of 30 ticks: {msg} (and 1 more behaviour raised)"
-    assert values(s)["Recognise"] == f"FAILURE: {msg} (failed 30 of 30 ticks, 30 by an exception)"
+    assert values(s)["Recognise"] == f"FAILURE: {msg} (failed 30 of 30 ticks; 30 raised)"
 
 
 def test_repeated_names_long_feedback_and_a_node_not_ticking():
@@ -162,8 +171,7 @@ def test_ros_skill_reports_the_real_tree_per_period_and_an_exception_of_a_real_b
         skill.tick_once()
     s = skill.tree_status("ocular")
     assert values(s)["ticks"] == "2"  # counted since the previous status
-    assert values(s)["FrameIntake"] == ("FAILURE: ZeroDivisionError: division by zero (failed 2 of 2 ticks, "
-                                        "2 by an exception)")
+    assert values(s)["FrameIntake"] == "FAILURE: ZeroDivisionError: division by zero (failed 2 of 2 ticks; 2 raised)"
     assert s.level == DiagnosticStatus.ERROR
     assert s.message == "FrameIntake raised in 2 of 2 ticks: ZeroDivisionError: division by zero"
     s = skill.tree_status("ocular")  # nothing ticked since: nothing raised in this period

@@ -22,8 +22,9 @@ Failures: ``step`` returns FAILURE with a reason (:meth:`~OcularBehaviour.fail`)
 is a programming error: in production it becomes FAILURE with the exception as ``feedback_message`` (and a
 warning), so one bad frame never takes the tree down; in strict mode (:func:`set_strict`, or the environment
 variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a test fails on it. Each behaviour
-counts the ticks it failed (``failures``) and of those the exceptions (``exceptions``, ``last_exception``): the
-ROS node's ``/diagnostics`` reports them per period, so a bug is told from control-flow FAILURE.
+counts the ticks it failed (``failures``, ``last_failure``) and of those the exceptions (``exceptions``,
+``last_exception``): the ROS node's ``/diagnostics`` reports them per period, so a bug is told from control-flow
+FAILURE.
 """
 
 from __future__ import annotations
@@ -184,6 +185,7 @@ class OcularBehaviour(LeanBehaviour):
         """Ticks whose unexpected exception became FAILURE (production mode), ever; ``last_exception`` the last's
         ``feedback_message``. A count, so a monitor tells a bug from a plain FAILURE without parsing messages."""
         self.last_exception = ""
+        self._failed: str | tuple[str, tuple[Any, ...]] = ""  # see last_failure
         self.reset()
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
         for logical, access in self.KEYS.items():
@@ -291,6 +293,7 @@ class OcularBehaviour(LeanBehaviour):
     def update(self) -> Status:
         if self.NEEDS_SETUP and not self.is_set_up:
             self.failures += 1
+            self._failed = NOT_SET_UP
             return self.fail(NOT_SET_UP)
         try:
             status = self.step()
@@ -303,9 +306,19 @@ class OcularBehaviour(LeanBehaviour):
             self.exceptions += 1
             self.logger.warning(f"{self.name}: {self.feedback_message}")
             status = Status.FAILURE
-        if status is _FAILURE:  # counted for /diagnostics: an identity check a tick, an increment on FAILURE
+        if status is _FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
+            self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read
         return status
+
+    @property
+    def last_failure(self) -> str:
+        """The feedback of the last tick that failed ("" if none yet): why a behaviour failed now and then, once
+        later ticks said something else."""
+        failed = self._failed
+        if not isinstance(failed, str):
+            failed = self._failed = failed[0].format(*failed[1])
+        return failed
 
     def step(self) -> Status:
         """One non-blocking tick; subclasses implement this (raise :class:`BehaviourFailure` or return

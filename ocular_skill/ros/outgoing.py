@@ -223,7 +223,8 @@ class BehaviourReport(NamedTuple):
     """One behaviour of the tree for ``<node>: tree``: its name, last status (``"FAILURE"``, ...) and
     ``feedback_message``, and over the diagnostics period the ticks it failed (None: it does not count them, a
     py_trees composite or builtin) and of those the unexpected exceptions its tick turned into FAILURE, with the
-    last one's message (:class:`~ocular_skill.behaviours.base.OcularBehaviour`'s ``failures`` / ``exceptions``)."""
+    last exception's message and the last failure's feedback (:class:`~ocular_skill.behaviours.base.OcularBehaviour`'s
+    ``failures``, ``exceptions``, ``last_exception``, ``last_failure``)."""
 
     name: str
     status: str
@@ -231,6 +232,7 @@ class BehaviourReport(NamedTuple):
     failures: int | None = None
     exceptions: int = 0
     exception: str = ""
+    failure: str = ""
 
 
 MESSAGE_PART = 160
@@ -285,12 +287,12 @@ def tree_status(node_name: str, behaviours: Sequence[BehaviourReport], ticks: in
               _kv("exceptions", sum(b.exceptions for b in behaviours))]
     for key, b in zip(keys, behaviours, strict=True):
         value = f"{b.status}: {b.feedback}" if b.feedback else b.status
-        if b.failures is not None:
+        if b.failures is not None:  # what failed now and then, when later ticks said something else
             value += f" (failed {b.failures} of {ticks} ticks"
+            if b.failures and b.failure and b.failure not in (b.feedback, b.exception):
+                value += f", last: {b.failure}"
             if b.exceptions:
-                value += f", {b.exceptions} by an exception"
-                if b.exception != b.feedback:
-                    value += f", the last {b.exception}"
+                value += f"; {b.exceptions} raised" + (f", last: {b.exception}" if b.exception != b.feedback else "")
             value += ")"
         values.append(_kv(key, value))
     return DiagnosticStatus(level=level, name=f"{node_name}: tree", message=message, hardware_id=node_name,

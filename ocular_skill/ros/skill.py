@@ -229,7 +229,7 @@ class RosSkill(LeanDecorator):
                 counted[node] = (node.failures, node.exceptions)
                 rows.append(outgoing.BehaviourReport(
                     node.name, node.status.name, node.feedback_message, node.failures - before[0],
-                    node.exceptions - before[1], node.last_exception))
+                    node.exceptions - before[1], node.last_exception, node.last_failure))
             else:
                 rows.append(outgoing.BehaviourReport(node.name, node.status.name, str(node.feedback_message)))
         self._counted = counted
