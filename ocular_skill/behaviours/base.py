@@ -70,7 +70,7 @@ STRICT_ENV = "OCULAR_STRICT"
 _strict: bool | None = None
 
 T = TypeVar("T")
-_FAILURE = Status.FAILURE  # an Enum member read from its class costs ~0.3 us on Python 3.11; a global ~0.02 us
+_FAILURE = Status.FAILURE  # Status.FAILURE, read from the Enum class, costs ~0.1 us on Python 3.11; a global 0.01 us
 
 
 def set_strict(on: bool | None) -> None:
