@@ -16,6 +16,8 @@ from ocular_skill.config import SyncConfig
 from ocular_skill.messages.pairing import STAMP_JUMP_BACK
 from ocular_skill.types import JOINTS, CameraIntrinsics, Skeleton
 
+pytestmark = pytest.mark.ros  # the ROS 2 Jazzy message classes
+
 MS = 1_000_000
 S = 1_000_000_000
 K = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
