@@ -62,6 +62,15 @@ def worked_timeline() -> Timeline:
 NAMES = {"object_1": "cup", "object_2": "box"}
 
 
+def test_a_timeline_is_the_sequence_of_its_records() -> None:
+    """``result.timeline`` reads as every frame's record (the README's testing API): iterate, index, slice."""
+    tl = Timeline([rec(i, "cup", "recognise", "object_1") for i in range(3)], ["object_1"])
+    assert [r.t for r in tl] == [0.0, DT, 2 * DT] and len(tl) == 3
+    assert tl[-1] is tl.records[-1] and tl[0:2] == tl.records[0:2]
+    with pytest.raises(IndexError):
+        tl[3]
+
+
 def test_worked_example_fused() -> None:
     """13 scored frames; fused answers translated by {object_1: cup, object_2: box}, None -> unknown:
 

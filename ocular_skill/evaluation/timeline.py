@@ -13,10 +13,10 @@ from __future__ import annotations
 import json
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 from ocular_skill.vocabulary import GESTURE_MODES as GESTURES  # the skill's and the ground truth's gesture modes
 
@@ -115,6 +115,17 @@ class Timeline:
 
     def __len__(self) -> int:
         return len(self.records)
+
+    def __iter__(self) -> Iterator[TimelineRecord]:
+        """The records in time order: ``for r in result.timeline`` (the README calls it every frame's record)."""
+        return iter(self.records)
+
+    @overload
+    def __getitem__(self, index: int) -> TimelineRecord: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[TimelineRecord]: ...
+    def __getitem__(self, index: int | slice) -> TimelineRecord | list[TimelineRecord]:
+        return self.records[index]
 
     def to_dict(self) -> dict[str, Any]:
         return {
