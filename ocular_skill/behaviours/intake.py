@@ -12,9 +12,14 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.config import SkeletonSource
+from ocular_skill.messages.time_base import CLOCK_HINT, CLOCK_OFFSET
 from ocular_skill.sources import SkeletonSelector, frame_fingerprint
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Skeleton
+
+OFF_CLOCK_FRAMES = 3
+"""New frames in a row, each more than :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, after which a stale
+frame is reported as stamped on another time base than the clock."""
 
 
 @register("FrameIntake")
@@ -24,7 +29,10 @@ class FrameIntake(OcularBehaviour):
     SUCCESS with fresh data; FAILURE with a reason when the source has no frame yet, gives something that is not
     a frame / skeleton, or the frame is older than ``max_age`` seconds on the injected clock (a stalled camera
     must not be recognised forever). After a failure ``frame`` and ``skeleton`` are None, so nothing downstream
-    works on an old frame.
+    works on an old frame. When new frames keep coming (:data:`OFF_CLOCK_FRAMES` in a row) each more than
+    :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, the stale message says the clock and the stamps
+    disagree and what to check (a bag played without ``--clock``, a camera whose clock is not synced): a camera that
+    stopped gives no new frames, a frame late once is followed by one on time.
 
     A frame with a new stamp but the pixels of the previous one (:func:`~ocular_skill.sources.frame_fingerprint`:
     a frozen camera driver re-stamping its last image) is the same frame: it goes on with the stamp of the first
@@ -69,6 +77,7 @@ class FrameIntake(OcularBehaviour):
         self._first_stamp = 0.0  # of the first frame with those pixels
         self.repeats = 0  # frames in a row that repeated them
         self._frozen_reported = False
+        self.off_clock = 0  # new frames in a row more than CLOCK_OFFSET old
 
     def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
@@ -95,12 +104,18 @@ class FrameIntake(OcularBehaviour):
             return self.fail(f"source gave a {type(frame).__name__} as the frame, not an RGBDFrame")
         if skeleton is not None and not isinstance(skeleton, Skeleton):
             return self.fail(f"source gave a {type(skeleton).__name__} as the skeleton, not a Skeleton")
+        new = frame.stamp != self._last_stamp
         frame = self._same_pixels_same_frame(frame)
         age = self.context.clock.now() - frame.stamp
         if not age <= self.max_age:  # also catches a NaN stamp
             if self.repeats:
                 return self._frozen(age)
-            return self.fail(f"newest frame is stale: {age:.2f} s old (max {self.max_age:.2f} s)")
+            if new:
+                self.off_clock = self.off_clock + 1 if age > CLOCK_OFFSET else 0
+            hint = (f": so is every new frame ({CLOCK_HINT})"
+                    if self.off_clock >= OFF_CLOCK_FRAMES else "")
+            return self.fail(f"newest frame is stale: {age:.2f} s old (max {self.max_age:.2f} s){hint}")
+        self.off_clock = 0
         if age < -self.max_age:
             return self.fail(f"newest frame is stamped {-age:.2f} s in the future: do the clock and the frame "
                              "stamps use the same time base (ROS time vs monotonic)?")

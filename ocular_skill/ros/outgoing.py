@@ -23,6 +23,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ocular_skill.events import EventKind
+from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.stats import TickReport, TopicReport
 from ocular_skill.types import UNKNOWN
 
@@ -178,12 +179,16 @@ def tick_status(node_name: str, tick: TickReport, state: str, frames: int = 0, s
 
 def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> DiagnosticStatus:
     """``<node>: input <kind>``: received vs expected, drops by reason, messages superseded by a newer one before
-    they were used, age; WARN when stalled or dropping."""
+    they were used, age, the stamps' offset from the node's clock; WARN when stalled, stamped on another time base
+    than the node's clock (what to check: :func:`~ocular_skill.messages.time_base.clock_offset_text`) or dropping."""
     level, problems = DiagnosticStatus.OK, []
     if state == "active" and report.stalled:
         level = DiagnosticStatus.WARN
         problems.append("stalled: " + (f"no message for {report.age:.1f} s" if report.age is not None
                                        else "no message received yet"))
+    if report.clock_offset is not None:
+        level = DiagnosticStatus.WARN
+        problems.append(clock_offset_text(report.clock_offset))
     dropped = sum(report.dropped.values())
     if dropped:
         level = DiagnosticStatus.WARN
@@ -197,7 +202,8 @@ def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> 
     values = [_kv("topic", report.topic), _kv("received", report.received),
               _kv("expected", report.expected if report.expected is not None else "n/a"),
               _kv("age_s", report.age if report.age is not None else float("nan")), _kv("stalled", report.stalled),
-              _kv("superseded", report.superseded)]
+              _kv("superseded", report.superseded),
+              _kv("clock_offset_s", report.clock_offset if report.clock_offset is not None else float("nan"))]
     values += [_kv(f"dropped: {reason}", n) for reason, n in sorted(report.dropped.items())]
     return DiagnosticStatus(level=level, name=f"{node_name}: input {kind}", message=message, hardware_id=node_name,
                             values=values)

@@ -11,7 +11,8 @@ tree keeps the earlier frame and finds it stale after ``intake.max_age``.
 
 A message with a wrong encoding, size or intrinsics is dropped with a warning naming the topic and the reason
 (throttled to one per topic and reason every ``ros.warn_period`` s) and counted in the topic's statistics, which
-``/diagnostics`` reports with received against expected counts, ages and stalls.
+``/diagnostics`` reports with received against expected counts, ages, stalls and stamps on another time base than
+the node's clock (also a throttled warning: a bag played without ``--clock``, a camera whose clock is not synced).
 
 Skeleton arrays are taken serialised (``raw``) and decoded only when the tree takes a frame: the newest stamped at
 or before that frame (the one it is associated with) and any empty array (no header) after it; later ones wait for
@@ -49,6 +50,7 @@ from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import SKIP_BAD_CAMERA_INFO, STAMP_JUMP_BACK, FrameSync, ImageKind, SyncedFrame
 from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
+from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
@@ -356,7 +358,9 @@ class RosFrameSource:
 
     # -- health -------------------------------------------------------------------------------------------------
     def check_stalls(self, now: float) -> list[str]:
-        """Warn (throttled) about topics without messages for ``ros.stall_timeout``; returns the stalled kinds.
+        """Warn (throttled) about topics without messages for ``ros.stall_timeout`` and topics stamped on another
+        time base than the node's clock (:meth:`~ocular_skill.ros.stats.TopicStats.clock_offset`); returns the
+        stalled kinds.
 
         CameraInfo counts as stalled only before its first message: on-change publishers send it once."""
         since = self.listening_since
@@ -365,6 +369,7 @@ class RosFrameSource:
         if since <= 0.0 < now:  # use_sim_time: listening began before the first /clock; count from that
             since = self.listening_since = now
         stalled = []
+        self._warn_clock_offsets(now)
         for kind, st in self.stats.items():
             if kind == "camera_info" and st.received:
                 continue
@@ -376,6 +381,19 @@ class RosFrameSource:
                         f"no message since the node started listening {now - since:.1f} s ago"
                     self.node.get_logger().warning(f"{st.topic}: stalled: {what}; the skill keeps ticking")
         return stalled
+
+    def _warn_clock_offsets(self, now: float) -> None:
+        """One warning (throttled) naming the topics stamped on another time base than the node's clock: usually
+        every topic at once (one bag, one camera), so one line for those with the same text."""
+        with self._lock:
+            offsets = [(st.topic, st.clock_offset()) for st in self.stats.values()]
+        said: dict[str, list[str]] = {}
+        for topic, offset in offsets:
+            if offset is not None:
+                said.setdefault(clock_offset_text(offset), []).append(topic)
+        if said and self.node is not None and self.throttle.ready("clock offset", now):
+            for text, topics in said.items():
+                self.node.get_logger().warning(f"{', '.join(topics)}: {text}")
 
     def reports(self, now: float) -> dict[str, Any]:
         """Topic kind -> :class:`~ocular_skill.ros.stats.TopicReport`."""

@@ -2,7 +2,9 @@
 
 Pure Python (no rclpy): the ROS layer feeds it times in seconds and turns :meth:`TickStats.report` and
 :meth:`TopicStats.report` into ``diagnostic_msgs``. Tick durations are wall time (what the CPU spent); topic
-ages and stalls are on the node's clock, so a paused ``/clock`` replay reports no stall.
+ages and stalls are on the node's clock, so a paused ``/clock`` replay reports no stall. Each message's offset
+(the node's clock at arrival minus its header stamp) tells a time-base mismatch from latency
+(:mod:`~ocular_skill.messages.time_base`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ocular_skill.messages.pairing import STAMP_JUMP_BACK
+from ocular_skill.messages.time_base import CLOCK_OFFSET
 
 TICKS_KEPT = 300
 """Tick durations kept for the percentile (10 s at 30 Hz)."""
@@ -27,6 +30,11 @@ MAX_THROTTLE_KEYS = 256
 """Keys a :class:`Throttle` remembers; beyond them those quiet for a period are forgotten, and while all are recent
 new keys are suppressed (counted under :data:`THROTTLE_OVERFLOW`)."""
 THROTTLE_OVERFLOW = "too many distinct warnings"
+CLOCK_OFFSET_SUSTAINED = 1.0
+"""Seconds of node time over which every message of a topic must be more than
+:data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off the node's clock to count as another time base: a backlog
+an executor delivers at once after a stall, one frame stamped far ahead or an on-change CameraInfo sent long ago
+are not."""
 
 
 class Throttle:
@@ -123,6 +131,9 @@ class TopicReport:
     stalled: bool
     superseded: int = 0
     """Messages received but never decoded: a newer one came before the tree needed one (not an error)."""
+    clock_offset: float | None = None
+    """The node's clock minus the header stamp of the last message, when every message for
+    :data:`CLOCK_OFFSET_SUSTAINED` s was that far off (another time base), else None."""
 
 
 class TopicStats:
@@ -134,6 +145,12 @@ class TopicStats:
     :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK` adds only that much to the span (a paused publisher, or
     one frame stamped far ahead, is not transport loss), and a step back longer than it starts a new time base
     (a restarted driver, a looped bag) whose span adds to the old one's.
+
+    ``clock_offset()`` is the offset (node time at arrival minus stamp) of the last message when every stamped
+    message received over the last :data:`CLOCK_OFFSET_SUSTAINED` s of node time was more than
+    :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off, ahead or behind: stamps on another time base than the
+    node's clock (a bag played without ``--clock``, a camera whose clock is not synced). One message on time ends
+    it. Per message this costs a subtraction and two comparisons (topics arrive at 30 Hz and more).
     """
 
     def __init__(self, topic: str, stall_timeout: float) -> None:
@@ -148,6 +165,8 @@ class TopicStats:
         self.bases = 0  # time bases seen (each one's first message is expected too)
         self.last_receipt: float | None = None
         self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
+        self.offset = 0.0  # node time minus stamp of the last stamped message
+        self.offset_since: float | None = None  # arrival of the first of the run of messages far off, None: on time
 
     def receive(self, stamp: float | None, now: float) -> None:
         """A message with header stamp ``stamp`` (None without a header) arrived at node time ``now``."""
@@ -155,6 +174,12 @@ class TopicStats:
         self.last_receipt = now
         if stamp is None or not math.isfinite(stamp):
             return
+        offset = self.offset = now - stamp
+        if offset > CLOCK_OFFSET or offset < -CLOCK_OFFSET:
+            if self.offset_since is None:
+                self.offset_since = now
+        else:
+            self.offset_since = None
         if self.first_stamp is None:
             self.first_stamp = stamp
         if self.last_stamp is None or self.last_stamp - stamp > STAMP_JUMP_BACK:  # the first, or a new time base
@@ -184,6 +209,14 @@ class TopicStats:
         ref = self.last_receipt if self.last_receipt is not None else since
         return now - ref > self.stall_timeout
 
+    def clock_offset(self) -> float | None:
+        """The last message's offset from the node's clock when every message was far off for
+        :data:`CLOCK_OFFSET_SUSTAINED` s (see the class doc), else None."""
+        since, last = self.offset_since, self.last_receipt
+        if since is None or last is None or last - since < CLOCK_OFFSET_SUSTAINED:
+            return None
+        return self.offset
+
     def expected(self) -> int | None:
         if self.last_stamp is None or len(self.intervals) < 5:
             return None
@@ -194,4 +227,4 @@ class TopicStats:
 
     def report(self, now: float, since: float) -> TopicReport:
         return TopicReport(self.topic, self.received, self.expected(), dict(self.dropped), self.age(now),
-                           self.stalled(now, since), self.superseded)
+                           self.stalled(now, since), self.superseded, self.clock_offset())

@@ -1,0 +1,43 @@
+"""Header stamps on another time base than the clock reading them: how far off is too far, and what to say.
+
+A message is normally received a fraction of a second after its header stamp (transport and driver latency), so
+``now - stamp`` stays small and positive. A large offset, seconds or more, ahead or behind, on every message is not
+latency but two time bases: a bag played without ``--clock`` (or a node without ``use_sim_time``) reads recorded
+stamps on the wall clock, a camera on another machine whose clock is not synced stamps on its own. A bag played
+with ``--clock`` into a ``use_sim_time`` node has no offset: the node's clock is the bag's. The ROS node's topic
+statistics (:class:`~ocular_skill.ros.stats.TopicStats`) and :class:`~ocular_skill.behaviours.intake.FrameIntake`
+use these to say so instead of reporting the frames as merely stale.
+"""
+
+from __future__ import annotations
+
+from ocular_skill.messages.pairing import STAMP_JUMP_BACK
+
+CLOCK_OFFSET = STAMP_JUMP_BACK
+"""Seconds a message may be received after its stamp (latency) or before it (clocks slightly apart) on one time
+base; further off is another time base. The same second as :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK`:
+a camera's stream stepping back further is a new time base too."""
+
+CLOCK_HINT = "use_sim_time with the bag's /clock? the camera's clock synced?"
+"""What to check when the stamps and the clock disagree: the two usual causes."""
+
+
+def seconds_text(seconds: float) -> str:
+    """``0.50 s``, ``40.9 s``, ``3600 s``, ``1.8e9 s``: a duration as far as it matters (an offset of decades
+    needs no decimals)."""
+    x = abs(seconds)
+    if x < 10:
+        return f"{seconds:.2f} s"
+    if x < 100:
+        return f"{seconds:.1f} s"
+    if x < 1e5:
+        return f"{seconds:.0f} s"
+    mantissa, exponent = f"{seconds:.1e}".split("e")
+    return f"{mantissa}e{int(exponent)} s"
+
+
+def clock_offset_text(offset: float) -> str:
+    """``messages stamped 1.8e9 s behind the node's clock (use_sim_time ...?)`` for ``offset`` = clock - stamp
+    (positive: the stamps are behind)."""
+    side = "behind" if offset > 0 else "ahead of"
+    return f"messages stamped {seconds_text(abs(offset))} {side} the node's clock ({CLOCK_HINT})"
