@@ -71,7 +71,8 @@ def test_skeletons_stamped_far_behind_the_camera_are_dropped_each_once_with_the_
     dropped = live.skipped(SKIP_SKELETON_TIME_BASE)
     assert {s[1] for s in dropped} == {"skeleton"}
     assert sorted(s[2] for s in dropped) == tracker[60:]  # each once
-    assert re.fullmatch(r"stamped 5\.0+ s, the camera's frame 101\.9\d+ s", dropped[0][3])  # both time bases
+    assert re.fullmatch(r"stamped 5\.0+ s, 96\.9\d\d s before the camera's frame stamped 101\.9\d+ s",
+                        dropped[0][3])  # both time bases, and how far apart
 
 
 def test_a_camera_and_tracker_restarting_together_lose_no_skeleton():

@@ -82,6 +82,13 @@ def seconds_to_ns(seconds: float) -> int:
     return round(seconds * 1e9)
 
 
+def fmt_gap(ns: int) -> str:
+    """``13.3 ms``, ``1.500 s``: the distance between two stamps as a skip's detail prints it (the stamps themselves
+    are :func:`~ocular_skill.messages.stamps.fmt_ns`, after the word "stamped", so neither reads as the other)."""
+    ns = abs(ns)
+    return f"{ns / 1e6:.1f} ms" if ns < 999_950_000 else f"{ns / 1e9:.3f} s"
+
+
 class StampHistory(Generic[V]):
     """Values by stamp for "newest at or before" lookups; of equal stamps the later added wins.
 
@@ -141,7 +148,10 @@ class StampPairer(Generic[T]):
             self._restart(kind, stamp_ns)
         if stamp_ns <= self.last[kind]:
             reason = SKIP_COLOR_BACKWARDS if kind == "colour" else SKIP_DEPTH_BACKWARDS
-            self.on_skip(reason, kind, stamp_ns, f"after {fmt_ns(self.last[kind])}")
+            last = self.last[kind]
+            detail = (f"{fmt_gap(last - stamp_ns)} before the previous one, stamped {fmt_ns(last)}" if stamp_ns < last
+                      else f"the previous one was stamped the same, {fmt_ns(last)}")
+            self.on_skip(reason, kind, stamp_ns, detail)
             return []
         self.last[kind] = stamp_ns
         q = self.queues[kind]
@@ -159,7 +169,9 @@ class StampPairer(Generic[T]):
         unpaired, and each stream's "previous stamp" is what remains queued of it (so the other stream's first
         message of the new time base is taken too)."""
         self.restarts += 1
-        self.on_skip(SKIP_STAMPS_JUMPED, kind, stamp_ns, f"{fmt_ns(stamp_ns)} after {fmt_ns(self.last[kind])}")
+        last = self.last[kind]
+        back = f"{fmt_gap(last - stamp_ns)} before the previous one, stamped {fmt_ns(last)}"
+        self.on_skip(SKIP_STAMPS_JUMPED, kind, stamp_ns, f"stamped {fmt_ns(stamp_ns)}, {back}")
         for k, q in self.queues.items():
             kept = [(s, m) for s, m in q if s <= stamp_ns]
             for s, _ in q:
@@ -180,11 +192,13 @@ class StampPairer(Generic[T]):
             (cs, c), (ds, d) = cq[0], dq[0]
             if cs < ds - tol:
                 cq.popleft()
-                skip(SKIP_COLOR_UNPAIRED, "colour", cs, f"nearest depth {fmt_ns(ds)}")
+                skip(SKIP_COLOR_UNPAIRED, "colour", cs,
+                     f"nearest depth stamped {fmt_ns(ds)}, {fmt_gap(ds - cs)} later (pair_tolerance {fmt_gap(tol)})")
                 continue
             if ds < cs - tol:
                 dq.popleft()
-                skip(SKIP_DEPTH_UNPAIRED, "depth", ds, f"nearest colour {fmt_ns(cs)}")
+                skip(SKIP_DEPTH_UNPAIRED, "depth", ds,
+                     f"nearest colour stamped {fmt_ns(cs)}, {fmt_gap(cs - ds)} later (pair_tolerance {fmt_gap(tol)})")
                 continue
             gap = abs(cs - ds)
             # a later colour can only be nearer to d when c is before d (and a later depth when d is before c)
@@ -291,8 +305,9 @@ class FrameSync:
         """Skip the samples that came far behind the camera and are so before the frame paired after them too."""
         for stamp in self._behind:
             if frame_ns - stamp > limit_ns:
+                frame = f"the camera's frame stamped {fmt_ns(frame_ns)}"
                 self._skip(SKIP_SKELETON_TIME_BASE, "skeleton", stamp,
-                           f"stamped {fmt_ns(stamp)}, the camera's frame {fmt_ns(frame_ns)}")
+                           f"stamped {fmt_ns(stamp)}, {fmt_gap(frame_ns - stamp)} before {frame}")
         self._behind.clear()
 
     def add_markers(self, msg: Any, receive_ns: int) -> MarkerBodies:
@@ -363,12 +378,15 @@ class FrameSync:
             return None
         found = self.infos.at_or_before(stamp + self.tol_ns)
         if found is None:
-            first = f"first CameraInfo at {fmt_ns(self.infos.stamps[0])}" if self.infos.stamps else "none received"
+            first = "none received"
+            if self.infos.stamps:
+                info = self.infos.stamps[0]
+                first = f"first CameraInfo stamped {fmt_ns(info)}, {fmt_gap(info - stamp)} after the frame"
             self._skip(SKIP_NO_CAMERA_INFO, "camera_info", stamp, first)
             return None
         info_stamp, intrinsics = found
         if isinstance(intrinsics, str):  # the CameraInfo itself is counted where it arrives (add_camera_info's caller)
-            self._skip(SKIP_BAD_CAMERA_INFO, "colour", stamp, f"CameraInfo at {fmt_ns(info_stamp)}: {intrinsics}")
+            self._skip(SKIP_BAD_CAMERA_INFO, "colour", stamp, f"CameraInfo stamped {fmt_ns(info_stamp)}: {intrinsics}")
             return None
         if (intrinsics.width, intrinsics.height) != (cm.width, cm.height):
             detail = f"CameraInfo {intrinsics.width}x{intrinsics.height}, images {cm.width}x{cm.height}"
