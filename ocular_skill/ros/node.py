@@ -36,6 +36,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 
 from ocular_skill.collector import freeze_setup, thaw
 from ocular_skill.paths import DEFAULT_TREE_FILE
+from ocular_skill.ros.node_cli import check_arguments
 from ocular_skill.ros.params import ConfigParameters
 from ocular_skill.ros.skill import RosSkill, create_ros_subtree
 from ocular_skill.store import ObjectStore
@@ -231,8 +232,12 @@ class OcularNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``ocular_node [--ros-args ...]``: run the node until SIGINT."""
-    args = sys.argv if argv is None else argv
+    """``ocular_node [--ros-args ...]``: run the node until SIGINT (``-h``/``--help``, an argument outside
+    ``--ros-args``: the usage or an error, exit 0 or 2, ROS not started: :mod:`ocular_skill.ros.node_cli`)."""
+    args = list(sys.argv if argv is None else argv)
+    code = check_arguments(args)
+    if code is not None:
+        return code
     rclpy.init(args=args)
     try:
         node = OcularNode()  # autostart configures and activates here, before spinning
