@@ -26,6 +26,8 @@ aborts, the store on disk is as it was after the last commit) and the node destr
 from __future__ import annotations
 
 import gc
+import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -231,18 +233,62 @@ class OcularNode(LifecycleNode):
         self.destroy_node()
 
 
+class _Interrupts:
+    """SIGINT while the node runs: a KeyboardInterrupt the first time (the clean shutdown of :func:`main`), ignored
+    from then on. Two in quick succession (``kill -INT -- -PGID`` on ``timeout ... ocular_node``: timeout forwards
+    its own) raised a second KeyboardInterrupt inside the shutdown: a traceback and exit 130 or death by the signal.
+    A shutdown takes well under a second and every store write is atomic, so a forced exit would save little;
+    SIGTERM (rclpy's handler) and SIGKILL still end a hung one.
+
+    Installed before ``rclpy.init``: rclpy's own SIGINT handler (it shuts the context down, waking the executor)
+    chains to this one. Not installed when SIGINT is ignored at start (a background job of a script): rclpy's
+    handler alone then ends the spin (ExternalShutdownException), and no KeyboardInterrupt is ever raised."""
+
+    def __init__(self) -> None:
+        self.stopping = False
+        self._told = False
+        self.installed = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        if self.installed:
+            signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if not self.stopping:
+            self.stopping = True
+            raise KeyboardInterrupt
+        if not self._told:  # os.write: safe wherever the handler interrupts the main thread (a print may not be)
+            self._told = True
+            os.write(2, b"ocular_node: SIGINT during the shutdown ignored (shutting down cleanly)\n")
+
+    def stop(self) -> None:
+        """The shutdown has begun (whatever began it, SIGTERM too): ignore SIGINT from now on."""
+        self.stopping = True
+
+    def ignore(self) -> None:
+        """After rclpy's shutdown, for the rest of the process: a Python handler is reset to the default one while
+        the interpreter finalises, ``SIG_IGN`` is kept."""
+        if self.installed:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``ocular_node [--ros-args ...]``: run the node until SIGINT (``-h``/``--help``, an argument outside
-    ``--ros-args``: the usage or an error, exit 0 or 2, ROS not started: :mod:`ocular_skill.ros.node_cli`)."""
+    ``--ros-args``: the usage or an error, exit 0 or 2, ROS not started: :mod:`ocular_skill.ros.node_cli`). The
+    process's entry point: once the node ran, SIGINT stays ignored after it returns (:class:`_Interrupts`)."""
     args = list(sys.argv if argv is None else argv)
     code = check_arguments(args)
     if code is not None:
         return code
+    interrupts = _Interrupts()
     rclpy.init(args=args)
     try:
         node = OcularNode()  # autostart configures and activates here, before spinning
-    except Exception:
-        if not rclpy.ok():  # SIGINT / SIGTERM during start-up: rclpy shut the context down under the transition
+    except (KeyboardInterrupt, Exception) as exc:
+        interrupts.stop()
+        # SIGINT / SIGTERM during start-up: rclpy shut the context down under the transition
+        interrupted = isinstance(exc, KeyboardInterrupt) or not rclpy.ok()
+        rclpy.try_shutdown()
+        interrupts.ignore()
+        if interrupted:
             return 0
         raise
     # one thread: each pass of rclpy's executor runs the due timers (the tick) before the subscriptions, so a flood
@@ -261,9 +307,11 @@ def main(argv: list[str] | None = None) -> int:
         if rclpy.ok():  # else SIGINT / SIGTERM shut the context down under the executor's wait (an RCLError)
             raise
     finally:
+        interrupts.stop()  # a further SIGINT cannot interrupt the release below
         node.close()
         executor.shutdown()
         rclpy.try_shutdown()
+        interrupts.ignore()
     return 0
 
 
