@@ -334,7 +334,10 @@ def test_unknown_node_key_with_did_you_mean(tmp_path, context, reg):
         ("root:\n  type: Selector\n  params: {memory: true}\n  children: []\n", "needs at least 1 child", 4),
         ("root:\n  type: Parallel\n  child: {type: Success}\n", "Parallel is a composite: list its nodes", 3),
         ("root:\n  type: Success\n  child: {type: Success}\n", "Success is a behaviour (a leaf) and takes no", 3),
-        ("root:\n  type: Sequence\n  params: {memory: true}\n  children: [Success]\n", "expected a node", 4),
+        ("root:\n  type: Sequence\n  params: {memory: true}\n  children: [Success]\n",
+         "children: item 1 of 1 is not a node (a mapping with type:", 4),
+        ("root:\n  type: Sequence\n  params: {memory: true}\n  children:\n    - {type: Success}\n    -\n",
+         "children: item 2 of 2 is not a node (a mapping with type:, subtree: or include:), got None (an empty '-'", 4),
     ],
 )
 def test_missing_or_misplaced_children(tmp_path, context, reg, text, message, line):

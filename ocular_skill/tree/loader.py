@@ -394,6 +394,11 @@ class _Builder:
             if len(children) < node_type.min_children:
                 raise _error(f"{tname} needs at least {node_type.min_children} child(ren), got {len(children)}",
                              at("children"))
+            for i, child in enumerate(children, 1):
+                if not isinstance(child, dict):  # the list's items carry no position: name which one it is
+                    empty = " (an empty '-' entry?)" if child is None else ""
+                    raise _error(f"children: item {i} of {len(children)} is not a node (a mapping with type:, "
+                                 f"subtree: or include:), got {short_repr(child)}{empty}", at("children"))
             return [self.node(child, scope, at("children")) for child in children]
         if kind == DECORATOR:
             if "children" in data:
