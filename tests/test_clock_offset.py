@@ -12,7 +12,7 @@ from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.behaviours.intake import FrameIntake
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.time_base import CLOCK_OFFSET, clock_offset_text
-from ocular_skill.ros.stats import CLOCK_OFFSET_SUSTAINED, TopicStats
+from ocular_skill.ros.stats import CLOCK_OFFSET_SUSTAINED, CLOCKLESS_MESSAGES, TopicStats
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import RGBDFrame
 from tests.robust_scene import scene
@@ -73,6 +73,22 @@ def test_messages_without_a_stamp_neither_start_nor_end_an_offset():
         st.receive(10.0 + i / 30, WALL + i / 30)
         st.receive(None, WALL + i / 30)  # an empty MarkerArray: no header
     assert st.clock_offset() == pytest.approx(WALL - 10.0)
+
+
+def test_a_node_clock_stuck_at_zero_counts_messages_instead_of_seconds():
+    """use_sim_time without /clock: node time stays 0, so no second of node time ever passes."""
+    st = TopicStats("/camera/color/image_raw", stall_timeout=1.0)
+    feed(st, [40.0 + i / 30 for i in range(CLOCKLESS_MESSAGES - 1)], [0.0] * (CLOCKLESS_MESSAGES - 1))
+    assert st.clock_offset() is None
+    st.receive(41.5, 0.0)
+    assert st.clock_offset() == pytest.approx(-41.5)
+    report = st.report(0.0, since=0.0)
+    assert report.clock_zero and report.clock_offset == pytest.approx(-41.5)
+    text = clock_offset_text(report.clock_offset, report.clock_zero)
+    assert text == ("messages stamped 41.5 s ahead of the node's clock (the node's clock is at 0: use_sim_time is "
+                    "set but no /clock came; play the bag with --clock?)")
+    feed(st, [42.0 + i / 30 for i in range(5)], [42.01 + i / 30 for i in range(5)])  # the first /clock came
+    assert st.clock_offset() is None and not st.report(42.2, since=0.0).clock_zero
 
 
 def test_the_text_says_which_way_how_far_and_what_to_check():

@@ -1,6 +1,7 @@
 """The node when the camera's stamps and its clock disagree (a bag played without ``--clock`` into a node without
 ``use_sim_time``): the input topics' /diagnostics WARN saying what to check, one throttled log warning per topic,
-FrameIntake's stale message the same hint; a replay on the bag's /clock with use_sim_time warns about nothing. In
+FrameIntake's stale message the same hint; a node with use_sim_time and no /clock says its clock is at 0; a replay
+on the bag's /clock with use_sim_time warns about nothing. In
 process, loopback only, every wait bounded (the harness of ``test_ros_robust_inputs``)."""
 
 from __future__ import annotations
@@ -73,3 +74,16 @@ def test_a_replay_on_its_clock_with_use_sim_time_warns_about_no_time_base(ros: H
         # frames come before it, "no CameraInfo yet")
     assert "use_sim_time" not in diagnostics["ocular: tree"][1]
     assert "node's clock" not in capfd.readouterr().err
+
+
+def test_use_sim_time_without_a_clock_says_the_clock_is_at_zero(ros: Harness, sessions: Sessions, capfd):
+    ros.start()  # use_sim_time, and the "bag" is played without --clock: the node's clock stays at 0, no tick
+    for k in range(45):
+        ros.camera.publish(sessions.get("full", RECOGNISE[k % len(RECOGNISE)], ros.next_stamp()), clock=False)
+        ros.spin(lambda: False, 0.03)
+    source = ros.node.skill.source
+    assert ros.spin(lambda: source.stats["colour"].received >= 40, 5.0), source.stats["colour"].received
+    level, message, _ = ros.diagnostics()["ocular: input colour"]
+    assert level == WARN and message.startswith("messages stamped 11.") and "ahead of the node's clock (the node's " \
+        "clock is at 0: use_sim_time is set but no /clock came; play the bag with --clock?)" in message, message
+    assert "the node's clock is at 0" in capfd.readouterr().err

@@ -20,6 +20,8 @@ a camera's stream stepping back further is a new time base too."""
 
 CLOCK_HINT = "use_sim_time with the bag's /clock? the camera's clock synced?"
 """What to check when the stamps and the clock disagree: the two usual causes."""
+CLOCK_ZERO_HINT = "the node's clock is at 0: use_sim_time is set but no /clock came; play the bag with --clock?"
+"""What to say when the node's clock reads 0 (ROS time before any ``/clock`` with ``use_sim_time``)."""
 
 
 def seconds_text(seconds: float) -> str:
@@ -36,8 +38,9 @@ def seconds_text(seconds: float) -> str:
     return f"{mantissa}e{int(exponent)} s"
 
 
-def clock_offset_text(offset: float) -> str:
+def clock_offset_text(offset: float, clock_zero: bool = False) -> str:
     """``messages stamped 1.8e9 s behind the node's clock (use_sim_time ...?)`` for ``offset`` = clock - stamp
-    (positive: the stamps are behind)."""
+    (positive: the stamps are behind); ``clock_zero``: the clock read 0 (:data:`CLOCK_ZERO_HINT`)."""
     side = "behind" if offset > 0 else "ahead of"
-    return f"messages stamped {seconds_text(abs(offset))} {side} the node's clock ({CLOCK_HINT})"
+    return f"messages stamped {seconds_text(abs(offset))} {side} the node's clock " \
+        f"({CLOCK_ZERO_HINT if clock_zero else CLOCK_HINT})"

@@ -188,7 +188,7 @@ def topic_status(node_name: str, kind: str, report: TopicReport, state: str) -> 
                                        else "no message received yet"))
     if report.clock_offset is not None:
         level = DiagnosticStatus.WARN
-        problems.append(clock_offset_text(report.clock_offset))
+        problems.append(clock_offset_text(report.clock_offset, report.clock_zero))
     dropped = sum(report.dropped.values())
     if dropped:
         level = DiagnosticStatus.WARN

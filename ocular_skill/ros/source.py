@@ -386,11 +386,11 @@ class RosFrameSource:
         """One warning (throttled) naming the topics stamped on another time base than the node's clock: usually
         every topic at once (one bag, one camera), so one line for those with the same text."""
         with self._lock:
-            offsets = [(st.topic, st.clock_offset()) for st in self.stats.values()]
+            offsets = [(st.topic, st.clock_offset(), st.last_receipt == 0.0) for st in self.stats.values()]
         said: dict[str, list[str]] = {}
-        for topic, offset in offsets:
+        for topic, offset, zero in offsets:
             if offset is not None:
-                said.setdefault(clock_offset_text(offset), []).append(topic)
+                said.setdefault(clock_offset_text(offset, zero), []).append(topic)
         if said and self.node is not None and self.throttle.ready("clock offset", now):
             for text, topics in said.items():
                 self.node.get_logger().warning(f"{', '.join(topics)}: {text}")

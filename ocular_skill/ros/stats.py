@@ -35,6 +35,9 @@ CLOCK_OFFSET_SUSTAINED = 1.0
 :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off the node's clock to count as another time base: a backlog
 an executor delivers at once after a stall, one frame stamped far ahead or an on-change CameraInfo sent long ago
 are not."""
+CLOCKLESS_MESSAGES = 30
+"""Messages far off a node clock that reads 0 (``use_sim_time`` and no ``/clock``: node time does not advance, so
+:data:`CLOCK_OFFSET_SUSTAINED` can never pass) that count as another time base too (1 s at 30 Hz)."""
 
 
 class Throttle:
@@ -134,6 +137,8 @@ class TopicReport:
     clock_offset: float | None = None
     """The node's clock minus the header stamp of the last message, when every message for
     :data:`CLOCK_OFFSET_SUSTAINED` s was that far off (another time base), else None."""
+    clock_zero: bool = False
+    """The node's clock read 0 when the last message came (``use_sim_time`` and no ``/clock`` yet)."""
 
 
 class TopicStats:
@@ -150,7 +155,9 @@ class TopicStats:
     message received over the last :data:`CLOCK_OFFSET_SUSTAINED` s of node time was more than
     :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off, ahead or behind: stamps on another time base than the
     node's clock (a bag played without ``--clock``, a camera whose clock is not synced). One message on time ends
-    it. Per message this costs a subtraction and two comparisons (topics arrive at 30 Hz and more).
+    it. A node clock at 0 (``use_sim_time`` without ``/clock``) does not advance: there :data:`CLOCKLESS_MESSAGES`
+    messages far off count instead. Per message on time this costs a subtraction and two comparisons (topics arrive
+    at 30 Hz and more).
     """
 
     def __init__(self, topic: str, stall_timeout: float) -> None:
@@ -167,6 +174,7 @@ class TopicStats:
         self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
         self.offset = 0.0  # node time minus stamp of the last stamped message
         self.offset_since: float | None = None  # arrival of the first of the run of messages far off, None: on time
+        self.clockless = 0  # messages of that run that came at node time 0
 
     def receive(self, stamp: float | None, now: float) -> None:
         """A message with header stamp ``stamp`` (None without a header) arrived at node time ``now``."""
@@ -178,6 +186,9 @@ class TopicStats:
         if offset > CLOCK_OFFSET or offset < -CLOCK_OFFSET:
             if self.offset_since is None:
                 self.offset_since = now
+                self.clockless = 0
+            if now == 0.0:
+                self.clockless += 1
         else:
             self.offset_since = None
         if self.first_stamp is None:
@@ -213,9 +224,11 @@ class TopicStats:
         """The last message's offset from the node's clock when every message was far off for
         :data:`CLOCK_OFFSET_SUSTAINED` s (see the class doc), else None."""
         since, last = self.offset_since, self.last_receipt
-        if since is None or last is None or last - since < CLOCK_OFFSET_SUSTAINED:
+        if since is None or last is None:
             return None
-        return self.offset
+        if last - since >= CLOCK_OFFSET_SUSTAINED or (last == 0.0 and self.clockless >= CLOCKLESS_MESSAGES):
+            return self.offset
+        return None
 
     def expected(self) -> int | None:
         if self.last_stamp is None or len(self.intervals) < 5:
@@ -227,4 +240,4 @@ class TopicStats:
 
     def report(self, now: float, since: float) -> TopicReport:
         return TopicReport(self.topic, self.received, self.expected(), dict(self.dropped), self.age(now),
-                           self.stalled(now, since), self.superseded, self.clock_offset())
+                           self.stalled(now, since), self.superseded, self.clock_offset(), self.last_receipt == 0.0)
