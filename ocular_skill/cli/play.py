@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from ocular_skill.cli import UserError
+from ocular_skill.messages.names import DEFAULT_TOPICS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", type=float, default=1.0,
                    help="seconds to wait after creating the publishers, for subscribers to connect (default 1)")
     p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
-                   help="first wait up to SECONDS for every played topic to have a subscriber (default 0: no wait)")
+                   help="first wait up to SECONDS for every played topic to have a subscriber, except the ground "
+                        f"truth ({DEFAULT_TOPICS.truth}: evaluation only, the node does not subscribe to it) unless "
+                        "named in --topics (default 0: no wait)")
     p.add_argument("--wait-acked", type=float, default=5.0, metavar="SECONDS",
                    help="at the end, wait up to SECONDS for reliable subscribers to acknowledge every message "
                         "(default 5; 0: exit at once, dropping what is still in flight)")

@@ -30,10 +30,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ocular_skill.bag.common import BagError, open_any, typestore
 from ocular_skill.messages.factory import python_message_class
+from ocular_skill.messages.names import DEFAULT_TOPICS
 from ocular_skill.messages.stamps import split_ns
 from ocular_skill.paths import share_dir
 
 CLOCK_TOPIC = "/clock"
+EVALUATION_TOPICS = (DEFAULT_TOPICS.truth,)
+"""Topics played but not waited for by :meth:`BagPlayer.wait_for_subscribers` unless named in ``topics``: the
+ground truth of ``ocular synth``'s bags is for evaluation, no consumer of the skill subscribes to it (so waiting
+for it cost every synthetic bag the whole wait)."""
 PLAYER_NODE = "ocular_play"
 ACK_SLICE = 0.1
 """Seconds of one blocking rmw wait for acknowledgements (:meth:`BagPlayer.wait_for_acks`)."""
@@ -129,6 +134,7 @@ class BagPlayer:
                 raise BagError(f"{self.path}: a ROS 1 bag; ocular play plays rosbag2 (MCAP/sqlite3) bags")
             have = reader.topics
             wanted = list(have) if topics is None else list(topics)
+            self._named = topics is not None
             for topic in wanted:
                 if topic not in have:
                     raise BagError(f"{self.path}: topic '{topic}' is not in the bag; topics: {', '.join(sorted(have))}")
@@ -170,13 +176,21 @@ class BagPlayer:
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
 
+    @property
+    def wait_topics(self) -> list[str]:
+        """The topics :meth:`wait_for_subscribers` waits for: every played one, but :data:`EVALUATION_TOPICS`
+        only when named in ``topics``."""
+        return sorted(t for t in self._publishers if self._named or t not in EVALUATION_TOPICS)
+
     def wait_for_subscribers(self, timeout: float, stop: threading.Event | None = None) -> list[str]:
-        """Wait up to ``timeout`` s until every played topic has a subscriber (discovery under load can take
-        seconds; messages published before it are lost to that subscriber); returns the topics still without one."""
+        """Wait up to ``timeout`` s until every topic of :attr:`wait_topics` has a subscriber (discovery under load
+        can take seconds; messages published before it are lost to that subscriber); returns the topics still
+        without one."""
         stop = stop or threading.Event()
         deadline = time.monotonic() + timeout
+        wait = {t: self._publishers[t] for t in self.wait_topics}
         while True:
-            waiting = sorted(t for t, pub in self._publishers.items() if pub.get_subscription_count() == 0)
+            waiting = sorted(t for t, pub in wait.items() if pub.get_subscription_count() == 0)
             if not waiting or time.monotonic() >= deadline or stop.is_set():
                 return waiting
             stop.wait(0.05)
