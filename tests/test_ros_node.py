@@ -424,6 +424,31 @@ def test_a_diagnostics_bug_is_not_taken_for_shutting_down(ros):
         node.skill.publish_diagnostics()
 
 
+def test_outputs_failing_as_the_context_shuts_down_mid_tick_are_not_a_warning(ros, capfd):
+    """SIGINT shuts rclpy's context down while a tick runs; its publishing then fails ("publisher's context is
+    invalid", seen in 1 of 4 SIGINTs mid-replay): that is the shutdown, not a bug to warn about or raise."""
+    from ocular_skill.behaviours.base import strict_mode
+
+    node = ros.start()
+
+    def gone() -> None:
+        raise RuntimeError("failed to get subscription count: publisher's context is invalid")
+
+    node.skill.publisher.after_tick = gone
+    with strict_mode(True):
+        with pytest.raises(RuntimeError, match="context is invalid"):  # a live context: still a bug, raised
+            node.skill._publish_outputs()
+        node.context.ok = lambda: False  # as after rclpy's SIGINT handler
+        try:
+            node.skill._publish_outputs()
+        finally:
+            del node.context.ok
+    with strict_mode(False):
+        node.skill._publish_outputs()  # the live context again: production warns
+    err = capfd.readouterr().err
+    assert err.count("outputs not published") == 1
+
+
 def test_debug_image_is_drawn_once_per_frame_not_per_tick(ros, frames):
     """Ticks on a repeated frame (the clock runs on, the camera is silent) do not redraw the debug image."""
     from sensor_msgs.msg import Image

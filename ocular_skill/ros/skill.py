@@ -182,6 +182,8 @@ class RosSkill(LeanDecorator):
         try:
             self.publisher.after_tick()
         except Exception as exc:  # a drawing or publishing bug must not stop the skill (strict mode: it does)
+            if self.node is not None and not self.node.context.ok():
+                return  # shutting down: SIGINT shut the context down while this tick ran (its publishers are gone)
             if is_strict():
                 raise
             self.feedback_message = f"outputs not published: {type(exc).__name__}: {exc}"
