@@ -61,6 +61,7 @@ _TIE = 1e-9  # |n1 . dp| and |n2 . dp| / d closer than this count as a tie (no s
 _PAIR_BLOCK = 1 << 21  # pair slots per block in pfh(): bounds memory (~ 100 MB of temporaries)
 _DENSE_TABLE = 4096  # clouds up to this size look pair bins up in an N x N table, larger ones by sorting
 _FPFH_TAKES_INDICES = "indices" in (o3d.pipelines.registration.compute_fpfh_feature.__doc__ or "")
+"""Open3D 0.19+ describes only the given points (0.18, which setup.py still allows, describes every point)."""
 
 
 def _morton_spread_table() -> np.ndarray:
@@ -74,7 +75,6 @@ def _morton_spread_table() -> np.ndarray:
 
 
 _MORTON_SPREAD = _morton_spread_table()
-"""Open3D 0.19+ describes only the given points (0.18, which setup.py still allows, describes every point)."""
 
 
 def descriptor_dim(kind: str) -> int:
@@ -409,7 +409,8 @@ def spread_subset(points: np.ndarray, m: int) -> np.ndarray:
     if m <= 0:
         return np.zeros(0, dtype=np.int64)
     lo, span = p.min(axis=0), np.ptp(p, axis=0)
-    cell = np.floor((p - lo) / np.where(span > 0, span, 1.0) * 1023.999).astype(np.intp)
+    cell = np.floor((p - lo) / np.where(span > 0, span, 1.0) * 1023.999)
+    cell = np.nan_to_num(cell, nan=0.0).clip(0, 1023).astype(np.intp)  # an extent overflowing float64 gives NaN
     x, y, z = _MORTON_SPREAD[cell[:, 0]], _MORTON_SPREAD[cell[:, 1]], _MORTON_SPREAD[cell[:, 2]]
     code = x | (y << np.uint64(1)) | (z << np.uint64(2))  # interleave the 10 bits of x, y, z
     order = np.argsort(code, kind="stable")
