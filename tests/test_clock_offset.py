@@ -75,6 +75,23 @@ def test_messages_without_a_stamp_neither_start_nor_end_an_offset():
     assert st.clock_offset() == pytest.approx(WALL - 10.0)
 
 
+def test_messages_without_a_stamp_do_not_stretch_one_late_message_into_a_second():
+    """A stall delivers one body array 2 s late, then the person leaves: only empty arrays (no header) for 1.2 s.
+    No second stamped message was off, so the 1 s rule is not met, however long the arrays stay empty."""
+    st = TopicStats("/body_tracking_data", stall_timeout=1.0)
+    st.receive(98.0, 100.0)
+    for i in range(1, 37):
+        st.receive(None, 100.0 + i / 30)
+    assert st.clock_offset() is None and st.report(101.3, since=90.0).clock_offset is None
+    st.receive(99.3, 101.3)  # a stamped one off again, 1.3 s after the first: the rule holds now
+    assert st.clock_offset() == pytest.approx(2.0)
+    zero = TopicStats("/body_tracking_data", stall_timeout=1.0)
+    zero.receive(40.0, 0.0)  # one stamped array while the node's clock read 0, then /clock and only empty arrays
+    for i in range(1, 37):
+        zero.receive(None, 40.0 + i / 30)
+    assert zero.clock_offset() is None
+
+
 def test_a_node_clock_stuck_at_zero_counts_messages_instead_of_seconds():
     """use_sim_time without /clock: node time stays 0, so no second of node time ever passes."""
     st = TopicStats("/camera/color/image_raw", stall_timeout=1.0)

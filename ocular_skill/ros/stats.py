@@ -173,6 +173,7 @@ class TopicStats:
         self.last_receipt: float | None = None
         self.intervals: deque[float] = deque(maxlen=INTERVALS_KEPT)
         self.offset = 0.0  # node time minus stamp of the last stamped message
+        self.offset_at: float | None = None  # node time at which the last stamped message arrived
         self.offset_since: float | None = None  # arrival of the first of the run of messages far off, None: on time
         self.clockless = 0  # messages of that run that came at node time 0
 
@@ -183,6 +184,7 @@ class TopicStats:
         if stamp is None or not math.isfinite(stamp):
             return
         offset = self.offset = now - stamp
+        self.offset_at = now
         if offset > CLOCK_OFFSET or offset < -CLOCK_OFFSET:
             if self.offset_since is None:
                 self.offset_since = now
@@ -221,9 +223,10 @@ class TopicStats:
         return now - ref > self.stall_timeout
 
     def clock_offset(self) -> float | None:
-        """The last message's offset from the node's clock when every message was far off for
-        :data:`CLOCK_OFFSET_SUSTAINED` s (see the class doc), else None."""
-        since, last = self.offset_since, self.last_receipt
+        """The last stamped message's offset from the node's clock when every stamped message was far off for
+        :data:`CLOCK_OFFSET_SUSTAINED` s (see the class doc), else None. The span ends at the last *stamped*
+        message: header-less ones (empty MarkerArrays) after one late message do not make it a second."""
+        since, last = self.offset_since, self.offset_at
         if since is None or last is None:
             return None
         if last - since >= CLOCK_OFFSET_SUSTAINED or (last == 0.0 and self.clockless >= CLOCKLESS_MESSAGES):
