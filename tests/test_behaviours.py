@@ -160,6 +160,27 @@ def test_exceptions_inside_a_step_become_failure_in_production(ctx):
         assert tick(node) == Status.FAILURE and node.feedback_message == "ZeroDivisionError: bad frame"
 
 
+def test_an_exception_on_every_tick_logs_once_per_period_with_the_count(ctx, capsys, monkeypatch):
+    """Production: a behaviour raising on every tick logged 30 lines a second; now the first, then one line per
+    EXCEPTION_LOG_PERIOD saying how many were raised since (every one is still counted)."""
+    import ocular_skill.behaviours.base as base
+
+    now = [100.0]
+    monkeypatch.setattr(base.time, "monotonic", lambda: now[0])
+    with strict_mode(False):
+        node = Boom(name="Roi2D", context=ctx)
+        for _ in range(30):
+            tick(node)
+            now[0] += 1 / 30
+        first = capsys.readouterr()
+        now[0] += base.EXCEPTION_LOG_PERIOD
+        tick(node)
+        later = capsys.readouterr()
+    lines = (first.out + first.err).count("ZeroDivisionError: bad frame")
+    assert lines == 1 and node.exceptions == 31
+    assert "Roi2D: ZeroDivisionError: bad frame (30 raised since the last such line)" in later.out + later.err
+
+
 def test_strict_mode_re_raises_programming_errors_but_not_expected_failures(ctx, bb, monkeypatch):
     assert is_strict()  # tests/conftest.py turns it on for the suite
     with pytest.raises(ZeroDivisionError, match="bad frame"):

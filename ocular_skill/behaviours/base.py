@@ -20,8 +20,9 @@ Failures: ``step`` returns FAILURE with a reason (:meth:`~OcularBehaviour.fail`)
 :class:`BehaviourFailure`, e.g. through the typed reads :meth:`~OcularBehaviour.read_as` /
 :meth:`~OcularBehaviour.require`; either way FAILURE with the reason as ``feedback_message``. Any other exception
 is a programming error: in production it becomes FAILURE with the exception as ``feedback_message`` (and a
-warning), so one bad frame never takes the tree down; in strict mode (:func:`set_strict`, or the environment
-variable ``OCULAR_STRICT=1``; the test suite turns it on) it propagates, so a test fails on it. Each behaviour
+warning: the first, then one per :data:`EXCEPTION_LOG_PERIOD` with the count), so one bad frame never takes
+the tree down; in strict mode (:func:`set_strict`, or the environment variable ``OCULAR_STRICT=1``; the test
+suite turns it on) it propagates, so a test fails on it. Each behaviour
 counts the ticks it failed (``failures``, ``last_failure``) and of those the exceptions (``exceptions``,
 ``last_exception``): the ROS node's ``/diagnostics`` reports them per period, so a bug is told from control-flow
 FAILURE.
@@ -29,6 +30,7 @@ FAILURE.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 import typing
@@ -57,6 +59,9 @@ EVENTS_KEPT = 1000
 
 # py_trees WRITE access may read too; "rw" documents that a behaviour reads back what it (or others) wrote.
 ACCESS = {"r": Access.READ, "w": Access.WRITE, "rw": Access.WRITE}
+
+EXCEPTION_LOG_PERIOD = 5.0
+"""Seconds (wall time) between two log lines of one behaviour's unexpected exceptions in production."""
 
 NOT_SET_UP = (
     "not set up: call py_trees.trees.setup(root) before ticking (a composite's own setup() does not set up "
@@ -185,6 +190,8 @@ class OcularBehaviour(LeanBehaviour):
         """Ticks whose unexpected exception became FAILURE (production mode), ever; ``last_exception`` the last's
         ``feedback_message``. A count, so a monitor tells a bug from a plain FAILURE without parsing messages."""
         self.last_exception = ""
+        self._exception_logged_at = -math.inf  # monotonic time of the last exception logged (_log_exception)
+        self._exceptions_logged = 0  # self.exceptions then
         self._failed: str | tuple[str, tuple[Any, ...]] = ""  # see last_failure
         self.reset()
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
@@ -304,12 +311,24 @@ class OcularBehaviour(LeanBehaviour):
                 raise
             self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
             self.exceptions += 1
-            self.logger.warning(f"{self.name}: {self.feedback_message}")
+            self._log_exception()
             status = Status.FAILURE
         if status is _FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
             self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read
         return status
+
+    def _log_exception(self) -> None:
+        """Log the exception just counted: the first one, then at most one line per :data:`EXCEPTION_LOG_PERIOD`
+        with how many were raised since (a behaviour raising on every tick would log 30 lines a second; the
+        ``<node>: tree`` status in ``/diagnostics`` counts every one)."""
+        now = time.monotonic()
+        if now - self._exception_logged_at < EXCEPTION_LOG_PERIOD:
+            return
+        raised = self.exceptions - self._exceptions_logged
+        since = f" ({raised} raised since the last such line)" if self._exceptions_logged and raised > 1 else ""
+        self._exception_logged_at, self._exceptions_logged = now, self.exceptions
+        self.logger.warning(f"{self.name}: {self.feedback_message}{since}")
 
     @property
     def last_failure(self) -> str:
