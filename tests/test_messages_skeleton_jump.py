@@ -143,3 +143,45 @@ def test_after_a_looped_bag_restarts_the_person_tracked_stays_when_a_bystander_c
         live.image(s)
     second = [g for g in live.frames[first:] if g.skeleton is not None]
     assert len(second) > 50 and {g.skeleton.user_id for g in second} == {1}
+
+
+def glitch_frame(live: Live, stamp_ns: int, skeleton_ns: int) -> None:
+    """One camera frame stamped ``stamp_ns`` (far ahead): its depth, a tracker sample on time, then its colour."""
+    f = live._f
+    live.sync.add_image("depth", live._depth(f, np.ones((6, 8), np.float32), stamp_ns, "cam"))
+    live.sync.add_skeleton(skeleton_ns, PERSON)
+    live.frames += live.sync.add_image("colour", live._color(f, np.zeros((6, 8, 3), np.uint8), stamp_ns, "cam"))
+
+
+def test_a_skeleton_between_the_halves_of_one_frame_stamped_far_ahead_is_not_another_time_base():
+    """The sample came after the future depth, so it is far behind the camera's newest image; judged against that
+    future frame it looked like a tracker restarted on its own time base. The next frame (back on the camera's
+    time base) judges it instead, and it stays the frames' skeleton."""
+    from ocular_skill.messages.pairing import SKIP_SKELETON_TIME_BASE
+
+    live = Live()
+    for i, s in enumerate(stream(10 * S, 30)):
+        live.sync.add_skeleton(s, PERSON)
+        if i == 15:
+            glitch_frame(live, s + 3600 * S, s + 5 * MS)
+            continue
+        live.image(s)
+    assert not live.skipped(SKIP_SKELETON_TIME_BASE)
+    assert all(g.skeleton is not None for g in live.frames if g.stamp_ns < 3600 * S)
+
+
+def test_a_camera_stepping_far_ahead_for_good_still_tells_a_tracker_left_on_the_old_time_base():
+    """The camera's clock steps an hour forward and stays there while the tracker keeps its own: the frame after
+    the step judges the samples the step frame did not (each skipped once, one frame later)."""
+    from ocular_skill.messages.pairing import SKIP_SKELETON_TIME_BASE
+
+    live = Live()
+    camera = stream(10 * S, 30) + stream(3610 * S, 30)
+    tracker = stream(10 * S, 60)
+    for i, (c, t) in enumerate(zip(camera, tracker, strict=True)):
+        if i == 30:
+            glitch_frame(live, c, t)
+            continue
+        live.sync.add_skeleton(t, PERSON)
+        live.image(c)
+    assert sorted(s[2] for s in live.skipped(SKIP_SKELETON_TIME_BASE)) == tracker[30:]

@@ -12,8 +12,9 @@ The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) 
   (:class:`~ocular_skill.messages.skeletons.PersonTracker`); with ``people.several_sources`` (the node sets it
   when a second publisher is on the skeleton topic) a body frame of only other people is skipped;
 - live (``jump_back``), a skeleton sample stamped far behind the camera's time base (more than ``jump_back`` before
-  its newest image on arrival and before the next frame) is skipped as :data:`SKIP_SKELETON_TIME_BASE`: the tracker
-  restarted on a new time base while the camera kept its own. When the camera's stamps jump back, pairing restarts
+  its newest image on arrival and before the next frame not stamped ``jump_back`` after the one before it: one
+  frame stamped far ahead judges nothing) is skipped as :data:`SKIP_SKELETON_TIME_BASE`: the tracker restarted on
+  a new time base while the camera kept its own. When the camera's stamps jump back, pairing restarts
   and the old time base's CameraInfo, skeletons and tracked person are forgotten.
 
 Per-message problems are skips, counted in :attr:`FrameSync.skipped` by reason (the ``SKIP_*`` texts) and passed to
@@ -66,7 +67,8 @@ SKIP_CAMERA_INFO_SIZE = "CameraInfo size differs from the images"
 SKIP_OTHER_PERSON = "skeleton: only people other than the one tracked"
 SKIP_SKELETON_TIME_BASE = "skeleton: stamped far before the camera's images (a tracker restarted on its own time base?)"
 """Live: a skeleton stamped more than :data:`STAMP_JUMP_BACK` (or ``skeleton_max_age``) before the camera's newest
-image when it came and before the next frame paired after it: it can never be a frame's skeleton."""
+image when it came and before the next frame paired after it (not one stamped far ahead of the frame before it):
+it can never be a frame's skeleton."""
 
 Stream = Literal["colour", "depth", "camera_info", "skeleton"]
 SkipHook = Callable[[str, Stream, int, str], None]
@@ -272,6 +274,9 @@ class FrameSync:
         self._behind_ns = None if jump_back is None else max(seconds_to_ns(jump_back), self.skeleton_max_age_ns)
         self._behind: deque[int] = deque(maxlen=history)
         """Stamps of skeleton samples that came far behind the camera's newest image, for the next frame to judge."""
+        self._jump_ns = None if jump_back is None else seconds_to_ns(jump_back)
+        self._paired_ns = -1
+        """Stamp of the last frame paired (-1: none yet), to tell a frame stamped far ahead of it."""
         self.people = PersonTracker(sync.person)
         """Which body of the marker arrays is the person (see the module doc)."""
 
@@ -300,6 +305,18 @@ class FrameSync:
         if stamped and self._behind_ns is not None and camera >= 0 and camera - stamp_ns > self._behind_ns:
             self._behind.append(stamp_ns)
         self.skeletons.add(stamp_ns, skeleton)
+
+    def _judge_pairs(self, pairs: list[tuple[_Pending, _Pending]]) -> None:
+        """Judge the waiting samples against the first of ``pairs`` not stamped more than ``jump_back`` after the
+        frame paired before it: a sample that came between the halves of one frame stamped far ahead is behind that
+        frame only, so the next one (back on the camera's time base, or the camera's new one) judges it."""
+        prev, jump, limit = self._paired_ns, self._jump_ns, self._behind_ns
+        for c, _ in pairs:
+            frame_ns = header_ns(c.msg)
+            if self._behind and jump is not None and limit is not None and (prev < 0 or frame_ns - prev <= jump):
+                self._judge_behind(frame_ns, limit)
+            prev = frame_ns
+        self._paired_ns = prev
 
     def _judge_behind(self, frame_ns: int, limit_ns: int) -> None:
         """Skip the samples that came far behind the camera and are so before the frame paired after them too."""
@@ -339,8 +356,8 @@ class FrameSync:
         pairs = self.pairer.add(kind, stamp, _Pending(msg, layout))
         if self.pairer.restarts != restarts:  # a new time base: the CameraInfo and skeletons of the old one go
             self._new_time_base(stamp)
-        if pairs and self._behind and self._behind_ns is not None:
-            self._judge_behind(header_ns(pairs[0][0].msg), self._behind_ns)
+        if pairs and self._jump_ns is not None:
+            self._judge_pairs(pairs)
         return self._frames(pairs)
 
     def _new_time_base(self, stamp_ns: int) -> None:
