@@ -185,3 +185,37 @@ def test_a_camera_stepping_far_ahead_for_good_still_tells_a_tracker_left_on_the_
         live.sync.add_skeleton(t, PERSON)
         live.image(c)
     assert sorted(s[2] for s in live.skipped(SKIP_SKELETON_TIME_BASE)) == tracker[30:]
+
+
+def test_in_a_bag_one_body_array_stamped_an_hour_ahead_does_not_hand_the_frames_to_a_bystander():
+    """The bag reader passes every MarkerArray through add_markers: after one stamped an hour ahead the person
+    tracker took the nearest body on every later array, a bystander included."""
+    pytest.importorskip("visualization_msgs.msg", reason="the ROS 2 Jazzy message wheels are not installed")
+    from ocular_skill.messages import (
+        FrameSync,
+        camera_info_message,
+        color_message,
+        depth_message,
+        marker_array_message,
+    )
+    from ocular_skill.messages import python_message_class as f
+
+    def body(x: float, z: float, user_id: int) -> Skeleton:
+        torso = np.array([x, 0.1, z])
+        return Skeleton(joints={"torso": torso, "head": torso + (0.0, -0.5, 0.0)}, user_id=user_id)
+
+    sync = FrameSync(SyncConfig())
+    sync.add_camera_info(camera_info_message(f, K, 0, "cam"))
+    for i, s in enumerate(stream(10 * S, 60)):
+        if i == 20:
+            sync.add_markers(marker_array_message(f, [body(0.0, 2.0, 1)], s + 3600 * S, "cam"), receive_ns=s)
+        people = [body(0.0, 2.0, 1)] + ([body(0.9, 1.5, 2)] if i >= 30 else [])
+        sync.add_markers(marker_array_message(f, people, s, "cam"), receive_ns=s)
+    rng = np.random.default_rng(7)
+    frames = []
+    for s in stream(10 * S, 60):
+        frames += sync.add_image("depth", depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), s, "cam"))
+        frames += sync.add_image("colour", color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "cam"))
+    frames += sync.flush()
+    assert len(frames) == 60 and {g.skeleton.user_id for g in frames if g.skeleton is not None} == {1}
+    assert all(g.skeleton is not None for g in frames)

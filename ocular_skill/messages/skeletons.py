@@ -177,7 +177,11 @@ class PersonTracker:
         if chosen is not None:
             torso = _torso(chosen)
             self._torso = None if torso is None else np.array(torso, dtype=float)
-            self._user_id, self._stamp_ns = chosen.user_id, max(stamp_ns, self._stamp_ns)
+            # max(): an array out of order within normal jitter does not move the stamp back; one further off than
+            # the lost time (a single array stamped far ahead, a tracker on a new base) is taken as-is, or it
+            # would make every later array look like a person unseen that long (the nearest body taken each time)
+            far = abs(stamp_ns - self._stamp_ns) > PERSON_LOST_AFTER_NS
+            self._user_id, self._stamp_ns = chosen.user_id, stamp_ns if far else max(stamp_ns, self._stamp_ns)
         return chosen, False
 
 
