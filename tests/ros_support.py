@@ -14,7 +14,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -209,6 +210,43 @@ def small_bag() -> Path:
         write_session(path, (session.frame(i) for i in SMALL_BAG_FRAMES))
         _small_bag.append(path)
     return _small_bag[0]
+
+
+def tiny_bag(path: Path, frames: int, t0: float, truth: Callable[[int], Any]) -> Path:
+    """A bag of ``frames`` 64 x 48 frames stamped ``t0 + i / 30``: frame i's colour is all i (so a test can tell
+    frames apart), depth 1.5 m, one still person, ground truth ``truth(i)`` (a ``Truth``); what ``ocular play``'s
+    tests publish."""
+    from ocular_skill.bag.writer import write_session
+    from ocular_skill.session import SessionFrame
+    from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
+
+    k = CameraIntrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
+    out = []
+    for i in range(frames):
+        s = Skeleton({n: np.array([0.1, 0.1, 2.0 + 0.01 * j]) for j, n in enumerate(JOINTS)}, user_id=1)
+        color = np.full((48, 64, 3), i, np.uint8)
+        out.append(SessionFrame(RGBDFrame(color, np.full((48, 64), 1.5, np.float32), k, t0 + i / 30), s, truth(i)))
+    assert write_session(path, out) == frames
+    return path
+
+
+@contextmanager
+def listener_node(name: str) -> Iterator[tuple[Any, Any, Any]]:
+    """(context, node, executor) of a node ``name`` in this test process's domain, torn down on exit."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    node = rclpy.create_node(name, context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        yield ctx, node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
 
 
 def venv_bin(name: str) -> str:

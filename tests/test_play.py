@@ -15,12 +15,11 @@ import pytest
 
 pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels (rclpy) are not installed")
 
-from ros_support import DOMAIN_ID, spin_until  # one domain claim per test process (loopback only)
+from ros_support import DOMAIN_ID, listener_node, spin_until, tiny_bag  # one domain per test process
 
-from ocular_skill.bag.writer import write_session
 from ocular_skill.messages import decode_color, header_ns, skeletons_from_markers
-from ocular_skill.session import SessionFrame, Truth
-from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
+from ocular_skill.session import Truth
+from ocular_skill.types import JOINTS, CameraIntrinsics
 
 pytestmark = pytest.mark.ros
 
@@ -35,32 +34,15 @@ COLOR, DEPTH, INFO, SKELETON, TRUTH = (
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory) -> Path:
-    frames = []
-    for i in range(N):
-        s = Skeleton({n: np.array([0.1, 0.1, 2.0 + 0.01 * j]) for j, n in enumerate(JOINTS)}, user_id=1)
-        color = np.full((48, 64, 3), i, np.uint8)
-        truth = Truth("cup", "learn" if i < N // 2 else "recognise")
-        frames.append(SessionFrame(RGBDFrame(color, np.full((48, 64), 1.5, np.float32), K, T0 + i / 30), s, truth))
-    path = tmp_path_factory.mktemp("play") / "session.mcap"
-    assert write_session(path, frames) == N
-    return path
+    return tiny_bag(tmp_path_factory.mktemp("play") / "session.mcap", N, T0,
+                    lambda i: Truth("cup", "learn" if i < N // 2 else "recognise"))
 
 
 @pytest.fixture
 def ros():
     """(context, node, executor) in this test's domain; torn down afterwards."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    node = rclpy.create_node("play_listener", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    yield ctx, node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+    with listener_node("play_listener") as ros:
+        yield ros
 
 
 def listen(node, received: dict[str, list]) -> None:

@@ -9,17 +9,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels (rclpy) are not installed")
 
-from ros_support import DOMAIN_ID, ros_env, spin_until
+from ros_support import listener_node, ros_env, spin_until, tiny_bag
 
-from ocular_skill.bag.writer import write_session
 from ocular_skill.messages.names import DEFAULT_TOPICS
-from ocular_skill.session import SessionFrame, Truth
-from ocular_skill.types import JOINTS, CameraIntrinsics, RGBDFrame, Skeleton
+from ocular_skill.session import Truth
+from ocular_skill.types import CameraIntrinsics
 
 pytestmark = pytest.mark.ros
 
@@ -32,40 +30,23 @@ CAMERA = (DEFAULT_TOPICS.color, DEFAULT_TOPICS.depth, DEFAULT_TOPICS.camera_info
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory) -> Path:
-    frames = []
-    for i in range(N):
-        s = Skeleton({n: np.array([0.1, 0.1, 2.0 + 0.01 * j]) for j, n in enumerate(JOINTS)}, user_id=1)
-        color = np.full((48, 64, 3), i, np.uint8)
-        frames.append(SessionFrame(RGBDFrame(color, np.full((48, 64), 1.5, np.float32), K, 5.0 + i / 30), s,
-                                   Truth("cup", "learn")))
-    path = tmp_path_factory.mktemp("play_wait") / "session.mcap"
-    assert write_session(path, frames) == N
-    return path
+    return tiny_bag(tmp_path_factory.mktemp("play_wait") / "session.mcap", N, 5.0, lambda i: Truth("cup", "learn"))
 
 
 @pytest.fixture
 def consumer():
     """A node in this test's domain subscribing to the camera topics as the skill does, not to the truth."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image
     from visualization_msgs.msg import MarkerArray
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    node = rclpy.create_node("play_wait_consumer", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-    received: dict[str, list] = {}
-    for topic, cls in zip(CAMERA, (Image, Image, CameraInfo, MarkerArray), strict=True):
-        received[topic] = []
-        node.create_subscription(cls, topic, received[topic].append, qos)
-    yield node, executor, received
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
+    with listener_node("play_wait_consumer") as (_, node, executor):
+        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        received: dict[str, list] = {}
+        for topic, cls in zip(CAMERA, (Image, Image, CameraInfo, MarkerArray), strict=True):
+            received[topic] = []
+            node.create_subscription(cls, topic, received[topic].append, qos)
+        yield node, executor, received
 
 
 def test_wait_for_subscribers_leaves_out_the_ground_truth_unless_named(bag, consumer):
