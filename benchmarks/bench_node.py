@@ -58,7 +58,8 @@ def main() -> int:
     p.add_argument("--bag", type=Path, help="bag to play (default: render the default synthetic session)")
     p.add_argument("--rate", type=float, default=1.0, help="ocular play --rate (default 1: real time)")
     p.add_argument("--fastdds-profile", type=Path, help="FASTRTPS_DEFAULT_PROFILES_FILE for the node and the player")
-    p.add_argument("--domain", type=int, default=48, help="ROS_DOMAIN_ID (default 48)")
+    p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID") or 48),
+                   help="ROS_DOMAIN_ID of the node, the player and the listener (default: the environment's, else 48)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="a node parameter, e.g. -p ros.color_qos:=best_effort (repeatable)")
     p.add_argument("--flood", type=float, metavar="HZ", help="flood the node at HZ frame sets a second instead")
