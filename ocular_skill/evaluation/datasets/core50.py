@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from ocular_skill.evaluation.datasets.samples import (
+    MANIFEST_ENCODING,
     Dataset,
     Sample,
     Skipped,
@@ -61,7 +62,7 @@ def read_objects(root: str | Path) -> dict[int, tuple[str, str]]:
     if not path.is_file():
         raise FileNotFoundError(f"CORe50 object list not found: {path}")
     out: dict[int, tuple[str, str]] = {}
-    with path.open(newline="") as f:
+    with path.open(newline="", encoding=MANIFEST_ENCODING) as f:
         for line, rec in enumerate(csv.DictReader(f), start=2):
             try:
                 out[int(rec["object_id"])] = (rec["name"].strip(), rec["category"].strip())

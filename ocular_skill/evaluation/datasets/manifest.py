@@ -18,7 +18,6 @@ A row that cannot be used (bad number, missing file, empty box) is skipped and c
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 from ocular_skill.evaluation.datasets.samples import (
@@ -31,6 +30,7 @@ from ocular_skill.evaluation.datasets.samples import (
     float_cell,
     image_size,
     int_cell,
+    manifest_header,
     manifest_rows,
 )
 
@@ -109,8 +109,7 @@ def open_dataset(root: str | Path) -> Dataset:
     manifest = root / "MANIFEST.csv"
     if not manifest.is_file():
         raise FileNotFoundError(f"no MANIFEST.csv in {root}")
-    with manifest.open(newline="") as f:
-        columns = set(next(csv.reader(f), []))
+    columns = set(manifest_header(manifest))
     if {"rgb_path", "mask_path", "view_azimuth_deg_objframe"} <= columns:
         from ocular_skill.evaluation.datasets import lmo
 

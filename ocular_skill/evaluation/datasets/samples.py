@@ -104,15 +104,39 @@ class Dataset:
 
 
 
+MANIFEST_ENCODING = "utf-8-sig"
+"""How every ``MANIFEST.csv`` is opened: UTF-8, with or without the BOM Excel writes ("CSV UTF-8")."""
+
+
+def _check_separator(manifest: Path, header: Sequence[str]) -> None:
+    """ValueError when the header is one column holding a ``;`` or a tab: the file is not comma-separated."""
+    if len(header) == 1:
+        for sep, name in ((";", "';'"), ("\t", "tab")):
+            if sep in header[0]:
+                raise ValueError(f"{manifest}:1: the header is one column {header[0]!r}: MANIFEST.csv must be "
+                                 f"comma-separated, not {name}-separated")
+
+
+def manifest_header(manifest: Path) -> list[str]:
+    """The column names of ``manifest``'s header, stripped of surrounding spaces (a BOM is no part of them)."""
+    with manifest.open(newline="", encoding=MANIFEST_ENCODING) as f:
+        return [c.strip() for c in next(csv.reader(f), [])]
+
+
 def manifest_rows(manifest: Path, required: Sequence[str], what: str) -> Iterator[tuple[int, dict[str, str]]]:
     """The rows of a dataset's ``MANIFEST.csv`` with their line numbers (the header is line 1), once the file is
-    there and has every ``required`` column: a missing file or column is an error naming the file."""
+    there and has every ``required`` column: a missing file or column is an error naming the file. A UTF-8 BOM
+    is skipped and the column names are stripped of surrounding spaces (``object, session``); a file separated by
+    ``;`` or tabs is an error saying so."""
     if not manifest.is_file():
         raise FileNotFoundError(f"{what} manifest not found: {manifest}")
-    with manifest.open(newline="") as f:
+    with manifest.open(newline="", encoding=MANIFEST_ENCODING) as f:
         reader = csv.DictReader(f)
-        missing = [c for c in required if c not in (reader.fieldnames or ())]
+        header = [c.strip() for c in reader.fieldnames or ()]
+        reader.fieldnames = header
+        missing = [c for c in required if c not in header]
         if missing:
+            _check_separator(manifest, header)
             raise ValueError(f"{manifest}:1: missing column(s) {', '.join(missing)} (required: {', '.join(required)})")
         yield from enumerate(reader, start=2)
 

@@ -1,0 +1,56 @@
+"""The generic ``MANIFEST.csv`` as spreadsheets save it (a BOM, spaces after commas, ``;``) and what a run says
+about its columns (ignored ones, how many rows had a mask, a box, depth)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ocular_skill.evaluation.datasets import lmo
+from ocular_skill.evaluation.datasets.manifest import open_dataset, read_generic
+
+
+def _images(root: Path, n: int = 2) -> list[str]:
+    """``n`` small grey images (with a mask each) in ``root``; their names."""
+    names = []
+    for k in range(n):
+        cv2.imwrite(str(root / f"v{k}.png"), np.full((40, 40, 3), 60 + 40 * k, np.uint8))
+        cv2.imwrite(str(root / f"m{k}.png"), np.full((40, 40), 255, np.uint8))
+        names.append(f"v{k}.png")
+    return names
+
+
+def test_excel_bom_and_spaces_after_commas_are_read(tmp_path) -> None:
+    """Excel's "CSV UTF-8" starts with a BOM, hand-written files put spaces after commas: both are the columns
+    they look like, for every reader that opens a MANIFEST.csv."""
+    _images(tmp_path)
+    rows = "red,s1,0,v0.png,m0.png\nblue,s1,1,v1.png,m1.png\n"
+    (tmp_path / "MANIFEST.csv").write_text("object,session,view,rgb,mask\n" + rows, encoding="utf-8-sig")
+    ds = open_dataset(tmp_path)
+    assert ds.kind == "manifest" and ds.objects == ["blue", "red"] and not ds.skipped
+    assert all(s.mask is not None for s in ds.samples)
+    (tmp_path / "MANIFEST.csv").write_text("object, session, view , rgb, mask\n"
+                                           "red, s1, 0, v0.png, m0.png\nblue,s1,1,v1.png,m1.png\n")
+    ds = read_generic(tmp_path)
+    assert [(s.object, s.session, s.view) for s in ds.samples] == [("red", "s1", 0), ("blue", "s1", 1)]
+    assert all(s.mask is not None for s in ds.samples) and not ds.skipped
+    (tmp_path / "ape").mkdir()
+    _images(tmp_path / "ape", 1)
+    (tmp_path / "MANIFEST.csv").write_text("object,view,rgb_path,mask_path,view_azimuth_deg_objframe,visib_fract\n"
+                                           "ape,8,ape/v0.png,ape/m0.png,10.0,0.9\n", encoding="utf-8-sig")
+    ds = open_dataset(tmp_path)
+    assert ds.kind == "lmo" and len(ds.samples) == 1
+    assert [v.object for v in lmo.read_manifest(tmp_path)] == ["ape"]
+
+
+@pytest.mark.parametrize(("sep", "name"), [(";", "';'"), ("\t", "tab")])
+def test_a_semicolon_or_tab_separated_manifest_is_told_so(tmp_path, sep: str, name: str) -> None:
+    _images(tmp_path, 1)
+    (tmp_path / "MANIFEST.csv").write_text(sep.join(["object", "session", "view", "rgb"]) + "\n"
+                                           + sep.join(["red", "s1", "0", "v0.png"]) + "\n")
+    with pytest.raises(ValueError, match=rf"MANIFEST\.csv:1: the header is one column .*must be comma-separated, "
+                                         rf"not {name}-separated"):
+        open_dataset(tmp_path)
