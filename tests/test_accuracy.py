@@ -323,6 +323,28 @@ def test_bench_accuracy_command_writes_the_issue_json(tmp_path, capsys) -> None:
     assert "known key" in capsys.readouterr().err
 
 
+def test_a_describe_time_skip_names_its_row_once_in_line_order(tmp_path, capsys) -> None:
+    """A row read fine but not loadable (its mask another size than its image) is skipped with its file:line
+    once, in the report and the JSON alike, listed in line order with the rows skipped while reading."""
+    root = _generic(tmp_path / "data", views=4)
+    cv2.imwrite(str(root / "small.png"), np.full((20, 30), 255, np.uint8))
+    lines = (root / "MANIFEST.csv").read_text().splitlines()
+    lines.insert(1, "red,s1,8,red/s1_0.png,small.png,")  # line 2: the read-time skips move to 19, 20, 22
+    (root / "MANIFEST.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "acc.json"
+    assert cli.main(["bench", "accuracy", "--dataset", str(root), "--views", "1", "--json", str(out), "--quiet",
+                     "--no-cache"]) == 0
+    text = capsys.readouterr().out
+    where = f"{root / 'MANIFEST.csv'}:2"
+    assert f"  skipped {where}: mask {root / 'small.png'} is 30x20, image is 96x96\n" in text
+    assert text.count(where + ":") == 1
+    skipped = json.loads(out.read_text())["skipped"]
+    assert [s["where"].rsplit(":", 1)[1] for s in skipped] == ["2", "19", "20", "22"]
+    assert skipped[0]["reason"] == f"mask {root / 'small.png'} is 30x20, image is 96x96"
+    assert [line.split(".csv:")[1].split(":")[0] for line in text.splitlines() if "  skipped " in line] == [
+        "2", "19", "20", "22"]
+
+
 def test_bench_accuracy_says_when_no_views_are_left_to_query(tmp_path, capsys) -> None:
     """More learned views than an object has, or cross on one session: the report says there was nothing to
     query and why, prints no figures for it (no per-object F1 of 0.00) and the JSON has null, not 0."""

@@ -14,6 +14,12 @@ from ocular_skill.types import UNKNOWN
 
 
 # --------------------------------------------------------------------------------------------------- report
+def _line_order(s: Skipped) -> tuple[str, int]:
+    """Where a skipped row is, as (file, line) for sorting (line 0 when ``where`` has no line number)."""
+    path, _, line = s.where.rpartition(":")
+    return (path, int(line)) if path and line.isdigit() else (s.where, 0)
+
+
 @dataclass
 class AccuracyReport:
     """Everything one ``ocular bench accuracy`` run measured (:meth:`to_json` is the issue's JSON)."""
@@ -34,6 +40,9 @@ class AccuracyReport:
     describe_seconds: float
     no_queries: dict[int, str] = field(default_factory=dict)
     """Views settings that left no view to query, with the reason (their figures are all None)."""
+
+    def __post_init__(self) -> None:
+        self.skipped = sorted(self.skipped, key=_line_order)  # read- and describe-time skips: one list in file order
 
     def to_json(self) -> dict[str, Any]:
         return {

@@ -224,10 +224,10 @@ def upscale(crop: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple[n
     return big, None if mask is None else cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
 
 
-def _read(path: Path, flags: int, what: str, where: str) -> np.ndarray:
+def _read(path: Path, flags: int, what: str) -> np.ndarray:
     im = cv2.imread(str(path), flags)
     if im is None:
-        raise FileNotFoundError(f"{where}: cannot read {what} {path}")
+        raise FileNotFoundError(f"cannot read {what} {path}")
     return im
 
 
@@ -245,33 +245,34 @@ def _depth_mask(depth_m: np.ndarray, roi: RoiConfig) -> np.ndarray:
 
 
 def load_sample(sample: Sample, roi: RoiConfig) -> Loaded:
-    """Crop, mask and (with depth) 3D points of ``sample``; errors name the row (``sample.where``).
+    """Crop, mask and (with depth) 3D points of ``sample``; errors name the file, not the row: the caller adds
+    ``sample.where`` once (as a :class:`Skipped`).
 
     The crop is cut to ``box`` and upscaled to ``roi.crop_min_side`` like the ROI stage. With depth and
     intrinsics, the points are the crop's pixels inside the mask (or, without a mask, inside the depth range of
     the ROI box around the crop centre's depth, which then also becomes the mask) back-projected with the
     intrinsics and voxel-downsampled with ``roi.voxel_size``.
     """
-    bgr = _read(sample.rgb, cv2.IMREAD_COLOR, "image", sample.where)
+    bgr = _read(sample.rgb, cv2.IMREAD_COLOR, "image")
     h, w = bgr.shape[:2]
     x0, y0, x1, y1 = sample.box if sample.box is not None else (0, 0, w, h)
     if x1 > w or y1 > h:
-        raise ValueError(f"{sample.where}: box {sample.box} exceeds the {w}x{h} image {sample.rgb}")
+        raise ValueError(f"box {sample.box} exceeds the {w}x{h} image {sample.rgb}")
     rgb = np.ascontiguousarray(cv2.cvtColor(bgr[y0:y1, x0:x1], cv2.COLOR_BGR2RGB))
     mask = None
     if sample.mask is not None:
-        m = _read(sample.mask, cv2.IMREAD_GRAYSCALE, "mask", sample.where)
+        m = _read(sample.mask, cv2.IMREAD_GRAYSCALE, "mask")
         if m.shape != (h, w):
-            raise ValueError(f"{sample.where}: mask {sample.mask} is {m.shape[1]}x{m.shape[0]}, image is {w}x{h}")
+            raise ValueError(f"mask {sample.mask} is {m.shape[1]}x{m.shape[0]}, image is {w}x{h}")
         mask = np.where(m[y0:y1, x0:x1] > 0, 255, 0).astype(np.uint8)
     points = None
     n_raw = 0
     if sample.depth is not None and sample.intrinsics is not None:
-        d = _read(sample.depth, cv2.IMREAD_UNCHANGED, "depth", sample.where)
+        d = _read(sample.depth, cv2.IMREAD_UNCHANGED, "depth")
         if d.ndim == 3:
             d = d[:, :, 0]
         if d.shape != (h, w):
-            raise ValueError(f"{sample.where}: depth {sample.depth} is {d.shape[1]}x{d.shape[0]}, image is {w}x{h}")
+            raise ValueError(f"depth {sample.depth} is {d.shape[1]}x{d.shape[0]}, image is {w}x{h}")
         depth_m = d[y0:y1, x0:x1].astype(np.float32) * np.float32(sample.depth_scale)
         keep = (mask > 0) & (depth_m > 0) if mask is not None else _depth_mask(depth_m, roi)
         if mask is None:
