@@ -3,12 +3,14 @@ about its columns (ignored ones, how many rows had a mask, a box, depth)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from ocular_skill import cli
 from ocular_skill.evaluation.datasets import lmo
 from ocular_skill.evaluation.datasets.manifest import open_dataset, read_generic
 
@@ -16,8 +18,9 @@ from ocular_skill.evaluation.datasets.manifest import open_dataset, read_generic
 def _images(root: Path, n: int = 2) -> list[str]:
     """``n`` small grey images (with a mask each) in ``root``; their names."""
     names = []
+    rng = np.random.default_rng(0)
     for k in range(n):
-        cv2.imwrite(str(root / f"v{k}.png"), np.full((40, 40, 3), 60 + 40 * k, np.uint8))
+        cv2.imwrite(str(root / f"v{k}.png"), rng.integers(0, 255, (40, 40, 3), np.uint8))
         cv2.imwrite(str(root / f"m{k}.png"), np.full((40, 40), 255, np.uint8))
         names.append(f"v{k}.png")
     return names
@@ -54,3 +57,29 @@ def test_a_semicolon_or_tab_separated_manifest_is_told_so(tmp_path, sep: str, na
     with pytest.raises(ValueError, match=rf"MANIFEST\.csv:1: the header is one column .*must be comma-separated, "
                                          rf"not {name}-separated"):
         open_dataset(tmp_path)
+
+
+def test_unknown_columns_and_what_the_samples_carry_are_reported(tmp_path, capsys) -> None:
+    """``msk`` for ``mask`` used to be ignored without a word (the masks fell back to GrabCut, the figures
+    halved): the run names every column it does not use, with a did-you-mean, and counts the samples with a
+    mask, a box, depth; depth without fx, fy, cx, cy says it gives no 3D."""
+    names = _images(tmp_path, 4)
+    cv2.imwrite(str(tmp_path / "d.png"), np.full((40, 40), 800, np.uint16))
+    (tmp_path / "MANIFEST.csv").write_text(
+        "object,session,view,rgb,msk,bbox,depth,notes\n"
+        + "".join(f"{'ab'[k % 2]},s1,{k},{name},m{k}.png,{'2 2 30 30' if k == 0 else ''},d.png,x\n"
+                  for k, name in enumerate(names)))
+    ds = read_generic(tmp_path)
+    assert ds.ignored_columns == {"msk": "mask", "notes": None}
+    assert ds.columns() == {"with_mask": 0, "with_box": 1, "with_depth": 0, "depth_without_intrinsics": 4,
+                            "foreground_masked": 4,
+                            "ignored": [{"column": "msk", "did_you_mean": "mask"},
+                                        {"column": "notes", "did_you_mean": None}]}
+    out = tmp_path / "acc.json"
+    assert cli.main(["bench", "accuracy", "--dataset", str(tmp_path), "--views", "1", "--json", str(out),
+                     "--no-cache", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "  0 of 4 with a mask, 1 with a box, 0 with depth; 4 masked by --foreground grabcut\n" in text
+    assert "  4 with depth without fx, fy, cx, cy: no 3D\n" in text
+    assert "  ignored column(s): msk (did you mean 'mask'?), notes\n" in text
+    assert json.loads(out.read_text())["columns"] == ds.columns()

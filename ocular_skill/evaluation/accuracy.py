@@ -197,4 +197,4 @@ def run_accuracy(
               "descriptors": descriptor_params(cfg)}
     return AccuracyReport(dataset.name, str(dataset.root), protocol, window, foreground, results,
                           [*dataset.skipped, *skipped], dataset.clipped, len(dataset.samples), dataset.objects,
-                          has_depth, config, calibrations, describe_seconds, no_queries)
+                          has_depth, config, calibrations, describe_seconds, no_queries, dataset.columns())

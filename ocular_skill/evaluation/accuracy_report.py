@@ -40,6 +40,9 @@ class AccuracyReport:
     describe_seconds: float
     no_queries: dict[int, str] = field(default_factory=dict)
     """Views settings that left no view to query, with the reason (their figures are all None)."""
+    columns: dict[str, Any] = field(default_factory=dict)
+    """What the samples carry (:meth:`Dataset.columns <ocular_skill.evaluation.datasets.samples.Dataset.columns>`:
+    how many have a mask, a box, depth; the ignored columns); {}: not known."""
 
     def __post_init__(self) -> None:
         self.skipped = sorted(self.skipped, key=_line_order)  # read- and describe-time skips: one list in file order
@@ -56,6 +59,7 @@ class AccuracyReport:
             "has_depth": self.has_depth,
             "skipped": [{"where": s.where, "reason": s.reason} for s in self.skipped],
             "clipped": self.clipped,
+            "columns": self.columns,
             "config": self.config,
             "results": self.results,
             "calibration": {str(k): v for k, v in self.calibrations.items()},
@@ -69,6 +73,26 @@ def _f(x: float | None, digits: int = 2) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
+def _column_lines(report: AccuracyReport) -> list[str]:
+    """How many samples had a mask, a box, depth, and the columns not used: a misspelled ``mask`` column shows
+    as ``0 with a mask`` and ``ignored column(s): msk (did you mean 'mask'?)``, not only as worse figures."""
+    c = report.columns
+    if not c:
+        return []
+    n = report.n_samples
+    line = f"  {c['with_mask']} of {n} with a mask, {c['with_box']} with a box, {c['with_depth']} with depth"
+    if c["foreground_masked"]:
+        line += f"; {c['foreground_masked']} masked by --foreground {report.foreground}"
+    out = [line]
+    if c["depth_without_intrinsics"]:
+        out.append(f"  {c['depth_without_intrinsics']} with depth without fx, fy, cx, cy: no 3D")
+    if c["ignored"]:
+        out.append("  ignored column(s): " + ", ".join(
+            i["column"] + (f" (did you mean '{i['did_you_mean']}'?)" if i["did_you_mean"] else "")
+            for i in c["ignored"]))
+    return out
+
+
 def format_report(report: AccuracyReport) -> str:
     """The report as text: what was read, the skipped rows, one table per number of views, per-object F1."""
     lines = [
@@ -78,6 +102,7 @@ def format_report(report: AccuracyReport) -> str:
         f"depth; {len(report.skipped)} rows skipped, {report.clipped} boxes clipped to the image"
         + ("" if report.has_depth else "; fused = 2d (no 3D without depth)"),
     ]
+    lines += _column_lines(report)
     for s in report.skipped[:20]:
         lines.append(f"  skipped {s}")
     if len(report.skipped) > 20:

@@ -9,7 +9,8 @@ Generic ``MANIFEST.csv``, one row per view, paths relative to the manifest's fol
   x1/y1 exclusive: the object's box, clipped to the image when it runs off it), ``depth`` (same size as ``rgb``,
   registered to it, 0 = no data) with ``depth_scale`` (metres per depth unit, default 0.001: 16-bit
   millimetres) and ``fx``, ``fy``, ``cx``, ``cy`` (pixels, of the whole ``rgb`` image; all four are needed
-  for the 3D cue). An empty optional cell is the same as a missing column.
+  for the 3D cue). An empty optional cell is the same as a missing column; any other column is
+  ignored, and named in the run's report (with a did-you-mean: ``msk`` -> ``mask``).
 
 A row that cannot be used (bad number, missing file, empty box) is skipped and counted with its line.
 :func:`open_dataset` picks the reader from the columns: LM-O's manifest (``rgb_path``, ``mask_path``,
@@ -33,6 +34,7 @@ from ocular_skill.evaluation.datasets.samples import (
     manifest_header,
     manifest_rows,
 )
+from ocular_skill.vocabulary import closest
 
 REQUIRED = ("object", "session", "view", "rgb")
 OPTIONAL = ("mask", "bbox", "depth", "depth_scale", "fx", "fy", "cx", "cy")
@@ -90,7 +92,8 @@ def _row(root: Path, rec: dict[str, str], where: str) -> Sample:
 
 
 def read_generic(root: str | Path) -> Dataset:
-    """``root/MANIFEST.csv`` in the generic form (module doc)."""
+    """``root/MANIFEST.csv`` in the generic form (module doc). A column that is neither required nor optional
+    is not used: it is listed in :attr:`Dataset.ignored_columns` (with the known column it likely misspells)."""
     root = Path(root)
     manifest = root / "MANIFEST.csv"
     out = Dataset(root.name, "manifest", root)
@@ -100,6 +103,8 @@ def read_generic(root: str | Path) -> Dataset:
             out.samples.append(_row(root, rec, where))
         except (TypeError, ValueError) as err:
             out.skipped.append(Skipped(where, str(err)))
+    known = (*REQUIRED, *OPTIONAL)
+    out.ignored_columns = {c: closest(c, known) for c in manifest_header(manifest) if c and c not in known}
     return out
 
 

@@ -15,6 +15,7 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -85,6 +86,8 @@ class Dataset:
     samples: list[Sample] = field(default_factory=list)
     skipped: list[Skipped] = field(default_factory=list)
     learn_session: str | None = None  # the session objects are learned in (cross protocol), None: every one in turn
+    ignored_columns: dict[str, str | None] = field(default_factory=dict)
+    """Header columns the reader does not use -> the known column closest to it (a likely misspelling) or None."""
 
     @property
     def objects(self) -> list[str]:
@@ -101,6 +104,19 @@ class Dataset:
     @property
     def clipped(self) -> int:
         return sum(s.clipped for s in self.samples)
+
+    def columns(self) -> dict[str, Any]:
+        """What the samples carry, for the run's report: how many have a mask, a box, depth usable for 3D (with
+        intrinsics), depth without intrinsics (no 3D), neither mask nor depth (masked by the benchmark's
+        foreground method), and the ignored header columns (:attr:`ignored_columns`)."""
+        return {
+            "with_mask": sum(s.mask is not None for s in self.samples),
+            "with_box": sum(s.box is not None for s in self.samples),
+            "with_depth": sum(s.has_depth for s in self.samples),
+            "depth_without_intrinsics": sum(s.depth is not None and s.intrinsics is None for s in self.samples),
+            "foreground_masked": sum(s.mask is None and not s.has_depth for s in self.samples),
+            "ignored": [{"column": c, "did_you_mean": near} for c, near in self.ignored_columns.items()],
+        }
 
 
 
