@@ -83,3 +83,28 @@ def test_unknown_columns_and_what_the_samples_carry_are_reported(tmp_path, capsy
     assert "  4 with depth without fx, fy, cx, cy: no 3D\n" in text
     assert "  ignored column(s): msk (did you mean 'mask'?), notes\n" in text
     assert json.loads(out.read_text())["columns"] == ds.columns()
+
+
+def test_an_empty_mask_and_an_implausible_depth_scale_skip_the_row_saying_why(tmp_path) -> None:
+    """A mask marking no pixel describes nothing (LM-O's cat view 648: 1.45 % visible, its rendered mask empty), and
+    millimetre depth read with ``depth_scale`` 1 puts the object a kilometre away: the row is skipped with the
+    reason instead of entering the figures as an empty view or one with nonsense 3D."""
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.evaluation.datasets.samples import load_sample
+
+    _images(tmp_path, 1)
+    cv2.imwrite(str(tmp_path / "empty.png"), np.zeros((40, 40), np.uint8))
+    cv2.imwrite(str(tmp_path / "d.png"), np.full((40, 40), 1200, np.uint16))  # 1.2 m in millimetres
+    (tmp_path / "MANIFEST.csv").write_text(
+        "object,session,view,rgb,mask,depth,depth_scale,fx,fy,cx,cy\n"
+        "red,s1,0,v0.png,empty.png,,,,,,\n"
+        "red,s1,1,v0.png,m0.png,d.png,1,50,50,20,20\n"
+        "red,s1,2,v0.png,m0.png,d.png,0.001,50,50,20,20\n")
+    empty, wrong_scale, right = read_generic(tmp_path).samples
+    roi = OcularConfig().roi
+    with pytest.raises(ValueError, match=r"empty\.png marks no pixel of the object"):
+        load_sample(empty, roi)
+    with pytest.raises(ValueError, match=r"median 1\.2e\+03 m with depth_scale 1, outside what an RGB-D camera sees "
+                                         r"\(0\.1-20 m\): is depth_scale right \(0\.001 for millimetres\)\?"):
+        load_sample(wrong_scale, roi)
+    assert load_sample(right, roi).points is not None

@@ -260,6 +260,10 @@ def _depth_mask(depth_m: np.ndarray, roi: RoiConfig) -> np.ndarray:
     return (depth_m > 0) & (depth_m >= z0 - roi.half_size[2]) & (depth_m <= z0 + roi.background_margin)
 
 
+DEPTH_RANGE = (0.1, 20.0)
+"""Metres the median valid depth of a crop must lie in: beyond what RGB-D cameras measure, the scale is wrong."""
+
+
 def load_sample(sample: Sample, roi: RoiConfig) -> Loaded:
     """Crop, mask and (with depth) 3D points of ``sample``; errors name the file, not the row: the caller adds
     ``sample.where`` once (as a :class:`Skipped`).
@@ -281,6 +285,9 @@ def load_sample(sample: Sample, roi: RoiConfig) -> Loaded:
         if m.shape != (h, w):
             raise ValueError(f"mask {sample.mask} is {m.shape[1]}x{m.shape[0]}, image is {w}x{h}")
         mask = np.where(m[y0:y1, x0:x1] > 0, 255, 0).astype(np.uint8)
+        if not mask.any():  # an empty mask would describe nothing: a wrong file or an object out of the box
+            raise ValueError(f"mask {sample.mask} marks no pixel of the object" + (f" inside box {sample.box}"
+                                                                                  if sample.box is not None else ""))
     points = None
     n_raw = 0
     if sample.depth is not None and sample.intrinsics is not None:
@@ -290,6 +297,11 @@ def load_sample(sample: Sample, roi: RoiConfig) -> Loaded:
         if d.shape != (h, w):
             raise ValueError(f"depth {sample.depth} is {d.shape[1]}x{d.shape[0]}, image is {w}x{h}")
         depth_m = d[y0:y1, x0:x1].astype(np.float32) * np.float32(sample.depth_scale)
+        valid = depth_m[depth_m > 0]
+        if valid.size and not DEPTH_RANGE[0] <= float(np.median(valid)) <= DEPTH_RANGE[1]:
+            raise ValueError(f"depth {sample.depth}: median {float(np.median(valid)):.3g} m with depth_scale "
+                             f"{sample.depth_scale:g}, outside what an RGB-D camera sees ({DEPTH_RANGE[0]:g}-"
+                             f"{DEPTH_RANGE[1]:g} m): is depth_scale right (0.001 for millimetres)?")
         keep = (mask > 0) & (depth_m > 0) if mask is not None else _depth_mask(depth_m, roi)
         if mask is None:
             mask = np.where(keep, 255, 0).astype(np.uint8)
