@@ -27,7 +27,9 @@ from ocular_skill.perception.sightings import VERSION as SIGHTINGS_VERSION
 from ocular_skill.perception.sightings import synthetic_sightings
 from ocular_skill.types import Sighting
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+"""Of the descriptor cache: raised whenever what a sample's description holds changes (2: rows with an empty mask or
+implausible depth are skipped, c4761ee), so a cached run never reports the old samples."""
 
 
 # ------------------------------------------------------------------------------------------------ descriptors
