@@ -40,3 +40,33 @@ def test_sigints_during_the_shutdown_are_ignored(tmp_path: Path, signals: int):
     assert sorted(p.name for p in store.iterdir()) == ["keep.txt"]
     if signals > 1:
         assert sent >= 2, "the node exited before a second SIGINT: the test proved nothing"
+
+
+def test_a_sigint_between_the_node_start_and_the_spin_is_the_clean_shutdown(monkeypatch):
+    """The test above once lost this race (CI at 6a8578d: exit -2, a KeyboardInterrupt traceback from creating the
+    executor): the first SIGINT came once the node logged "active" but before the spin's try. Here the SIGINT lands
+    exactly there, in process: main returns 0 and closes the node."""
+    import types
+
+    import ocular_skill.ros.node as node_mod
+
+    closed: list[bool] = []
+
+    class StartedNode:
+        def close(self) -> None:
+            closed.append(True)
+
+    class SigintWhileCreated:
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            raise KeyboardInterrupt  # what the SIGINT handler raises at that moment
+
+    monkeypatch.setattr(node_mod, "OcularNode", StartedNode)
+    monkeypatch.setattr(node_mod, "SingleThreadedExecutor", SigintWhileCreated)
+    monkeypatch.setattr(node_mod, "_Interrupts", lambda: types.SimpleNamespace(stop=lambda: None, ignore=lambda: None))
+    monkeypatch.setattr(node_mod.rclpy, "init", lambda **kwargs: None)
+    monkeypatch.setattr(node_mod.rclpy, "try_shutdown", lambda: None)
+    try:
+        code = node_mod.main(["ocular_node"])
+    except KeyboardInterrupt:  # out of main: the traceback and exit -2 of the lost race
+        pytest.fail("the SIGINT's KeyboardInterrupt escaped main()")
+    assert code == 0 and closed == [True]

@@ -280,36 +280,32 @@ def main(argv: list[str] | None = None) -> int:
         return code
     interrupts = _Interrupts()
     rclpy.init(args=args)
-    try:
-        node = OcularNode()  # autostart configures and activates here, before spinning
-    except (KeyboardInterrupt, Exception) as exc:
-        interrupts.stop()
-        # SIGINT / SIGTERM during start-up: rclpy shut the context down under the transition
-        interrupted = isinstance(exc, KeyboardInterrupt) or not rclpy.ok()
-        rclpy.try_shutdown()
-        interrupts.ignore()
-        if interrupted:
-            return 0
-        raise
+    node: OcularNode | None = None
+    executor: SingleThreadedExecutor | None = None
     # one thread: each pass of rclpy's executor runs the due timers (the tick) before the subscriptions, so a flood
     # of messages cannot delay the tick by more than one message per topic, and DDS keeps ros.qos_depth messages
     # per topic while a tick runs (the intake is cheap: see RosFrameSource). rclpy's MultiThreadedExecutor(2)
     # starved the tick to 0-20 Hz under a 300 Hz flood: its spinning thread re-submitted the subscriptions of the
     # busy callback group to the thread pool (up to ~1000 tasks queued ahead of the tick's), and the three Python
     # threads' contention for the GIL stretched each tick 3-10 times (issue 8).
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    # One try from the node's start to the spin's end: a SIGINT as soon as the node says it is active (before the
+    # executor exists) is the same clean shutdown as one while spinning.
     try:
+        node = OcularNode()  # autostart configures and activates here, before spinning
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # SIGINT (or SIGTERM) during start-up or while spinning: the clean shutdown below, exit 0
     except Exception:
-        if rclpy.ok():  # else SIGINT / SIGTERM shut the context down under the executor's wait (an RCLError)
+        if rclpy.ok():  # else SIGINT / SIGTERM shut the context down under a transition or the executor's wait
             raise
     finally:
         interrupts.stop()  # a further SIGINT cannot interrupt the release below
-        node.close()
-        executor.shutdown()
+        if node is not None:
+            node.close()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
         interrupts.ignore()
     return 0
