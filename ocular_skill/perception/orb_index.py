@@ -178,6 +178,13 @@ class Vocabulary:
     def probe(self, query: np.ndarray, coarse_probes: int, probes: int) -> np.ndarray:
         """(N, p) leaves nearest each query descriptor, nearest first: the ``probes`` nearest fine words under its
         ``coarse_probes`` nearest coarse words (p = ``probes``, fewer when fewer leaves exist)."""
+        j, d, slot = self._nearest_slots(query, coarse_probes, probes)
+        return self._leaves(j, _sorted_slots(d, slot))
+
+    def _nearest_slots(self, query: np.ndarray, coarse_probes: int,
+                       probes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`probe` before its sort: (N, p1) int32 nearest coarse words, (N, p1 * C2) int32 distances to their
+        fine words (:data:`_FAR` for no word) and (N, p) slots of the ``probes`` nearest (in no particular order)."""
         c1, c2 = self.fine.shape[:2]
         p1 = min(coarse_probes, c1)
         _, nearest = cv2.batchDistance(query, self.coarse, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=p1)
@@ -189,8 +196,18 @@ class Vocabulary:
         d = d.reshape(len(query), p1 * c2)
         p = min(probes, int(self.valid.sum()), p1 * c2)
         slot = np.argpartition(d, p - 1, axis=1)[:, :p] if p < p1 * c2 else np.tile(np.arange(p1 * c2), (len(query), 1))
-        slot = np.take_along_axis(slot, np.argsort(np.take_along_axis(d, slot, axis=1), axis=1), axis=1)
+        return j, d, slot
+
+    def _leaves(self, j: np.ndarray, slot: np.ndarray) -> np.ndarray:
+        """The leaf numbers of ``slot`` (slots under the coarse words ``j``, as :meth:`_nearest_slots` gives)."""
+        c2 = self.fine.shape[1]
         return np.take_along_axis(j, slot // c2, axis=1) * c2 + slot % c2
+
+
+def _sorted_slots(d: np.ndarray, slot: np.ndarray) -> np.ndarray:
+    """``slot`` (rows of slots into ``d``) sorted nearest first per row (each row on its own: a subset of rows
+    sorts exactly as it does among all of them)."""
+    return np.take_along_axis(slot, np.argsort(np.take_along_axis(d, slot, axis=1), axis=1), axis=1)
 
 
 def _hamming_rows(bits: np.ndarray) -> np.ndarray:
@@ -250,6 +267,7 @@ class _InvertedFile:
         self.owner = owner  # (S,) uint32 object index of each row
         self.start = np.cumsum(counts) - counts
         self.count = counts
+        self._key_bits, self._own_key = _key_layout(owner)
 
     @classmethod
     def updated(cls, previous: _InvertedFile, remap: np.ndarray, trains: Sequence[np.ndarray],
@@ -284,32 +302,72 @@ class _InvertedFile:
     def pairs(self, query: np.ndarray, coarse_probes: int, probes: int) -> NearestPairs:
         """:class:`NearestPairs` over the descriptors filed under each query descriptor's ``probes`` nearest
         leaves (nearest first, up to :data:`_MAX_CANDIDATES` candidates): exact Hamming distances to those
-        candidates, no Python loop per descriptor or match."""
+        candidates, no Python loop per descriptor or match.
+
+        Only the candidate set matters (each reduction is over a query's whole set, ties broken by object index),
+        so only the queries whose leaves hold more than the budget have their leaves sorted nearest first; the
+        distances and the (distance, object) keys are 16-bit when the objects fit (:meth:`_key_layout`)."""
         n = len(query)
         if n == 0 or len(self.owner) == 0:
             return _no_pairs(n)
-        lists = self.vocabulary.probe(query, coarse_probes, probes)
-        lengths = self.count[lists]  # (N, p), nearest leaf first
-        before = np.cumsum(lengths, axis=1) - lengths
-        lengths = np.where(before < _MAX_CANDIDATES, lengths, 0)  # leaves beyond the budget are not searched
+        q = np.ascontiguousarray(query)
+        vocab = self.vocabulary
+        j, dist, slot = vocab._nearest_slots(q, coarse_probes, probes)
+        lists = vocab._leaves(j, slot)
+        lengths = self.count[lists]  # (N, p)
+        over = np.flatnonzero(lengths.sum(axis=1) > _MAX_CANDIDATES)
+        if len(over):  # nearest leaves first until the budget, for the queries that reach it
+            lists[over] = vocab._leaves(j[over], _sorted_slots(dist[over], slot[over]))
+            sub = self.count[lists[over]]
+            lengths[over] = np.where(np.cumsum(sub, axis=1) - sub < _MAX_CANDIDATES, sub, 0)
         per_query = lengths.sum(axis=1)
         cand = _ranges(self.start[lists].ravel(), lengths.ravel())
         if len(cand) == 0:
             return _no_pairs(n)
-        x = np.repeat(np.ascontiguousarray(query).view(np.uint64), per_query, axis=0)
-        np.bitwise_xor(x, np.take(self.desc64, cand, axis=0), out=x)
-        d = _hamming_rows(np.bitwise_count(x))  # uint32, <= 256
-        own = np.take(self.owner, cand)
+        x = np.take(self.desc64, cand, axis=0)
+        np.bitwise_xor(x, np.repeat(q.view(np.uint64), per_query, axis=0), out=x)
+        d = _hamming16(np.bitwise_count(x))  # uint16, <= 256
+        own = np.take(self._own_key, cand)
+        bits, kind = self._key_bits, self._own_key.dtype.type
+        key = d.astype(kind)  # (distance << bits) | object: the min is the nearest, then the lowest object
+        key <<= kind(bits)
+        key |= own
         has = per_query > 0
         seg = (np.cumsum(per_query) - per_query)[has]
-        key = np.minimum.reduceat((d.astype(np.uint64) << np.uint64(32)) | own, seg)  # nearest, then lowest object
+        nearest = np.minimum.reduceat(key, seg)
+        best = np.zeros(n, kind)
+        best[has] = nearest & kind((1 << bits) - 1)
         out = _no_pairs(n)
-        out.best[has] = (key & np.uint64(0xFFFFFFFF)).astype(np.int64)
-        out.d_best[has] = (key >> np.uint64(32)).astype(np.float32)
-        other = np.where(own != np.repeat(out.best.astype(np.uint32), per_query), d, _FAR)
-        d_other = np.minimum.reduceat(other, seg).astype(np.float32)
-        out.d_other[has] = np.where(d_other >= _FAR, np.inf, d_other)
+        out.best[has] = best[has]
+        out.d_best[has] = nearest >> kind(bits)
+        other = np.where(own != np.repeat(best, per_query), d, np.uint16(_NO_OTHER))
+        d_other = np.minimum.reduceat(other, seg)
+        out.d_other[has] = np.where(d_other >= _NO_OTHER, np.float32(np.inf), d_other.astype(np.float32))
         return out
+
+
+def _hamming16(bits: np.ndarray) -> np.ndarray:
+    """(M,) uint16 sums of (M, 4) uint8 popcounts (each <= 64): the two 16-bit halves added (bytes b0 + b2 and
+    b1 + b3, each <= 128, no carry), then their two bytes; 4 passes over 2 bytes a row instead of
+    :func:`_hamming_rows`' 7 over 4."""
+    w = bits.view(np.uint16)
+    t = w[:, 0] + w[:, 1]
+    d = t & np.uint16(0xFF)
+    t >>= np.uint16(8)
+    d += t
+    return d
+
+
+_NO_OTHER = 512
+"""A 16-bit distance no Hamming distance reaches (no other object among a query's candidates)."""
+
+
+def _key_layout(owner: np.ndarray) -> tuple[int, np.ndarray]:
+    """Bits of the object index in a (distance << bits | object) key, and ``owner`` in the key's dtype: uint16
+    while 9 distance bits (<= 256) and the objects fit in 16 (128 objects), else uint32 or uint64."""
+    bits = max(1, int(owner.max()).bit_length()) if len(owner) else 1
+    kind = np.uint16 if 9 + bits <= 16 else np.uint32 if 9 + bits <= 32 else np.uint64
+    return bits, owner.astype(kind)
 
 
 def _n_leaves(n_desc: int, configured: int) -> int:
