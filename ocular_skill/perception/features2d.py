@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -69,6 +70,8 @@ def _check_crop(crop: np.ndarray, mask: np.ndarray | None, what: str) -> np.ndar
         raise ValueError(f"{what}: mask must be HxW = {crop.shape[:2]} like the crop, got {got}")
     if mask.dtype not in (np.uint8, np.bool_):
         raise ValueError(f"{what}: mask must be uint8 or bool, got {mask.dtype}")
+    if mask.dtype == np.uint8 and mask.flags.c_contiguous and mask.size:  # the ROI's: one pass, no int64 temporary
+        return cast(np.ndarray, cv2.threshold(mask, 0, 255, cv2.THRESH_BINARY)[1])  # > 0 is != 0 for uint8
     return np.where(mask != 0, 255, 0).astype(np.uint8)
 
 
@@ -85,7 +88,7 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     kps, desc = _orb(cfg).detectAndCompute(gray, m)
     if desc is None or len(kps) == 0:
         return _empty_features()
-    pts = np.array([kp.pt for kp in kps], dtype=np.float32).reshape(-1, 2) / np.float32(factor)
+    pts = cast(np.ndarray, cv2.KeyPoint.convert(kps)).reshape(-1, 2) / np.float32(factor)  # float32 x, y: no loop
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
 
 
