@@ -382,3 +382,41 @@ def test_milk_model_descriptors_find_the_milk_in_the_scene(shared_data, descript
     share = dict(zip(index.objects, index.scores(dm), strict=True))["milk"]
     chance = on_milk.mean()  # ~3 % of the scene is milk
     assert share > least_share and share > 10 * chance, (share, chance)
+
+
+def test_dense_points_is_the_capped_radius_count_test_boundary_included():
+    """The k-nearest test gives the radius search's ``counts >= k`` for every k, also with points exactly one
+    radius apart (squared distance == radius^2 is outside: nanoflann's strict <) and for k beyond the cloud."""
+    rng = np.random.default_rng(RNG_SEED)
+    grid = np.stack(np.meshgrid(*[np.arange(4) * 0.5] * 3, indexing="ij"), -1).reshape(-1, 3)  # exact 0.25 apart^2
+    for cloud, radius in ((_shape_cloud("cylinder", rng), 0.03), (rng.normal(size=(300, 3)) * 0.05, 0.02),
+                          (grid, 0.5), (grid, 0.5000001)):
+        _, counts = f3.neighbourhoods(cloud, radius, 40)
+        for k in (2, 5, 9, 40, len(cloud) + 1):
+            dense = f3.dense_points(cloud, radius, k)
+            assert dense.dtype == bool and np.array_equal(dense, counts >= k), (len(cloud), radius, k)
+    assert not f3.dense_points(grid, 0.5, 2).any() and f3.dense_points(grid, 0.5000001, 7).sum() == 8
+
+
+def test_shape_descriptors_are_the_public_stages_composed(monkeypatch):
+    """One Open3D cloud for normals and FPFH, and the k-nearest density test, give the rows of the separate calls."""
+    rng = np.random.default_rng(RNG_SEED)
+    cloud = np.vstack([_shape_cloud("cylinder", rng), [[0.5, 0.5, 1.5]]])  # one lonely point: not described
+    for kind in ("fpfh", "pfh"):
+        for cap in (40, 0):
+            cfg = ShapeConfig(descriptor=kind, max_descriptors=cap)
+            nr = f3.estimate_normals(cloud, cfg.normal_radius, cfg.max_neighbours)
+            _, counts = f3.neighbourhoods(cloud, cfg.feature_radius, cfg.max_neighbours)
+            keep = np.flatnonzero(counts >= cfg.min_neighbours)
+            assert len(keep) == len(cloud) - 1
+            if cap:
+                keep = keep[f3.spread_subset(cloud[keep], cap)]
+            if kind == "fpfh":
+                expected = f3.fpfh(cloud, nr, cfg.feature_radius, cfg.max_neighbours, indices=keep)
+            else:
+                expected = f3.pfh(cloud, nr, cfg.feature_radius, cfg.max_neighbours, cfg.min_neighbours, indices=keep)
+            np.testing.assert_array_equal(f3.shape_descriptors(cloud, cfg), expected)
+            if kind == "fpfh":
+                monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", False)  # Open3D 0.18: every row, then the subset
+                np.testing.assert_array_equal(f3.shape_descriptors(cloud, cfg), expected)
+                monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", True)

@@ -162,12 +162,40 @@ def estimate_normals(
         raise ValueError(f"viewpoint must be 3 finite numbers, got {viewpoint}")
     if p.shape[0] == 0:
         return np.zeros((0, 3))
-    pcd = _o3d_cloud(p)
+    return _normals_into(_o3d_cloud(p), p, radius, max_nn, vp).copy()
+
+
+def _normals_into(pcd: o3d.geometry.PointCloud, p: np.ndarray, radius: float, max_nn: int,
+                  vp: np.ndarray) -> np.ndarray:
+    """:func:`estimate_normals` on ``pcd`` (the cloud of the checked ``p``), flipped in its own buffer: returns the
+    (N, 3) view of ``pcd.normals``, so FPFH can run on the same cloud without converting points or normals again."""
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn)))
-    nr = np.asarray(pcd.normals).copy()
+    nr = np.asarray(pcd.normals)  # a view of the cloud's normals (Vector3dVector's buffer)
     flip = np.einsum("ij,ij->i", nr, vp - p) < 0  # done here, not by Open3D, so the rule is PCL's exactly
     nr[flip] *= -1.0
     return nr
+
+
+def dense_points(points: np.ndarray, radius: float, min_neighbours: int) -> np.ndarray:
+    """(N,) bool: the points with at least ``min_neighbours`` points (themselves included) closer than ``radius``.
+
+    The same test as ``counts >= min_neighbours`` over :func:`neighbourhoods` with a cap of at least
+    ``min_neighbours``: Open3D's radius search keeps the points at squared distance < radius^2 (nanoflann's
+    radius result set), and its k-nearest search with k = ``min_neighbours`` returns the k smallest of the same
+    squared distances, so a point has k neighbours within the radius exactly when its k-th nearest is closer
+    than radius^2. Half the cost of the capped radius search, which sorts and returns every neighbour (issue 12:
+    on the speed bench's captured ROIs, one core, 0.27 instead of 0.57 ms median).
+    """
+    p = _check_cloud(points)
+    _check_positive(radius=radius, min_neighbours=min_neighbours)
+    k = int(min_neighbours)
+    if p.shape[0] < k:
+        return np.zeros(p.shape[0], dtype=bool)
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(p))  # type: ignore[call-overload]  # open3d stubs
+    if not nns.knn_index():
+        raise RuntimeError("Open3D could not build the neighbour index")
+    _, d2 = nns.knn_search(o3d.core.Tensor(p), k)  # type: ignore[call-overload]  # squared distances, ascending
+    return np.asarray(d2.numpy()[:, k - 1] < float(radius) * float(radius))
 
 
 def pair_features(
@@ -408,9 +436,13 @@ def spread_subset(points: np.ndarray, m: int) -> np.ndarray:
         return np.arange(n)
     if m <= 0:
         return np.zeros(0, dtype=np.int64)
-    lo, span = p.min(axis=0), np.ptp(p, axis=0)
-    cell = np.floor((p - lo) / np.where(span > 0, span, 1.0) * 1023.999)
-    cell = np.nan_to_num(cell, nan=0.0).clip(0, 1023).astype(np.intp)  # an extent overflowing float64 gives NaN
+    lo = p.min(axis=0)
+    span = p.max(axis=0) - lo  # np.ptp
+    span[span <= 0] = 1.0
+    cell = np.floor((p - lo) / span * 1023.999)  # in [0, 1023]: p - lo <= span as rounded
+    if not np.isfinite(cell).all():  # an extent overflowing float64 gives NaN
+        cell = np.nan_to_num(cell, nan=0.0).clip(0, 1023)
+    cell = cell.astype(np.intp)
     x, y, z = _MORTON_SPREAD[cell[:, 0]], _MORTON_SPREAD[cell[:, 1]], _MORTON_SPREAD[cell[:, 2]]
     code = x | (y << np.uint64(1)) | (z << np.uint64(2))  # interleave the 10 bits of x, y, z
     order = np.argsort(code, kind="stable")
@@ -435,11 +467,15 @@ def shape_descriptors(points: np.ndarray, cfg: ShapeConfig) -> np.ndarray:
     p = p[np.all(np.isfinite(p), axis=1)]
     if p.shape[0] < MIN_POINTS:
         return np.zeros((0, dim), dtype=np.float32)
-    nr = estimate_normals(p, cfg.normal_radius, cfg.max_neighbours)
-    _, counts = neighbourhoods(p, cfg.feature_radius, cfg.max_neighbours)
-    keep = np.flatnonzero(counts >= cfg.min_neighbours)
+    pcd = _o3d_cloud(p)
+    nr = _normals_into(pcd, p, cfg.normal_radius, cfg.max_neighbours, np.zeros(3))
+    keep = np.flatnonzero(dense_points(p, cfg.feature_radius, cfg.min_neighbours))
     if cfg.max_descriptors and len(keep) > cfg.max_descriptors:
         keep = keep[spread_subset(p[keep], cfg.max_descriptors)]
     if cfg.descriptor == "pfh":
-        return pfh(p, nr, cfg.feature_radius, cfg.max_neighbours, cfg.min_neighbours, indices=keep)
-    return fpfh(p, nr, cfg.feature_radius, cfg.max_neighbours, indices=keep)
+        return pfh(p, nr.copy(), cfg.feature_radius, cfg.max_neighbours, cfg.min_neighbours, indices=keep)
+    if not _FPFH_TAKES_INDICES or len(keep) == 0:
+        return fpfh(p, nr.copy(), cfg.feature_radius, cfg.max_neighbours, indices=keep)
+    search = o3d.geometry.KDTreeSearchParamHybrid(radius=float(cfg.feature_radius), max_nn=int(cfg.max_neighbours))
+    feat = o3d.pipelines.registration.compute_fpfh_feature(pcd, search, keep.tolist())  # fpfh() on the same cloud
+    return np.asarray(feat.data, dtype=np.float32).T.copy()
