@@ -318,3 +318,18 @@ def test_crops_of_other_objects_are_unknown_against_a_milk_only_index(shared_dat
             assert r.label == "milk" and r.best_score > 0.5, r.scores
         else:  # measured 0.03-0.29
             assert r.label == UNKNOWN and r.best_score < 0.3, (name, r.scores)
+
+
+def test_search_reranks_with_chi2_bit_for_bit_and_survives_every_object_removed():
+    rng = np.random.default_rng(9)
+    q = rng.random((30, 33)) * 40
+    q[:, :6] = 0.0  # bins empty in query and candidates (0 / 0 terms), in the query only, in the candidates only
+    y = (rng.random((30, 7, 33)) * 40).astype(np.float16).astype(np.float64)
+    y[:, :, 3:9] = 0.0
+    np.testing.assert_array_equal(m3._chi2_rerank(q, y.copy()), chi2_distance(q[:, None, :], y))
+    (pa,) = _patterns(rng, 1)
+    index = ShapeIndex.build({"a": [_hists(rng, 20, pa)]}, CFG)
+    gone = ShapeIndex.build({"a": []}, CFG, previous=index)  # its only object's views dropped: no segment left
+    pairs = gone.search(_hists(rng, 4, pa))
+    assert list(pairs.best) == [-1] * 4 and np.all(np.isinf(pairs.d_best))
+    assert gone.rank(_hists(rng, 4, pa)).label == UNKNOWN

@@ -148,6 +148,21 @@ def chi2_distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.sqrt(t.sum(axis=-1))
 
 
+def _chi2_rerank(q: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(M, K) :func:`chi2_distance` of ``q`` (M, D) to its candidates ``y`` (M, K, D) float64, which it overwrites.
+
+    The same values bit for bit: each term is the same IEEE operation ((y - x)^2 = (x - y)^2 exactly; a bin empty
+    in both histograms gives 0 / 1), summed by the same reduction over a contiguous last axis, with three
+    temporaries fewer (issue 12: 0.34 instead of 0.51 ms for 150 query rows x 20 candidates, one core)."""
+    x = q[:, None, :]
+    s = y + x
+    np.subtract(y, x, out=y)
+    np.multiply(y, y, out=y)
+    s[s == 0] = 1.0  # histograms are >= 0: a zero sum is two empty bins, whose term is 0
+    np.divide(y, s, out=y)
+    return np.sqrt(y.sum(axis=-1))
+
+
 @dataclass(frozen=True)
 class _Entry:
     """One object's views (checked; empty ones dropped) and their total rows, reused by the next build while its
@@ -374,21 +389,20 @@ class ShapeIndex:
         if n_q == 0 or self.dim is None:
             return out
         q = _check_hists(query, "ShapeIndex.rank query", self.dim)
+        if not self._owners:  # every object with histograms removed since: nothing to find
+            return out
         chi2 = self.cfg.shape_metric == "chi2"
         fast_q = np.ascontiguousarray(np.sqrt(q) if chi2 else q, dtype=np.float32)
-        index = {n: i for i, n in enumerate(self.objects)}
         cand_raw, cand_owner = [], []
-        for seg in (self._base, self._tail):
-            if seg is None or len(seg) == 0:
-                continue
+        for seg, to_global in self._owners:
             rows = seg.candidates(fast_q)
-            to_global = np.array([-1 if n in self._dead else index.get(n, -1) for n in seg.names], np.int64)
-            owner = np.where(rows >= 0, to_global[seg.owner[np.maximum(rows, 0)]], -1)
-            cand_raw.append(np.take(seg.raw, np.maximum(rows, 0), axis=0).astype(np.float64))
-            cand_owner.append(owner)
-        raw = np.concatenate(cand_raw, axis=1)  # (M, K, D)
-        owner = np.concatenate(cand_owner, axis=1)  # (M, K)
-        dist = chi2_distance(q[:, None, :], raw) if chi2 else np.sqrt(((q[:, None, :] - raw) ** 2).sum(axis=2))
+            safe = np.maximum(rows, 0)
+            cand_owner.append(np.where(rows >= 0, to_global[seg.owner[safe]], -1))
+            cand_raw.append(np.take(seg.raw, safe, axis=0))
+        # (M, K, D) float64 (float16/32 -> float64 is exact) and (M, K); one conversion of all segments' rows
+        raw = (np.concatenate(cand_raw, axis=1) if len(cand_raw) > 1 else cand_raw[0]).astype(np.float64)
+        owner = np.concatenate(cand_owner, axis=1) if len(cand_owner) > 1 else cand_owner[0]
+        dist = _chi2_rerank(q, raw) if chi2 else np.sqrt(((q[:, None, :] - raw) ** 2).sum(axis=2))
         dist[owner < 0] = np.inf
         rows = np.arange(n_q)
         j = np.argmin(dist, axis=1)
@@ -396,6 +410,14 @@ class ShapeIndex:
         best = np.where(np.isfinite(d1), owner[rows, j], -1)
         other = np.where(owner != best[:, None], dist, np.inf).min(axis=1)
         return NearestPairs(best, d1, other)
+
+    @functools.cached_property
+    def _owners(self) -> tuple[tuple[_Segment, np.ndarray], ...]:
+        """The non-empty search segments, each with its objects' indices in ``objects`` (-1: removed or changed
+        since the segment was built): computed once per index instead of per query (issue 12)."""
+        index = {n: i for i, n in enumerate(self.objects)}
+        return tuple((seg, np.array([-1 if n in self._dead else index.get(n, -1) for n in seg.names], np.int64))
+                     for seg in (self._base, self._tail) if seg is not None and len(seg) > 0)
 
     def _nearest(self, q: np.ndarray) -> np.ndarray:
         chi2 = self.cfg.shape_metric == "chi2"
