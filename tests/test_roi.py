@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import RoiConfig
+from ocular_skill.perception import roi as roi_module
 from ocular_skill.perception.roi import box_corners, extract_roi, project_box, voxel_downsample
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
@@ -462,3 +463,26 @@ def test_real_kinect_frame_roi_is_valid_and_inside_the_box(shared_data, source):
     inside = in_box(k.depth_to_points(depth), bare.box_min, bare.box_max)
     assert bare.n_points_raw == int(inside.sum()) >= roi.n_points_raw
     np.testing.assert_allclose(sort_rows(bare.points), sort_rows(k.depth_to_points(depth)[inside]), atol=1e-6)
+
+
+def test_depth_window_test_selects_what_the_float64_test_selects():
+    """The ROI's z test on the float32 depth window (issue 12: bounds rounded inwards to float32, one unsigned
+    compare of the bit patterns) picks exactly the pixels ``(z > 0) & (z >= lo) & (z <= hi)`` in float64 picks:
+    every float32 class (NaN, +-inf, -0.0, 0, subnormals, negatives) and every value one ulp either side of a
+    bound, with bounds that are and are not float32 values, below zero, crossed (lo > hi), not finite."""
+    rng = np.random.default_rng(11)
+    bounds = [(1.2, 1.45), (float(np.float32(1.3)), float(np.float32(1.4))), (1.3 + 1e-12, 1.3 + 2e-12),
+              (-0.5, 1.4), (0.0, 1.4), (1e-45, 2e-45), (1.45, 1.2), (1.3, 1.3), (1.3, np.inf), (-np.inf, 1.3)]
+    special = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1e-45, -1e-45, -1.3, 3e38], np.float32)
+    for lo, hi in bounds:
+        near = [np.float32(b) for b in (lo, hi) if np.isfinite(b)]
+        edges = [np.nextafter(b, np.float32(d)) for b in near for d in (-np.inf, np.inf)] + near
+        depth = np.concatenate([special, np.array(edges, np.float32), rng.uniform(-1, 3, 300).astype(np.float32)])
+        depth = depth.reshape(1, -1)
+        z = depth.astype(np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            want = (z > 0) & (z >= lo) & (z <= hi)
+            got = roi_module._depth_in(depth, lo, hi)
+        assert got.dtype == bool and np.array_equal(got, want), (lo, hi, depth[0][got[0] != want[0]])
+    wide = np.array([[0.0, 1.3, 1.5]], np.float64)  # not float32: the plain test
+    assert roi_module._depth_in(wide, 1.2, 1.4).tolist() == [[False, True, False]]

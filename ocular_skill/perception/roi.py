@@ -135,19 +135,23 @@ def project_box(intrinsics: CameraIntrinsics, box_min: np.ndarray, box_max: np.n
         raise ValueError(f"project_box: box corners must be finite, got {lo} .. {hi}")
     if np.any(lo > hi):
         raise ValueError(f"project_box: box_min {lo} exceeds box_max {hi}")
+    return _project(intrinsics, lo.tolist(), hi.tolist())
+
+
+def _project(k: CameraIntrinsics, lo: list[float], hi: list[float]) -> tuple[int, int, int, int]:
+    """:func:`project_box` of a checked box (finite, ``lo <= hi``) given as Python floats."""
     if hi[2] <= _NEAR:
         return (0, 0, 0, 0)
     # The 8 corners centre +- half extent, projected as CameraIntrinsics.project does, in Python floats (the same
     # IEEE arithmetic, without numpy's per-call cost on 8 points).
-    lo_z = max(float(lo[2]), _NEAR)
-    centre = [(float(lo[0]) + float(hi[0])) / 2, (float(lo[1]) + float(hi[1])) / 2, (lo_z + float(hi[2])) / 2]
-    half = [(float(hi[0]) - float(lo[0])) / 2, (float(hi[1]) - float(lo[1])) / 2, (float(hi[2]) - lo_z) / 2]
-    k = intrinsics
+    lo_z = max(lo[2], _NEAR)
+    centre = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo_z + hi[2]) / 2]
+    half = [(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, (hi[2] - lo_z) / 2]
     zs = (centre[2] - half[2], centre[2] + half[2])
     us = [k.fx * x / z + k.cx for x in (centre[0] - half[0], centre[0] + half[0]) for z in zs]
     vs = [k.fy * y / z + k.cy for y in (centre[1] - half[1], centre[1] + half[1]) for z in zs]
     umin, umax, vmin, vmax = min(us), max(us), min(vs), max(vs)
-    w, h = intrinsics.width, intrinsics.height
+    w, h = k.width, k.height
     x0 = min(max(math.ceil(umin - _EPS_PX), 0), w)  # Python ints: np.clip costs microseconds per scalar
     y0 = min(max(math.ceil(vmin - _EPS_PX), 0), h)
     x1 = min(max(math.floor(umax + _EPS_PX) + 1, 0), w)
@@ -179,10 +183,27 @@ def voxel_downsample(
         raise ValueError(f"voxel_downsample: colors must be Nx3 like points, got {np.shape(colors)}")
     if p.shape[0] == 0:
         return p.astype(np.float32), None if colors is None else np.zeros((0, 3), np.uint8)
-    keys = np.floor(p / voxel_size).astype(np.int64)
-    keys -= keys.min(axis=0)
-    dims = keys.max(axis=0) + 1
-    lin = keys[:, 0] + dims[0] * (keys[:, 1] + dims[1] * keys[:, 2])
+    return _voxel_grid(p.T.copy(), voxel_size, None if colors is None else np.asarray(colors, dtype=np.float64))
+
+
+@overload
+def _voxel_grid(coords: np.ndarray, voxel_size: float, colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def _voxel_grid(
+    coords: np.ndarray, voxel_size: float, colors: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]: ...
+def _voxel_grid(
+    coords: np.ndarray, voxel_size: float, colors: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`voxel_downsample` of the points ``coords.T`` (``coords``: 3xN float64, C-contiguous, N > 0).
+
+    Column-major so the per-axis minimum and maximum and each bincount's weights are contiguous rows (a min over
+    axis 0 of an Nx3 int64 array costs ~45 us at 2,300 points, over the rows of 3xN ~3 us). ``colors``: Nx3 of
+    any real dtype (bincount reads its weights as float64, as :func:`voxel_downsample` converts them)."""
+    keys = np.floor(coords / voxel_size).astype(np.int64)
+    keys -= keys.min(axis=1)[:, None]
+    dims = keys.max(axis=1) + 1
+    lin = keys[0] + dims[0] * (keys[1] + dims[1] * keys[2])
     n_cells = int(np.prod(dims))
     if n_cells <= max(4 * lin.shape[0], 1 << 16):  # a ROI-sized grid: count per cell, no sort
         cell_counts = np.bincount(lin, minlength=n_cells)
@@ -194,20 +215,21 @@ def voxel_downsample(
         _, inverse, counts = np.unique(lin, return_inverse=True, return_counts=True)
     m = counts.shape[0]
 
-    def mean(values: np.ndarray) -> np.ndarray:
-        sums = np.stack([np.bincount(inverse, weights=values[:, i], minlength=m) for i in range(3)], axis=1)
+    def mean(columns: list[np.ndarray]) -> np.ndarray:
+        sums = np.stack([np.bincount(inverse, weights=v, minlength=m) for v in columns], axis=1)
         return sums / counts[:, None]
 
-    centroids = mean(p).astype(np.float32)
+    centroids = mean([coords[0], coords[1], coords[2]]).astype(np.float32)
     if colors is None:
         return centroids, None
-    return centroids, np.clip(np.rint(mean(np.asarray(colors, dtype=np.float64))), 0, 255).astype(np.uint8)
+    return centroids, np.clip(np.rint(mean([colors[:, 0], colors[:, 1], colors[:, 2]])), 0, 255).astype(np.uint8)
 
 
 def _pixels_of(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """``image[rows, cols]``; through one flat index when the image is contiguous (a few times cheaper)."""
+    """``image[rows, cols]``; through one flat index and ``np.take`` when the image is contiguous (numpy's fancy
+    indexing of 3-byte rows costs ~75 us for 2,300 pixels, ``take`` ~9 us)."""
     if image.flags.c_contiguous:
-        return image.reshape(-1, image.shape[2])[rows * image.shape[1] + cols]
+        return np.take(image.reshape(-1, image.shape[2]), rows * image.shape[1] + cols, axis=0)
     return image[rows, cols]
 
 
@@ -305,53 +327,87 @@ def _check_inputs(frame: object, cfg: object, what: str) -> None:
         raise ValueError(f"{what}: cfg must be a RoiConfig, got {type(cfg).__name__}")
 
 
+def _depth_in(depth: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``(depth > 0) & (depth >= lo) & (depth <= hi)`` as a bool mask, the test made in float64.
+
+    On a float32 image the bounds become the float32 values that select the same depths (the least float32 >=
+    ``lo``, the greatest <= ``hi``: every float32 is a float64, so a depth passes the one test iff it passes the
+    other), and the test runs on the image as it is. With ``0 < lo``: positive float32s order as their bit
+    patterns read as uint32, and every negative float, -0.0 and NaN reads as more than +inf, so ``lo <= z <= hi``
+    is the one unsigned test ``bits(z) - bits(lo) <= bits(hi) - bits(lo)`` (a value below ``lo`` wraps around to
+    more than that): two passes over the window instead of five (~8 us instead of ~38 us at 120 x 120 px)."""
+    if depth.dtype != np.float32 or not (math.isfinite(lo) and math.isfinite(hi)):
+        z = depth.astype(np.float64)
+        return (z > 0) & (z >= lo) & (z <= hi)
+    lo32, hi32 = np.float32(lo), np.float32(hi)
+    if float(lo32) < lo:
+        lo32 = np.nextafter(lo32, np.float32(np.inf))
+    if float(hi32) > hi:
+        hi32 = np.nextafter(hi32, np.float32(-np.inf))
+    if lo32 > 0:
+        lo_bits, hi_bits = int(lo32.view(np.uint32)), int(hi32.view(np.uint32))
+        if hi_bits < lo_bits:
+            return np.zeros(depth.shape, bool)
+        return (depth.view(np.uint32) - np.uint32(lo_bits)) <= np.uint32(hi_bits - lo_bits)
+    return (depth > 0) & (depth <= hi32)
+
+
 def _roi_3d(frame: RGBDFrame, hand: np.ndarray, elbow: np.ndarray | None, cfg: RoiConfig, what: str) -> Roi:
     _check_inputs(frame, cfg, what)
     hand = _vec3(hand, f"{what}: hand")
     elbow = None if elbow is None else _vec3(elbow, f"{what}: elbow")
     stamp = frame.stamp
     half = np.asarray(cfg.half_size, dtype=float)
-    nan3 = np.full(3, np.nan)
-    if not np.all(np.isfinite(hand)):
+    if not all(map(math.isfinite, hand.tolist())):
+        nan3 = np.full(3, np.nan)
         return _roi(f"hand position is not finite ({hand})", nan3, nan3.copy(), stamp=stamp)
     box_min, box_max = hand - half, hand + half
     if hand[2] <= 0:
         return _roi(f"hand behind camera (z={hand[2]:.3f} m)", box_min, box_max, stamp=stamp)
     k = frame.intrinsics
-    bbox = project_box(k, box_min, box_max)
+    bbox = _project(k, box_min.tolist(), box_max.tolist())  # finite, min <= max: project_box's checks hold
     x0, y0, x1, y1 = bbox
     if x0 >= x1:
         return _roi("box outside image", box_min, box_max, stamp=stamp)
 
     # Back-project only the pixels under the box whose depth lies in the box's z range (same arithmetic as
     # CameraIntrinsics.backproject): the z test on the depth window picks the candidates, x and y are computed
-    # for those alone (a fraction of the window: the box is 10 cm deep), in float64 as before.
-    z = frame.depth[y0:y1, x0:x1].astype(np.float64)
-    with np.errstate(invalid="ignore"):
-        z_hi = min(box_max[2], hand[2] + cfg.background_margin) if cfg.drop_background else box_max[2]
-        cand = np.flatnonzero((z > 0) & (z >= box_min[2]) & (z <= z_hi))
+    # for those alone (a fraction of the window: the box is 10 cm deep), in float64 as before. The z test runs on
+    # the float32 window itself against the float32 bounds that select exactly the same depths (no float64 copy
+    # of the window), and the pixel's column / row offsets from the principal point are looked up per column/row.
+    depth = frame.depth[y0:y1, x0:x1]
+    z_hi = min(box_max[2], hand[2] + cfg.background_margin) if cfg.drop_background else box_max[2]
+    with np.errstate(invalid="ignore", over="ignore"):
+        candidates = _depth_in(depth, float(box_min[2]), float(z_hi))
+    cand = np.flatnonzero(candidates)  # flat window index; a boolean mask and flat indexes are the fast numpy paths
+    zc = depth[candidates].astype(np.float64)
     width = x1 - x0
-    zc = z.ravel()[cand]
-    rows, cols = np.divmod(cand, width)
-    xc = ((cols + x0).astype(np.float64) - k.cx) * zc / k.fx
-    yc = ((rows + y0).astype(np.float64) - k.cy) * zc / k.fy
+    rows = cand // width
+    cols = cand - rows * width
+    xc = (np.arange(x0, x1, dtype=np.float64) - k.cx)[cols] * zc / k.fx
+    yc = (np.arange(y0, y1, dtype=np.float64) - k.cy)[rows] * zc / k.fy
     inside = (xc >= box_min[0]) & (xc <= box_max[0]) & (yc >= box_min[1]) & (yc <= box_max[1])
     if not inside.all():
         cand, rows, cols, xc, yc, zc = cand[inside], rows[inside], cols[inside], xc[inside], yc[inside], zc[inside]
     pts = np.stack([xc, yc, zc], axis=1)
 
-    if cfg.drop_forearm and elbow is not None and np.all(np.isfinite(elbow)) and pts.shape[0]:
+    if cfg.drop_forearm and elbow is not None and all(map(math.isfinite, elbow.tolist())) and pts.shape[0]:
         axis = elbow - hand
         length = float(np.linalg.norm(axis))
         if length > 1e-6:
             a = axis / length
-            rel = pts - hand
+            rel = np.stack([xc - hand[0], yc - hand[1], zc - hand[2]], axis=1)  # pts - hand, from the columns
             s = rel @ a  # distance behind the hand along the forearm (towards the elbow)
-            dist = np.linalg.norm(rel - np.clip(s, 0.0, length)[:, None] * a, axis=1)
-            arm = (s > cfg.forearm_keep) & (dist <= cfg.forearm_radius)
-            if arm.any():
-                cand, rows, cols, pts = cand[~arm], rows[~arm], cols[~arm], pts[~arm]
-    keep = np.zeros(z.shape, bool)
+            behind = np.flatnonzero(s > cfg.forearm_keep)  # only these can be forearm: the distance is for them
+            if behind.shape[0]:
+                sb = s[behind]
+                dist = np.linalg.norm(rel[behind] - np.clip(sb, 0.0, length)[:, None] * a, axis=1)
+                arm = behind[dist <= cfg.forearm_radius]
+                if arm.shape[0]:
+                    arm_mask = np.ones(pts.shape[0], bool)
+                    arm_mask[arm] = False
+                    cand, rows, cols, pts = cand[arm_mask], rows[arm_mask], cols[arm_mask], pts[arm_mask]
+    keep = np.zeros(depth.shape, bool)
     keep.ravel()[cand] = True
 
     n_raw = int(pts.shape[0])
@@ -361,7 +417,7 @@ def _roi_3d(frame: RGBDFrame, hand: np.ndarray, elbow: np.ndarray | None, cfg: R
     colors = _pixels_of(frame.color, rows + y0, cols + x0)
     points = pts.astype(np.float32)
     if cfg.voxel_size > 0 and n_raw:
-        points, colors = voxel_downsample(points, cfg.voxel_size, colors)
+        points, colors = _voxel_grid(points.T.astype(np.float64, order="C"), cfg.voxel_size, colors)
     return Roi(
         points=points,
         colors=colors,
