@@ -441,3 +441,34 @@ def test_add_ranking_and_bad_calibration() -> None:
         vote.decide(calibration={"weights": {}})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="fusion"):
         VoteConfig(fusion="mean")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("fusion", ["scores", "labels"])
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_window_summaries_follow_every_add_evict_and_reset(fusion: str, adaptive: bool) -> None:
+    """The per-cue window digest ``decide`` reuses between ticks (issue 12) is rebuilt on every change: after each
+    add (window full or not, with and without scores, same or different objects scored), each reset, and a caller
+    editing what ``mean_scores`` returned, the decision is the one a fresh vote fed the same history gives."""
+    rng = np.random.default_rng(5)
+    config = dataclasses.replace(SCORES, window=6, fusion=fusion, adaptive=adaptive)
+    vote, history = Vote(config), []
+    texture = {"A": 40.0, "B": 3.0, "C": 12.0}
+    for step in range(160):
+        if step in (70, 71):
+            vote.reset()
+            history = []
+        cue = CUES[int(rng.integers(len(CUES)))]
+        names = [n for n in "ABC" if rng.random() < 0.7] if step % 4 else ["A", "B", "C"]
+        scores = None if rng.random() < 0.2 else {n: float(rng.random()) for n in names}
+        label = str(rng.choice(names)) if names and rng.random() < 0.8 else UNKNOWN
+        vote.add(cue, label, step / 30.0, scores)
+        history.append((cue, label, step / 30.0, scores))
+        vote.mean_scores(cue).clear()  # a copy: the cached digest is not the caller's
+        fresh = Vote(config)
+        for args in history:
+            fresh.add(*args)
+        for tex in (None, texture):
+            got, want = vote.decide(tex), fresh.decide(tex)
+            assert (got.label, got.confidence, got.scores, got.parts) == (
+                want.label, want.confidence, want.scores, want.parts), step
+        assert all(vote.mean_scores(c) == fresh.mean_scores(c) for c in CUES)

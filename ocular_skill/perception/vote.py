@@ -155,6 +155,7 @@ class Vote:
         self._windows: dict[str, deque[tuple[str, float, dict[str, float] | None]]] = {
             c: deque(maxlen=cfg.window) for c in CUES
         }
+        self._summaries: dict[str, _Summary] = {}  # per cue, until its window changes (add, reset)
 
     def add(self, cue: str, label: str, stamp: float, scores: Mapping[str, float] | None = None) -> None:
         """Append one per-frame prediction of ``cue`` (``label`` may be UNKNOWN) with, for score fusion, the cue's
@@ -167,6 +168,7 @@ class Vote:
         if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real) or not math.isfinite(stamp):
             raise ValueError(f"vote: {cue} prediction stamp must be a finite number of seconds, got {stamp!r}")
         window.append((label, float(stamp), None if scores is None else _check_scores(cue, scores)))
+        self._summaries.pop(cue, None)
 
     def add_ranking(self, ranking: Ranking, stamp: float) -> None:
         """Append a cue's :class:`~ocular_skill.types.Ranking` (its label and its scores) at ``stamp``."""
@@ -178,6 +180,7 @@ class Vote:
         """Forget every prediction (e.g. when a new object is brought into the hand)."""
         for window in self._windows.values():
             window.clear()
+        self._summaries.clear()
 
     def __len__(self) -> int:
         """Predictions in all windows together."""
@@ -192,17 +195,51 @@ class Vote:
     def mean_scores(self, cue: str) -> dict[str, float]:
         """Object -> mean score over ``cue``'s window (score fusion's ``m_c``; a prediction without scores counts
         1 for its label); every object any prediction scored or named appears."""
-        window = self._windows.get(cue)
-        if window is None:
+        if cue not in self._windows:
             raise ValueError(f"vote: unknown cue {cue!r}; known cues: {', '.join(CUES)}")
-        sums: dict[str, float] = {}
-        for label, _, scores in window:
-            if scores is None:
-                scores = {} if label == UNKNOWN else {label: 1.0}
-            for obj, v in scores.items():
-                sums[obj] = sums.get(obj, 0.0) + v
+        return dict(self._summary(cue).means)
+
+    def _summary(self, cue: str) -> _Summary:
+        """``cue``'s window digested for :meth:`decide`, computed once per change of that window: a cue that
+        predicts at a lower rate (3D) is not summed again on every tick."""
+        summary = self._summaries.get(cue)
+        if summary is not None:
+            return summary
+        window = self._windows[cue]
         n = len(window)
-        return {obj: v / n for obj, v in sums.items()} if n else {}
+        if not n:
+            summary = _Summary(Counter(), (UNKNOWN, 0), None, {})
+            self._summaries[cue] = summary
+            return summary
+        labels, stamps, scored = zip(*window, strict=True)
+        counts = Counter(labels)
+        dicts: Sequence[dict[str, float]] = scored if None not in scored else [
+            ({} if label == UNKNOWN else {label: 1.0}) if scores is None else scores
+            for label, scores in zip(labels, scored, strict=True)
+        ]
+        sums: dict[str, float] = {}
+        names = dicts[0].keys()
+        if all([d.keys() == names for d in dicts]):
+            # the common case, every prediction scored the same objects: each object's sum in window order,
+            # as the general loop below adds them, without a dict lookup and store per score
+            for obj in names:
+                total = 0.0
+                for d in dicts:
+                    total += d[obj]
+                sums[obj] = total
+        else:
+            get = sums.get
+            for d in dicts:
+                for obj, v in d.items():
+                    sums[obj] = get(obj, 0.0) + v
+        summary = _Summary(
+            counts=counts,
+            top=min(counts.items(), key=lambda kv: (-kv[1], kv[0])),
+            stamp=max(stamps),
+            means={obj: v / n for obj, v in sums.items()},
+        )
+        self._summaries[cue] = summary
+        return summary
 
     def weights_for(self, obj: str, texture: Mapping[str, float] | None = None) -> dict[str, float]:
         """Un-normalised weight per cue for ``obj``: configured, or adapted to its texture (see module doc)."""
@@ -228,11 +265,12 @@ class Vote:
             _check_texture(texture)
         if calibration is not None and not isinstance(calibration, Calibration):
             raise ValueError(f"vote: calibration must be a Calibration, got {type(calibration).__name__}")
-        counts = {c: Counter(label for label, _, _ in w) for c, w in self._windows.items()}
+        summaries = {c: self._summary(c) for c in self._windows}
+        counts = {c: summary.counts for c, summary in summaries.items()}
         n = {c: len(w) for c, w in self._windows.items()}
         total = sum(n.values())
-        stamps = [s for w in self._windows.values() for _, s, _ in w]
-        stamp = max(stamps) if stamps else None
+        stamps = [summary.stamp for summary in summaries.values() if summary.stamp is not None]
+        stamp = max(stamps) if stamps else None  # the first of the newest, as over all stamps in cue order
         active = [c for c in CUES if n[c] > 0]
         scoring = cfg.fusion == "scores"
         calibrated = calibration.weights_for(active) if scoring and calibration is not None else None
@@ -243,7 +281,7 @@ class Vote:
             if n[c] == 0:
                 parts[c] = CuePart(c, UNKNOWN, 0.0, 0, 0.0)
                 continue
-            label, count = min(counts[c].items(), key=lambda kv: (-kv[1], kv[0]))
+            label, count = summaries[c].top
             if calibrated is not None:
                 weight = calibrated[c]
             else:
@@ -258,7 +296,7 @@ class Vote:
             )
 
         if scoring:
-            means = {c: self.mean_scores(c) for c in active}
+            means = {c: summaries[c].means for c in active}
             objects = {obj for c in active for obj in means[c]}
         else:
             means = {c: {obj: k / n[c] for obj, k in counts[c].items()} for c in active}
@@ -267,10 +305,17 @@ class Vote:
         if texture is not None:
             objects |= set(texture) - {UNKNOWN}  # known objects that no cue named score 0
         scores: dict[str, float] = {}
+        shared = calibrated if calibrated is not None else (
+            self.weights_for("", None) if not cfg.adaptive or texture is None else None
+        )  # the same weights for every object (None: adaptive, per object)
+        shared_sum = sum(shared[c] for c in active) if shared is not None else 0.0
         for obj in sorted(objects):
-            w = calibrated if calibrated is not None else self.weights_for(obj, texture)
-            wsum = sum(w[c] for c in active)
-            scores[obj] = sum(w[c] * means[c].get(obj, 0.0) for c in active) / wsum if wsum > 0 else 0.0
+            if shared is None:
+                w = self.weights_for(obj, texture)
+                wsum = sum(w[c] for c in active)
+            else:
+                w, wsum = shared, shared_sum
+            scores[obj] = sum([w[c] * means[c].get(obj, 0.0) for c in active]) / wsum if wsum > 0 else 0.0
 
         ranked = sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))
         if not ranked or ranked[0][1] <= EPS:
@@ -323,6 +368,17 @@ class Vote:
         return floor, " (the cues' own thresholds, weighted)"
 
 
+@dataclass(frozen=True)
+class _Summary:
+    """One cue's window as :meth:`Vote.decide` uses it: label counts, the most frequent label and its count (ties
+    to the alphabetically first; (UNKNOWN, 0) when empty), the newest stamp (None when empty), the mean scores."""
+
+    counts: Counter[str]
+    top: tuple[str, int]
+    stamp: float | None
+    means: dict[str, float]
+
+
 def _check_scores(cue: str, scores: Mapping[str, float] | object) -> dict[str, float]:
     """A prediction's scores as object -> finite float in [0, 1] (pairs or a mapping)."""
     try:
@@ -333,6 +389,9 @@ def _check_scores(cue: str, scores: Mapping[str, float] | object) -> dict[str, f
     for obj, value in items:
         if not isinstance(obj, str) or not obj or obj == UNKNOWN:
             raise ValueError(f"vote: {cue} scores must name learned objects, got {obj!r}")
+        if type(value) is float and 0.0 <= value <= 1.0:  # a ranking's own score: the checks below all pass
+            out[obj] = value if value else 0.0  # min(1.0, max(0.0, -0.0)) is 0.0
+            continue
         ok = not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value)
         if not ok or not -EPS <= value <= 1 + EPS:
             raise ValueError(f"vote: {cue} score of {obj!r} must be a finite number in [0, 1], got {value!r}")
