@@ -333,3 +333,24 @@ def test_search_reranks_with_chi2_bit_for_bit_and_survives_every_object_removed(
     pairs = gone.search(_hists(rng, 4, pa))
     assert list(pairs.best) == [-1] * 4 and np.all(np.isinf(pairs.d_best))
     assert gone.rank(_hists(rng, 4, pa)).label == UNKNOWN
+
+
+def test_kept_forest_survives_a_removal_followed_by_more_changes():
+    """Forget one object, then learn another: the kept forest still holds the forgotten object's rows, which the
+    index before no longer lists (this raised KeyError in the dead-rows count); the forgotten object is never
+    answered and the new one is found, as by an index built afresh."""
+    rng = np.random.default_rng(21)
+    pats = _patterns(rng, 6)
+    views = {name: [_hists(rng, 250, p)] for name, p in zip("abcde", pats, strict=False)}  # 1250 rows: a forest
+    first = ShapeIndex.build(views, CFG)
+    assert first.backend == "kdtree"
+    views.pop("b")
+    second = ShapeIndex.build(views, CFG, previous=first)
+    views["f"] = [_hists(rng, 60, pats[5])]  # b's 250 rows stay under a quarter of the forest dead
+    third = ShapeIndex.build(views, CFG, previous=second)
+    assert third._base is first._base and third._dead == frozenset({"b"})  # the forest kept, "b" still dead in it
+    fresh = ShapeIndex.build(views, CFG)
+    for name, p in zip("acdef", [pats[0], *pats[2:]], strict=True):
+        q = _hists(rng, 10, p)
+        assert third.rank(q).label == fresh.rank(q).label == name
+    assert "b" not in {third.objects[i] for i in third.search(_hists(rng, 20, pats[1])).best if i >= 0}

@@ -317,7 +317,8 @@ class ShapeIndex:
             current = dict(with_rows)
             base = previous._base
             dead = frozenset(n for n in base.names if n not in current or not _same_entry(current[n], old.get(n)))
-            dead_rows = sum(old[n].rows for n in dead)
+            base_rows = dict(zip(base.names, np.diff(np.r_[base.starts, len(base)]).tolist(), strict=True))
+            dead_rows = sum(base_rows[n] for n in dead)  # the forest's rows (an object removed before is not in old)
             if dead_rows > len(base) // 4:
                 base, dead = None, frozenset()
         in_base = set(base.names) - dead if base is not None else set()
