@@ -402,6 +402,7 @@ def test_shape_descriptors_are_the_public_stages_composed(monkeypatch):
     """One Open3D cloud for normals and FPFH, and the k-nearest density test, give the rows of the separate calls."""
     rng = np.random.default_rng(RNG_SEED)
     cloud = np.vstack([_shape_cloud("cylinder", rng), [[0.5, 0.5, 1.5]]])  # one lonely point: not described
+    takes_indices = f3._FPFH_TAKES_INDICES  # this Open3D's, restored after each fallback check
     for kind in ("fpfh", "pfh"):
         for cap in (40, 0):
             cfg = ShapeConfig(descriptor=kind, max_descriptors=cap)
@@ -419,4 +420,4 @@ def test_shape_descriptors_are_the_public_stages_composed(monkeypatch):
             if kind == "fpfh":
                 monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", False)  # Open3D 0.18: every row, then the subset
                 np.testing.assert_array_equal(f3.shape_descriptors(cloud, cfg), expected)
-                monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", True)
+                monkeypatch.setattr(f3, "_FPFH_TAKES_INDICES", takes_indices)

@@ -472,7 +472,8 @@ def test_depth_window_test_selects_what_the_float64_test_selects():
     bound, with bounds that are and are not float32 values, below zero, crossed (lo > hi), not finite."""
     rng = np.random.default_rng(11)
     bounds = [(1.2, 1.45), (float(np.float32(1.3)), float(np.float32(1.4))), (1.3 + 1e-12, 1.3 + 2e-12),
-              (-0.5, 1.4), (0.0, 1.4), (1e-45, 2e-45), (1.45, 1.2), (1.3, 1.3), (1.3, np.inf), (-np.inf, 1.3)]
+              (-0.5, 1.4), (0.0, 1.4), (1e-45, 2e-45), (1.45, 1.2), (1.3, 1.3), (1.3, np.inf), (-np.inf, 1.3),
+              (0.5, -0.1), (0.5, -1e-50), (0.5, 0.0)]  # hi < 0 < lo: a negative hi's sign bit
     special = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1e-45, -1e-45, -1.3, 3e38], np.float32)
     for lo, hi in bounds:
         near = [np.float32(b) for b in (lo, hi) if np.isfinite(b)]

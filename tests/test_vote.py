@@ -469,6 +469,5 @@ def test_window_summaries_follow_every_add_evict_and_reset(fusion: str, adaptive
             fresh.add(*args)
         for tex in (None, texture):
             got, want = vote.decide(tex), fresh.decide(tex)
-            assert (got.label, got.confidence, got.scores, got.parts) == (
-                want.label, want.confidence, want.scores, want.parts), step
+            assert got == want, step  # every field: label, confidence, scores, parts, n_frames, reason, stamp
         assert all(vote.mean_scores(c) == fresh.mean_scores(c) for c in CUES)

@@ -43,6 +43,7 @@ Known geometry (checked in tests/test_features3d.py):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -188,7 +189,7 @@ def dense_points(points: np.ndarray, radius: float, min_neighbours: int) -> np.n
     """
     p = _check_cloud(points)
     _check_positive(radius=radius, min_neighbours=min_neighbours)
-    k = int(min_neighbours)
+    k = math.ceil(min_neighbours)  # counts >= 4.5 is counts >= 5
     if p.shape[0] < k:
         return np.zeros(p.shape[0], dtype=bool)
     nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(p))  # type: ignore[call-overload]  # open3d stubs

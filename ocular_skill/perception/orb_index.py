@@ -44,7 +44,7 @@ _MAX_CANDIDATES = 1536
 (the first leaf always), which bounds a query's cost when it falls among many near-identical descriptors."""
 
 _FAR = 1 << 20
-"""A distance no Hamming distance reaches (marks "no other object" in the vectorised reductions)."""
+"""A distance no Hamming distance reaches (marks a missing fine word in :meth:`Vocabulary._nearest_slots`)."""
 
 
 class NearestPairs(NamedTuple):

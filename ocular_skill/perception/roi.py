@@ -345,9 +345,9 @@ def _depth_in(depth: np.ndarray, lo: float, hi: float) -> np.ndarray:
     if float(hi32) > hi:
         hi32 = np.nextafter(hi32, np.float32(-np.inf))
     if lo32 > 0:
-        lo_bits, hi_bits = int(lo32.view(np.uint32)), int(hi32.view(np.uint32))
-        if hi_bits < lo_bits:
+        if hi32 < lo32:  # also a negative hi, whose sign bit would read as a large pattern
             return np.zeros(depth.shape, bool)
+        lo_bits, hi_bits = int(lo32.view(np.uint32)), int(hi32.view(np.uint32))
         return (depth.view(np.uint32) - np.uint32(lo_bits)) <= np.uint32(hi_bits - lo_bits)
     return (depth > 0) & (depth <= hi32)
 
