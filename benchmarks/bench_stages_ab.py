@@ -3,17 +3,18 @@
 A stage change (issue 12) is judged by two questions: does it give the same answers, and is it faster? The
 end-to-end ``ocular bench speed`` answers the second only to within the machine's run-to-run spread, so this
 script compares the functions themselves, in one process: it replays the first ``--frames`` frames of the
-speed bench's 10 objects x 10 views session (:func:`~ocular_skill.evaluation.speed.run_scale`) with this tree,
-keeps a sample of the inputs of each stage function, then calls the base checkout's function and this tree's on
-each kept input, checks that the outputs are equal (arrays bit for bit, NaN included) and times both,
-alternating which goes first from round to round::
+speed bench's session (:func:`~ocular_skill.evaluation.speed.run_scale`; a store of 10 objects x 10 views, or
+``--objects``) with this tree, keeps a sample of the inputs of each stage function, then calls the base
+checkout's function and this tree's on each kept input, checks that the outputs are equal (arrays bit for bit,
+NaN included) and times both, alternating which goes first from round to round::
 
     git worktree add /tmp/base <commit>
     taskset -c 0 .venv/bin/python benchmarks/bench_stages_ab.py --base /tmp/base
 
 The base's modules are loaded from their files under other names (``base_roi`` ...), so they use this tree's
 config and types, and the base's methods are called on this tree's objects: the comparison holds for changes
-inside the stage modules listed in :data:`STAGES`. Times are
+inside the functions compared, not for what they call on those objects (the base's ``_InvertedFile.pairs``
+calls this tree's ``Vocabulary.probe``, for example). Times are
 CPU time per call (``time.process_time``), with the garbage collector off and glibc malloc tuned as the tree
 tunes it; a call right after another on the same input finds warmer caches than a tick does, so the ratio is the
 figure to read, not the absolute milliseconds.
@@ -82,8 +83,9 @@ class Capture:
             self.kept.append(tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a for a in args))
 
 
-def capture(frames: int) -> dict[str, Capture]:
-    """Replay ``frames`` frames of the speed session with each stage function wrapped to keep its inputs."""
+def capture(frames: int, objects: int) -> dict[str, Capture]:
+    """Replay ``frames`` frames of the speed session into a store of ``objects`` objects with each stage function
+    wrapped to keep its inputs."""
     from ocular_skill.evaluation.speed import run_scale
 
     kept = {"roi_3d": Capture(7, 150), "extract_orb": Capture(5, 200), "shape_descriptors": Capture(3, 200),
@@ -115,7 +117,7 @@ def capture(frames: int) -> dict[str, Capture]:
     roi._roi_3d, pipeline.extract_orb, pipeline.shape_descriptors = roi_kept, orb_kept, shape_kept
     match3d.ShapeIndex.search, orb_index._InvertedFile.pairs = search_kept, pairs_kept  # type: ignore[method-assign]
     try:
-        run_scale(10, 10, frames=frames, timer="cpu")
+        run_scale(objects, 10, frames=frames, timer="cpu")
     finally:
         (roi._roi_3d, pipeline.extract_orb, pipeline.shape_descriptors, match3d.ShapeIndex.search,
          orb_index._InvertedFile.pairs) = originals  # type: ignore[method-assign]
@@ -146,13 +148,15 @@ def main() -> None:
     ap.add_argument("--base", type=Path, required=True, help="root of the checkout to compare with")
     ap.add_argument("--frames", type=int, default=3000, help="session frames to replay for the inputs")
     ap.add_argument("--rounds", type=int, default=5, help="timed calls per input and function")
+    ap.add_argument("--objects", type=int, default=10, help="objects in the store (as ocular bench speed)")
     args = ap.parse_args()
     base = load_base(args.base)
-    kept = capture(args.frames)
+    kept = capture(args.frames, args.objects)
     tune()
     gc.collect()
     gc.disable()
-    print(f"base {args.base}, {args.frames} frames, {args.rounds} rounds; CPU ms per call")
+    print(f"base {args.base}, {args.objects} objects x 10 views, {args.frames} frames, {args.rounds} rounds; "
+          "CPU ms per call")
     print(f"{'stage':18s} {'inputs':>6s} {'differ':>7s} {'base p50':>9s} {'mean':>9s} {'new p50':>9s} {'mean':>9s} "
           f"{'new/base':>7s}")
     compare("roi_3d", kept["roi_3d"].kept, base["roi"]._roi_3d, roi._roi_3d, args.rounds)
