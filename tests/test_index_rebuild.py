@@ -226,3 +226,21 @@ def test_a_rebuild_for_an_older_store_is_dropped_and_a_failing_one_keeps_the_ind
     assert index.rebuild_error == "MemoryError: no room for a second forest" and index.rebuilds == rebuilds
     assert index.calibration_state() == "none; index rebuild failed: MemoryError: no room for a second forest"
     assert index.orb_index is orb and index.shape_index is shape
+
+
+def test_forgetting_an_object_then_learning_another_keeps_recognising(tmp_path: Path) -> None:
+    """The 3D forest kept across store changes still holds a forgotten object's rows after the next change (this
+    raised KeyError in ShapeIndex.build, so every later refresh, and Recognise with it, failed)."""
+    store, index = ObjectStore(tmp_path), StoreIndex(CFG)
+    for k in range(6):
+        _commit(store, k)
+    index.refresh(store)
+    forest = index.shape_index._base
+    assert index.shape_index.backend == "kdtree"
+    store.delete("obj01")
+    index.refresh(store)
+    _commit(store, 6)
+    assert index.refresh(store)
+    assert index.shape_index._base is forest and "obj01" in index.shape_index._dead  # kept, the rows left out
+    for (f2d, f3d), (name, _) in zip(_queries(store), store.items(), strict=True):
+        assert index.rank_3d(f3d).label == name and index.rank_orb(f2d).label == name
