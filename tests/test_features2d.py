@@ -209,3 +209,21 @@ def test_default_orb_finds_keypoints_on_real_small_crops(shared_data):
     assert np.median(ours) >= 80
     assert np.median(theirs) * 4 <= np.median(ours)
     assert np.mean(theirs < 10) >= 0.3
+
+
+def test_orb_mask_is_any_nonzero_whatever_its_values_or_layout():
+    """Any nonzero uint8 value is inside (the ROI's 0/255, a label image's 1 or 7), and a strided view of a larger
+    mask or a Fortran-ordered one gives the same keypoints and descriptors as the contiguous 0/255 mask."""
+    crop = _texture(seed=3)
+    rng = np.random.default_rng(3)
+    inside = np.zeros((128, 128), bool)
+    inside[16:112, 8:100] = True
+    reference = extract_orb(crop, np.where(inside, 255, 0).astype(np.uint8), OrbConfig())
+    assert len(reference) > 10
+    labels = np.where(inside, rng.integers(1, 256, inside.shape), 0).astype(np.uint8)  # 1..255 inside
+    wide = np.zeros((128, 256), np.uint8)
+    wide[:, ::2] = labels
+    for mask in (labels, wide[:, ::2], np.asfortranarray(labels), inside):
+        got = extract_orb(crop, mask, OrbConfig())
+        np.testing.assert_array_equal(got.keypoints, reference.keypoints)
+        np.testing.assert_array_equal(got.descriptors, reference.descriptors)
