@@ -77,56 +77,55 @@ class Capture:
         self.every, self.limit, self.calls = every, limit, 0
         self.kept: list[tuple[Any, ...]] = []
 
+    def wrap(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        """``fn``, keeping the arguments of the calls :meth:`keep` selects."""
+
+        def kept(*args: Any) -> Any:
+            self.keep(args)
+            return fn(*args)
+
+        return kept
+
     def keep(self, args: tuple[Any, ...]) -> None:
         self.calls += 1
         if self.calls % self.every == 0 and len(self.kept) < self.limit:
             self.kept.append(tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a for a in args))
 
 
+WRAPPED = (("roi_3d", roi, "_roi_3d", 7, 150), ("extract_orb", pipeline, "extract_orb", 5, 200),
+           ("shape_descriptors", pipeline, "shape_descriptors", 3, 200),
+           ("shape_search", match3d.ShapeIndex, "search", 3, 200),
+           ("orb_pairs", orb_index._InvertedFile, "pairs", 3, 300))
+"""(name, module or class, attribute, keep every n-th call, at most): the stage functions whose inputs are kept,
+where the tree looks them up."""
+
+
 def capture(frames: int, objects: int) -> dict[str, Capture]:
     """Replay ``frames`` frames of the speed session into a store of ``objects`` objects with each stage function
-    wrapped to keep its inputs."""
+    of :data:`WRAPPED` wrapped to keep its inputs."""
     from ocular_skill.evaluation.speed import run_scale
 
-    kept = {"roi_3d": Capture(7, 150), "extract_orb": Capture(5, 200), "shape_descriptors": Capture(3, 200),
-            "shape_search": Capture(3, 200), "orb_pairs": Capture(3, 300)}
-    originals = (roi._roi_3d, pipeline.extract_orb, pipeline.shape_descriptors, match3d.ShapeIndex.search,
-                 orb_index._InvertedFile.pairs)
-    roi_3d, extract_orb, shape_descriptors, search, pairs = originals
-
-    def roi_kept(*a: Any) -> Any:
-        kept["roi_3d"].keep(a)
-        return roi_3d(*a)
-
-    def orb_kept(*a: Any) -> Any:
-        kept["extract_orb"].keep(a)
-        return extract_orb(*a)
-
-    def shape_kept(*a: Any) -> Any:
-        kept["shape_descriptors"].keep(a)
-        return shape_descriptors(*a)
-
-    def search_kept(*a: Any) -> Any:
-        kept["shape_search"].keep(a)
-        return search(*a)
-
-    def pairs_kept(*a: Any) -> Any:
-        kept["orb_pairs"].keep(a)
-        return pairs(*a)
-
-    roi._roi_3d, pipeline.extract_orb, pipeline.shape_descriptors = roi_kept, orb_kept, shape_kept
-    match3d.ShapeIndex.search, orb_index._InvertedFile.pairs = search_kept, pairs_kept  # type: ignore[method-assign]
+    kept: dict[str, Capture] = {}
+    originals = []
+    for name, owner, attribute, every, limit in WRAPPED:
+        original = getattr(owner, attribute)
+        kept[name] = Capture(every, limit)
+        originals.append((owner, attribute, original))
+        setattr(owner, attribute, kept[name].wrap(original))
     try:
         run_scale(objects, 10, frames=frames, timer="cpu")
     finally:
-        (roi._roi_3d, pipeline.extract_orb, pipeline.shape_descriptors, match3d.ShapeIndex.search,
-         orb_index._InvertedFile.pairs) = originals  # type: ignore[method-assign]
+        for owner, attribute, original in originals:
+            setattr(owner, attribute, original)
     return kept
 
 
 def compare(name: str, inputs: Sequence[tuple[Any, ...]], base: Callable[..., Any], new: Callable[..., Any],
             rounds: int) -> None:
     """Print how many inputs give other outputs, and both functions' median and mean CPU ms per call."""
+    if not inputs:  # e.g. the ORB inverted file before the session has learned enough for one
+        print(f"{name:18s} {0:6d}  (not called in these frames)", flush=True)
+        return
     differ = sum(not same(base(*args), new(*args)) for args in inputs)
     times: dict[str, list[float]] = {"base": [], "new": []}
     now = time.process_time
