@@ -139,7 +139,7 @@ class ShapeConfig:
     min_neighbours: int = 5  # points with fewer neighbours (itself included) in feature_radius get no descriptor
     max_descriptors: int = 150  # describe at most this many points, spread over the ROI (0: all); bounds matching
     rate_hz: float = 15.0  # 3D descriptors run at most this often (the thesis measured ~15 Hz)
-    interleave: bool = False  # recognising: 2D skips the ticks 3D runs on (p95 17-18 -> 12 ms, F1 0.99 -> 0.97)
+    interleave: bool = True  # recognising: ORB computed with 3D on its ticks, matched with it on the next
     match_next_tick: bool = True  # 3D descriptors reach recognition the tick after they are computed (not both in one)
 
     def __post_init__(self) -> None:

@@ -4,6 +4,7 @@ out of a tick. The cores themselves (gesture, ROI, vote, ...) are tested in thei
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -435,6 +436,90 @@ def test_descriptors_3d_handed_over_next_tick_never_describe_on_a_hand_over_tick
     assert "next tick" in d3.feedback_message and bb.value("features_3d") is None  # computed, not handed yet
 
 
+RECOGNISE = GestureState("recognise", "recognise", "right", 0.2, 0.5, "", False)
+LEARN = GestureState("learn", "learn", "right", 0.7, 0.5, "", False)
+
+
+def interleaved_ticks(ctx, bb, n: int, *, with_3d: bool = True, start: float = 1.0) -> list[dict]:
+    """``n`` recognising ticks at 30 Hz of ROI -> Descriptors2D (-> Descriptors3D, handing over next tick): per
+    tick the 2D features, the 3D features on the blackboard, whether 3D was computed, and the tick's ROI crop."""
+    from ocular_skill.behaviours.descriptors import Descriptors2D, Descriptors3D
+
+    d2, d3 = Descriptors2D(context=ctx), Descriptors3D(context=ctx, match_next_tick=True)
+    bb.put(shape_due=99.0)  # a tree ticked before this one left its schedule on the (process-global) blackboard
+    d2.setup()
+    d3.setup()
+    assert bb.value("shape_due") == -math.inf  # setup starts the schedule afresh: a slot due now
+    if not with_3d:
+        bb.put(shape_due=None)
+    r3, r2 = Roi3D(context=ctx), Roi2D(context=ctx)
+    hand = hand_of(person(0.3))
+    log = []
+    for i in range(n):
+        t = start + i / 30
+        ctx.clock.set(t)
+        bb.put(frame=scene(hand.hand, t), hand=hand, gesture=RECOGNISE)
+        assert tick(r3) == Status.SUCCESS and tick(r2) == Status.SUCCESS and tick(d2) == Status.SUCCESS
+        computed = False
+        if with_3d:
+            assert tick(d3) == Status.SUCCESS
+            computed = "descriptors of" in d3.feedback_message and "next tick" in d3.feedback_message
+        log.append({"t": t, "f2": bb.value("features_2d"), "f3": bb.value("features_3d"), "computed": computed,
+                    "roi": bb.value("roi_2d"), "d2": d2})
+    return log
+
+
+@needs_perception
+def test_interleaving_computes_orb_with_3d_and_hands_both_over_on_the_next_tick(ctx, bb):
+    from ocular_skill.perception.pipeline import describe_orb
+
+    assert ctx.config.shape.interleave  # the default
+    log = interleaved_ticks(ctx, bb, 8)
+    assert [e["computed"] for e in log] == [True, False] * 4  # 3D at 15 Hz of 30: every other tick
+    for before, e in itertools.pairwise(log):
+        f2 = e["f2"]
+        assert f2.stamp == e["t"] and f2.colour.sum() == pytest.approx(1.0, abs=1e-4)  # colour: every frame
+        if e["computed"]:  # ORB is computed now, of this frame, and held: none on the blackboard
+            assert f2.orb is None and f2.orb_frame == e["t"]
+        else:  # the frame before's ORB and 3D descriptors both arrive now, for matching on this tick
+            assert f2.orb is not None and f2.orb_stamp == before["t"] and f2.orb_frame == before["t"]
+            assert e["f3"].stamp == before["t"]
+            expected = describe_orb(before["roi"], ctx.config)
+            assert np.array_equal(f2.orb.descriptors, expected.descriptors) and len(f2.orb) > 10
+            assert np.array_equal(f2.orb.keypoints, expected.keypoints)
+    assert log[0]["f2"].orb is None  # the first tick is a 3D slot too
+
+
+@needs_perception
+def test_interleaving_drops_held_orb_on_failure_or_learn_and_needs_3d_after_it(ctx, bb):
+    log = interleaved_ticks(ctx, bb, 1)
+    d2 = log[0]["d2"]
+    assert log[0]["f2"].orb is None and "handed over next tick" in d2.feedback_message
+    bb.put(roi_2d=None)  # the ROI fails on the next tick: the held ORB features go with it
+    assert tick(d2) == Status.FAILURE and bb.value("features_2d") is None
+    bb.put(roi_2d=log[0]["roi"], shape_due=math.inf)  # usable again, no 3D slot due: ORB of this frame, at once
+    assert tick(d2) == Status.SUCCESS
+    f2 = bb.value("features_2d")
+    assert f2.orb is not None and f2.orb_stamp is None and f2.orb_frame == f2.stamp
+    bb.put(shape_due=-math.inf)  # a slot: held again, then LEARN (no view possible) drops it
+    assert tick(d2) == Status.SUCCESS and bb.value("features_2d").orb is None
+    bb.put(gesture=LEARN, learning=None)
+    ctx.clock.set(5.0)
+    assert tick(d2) == Status.SUCCESS  # LEARN starts: a view is possible, ORB of this frame
+    bb.put(gesture=RECOGNISE, shape_due=math.inf)
+    assert tick(d2) == Status.SUCCESS and bb.value("features_2d").orb_stamp is None
+
+
+@needs_perception
+@pytest.mark.parametrize("setting", ["off", "no_3d"])
+def test_without_interleaving_or_3d_every_tick_has_its_own_orb(ctx, bb, setting):
+    if setting == "off":
+        ctx.config = dataclasses.replace(ctx.config, shape=dataclasses.replace(ctx.config.shape, interleave=False))
+    log = interleaved_ticks(ctx, bb, 4, with_3d=setting == "off", start=2.0)
+    for e in log:
+        assert e["f2"].orb is not None and e["f2"].orb_stamp is None and e["f2"].stamp == e["t"]
+
+
 @needs_perception
 def test_descriptor_behaviours_need_setup(ctx, bb):
     from ocular_skill.behaviours.descriptors import Descriptors2D
@@ -575,8 +660,7 @@ def test_recognise_needs_the_recognise_gesture_and_fresh_features(ctx, bb):
     node = Recognise(context=ctx)
     assert tick(node) == Status.FAILURE and "setup()" in node.feedback_message
     node.setup()
-    learn = GestureState("learn", "learn", "right", 0.7, 0.5, "", False)
-    rec = GestureState("recognise", "recognise", "right", 0.2, 0.5, "", False)
+    learn, rec = LEARN, RECOGNISE
     bb.put(gesture=learn)
     assert tick(node) == Status.FAILURE and "held gesture is learn" in node.feedback_message
     frame = scene(hand_of(person(0.3)).hand, 3.0)
@@ -587,3 +671,30 @@ def test_recognise_needs_the_recognise_gesture_and_fresh_features(ctx, bb):
     with pytest.raises(ValueError, match="max_gap"):
         Recognise(name="bad", context=ctx, max_gap=-1.0)
     assert math.isfinite(node.params["max_gap"])
+
+
+@needs_perception
+def test_recognise_ranks_handed_over_orb_once_with_its_own_frames_stamp(ctx, bb):
+    from ocular_skill.behaviours.recognition import Recognise
+    from ocular_skill.perception.features2d import OrbFeatures
+    from ocular_skill.perception.pipeline import Features2D
+
+    node = Recognise(context=ctx)
+    node.setup()
+    rng = np.random.default_rng(0)
+    orb = OrbFeatures(rng.random((40, 2), dtype=np.float32), rng.integers(0, 256, (40, 32), dtype=np.uint8))
+    colour = np.full(128, 1 / 128, np.float32)
+    hand = hand_of(person(0.3)).hand
+    seen, ranked = [], []
+    # (tick stamp, the ORB features' frame or None for none): the ORB of the frame before the session's first
+    # frame is not used; the next arrives a tick late with its own frame's stamp; the same ORB frame is ranked once
+    for t, orb_frame in ((3.0, 2.9), (3.1, None), (3.2, 3.1), (3.3, 3.1), (3.4, 3.4)):
+        ctx.clock.set(t)
+        f2d = Features2D(None if orb_frame is None else orb, colour, t, None if orb_frame == t else orb_frame)
+        bb.put(gesture=RECOGNISE, frame=scene(hand, t), features_2d=f2d, features_3d=None)
+        assert tick(node) == Status.SUCCESS
+        p_orb, p_colour = bb.value("prediction_orb"), bb.value("prediction_colour")
+        assert p_colour.stamp == t
+        seen.append(None if p_orb is None else p_orb.stamp)
+        ranked.append("orb " in node.feedback_message)
+    assert seen == [None, None, 3.1, 3.1, 3.4] and ranked == [False, False, True, False, True]

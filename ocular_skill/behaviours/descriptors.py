@@ -8,23 +8,24 @@ captured (a cycle capturing with a view due, or a cycle starting), and 3D descri
 ``features_3d`` is not of that frame). Without a ``gesture`` on the blackboard (a tree without
 :class:`~ocular_skill.behaviours.gesture.Gesture`) they compute every tick, as before.
 
-Interleaving (``config.shape.interleave``, off by default): while recognising, 2D descriptors skip the ticks on
-which the rate-limited 3D descriptors are due (``shape_due``, written by :class:`Descriptors3D`), but never two
-ticks in a row. At 30 Hz with 3D at 15 Hz the two alternate: every cue still gives 15 predictions a second and
-no tick computes both (ORB + matching on one, FPFH + matching on the other). Measured with ``ocular bench speed``
-(10 objects x 10 views, one core): tick p95 19.5 -> 14.0 ms, but the fused macro F1 of that session 0.98 -> 0.96
-and ``ocular demo``'s 0.979 -> 0.966 (2D predictions at 15 instead of 30 a second), hence off by default. Again
-with the calibrated fusion (``speed.run_scale(10, 10, timer="cpu")`` with ``shape: {interleave: true}``, two runs
-alternating with the default, the other core busy): p95 17.2 / 18.1 -> 11.6 / 12.3 ms, but fused macro F1
-0.987 -> 0.967, decision latency 0.34 -> 0.47 s, 2D predictions 29.8 -> 14.9 a second; ``ocular demo`` 1.00 ->
-0.99, latency 0.27 -> 0.33 s mean: still off by default.
+Interleaving (``config.shape.interleave``, on by default): while recognising, the ORB features are computed on
+the tick the rate-limited 3D descriptors are (``shape_due``, written by :class:`Descriptors3D`), of the same
+frame, and handed over on the next tick, where recognition matches both (with the 3D hand-over below); colour
+still comes from every frame. A tick that neither computes 3D descriptors nor hands them over computes ORB and
+matches it at once (3D below half the tick rate; no :class:`Descriptors3D` ticking after this one: ORB every
+tick, as without interleaving). At 30 Hz with 3D at 15 Hz the ticks alternate between ORB extraction +
+FPFH (~7 ms) and ORB matching + 3D matching (~8.5 ms) instead of every tick carrying the whole 2D work and half
+the 3D work (~11 ms); ORB gives 15 predictions a second, colour 30, 3D 15. Measured with ``ocular bench speed
+--objects 10 --timer cpu`` (one core): see the README's figures table (issue 12). The former interleaving,
+which skipped colour with ORB, cost the fused macro F1 of that session 0.99 -> 0.97 and 0.13 s of latency;
+this one keeps colour's 30 predictions a second.
 
 Hand-over on the next tick (``config.shape.match_next_tick``, on by default): :class:`Descriptors3D` writes the
 descriptors it computed on one tick to the blackboard on the next, so the 3D matching runs there. With 3D at 15 Hz
 of 30 every tick then carries the 2D work and one half of the 3D work (FPFH or its matching, ~4-6 ms each) instead
-of every other tick carrying both; 2D keeps 30 predictions a second, 3D 15, each 3D one a tick (33 ms) later. Same
-run of ``ocular bench speed --objects 10 --timer cpu`` (one core, loaded machine), with the leaner ROI: tick p95
-21.3 -> 17.2 ms, fused macro F1 0.98 both.
+of every other tick carrying both; 3D gives 15 predictions a second, each a tick (33 ms) later. Same run of
+``ocular bench speed --objects 10 --timer cpu`` (one core, loaded machine), without interleaving, with the leaner
+ROI: tick p95 21.3 -> 17.2 ms, fused macro F1 0.98 both.
 """
 
 from __future__ import annotations
@@ -97,7 +98,10 @@ class Descriptors2D(_Describe):
     SUCCESS with the features (stamped with the ROI's frame); FAILURE when there is no usable ``roi_2d``, and
     ``features_2d`` is then None. A crop without keypoints is a success (texture-poor objects still have colour).
     With the held gesture LEARN and no view possible this tick (module docstring) nothing is computed: SUCCESS
-    with feedback "not needed", ``features_2d`` None.
+    with feedback "not needed", ``features_2d`` None. Interleaving (module docstring): on a 3D slot's tick the
+    features have no ORB (``orb`` None; it is computed and held), on the next they carry the held ORB features
+    with their frame's ``orb_stamp``; a failure, LEARN or a tick not recognising drops ORB features not yet
+    handed over.
 
     Blackboard:
         * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with a crop
@@ -113,21 +117,27 @@ class Descriptors2D(_Describe):
 
     def reset(self) -> None:
         super().reset()
-        self._skipped = False  # the previous tick was left to the 3D descriptors
+        self._pending: Any = None  # (OrbFeatures, stamp) computed on a 3D slot's tick, handed over on the next
 
     def step(self) -> Status:
         self.write("features_2d", None)
         held = self._held()
+        pending, self._pending = self._pending, None  # handed over this tick or dropped
         if held == "learn" and not self._view_possible():
             return self.succeed("not needed")
-        skipped, self._skipped = self._skipped, False
-        if held == "recognise" and self.context.config.shape.interleave and not skipped:
+        roi = self._roi("roi_2d", need_crop=True)
+        cfg = self.context.config
+        if held == "recognise" and cfg.shape.interleave:
+            if pending is not None:
+                orb, orb_stamp = pending
+                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))
+                return self.succeed("colour, and {} keypoints of the last tick's frame", len(orb))
             due = self.read("shape_due")
             if isinstance(due, float) and self.context.clock.now() + TIME_EPS >= due:
-                self._skipped = True
-                return self.succeed("interleaved: 3D descriptors this tick")
-        roi = self._roi("roi_2d", need_crop=True)
-        features = self._perception.describe_2d(roi, self.context.config, roi.stamp)
+                self._pending = (self._perception.describe_orb(roi, cfg), roi.stamp)
+                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp))
+                return self.succeed("colour; {} keypoints handed over next tick", len(self._pending[0]))
+        features = self._perception.describe_2d(roi, cfg, roi.stamp)
         self.write("features_2d", features)
         return self.succeed("{} keypoints", len(features.orb))
 
@@ -157,7 +167,7 @@ class Descriptors3D(_Describe):
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`~ocular_skill.behaviours.roi.Roi3D`
         * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState` (optional)
         * ``features_3d`` [w]: :class:`~ocular_skill.perception.pipeline.Features3D` or None
-        * ``shape_due`` [w]: clock time of the next 3D slot (-inf: due now), for interleaving
+        * ``shape_due`` [w]: clock time of the next 3D slot (-inf: due now; so at ``setup()``), for interleaving
 
     Parameters:
         * ``rate_hz`` (float, default ``config.shape.rate_hz`` = 15, the thesis' measured 3D rate): the most
@@ -183,6 +193,12 @@ class Descriptors3D(_Describe):
     @property
     def match_next_tick(self) -> bool:
         return bool(self.param_or("match_next_tick", self.context.config.shape.match_next_tick))
+
+    def prepare(self, **kwargs: object) -> None:
+        super().prepare(**kwargs)
+        # a run starts with a slot due: Descriptors2D reads this before this behaviour's first tick, and py_trees'
+        # blackboard is process-global, so it would otherwise see the schedule of a tree ticked before this one
+        self.write("shape_due", -math.inf)
 
     def reset(self) -> None:
         super().reset()

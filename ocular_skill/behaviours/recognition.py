@@ -28,9 +28,11 @@ class Recognise(OcularBehaviour):
     """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.StoreIndex`.
 
     FAILURE when the held gesture is not recognise, or when this frame brought no descriptors (no hand, bad
-    ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_orb`` and ``prediction_colour`` for
-    the frame's 2D features (when it has them: interleaved ticks bring 3D only) and ``prediction_shape`` only
-    when ``features_3d`` is newer than the last shape prediction (3D is rate-limited). The recogniser is built in
+    ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_colour`` for the frame's 2D features,
+    ``prediction_orb`` when they carry ORB features newer than the last ORB prediction (interleaving brings them
+    on every other tick, of the frame before, stamped with that frame) and ``prediction_shape`` only when
+    ``features_3d`` is newer than the last shape prediction (3D is rate-limited). ORB and 3D descriptors older
+    than the session's first frame are not used. The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
     once with ``load_all``); every tick, whatever the gesture, it refreshes, which updates the indexes only when
     the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the
@@ -103,7 +105,8 @@ class Recognise(OcularBehaviour):
     def reset(self) -> None:
         self._last_tick: float | None = None  # clock time of the last recognising tick of this session
         self._version: int | None = None
-        self._last_2d = -math.inf
+        self._last_2d = -math.inf  # stamp of the last frame whose colour was ranked
+        self._last_orb = -math.inf  # of the last whose ORB features were (interleaving hands them over a tick late)
         self._last_3d = -math.inf
         self._floor = -math.inf  # descriptors older than the session's first frame are not used
         self._calibration_serial: int | None = None  # the store_index calibration last written
@@ -131,11 +134,16 @@ class Recognise(OcularBehaviour):
             return self.fail("no 2D descriptors for this frame")  # nor 3D ones (interleaved ticks have one kind)
         said = []
         if has_2d and f2d.stamp > self._last_2d:
-            orb, colour = self.store_index.rank_2d(f2d)
-            self.write("prediction_orb", _stamped(orb, f2d.stamp))
+            orb_frame = f2d.orb_frame  # interleaving hands ORB over a tick late, of the frame before
+            if f2d.orb is not None and orb_frame > self._last_orb and orb_frame >= self._floor:
+                orb = self.store_index.rank_orb(f2d)
+                self.write("prediction_orb", _stamped(orb, orb_frame))
+                self._last_orb = orb_frame
+                said.append(f"orb {orb.label}")
+            colour = self.store_index.rank_colour(f2d)
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
             self._last_2d = f2d.stamp
-            said += [f"orb {orb.label}", f"colour {colour.label}"]
+            said.append(f"colour {colour.label}")
         if isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d and f3d.stamp >= self._floor:
             shape = self.store_index.rank_3d(f3d)
             self.write("prediction_shape", _stamped(shape, f3d.stamp))
@@ -149,7 +157,7 @@ class Recognise(OcularBehaviour):
         self._floor = stamp
         for cue in CUES:
             self.write(f"prediction_{cue}", None)
-        self._last_2d = self._last_3d = -math.inf
+        self._last_2d = self._last_orb = self._last_3d = -math.inf
         self.write("texture", dict(self.store_index.texture))
         self._write_calibration()
         self.write("session_start", now)

@@ -120,7 +120,8 @@ def describe_sample(sample: Sample, cfg: OcularConfig, foreground: str = "grabcu
 
 def _pack(d: Described) -> tuple[Any, ...]:
     f3 = d.f3d
-    return (d.f2d.orb.keypoints, d.f2d.orb.descriptors, d.f2d.colour,
+    orb = d.f2d.require_orb()
+    return (orb.keypoints, orb.descriptors, d.f2d.colour,
             None if f3 is None else (f3.shape, f3.kind, f3.n_points))
 
 

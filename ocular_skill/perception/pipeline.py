@@ -13,20 +13,32 @@ from typing import Any
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import calibrates
-from ocular_skill.perception.features2d import colour_histogram, extract_orb
+from ocular_skill.perception.features2d import OrbFeatures, colour_histogram, extract_orb
 from ocular_skill.perception.features3d import shape_descriptors
 from ocular_skill.perception.roi import Roi
 from ocular_skill.perception.sightings import iter_sightings
 from ocular_skill.perception.store_index import Features2D, Features3D, StoreIndex
 from ocular_skill.types import ViewDescriptors
 
-__all__ = ["Features2D", "Features3D", "StoreIndex", "calibrates", "describe_2d", "describe_3d", "descriptor_params",
-           "iter_sightings", "make_view", "wants_sightings"]
+__all__ = ["Features2D", "Features3D", "StoreIndex", "calibrates", "describe_2d", "describe_3d", "describe_colour",
+           "describe_orb", "descriptor_params", "iter_sightings", "make_view", "wants_sightings"]
 
 
 def describe_2d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features2D:
     """ORB keypoints/descriptors and the colour histogram of the ROI's masked crop."""
     return Features2D(extract_orb(roi.crop, roi.mask, cfg.orb), colour_histogram(roi.crop, roi.mask, cfg.colour), stamp)
+
+
+def describe_colour(roi: Roi, cfg: OcularConfig, stamp: float = 0.0, orb: OrbFeatures | None = None,
+                    orb_stamp: float | None = None) -> Features2D:
+    """The colour histogram of the ROI's masked crop, with the ORB features of another frame (``orb_stamp``) or none:
+    what an interleaved tick brings (:class:`Features2D`)."""
+    return Features2D(orb, colour_histogram(roi.crop, roi.mask, cfg.colour), stamp, orb_stamp)
+
+
+def describe_orb(roi: Roi, cfg: OcularConfig) -> OrbFeatures:
+    """The ORB keypoints and descriptors of the ROI's masked crop."""
+    return extract_orb(roi.crop, roi.mask, cfg.orb)
 
 
 def describe_3d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features3D:
@@ -37,8 +49,8 @@ def describe_3d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features3D:
 def make_view(f2d: Features2D, f3d: Features3D, stamp: float) -> ViewDescriptors:
     """One learned view from a frame's 2D and 3D descriptors."""
     return ViewDescriptors(
-        orb=f2d.orb.descriptors, colour=f2d.colour, shape=f3d.shape, shape_kind=f3d.kind, n_points=f3d.n_points,
-        stamp=stamp,
+        orb=f2d.require_orb().descriptors, colour=f2d.colour, shape=f3d.shape, shape_kind=f3d.kind,
+        n_points=f3d.n_points, stamp=stamp,
     )
 
 

@@ -32,11 +32,27 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Features2D:
-    """The 2D descriptors of one ROI crop."""
+    """The 2D descriptors of one ROI crop: its colour histogram and, usually, its ORB features.
 
-    orb: OrbFeatures
+    Interleaving (``config.shape.interleave``) computes ORB with the 3D descriptors and hands it over a tick later:
+    ``orb`` is then None on the tick it is computed and, on the next, the previous frame's, with that frame's stamp
+    in ``orb_stamp`` (None: the ORB features are of this frame, ``stamp``)."""
+
+    orb: OrbFeatures | None
     colour: np.ndarray
     stamp: float = 0.0
+    orb_stamp: float | None = None
+
+    @property
+    def orb_frame(self) -> float:
+        """The stamp of the frame the ORB features are of."""
+        return self.stamp if self.orb_stamp is None else self.orb_stamp
+
+    def require_orb(self) -> OrbFeatures:
+        """The ORB features; ValueError when this tick brought none (a view needs them, a ranking too)."""
+        if self.orb is None:
+            raise ValueError(f"the 2D features of frame {self.stamp} have no ORB features (an interleaved tick)")
+        return self.orb
 
 
 @dataclass(frozen=True)
@@ -212,7 +228,7 @@ class StoreIndex:
 
     def rank_orb(self, f2d: Features2D) -> Ranking:
         """The ORB ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""
-        return self.calibration.relabel(self.orb_index.rank(f2d.orb.descriptors))
+        return self.calibration.relabel(self.orb_index.rank(f2d.require_orb().descriptors))
 
     def rank_colour(self, f2d: Features2D) -> Ranking:
         """The colour ranking of one frame's 2D descriptors (label under the calibrated thresholds)."""

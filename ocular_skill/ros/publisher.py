@@ -188,8 +188,8 @@ class RosResultPublisher:
             self._last_drawn_stamp = frame.stamp  # drawn only while someone watches, once per frame
             features = self.read("features_2d")
             keypoints = None
-            if roi is not None and getattr(features, "stamp", None) == frame.stamp:
-                keypoints = features.orb.keypoints
+            if roi is not None and getattr(features, "stamp", None) == frame.stamp and features.orb is not None:
+                keypoints = features.orb.keypoints  # interleaving: of the frame before, on every other frame
             img = outgoing.draw_debug(frame.color, frame.intrinsics, roi, hand, keypoints, text)
             self._publish("debug_image", outgoing.rgb8_image(header, img))
 

@@ -53,7 +53,7 @@ BLACKBOARD_KEYS = {
     "hand": "HandSelection of the held hand, None when this frame has none",
     "roi_3d": "Roi without crop: the box points (None when invalid)",
     "roi_2d": "Roi with crop and mask (None when invalid)",
-    "features_2d": "perception.Features2D (ORB + colour) of this frame, None on failure",
+    "features_2d": "perception.Features2D: colour of this frame, ORB of it or (interleaving) of the one before or none",
     "features_3d": "perception.Features3D (PFH/FPFH), possibly of an older frame (rate-limited)",
     "pending_label": "name for the next learned object (set by the CLI / a ROS topic; cleared when used)",
     "learning": "learning.LearningProgress: name, captured, total, state, started, next_due",
