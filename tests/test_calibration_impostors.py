@@ -79,6 +79,24 @@ def test_one_view_objects_get_slack_times_their_best_impostor() -> None:
     assert calibrate([], VoteConfig(), []) == calibrate([], VoteConfig())
 
 
+def test_one_view_colour_levels_are_slack_times_the_best_impostor_colour() -> None:
+    """An object without real held-out views gets a colour level, 0.7 x the highest colour score (not the fused
+    one) an impostor view gets for it; A has real held-out views and none, whatever its impostors score."""
+    held = [HeldOut("A", {"orb": {"A": 0.6, "B": 0.1, "C": 0.0}, "colour": {"A": 0.8, "B": 0.3, "C": 0.2}}),
+            HeldOut("A", {"orb": {"A": 0.4, "B": 0.0, "C": 0.1}, "colour": {"A": 0.7, "B": 0.2, "C": 0.1}})]
+    impostors = [HeldOut("A", {"orb": {"B": 0.9, "C": 0.0}, "colour": {"B": 0.5, "C": 0.3}}),
+                 HeldOut("B", {"orb": {"A": 0.2, "C": 0.3}, "colour": {"A": 0.9, "C": 0.6}}),
+                 HeldOut("C", {"orb": {"A": 0.1, "B": 0.0}, "colour": {"A": 0.4, "B": 0.4}})]
+    cal = calibrate(held, VoteConfig(), impostors)
+    assert cal.colour_levels == pytest.approx({"B": 0.7 * 0.5, "C": 0.7 * 0.6})
+    assert cal.summary()["colour_levels"] == cal.colour_levels
+    assert calibrate(held, VoteConfig(calibration_slack=0.5), impostors).colour_levels == pytest.approx(
+        {"B": 0.25, "C": 0.3})
+    assert calibrate(held, VoteConfig()).colour_levels == {}  # no impostors, no sightings: no level
+    no_colour = [HeldOut(h.object, {"orb": h.scores["orb"]}) for h in impostors]
+    assert calibrate([], VoteConfig(), no_colour).colour_levels == {}
+
+
 def test_held_out_thresholds_take_precedence_over_impostors() -> None:
     held = [HeldOut("A", {"colour": {"A": 0.8, "B": 0.1}}), HeldOut("A", {"colour": {"A": 0.6, "B": 0.2}})]
     impostors = [HeldOut("A", {"colour": {"B": 0.5}}), HeldOut("B", {"colour": {"A": 0.3}})]

@@ -123,6 +123,23 @@ def test_sightings_set_the_weights_but_the_thresholds_stay_the_impostors() -> No
     assert real.cue_thresholds["orb"] == pytest.approx({"A": 0.35, "B": 0.28})  # real views: their median
 
 
+def test_one_view_colour_level_takes_its_sightings_median_colour_or_the_impostors_if_higher() -> None:
+    """The colour level of an object learned from one view is 0.7 x max(its sightings' median colour score for it,
+    the highest colour score an impostor gets for it): A's sightings (0.9, 0.5, 0.6: median 0.6) are above its
+    impostor (0.3); B's single sighting (0.2) is below its impostor (0.45); C has only its impostor."""
+    sightings = [HeldOut("A", {"orb": {"A": 0.5, "B": 0.1}, "colour": {"A": c, "B": 0.2}}, synthetic=True)
+                 for c in (0.9, 0.5, 0.6)]
+    sightings.append(HeldOut("B", {"orb": {"A": 0.0, "B": 0.4}, "colour": {"A": 0.3, "B": 0.2}}, synthetic=True))
+    impostors = [HeldOut("C", {"orb": {"A": 0.2, "B": 0.1}, "colour": {"A": 0.3, "B": 0.45}}),
+                 HeldOut("A", {"orb": {"C": 0.2}, "colour": {"C": 0.5}})]
+    cal = calibrate(sightings, VoteConfig(), impostors)
+    assert cal.colour_levels == pytest.approx({"A": 0.7 * 0.6, "B": 0.7 * 0.45, "C": 0.7 * 0.5})
+    assert calibrate(sightings, VoteConfig()).colour_levels == pytest.approx({"A": 0.42, "B": 0.14})
+    # the same views as real held-out views: no object is learned from one view, so none has a colour level
+    real = calibrate([dataclasses.replace(h, synthetic=False) for h in sightings], VoteConfig(), impostors[:1])
+    assert real.colour_levels == {}
+
+
 def test_store_index_calibrates_from_its_sightings(tmp_path) -> None:
     """The product's path: a StoreIndex over one-view objects with sightings gets calibrated weights; without, the
     configured ones (no weights) apply."""

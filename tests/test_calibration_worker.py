@@ -85,6 +85,24 @@ def test_worker_answers_what_inline_calibration_gives(tmp_path: Path, worker: Ca
         assert abs(hwm_mb - worker.child_peak_rss_mb) < 2
 
 
+def test_the_one_view_colour_levels_cross_the_process_boundary(tmp_path: Path, worker: CalibrationWorker) -> None:
+    """Objects learned from one view get colour levels (the vote's one-view rule): the worker's calibration
+    carries them as the inline one has them; "grey" has real held-out views and none."""
+    rng = np.random.default_rng(5)
+    store = ObjectStore(tmp_path)
+    for name, hue in (("red", 3), ("blue", 60), ("green", 30)):
+        _commit(store, rng, name, hue, views=1)
+    _commit(store, rng, "grey", 90, views=3)
+    inline = StoreIndex(OcularConfig())
+    inline.refresh(store)
+    assert set(inline.calibration.colour_levels) == {"red", "blue", "green"}
+    background = StoreIndex(OcularConfig(), worker=worker)
+    _follow(background, store)
+    assert background.calibration_serial == 1 and background.calibration_error is None
+    assert background.calibration.colour_levels == inline.calibration.colour_levels
+    assert background.calibration == inline.calibration
+
+
 def test_a_later_commit_supersedes_the_answer_for_an_older_store(tmp_path: Path, worker: CalibrationWorker) -> None:
     rng = np.random.default_rng(1)
     store = ObjectStore(tmp_path)

@@ -415,6 +415,60 @@ def test_score_fusion_with_a_calibration() -> None:
     assert labels.decide(calibration=tighter).label == "A"
 
 
+def test_a_one_view_winner_needs_its_colour_level_and_no_margin() -> None:
+    """A (learned from one view: it has a colour level) is judged by its window-mean colour score against that
+    level instead of by the relative margin; a tie still rejects, and so does its fused threshold; B (real held-out
+    views: no colour level) keeps the margin, and so does A while the colour cue has no predictions."""
+    from ocular_skill.perception.calibration import Calibration
+
+    thresholds = {"orb+colour": {"A": 0.3, "B": 0.3}, "orb": {"A": 0.3}}
+    cal = Calibration(weights={"orb": 0.5, "colour": 0.5}, fused_thresholds=thresholds, colour_levels={"A": 0.6})
+    plain = dataclasses.replace(cal, colour_levels={})
+    vote = Vote(SCORES)
+    vote.add("orb", "A", 0.0, {"A": 0.4, "B": 0.5})
+    vote.add("colour", "A", 0.0, {"A": 0.6, "B": 0.45})  # S(A) = 0.5, S(B) = 0.475: lead 0.025 < 0.1 x 0.5
+    assert vote.decide(calibration=plain).label == UNKNOWN  # the margin
+    d = vote.decide(calibration=cal)  # colour 0.6 is A's level exactly: taken with its lead of 0.025
+    assert d.label == "A" and d.confidence == pytest.approx(0.5) and "colour 0.60 >= 0.60" in d.reason
+    d = vote.decide(calibration=dataclasses.replace(cal, colour_levels={"A": 0.61}))
+    assert d.label == UNKNOWN and "one-view colour level" in d.reason  # just below its level
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.9, "B": 0.1})
+    vote.add("colour", "A", 0.0, {"A": 0.5, "B": 0.1})  # S(A) = 0.7, a clear lead, but colour 0.5 < 0.6
+    assert vote.decide(calibration=plain).label == "A"
+    assert vote.decide(calibration=cal).label == UNKNOWN
+    d = vote.decide(calibration=dataclasses.replace(cal, fused_thresholds={}))  # the global fallback threshold too
+    assert d.label == UNKNOWN and "one-view colour level" in d.reason
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.5, "B": 0.25})
+    vote.add("colour", "A", 0.0, {"A": 0.75, "B": 1.0})  # S(A) = S(B) = 0.625 exactly, A's colour above 0.6
+    d = vote.decide(calibration=cal)
+    assert d.label == UNKNOWN and d.reason.endswith(": tie")
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.0, "B": 0.4})
+    vote.add("colour", "A", 0.0, {"A": 0.9, "B": 0.62})  # B 0.51 vs A 0.45: lead 0.06 >= 0.051
+    assert vote.decide(calibration=cal).label == "B"
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.0, "B": 0.4})
+    vote.add("colour", "A", 0.0, {"A": 0.92, "B": 0.58})  # B 0.49 vs A 0.46: lead 0.03 < 0.049
+    assert vote.decide(calibration=cal).label == UNKNOWN  # B has no colour level: the margin
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.5, "B": 0.1})  # no colour predictions: A by the margin (0.4 >= 0.05)
+    assert vote.decide(calibration=cal).label == "A"
+    vote.add("colour", "A", 1.0, {"A": 0.4, "B": 0.0})  # now colour is active, and 0.4 < 0.6
+    assert vote.decide(calibration=cal).label == UNKNOWN
+    vote.reset()
+    vote.add("orb", "A", 0.0, {"A": 0.2, "B": 0.19})
+    vote.add("colour", "A", 0.0, {"A": 0.7, "B": 0.0})  # S(A) = 0.45 above its colour level, lead 0.355
+    tight = dataclasses.replace(cal, fused_thresholds={"orb+colour": {"A": 0.46}})
+    assert vote.decide(calibration=cal).label == "A"
+    d = vote.decide(calibration=tight)
+    assert d.label == UNKNOWN and "calibrated threshold" in d.reason
+    labels = Vote(VoteConfig(fusion="labels", min_frames=1))  # label fusion has no colour level
+    labels.add("colour", "A", 0.0, {"A": 0.1})
+    assert labels.decide(calibration=cal).label == "A"
+
+
 @pytest.mark.parametrize(
     "scores, match",
     [

@@ -27,12 +27,32 @@ From the held-out scores (:func:`calibrate`):
   level of the learned object most like it stands in for its own (LM-O, 1 view, vote over 5 frames: fused macro
   F1 0.85 with the global rule, 0.92 with these; the open set's unknown 0.93 -> 0.71, known rejected 0.20 -> 0.10).
 
+Colour levels of objects learned from one view (:attr:`Calibration.colour_levels`). Such an object's fused
+threshold stands on what other objects score for it, and the relative margin (``vote.min_margin``) rejects the
+object itself whenever a look-alike scores close. Colour is an absolute similarity (ORB's and 3D's scores are
+shares of votes), so it also gets a level of its own for the colour cue alone:
+``vote.calibration_slack`` x max(the highest colour score an impostor view gets for it, the median colour score
+of its own synthetic sightings); the vote takes it (:meth:`~ocular_skill.perception.vote.Vote.decide`) only when
+its window-mean colour score reaches that level and its fused score its fused threshold, with no relative margin
+(a tie still rejects). An object with real held-out views has no colour level: its rule, and so any store of
+objects with at least 2 views, is unchanged. ``ocular bench accuracy --dataset /work/shared/data/lmo --protocol
+open --views 1,5,10 --window 5``, 1 view, fused, without -> with: unseen->unknown 0.755 -> 0.797, known rejected
+0.127 -> 0.034, macro F1 0.887 -> 0.922 (``--seed 1``: 0.482 -> 0.563, 0.074 -> 0.026; ``--seed 2``: 0.495 ->
+0.647, 0.089 -> 0.029); the same without ``--protocol`` (same session): macro F1 0.924 -> 0.949; 5 and 10 views
+identical; ``ocular demo --quiet --views 1``: unknown frames answered unknown 240 -> 300 of 300. Cost: CORe50
+across sessions (``--dataset /work/shared/data/core50 --protocol cross --views 1``) macro F1 0.156 -> 0.131,
+top-1 0.239 both. The rule was picked among three variants on the LM-O splits above (seeds 0-2), so its gain
+there is an optimistic figure.
+
 Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): an object learned from one view keeps
 re-renderings of its crop (``ObjectModel.sightings``, made by the learning cycle and ``ocular bench accuracy``):
-its held-out views for the weights, never for a threshold nor for the open set, which is judged at real levels
-only (a sighting of the crop itself scores too high); with sightings alone, ties go to the configured weights'
-direction. Without any, the configured weights apply; with one object learned from one view
-:meth:`Calibration.empty` leaves the global rule. The grid is rated with array operations (:class:`_Table`).
+its held-out views for the weights, never for a cue's or a fused threshold nor for the open set, which is
+judged at real levels only (a sighting of the crop itself scores too high; only the colour level above takes
+their median colour score, and it is never below what an impostor scores); with sightings alone, ties go to
+the configured weights' direction. Without any, the configured weights apply; with one object learned from one
+view and no sightings :meth:`Calibration.empty` leaves the global rule (with its sightings, its colour level is
+``vote.calibration_slack`` x their median alone: no impostor exists yet). The grid is rated with array
+operations (:class:`_Table`).
 """
 
 from __future__ import annotations
@@ -69,7 +89,8 @@ class Calibration:
     least score of that cue for that object. ``fused_thresholds``: :func:`cue_key` of the active cues -> object ->
     least fused score. ``accuracy``: per cue and ``"fused"``, the held-out views ranked right (top-1).
     ``n_held_out``: held-out views used; ``n_impostors``: views ranked by an index without their object;
-    ``n_sightings``: synthetic sightings used as held-out views.
+    ``n_sightings``: synthetic sightings used as held-out views. ``colour_levels``: object -> least window-mean
+    colour score, for the objects without real held-out views (learned from one view; module doc).
     """
 
     weights: dict[str, float] = field(default_factory=dict)
@@ -79,6 +100,7 @@ class Calibration:
     n_held_out: int = 0
     n_impostors: int = 0
     n_sightings: int = 0
+    colour_levels: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def empty(cls) -> Calibration:
@@ -124,6 +146,7 @@ class Calibration:
             "n_sightings": self.n_sightings,
             "cue_thresholds": {c: dict(t) for c, t in self.cue_thresholds.items()},
             "fused_thresholds": {k: dict(t) for k, t in self.fused_thresholds.items()},
+            "colour_levels": dict(self.colour_levels),
         }
 
 
@@ -230,6 +253,25 @@ def _impostor_levels(table: _Table, weights: Mapping[str, float], slack: float) 
     return {o: slack * float(best[j]) for j, o in enumerate(table.objects) if np.isfinite(best[j])}
 
 
+def _colour_levels(held: Sequence[HeldOut], impostors: Sequence[HeldOut], slack: float) -> dict[str, float]:
+    """Per object without real held-out views, ``slack`` x max(the highest colour score an impostor view gets for
+    it, the median colour score of its own synthetic sightings), from whichever of the two it has (module doc)."""
+    real = {h.object for h in held if not h.synthetic}
+    impostor: dict[str, float] = {}
+    for h in impostors:
+        for obj, v in h.scores.get("colour", {}).items():
+            impostor[obj] = max(float(v), impostor.get(obj, -np.inf))
+    own: dict[str, list[float]] = {}
+    for h in held:
+        colour = h.scores.get("colour", {})
+        if h.synthetic and h.object in colour:
+            own.setdefault(h.object, []).append(float(colour[h.object]))
+    levels = {obj: float(np.median(own[obj])) for obj in own}
+    for obj, v in impostor.items():
+        levels[obj] = max(v, levels.get(obj, -np.inf))
+    return {obj: slack * v for obj, v in sorted(levels.items()) if obj not in real}
+
+
 def _leads(f: np.ndarray, best: np.ndarray) -> np.ndarray:
     """Per row of ``f`` (rows x objects, -inf where not scored), the relative lead ``(F - F2) / F`` of column
     ``best[i]`` over the best other column (0 if there is none); -inf where ``F`` <= 0."""
@@ -313,7 +355,8 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
                 fused_thresholds[cue_key(subset)] = dict(sorted(per.items()))
     n_synthetic = sum(h.synthetic for h in held)
     return Calibration(weights, {c: dict(sorted(t.items())) for c, t in cue_thresholds.items()}, fused_thresholds,
-                       accuracy, len(held) - n_synthetic, len(impostors), n_synthetic)
+                       accuracy, len(held) - n_synthetic, len(impostors), n_synthetic,
+                       _colour_levels(held, impostors, slack))
 
 
 def calibrates(cfg: OcularConfig) -> bool:

@@ -48,12 +48,20 @@ fusion every prediction also carries its cue's scores for every object (``Rankin
   ``colour_min_score``, ``shape_min_score``): the fused score of a query just at every cue's threshold.
 - Margin: the winner must lead the runner-up by ``min_margin`` times its own score (scores of different cues
   have different ranges, so the lead is relative). ``min_confidence`` is not used.
+- A winner learned from one view (one with a
+  :attr:`~ocular_skill.perception.calibration.Calibration.colour_levels` entry: no real held-out views) is judged
+  by its colour instead of the margin whenever the colour cue is active: its window-mean colour score ``m_colour``
+  must reach its colour level as well as ``S`` its fused threshold, and any lead over the runner-up will do (a
+  tie still rejects). LM-O, 1 view, window 5, open set: unseen->unknown 0.755 -> 0.797 and known rejected 0.127
+  -> 0.034 (the calibration module's doc has the command and the other figures). Objects with real held-out
+  views keep the margin.
 
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
 - no predictions, fewer than ``min_frames`` in all windows together, or only unknowns: UNKNOWN;
 - winner (highest ``S``; equal scores sort by name) below ``min_confidence``: UNKNOWN;
-- winner ahead of the runner-up (0 if there is none) by less than ``min_margin``, or tied with it: UNKNOWN;
+- winner ahead of the runner-up (0 if there is none) by less than ``min_margin``, or tied with it: UNKNOWN
+  (with score fusion, a one-view winner: tied with it, or below its colour level);
 - else the winner, with ``confidence = S(winner)``.
 
 (With score fusion, "below ``min_confidence``" reads "below the winner's acceptance threshold" and the margin is
@@ -340,6 +348,16 @@ class Vote:
             )
         if second and lead <= EPS:
             return Decision.unknown(f"{vs}: tie", scores=scores, parts=parts, n_frames=total, stamp=stamp)
+        level = calibration.colour_levels.get(best) if scoring and calibration is not None else None
+        if level is not None and "colour" in active:  # learned from one view: its colour level, no margin
+            colour = summaries["colour"].means.get(best, 0.0)
+            if colour < level - EPS:
+                return Decision.unknown(
+                    f"{vs}: colour {colour:.2f} < {level:.2f} (its one-view colour level)",
+                    scores=scores, parts=parts, n_frames=total, stamp=stamp,
+                )
+            return Decision(best, best_score, scores, parts, total, f"{vs} (colour {colour:.2f} >= {level:.2f})",
+                            stamp)
         if lead < need_lead - EPS:
             return Decision.unknown(
                 f"{vs}: margin {lead:.2f} < {margin_what}",
