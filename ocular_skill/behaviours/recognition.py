@@ -131,7 +131,7 @@ class Recognise(OcularBehaviour):
         f2d, f3d = self.read("features_2d"), self.read("features_3d")
         has_2d = isinstance(f2d, self._perception.Features2D) and f2d.stamp == frame.stamp
         if not has_2d and not (isinstance(f3d, self._perception.Features3D) and f3d.stamp == frame.stamp):
-            return self.fail("no 2D descriptors for this frame")  # nor 3D ones (interleaved ticks have one kind)
+            return self.fail("no 2D descriptors for this frame")  # nor 3D ones (a tree without 2D may bring 3D)
         said = []
         if has_2d and f2d.stamp > self._last_2d:
             orb_frame = f2d.orb_frame  # interleaving hands ORB over a tick late, of the frame before
