@@ -74,6 +74,18 @@ def test_the_small_session_is_learned_and_named_through_the_default_tree(full_ru
     assert isinstance(r.store, ObjectStore) and r.store.names() == ["red_box"]
 
 
+def test_recognising_the_default_tree_ranks_colour_every_frame_and_orb_with_3d_every_other(full_run):
+    """Interleaving (``shape.interleave``, the default) through the whole tree: ORB is described with the 3D
+    descriptors and both are matched on the next tick, so their predictions arrive together, on half the ticks."""
+    rec = [r for r in full_run.timeline.records if r.mode == "recognise"]
+    colour = sum(r.colour is not None for r in rec)
+    orb = [r.orb is not None for r in rec]
+    shape = [r.shape is not None for r in rec]
+    assert len(rec) > 100 and colour >= 0.9 * len(rec)
+    assert orb == shape  # never one without the other
+    assert 0.4 * colour <= sum(orb) <= 0.6 * colour
+
+
 def test_answers_and_events_are_in_session_time_like_the_timeline(full_run):
     r = full_run
     published = [(rec.t, rec.published) for rec in r.timeline.records if rec.published is not None]
