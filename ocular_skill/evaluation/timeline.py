@@ -53,9 +53,10 @@ class TimelineRecord:
     object the skill never learned keeps its own name). ``truth_gesture``: "learn" / "recognise" / "none", or
     None when the session has no ground truth. ``mode``: the skill's gesture mode. ``fused``: the vote's decision
     label (UNKNOWN included), None = no decision. ``orb`` / ``colour`` / ``shape``: each cue's per-frame
-    prediction, None when the cue did not run this frame. ``learning``: the object being learned, if any;
-    ``views``: views of it captured so far. ``published``: the answer published at this frame, if any;
-    ``confidence``: the decision's confidence, if any.
+    prediction made on this frame's tick, None when there was none (3D and, interleaved, ORB describe a frame on
+    one tick and are matched on the next: their prediction is of the frame before). ``learning``: the object
+    being learned, if any; ``views``: views of it captured so far. ``published``: the answer published at this
+    frame, if any; ``confidence``: the decision's confidence, if any.
     """
 
     t: float
