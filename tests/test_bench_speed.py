@@ -15,7 +15,7 @@ from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
         "tree_overhead_ratio", "probe_share", "peak_rss_mb", "peak_rss_parts_mb", "commit_ms", "decision_latency_s",
-        "objects_scale"}
+        "objects_scale", "slowest_ticks", "steal_ms"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -48,6 +48,15 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert parts["tree_process"] > 50 and parts["calibration_worker"] > 30  # the commit was calibrated by the worker
     assert data["peak_rss_mb"] == pytest.approx(parts["tree_process"] + parts["calibration_worker"])
     assert data["commit_ms"] is not None and data["commit_ms"] > 0  # the red box was learned and committed
+    slowest = data["slowest_ticks"]
+    assert len(slowest) >= speed.SLOWEST_KEPT
+    assert [d["tick_ms"] for d in slowest] == sorted((d["tick_ms"] for d in slowest), reverse=True)
+    assert slowest[0]["tick_ms"] == pytest.approx(data["tick_ms"]["max"])
+    assert all(d["mode"] in speed.MODES and d["user_ms"] >= 0 and d["system_ms"] >= 0 and d["minor_faults"] >= 0
+               and 1 <= len(d["stages_ms"]) <= 3 for d in slowest)
+    assert sum(d["tick_ms"] > speed.BUDGET_MS for d in slowest) == data["over_budget"]  # every one over is kept
+    assert "slowest ticks" in printed
+    assert data["steal_ms"] is None or data["steal_ms"] >= 0
     assert [(r["objects"], r["views"]) for r in data["objects_scale"]] == [(2, 2), (9, 2)]
     assert all(r["tick_ms_p95"] > 0 and r["match_ms_p95"] > 0 for r in data["objects_scale"])
 
@@ -77,6 +86,15 @@ def test_bench_speed_lists_the_behaviours_when_the_run_never_learns(capsys):
         assert len(cells) == 6 and cells[:2] == ["-", "-"], name  # learn: no ticks, no figure
         assert all(c != "-" and float(c) >= 0 for c in cells[2:]), name  # recognise and idle ticked
     assert float(rows["Recognise"][2]) > 0
+
+
+def test_every_tick_over_budget_is_diagnosed(monkeypatch):
+    """With a budget every tick exceeds, each one is kept in ``slowest`` (not only the SLOWEST_KEPT slowest)."""
+    monkeypatch.setattr(speed, "BUDGET_MS", 1e-6)
+    result = speed.run_speed([2], 2, frames=30, timer="cpu", isolate=False, progress=None)[0]
+    assert len(result.slowest) == len(result.all_ticks) == 30
+    assert result.summary()["over_budget"] == 30
+    assert sorted(d["tick_ms"] for d in result.slowest) == sorted(result.all_ticks)
 
 
 def test_synthetic_objects_are_deterministic_and_described():

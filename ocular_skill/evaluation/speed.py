@@ -39,6 +39,12 @@ What is measured (see :class:`ScaleResult`):
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
+- ``slowest_ticks``: the :data:`SLOWEST_KEPT` slowest ticks and every tick over budget, each with its mode, the
+  process's user and system CPU time, minor page faults and involuntary context switches during it
+  (``getrusage``, read just outside the timed region) and its three costliest stages: tells the product's own
+  slow ticks (a costly stage, user time) from the machine's (system time, faults, a stage far over its p95).
+  ``steal_ms``: the hypervisor's steal time on the cores the run is pinned to, over the whole run
+  (``/proc/stat``; None where it is not readable).
 - ``peak_rss_mb``: the skill's peak resident memory: the peak of the process that ticks the tree (``VmHWM``,
   store building included) plus the calibration worker's own peak (the child reports it with each answer), an
   upper bound of the two together; ``peak_rss_parts_mb`` gives both. The session's frames are rendered in a
@@ -49,6 +55,8 @@ What is measured (see :class:`ScaleResult`):
 from __future__ import annotations
 
 import multiprocessing
+import os
+import resource
 import shutil
 import statistics
 import tempfile
@@ -83,6 +91,31 @@ STAGES = ("intake", "depth_skeleton", "gesture", "roi_3d", "roi_2d", "orb", "col
 """Stage names of the table and of ``stages_ms``, in tick order."""
 
 MODES = ("learn", "recognise", "idle")
+
+SLOWEST_KEPT = 5
+"""Slowest ticks :class:`ScaleResult` keeps with their diagnosis, besides every tick over budget."""
+
+
+def _usage() -> tuple[float, float, int, int]:
+    """The process's user and system CPU time (ms), minor page faults and involuntary context switches so far."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime * 1000.0, ru.ru_stime * 1000.0, ru.ru_minflt, ru.ru_nivcsw
+
+
+def steal_ms() -> float | None:
+    """The hypervisor's steal time so far on the cores this process may run on (``/proc/stat``, in ms), None
+    where the file or the affinity is not readable."""
+    try:
+        cores = os.sched_getaffinity(0)
+        ticks = 0
+        with open("/proc/stat") as stat:
+            for line in stat:
+                name, *fields = line.split()
+                if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cores:
+                    ticks += int(fields[7])
+        return ticks * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
 
 
 
@@ -168,6 +201,8 @@ class ScaleResult:
     commits_ms: list[float] = field(default_factory=list)
     match_ticks: list[float] = field(default_factory=list)
     decision_latency_s: float | None = None
+    slowest: list[dict[str, Any]] = field(default_factory=list)  # see SLOWEST_KEPT, slowest first
+    steal_ms: float | None = None
     fused_macro_f1: float | None = None
     cue_macro_f1: dict[str, float | None] = field(default_factory=dict)
     peak_rss_mb: float = 0.0  # the tree's process
@@ -201,11 +236,21 @@ class ScaleResult:
             "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
             "decision_latency_s": self.decision_latency_s,
+            "slowest_ticks": self.slowest,
+            "steal_ms": self.steal_ms,
         }
 
     def scale_row(self) -> dict[str, Any]:
         return {"objects": self.objects, "views": self.views, "tick_ms_p95": _stats(self.all_ticks)["p95"],
                 "match_ms_p95": _stats(self.match_ticks)["p95"]}
+
+
+def _diagnosis(tick_ms: float, mode: str, usage: tuple[float, float, int, int], probe: Probe) -> dict[str, Any]:
+    """One slow tick: its time, mode, the process's CPU time, faults and switches during it, its costliest stages."""
+    user, system, faults, switches = usage
+    costly = sorted(((s, probe.tick[s]) for s in STAGES if s in probe.ran), key=lambda kv: -kv[1])[:3]
+    return {"tick_ms": tick_ms, "mode": mode, "user_ms": user, "system_ms": system, "minor_faults": faults,
+            "involuntary_switches": switches, "stages_ms": dict(costly)}
 
 
 def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int = 0, timer: str = "wall",
@@ -258,13 +303,20 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         replayer._set_up_once()  # what run() does first (once): timed apart, so setup is not a tick
         result.setup_s = time.perf_counter() - t_setup
         tick_times: list[float] = []
+        tick_usage: list[tuple[float, float, int, int]] = []
         original_tick = root.tick_once
 
         def timed_tick() -> None:
             probe.start_tick()
+            before = _usage()
             t0 = probe.now()
             original_tick()
-            tick_times.append((probe.now() - t0) * 1000.0)
+            t1 = probe.now()
+            after = _usage()
+            tick_times.append((t1 - t0) * 1000.0)
+            tick_usage.append(tuple(b - a for a, b in zip(before, after, strict=True)))  # type: ignore[arg-type]
+
+        slowest: list[dict[str, Any]] = []
 
         with instrumented(probe, root, context):
             root.tick_once = timed_tick  # type: ignore[method-assign]
@@ -289,6 +341,11 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                         if key in probe.ran:
                             glue = probe.tick[key] - probe.inner[key]
                             result.glue_ms[name] = result.glue_ms.get(name, 0.0) + glue
+                    if dt > BUDGET_MS or len(slowest) < SLOWEST_KEPT or dt > slowest[-1]["tick_ms"]:
+                        slowest.append(_diagnosis(dt, mode, tick_usage[-1], probe))
+                        slowest.sort(key=lambda d: -d["tick_ms"])
+                        while len(slowest) > SLOWEST_KEPT and slowest[-1]["tick_ms"] <= BUDGET_MS:
+                            slowest.pop()
                     if "commit" in probe.ran:
                         pending_commit.append(probe.tick["commit"])
                     if probe.captured.get("index") and pending_commit:
@@ -309,11 +366,16 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                             result.floor_ticks.append(sum(parts.values()))
                             result.floored_ticks.append(dt)
 
+                steal_before = steal_ms()
                 with SessionCamera(live, views, seed) as camera:
                     replay = replayer.run(camera.frames(n), on_step=on_step)
+                steal_after = steal_ms()
+                if steal_before is not None and steal_after is not None:
+                    result.steal_ms = steal_after - steal_before
             finally:
                 root.tick_once = original_tick  # type: ignore[method-assign]
         result.ticks = mode_of_tick
+        result.slowest = slowest
         result.stages = dict(stage_values)
         result.behaviours = {m: dict(v) for m, v in behaviour_values.items()}
         result.commits_ms += pending_commit  # a commit with no recognition tick after it (end of the run)

@@ -75,6 +75,7 @@ def format_report(results: Sequence[ScaleResult]) -> str:
         lines.append(f"overhead, us per tick (mean over all ticks): outside step() "
                      f"{(r.tick_ms_total - r.steps_ms) * per_tick:.0f}; timing wrappers {r.probe_ms * per_tick:.0f}; "
                      f"glue inside step() (outside its stages): {glue}")
+    lines.extend(_slowest(r))
     lines.append(f"commit + index rebuild: {_fmt(s['commit_ms'], '.1f')} ms (max of {len(r.commits_ms)}); "
                  f"peak RSS {s['peak_rss_mb']:.0f} MB (the tree's process {_fmt(r.peak_rss_mb, '.0f')} + its "
                  f"calibration worker {_fmt(r.worker_peak_rss_mb, '.0f')}, each its own peak)")
@@ -92,3 +93,16 @@ def format_report(results: Sequence[ScaleResult]) -> str:
         lines.append(f"{x.objects:>8}{x.views:>7}{t['p50']:>10.2f}{t['p95']:>10.2f}{t['max']:>10.2f}{over:>9}"
                      f"{m['p50']:>11.2f}{m['p95']:>11.2f}{rss:>8.0f}{_fmt(commit):>11}")
     return "\n".join(lines)
+
+
+def _slowest(r: ScaleResult) -> list[str]:
+    """The slowest ticks with their diagnosis (``ScaleResult.slowest``), and the run's steal time."""
+    steal = "unknown" if r.steal_ms is None else f"{r.steal_ms:.0f} ms"
+    lines = [f"slowest ticks (user / system as the kernel samples them; hypervisor steal on our cores over the run: "
+             f"{steal}):"]
+    for d in r.slowest:
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in d["stages_ms"].items())
+        lines.append(f"  {d['tick_ms']:6.1f} ms {d['mode']:<9} user {d['user_ms']:5.1f} / system "
+                     f"{d['system_ms']:4.1f} ms, {d['minor_faults']} minor faults, {d['involuntary_switches']} "
+                     f"involuntary switches; {stages}")
+    return lines
