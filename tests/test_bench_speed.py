@@ -53,7 +53,7 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert [d["tick_ms"] for d in slowest] == sorted((d["tick_ms"] for d in slowest), reverse=True)
     assert slowest[0]["tick_ms"] == pytest.approx(data["tick_ms"]["max"])
     assert all(d["mode"] in speed.MODES and d["user_ms"] >= 0 and d["system_ms"] >= 0 and d["minor_faults"] >= 0
-               and 1 <= len(d["stages_ms"]) <= 3 for d in slowest)
+               and d["gc_ms"] >= 0 and 1 <= len(d["stages_ms"]) <= 3 for d in slowest)
     assert sum(d["tick_ms"] > speed.BUDGET_MS for d in slowest) == data["over_budget"]  # every one over is kept
     assert "slowest ticks" in printed
     assert data["steal_ms"] is None or data["steal_ms"] >= 0
@@ -95,6 +95,26 @@ def test_every_tick_over_budget_is_diagnosed(monkeypatch):
     assert len(result.slowest) == len(result.all_ticks) == 30
     assert result.summary()["over_budget"] == 30
     assert sorted(d["tick_ms"] for d in result.slowest) == sorted(result.all_ticks)
+
+
+def test_the_collector_time_is_what_collections_took_since_the_last_take():
+    import gc
+    import time
+
+    collector = speed._CollectorTime(time.perf_counter)
+    gc.callbacks.append(collector)
+    try:
+        junk = [[i] for i in range(200_000)]  # tracked objects, so a full collection has work to do
+        collector.take()  # the collections building them triggered
+        t0 = time.perf_counter()
+        gc.collect()
+        elapsed = (time.perf_counter() - t0) * 1000.0
+        del junk
+    finally:
+        gc.callbacks.remove(collector)
+    taken = collector.take()
+    assert 0 < taken <= elapsed
+    assert collector.take() == 0.0
 
 
 def test_synthetic_objects_are_deterministic_and_described():

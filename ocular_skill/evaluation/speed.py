@@ -41,7 +41,8 @@ What is measured (see :class:`ScaleResult`):
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
 - ``slowest_ticks``: the :data:`SLOWEST_KEPT` slowest ticks and every tick over budget, each with its mode, the
   process's user and system CPU time, minor page faults and involuntary context switches during it
-  (``getrusage``, read just outside the timed region) and its three costliest stages: tells the product's own
+  (``getrusage``, read just outside the timed region), the time in Python's cycle collector during it
+  (``gc.callbacks``) and its three costliest stages: tells the product's own
   slow ticks (a costly stage, user time) from the machine's (system time, faults, a stage far over its p95).
   ``steal_ms``: the hypervisor's steal time on the cores the run is pinned to, over the whole run
   (``/proc/stat``; None where it is not readable).
@@ -54,6 +55,7 @@ What is measured (see :class:`ScaleResult`):
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import resource
@@ -245,12 +247,31 @@ class ScaleResult:
                 "match_ms_p95": _stats(self.match_ticks)["p95"]}
 
 
-def _diagnosis(tick_ms: float, mode: str, usage: tuple[float, float, int, int], probe: Probe) -> dict[str, Any]:
-    """One slow tick: its time, mode, the process's CPU time, faults and switches during it, its costliest stages."""
+class _CollectorTime:
+    """Milliseconds Python's cycle collector ran since :meth:`take` was last called (``gc.callbacks``)."""
+
+    def __init__(self, now: Callable[[], float]) -> None:
+        self.now, self.started, self.ms = now, 0.0, 0.0
+
+    def __call__(self, phase: str, _info: dict[str, Any]) -> None:
+        if phase == "start":
+            self.started = self.now()
+        else:
+            self.ms += (self.now() - self.started) * 1000.0
+
+    def take(self) -> float:
+        ms, self.ms = self.ms, 0.0
+        return ms
+
+
+def _diagnosis(tick_ms: float, mode: str, usage: tuple[float, float, int, int], gc_ms: float,
+               probe: Probe) -> dict[str, Any]:
+    """One slow tick: its time, mode, the process's CPU time, faults and switches during it, the collector's
+    time in it, its costliest stages."""
     user, system, faults, switches = usage
     costly = sorted(((s, probe.tick[s]) for s in STAGES if s in probe.ran), key=lambda kv: -kv[1])[:3]
     return {"tick_ms": tick_ms, "mode": mode, "user_ms": user, "system_ms": system, "minor_faults": faults,
-            "involuntary_switches": switches, "stages_ms": dict(costly)}
+            "involuntary_switches": switches, "gc_ms": gc_ms, "stages_ms": dict(costly)}
 
 
 def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int = 0, timer: str = "wall",
@@ -304,10 +325,13 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         result.setup_s = time.perf_counter() - t_setup
         tick_times: list[float] = []
         tick_usage: list[tuple[float, float, int, int]] = []
+        tick_gc: list[float] = []
+        collector = _CollectorTime(probe.now)
         original_tick = root.tick_once
 
         def timed_tick() -> None:
             probe.start_tick()
+            collector.take()
             before = _usage()
             t0 = probe.now()
             original_tick()
@@ -315,11 +339,13 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             after = _usage()
             tick_times.append((t1 - t0) * 1000.0)
             tick_usage.append(tuple(b - a for a, b in zip(before, after, strict=True)))  # type: ignore[arg-type]
+            tick_gc.append(collector.take())
 
         slowest: list[dict[str, Any]] = []
 
         with instrumented(probe, root, context):
             root.tick_once = timed_tick  # type: ignore[method-assign]
+            gc.callbacks.append(collector)
             try:
                 def on_step(info: Any) -> None:
                     rec = info.record
@@ -342,7 +368,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                             glue = probe.tick[key] - probe.inner[key]
                             result.glue_ms[name] = result.glue_ms.get(name, 0.0) + glue
                     if dt > BUDGET_MS or len(slowest) < SLOWEST_KEPT or dt > slowest[-1]["tick_ms"]:
-                        slowest.append(_diagnosis(dt, mode, tick_usage[-1], probe))
+                        slowest.append(_diagnosis(dt, mode, tick_usage[-1], tick_gc[-1], probe))
                         slowest.sort(key=lambda d: -d["tick_ms"])
                         while len(slowest) > SLOWEST_KEPT and slowest[-1]["tick_ms"] <= BUDGET_MS:
                             slowest.pop()
@@ -373,6 +399,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                 if steal_before is not None and steal_after is not None:
                     result.steal_ms = steal_after - steal_before
             finally:
+                gc.callbacks.remove(collector)
                 root.tick_once = original_tick  # type: ignore[method-assign]
         result.ticks = mode_of_tick
         result.slowest = slowest

@@ -104,5 +104,5 @@ def _slowest(r: ScaleResult) -> list[str]:
         stages = ", ".join(f"{k} {v:.1f}" for k, v in d["stages_ms"].items())
         lines.append(f"  {d['tick_ms']:6.1f} ms {d['mode']:<9} user {d['user_ms']:5.1f} / system "
                      f"{d['system_ms']:4.1f} ms, {d['minor_faults']} minor faults, {d['involuntary_switches']} "
-                     f"involuntary switches; {stages}")
+                     f"involuntary switches, collector {d['gc_ms']:.1f} ms; {stages}")
     return lines
