@@ -340,7 +340,7 @@ class ObjectStore:
         with self._lock:
             model = self.get(name)
             _check_view(view, f"object '{model.name}' new view")
-            # the sightings described the one view the object had: with two, real views are held out instead
+            # the sightings are per view, view-major, as many for each as its view count gave: no longer so
             return self._write(dataclasses.replace(model, views=[*model.views, view], updated=self._now(),
                                                    sightings=[]))
 
@@ -357,7 +357,7 @@ class ObjectStore:
                 raise IndexError(f"object '{model.name}' has {n} view(s); view index {index!r} is not valid "
                                  f"(valid: {valid})")
             views = [v for i, v in enumerate(model.views) if i != index]
-            # sightings are of the view an object learned from one view had; this one may not be it
+            # the sightings are per view (view-major): which ones were this view's is not kept
             return self._write(dataclasses.replace(model, views=views, updated=self._now(), sightings=[]))
 
     def delete(self, name: str) -> ObjectModel:

@@ -15,8 +15,9 @@ never execute code:
   except that 3D descriptors are kept in memory and written as :data:`SHAPE_DTYPE` (float16; older files' float32
   ones load as float16 too, see :func:`compact_view`). Any float dtype reads, so older and newer files load alike.
 - optionally, ``"sightings": K`` in ``meta`` and per sighting ``j``: ``sighting_orb_j`` (Nx32 uint8) and
-  ``sighting_colour_j`` (1-D float): the 2D descriptors of synthetic sightings of an object learned from one view
-  (:class:`~ocular_skill.types.Sighting`). A file without them is an object without sightings.
+  ``sighting_colour_j`` (1-D float): the 2D descriptors of synthetic sightings of the object's learned views
+  (:class:`~ocular_skill.types.Sighting`), the same number of each view's, view-major. A file without them is an
+  object without sightings.
 
 :mod:`ocular_skill.store` (which re-exports these names) writes such files crash-safely and keeps them in memory.
 """
@@ -133,7 +134,7 @@ class ObjectModel:
     views: list[ViewDescriptors] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
     sightings: list[Sighting] = field(default_factory=list)
-    """Synthetic sightings of the learned view of an object learned from one view (calibration input only)."""
+    """Synthetic sightings of the learned views, the same number of each, view-major (calibration input only)."""
 
     @property
     def n_views(self) -> int:

@@ -172,7 +172,8 @@ class ViewDescriptors:
 class Sighting:
     """The 2D descriptors of one synthetic sighting of an object's learned view (its crop re-rendered as another
     sighting would show it, :mod:`ocular_skill.perception.sightings`): ``orb`` Nx32 uint8, ``colour`` the 1-D
-    histogram. Kept with an object learned from one view, for the calibration of the cues' weights; never matched."""
+    histogram. Kept with the object, for the calibration (a one-view object's weights, held-out views' ORB
+    floors); never matched."""
 
     orb: np.ndarray
     colour: np.ndarray

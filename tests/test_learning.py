@@ -418,7 +418,8 @@ def _textured_crop(seed: int = 0) -> np.ndarray:
 def test_an_object_learned_from_one_view_keeps_sightings_of_its_crop_described_one_a_tick(bench):
     """One view: the crop of its frame becomes vote.calibration_sightings sightings, one described per tick after
     the view, stored with the object (seeded by the frame: the same run stores the same ones); the commit follows
-    on the tick after the last. Without calibration, or with a crop too small to re-render, no sightings."""
+    on the tick after the last. More views: that many spread over them. Without calibration, or with a crop too
+    small to re-render, no sightings."""
     b = bench(learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
     n = b.context.config.vote.calibration_sightings
     assert n == 8
@@ -438,10 +439,10 @@ def test_an_object_learned_from_one_view_keeps_sightings_of_its_crop_described_o
     assert all(np.array_equal(x.orb, y.orb) and np.array_equal(x.colour, y.colour)
                for x, y in zip(model.sightings, same, strict=True))
 
-    three = bench()  # three views: real ones are held out instead
+    three = bench()  # three views: ceil(8 / 3) = 3 sightings of each, described between the views
     for t in ticks(1.0, 3.2):
         three.tick(t, crop=crop)
-    assert ObjectStore(three.store.directory).get("object_1").sightings == []
+    assert len(ObjectStore(three.store.directory).get("object_1").sightings) == 3 * 3
 
     small = bench(learning=LearningConfig(views=1, view_interval=1.0, timeout=10.0))
     assert small.tick(1.0, crop=np.zeros((1, 1, 3), np.uint8)) == Status.RUNNING

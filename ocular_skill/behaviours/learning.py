@@ -43,11 +43,14 @@ class LearningCycle(OcularBehaviour):
     ``Descriptors3D`` skipped it, this behaviour computes them for that frame itself. Views are kept in memory
     only; the finished object is written with one ``store.commit``, so nothing half-learned reaches the disk.
 
-    An object learned from one view has no second view the calibration could hold out to weigh the cues, so its
-    crop (``roi_2d`` of the view's frame) is re-rendered as ``config.vote.calibration_sightings`` synthetic
-    sightings (:mod:`ocular_skill.perception.sightings`), one described per tick after the view (a sighting costs
-    about a frame's 2D descriptors: 4-13 ms at 128-300 px crops), and stored with the object; the commit follows
-    on the next tick. None when the store is not calibrated (``pipeline.wants_sightings``).
+    Each view's crop (``roi_2d`` of its frame) is re-rendered as synthetic sightings
+    (:mod:`ocular_skill.perception.sightings`; ``pipeline.sightings_per_view``: ``config.vote.calibration_sightings``
+    spread over the views), stored with the object view-major: an object learned from one view has no second view
+    the calibration could hold out to weigh the cues, and a held-out view's sightings give the calibration's ORB
+    floors. They are described one per tick on the ticks that capture no view (a sighting costs about a frame's 2D
+    descriptors: 4-13 ms at 128-300 px crops): between views, and after the last one until all are; the commit
+    follows on the next tick. None when the store is not calibrated, and none at all when a view's crop is missing
+    or cannot be re-rendered.
 
     Once started a cycle runs to completion whatever the gesture does (the person may bring the arm in to turn
     the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when it is stopped
@@ -108,8 +111,8 @@ class LearningCycle(OcularBehaviour):
         self._last_held: str | None = None
         self._used: set[float] = set()  # stamps of the frames this cycle's views came from
         self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
-        self._sightings: Iterator[Sighting] | None = None  # describes the sightings of a one-view object's crop
-        self._seen: list[Sighting] = []  # the sightings described so far
+        self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
+        self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
         self.stop_reason: str | None = None
         """The abort reason of the next ``terminate(INVALID)`` (set by :func:`stop_with_reason`); None: a parent's."""
 
@@ -131,15 +134,18 @@ class LearningCycle(OcularBehaviour):
             self._start(now)
         captured = len(core.views)
         why = self._try_capture(now)
+        # a view's sightings start on the tick after the view's, so no tick describes both
+        fresh = len(core.views) > captured
         if core.complete:
-            # the sightings start on the tick after the view's, so no tick describes both
-            if (self._sightings is not None and len(core.views) > captured) or self._describe_sighting():
+            if (self._sightings is not None and fresh) or self._describe_sighting():
                 self._publish_progress()
-                self.defer_feedback("'{}': {}/{} views; {}/{} sightings of its crop described", core.name,
-                                    len(core.views), core.total, len(self._seen),
+                self.defer_feedback("'{}': {}/{} views; {}/{} sightings of their crops described", core.name,
+                                    len(core.views), core.total, sum(map(len, self._seen)),
                                     self._perception.wants_sightings(self.context.config, core.total))  # type: ignore[union-attr]
                 return Status.RUNNING
             return self._commit()
+        if not fresh:
+            self._describe_sighting()
         self._publish_progress()
         self.defer_feedback("'{}': {}/{} views; {}", core.name, len(core.views), core.total, why)
         return Status.RUNNING
@@ -176,7 +182,8 @@ class LearningCycle(OcularBehaviour):
         self.core.start(name, now)
         self._progress = None
         self._used = set()
-        self._sightings, self._seen = None, []
+        wanted = self._perception is not None and self._perception.wants_sightings(self.context.config, self.core.total)
+        self._sightings, self._seen = ([] if wanted else None), []
         data: dict[str, Any] = {"name": name, "views": 0, "total": self.core.total}
         if warning:
             data["warning"] = warning
@@ -216,26 +223,31 @@ class LearningCycle(OcularBehaviour):
         core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
         self._progress = None
         self._used.add(frame.stamp)
-        if core.complete and p.wants_sightings(cfg, core.total):
+        if self._sightings is not None:
             crop = self.read("roi_2d")
             if isinstance(crop, Roi) and crop.has_crop and crop.stamp == frame.stamp:
-                self._sightings = p.iter_sightings(crop.crop, crop.mask, cfg, seed=int(frame.stamp * 1000) % 2**32)
+                seed = int(frame.stamp * 1000) % 2**32
+                self._sightings.append(p.iter_sightings(crop.crop, crop.mask, cfg, seed=seed))
+                self._seen.append([])
+            else:  # the sightings are per view: without this one's, none
+                self._sightings, self._seen = None, []
         n = len(core.views)
         self.context.emit(EventKind.VIEW_CAPTURED, name=core.name, views=n, captured=n, total=core.total,
                           stamp=frame.stamp)
         return f"view {n} captured"
 
     def _describe_sighting(self) -> bool:
-        """Describe the next sighting of a one-view object's crop, if one is still wanted; False when none is (the
-        commit is due). A crop the sightings cannot use is logged and the object stored without them."""
+        """Describe the next sighting still wanted of a captured view's crop (views in order); False when none is
+        (after the last view: the commit is due). A crop the sightings cannot use is logged and the object stored
+        without any."""
         if self._sightings is None:
             return False
-        wanted = self._perception.wants_sightings(self.context.config, self.core.total)  # type: ignore[union-attr]
-        if len(self._seen) >= wanted:
-            self._sightings = None
+        per = self._perception.sightings_per_view(self.context.config, self.core.total)  # type: ignore[union-attr]
+        todo = next((i for i, seen in enumerate(self._seen) if len(seen) < per), None)
+        if todo is None:
             return False
         try:
-            self._seen.append(next(self._sightings))
+            self._seen[todo].append(next(self._sightings[todo]))
         except (ValueError, StopIteration) as exc:
             self.logger.warning(f"{self.name}: no sightings of '{self.core.name}': {exc}")
             self._sightings, self._seen = None, []
@@ -246,7 +258,7 @@ class LearningCycle(OcularBehaviour):
         core = self.core
         model = ObjectModel(name=core.name, views=list(core.views),  # type: ignore[arg-type]
                             params=self._perception.descriptor_params(self.context.config),  # type: ignore[union-attr]
-                            sightings=list(self._seen))
+                            sightings=[s for seen in self._seen for s in seen])
         self._sightings, self._seen = None, []
         try:
             ensure_store(self.context).commit(model)

@@ -56,7 +56,7 @@ from ocular_skill.evaluation.accuracy_scoring import Answers, results_for
 from ocular_skill.evaluation.accuracy_splits import PROTOCOLS, Split, make_splits, no_queries_reason
 from ocular_skill.evaluation.datasets.samples import Dataset
 from ocular_skill.perception.calibration import calibrates
-from ocular_skill.perception.pipeline import Features3D, StoreIndex, descriptor_params, make_view
+from ocular_skill.perception.pipeline import Features3D, StoreIndex, descriptor_params, make_view, sightings_per_view
 from ocular_skill.perception.vote import Vote
 from ocular_skill.store import ObjectModel, ObjectStore
 from ocular_skill.types import UNKNOWN, Ranking, Sighting
@@ -80,8 +80,9 @@ def _empty_3d(cfg: OcularConfig) -> Features3D:
 
 def learn_store(directory: Path, learn: Mapping[str, Sequence[int]], described: Mapping[int, Described],
                 cfg: OcularConfig, sightings: Mapping[int, list[Sighting]] | None = None) -> ObjectStore:
-    """A real object store in ``directory`` with every object's learned views, committed as the tree commits:
-    an object learned from one view with that view's ``sightings`` (sample index -> its synthetic sightings)."""
+    """A real object store in ``directory`` with every object's learned views, committed as the tree commits: with
+    the first ``sightings_per_view`` of each view's ``sightings`` (sample index -> its synthetic sightings),
+    view-major, when every view has them."""
     store = ObjectStore(directory)
     params = descriptor_params(cfg)
     for name, idx in learn.items():
@@ -89,7 +90,9 @@ def learn_store(directory: Path, learn: Mapping[str, Sequence[int]], described: 
         for k, i in enumerate(idx):
             d = described[i]
             views.append(make_view(d.f2d, d.f3d if d.f3d is not None else _empty_3d(cfg), float(k)))
-        seen = list(sightings.get(idx[0], ())) if sightings and len(idx) == 1 else []
+        per = sightings_per_view(cfg, len(idx))
+        each = [list((sightings or {}).get(i, ()))[:per] for i in idx]
+        seen = [s for e in each for s in e] if per and all(len(e) == per for e in each) else []
         store.commit(ObjectModel(name=name, views=views, params=params, sightings=seen))
     return store
 
@@ -113,7 +116,7 @@ def run_split(
     sightings: Mapping[int, list[Sighting]] | None = None,
 ) -> None:
     """Learn ``split`` into a fresh store, rank and vote every query, and append the answers. ``sightings``: sample
-    index -> synthetic sightings of it, stored with an object learned from that one view (as the tree does)."""
+    index -> synthetic sightings of it, stored with the objects learned from it (as the tree does)."""
     store = learn_store(workdir / f"store{index_no}", split.learn, described, cfg, sightings)
     index = StoreIndex(cfg)
     index.refresh(store)
@@ -181,9 +184,9 @@ def run_accuracy(
             runs = make_splits(dataset, described, protocol, n, unseen=unseen, splits=splits, seed=seed)
             if not any(split.queries for split in runs):
                 no_queries[n] = no_queries_reason(dataset, described, protocol, n)
-            single = {ix[0] for split in runs for ix in split.learn.values() if len(ix) == 1}
-            sightings = describe_sightings(dataset, single, cfg, foreground=foreground, cache=cache) \
-                if single and calibrates(cfg) and cfg.vote.calibration_sightings > 0 else {}
+            learned = {i for split in runs for ix in split.learn.values() for i in ix}
+            sightings = describe_sightings(dataset, learned, cfg, foreground=foreground, cache=cache) \
+                if learned and calibrates(cfg) and cfg.vote.calibration_sightings > 0 else {}
             answers = Answers()
             for k, split in enumerate(runs):
                 if progress is not None:

@@ -44,6 +44,23 @@ across sessions (``--dataset /work/shared/data/core50 --protocol cross --views 1
 top-1 0.239 both. The rule was picked among three variants on the LM-O splits above (seeds 0-2), so its gain
 there is an optimistic figure.
 
+ORB floors of objects with real held-out views (:attr:`Calibration.floors`), for a calibration whose weights give
+ORB nothing: then colour alone decides, and a never-learned object of the right colour is taken for the learned
+one whatever ORB says (LM-O, ``--seed 1``: can and glue frames answered ``eggbox``). ORB vetoes it: the winner's
+window-mean ORB score must reach ``min(the lowest ORB score a real held-out view of it gets, SIGHTING_FLOOR x the
+median ORB score of its held-out views' synthetic sightings)``. The second term is what a view seen under other
+conditions than learning's scores: ``ocular demo`` learns with the arm stretched and recognises near the body,
+where striped_can's ORB is 0.13-0.26 against 0.27 for its lowest held-out view (the real minimum alone rejected
+104 of its 150 frames); an object without such sightings (a store from before them) gets no floor. ``ocular
+bench accuracy --dataset /work/shared/data/lmo --protocol open --views 1,5,10 --window 5`` fused, at 5 / 10 views
+(1 view unchanged: nothing real to hold out), before -> after: ``--seed 1`` unseen->unknown 0.750 -> 0.888 /
+0.652 -> 0.813, known rejected 0.034 -> 0.035 / 0.020 -> 0.020; ``--seed 2`` 0.787 -> 0.923 / 0.744 -> 0.901,
+0.037 -> 0.038 / 0.019 -> 0.019; ``--seed 0`` and the same session (no calibration there gives ORB nothing)
+unchanged; the ``ocular demo`` runs too (every learned object's recall 1.00). SIGHTING_FLOOR was picked on those
+LM-O splits and the demo, so the gain there is an optimistic figure: LM-O's unseen->unknown is the same for
+0.4-0.7 (its real held-out views decide; 0.3: ``--seed 1`` 5 views 0.849), the demo's striped_can keeps its
+frames up to about 0.5.
+
 Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): an object learned from one view keeps
 re-renderings of its crop (``ObjectModel.sightings``, made by the learning cycle and ``ocular bench accuracy``):
 its held-out views for the weights, never for a cue's or a fused threshold nor for the open set, which is
@@ -73,6 +90,8 @@ from ocular_skill.vocabulary import CUES
 
 GRID_STEP = 0.1
 """Resolution of the weight search over the simplex of cues."""
+SIGHTING_FLOOR = 0.5
+"""ORB floor: this x the median ORB score of an object's held-out views' sightings (module doc)."""
 
 
 def cue_key(cues: Iterable[str]) -> str:
@@ -90,7 +109,9 @@ class Calibration:
     least fused score. ``accuracy``: per cue and ``"fused"``, the held-out views ranked right (top-1).
     ``n_held_out``: held-out views used; ``n_impostors``: views ranked by an index without their object;
     ``n_sightings``: synthetic sightings used as held-out views. ``colour_levels``: object -> least window-mean
-    colour score, for the objects without real held-out views (learned from one view; module doc).
+    colour score, for the objects without real held-out views (learned from one view; module doc). ``floors``:
+    cue -> object -> least window-mean score of that cue for an object with real held-out views to be taken
+    (module doc).
     """
 
     weights: dict[str, float] = field(default_factory=dict)
@@ -101,6 +122,7 @@ class Calibration:
     n_impostors: int = 0
     n_sightings: int = 0
     colour_levels: dict[str, float] = field(default_factory=dict)
+    floors: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @classmethod
     def empty(cls) -> Calibration:
@@ -147,6 +169,7 @@ class Calibration:
             "cue_thresholds": {c: dict(t) for c, t in self.cue_thresholds.items()},
             "fused_thresholds": {k: dict(t) for k, t in self.fused_thresholds.items()},
             "colour_levels": dict(self.colour_levels),
+            "floors": {c: dict(t) for c, t in self.floors.items()},
         }
 
 
@@ -272,6 +295,26 @@ def _colour_levels(held: Sequence[HeldOut], impostors: Sequence[HeldOut], slack:
     return {obj: slack * v for obj, v in sorted(levels.items()) if obj not in real}
 
 
+def _floors(held: Sequence[HeldOut], sightings: Sequence[HeldOut],
+            weights: Mapping[str, float]) -> dict[str, dict[str, float]]:
+    """Per cue, per object with real held-out views, the least window-mean score of that cue (module doc): ORB,
+    when ``weights`` give it nothing, for the objects whose held-out views have ``sightings``: min(the lowest ORB
+    score its real held-out views get, SIGHTING_FLOOR x the median its sightings get)."""
+    def own(views: Sequence[HeldOut]) -> dict[str, list[float]]:
+        out: dict[str, list[float]] = {}
+        for h in views:
+            row = h.scores.get("orb", {})
+            if h.object in row:
+                out.setdefault(h.object, []).append(float(row[h.object]))
+        return out
+
+    if not weights or weights.get("orb", 1.0) > 1e-9:
+        return {}
+    real, seen = own([h for h in held if not h.synthetic]), own(sightings)
+    orb = {o: min(min(v), SIGHTING_FLOOR * float(np.median(seen[o]))) for o, v in sorted(real.items()) if o in seen}
+    return {"orb": orb} if orb else {}
+
+
 def _leads(f: np.ndarray, best: np.ndarray) -> np.ndarray:
     """Per row of ``f`` (rows x objects, -inf where not scored), the relative lead ``(F - F2) / F`` of column
     ``best[i]`` over the best other column (0 if there is none); -inf where ``F`` <= 0."""
@@ -312,9 +355,11 @@ def _open_set(table: _Table, impostors: _Table, weights: Mapping[str, float], vc
     return errors, float(np.minimum(1.0, (level[judged] - score[judged]) / level[judged]).mean())
 
 
-def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldOut] = ()) -> Calibration:
+def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldOut] = (),
+              sightings: Sequence[HeldOut] = ()) -> Calibration:
     """Weights and thresholds from held-out views and impostor views (module doc); :meth:`Calibration.empty` when
-    there are neither."""
+    there are neither. ``sightings``: the held-out views' synthetic sightings, ranked in their view's fold (the
+    ORB floors only)."""
     if not held and not impostors:
         return Calibration.empty()
     cues: list[str] = [c for c in CUES if any(c in h.scores for h in [*held, *impostors])]
@@ -356,7 +401,7 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
     n_synthetic = sum(h.synthetic for h in held)
     return Calibration(weights, {c: dict(sorted(t.items())) for c, t in cue_thresholds.items()}, fused_thresholds,
                        accuracy, len(held) - n_synthetic, len(impostors), n_synthetic,
-                       _colour_levels(held, impostors, slack))
+                       _colour_levels(held, impostors, slack), _floors(held, sightings, weights))
 
 
 def calibrates(cfg: OcularConfig) -> bool:
@@ -402,7 +447,8 @@ def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibra
         last.append(fresh)
         return fresh
 
-    held = held_out_scores(models, make_index, cfg, f2d, f3d)
+    seen: list[HeldOut] = []  # the held-out views' sightings, ranked in their folds (the ORB floors)
+    held = held_out_scores(models, make_index, cfg, f2d, f3d, seen)
     held += sighting_scores(models, make_index, cfg, f2d)  # objects with one view: their synthetic sightings
     impostors = impostor_scores(models, make_index, cfg, f2d, f3d)
-    return calibrate(held, cfg.vote, impostors)
+    return calibrate(held, cfg.vote, impostors, seen)

@@ -7,7 +7,10 @@ order; objects with one view stay learned in every fold and are never held out),
 left, and ranks each held-out view with every cue it has (3D only where the view has descriptors of the
 configured kind). A held-out view is a query the skill has never seen, of an object it knows, under the
 conditions of learning. Each object holds out at most ``vote.calibration_max_views`` views (its first ones in
-fold order), which bounds the cost: one ranking per held-out view and one index build per fold.
+fold order), which bounds the cost: one ranking per held-out view and one index build per fold. A held-out view
+with synthetic sightings (``model.sightings``: ``len(sightings) // len(views)`` per view, view-major, from
+:mod:`~ocular_skill.perception.sightings`) has them ranked in 2D in the same fold: what the view scores under
+other conditions than learning's, without itself in the index (the calibration's ORB floors).
 
 Impostor views (:func:`impostor_scores`). Folds over the objects instead: fold ``f`` leaves every ``i``-th object
 out (``i % K == f``, ``K = min(vote.calibration_folds, objects)``) and ranks a few of its views against the others.
@@ -68,10 +71,12 @@ def held_out_scores(
     cfg: OcularConfig,
     features_2d: Callable[[Any], Any],
     features_3d: Callable[[Any], Any | None],
+    sightings: list[HeldOut] | None = None,
 ) -> list[HeldOut]:
     """Every held-out view's per-cue scores (module doc). ``make_index()`` gives a fresh recogniser with calibration
     off; ``features_2d`` / ``features_3d`` turn a stored view into the recogniser's query (3D: None when the view
-    cannot be ranked in 3D)."""
+    cannot be ranked in 3D). ``sightings``: when given, the held-out views' sightings ranked in their fold (2D,
+    ``synthetic``) are appended to it."""
     vc = cfg.vote
     counts = [len(m.views) for _, m in models]
     if not counts or max(counts) < 2 or vc.calibration_folds < 2:
@@ -81,18 +86,22 @@ def held_out_scores(
     for fold in range(k):
         kept: dict[str, Any] = {}
         queries: list[tuple[str, Any]] = []
+        seen: list[tuple[str, Any]] = []
         for name, model in models:
             views = list(model.views)
             if len(views) < 2:
                 kept[name] = model
                 continue
-            held = [v for i, v in enumerate(views) if i % k == fold and i // k < _per_fold_cap(vc, k, fold)]
-            ids = {id(v) for v in held}
+            picked = [i for i in range(len(views)) if i % k == fold and i // k < _per_fold_cap(vc, k, fold)]
+            ids = {id(views[i]) for i in picked}
             kept[name] = dataclasses.replace(model, views=[v for v in views if id(v) not in ids])
-            queries += [(name, v) for v in held]
+            queries += [(name, views[i]) for i in picked]
+            copies = list(getattr(model, "sightings", ()))
+            m = len(copies) // len(views) if sightings is not None and len(copies) % len(views) == 0 else 0
+            seen += [(name, copies[i * m + j]) for i in picked for j in range(m)]
         if not queries:
             continue
-        out += _fold(make_index, _Views(kept, -1 - fold), queries, features_2d, features_3d)
+        out += _fold(make_index, _Views(kept, -1 - fold), queries, features_2d, features_3d, seen, sightings)
     return out
 
 
@@ -125,11 +134,17 @@ def impostor_scores(
 
 
 def _fold(make_index: Callable[[], _Ranker], views: _Views, queries: Sequence[tuple[str, Any]],
-          features_2d: Callable[[Any], Any], features_3d: Callable[[Any], Any | None]) -> list[HeldOut]:
+          features_2d: Callable[[Any], Any], features_3d: Callable[[Any], Any | None],
+          seen: Sequence[tuple[str, Any]] = (), seen_out: list[HeldOut] | None = None) -> list[HeldOut]:
     """One fold: ``queries`` ranked by a fresh recogniser over ``views``, which is dropped on return, so the next
-    fold's ``make_index()`` builds its own without this one alive (and may hand its memory back first)."""
+    fold's ``make_index()`` builds its own without this one alive (and may hand its memory back first); the
+    sightings ``seen`` ranked in 2D by it go to ``seen_out``."""
     index = make_index()
     index.refresh(views)
+    for name, s in seen:
+        orb, colour = index.rank_2d(features_2d(s))
+        if seen_out is not None:
+            seen_out.append(HeldOut(name, {"orb": ScoreRow(orb.scores), "colour": ScoreRow(colour.scores)}, True))
     return [HeldOut(name, _rank_view(index, view, features_2d, features_3d)) for name, view in queries]
 
 

@@ -21,7 +21,7 @@ from ocular_skill.perception.store_index import Features2D, Features3D, StoreInd
 from ocular_skill.types import ViewDescriptors
 
 __all__ = ["Features2D", "Features3D", "StoreIndex", "calibrates", "describe_2d", "describe_3d", "describe_colour",
-           "describe_orb", "descriptor_params", "iter_sightings", "make_view", "wants_sightings"]
+           "describe_orb", "descriptor_params", "iter_sightings", "make_view", "sightings_per_view", "wants_sightings"]
 
 
 def describe_2d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features2D:
@@ -59,8 +59,15 @@ def descriptor_params(cfg: OcularConfig) -> dict[str, Any]:
     return {name: dataclasses.asdict(getattr(cfg, name)) for name in ("roi", "orb", "colour", "shape")}
 
 
+def sightings_per_view(cfg: OcularConfig, views: int) -> int:
+    """How many synthetic sightings (:mod:`~ocular_skill.perception.sightings`) of each learned view's crop an
+    object learned from ``views`` views keeps for the calibration: ``vote.calibration_sightings`` spread over its
+    views (rounded up): one view's are its held-out views for the weights (nothing real can be held out), more
+    views' are ranked with their held-out view for the ORB floors; 0 when the store is not calibrated."""
+    return -(-cfg.vote.calibration_sightings // max(1, views)) if calibrates(cfg) else 0
+
+
 def wants_sightings(cfg: OcularConfig, views: int) -> int:
-    """How many synthetic sightings (:mod:`~ocular_skill.perception.sightings`) of its learned crop an object
-    learned from ``views`` views keeps for the calibration of the weights: ``vote.calibration_sightings`` for one
-    view (nothing real can be held out), else 0; 0 when the store is not calibrated."""
-    return cfg.vote.calibration_sightings if views < 2 and calibrates(cfg) else 0
+    """How many synthetic sightings an object learned from ``views`` views keeps in all
+    (:func:`sightings_per_view` of each view, stored view-major)."""
+    return sightings_per_view(cfg, views) * max(1, views)

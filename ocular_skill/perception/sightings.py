@@ -16,7 +16,10 @@ draws every change, seeded, so the same view always gives the same sightings:
   (the hand moved over the object).
 
 Held out in the calibration (``vote.calibration_sightings`` per one-view object, :func:`sighting_scores`), they set
-the weights where nothing else can. ``ocular bench accuracy``, 1 learned view, 8 sightings per view: on CORe50
+the weights where nothing else can. An object learned from more views keeps as many spread over them
+(``pipeline.sightings_per_view``); a held-out view's are ranked in its fold, without their source, and give the
+calibration's ORB floors (what a view seen otherwise than at learning scores).
+``ocular bench accuracy``, 1 learned view, 8 sightings per view: on CORe50
 across sessions the sightings are ranked right by ORB 0.74, by colour 0.29 (look-alike colours, relit), weights
 ORB 0.9 (the configured 0.6 trusted colour: its scores are larger), fused top-1 0.12 -> 0.24 (ORB 0.17); on LM-O's
 texture-poor objects ORB 0.91, colour 0.66, weights ORB 0.6 as configured (fused 0.90, colour 0.89, ORB 0.20;

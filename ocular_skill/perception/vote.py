@@ -55,6 +55,9 @@ fusion every prediction also carries its cue's scores for every object (``Rankin
   tie still rejects). LM-O, 1 view, window 5, open set: unseen->unknown 0.755 -> 0.797 and known rejected 0.127
   -> 0.034 (the calibration module's doc has the command and the other figures). Objects with real held-out
   views keep the margin.
+- A winner with a floor for an active cue (:attr:`~ocular_skill.perception.calibration.Calibration.floors`:
+  ORB, for an object with real held-out views when the weights give ORB nothing) must reach it with its
+  window-mean score of that cue (the calibration module's doc has why and the figures).
 
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
@@ -62,6 +65,7 @@ Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a 
 - winner (highest ``S``; equal scores sort by name) below ``min_confidence``: UNKNOWN;
 - winner ahead of the runner-up (0 if there is none) by less than ``min_margin``, or tied with it: UNKNOWN
   (with score fusion, a one-view winner: tied with it, or below its colour level);
+- winner below one of its cue floors (score fusion, calibrated): UNKNOWN;
 - else the winner, with ``confidence = S(winner)``.
 
 (With score fusion, "below ``min_confidence``" reads "below the winner's acceptance threshold" and the margin is
@@ -363,6 +367,13 @@ class Vote:
                 f"{vs}: margin {lead:.2f} < {margin_what}",
                 scores=scores, parts=parts, n_frames=total, stamp=stamp,
             )
+        for cue, floor in (calibration.floors.items() if scoring and calibration is not None else ()):
+            level, mean = floor.get(best), summaries[cue].means.get(best, 0.0) if cue in summaries else 0.0
+            if level is not None and cue in active and mean < level - EPS:
+                return Decision.unknown(
+                    f"{vs}: {cue} {mean:.2f} < {level:.2f} (its {cue} floor)",
+                    scores=scores, parts=parts, n_frames=total, stamp=stamp,
+                )
         return Decision(best, best_score, scores, parts, total, vs, stamp)
 
     def _acceptance(
