@@ -24,11 +24,10 @@ import time
 from pathlib import Path
 
 from ocular_skill.config import OcularConfig
-from ocular_skill.evaluation.speed_store import build_pool, synthetic_views
+from ocular_skill.evaluation.speed_store import build_pool, synthetic_model
 from ocular_skill.perception.calibration_worker import CalibrationWorker
-from ocular_skill.perception.pipeline import descriptor_params
 from ocular_skill.perception.store_index import StoreIndex
-from ocular_skill.store import ObjectModel, ObjectStore
+from ocular_skill.store import ObjectStore
 
 
 def _worker_stats(pid: int) -> tuple[float, float]:
@@ -52,8 +51,7 @@ def measure(store: ObjectStore, config: OcularConfig, views: int) -> dict[str, f
     inline_cpu = time.process_time() - t
 
     worker = CalibrationWorker()
-    extra = ObjectModel(name="bench_extra", views=synthetic_views(10_000, views, config),
-                        params=descriptor_params(config))
+    extra = synthetic_model(10_000, views, config, "bench_extra")
     try:
         index = StoreIndex(config, worker=worker)
         index.refresh(store)

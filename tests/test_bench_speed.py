@@ -3,6 +3,7 @@ speed is measured by running the benchmark, never by the suite)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -127,6 +128,24 @@ def test_synthetic_objects_are_deterministic_and_described():
         assert va.shape.shape[1] == 33 and va.colour.sum() == pytest.approx(1.0, abs=1e-5)
     other = speed.synthetic_views(4, 1, cfg)[0]
     assert not np.array_equal(other.colour, a[0].colour)
+
+
+def test_synthetic_objects_are_stored_with_the_sightings_the_learning_cycle_would_give_them():
+    """The pre-built objects of the larger stores carry what a learned object carries (the calibration ranks them):
+    sightings_per_view of each view, view-major, deterministic; none when the store is not calibrated."""
+    from ocular_skill.evaluation.speed_store import synthetic_model
+    from ocular_skill.perception.pipeline import wants_sightings
+
+    cfg = OcularConfig()
+    a, b = synthetic_model(3, 3, cfg, "synth_a"), synthetic_model(3, 3, cfg, "synth_a")
+    assert a.name == "synth_a" and len(a.views) == 3
+    assert len(a.sightings) == wants_sightings(cfg, 3) > 0
+    for sa, sb in zip(a.sightings, b.sightings, strict=True):
+        np.testing.assert_array_equal(sa.orb, sb.orb)
+        np.testing.assert_array_equal(sa.colour, sb.colour)
+    assert not np.array_equal(a.sightings[0].colour, a.sightings[-1].colour)  # each view's crop, re-rendered
+    off = dataclasses.replace(cfg, vote=dataclasses.replace(cfg.vote, calibration_folds=0))
+    assert synthetic_model(3, 3, off, "synth_a").sightings == []
 
 
 def test_bench_speed_rejects_bad_arguments(capsys):

@@ -19,6 +19,33 @@ def synthetic_views(index: int, views: int, config: OcularConfig) -> list[Any]:
     """``views`` :class:`~ocular_skill.types.ViewDescriptors` of synthetic object ``index``, described by the
     real pipeline (ROI, ORB + colour, 3D) from renders of it held 1.3 m in front of the camera, turned by
     360 / views degrees between views, over the session's room. Deterministic for ``index``."""
+    return [view for view, _ in _described_views(index, views, config)]
+
+
+def synthetic_model(index: int, views: int, config: OcularConfig, name: str) -> Any:
+    """Synthetic object ``index`` as the learning cycle would store it: its :func:`synthetic_views` and, when the
+    store is calibrated, ``sightings_per_view`` synthetic sightings of each view's crop, view-major
+    (:class:`~ocular_skill.store.ObjectModel`). Deterministic for ``index``."""
+    from ocular_skill.perception.pipeline import descriptor_params, iter_sightings, sightings_per_view
+    from ocular_skill.store import ObjectModel
+
+    described = _described_views(index, views, config)
+    per = sightings_per_view(config, len(described))
+    sightings: list[Any] = []
+    try:  # as the learning cycle: without every view's crop, or with one it cannot re-render, none at all
+        for v, (_, roi) in enumerate(described):
+            if not roi.has_crop:
+                raise ValueError("a view without a crop")
+            made = iter_sightings(roi.crop, roi.mask, config, seed=zlib.crc32(f"ocular-bench {index} {v}".encode()))
+            sightings += [next(made) for _ in range(per)]
+    except ValueError:
+        sightings = []
+    return ObjectModel(name=name, views=[view for view, _ in described], params=descriptor_params(config),
+                       sightings=sightings)
+
+
+def _described_views(index: int, views: int, config: OcularConfig) -> list[tuple[Any, Any]]:
+    """(view descriptors, its 2D ROI) of each rendered view of synthetic object ``index`` (:func:`synthetic_views`)."""
     from ocular_skill.perception.pipeline import describe_2d, describe_3d, make_view
     from ocular_skill.perception.roi import roi_2d, roi_3d
     from ocular_skill.sim.render import Canvas
@@ -45,7 +72,7 @@ def synthetic_views(index: int, views: int, config: OcularConfig) -> list[Any]:
         f2d, f3d = describe_2d(roi, config, frame.stamp), describe_3d(roi, config, frame.stamp)
         if len(f3d.shape) == 0:
             continue
-        out.append(make_view(f2d, f3d, frame.stamp))
+        out.append((make_view(f2d, f3d, frame.stamp), roi))
     return out
 
 
@@ -107,9 +134,9 @@ def _random_object(rng: np.random.Generator) -> Callable[[np.ndarray, float], An
 
 def build_pool(directory: Path, count: int, views: int, config: OcularConfig,
                progress: Callable[[str], None] | None = None) -> list[str]:
-    """Commit synthetic objects ``synth_000`` .. into the store at ``directory`` until it holds ``count``; names."""
-    from ocular_skill.perception.pipeline import descriptor_params
-    from ocular_skill.store import ObjectModel, ObjectStore
+    """Commit synthetic objects ``synth_000`` .. (:func:`synthetic_model`) into the store at ``directory`` until
+    it holds ``count``; names."""
+    from ocular_skill.store import ObjectStore
 
     store = ObjectStore(directory)
     names = [f"synth_{i:03d}" for i in range(count)]
@@ -118,8 +145,7 @@ def build_pool(directory: Path, count: int, views: int, config: OcularConfig,
     for i, name in enumerate(names):
         if name in have:
             continue
-        store.commit(ObjectModel(name=name, views=synthetic_views(i, views, config),
-                                 params=descriptor_params(config)))
+        store.commit(synthetic_model(i, views, config, name))
         if progress is not None and (i + 1) % 25 == 0:
             progress(f"  built {i + 1}/{count} synthetic objects ({time.monotonic() - t0:.0f} s)")
     return names
