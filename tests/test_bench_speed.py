@@ -148,6 +148,30 @@ def test_synthetic_objects_are_stored_with_the_sightings_the_learning_cycle_woul
     assert synthetic_model(3, 3, off, "synth_a").sightings == []
 
 
+def test_a_kept_pool_is_reused_only_where_it_is_what_this_code_builds(tmp_path):
+    """build_pool keeps an object it would build the same (its files untouched) and rebuilds one stored without the
+    sightings (a pool from before them) or with other descriptor parameters."""
+    from ocular_skill.evaluation.speed_store import build_pool
+    from ocular_skill.store import ObjectStore, file_name
+
+    cfg = OcularConfig()
+    build_pool(tmp_path, 3, 2, cfg)
+    stamps = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")}
+    store = ObjectStore(tmp_path)
+    old = store.get("synth_001")
+    store.commit(dataclasses.replace(old, sightings=[]))
+    store.commit(dataclasses.replace(store.get("synth_002"), params={**old.params, "orb": {"nfeatures": 1}}))
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")}
+    build_pool(tmp_path, 3, 2, cfg)
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")}
+    assert after[file_name("synth_000")] == stamps[file_name("synth_000")]
+    assert after[file_name("synth_001")] != before[file_name("synth_001")]
+    assert after[file_name("synth_002")] != before[file_name("synth_002")]
+    fresh = ObjectStore(tmp_path)
+    assert len(fresh.get("synth_001").sightings) == len(old.sightings) > 0
+    assert fresh.get("synth_002").params == old.params
+
+
 def test_bench_speed_rejects_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         main(["bench", "speed", "--objects", "0"])

@@ -4,6 +4,7 @@ store of them that pre-fills the larger store sizes."""
 
 from __future__ import annotations
 
+import json
 import time
 import zlib
 from collections.abc import Callable
@@ -135,12 +136,20 @@ def _random_object(rng: np.random.Generator) -> Callable[[np.ndarray, float], An
 def build_pool(directory: Path, count: int, views: int, config: OcularConfig,
                progress: Callable[[str], None] | None = None) -> list[str]:
     """Commit synthetic objects ``synth_000`` .. (:func:`synthetic_model`) into the store at ``directory`` until
-    it holds ``count``; names."""
+    it holds ``count``; names. An object already there is kept only if it is what this code and ``config`` would
+    build (its descriptor parameters and number of sightings), so a pool kept between runs never goes stale."""
+    from ocular_skill.perception.pipeline import descriptor_params, wants_sightings
     from ocular_skill.store import ObjectStore
 
     store = ObjectStore(directory)
     names = [f"synth_{i:03d}" for i in range(count)]
-    have = set(store.names())
+    params = json.loads(json.dumps(descriptor_params(config)))  # as a stored object's read back (tuples: lists)
+
+    def current(name: str) -> bool:
+        model = store.get(name)
+        return model.params == params and len(model.sightings) == wants_sightings(config, len(model.views))
+
+    have = {name for name in store.names() if current(name)}
     t0 = time.monotonic()
     for i, name in enumerate(names):
         if name in have:
