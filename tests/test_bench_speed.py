@@ -38,7 +38,8 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert isinstance(data["over_budget"], int) and data["over_budget"] >= 0
     assert set(data["stages_ms"]) == set(speed.STAGES)
     assert all(set(v) == {"p50", "p95"} and 0 <= v["p50"] <= v["p95"] for v in data["stages_ms"].values())
-    for stage in ("gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d", "match_3d", "vote"):
+    for stage in ("gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d", "match_3d", "vote",
+                  "sightings"):
         assert data["stages_ms"][stage]["p50"] > 0, stage  # each ran in these 420 frames
     assert set(data["predictions_per_s"]) == set(CUES)
     assert all(0 < v <= speed.FPS for v in data["predictions_per_s"].values())

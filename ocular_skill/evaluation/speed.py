@@ -19,7 +19,8 @@ What is measured (see :class:`ScaleResult`):
   over the ticks in which the stage ran. ``intake`` is the source's ``latest()``, the CRC of the frame's pixels
   that tells a frozen camera (:func:`~ocular_skill.sources.frame_fingerprint`) and the choice of the frame's
   skeleton (:meth:`~ocular_skill.sources.SkeletonSelector.select`; ``depth_skeleton`` is the depth finder it may
-  call); ``index`` is the rebuild of the per-cue indexes after a store change.
+  call); ``index`` is the rebuild of the per-cue indexes after a store change; ``sightings`` the learning cycle's
+  description of one synthetic sighting of a learned view's crop (one a tick, between views and after the last).
 - per behaviour: the time inside each behaviour's ``step()``, and its glue: that time outside the stage
   functions it called (what the tree overhead holds besides py_trees' own per-tick work outside ``step()``).
 - predictions per second per cue: new per-frame predictions per cue over the recognise ticks, at the session's
@@ -89,7 +90,7 @@ SESSION_OBJECTS = 8
 """Catalogue objects the synthetic session can teach live; more objects come pre-built into the store."""
 
 STAGES = ("intake", "depth_skeleton", "gesture", "roi_3d", "roi_2d", "orb", "colour", "descriptors_3d", "match_2d",
-          "match_3d", "vote", "publish", "index", "commit")
+          "match_3d", "vote", "publish", "index", "sightings", "commit")
 """Stage names of the table and of ``stages_ms``, in tick order."""
 
 MODES = ("learn", "recognise", "idle")

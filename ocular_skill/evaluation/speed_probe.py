@@ -115,6 +115,7 @@ def instrumented(probe: Probe, root: Any, context: Any) -> Iterator[None]:
     from ocular_skill.behaviours import intake as intake_mod
     from ocular_skill.behaviours import roi as roi_mod
     from ocular_skill.behaviours.base import OcularBehaviour
+    from ocular_skill.behaviours.learning import LearningCycle
     from ocular_skill.perception import pipeline
     from ocular_skill.perception.depth_skeleton import DepthSkeletonFinder
     from ocular_skill.perception.gesture import GestureClassifier
@@ -144,6 +145,7 @@ def instrumented(probe: Probe, root: Any, context: Any) -> Iterator[None]:
         probe.wrap(Vote, "decide", "vote")
         probe.wrap(context, "emit", "publish")
         probe.wrap(context.store, "commit", "commit")
+        probe.wrap(LearningCycle, "_describe_sighting", "sightings")  # a learned view's crop re-rendered, described
         for node in root.iterate():
             if isinstance(node, OcularBehaviour):
                 probe.wrap(node, "step", f"step:{node.name}", stage=False)
