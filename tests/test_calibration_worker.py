@@ -207,6 +207,36 @@ def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: Calibrat
     assert worker.started == 2
 
 
+class _Unpicklable:
+    def __reduce__(self) -> tuple[object, ...]:
+        raise TypeError("this model cannot be pickled")
+
+
+def test_a_model_that_cannot_be_pickled_mid_request_is_an_error_and_the_next_request_is_answered(
+        tmp_path: Path, worker: CalibrationWorker) -> None:
+    """Models go one message each: a bad one after good ones leaves the child mid-request, so it is replaced, and
+    the next request (the whole store again, to the new child) gets the inline answer."""
+    rng = np.random.default_rng(5)
+    store = ObjectStore(tmp_path)
+    for name, hue in (("red", 3), ("blue", 60), ("green", 30)):
+        _commit(store, rng, name, hue)
+    models = [(name, store.get(name)) for name in store.names()]
+    channel = worker.channel()
+    worker.submit(channel, OcularConfig(), [*models, ("bad", _Unpicklable())], version=1)
+    assert worker.settle(channel, WAIT)
+    answer = worker.take(channel)
+    assert answer is not None and answer.calibration is None
+    assert answer.error is not None and "cannot be pickled" in answer.error
+    worker.submit(channel, OcularConfig(), models, version=2)
+    assert worker.settle(channel, WAIT)
+    answer = worker.take(channel)
+    inline = StoreIndex(OcularConfig())
+    inline.refresh(store)
+    assert answer is not None and answer.error is None and answer.version == 2
+    assert answer.calibration == inline.calibration
+    assert worker.started == 2
+
+
 def test_a_killed_request_is_an_error_not_a_hang(tmp_path: Path, worker: CalibrationWorker) -> None:
     """Kill the worker while it computes: the waiting request is answered with the exit status."""
     rng = np.random.default_rng(3)

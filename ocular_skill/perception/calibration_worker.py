@@ -14,6 +14,11 @@ this process sends it to the child and blocks, GIL released, for the answer, whi
 hands back on a later tick. The child mirrors each channel's models: a request carries the store's object names
 and only the models that are not the very objects sent before (a store replaces a model it changes, never edits
 it), so a commit sends one object rather than the whole store, whose pickling holds the GIL on the tick's core.
+The request's header (names, how many models follow) and each model it carries go as messages of their own: a
+first request of 100 objects x 10 views pickles ~16 MB, which as one message was held whole in each process at
+once (the parent's peak RSS after that first calibration 156 MB, in ``bench speed`` at 100 objects 250 MB); one
+model at a time holds ~0.2 MB. A model that cannot be pickled leaves the child waiting mid-request: it is stopped,
+and the next request starts a new one.
 :meth:`~CalibrationWorker.settle` waits for a channel's answer: the replay driver calls it after every tick, so a
 replay applies each calibration on the tick after the commit, on every run alike (deterministic), while a robot's
 tick never waits. A child that dies (killed, out of memory) answers with an error naming its exit status; the
@@ -190,10 +195,18 @@ class CalibrationWorker:
             names = [name for name, _ in request.models]
             changed = [(name, model) for name, model in request.models if mirror.get(name) is not model]
             try:
-                conn.send((request.channel, request.version, request.config, names, changed, forgotten))
+                conn.send((request.channel, request.version, request.config, names, len(changed), forgotten))
             except BaseException:
                 with self._cond:
                     self._forgotten.extend(forgotten)
+                raise
+            try:
+                for item in changed:  # one message each: neither process holds the whole request pickled
+                    conn.send(item)
+            except (EOFError, OSError):
+                raise  # the child is gone: reaped below, with its exit status
+            except BaseException:
+                self._reap()  # the child waits for the rest of the request: a new one starts with the next
                 raise
             self.sent_models += len(changed)
             mirror.update(changed)  # what the child now holds, kept alive here so identity stays meaningful
@@ -247,7 +260,8 @@ def _child_main(fd: int) -> int:
     mirrors: dict[int, dict[str, Any]] = {}  # channel -> name -> model, as the parent's mirror of this child
     while True:
         try:
-            channel, version, config, names, changed, forgotten = conn.recv()
+            channel, version, config, names, count, forgotten = conn.recv()
+            changed = [conn.recv() for _ in range(count)]
         except EOFError:
             return 0
         for gone in forgotten:
