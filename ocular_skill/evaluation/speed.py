@@ -43,8 +43,9 @@ What is measured (see :class:`ScaleResult`):
 - ``slowest_ticks``: the :data:`SLOWEST_KEPT` slowest ticks and every tick over budget, each with its mode, the
   process's user and system CPU time, minor page faults and involuntary context switches during it
   (``getrusage``, read just outside the timed region), the time in Python's cycle collector during it
-  (``gc.callbacks``) and its three costliest stages: tells the product's own
-  slow ticks (a costly stage, user time) from the machine's (system time, faults, a stage far over its p95).
+  (``gc.callbacks``) and its three costliest stages: tells the product's own slow ticks (one costly stage, a
+  collection) from the machine's (unrelated stages all several times their p95, as on this shared machine, or
+  system time and faults).
   ``steal_ms``: the hypervisor's steal time on the cores the run is pinned to, over the whole run
   (``/proc/stat``; None where it is not readable).
 - ``peak_rss_mb``: the skill's peak resident memory: the peak of the process that ticks the tree (``VmHWM``,
