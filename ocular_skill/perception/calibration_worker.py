@@ -16,9 +16,9 @@ and only the models that are not the very objects sent before (a store replaces 
 it), so a commit sends one object rather than the whole store, whose pickling holds the GIL on the tick's core.
 The request's header (names, how many models follow) and each model it carries go as messages of their own: a
 first request of 100 objects x 10 views pickles ~16 MB, which as one message was held whole in each process at
-once (the parent's peak RSS after that first calibration 156 MB, in ``bench speed`` at 100 objects 250 MB); one
-model at a time holds ~0.2 MB. A model that cannot be pickled leaves the child waiting mid-request: it is stopped,
-and the next request starts a new one.
+once; one model at a time holds ~0.2 MB (the parent's peak RSS after that first calibration 156 -> 141 MB, the
+tree's process in ``ocular bench speed --objects 100`` 250 -> 223 MB). A model that cannot be pickled leaves the
+child waiting mid-request: it is stopped, and the next request starts a new one.
 :meth:`~CalibrationWorker.settle` waits for a channel's answer: the replay driver calls it after every tick, so a
 replay applies each calibration on the tick after the commit, on every run alike (deterministic), while a robot's
 tick never waits. A child that dies (killed, out of memory) answers with an error naming its exit status; the
