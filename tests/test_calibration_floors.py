@@ -1,6 +1,6 @@
-"""ORB floors of objects with real held-out views, from their real held-out views and those views' synthetic
-sightings (when the weights give ORB nothing): the calibration, the vote's veto, the held-out views' sightings
-ranked in their own fold, and how many sightings each learned view keeps."""
+"""Cue floors of objects with real held-out views: the ORB floor from real held-out views and their synthetic
+sightings (when the weights give ORB nothing), the colour floor from impostors, the vote's veto, the held-out
+views' sightings ranked in their own fold, and how many sightings each learned view keeps."""
 
 from __future__ import annotations
 
@@ -30,26 +30,39 @@ IMPOSTORS = [HeldOut("A", {"orb": {"B": 0.9}, "colour": {"B": 0.5}}),
 
 def test_orb_floor_is_the_lower_of_the_real_minimum_and_a_share_of_the_sightings_median() -> None:
     """A: min(real 0.2, 0.5 x median 0.3) = 0.15; B: min(real 0.1, 0.5 x 0.5) = 0.1. The held-out sightings set
-    no threshold and rate no weights; without them, no floor."""
+    no threshold and rate no weights; without them, no ORB floor."""
     cal = calibrate(HELD, VoteConfig(), IMPOSTORS, SEEN)
     assert cal.weights["orb"] == pytest.approx(0.0) and SIGHTING_FLOOR == 0.5
-    assert cal.floors == {"orb": pytest.approx({"A": 0.15, "B": 0.1})}
+    assert cal.floors["orb"] == pytest.approx({"A": 0.15, "B": 0.1})
     assert cal.summary()["floors"] == cal.floors
     without = calibrate(HELD, VoteConfig(), IMPOSTORS)
-    assert without.floors == {}  # no sightings: nothing says what a view seen otherwise scores
-    assert dataclasses.replace(cal, floors={}) == without
-    assert calibrate(HELD, VoteConfig(), (), SEEN).floors == cal.floors
+    assert "orb" not in without.floors  # no sightings: nothing says what a view seen otherwise scores
+    assert dataclasses.replace(without, floors={}) == dataclasses.replace(cal, floors={})
+    assert calibrate(HELD, VoteConfig(), (), SEEN).floors == {"orb": pytest.approx({"A": 0.15, "B": 0.1})}
+
+
+def test_colour_floor_is_the_best_impostor_less_the_vote_margin_capped_by_the_real_minimum() -> None:
+    """A: min((1 - min_margin 0.1) x impostor 0.6, real 0.8) = 0.54; B: min(0.9 x 0.5, real 0.7) = 0.45. An
+    impostor as close as the object's own views leaves the lowest real held-out view its floor; no impostors or
+    no real held-out views, no colour floor."""
+    assert calibrate(HELD, VoteConfig(), IMPOSTORS, SEEN).floors["colour"] == pytest.approx({"A": 0.54, "B": 0.45})
+    wide = calibrate(HELD, VoteConfig(min_margin=0.2), IMPOSTORS).floors["colour"]
+    assert wide == pytest.approx({"A": 0.48, "B": 0.4})
+    close = calibrate(HELD, VoteConfig(), [*IMPOSTORS, HeldOut("B", {"colour": {"A": 0.95}})])
+    assert close.floors["colour"] == pytest.approx({"A": 0.8, "B": 0.45})  # 0.9 x 0.95 is above A's real 0.8
+    assert "colour" not in calibrate(HELD, VoteConfig(), (), SEEN).floors
+    sightings_only = [HeldOut(h.object, h.scores, True) for h in HELD]
+    assert "colour" not in calibrate(sightings_only, VoteConfig(), IMPOSTORS).floors
 
 
 def test_no_orb_floor_when_orb_has_weight_and_none_for_one_view_objects() -> None:
     right = [HeldOut(h.object, {c: {o: 1.0 - v for o, v in h.scores[c].items()} for c in ("orb", "colour")})
              for h in HELD]  # now ORB ranks them right, colour wrong
     assert calibrate(right, VoteConfig(), IMPOSTORS, SEEN).weights["orb"] > 0
-    assert calibrate(right, VoteConfig(), IMPOSTORS, SEEN).floors == {}
+    assert "orb" not in calibrate(right, VoteConfig(), IMPOSTORS, SEEN).floors
     one_view = [HeldOut("C", {"orb": {"C": 0.9}, "colour": {"C": 0.9}}, True)]  # a one-view object's sightings
-    seen_c = [HeldOut("C", {"orb": {"C": 0.1}}, True)]
-    cal = calibrate(HELD + one_view, VoteConfig(), IMPOSTORS, SEEN + seen_c)
-    assert set(cal.floors["orb"]) == {"A", "B"}  # C has no real held-out view
+    cal = calibrate(HELD + one_view, VoteConfig(), IMPOSTORS + [HeldOut("A", {"colour": {"C": 0.9}})], SEEN)
+    assert set(cal.floors["colour"]) == {"A", "B"} and set(cal.floors["orb"]) == {"A", "B"}
 
 
 def _vote(orb: dict[str, float] | None, colour: dict[str, float]) -> Vote:
@@ -63,11 +76,13 @@ def _vote(orb: dict[str, float] | None, colour: dict[str, float]) -> Vote:
 def test_the_vote_rejects_a_winner_below_its_floors() -> None:
     cal = Calibration(weights={"orb": 0.0, "colour": 1.0, "shape": 0.0},
                       fused_thresholds={"orb+colour": {"A": 0.1, "B": 0.1}, "colour": {"A": 0.1, "B": 0.1}},
-                      floors={"orb": {"A": 0.15}})
+                      floors={"orb": {"A": 0.15}, "colour": {"A": 0.5}})
     d = _vote({"A": 0.1, "B": 0.0}, {"A": 0.9, "B": 0.1}).decide(calibration=cal)
     assert d.label == UNKNOWN and "orb 0.10 < 0.15 (its orb floor)" in d.reason
     assert _vote({"A": 0.2, "B": 0.0}, {"A": 0.9, "B": 0.1}).decide(calibration=cal).label == "A"
     assert _vote(None, {"A": 0.9, "B": 0.1}).decide(calibration=cal).label == "A"  # ORB not active: no ORB floor
+    d = _vote({"A": 0.2, "B": 0.0}, {"A": 0.45, "B": 0.04}).decide(calibration=cal)
+    assert d.label == UNKNOWN and "its colour floor" in d.reason
     assert _vote({"A": 0.1, "B": 0.0}, {"A": 0.9, "B": 0.1}).decide(
         calibration=dataclasses.replace(cal, floors={})).label == "A"
 

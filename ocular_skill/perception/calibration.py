@@ -61,6 +61,24 @@ LM-O splits and the demo, so the gain there is an optimistic figure: LM-O's unse
 0.4-0.7 (its real held-out views decide; 0.3: ``--seed 1`` 5 views 0.849), the demo's striped_can keeps its
 frames up to about 0.5.
 
+Colour floors of objects with real held-out views (``Calibration.floors["colour"]``), whatever the weights: the
+winner's window-mean colour score must reach ``min((1 - vote.min_margin) x the highest colour score an impostor view
+gets for it, the lowest colour score a real held-out view of it gets)``. A never-learned object that looks like a
+learned one scores for it about what the learned object most like it does (LM-O's can, glue and eggbox), so a winner
+whose colour the nearest impostor beats by more than the vote's relative margin is unknown; the second term keeps
+what the object's own views score (glue: held-out 0.33-0.73 of colour, best impostor 0.69; without that term
+``--seed 0`` 5 views rejects 11 more glue frames, known rejected 0.048 -> 0.052). ``ocular bench accuracy --dataset
+/work/shared/data/lmo --protocol open --views 1,5,10 --window 5`` fused, 5 / 10 views (1 view: no real held-out
+views, unchanged), unseen->unknown and known rejected before -> after, on seeds the rule was not chosen on:
+``--seed 3`` 0.959 -> 0.971 / 0.900 -> 0.933, 0.042 -> 0.042 / 0.024 -> 0.027; ``--seed 4`` 0.928 -> 0.964 / 0.843
+-> 0.913, 0.041 -> 0.041 / 0.026 -> 0.032; ``--seed 5`` 0.969 -> 0.983 / 0.911 -> 0.943, 0.047 -> 0.047 / 0.028 ->
+0.034; ``--seed 6`` 0.954 -> 0.955 / 0.947 -> 0.952, 0.048 -> 0.048 / 0.023 -> 0.025; ``--seed 7`` (can, eggbox or
+glue unseen in four splits of five) 0.585 -> 0.621 / 0.511 -> 0.586, 0.023 -> 0.023 / 0.017 -> 0.020; mean over
+seeds 0-5 0.941 -> 0.960 / 0.888 -> 0.930, 0.042 -> 0.042 / 0.024 -> 0.028 (macro F1 up or equal in every one); the
+same session, CORe50 and the ``ocular demo`` runs unchanged. The form was chosen on seeds 0-2 (r11's 0.9 x the
+impostor maximum, there ``--seed 0`` 5 views 0.048 -> 0.052 rejected, capped by the real minimum as the ORB floor
+is; ``1 - min_margin`` is that 0.9 with the default margin); seeds 3-7 were measured after.
+
 Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): an object learned from one view keeps
 re-renderings of its crop (``ObjectModel.sightings``, made by the learning cycle and ``ocular bench accuracy``):
 its held-out views for the weights, never for a cue's or a fused threshold nor for the open set, which is
@@ -295,24 +313,37 @@ def _colour_levels(held: Sequence[HeldOut], impostors: Sequence[HeldOut], slack:
     return {obj: slack * v for obj, v in sorted(levels.items()) if obj not in real}
 
 
-def _floors(held: Sequence[HeldOut], sightings: Sequence[HeldOut],
-            weights: Mapping[str, float]) -> dict[str, dict[str, float]]:
-    """Per cue, per object with real held-out views, the least window-mean score of that cue (module doc): ORB,
-    when ``weights`` give it nothing, for the objects whose held-out views have ``sightings``: min(the lowest ORB
-    score its real held-out views get, SIGHTING_FLOOR x the median its sightings get)."""
-    def own(views: Sequence[HeldOut]) -> dict[str, list[float]]:
+def _floors(held: Sequence[HeldOut], sightings: Sequence[HeldOut], impostors: Sequence[HeldOut],
+            weights: Mapping[str, float], margin: float) -> dict[str, dict[str, float]]:
+    """Per cue, per object with real held-out views, the least window-mean score of that cue (module doc): ORB
+    (only when ``weights`` give it nothing, and only for objects whose held-out views have ``sightings``)
+    min(its real held-out views' lowest, SIGHTING_FLOOR x its sightings' median); colour min(``1 - margin`` x
+    the highest an impostor view gets for it, its real held-out views' lowest)."""
+    def own(views: Sequence[HeldOut], cue: str) -> dict[str, list[float]]:
         out: dict[str, list[float]] = {}
         for h in views:
-            row = h.scores.get("orb", {})
+            row = h.scores.get(cue, {})
             if h.object in row:
                 out.setdefault(h.object, []).append(float(row[h.object]))
         return out
 
-    if not weights or weights.get("orb", 1.0) > 1e-9:
-        return {}
-    real, seen = own([h for h in held if not h.synthetic]), own(sightings)
-    orb = {o: min(min(v), SIGHTING_FLOOR * float(np.median(seen[o]))) for o, v in sorted(real.items()) if o in seen}
-    return {"orb": orb} if orb else {}
+    real = [h for h in held if not h.synthetic]
+    floors: dict[str, dict[str, float]] = {}
+    if weights and weights.get("orb", 1.0) <= 1e-9:
+        seen = own(sightings, "orb")
+        orb = {o: min(min(v), SIGHTING_FLOOR * float(np.median(seen[o]))) for o, v in own(real, "orb").items()
+               if o in seen}
+        if orb:
+            floors["orb"] = dict(sorted(orb.items()))
+    colour = own(real, "colour")
+    impostor: dict[str, float] = {}
+    for h in impostors:
+        for o, v in h.scores.get("colour", {}).items():
+            if o in colour:
+                impostor[o] = max(float(v), impostor.get(o, -np.inf))
+    if impostor:
+        floors["colour"] = {o: min((1.0 - margin) * v, min(colour[o])) for o, v in sorted(impostor.items())}
+    return floors
 
 
 def _leads(f: np.ndarray, best: np.ndarray) -> np.ndarray:
@@ -401,7 +432,8 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
     n_synthetic = sum(h.synthetic for h in held)
     return Calibration(weights, {c: dict(sorted(t.items())) for c, t in cue_thresholds.items()}, fused_thresholds,
                        accuracy, len(held) - n_synthetic, len(impostors), n_synthetic,
-                       _colour_levels(held, impostors, slack), _floors(held, sightings, weights))
+                       _colour_levels(held, impostors, slack), _floors(held, sightings, impostors, weights,
+                                                                     vc.min_margin))
 
 
 def calibrates(cfg: OcularConfig) -> bool:

@@ -55,9 +55,10 @@ fusion every prediction also carries its cue's scores for every object (``Rankin
   tie still rejects). LM-O, 1 view, window 5, open set: unseen->unknown 0.755 -> 0.797 and known rejected 0.127
   -> 0.034 (the calibration module's doc has the command and the other figures). Objects with real held-out
   views keep the margin.
-- A winner with a floor for an active cue (:attr:`~ocular_skill.perception.calibration.Calibration.floors`:
-  ORB, for an object with real held-out views when the weights give ORB nothing) must reach it with its
-  window-mean score of that cue (the calibration module's doc has why and the figures).
+- A winner with real held-out views must also reach its cue floors
+  (:attr:`~ocular_skill.perception.calibration.Calibration.floors`): its window-mean ORB score (when the weights
+  give ORB nothing) and colour score at least the floor of that cue, for the cues active (the calibration
+  module's doc has why and the figures).
 
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
