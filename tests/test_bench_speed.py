@@ -16,7 +16,7 @@ from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
         "tree_overhead_ratio", "probe_share", "peak_rss_mb", "peak_rss_parts_mb", "commit_ms", "decision_latency_s",
-        "objects_scale", "slowest_ticks", "steal_ms"}
+        "objects_scale", "slowest_ticks", "steal_ms", "sampled_overhead_ratio", "sampled_overhead"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -46,6 +46,11 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert data["floor_ms"]["tick"] > 0 and data["tick_to_floor_ratio"] > 0
     assert 0 <= data["tree_overhead_ratio"] < 1
     assert 0 < data["probe_share"] < data["tree_overhead_ratio"]  # the wrappers are part of the overhead measured
+    sampled = data["sampled_overhead"]
+    assert sampled["bare_ticks"] > 0 and set(sampled["samples"]) == set(sampled["seconds"]) == {"stage", "glue", "tree"}
+    assert sampled["samples"]["stage"] > 0 and sampled["seconds"]["stage"] > 0  # the bare ticks ran the stages
+    assert 0 < data["sampled_overhead_ratio"] < 1
+    assert "tree overhead without the timing wrappers" in printed
     parts = data["peak_rss_parts_mb"]
     assert parts["tree_process"] > 50 and parts["calibration_worker"] > 30  # the commit was calibrated by the worker
     assert data["peak_rss_mb"] == pytest.approx(parts["tree_process"] + parts["calibration_worker"])
@@ -55,7 +60,8 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert [d["tick_ms"] for d in slowest] == sorted((d["tick_ms"] for d in slowest), reverse=True)
     assert slowest[0]["tick_ms"] == pytest.approx(data["tick_ms"]["max"])
     assert all(d["mode"] in speed.MODES and d["user_ms"] >= 0 and d["system_ms"] >= 0 and d["minor_faults"] >= 0
-               and d["gc_ms"] >= 0 and 1 <= len(d["stages_ms"]) <= 3 for d in slowest)
+               and d["gc_ms"] >= 0 and (d["stages_ms"] == {} if d["bare"] else 1 <= len(d["stages_ms"]) <= 3)
+               for d in slowest)
     assert sum(d["tick_ms"] > speed.BUDGET_MS for d in slowest) == data["over_budget"]  # every one over is kept
     assert "slowest ticks" in printed
     assert data["steal_ms"] is None or data["steal_ms"] >= 0
@@ -76,11 +82,17 @@ def _behaviour_rows(printed: str) -> dict[str, list[str]]:
     return rows
 
 
-def test_bench_speed_lists_the_behaviours_when_the_run_never_learns(capsys):
+def test_bench_speed_lists_the_behaviours_when_the_run_never_learns(monkeypatch):
     """60 frames end before the first learning cycle: the per-behaviour table still has every behaviour, with
-    "-" for the learn mode that never ticked (its rows were taken from that mode: the table was empty)."""
-    assert main(["bench", "speed", "--objects", "2", "--views", "2", "--frames", "60", "--timer", "cpu"]) == 0
-    printed = capsys.readouterr().out
+    "-" for the learn mode that never ticked (its rows were taken from that mode: the table was empty). Every tick
+    is timed here (no bare blocks), so recognise and idle have figures."""
+    from ocular_skill.evaluation import speed_sampler
+    from ocular_skill.evaluation.speed_report import format_report
+
+    monkeypatch.setattr(speed_sampler, "BLOCK", 1000)
+    results = speed.run_speed([2], 2, frames=60, timer="cpu", isolate=False, progress=None)
+    assert results[0].bare_ticks == 0
+    printed = format_report(results)
     assert "\nlearn            0 " in printed
     rows = _behaviour_rows(printed)
     assert {"FrameIntake", "Gesture", "Recognise", "Vote", "LearningCycle"} <= set(rows)

@@ -13,8 +13,9 @@ on a machine shared with other work it leaves out the time the process waited fo
 
 What is measured (see :class:`ScaleResult`):
 
-- ticks: p50 / p95 / max of ``root.tick_once()``, overall and per mode (``learn``: a learning cycle captured or
-  committed; ``recognise``: the held gesture is recognise; ``idle``: anything else), and ticks over 33.3 ms.
+- ticks: p50 / p95 / max of ``root.tick_once()`` (every tick, timed and bare: below), overall and per mode
+  (``learn``: a learning cycle captured or committed; ``recognise``: the held gesture is recognise; ``idle``:
+  anything else), and ticks over 33.3 ms.
 - stages: the pure functions the behaviours call, each timed where it is called (:data:`STAGES`): p50 / p95 / max
   over the ticks in which the stage ran. ``intake`` is the source's ``latest()``, the CRC of the frame's pixels
   that tells a frozen camera (:func:`~ocular_skill.sources.frame_fingerprint`) and the choice of the frame's
@@ -29,7 +30,7 @@ What is measured (see :class:`ScaleResult`):
   raw OpenCV ORB (``detectAndCompute`` on the same grey crop and mask), the configured matchers' search on the
   same descriptors (``OrbIndex.search`` / ``ShapeIndex.search``, no scoring or decision) and Open3D normals +
   FPFH on the same points. ``tick_to_floor_ratio`` = sum of recognise ticks / sum of their floors.
-- ``tree_overhead_ratio``: 1 - (time in the stage functions) / (tick time), over all ticks: what py_trees, the
+- ``tree_overhead_ratio``: 1 - (time in the stage functions) / (tick time), over the timed ticks: what py_trees, the
   blackboard and the behaviours' own glue cost on top of the work called directly. The timing wrappers are part of
   that tick time too: ``probe_share`` is their own cost (wrapped calls x the CPU time one wrapper with its two timer
   reads adds to a no-op, measured at the start of the run) over the tick time, so ``tree_overhead_ratio -
@@ -37,6 +38,12 @@ What is measured (see :class:`ScaleResult`):
   wrapper's cost falls between its two timer reads and so counts as stage time, while ``tree_overhead_ratio``
   itself is over it. With ``timer="cpu"`` a timer read is a system call (about 1.1 us here, a wrapped call about
   3 us, about 27 wrapped calls a recognise tick); ``timer="wall"`` reads cost about 0.1 us.
+- ``sampled_overhead_ratio``: the same share measured without the wrappers (they cost more in a real tick than
+  ``probe_share`` says): every other block of 30 ticks outside learning runs bare, wrappers off, sampled by a
+  statistical profiler (:mod:`~ocular_skill.evaluation.speed_sampler`); ``sampled_overhead`` gives the bare ticks
+  and the samples by kind (``stage``, ``glue``: in a behaviour's ``step()`` outside its stages, ``tree``: outside
+  ``step()``). The stage, behaviour, floor and commit figures and ``tree_overhead_ratio`` come from the timed
+  ticks only; a bare tick holds the profiler's few us a sample instead of the wrappers' cost.
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
@@ -77,6 +84,7 @@ from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.speed_camera import SessionCamera
 from ocular_skill.evaluation.speed_probe import Probe, instrumented, timer_clock
+from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
@@ -201,7 +209,10 @@ class ScaleResult:
     steps_ms: float = 0.0
     glue_ms: dict[str, float] = field(default_factory=dict)  # behaviour -> time in step() outside the stages
     probe_ms: float = 0.0  # the timing wrappers' own cost inside the ticks (wrapped calls x wrapper_cost_ms)
-    tick_ms_total: float = 0.0
+    tick_ms_total: float = 0.0  # of the timed ticks (not the bare ones)
+    bare_ticks: int = 0  # ticks run without the timing wrappers (speed_sampler)
+    sampled: dict[str, int] = field(default_factory=dict)  # their profiler's samples by kind (speed_sampler.KINDS)
+    sampled_s: dict[str, float] = field(default_factory=dict)  # the bare time those samples stand for, by kind
     commits_ms: list[float] = field(default_factory=list)
     match_ticks: list[float] = field(default_factory=list)
     decision_latency_s: float | None = None
@@ -236,6 +247,8 @@ class ScaleResult:
             "tick_to_floor_ratio": sum(self.floored_ticks) / floor_total if floor_total > 0 else None,
             "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "probe_share": self.probe_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
+            "sampled_overhead_ratio": _sampled_overhead(self.sampled_s),
+            "sampled_overhead": {"bare_ticks": self.bare_ticks, "samples": self.sampled, "seconds": self.sampled_s},
             "peak_rss_mb": self.peak_rss_mb + (self.worker_peak_rss_mb or 0.0),
             "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
@@ -266,14 +279,20 @@ class _CollectorTime:
         return ms
 
 
+def _sampled_overhead(seconds: dict[str, float]) -> float | None:
+    """(glue + tree) / the sampled time of the bare ticks (:mod:`~ocular_skill.evaluation.speed_sampler`)."""
+    total = sum(seconds.values())
+    return (seconds.get("glue", 0.0) + seconds.get("tree", 0.0)) / total if total > 0 else None
+
+
 def _diagnosis(tick_ms: float, mode: str, usage: tuple[float, float, int, int], gc_ms: float,
-               probe: Probe) -> dict[str, Any]:
+               probe: Probe, bare: bool) -> dict[str, Any]:
     """One slow tick: its time, mode, the process's CPU time, faults and switches during it, the collector's
-    time in it, its costliest stages."""
+    time in it, its costliest stages (none for a bare tick)."""
     user, system, faults, switches = usage
     costly = sorted(((s, probe.tick[s]) for s in STAGES if s in probe.ran), key=lambda kv: -kv[1])[:3]
-    return {"tick_ms": tick_ms, "mode": mode, "user_ms": user, "system_ms": system, "minor_faults": faults,
-            "involuntary_switches": switches, "gc_ms": gc_ms, "stages_ms": dict(costly)}
+    return {"tick_ms": tick_ms, "mode": mode, "bare": bare, "user_ms": user, "system_ms": system,
+            "minor_faults": faults, "involuntary_switches": switches, "gc_ms": gc_ms, "stages_ms": dict(costly)}
 
 
 def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int = 0, timer: str = "wall",
@@ -330,22 +349,33 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         tick_gc: list[float] = []
         collector = _CollectorTime(probe.now)
         original_tick = root.tick_once
+        blocks = BareBlocks()
+        bare_now: list[bool] = []
 
         def timed_tick() -> None:
             probe.start_tick()
             collector.take()
+            bare = blocks.next_is_bare()
+            bare_now.append(bare)
+            if bare:
+                probe.suspend()
             before = _usage()
+            if bare:
+                sampler.start()
             t0 = probe.now()
             original_tick()
             t1 = probe.now()
+            sampler.stop()
             after = _usage()
+            if bare:
+                probe.resume()
             tick_times.append((t1 - t0) * 1000.0)
             tick_usage.append(tuple(b - a for a, b in zip(before, after, strict=True)))  # type: ignore[arg-type]
             tick_gc.append(collector.take())
 
         slowest: list[dict[str, Any]] = []
 
-        with instrumented(probe, root, context):
+        with instrumented(probe, root, context), TickSampler(probe.stage_code, probe.step_code) as sampler:
             root.tick_once = timed_tick  # type: ignore[method-assign]
             gc.callbacks.append(collector)
             try:
@@ -353,8 +383,24 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                     rec = info.record
                     mode = "learn" if rec.learning is not None else "recognise" if rec.mode == "recognise" else "idle"
                     modes.append(mode)
-                    dt = tick_times[-1]
+                    dt, bare = tick_times[-1], bare_now[-1]
                     mode_of_tick[mode].append(dt)
+                    if dt > BUDGET_MS or len(slowest) < SLOWEST_KEPT or dt > slowest[-1]["tick_ms"]:
+                        slowest.append(_diagnosis(dt, mode, tick_usage[-1], tick_gc[-1], probe, bare))
+                        slowest.sort(key=lambda d: -d["tick_ms"])
+                        while len(slowest) > SLOWEST_KEPT and slowest[-1]["tick_ms"] <= BUDGET_MS:
+                            slowest.pop()
+                    if mode == "recognise":
+                        result.recognise_ticks += 1
+                        for cue in CUES:
+                            if getattr(rec, cue) is not None:
+                                result.predictions[cue] = result.predictions.get(cue, 0) + 1
+                    if "commit" in probe.ran:
+                        pending_commit.append(probe.tick["commit"])
+                    blocks.allow(mode != "learn" and not pending_commit)
+                    if bare:
+                        result.bare_ticks += 1
+                        return
                     result.tick_ms_total += dt
                     result.direct_ms += probe.direct
                     result.probe_ms += probe.calls * wrapper_ms
@@ -369,13 +415,6 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                         if key in probe.ran:
                             glue = probe.tick[key] - probe.inner[key]
                             result.glue_ms[name] = result.glue_ms.get(name, 0.0) + glue
-                    if dt > BUDGET_MS or len(slowest) < SLOWEST_KEPT or dt > slowest[-1]["tick_ms"]:
-                        slowest.append(_diagnosis(dt, mode, tick_usage[-1], tick_gc[-1], probe))
-                        slowest.sort(key=lambda d: -d["tick_ms"])
-                        while len(slowest) > SLOWEST_KEPT and slowest[-1]["tick_ms"] <= BUDGET_MS:
-                            slowest.pop()
-                    if "commit" in probe.ran:
-                        pending_commit.append(probe.tick["commit"])
                     if probe.captured.get("index") and pending_commit:
                         result.commits_ms.append(pending_commit.pop() + probe.tick["index"])
                         pending_commit.clear()
@@ -383,10 +422,6 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                     if "match_2d" in probe.ran or "match_3d" in probe.ran:
                         result.match_ticks.append(match)
                     if mode == "recognise":
-                        result.recognise_ticks += 1
-                        for cue in CUES:
-                            if getattr(rec, cue) is not None:
-                                result.predictions[cue] = result.predictions.get(cue, 0) + 1
                         parts = floor.measure(probe.captured)
                         if parts:
                             for k, v in parts.items():
@@ -403,6 +438,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             finally:
                 gc.callbacks.remove(collector)
                 root.tick_once = original_tick  # type: ignore[method-assign]
+            result.sampled, result.sampled_s = dict(sampler.counts), dict(sampler.seconds)
         result.ticks = mode_of_tick
         result.slowest = slowest
         result.stages = dict(stage_values)

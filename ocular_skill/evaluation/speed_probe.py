@@ -10,6 +10,7 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from types import CodeType
 from typing import Any
 
 
@@ -30,6 +31,9 @@ class Probe:
         self.tick: dict[str, float] = defaultdict(float)
         self.ran: set[str] = set()
         self._undo: list[tuple[Any, str, Any, bool]] = []
+        self._wrapped: list[tuple[Any, str, Any]] = []  # (owner, attr, wrapper): what resume() puts back
+        self.stage_code: set[CodeType] = set()  # the wrapped stage functions' code, as a sampled stack shows it
+        self.step_code: set[CodeType] = set()  # the same of the other wrapped functions (the behaviours' steps)
         self.depth = 0  # nesting of stage calls: only outermost calls count towards the direct work
         self.direct = 0.0
         self.inner: dict[str, float] = defaultdict(float)  # of a non-stage wrapper (a step): stage time inside it
@@ -42,6 +46,9 @@ class Probe:
         a floor input in ``captured[name]``."""
         had = attr in vars(owner) if isinstance(owner, type) else True
         original = getattr(owner, attr)
+        code = getattr(getattr(original, "__func__", original), "__code__", None)
+        if code is None:
+            raise TypeError(f"{name}: {owner!r}.{attr} has no Python code a sampled stack could show")
         probe = self
 
         def timed(*args: Any, **kwargs: Any) -> Any:
@@ -67,6 +74,8 @@ class Probe:
 
         setattr(owner, attr, timed)
         self._undo.append((owner, attr, original, had))
+        self._wrapped.append((owner, attr, timed))
+        (self.stage_code if stage else self.step_code).add(code)
 
     def start_tick(self) -> None:
         self.tick.clear()
@@ -98,13 +107,26 @@ class Probe:
             best = min(best, ((t2 - t1) - (t1 - t0)) / calls * 1000.0)
         return max(best, 0.0)
 
+    def suspend(self) -> None:
+        """Put the original functions back until :meth:`resume`: a tick run bare (:mod:`speed_sampler`)."""
+        self._put_back()
+
+    def resume(self) -> None:
+        """Wrap again what :meth:`suspend` unwrapped."""
+        for owner, attr, timed in self._wrapped:
+            setattr(owner, attr, timed)
+
     def restore(self) -> None:
+        self._put_back()
+        self._undo.clear()
+        self._wrapped.clear()
+
+    def _put_back(self) -> None:
         for owner, attr, original, had in reversed(self._undo):
             if had:
                 setattr(owner, attr, original)
             else:
                 delattr(owner, attr)
-        self._undo.clear()
 
 
 @contextmanager

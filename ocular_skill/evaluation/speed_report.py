@@ -68,11 +68,18 @@ def format_report(results: Sequence[ScaleResult]) -> str:
                  f"(outside step(): {_fmt(1 - r.steps_ms / r.tick_ms_total if r.tick_ms_total else None, '.3f')}; "
                  f"of the tick, the timing wrappers' own cost: {_fmt(s['probe_share'], '.3f')}, so without them "
                  f"about {_fmt(net, '.3f')})")
-    ticks = len(r.all_ticks)
+    sampled = s["sampled_overhead_ratio"]
+    if sampled is not None:
+        seconds = r.sampled_s
+        total = sum(seconds.values())
+        lines.append(f"tree overhead without the timing wrappers (sampled: {r.bare_ticks} bare ticks, "
+                     f"{sum(r.sampled.values())} samples): {sampled:.3f} (in the behaviours' glue "
+                     f"{seconds['glue'] / total:.3f}, outside step() {seconds['tree'] / total:.3f})")
+    ticks = len(r.all_ticks) - r.bare_ticks  # the timed ones
     if ticks:
-        per_tick = 1000.0 / ticks  # ms over the run -> us per tick
+        per_tick = 1000.0 / ticks  # ms over the timed ticks -> us per tick
         glue = ", ".join(f"{k} {v * per_tick:.0f}" for k, v in sorted(r.glue_ms.items(), key=lambda kv: -kv[1]))
-        lines.append(f"overhead, us per tick (mean over all ticks): outside step() "
+        lines.append(f"overhead, us per tick (mean over the timed ticks): outside step() "
                      f"{(r.tick_ms_total - r.steps_ms) * per_tick:.0f}; timing wrappers {r.probe_ms * per_tick:.0f}; "
                      f"glue inside step() (outside its stages): {glue}")
     lines.extend(_slowest(r))
@@ -101,7 +108,8 @@ def _slowest(r: ScaleResult) -> list[str]:
     lines = [f"slowest ticks (user / system as the kernel samples them; hypervisor steal on our cores over the run: "
              f"{steal}):"]
     for d in r.slowest:
-        stages = ", ".join(f"{k} {v:.1f}" for k, v in d["stages_ms"].items())
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in d["stages_ms"].items()) if not d["bare"] else \
+            "a bare tick (stages not timed)"
         lines.append(f"  {d['tick_ms']:6.1f} ms {d['mode']:<9} user {d['user_ms']:5.1f} / system "
                      f"{d['system_ms']:4.1f} ms, {d['minor_faults']} minor faults, {d['involuntary_switches']} "
                      f"involuntary switches, collector {d['gc_ms']:.1f} ms; {stages}")

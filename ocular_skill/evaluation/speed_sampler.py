@@ -1,0 +1,137 @@
+"""The tree overhead without the timing wrappers: blocks of ticks run bare, sampled by a statistical profiler.
+
+The probe (:mod:`~ocular_skill.evaluation.speed_probe`) times every stage call with a wrapper, and the wrappers cost
+the tick more than ``probe_share`` (their cost on a hot no-op) says: cold, between OpenCV and Open3D calls, each
+wrapped call's bookkeeping and timer reads, and the caches they take from the code around them. A first experiment
+(samples counted at the kernel's 4 ms ticks of CPU time, ``SIGPROF``, the stack classified as below; 10 objects x 10
+views, one core) put 9.1 % of the tick outside the stage functions with the wrappers on and 5.4 % with them off.
+
+So ``ocular bench speed`` runs every other block of :data:`BLOCK` ticks bare (:class:`BareBlocks`: the wrappers put
+back to the original functions, :meth:`Probe.suspend`), except while learning, where the commit and the index update
+after it must be timed. During a bare tick :class:`TickSampler` takes a sample every :data:`INTERVAL_S` of wall time
+(``ITIMER_REAL``, armed only during the bare ticks, each resuming the countdown the last left, so short ticks are
+sampled as often as long ones; the process's CPU-time timer would do, but while it is armed Linux updates the
+process's CPU clock only at scheduler ticks, 4 ms here, which the CPU timer of the timed ticks reads) and files it
+by the Python stack it interrupted, innermost frame first: inside a stage function (the code the probe wraps as a
+stage) is ``stage``; inside a behaviour's ``step()`` but outside its stages is ``glue`` (the behaviours' own code:
+blackboard reads and writes, checks, feedback); anything else is ``tree`` (py_trees and the lean nodes, the
+behaviours' ``update()``).
+
+Each sample weighs the bare time since the one before: a sample due during a long C call (an OpenCV or Open3D stage)
+is taken when the call returns, in the frame that made it, and the expirations missed meanwhile do not queue, so
+counting samples would undercount the stages (two runs of ``ocular bench speed --objects 10 --timer cpu`` on one
+core: 9.2 % counted, 6.2 % weighted). Time the process waits for the core in a bare tick goes into the next sample's
+weight, wherever that lands (little, on a pinned core of its own). The overhead is (glue + tree) / the sampled time:
+the same split as the probe's ``tree_overhead_ratio`` and ``outside step()``, without the probe in the tick. A
+sample costs a walk of the stack (a few us; not itself sampled), inside the tick time of the bare ticks.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Set
+from types import CodeType, FrameType, TracebackType
+from typing import Any
+
+BLOCK = 30
+"""Ticks (one second of the session) in a block; blocks alternate between timed and bare."""
+
+INTERVAL_S = 0.0005
+"""Seconds between two samples (about 25 000 samples over the bare ticks of a 10 x 10 run)."""
+
+KINDS = ("stage", "glue", "tree")
+
+
+class BareBlocks:
+    """Which ticks run bare: every other block of :data:`BLOCK` ticks, when the tick before was not learning and
+    no commit waits for its index update (:meth:`allow` says so after each tick)."""
+
+    def __init__(self, block: int | None = None) -> None:
+        block = BLOCK if block is None else block
+        if block < 1:
+            raise ValueError(f"block must be >= 1 tick, got {block}")
+        self.block, self.index, self.allowed = block, 0, False
+
+    def next_is_bare(self) -> bool:
+        """Whether the coming tick runs bare; counts it."""
+        bare = self.allowed and (self.index // self.block) % 2 == 1
+        self.index += 1
+        return bare
+
+    def allow(self, allowed: bool) -> None:
+        self.allowed = allowed
+
+
+class TickSampler:
+    """A ``SIGALRM`` profiler filing the samples taken between :meth:`start` and :meth:`stop` as stage / glue /
+    tree (module docstring); a context manager (installs the handler, then disarms the timer and puts back the
+    previous handler). Unix, main thread only, as Python's signal handlers are."""
+
+    def __init__(self, stage_code: Set[CodeType], step_code: Set[CodeType], interval_s: float = INTERVAL_S) -> None:
+        if not interval_s > 0:
+            raise ValueError(f"interval_s must be > 0, got {interval_s}")
+        self.stage_code, self.step_code, self.interval_s = frozenset(stage_code), frozenset(step_code), interval_s
+        self.active = False
+        self.counts = dict.fromkeys(KINDS, 0)
+        self.seconds = dict.fromkeys(KINDS, 0.0)  # bare time each kind's samples stand for
+        self._previous: Any = None
+        self._due = interval_s  # seconds to the next sample, kept across stop() / start()
+        self._unsampled = 0.0  # bare seconds since the last sample, up to the last stop()
+        self._resumed = 0.0  # perf_counter() at the last start() or sample
+
+    def __enter__(self) -> TickSampler:
+        self._previous = signal.signal(signal.SIGALRM, self._on_signal)
+        signal.siginterrupt(signal.SIGALRM, False)  # a system call the signal interrupts restarts
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        self.stop()
+        signal.signal(signal.SIGALRM, self._previous if self._previous is not None else signal.SIG_DFL)
+
+    def start(self) -> None:
+        """Sample from now on, the first sample when the countdown :meth:`stop` left runs out."""
+        self._resumed = time.perf_counter()
+        self.active = True
+        signal.setitimer(signal.ITIMER_REAL, self._due, self.interval_s)
+
+    def stop(self) -> None:
+        """Stop sampling, keeping the countdown to the next sample."""
+        if self.active:
+            self.active = False
+            left, _ = signal.setitimer(signal.ITIMER_REAL, 0.0, 0.0)
+            self._due = left if left > 0 else self.interval_s
+            self._unsampled += time.perf_counter() - self._resumed
+
+    def _on_signal(self, _signum: int, frame: FrameType | None) -> None:
+        if not self.active:
+            return
+        now = time.perf_counter()
+        weight, self._unsampled, self._resumed = self._unsampled + now - self._resumed, 0.0, now
+        kind = "tree"
+        stage, step = self.stage_code, self.step_code
+        while frame is not None:
+            code = frame.f_code
+            if code in stage:
+                kind = "stage"
+                break
+            if code in step:
+                kind = "glue"
+                break
+            frame = frame.f_back
+        self.counts[kind] += 1
+        self.seconds[kind] += weight
+
+    @property
+    def samples(self) -> int:
+        return sum(self.counts.values())
+
+    def shares(self) -> dict[str, float] | None:
+        """Each kind's share of the sampled time, None before the first sample."""
+        total = sum(self.seconds.values())
+        return {k: v / total for k, v in self.seconds.items()} if total > 0 else None
+
+    def overhead_ratio(self) -> float | None:
+        """(glue + tree) / sampled time: the tick outside the stage functions; None before the first sample."""
+        shares = self.shares()
+        return None if shares is None else shares["glue"] + shares["tree"]

@@ -1,0 +1,120 @@
+"""The bare ticks of ``ocular bench speed``: the profiler files samples by the stack they interrupt, the blocks
+alternate outside learning, and the probe's wrappers come off and back on (no timing asserted: the shares below
+are of CPU time spent in busy loops, which a loaded machine slows alike)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from ocular_skill.evaluation.speed_probe import Probe
+from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler
+
+
+def _busy(ms: float) -> None:
+    end = time.process_time() + ms / 1000.0
+    while time.process_time() < end:
+        pass
+
+
+def _busy_in_c(ms: float) -> None:
+    """Busy for ``ms`` of CPU time in C calls of a few ms each (``sum`` over a range checks for no signal)."""
+    end = time.process_time() + ms / 1000.0
+    while time.process_time() < end:
+        sum(range(200_000))
+
+
+def stage() -> None:
+    _busy_in_c(30.0)  # a sample due meanwhile is taken as the call returns: it must weigh the time it waited
+
+
+def step() -> None:
+    _busy(30.0)  # glue: in the step, outside its stage
+    stage()
+
+
+def test_samples_are_filed_by_the_frame_they_interrupt():
+    with TickSampler({stage.__code__}, {step.__code__}, interval_s=0.001) as sampler:
+        _busy(20.0)  # inactive: not counted
+        assert sampler.samples == 0
+        sampler.start()
+        for _ in range(5):
+            step()  # 150 ms in the stage, 150 ms of glue
+        _busy(50.0)  # sampled, outside any step: the tree's
+        sampler.stop()
+        _busy(20.0)  # not sampled
+        sampler.start()
+        _busy(50.0)
+        sampler.stop()
+    shares = sampler.shares()
+    assert shares is not None and sampler.samples > 100
+    assert sampler.counts["stage"] < sampler.counts["glue"]  # fewer samples in the C calls, as many seconds
+    assert shares["stage"] == pytest.approx(0.375, abs=0.1)
+    assert shares["glue"] == pytest.approx(0.375, abs=0.1)
+    assert shares["tree"] == pytest.approx(0.25, abs=0.1)
+    assert sampler.overhead_ratio() == pytest.approx(shares["glue"] + shares["tree"])
+
+
+def test_the_previous_handler_comes_back():
+    import signal
+
+    before = signal.getsignal(signal.SIGALRM)
+    with TickSampler(set(), set()) as sampler:
+        assert signal.getsignal(signal.SIGALRM) is not before
+        sampler.start()
+        assert signal.getitimer(signal.ITIMER_REAL)[1] > 0
+    assert signal.getsignal(signal.SIGALRM) == before
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+def test_no_samples_no_ratio():
+    assert TickSampler(set(), set()).overhead_ratio() is None
+    with pytest.raises(ValueError, match="interval_s"):
+        TickSampler(set(), set(), interval_s=0)
+
+
+def test_blocks_alternate_only_while_allowed():
+    blocks = BareBlocks(block=3)
+    blocks.allow(True)
+    assert [blocks.next_is_bare() for _ in range(9)] == [False] * 3 + [True] * 3 + [False] * 3
+    blocks.allow(False)  # learning: the next block's ticks are timed
+    assert [blocks.next_is_bare() for _ in range(3)] == [False] * 3
+    blocks.allow(True)
+    assert blocks.next_is_bare() is False  # tick 12: a timed block
+    with pytest.raises(ValueError, match="block"):
+        BareBlocks(block=0)
+
+
+class Work:
+    def run(self) -> int:
+        return 1
+
+
+def test_suspended_wrappers_leave_the_original_functions():
+    probe = Probe("wall")
+    original = Work.run
+    probe.wrap(Work, "run", "work")
+    wrapped = Work.run
+    assert wrapped is not original and Work.run.__code__ is not original.__code__
+    assert probe.stage_code == {original.__code__} and not probe.step_code
+    probe.suspend()
+    assert Work.run is original
+    Work().run()
+    assert "work" not in probe.ran  # not timed while suspended
+    probe.resume()
+    assert Work.run is wrapped
+    Work().run()
+    assert "work" in probe.ran
+    probe.restore()
+    assert "run" in vars(Work) and Work.run is original
+
+
+def test_a_function_without_python_code_cannot_be_wrapped():
+    import math
+
+    class Owner:
+        sqrt = staticmethod(math.sqrt)
+
+    with pytest.raises(TypeError, match="no Python code"):
+        Probe("wall").wrap(Owner, "sqrt", "sqrt")
