@@ -118,3 +118,20 @@ def test_a_function_without_python_code_cannot_be_wrapped():
 
     with pytest.raises(TypeError, match="no Python code"):
         Probe("wall").wrap(Owner, "sqrt", "sqrt")
+
+
+def tick() -> None:
+    step()
+
+
+def test_a_sample_outside_the_tick_is_not_filed_and_its_time_goes_to_the_next():
+    with TickSampler({stage.__code__}, {step.__code__}, interval_s=0.001, inside=tick.__code__) as sampler:
+        t0 = time.perf_counter()
+        sampler.start()
+        _busy(40.0)  # sampled, but not inside the tick: nothing filed
+        assert sampler.samples == 0
+        tick()
+        sampler.stop()
+        elapsed = time.perf_counter() - t0
+    assert sampler.counts["tree"] == 0 and sampler.counts["stage"] > 0 and sampler.counts["glue"] > 0
+    assert sum(sampler.seconds.values()) == pytest.approx(elapsed, abs=0.01)  # the 40 ms went to the tick's samples

@@ -375,7 +375,9 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
 
         slowest: list[dict[str, Any]] = []
 
-        with instrumented(probe, root, context), TickSampler(probe.stage_code, probe.step_code) as sampler:
+        inside = getattr(original_tick, "__func__", original_tick).__code__
+        with instrumented(probe, root, context), \
+                TickSampler(probe.stage_code, probe.step_code, inside=inside) as sampler:
             root.tick_once = timed_tick  # type: ignore[method-assign]
             gc.callbacks.append(collector)
             try:

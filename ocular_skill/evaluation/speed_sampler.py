@@ -12,10 +12,11 @@ after it must be timed. During a bare tick :class:`TickSampler` takes a sample e
 (``ITIMER_REAL``, armed only during the bare ticks, each resuming the countdown the last left, so short ticks are
 sampled as often as long ones; the process's CPU-time timer would do, but while it is armed Linux updates the
 process's CPU clock only at scheduler ticks, 4 ms here, which the CPU timer of the timed ticks reads) and files it
-by the Python stack it interrupted, innermost frame first: inside a stage function (the code the probe wraps as a
-stage) is ``stage``; inside a behaviour's ``step()`` but outside its stages is ``glue`` (the behaviours' own code:
-blackboard reads and writes, checks, feedback); anything else is ``tree`` (py_trees and the lean nodes, the
-behaviours' ``update()``).
+by the Python stack it interrupted (only a stack that holds ``inside``, the tick's code: a sample landing in the
+bench's own code around the tick is not filed, and its time goes to the next), innermost frame first: inside a stage
+function (the code the probe wraps as a stage) is ``stage``; inside a behaviour's ``step()`` but outside its stages
+is ``glue`` (the behaviours' own code: blackboard reads and writes, checks, feedback); anything else is ``tree``
+(py_trees and the lean nodes, the behaviours' ``update()``).
 
 Each sample weighs the bare time since the one before: a sample due during a long C call (an OpenCV or Open3D stage)
 is taken when the call returns, in the frame that made it, and the expirations missed meanwhile do not queue, so
@@ -68,10 +69,12 @@ class TickSampler:
     tree (module docstring); a context manager (installs the handler, then disarms the timer and puts back the
     previous handler). Unix, main thread only, as Python's signal handlers are."""
 
-    def __init__(self, stage_code: Set[CodeType], step_code: Set[CodeType], interval_s: float = INTERVAL_S) -> None:
+    def __init__(self, stage_code: Set[CodeType], step_code: Set[CodeType], interval_s: float = INTERVAL_S,
+                 inside: CodeType | None = None) -> None:
         if not interval_s > 0:
             raise ValueError(f"interval_s must be > 0, got {interval_s}")
         self.stage_code, self.step_code, self.interval_s = frozenset(stage_code), frozenset(step_code), interval_s
+        self.inside = inside  # a sample whose stack lacks this code (the tick's) is not filed: its time goes on
         self.active = False
         self.counts = dict.fromkeys(KINDS, 0)
         self.seconds = dict.fromkeys(KINDS, 0.0)  # bare time each kind's samples stand for
@@ -106,19 +109,21 @@ class TickSampler:
     def _on_signal(self, _signum: int, frame: FrameType | None) -> None:
         if not self.active:
             return
-        now = time.perf_counter()
-        weight, self._unsampled, self._resumed = self._unsampled + now - self._resumed, 0.0, now
-        kind = "tree"
+        kind, inside = None, self.inside
         stage, step = self.stage_code, self.step_code
         while frame is not None:
             code = frame.f_code
-            if code in stage:
-                kind = "stage"
-                break
-            if code in step:
-                kind = "glue"
+            if kind is None:
+                kind = "stage" if code in stage else "glue" if code in step else None
+            if code is inside or (kind is not None and inside is None):
                 break
             frame = frame.f_back
+        else:
+            if inside is not None:
+                return  # between start() and the tick, or after it: the time waits for a sample in the tick
+        kind = kind or "tree"
+        now = time.perf_counter()
+        weight, self._unsampled, self._resumed = self._unsampled + now - self._resumed, 0.0, now
         self.counts[kind] += 1
         self.seconds[kind] += weight
 
