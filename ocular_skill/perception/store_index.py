@@ -9,8 +9,10 @@ matches (the background calibration worker) stays light. Numpy in, numpy out.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -18,12 +20,13 @@ import numpy as np
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import Calibration, calibrate_index, calibrates
-from ocular_skill.perception.features2d import OrbFeatures
+from ocular_skill.perception.features2d import OrbFeatures, colour_bins
 from ocular_skill.perception.index_rebuild import IndexRebuild, fresh_indexes, outgrown
 from ocular_skill.perception.match2d import ColourIndex, OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.perception.orb_index import warm_up
 from ocular_skill.store import ObjectStore
+from ocular_skill.storefile import ObjectModel
 from ocular_skill.types import Ranking
 
 if TYPE_CHECKING:
@@ -72,7 +75,10 @@ class StoreIndex:
     :meth:`ShapeIndex.build` with ``previous``), so a learning commit costs about the new object's share.
 
     Views whose 3D descriptor kind differs from the configured one (an object learned with PFH while the
-    skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them.
+    skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them. An
+    object whose colour histograms the configured one cannot be compared with (learned with other colour bins or
+    another colour space) is an error (:func:`check_colour_layout`), raised by :meth:`refresh`: at setup, before any
+    frame, instead of on every frame.
 
     Calibration (:mod:`~ocular_skill.perception.calibration`) follows every change of the store. Without a
     ``worker`` it runs inside :meth:`refresh` (what the benchmarks and tools want: the answer at once). With a
@@ -126,6 +132,7 @@ class StoreIndex:
             return False
         kind = self.cfg.shape.descriptor
         models = store.items()
+        check_colour_layout(models, self.cfg, store)
         orb = {name: [v.orb for v in m.views] for name, m in models}
         colour = {name: [v.colour for v in m.views] for name, m in models}
         shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
@@ -237,3 +244,25 @@ class StoreIndex:
     def rank_3d(self, f3d: Features3D) -> Ranking:
         """The 3D ranking of one frame's shape descriptors (label under the calibrated thresholds)."""
         return self.calibration.relabel(self.shape_index.rank(f3d.shape))
+
+
+def check_colour_layout(models: Sequence[tuple[str, ObjectModel]], cfg: OcularConfig, store: ObjectStore) -> None:
+    """Raise ``ValueError`` naming the first object whose learned colour histograms the configured ``colour``
+    histogram cannot be compared with: another number of bins (``colour.hue_bins`` ...) or another
+    ``colour.space``, with the keys whose learned value differs (from the parameters saved with the object) and its
+    file. The store is not changed: the object comes back when the configuration does."""
+    want, configured = colour_bins(cfg.colour), dataclasses.asdict(cfg.colour)
+    for name, model in models:
+        learned = model.params.get("colour") if isinstance(model.params, dict) else None
+        learned = learned if isinstance(learned, dict) else {}
+        lengths = sorted({int(v.colour.size) for v in model.views})
+        if lengths in ([], [want]) and learned.get("space", cfg.colour.space) == cfg.colour.space:
+            continue
+        keys = [f"colour.{k}: learned {learned[k]!r}, configured {v!r}" for k, v in configured.items()
+                if k in learned and learned[k] != v]
+        why = f" ({'; '.join(keys)})" if keys else ""
+        raise ValueError(
+            f"object '{name}' ({store.path_for(name)}) was learned with colour histograms of "
+            f"{' / '.join(map(str, lengths))} bins{why}; the configuration's have {want}: colour scores cannot "
+            "compare them. Run with the colour settings it was learned with, or learn it again (its file is "
+            "unchanged)")

@@ -1,0 +1,54 @@
+"""A store learned with other colour settings than the configuration's: a clear error at setup, naming the object,
+its file and the keys, instead of a ValueError on every recognising frame; nothing in the store changes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ocular_skill.config import OcularConfig
+from ocular_skill.perception.pipeline import StoreIndex, descriptor_params
+from ocular_skill.store import ObjectStore
+from tests.test_store import make_view
+
+
+def _learned(tmp_path, cfg: OcularConfig) -> ObjectStore:
+    """A store holding one object learned under ``cfg`` (128-bin colour histograms: the default layout)."""
+    store = ObjectStore(tmp_path / "store")
+    model = store.create("red_box", params=descriptor_params(cfg))
+    rng = np.random.default_rng(0)
+    store.commit(dataclasses.replace(model, views=[make_view(rng) for _ in range(3)]))
+    return store
+
+
+def test_other_colour_bins_are_an_error_naming_the_object_its_file_and_the_key(tmp_path):
+    store = _learned(tmp_path, OcularConfig())
+    before = store.path_for("red_box").read_bytes()
+    cfg = OcularConfig()
+    other = dataclasses.replace(cfg, colour=dataclasses.replace(cfg.colour, saturation_bins=4))
+    with pytest.raises(ValueError) as err:
+        StoreIndex(other).refresh(ObjectStore(store.directory))
+    message = str(err.value)
+    assert "'red_box'" in message and str(store.path_for("red_box")) in message
+    assert "colour.saturation_bins: learned 8, configured 4" in message
+    assert "128 bins" in message and "have 64" in message
+    assert store.path_for("red_box").read_bytes() == before  # nothing learned is lost
+
+
+def test_another_colour_space_of_the_same_length_is_an_error_too(tmp_path):
+    cfg = OcularConfig()
+    lab = dataclasses.replace(cfg, colour=dataclasses.replace(cfg.colour, space="lab", lightness_bins=2))
+    assert lab.colour.lightness_bins * lab.colour.chroma_bins ** 2 == 128  # the same length as the default's
+    store = _learned(tmp_path, cfg)
+    with pytest.raises(ValueError, match="colour.space: learned 'hsv', configured 'lab'"):
+        StoreIndex(lab).refresh(store)
+
+
+def test_settings_that_keep_the_layout_are_accepted(tmp_path):
+    cfg = OcularConfig()
+    store = _learned(tmp_path, cfg)
+    darker = dataclasses.replace(cfg, colour=dataclasses.replace(cfg.colour, min_value=10))
+    index = StoreIndex(darker)
+    assert index.refresh(store) and index.names == ["red_box"]
