@@ -4,6 +4,7 @@ its file and the keys, instead of a ValueError on every recognising frame; nothi
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -42,7 +43,7 @@ def test_another_colour_space_of_the_same_length_is_an_error_too(tmp_path):
     lab = dataclasses.replace(cfg, colour=dataclasses.replace(cfg.colour, space="lab", lightness_bins=2))
     assert lab.colour.lightness_bins * lab.colour.chroma_bins ** 2 == 128  # the same length as the default's
     store = _learned(tmp_path, cfg)
-    with pytest.raises(ValueError, match="colour.space: learned 'hsv', configured 'lab'"):
+    with pytest.raises(ValueError, match=re.escape("colour.space: learned 'hsv', configured 'lab'")):
         StoreIndex(lab).refresh(store)
 
 
