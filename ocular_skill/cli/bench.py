@@ -35,7 +35,8 @@ def _register_speed(sub: argparse._SubParsersAction) -> None:
         description="Replay the synthetic session through the default tree into stores of each --objects size "
         "(objects beyond the session's 8 are pre-built synthetic ones) and report per-tick and per-stage "
         "p50/p95/max per mode, ticks over the 33 ms budget, predictions per second per cue, the floor (raw "
-        "OpenCV ORB, the matchers' search, Open3D FPFH on the same inputs), the tree overhead, commit time, "
+        "OpenCV ORB, the matchers' search, Open3D FPFH on the same inputs), the tree overhead (timed, and "
+        "sampled in ticks run without the timing wrappers), commit time, "
         "decision latency, peak RSS and the scale table. Measure on one core: taskset -c 0 ocular bench speed.",
     )
     p.add_argument("--objects", type=_int_list, default=[10, 100, 300],
