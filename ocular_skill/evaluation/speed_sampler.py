@@ -24,7 +24,8 @@ counting samples would undercount the stages (two runs of ``ocular bench speed -
 core: 9.2 % counted, 6.2 % weighted). Time the process waits for the core in a bare tick goes into the next sample's
 weight, wherever that lands (little, on a pinned core of its own). The overhead is (glue + tree) / the sampled time:
 the same split as the probe's ``tree_overhead_ratio`` and ``outside step()``, without the probe in the tick. A
-sample costs a walk of the stack (a few us; not itself sampled), inside the tick time of the bare ticks.
+sample costs a walk of the stack, inside the tick time of the bare ticks: 11 us on average, 1.7 % of the bare
+ticks' time (19 us, 2.8 %, while code objects were looked up by hash; the first 1500 frames of the 10 x 10 session).
 """
 
 from __future__ import annotations
@@ -74,6 +75,10 @@ class TickSampler:
         if not interval_s > 0:
             raise ValueError(f"interval_s must be > 0, got {interval_s}")
         self.stage_code, self.step_code, self.interval_s = frozenset(stage_code), frozenset(step_code), interval_s
+        # looked up by identity: hashing a code object hashes its bytecode and constants each time (3.9 us for
+        # run_scale's), which at a sample every 0.5 ms and a few dozen frames made the bare ticks slower
+        self._stage_ids = frozenset(map(id, self.stage_code))
+        self._step_ids = frozenset(map(id, self.step_code))
         self.inside = inside  # a sample whose stack lacks this code (the tick's) is not filed: its time goes on
         self.active = False
         self.counts = dict.fromkeys(KINDS, 0)
@@ -110,11 +115,12 @@ class TickSampler:
         if not self.active:
             return
         kind, inside = None, self.inside
-        stage, step = self.stage_code, self.step_code
+        stage, step = self._stage_ids, self._step_ids
         while frame is not None:
             code = frame.f_code
             if kind is None:
-                kind = "stage" if code in stage else "glue" if code in step else None
+                key = id(code)
+                kind = "stage" if key in stage else "glue" if key in step else None
             if code is inside or (kind is not None and inside is None):
                 break
             frame = frame.f_back
