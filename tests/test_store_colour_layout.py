@@ -53,3 +53,23 @@ def test_settings_that_keep_the_layout_are_accepted(tmp_path):
     darker = dataclasses.replace(cfg, colour=dataclasses.replace(cfg.colour, min_value=10))
     index = StoreIndex(darker)
     assert index.refresh(store) and index.names == ["red_box"]
+
+
+def test_after_setup_only_new_or_changed_objects_are_checked_and_a_bad_one_still_fails(tmp_path, monkeypatch):
+    from ocular_skill.perception import store_index
+
+    cfg = OcularConfig()
+    store = _learned(tmp_path, cfg)
+    index = StoreIndex(cfg)
+    index.refresh(store)
+    seen: list[list[str]] = []
+    check = store_index.check_colour_layout
+    monkeypatch.setattr(store_index, "check_colour_layout",
+                        lambda models, *a: (seen.append([n for n, _ in models]), check(models, *a))[1])
+    rng = np.random.default_rng(1)
+    odd = dataclasses.replace(make_view(rng), colour=np.full(64, 1 / 64, np.float32))  # another layout
+    model = store.create("blue_ball", params=descriptor_params(cfg))
+    store.commit(dataclasses.replace(model, views=[odd]))
+    with pytest.raises(ValueError, match="'blue_ball'"):
+        index.refresh(store)
+    assert seen == [["blue_ball"]]  # red_box, unchanged since setup, was not checked again

@@ -112,6 +112,7 @@ class StoreIndex:
         self.shape_index = ShapeIndex.build({}, cfg.matching)
         self.texture: dict[str, float] = {}
         self.skipped_3d: list[str] = []
+        self._layout_checked: dict[str, ObjectModel] = {}  # the objects check_colour_layout has passed, by name
         self.calibration = Calibration.empty()  # weights and per-object thresholds from held-out learned views
         self.rebuilds = 0
         self.rebuild_error: str | None = None
@@ -132,7 +133,9 @@ class StoreIndex:
             return False
         kind = self.cfg.shape.descriptor
         models = store.items()
-        check_colour_layout(models, self.cfg, store)
+        checked = self._layout_checked  # only new or changed objects are checked: 1.2 ms at 300 objects otherwise
+        check_colour_layout([(n, m) for n, m in models if checked.get(n) is not m], self.cfg, store)
+        self._layout_checked = dict(models)
         orb = {name: [v.orb for v in m.views] for name, m in models}
         colour = {name: [v.colour for v in m.views] for name, m in models}
         shape = {name: [v.shape for v in m.views if v.shape_kind == kind] for name, m in models}
