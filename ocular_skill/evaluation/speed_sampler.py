@@ -40,7 +40,7 @@ BLOCK = 30
 """Ticks (one second of the session) in a block; blocks alternate between timed and bare."""
 
 INTERVAL_S = 0.0005
-"""Seconds between two samples (about 25 000 samples over the bare ticks of a 10 x 10 run)."""
+"""Seconds between two samples (19 000-23 000 samples over the bare ticks of a 10 x 10 run)."""
 
 KINDS = ("stage", "glue", "tree")
 
