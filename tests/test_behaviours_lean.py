@@ -464,3 +464,42 @@ def test_deferred_feedback_reads_as_the_formatted_message():
     assert node.feedback_message == "no {braces} to fill"
     node.feedback_message = "plain"
     assert node.feedback_message == "plain"
+
+
+class Plain(LeanBehaviour):
+    """A lean leaf without hooks of its own: its class has py_trees' empty initialise / terminate."""
+
+    def update(self) -> Status:
+        return Status.SUCCESS
+
+
+def _hooked_tree(lean: bool, log: list[str]) -> py_trees.behaviour.Behaviour:
+    """Sequence(FailureIsSuccess(leaf), leaf) of lean or py_trees nodes, each given initialise / terminate on the
+    instance (as a spy or ``mock.patch.object`` does), logging into ``log``."""
+    from ocular_skill.tree import composites
+
+    leaves = [Plain(f"leaf{i}") if lean else PlainProbe([Status.SUCCESS] * 4) for i in range(2)]
+    for i, leaf in enumerate(leaves):
+        leaf.name = f"leaf{i}"
+    decorator = (DECORATORS["FailureIsSuccess"] if lean else py_trees.decorators.FailureIsSuccess)(
+        name="fis", child=leaves[0])
+    root = (composites.Sequence if lean else py_trees.composites.Sequence)(
+        name="root", memory=False, children=[decorator, leaves[1]])
+    for node in root.iterate():
+        node.initialise = lambda node=node: log.append(f"{node.name} initialise")  # type: ignore[method-assign]
+        node.terminate = lambda status, node=node: log.append(  # type: ignore[method-assign]
+            f"{node.name} terminate {status.name}")
+    return root
+
+
+def test_hooks_set_on_an_instance_are_called_though_its_class_has_the_empty_ones():
+    """The lean nodes skip calling py_trees' empty initialise / terminate, never one an instance was given."""
+    logs: dict[bool, list[str]] = {True: [], False: []}
+    for lean, log in logs.items():
+        root = _hooked_tree(lean, log)
+        for _ in range(2):
+            root.tick_once()
+        root.stop(Status.INVALID)
+    assert logs[True] == logs[False]
+    assert "leaf0 initialise" in logs[True] and "leaf1 terminate SUCCESS" in logs[True]
+    assert logs[True][-1] == "root terminate INVALID"
