@@ -12,6 +12,7 @@ import pytest
 from ocular_skill.cli import main
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation import speed
+from ocular_skill.evaluation.speed_probe import CollectorTime
 from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
@@ -115,7 +116,7 @@ def test_the_collector_time_is_what_collections_took_since_the_last_take():
     import gc
     import time
 
-    collector = speed._CollectorTime(time.perf_counter)
+    collector = CollectorTime(time.perf_counter)
     gc.callbacks.append(collector)
     try:
         junk = [[i] for i in range(200_000)]  # tracked objects, so a full collection has work to do

@@ -83,7 +83,7 @@ import numpy as np
 from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.speed_camera import SessionCamera
-from ocular_skill.evaluation.speed_probe import Probe, instrumented, timer_clock
+from ocular_skill.evaluation.speed_probe import CollectorTime, Probe, instrumented, timer_clock
 from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
@@ -262,23 +262,6 @@ class ScaleResult:
                 "match_ms_p95": _stats(self.match_ticks)["p95"]}
 
 
-class _CollectorTime:
-    """Milliseconds Python's cycle collector ran since :meth:`take` was last called (``gc.callbacks``)."""
-
-    def __init__(self, now: Callable[[], float]) -> None:
-        self.now, self.started, self.ms = now, 0.0, 0.0
-
-    def __call__(self, phase: str, _info: dict[str, Any]) -> None:
-        if phase == "start":
-            self.started = self.now()
-        else:
-            self.ms += (self.now() - self.started) * 1000.0
-
-    def take(self) -> float:
-        ms, self.ms = self.ms, 0.0
-        return ms
-
-
 def _sampled_overhead(seconds: dict[str, float]) -> float | None:
     """(glue + tree) / the sampled time of the bare ticks (:mod:`~ocular_skill.evaluation.speed_sampler`)."""
     total = sum(seconds.values())
@@ -347,7 +330,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         tick_times: list[float] = []
         tick_usage: list[tuple[float, float, int, int]] = []
         tick_gc: list[float] = []
-        collector = _CollectorTime(probe.now)
+        collector = CollectorTime(probe.now)
         original_tick = root.tick_once
         blocks = BareBlocks()
         bare_now: list[bool] = []

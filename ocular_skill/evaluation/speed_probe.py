@@ -174,3 +174,20 @@ def instrumented(probe: Probe, root: Any, context: Any) -> Iterator[None]:
         yield
     finally:
         probe.restore()
+
+
+class CollectorTime:
+    """Milliseconds Python's cycle collector ran since :meth:`take` was last called (``gc.callbacks``)."""
+
+    def __init__(self, now: Callable[[], float]) -> None:
+        self.now, self.started, self.ms = now, 0.0, 0.0
+
+    def __call__(self, phase: str, _info: dict[str, Any]) -> None:
+        if phase == "start":
+            self.started = self.now()
+        else:
+            self.ms += (self.now() - self.started) * 1000.0
+
+    def take(self) -> float:
+        ms, self.ms = self.ms, 0.0
+        return ms
