@@ -474,21 +474,26 @@ class Plain(LeanBehaviour):
 
 
 def _hooked_tree(lean: bool, log: list[str]) -> py_trees.behaviour.Behaviour:
-    """Sequence(FailureIsSuccess(leaf), leaf) of lean or py_trees nodes, each given initialise / terminate on the
-    instance (as a spy or ``mock.patch.object`` does), logging into ``log``."""
+    """Selector(Sequence(FailureIsSuccess(leaf), leaf), leaf) of lean or py_trees nodes, each given initialise /
+    terminate on the instance (as a spy or ``mock.patch.object`` does), the second leaf a stop too, logging into
+    ``log``."""
     from ocular_skill.tree import composites
 
-    leaves = [Plain(f"leaf{i}") if lean else PlainProbe([Status.SUCCESS] * 4) for i in range(2)]
+    leaves = [Plain(f"leaf{i}") if lean else PlainProbe([Status.SUCCESS] * 4) for i in range(3)]
     for i, leaf in enumerate(leaves):
         leaf.name = f"leaf{i}"
     decorator = (DECORATORS["FailureIsSuccess"] if lean else py_trees.decorators.FailureIsSuccess)(
         name="fis", child=leaves[0])
-    root = (composites.Sequence if lean else py_trees.composites.Sequence)(
-        name="root", memory=False, children=[decorator, leaves[1]])
+    sequence = (composites.Sequence if lean else py_trees.composites.Sequence)(
+        name="seq", memory=False, children=[decorator, leaves[1]])
+    root = (composites.Selector if lean else py_trees.composites.Selector)(
+        name="root", memory=False, children=[sequence, leaves[2]])
     for node in root.iterate():
         node.initialise = lambda node=node: log.append(f"{node.name} initialise")  # type: ignore[method-assign]
         node.terminate = lambda status, node=node: log.append(  # type: ignore[method-assign]
             f"{node.name} terminate {status.name}")
+    second, stop = leaves[1], leaves[1].stop
+    second.stop = lambda status: (log.append(f"{second.name} stop {status.name}"), stop(status))  # type: ignore
     return root
 
 
@@ -502,4 +507,15 @@ def test_hooks_set_on_an_instance_are_called_though_its_class_has_the_empty_ones
         root.stop(Status.INVALID)
     assert logs[True] == logs[False]
     assert "leaf0 initialise" in logs[True] and "leaf1 terminate SUCCESS" in logs[True]
+    assert "root initialise" in logs[True] and "leaf1 stop SUCCESS" in logs[True]
     assert logs[True][-1] == "root terminate INVALID"
+
+
+def test_a_patched_lean_stop_is_called_when_a_leaf_finishes():
+    """The inline stop stands for LeanBehaviour.stop as defined, not for whatever the class attribute holds."""
+    from unittest import mock
+
+    leaf = Plain("leaf")
+    with mock.patch.object(LeanBehaviour, "stop", autospec=True, side_effect=LeanBehaviour.stop) as stop:
+        leaf.tick_once()
+    assert leaf.status == Status.SUCCESS and [c.args[1] for c in stop.call_args_list] == [Status.SUCCESS]

@@ -126,7 +126,8 @@ _logging = py_trees.logging  # read as _logging.level < _INFO in the tick: debug
 _INFO = py_trees.logging.Level.INFO
 _RUNNING = Status.RUNNING  # a global reads in a tenth of the time of the Enum class's attribute (Python 3.11)
 BASE_INITIALISE = py_trees.behaviour.Behaviour.initialise
-"""py_trees' empty ``initialise``: a lean node whose class has it (and whose instance sets none) is not called."""
+"""py_trees' empty ``initialise``: a lean node whose class has it (and whose instance sets none) is not called. Taken
+when this module is imported: py_trees' own patched before that (a spy) would be taken for the empty one."""
 BASE_TERMINATE = py_trees.behaviour.Behaviour.terminate
 """py_trees' empty ``terminate``, likewise."""
 
@@ -270,7 +271,7 @@ class LeanBehaviour(LazyIterator, LeanTickOnce, py_trees.behaviour.Behaviour):
         if self.status is not _RUNNING and (kind.initialise is not BASE_INITIALISE or "initialise" in self.__dict__):
             self.initialise()
         status = self.update()
-        if (status is _RUNNING or not isinstance(status, Status) or kind.stop is not LeanBehaviour.stop
+        if (status is _RUNNING or not isinstance(status, Status) or kind.stop is not _LEAN_STOP
                 or "stop" in self.__dict__):
             take_status(self, status)
             return
@@ -287,3 +288,7 @@ class LeanBehaviour(LazyIterator, LeanTickOnce, py_trees.behaviour.Behaviour):
             self.terminate(new_status)
         self.status = new_status
         self._iterator = None  # LazyIterator: the next read of iterator gives a fresh tick()
+
+
+_LEAN_STOP = LeanBehaviour.stop
+"""The stop() a lean leaf's ``_tick_once`` runs inline; another (a subclass's, a patch of this class's) is called."""
