@@ -17,7 +17,8 @@ from ocular_skill.vocabulary import CUES
 
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
         "tree_overhead_ratio", "probe_share", "peak_rss_mb", "peak_rss_parts_mb", "commit_ms", "decision_latency_s",
-        "objects_scale", "slowest_ticks", "steal_ms", "sampled_overhead_ratio", "sampled_overhead"}
+        "objects_scale", "slowest_ticks", "steal_ms", "sampled_overhead_ratio", "sampled_overhead",
+        "outside_update_ratio", "outside_update"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -52,6 +53,9 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert sampled["samples"]["stage"] > 0 and sampled["seconds"]["stage"] > 0  # the bare ticks ran the stages
     assert 0 < data["sampled_overhead_ratio"] < 1
     assert "tree overhead without the timing wrappers" in printed
+    exact = data["outside_update"]  # the other bare blocks: no profiler, the updates timed
+    assert exact["ticks"] > 0 and 0 < exact["in_update_s"] < exact["seconds"]
+    assert 0 < data["outside_update_ratio"] < 1 and "py_trees' machinery alone, exactly" in printed
     parts = data["peak_rss_parts_mb"]
     assert parts["tree_process"] > 50 and parts["calibration_worker"] > 30  # the commit was calibrated by the worker
     assert data["peak_rss_mb"] == pytest.approx(parts["tree_process"] + parts["calibration_worker"])

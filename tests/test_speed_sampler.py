@@ -9,7 +9,7 @@ import time
 import pytest
 
 from ocular_skill.evaluation.speed_probe import Probe
-from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler
+from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler, UpdateTimer
 
 
 def _busy(ms: float) -> None:
@@ -84,6 +84,59 @@ def test_blocks_alternate_only_while_allowed():
     assert blocks.next_is_bare() is False  # tick 12: a timed block
     with pytest.raises(ValueError, match="block"):
         BareBlocks(block=0)
+
+
+def test_bare_blocks_alternate_between_sampled_and_exact():
+    blocks = BareBlocks(block=2)
+    blocks.allow(True)
+    kinds = []
+    for _ in range(16):
+        bare = blocks.next_is_bare()
+        kinds.append("exact" if blocks.exact else "sampled" if bare else "timed")
+    assert kinds == (["timed"] * 2 + ["sampled"] * 2 + ["timed"] * 2 + ["exact"] * 2) * 2
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+
+class Leaf:
+    def __init__(self, clock: FakeClock, fails: bool = False) -> None:
+        self.clock, self.fails = clock, fails
+
+    def update(self) -> str:
+        self.clock.t += 2.0
+        if self.fails:
+            raise RuntimeError("broken leaf")
+        return "done"
+
+
+def test_the_update_timer_splits_the_tick_at_the_updates_and_takes_its_wrappers_off():
+    clock = FakeClock()
+    leaves = [Leaf(clock), Leaf(clock, fails=True)]
+    timer = UpdateTimer(leaves, clock=clock.now)
+    assert timer.outside_ratio is None
+    timer.start()
+    assert all("update" in vars(leaf) for leaf in leaves)  # wrapped on the instance, the class untouched
+    clock.t += 1.0  # the tree's machinery
+    assert leaves[0].update() == "done"
+    with pytest.raises(RuntimeError, match="broken"):
+        leaves[1].update()  # counted all the same
+    clock.t += 1.0
+    timer.stop()
+    assert not any("update" in vars(leaf) for leaf in leaves) and leaves[0].update() == "done"
+    assert (timer.ticks, timer.seconds, timer.in_update_s) == (1, 6.0, 4.0)
+    assert timer.outside_ratio == pytest.approx(1 / 3)
+    timer.stop()  # no tick going on: nothing changes
+    timer.start()
+    timer.start()  # ends the tick going on first: the wrappers are never stacked
+    leaves[0].update()
+    timer.stop()
+    assert (timer.ticks, timer.in_update_s) == (3, 6.0) and "update" not in vars(leaves[0])
 
 
 class Work:

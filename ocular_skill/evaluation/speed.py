@@ -44,6 +44,10 @@ What is measured (see :class:`ScaleResult`):
   and the samples by kind (``stage``, ``glue``: in a behaviour's ``step()`` outside its stages, ``tree``: outside
   ``step()``). The stage, behaviour, floor and commit figures and ``tree_overhead_ratio`` come from the timed
   ticks only; a bare tick holds the profiler's few us a sample instead of the wrappers' cost.
+- ``outside_update_ratio``: py_trees' machinery and the lean nodes' alone, exactly: every other bare block runs
+  without the profiler, the wall time inside each behaviour's ``update()`` measured against the tick's
+  (:class:`~ocular_skill.evaluation.speed_sampler.UpdateTimer`); ``outside_update`` gives those ``ticks``, their
+  ``seconds`` and ``in_update_s``. The sampled ``tree`` share files part of this time elsewhere (see there).
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
@@ -84,7 +88,7 @@ from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.speed_camera import SessionCamera
 from ocular_skill.evaluation.speed_probe import CollectorTime, Probe, instrumented, timer_clock
-from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler
+from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler, UpdateTimer
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
@@ -210,9 +214,11 @@ class ScaleResult:
     glue_ms: dict[str, float] = field(default_factory=dict)  # behaviour -> time in step() outside the stages
     probe_ms: float = 0.0  # the timing wrappers' own cost inside the ticks (wrapped calls x wrapper_cost_ms)
     tick_ms_total: float = 0.0  # of the timed ticks (not the bare ones)
-    bare_ticks: int = 0  # ticks run without the timing wrappers (speed_sampler)
+    bare_ticks: int = 0  # ticks run without the timing wrappers (speed_sampler), sampled_ticks of them sampled
+    sampled_ticks: int = 0
     sampled: dict[str, int] = field(default_factory=dict)  # their profiler's samples by kind (speed_sampler.KINDS)
     sampled_s: dict[str, float] = field(default_factory=dict)  # the bare time those samples stand for, by kind
+    exact: dict[str, float] = field(default_factory=dict)  # the exact bare ticks: ticks, seconds, in_update_s
     commits_ms: list[float] = field(default_factory=list)
     match_ticks: list[float] = field(default_factory=list)
     decision_latency_s: float | None = None
@@ -248,7 +254,9 @@ class ScaleResult:
             "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "probe_share": self.probe_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "sampled_overhead_ratio": _sampled_overhead(self.sampled_s),
-            "sampled_overhead": {"bare_ticks": self.bare_ticks, "samples": self.sampled, "seconds": self.sampled_s},
+            "sampled_overhead": {"bare_ticks": self.sampled_ticks, "samples": self.sampled, "seconds": self.sampled_s},
+            "outside_update_ratio": (1.0 - self.exact["in_update_s"] / self.exact["seconds"]
+                                     if self.exact.get("seconds") else None), "outside_update": self.exact,
             "peak_rss_mb": self.peak_rss_mb + (self.worker_peak_rss_mb or 0.0),
             "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
@@ -323,7 +331,8 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
         mode_of_tick: dict[str, list[float]] = {m: [] for m in MODES}
         stage_values: dict[str, list[float]] = defaultdict(list)
         behaviour_values: dict[str, dict[str, list[float]]] = {m: defaultdict(list) for m in MODES}
-        steps = [node.name for node in root.iterate() if isinstance(node, OcularBehaviour)]
+        behaviours = [node for node in root.iterate() if isinstance(node, OcularBehaviour)]
+        steps, updates = [node.name for node in behaviours], UpdateTimer(behaviours)
         t_setup = time.perf_counter()
         replayer._set_up_once()  # what run() does first (once): timed apart, so setup is not a tick
         result.setup_s = time.perf_counter() - t_setup
@@ -344,11 +353,12 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                 probe.suspend()
             before = _usage()
             if bare:
-                sampler.start()
+                (updates if blocks.exact else sampler).start()
             t0 = probe.now()
             original_tick()
             t1 = probe.now()
             sampler.stop()
+            updates.stop()
             after = _usage()
             if bare:
                 probe.resume()
@@ -423,7 +433,10 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             finally:
                 gc.callbacks.remove(collector)
                 root.tick_once = original_tick  # type: ignore[method-assign]
-            result.sampled, result.sampled_s = dict(sampler.counts), dict(sampler.seconds)
+                updates.stop()  # a tick that raised leaves no timing wrapper behind
+            result.sampled, result.sampled_s, result.sampled_ticks = dict(sampler.counts), dict(sampler.seconds), \
+                sampler.ticks
+            result.exact = {"ticks": updates.ticks, "seconds": updates.seconds, "in_update_s": updates.in_update_s}
         result.ticks = mode_of_tick
         result.slowest = slowest
         result.stages = dict(stage_values)

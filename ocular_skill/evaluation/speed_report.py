@@ -72,9 +72,13 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     if sampled is not None:
         seconds = r.sampled_s
         total = sum(seconds.values())
-        lines.append(f"tree overhead without the timing wrappers (sampled: {r.bare_ticks} bare ticks, "
+        lines.append(f"tree overhead without the timing wrappers (sampled: {r.sampled_ticks} bare ticks, "
                      f"{sum(r.sampled.values())} samples): {sampled:.3f} (in the behaviours' glue "
                      f"{seconds['glue'] / total:.3f}, outside step() {seconds['tree'] / total:.3f})")
+    outside = s["outside_update_ratio"]
+    if outside is not None:
+        lines.append(f"py_trees' machinery alone, exactly (outside the behaviours' update(), wall time, "
+                     f"{r.exact['ticks']:.0f} bare ticks without the profiler): {outside:.3f}")
     ticks = len(r.all_ticks) - r.bare_ticks  # the timed ones
     if ticks:
         per_tick = 1000.0 / ticks  # ms over the timed ticks -> us per tick

@@ -26,13 +26,20 @@ weight, wherever that lands (little, on a pinned core of its own). The overhead 
 the same split as the probe's ``tree_overhead_ratio`` and ``outside step()``, without the probe in the tick. A
 sample costs a walk of the stack, inside the tick time of the bare ticks: 11 us on average, 1.7 % of the bare
 ticks' time (19 us, 2.8 %, while code objects were looked up by hash; the first 1500 frames of the 10 x 10 session).
+
+Every other bare block is exact instead of sampled: no profiler, and the wall time inside each behaviour's
+``update()`` against the tick's (:class:`UpdateTimer`). What lies outside ``update()`` is py_trees' machinery and the
+lean nodes', exactly: the sampler files part of it elsewhere, since Python handles a signal at its next check (often
+the entry of a behaviour's ``step()`` just called), and its own handler's time lands in the tick too. In one run
+(3000 frames of the 10 x 10 session, one core) the sampler put 3.77 % outside ``step()`` and the same ticks timed
+around ``update()`` 4.17 %; exact ticks without the sampler, 3.82 %.
 """
 
 from __future__ import annotations
 
 import signal
 import time
-from collections.abc import Set
+from collections.abc import Callable, Iterable, Set
 from types import CodeType, FrameType, TracebackType
 from typing import Any
 
@@ -47,17 +54,21 @@ KINDS = ("stage", "glue", "tree")
 
 class BareBlocks:
     """Which ticks run bare: every other block of :data:`BLOCK` ticks, when the tick before was not learning and
-    no commit waits for its index update (:meth:`allow` says so after each tick)."""
+    no commit waits for its index update (:meth:`allow` says so after each tick). The bare blocks alternate between
+    sampled ones (:class:`TickSampler`) and exact ones (:class:`UpdateTimer`): ``exact`` says which the last tick
+    :meth:`next_is_bare` called bare is."""
 
     def __init__(self, block: int | None = None) -> None:
         block = BLOCK if block is None else block
         if block < 1:
             raise ValueError(f"block must be >= 1 tick, got {block}")
-        self.block, self.index, self.allowed = block, 0, False
+        self.block, self.index, self.allowed, self.exact = block, 0, False, False
 
     def next_is_bare(self) -> bool:
         """Whether the coming tick runs bare; counts it."""
-        bare = self.allowed and (self.index // self.block) % 2 == 1
+        phase = (self.index // self.block) % 4
+        bare = self.allowed and phase % 2 == 1
+        self.exact = bare and phase == 3
         self.index += 1
         return bare
 
@@ -81,6 +92,7 @@ class TickSampler:
         self._step_ids = frozenset(map(id, self.step_code))
         self.inside = inside  # a sample whose stack lacks this code (the tick's) is not filed: its time goes on
         self.active = False
+        self.ticks = 0  # started, i.e. the ticks sampled
         self.counts = dict.fromkeys(KINDS, 0)
         self.seconds = dict.fromkeys(KINDS, 0.0)  # bare time each kind's samples stand for
         self._previous: Any = None
@@ -99,6 +111,7 @@ class TickSampler:
 
     def start(self) -> None:
         """Sample from now on, the first sample when the countdown :meth:`stop` left runs out."""
+        self.ticks += 1
         self._resumed = time.perf_counter()
         self.active = True
         signal.setitimer(signal.ITIMER_REAL, self._due, self.interval_s)
@@ -146,3 +159,51 @@ class TickSampler:
         """(glue + tree) / sampled time: the tick outside the stage functions; None before the first sample."""
         shares = self.shares()
         return None if shares is None else shares["glue"] + shares["tree"]
+
+
+class UpdateTimer:
+    """The time of the ticks it is started for, and of it the time inside the behaviours' ``update()`` (wall clock,
+    ``clock``): the rest is py_trees' machinery and the lean nodes', measured exactly and without the profiler.
+
+    :meth:`start` puts a timing wrapper on each node's ``update`` (an instance attribute, so the tree's code is
+    untouched; two clock reads and a frame a call) and starts the tick's clock, :meth:`stop` stops it and takes the
+    wrappers off. The node's own ``update()`` then runs inside its wrapper, with the behaviour's checks and its
+    ``step()``, so ``outside_ratio`` is the share a pipeline calling the behaviours directly would not spend."""
+
+    def __init__(self, nodes: Iterable[Any], clock: Callable[[], float] = time.perf_counter) -> None:
+        self.nodes, self.clock = list(nodes), clock
+        self.ticks, self.seconds, self.in_update_s = 0, 0.0, 0.0
+        self._started: float | None = None
+
+    def start(self) -> None:
+        """Time the coming tick (ending one still going on first)."""
+        self.stop()
+        clock = self.clock
+
+        def timed(update: Callable[[], Any]) -> Callable[[], Any]:
+            def update_timed() -> Any:
+                t0 = clock()
+                try:
+                    return update()
+                finally:
+                    self.in_update_s += clock() - t0
+            return update_timed
+
+        for node in self.nodes:
+            node.update = timed(node.update)
+        self.ticks += 1
+        self._started = clock()
+
+    def stop(self) -> None:
+        """End the tick :meth:`start` began (nothing when none is going on)."""
+        if self._started is None:
+            return
+        self.seconds += self.clock() - self._started
+        self._started = None
+        for node in self.nodes:
+            del node.update  # the class's update() again
+
+    @property
+    def outside_ratio(self) -> float | None:
+        """The share of the timed ticks outside the behaviours' ``update()``; None before a tick."""
+        return 1.0 - self.in_update_s / self.seconds if self.seconds > 0 else None
