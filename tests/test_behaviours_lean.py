@@ -498,7 +498,8 @@ def _hooked_tree(lean: bool, log: list[str]) -> py_trees.behaviour.Behaviour:
 
 
 def test_hooks_set_on_an_instance_are_called_though_its_class_has_the_empty_ones():
-    """The lean nodes skip calling py_trees' empty initialise / terminate, never one an instance was given."""
+    """A hook set on an instance (a spy, ``mock.patch.object``) is called where py_trees calls it, by every lean
+    node: any shortcut past py_trees' empty hooks must keep these calls."""
     logs: dict[bool, list[str]] = {True: [], False: []}
     for lean, log in logs.items():
         root = _hooked_tree(lean, log)
@@ -512,7 +513,7 @@ def test_hooks_set_on_an_instance_are_called_though_its_class_has_the_empty_ones
 
 
 def test_a_patched_lean_stop_is_called_when_a_leaf_finishes():
-    """The inline stop stands for LeanBehaviour.stop as defined, not for whatever the class attribute holds."""
+    """A leaf's tick stops it through whatever ``LeanBehaviour.stop`` holds (a spy), as py_trees' tick does."""
     from unittest import mock
 
     leaf = Plain("leaf")

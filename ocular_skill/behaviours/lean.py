@@ -25,12 +25,6 @@ Two costs dominated, both per node and per tick:
 - Each behaviour formats a feedback message every tick (floats with ``:.2f``: 0.3-0.6 us hot), which is read only
   by a display, a log or a test: :meth:`LeanBehaviour.defer_feedback` keeps the template and its arguments and
   ``feedback_message`` formats them on its first read, to the same string.
-- py_trees' ``initialise`` and ``terminate`` are empty, and the default tree calls them about 11 and 19 times a tick
-  (a leaf under a Sequence without memory is terminated twice a tick). A lean node calls neither when its class has
-  py_trees' own and the instance sets none (a spy, ``mock.patch.object``), and a lean leaf's ``_tick_once`` runs its
-  :meth:`~LeanBehaviour.stop` inline. The time outside the behaviours' ``update()`` in the bare ticks of ``ocular
-  bench speed --objects 10`` (3000 frames, ``perf_counter`` around each ``update()``, no sampler, one core, the two
-  checkouts one after the other): 262 -> 244 us a tick (3.82 -> 3.67 %).
 """
 
 from __future__ import annotations
@@ -124,12 +118,6 @@ class KeyClient(Client):
 
 _logging = py_trees.logging  # read as _logging.level < _INFO in the tick: debugging() without the call
 _INFO = py_trees.logging.Level.INFO
-_RUNNING = Status.RUNNING  # a global reads in a tenth of the time of the Enum class's attribute (Python 3.11)
-BASE_INITIALISE = py_trees.behaviour.Behaviour.initialise
-"""py_trees' empty ``initialise``: a lean node whose class has it (and whose instance sets none) is not called. Taken
-when this module is imported: py_trees' own patched before that (a spy) would be taken for the empty one."""
-BASE_TERMINATE = py_trees.behaviour.Behaviour.terminate
-"""py_trees' empty ``terminate``, likewise."""
 
 
 def debugging() -> bool:
@@ -265,30 +253,15 @@ class LeanBehaviour(LazyIterator, LeanTickOnce, py_trees.behaviour.Behaviour):
         yield self
 
     def _tick_once(self) -> None:
-        """The steps of :meth:`tick` without the generator; py_trees' empty ``initialise`` / ``terminate`` are not
-        called (a class or an instance with its own gets it called), and this class's :meth:`stop` runs inline."""
-        kind = type(self)
-        if self.status is not _RUNNING and (kind.initialise is not BASE_INITIALISE or "initialise" in self.__dict__):
+        """The steps of :meth:`tick` without the generator."""
+        if self.status != Status.RUNNING:
             self.initialise()
-        status = self.update()
-        if (status is _RUNNING or not isinstance(status, Status) or kind.stop is not _LEAN_STOP
-                or "stop" in self.__dict__):
-            take_status(self, status)
-            return
-        if kind.terminate is not BASE_TERMINATE or "terminate" in self.__dict__:
-            self.terminate(status)
-        self.status = status
-        self._iterator = None
+        take_status(self, self.update())
 
     def stop(self, new_status: Status) -> None:
         if _logging.level < _INFO:
             super().stop(new_status)
             return
-        if type(self).terminate is not BASE_TERMINATE or "terminate" in self.__dict__:
-            self.terminate(new_status)
+        self.terminate(new_status)
         self.status = new_status
         self._iterator = None  # LazyIterator: the next read of iterator gives a fresh tick()
-
-
-_LEAN_STOP = LeanBehaviour.stop
-"""The stop() a lean leaf's ``_tick_once`` runs inline; another (a subclass's, a patch of this class's) is called."""

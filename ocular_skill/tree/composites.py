@@ -31,9 +31,7 @@ alone, a ``tick`` set on the instance, any plain py_trees node) is ticked throug
 stops iterating it where py_trees' would (:func:`~ocular_skill.behaviours.lean.lean_tick_once`,
 :func:`~ocular_skill.behaviours.lean.tick_child`). Under a plain py_trees root (a host's Selector) the generators
 run all the way down, as before.
-Neither these nor the lean decorators call py_trees' empty ``initialise`` / ``terminate`` (one a class or an instance
-defines is called; :mod:`~ocular_skill.behaviours.lean`). The tree files and
-:func:`~ocular_skill.tree.subtree.create_subtree` build these.
+The tree files and :func:`~ocular_skill.tree.subtree.create_subtree` build these.
 """
 
 from __future__ import annotations
@@ -43,17 +41,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import (
-    BASE_INITIALISE,
-    BASE_TERMINATE,
-    LazyIterator,
-    LeanTickOnce,
-    debugging,
-    tick_child,
-)
-
-_logging = py_trees.logging  # read as _logging.level < _INFO in stop(): debugging() without the call
-_INFO = py_trees.logging.Level.INFO
+from ocular_skill.behaviours.lean import LazyIterator, LeanTickOnce, debugging, tick_child
 
 
 def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
@@ -63,8 +51,7 @@ def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
         for child in node.children:
             if child.status != Status.INVALID:
                 child.stop(new_status)
-    if type(node).terminate is not BASE_TERMINATE or "terminate" in node.__dict__:  # py_trees' is empty
-        node.terminate(new_status)
+    node.terminate(new_status)
     node.status = new_status
     node._iterator = None  # type: ignore[attr-defined]
 
@@ -133,8 +120,7 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
             for child in children:
                 if child.status != Status.INVALID:
                     child.stop(Status.INVALID)
-            if type(self).initialise is not BASE_INITIALISE or "initialise" in self.__dict__:  # py_trees' is empty
-                self.initialise()
+            self.initialise()
         elif self.memory and self.current_child is not None:
             index = children.index(self.current_child)
         else:
@@ -158,7 +144,7 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
             self.status = status
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
-        if _logging.level < _INFO:  # debugging() without the call
+        if debugging():
             super().stop(new_status)
         else:
             _stop(self, new_status)
@@ -202,8 +188,7 @@ class Selector(LazyIterator, LeanTickOnce, py_trees.composites.Selector):
         children = self.children
         if self.status != Status.RUNNING:
             self.current_child = children[0] if children else None
-            if type(self).initialise is not BASE_INITIALISE or "initialise" in self.__dict__:  # py_trees' is empty
-                self.initialise()
+            self.initialise()
         if not children:
             self.current_child = None
             self.stop(Status.FAILURE)
@@ -242,7 +227,7 @@ class Selector(LazyIterator, LeanTickOnce, py_trees.composites.Selector):
         self.current_child = self.children[-1] if self.children else None
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
-        if _logging.level < _INFO:  # debugging() without the call
+        if debugging():
             super().stop(new_status)
         else:
             _stop(self, new_status)

@@ -18,14 +18,7 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import (
-    BASE_INITIALISE,
-    BASE_TERMINATE,
-    LeanTickOnce,
-    debugging,
-    take_status,
-    tick_child,
-)
+from ocular_skill.behaviours.lean import LeanTickOnce, debugging, take_status, tick_child
 
 
 def _never(status: Status) -> bool:
@@ -48,10 +41,8 @@ class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
         yield self
 
     def _tick_once(self) -> None:
-        """The steps of :meth:`tick` without generators (the child ticked to the end, as ``yield from`` does), and
-        without calling py_trees' empty ``initialise`` (a class or an instance with its own gets it called)."""
-        if self.status != Status.RUNNING and (type(self).initialise is not BASE_INITIALISE
-                                              or "initialise" in self.__dict__):
+        """The steps of :meth:`tick` without generators (the child ticked to the end, as ``yield from`` does)."""
+        if self.status != Status.RUNNING:
             self.initialise()
         tick_child(self.decorated, _never)
         take_status(self, self.update())
@@ -60,8 +51,7 @@ class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
         if debugging():
             super().stop(new_status)
             return
-        if type(self).terminate is not BASE_TERMINATE or "terminate" in self.__dict__:  # py_trees' is empty
-            self.terminate(new_status)
+        self.terminate(new_status)
         if new_status == Status.INVALID:  # a pre-empting parent: the child stops too
             self.decorated.stop(new_status)
         if self.decorated.status == Status.RUNNING:  # a decided decorator leaves no child running
