@@ -137,6 +137,11 @@ def test_the_update_timer_splits_the_tick_at_the_updates_and_takes_its_wrappers_
     leaves[0].update()
     timer.stop()
     assert (timer.ticks, timer.in_update_s) == (3, 6.0) and "update" not in vars(leaves[0])
+    own = leaves[0].update = lambda: "stubbed"  # type: ignore[method-assign]  # set on the instance before
+    timer.start()
+    assert leaves[0].update() == "stubbed" and leaves[0].update is not own  # timed, the instance's own inside
+    timer.stop()
+    assert leaves[0].update is own  # put back, not deleted
 
 
 class Work:

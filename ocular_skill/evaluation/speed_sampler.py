@@ -174,6 +174,7 @@ class UpdateTimer:
         self.nodes, self.clock = list(nodes), clock
         self.ticks, self.seconds, self.in_update_s = 0, 0.0, 0.0
         self._started: float | None = None
+        self._own: list[Any] = []  # each node's own instance update (a stub, a spy) or None, put back by stop()
 
     def start(self) -> None:
         """Time the coming tick (ending one still going on first)."""
@@ -189,6 +190,7 @@ class UpdateTimer:
                     self.in_update_s += clock() - t0
             return update_timed
 
+        self._own = [vars(node).get("update") for node in self.nodes]
         for node in self.nodes:
             node.update = timed(node.update)
         self.ticks += 1
@@ -200,8 +202,11 @@ class UpdateTimer:
             return
         self.seconds += self.clock() - self._started
         self._started = None
-        for node in self.nodes:
-            del node.update  # the class's update() again
+        for node, own in zip(self.nodes, self._own, strict=True):
+            if own is None:
+                del node.update  # the class's update() again
+            else:
+                node.update = own
 
     @property
     def outside_ratio(self) -> float | None:
