@@ -355,7 +355,10 @@ def test_bench_accuracy_says_when_no_views_are_left_to_query(tmp_path, capsys) -
     text = capsys.readouterr().out
     assert ("50 learned view(s) per object: no views left to query (each object has only 4 usable view(s), all "
             "learned with 50 per object)") in text
-    assert "Per object F1 (fused): 2 view(s)\n" in text and "0.00" not in text.split("Per object F1")[1]
+    assert "Per object F1 (fused): 2 view(s)\n" in text  # no column for 50 views
+    rows = [line.split() for line in text.split("Per object F1 (fused): 2 view(s)\n")[1].splitlines()
+            if line.startswith("  ")]
+    assert rows and all(len(row) == 2 for row in rows)  # a name and the 2-view F1 (whatever the sightings made it)
     data = json.loads(out.read_text())
     assert data["no_queries"] == {"50": "each object has only 4 usable view(s), all learned with 50 per object"}
     empty = [r for r in data["results"] if r["views"] == 50]
