@@ -402,3 +402,25 @@ def test_bench_accuracy_on_lmo_and_core50(shared_data, tmp_path) -> None:
     report = acc.run_accuracy(core, lab, views=[1], protocol="cross", cache=default_cache())
     lab_top1 = {r["modality"]: r["top1"] for r in report.results}
     assert lab_top1["colour"] >= top1["colour"] + 0.08 and lab_top1["fused"] >= top1["fused"]
+
+
+def test_sightings_are_seeded_by_pixels_not_by_how_the_path_is_spelled(tmp_path, monkeypatch) -> None:
+    """The calibration's synthetic sightings of a sample are the same whether the dataset is named by an absolute
+    or a relative path (they were seeded by the sample's key, which holds the path as typed, so one dataset gave
+    slightly different figures under two spellings), and differ for a different image."""
+    from ocular_skill.evaluation.accuracy_describe import pixel_seed, sample_sightings
+
+    root = _generic(tmp_path / "data", views=2, bad_rows=False)
+    monkeypatch.chdir(tmp_path)
+    cfg = OcularConfig()
+    absolute, relative = open_dataset(root), open_dataset(Path("data"))
+    assert absolute.samples[0].key != relative.samples[0].key  # the spellings differ where the seed used to
+    for a, r in zip(absolute.samples[:3], relative.samples[:3], strict=True):
+        sa, sr = sample_sightings(a, cfg, "none"), sample_sightings(r, cfg, "none")
+        assert len(sa) == cfg.vote.calibration_sightings > 0
+        assert all(np.array_equal(x.colour, y.colour) and np.array_equal(x.orb, y.orb)
+                   for x, y in zip(sa, sr, strict=True))
+    first, second = (load_sample(s, cfg.roi).crop for s in absolute.samples[:2])
+    assert pixel_seed(first, None) == pixel_seed(first.copy(), None)
+    assert pixel_seed(first, None) != pixel_seed(second, None)
+    assert pixel_seed(first, None) != pixel_seed(first, np.zeros(first.shape[:2], np.uint8))

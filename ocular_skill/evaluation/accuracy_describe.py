@@ -63,20 +63,37 @@ def _roi(crop: np.ndarray, mask: np.ndarray | None, points: np.ndarray | None, n
                mask=full, scale=1.0, valid=True, has_crop=True)
 
 
+SIGHTING_SEED = "pixels"
+"""How :func:`sample_sightings` seeds a sample's sightings, part of their cache key: by the crop's and the mask's
+pixels, so the same data gives the same figures however its path is spelled (before: by the sample's key, which
+holds the path as typed, so ``../shared/data/lmo`` and ``/work/shared/data/lmo`` gave LM-O's fused 1-view F1 0.950
+and 0.949)."""
+
+
+def pixel_seed(crop: np.ndarray, mask: np.ndarray | None) -> int:
+    """A 32-bit seed from the pixels (and shapes) of ``crop`` and ``mask``: the same image, the same seed."""
+    digest = hashlib.sha1(repr((crop.shape, crop.dtype.str)).encode())
+    digest.update(np.ascontiguousarray(crop).data)
+    if mask is not None:
+        digest.update(repr((mask.shape, mask.dtype.str)).encode())
+        digest.update(np.ascontiguousarray(mask).data)
+    return int(digest.hexdigest()[:8], 16)
+
+
 def sample_sightings(sample: Sample, cfg: OcularConfig, foreground: str = "grabcut") -> list[Sighting]:
     """``vote.calibration_sightings`` synthetic sightings of ``sample``'s crop and mask as :func:`describe_sample`
-    loads them (:mod:`~ocular_skill.perception.sightings`), seeded by the sample's key."""
+    loads them (:mod:`~ocular_skill.perception.sightings`), seeded by their pixels (:func:`pixel_seed`)."""
     loaded = load_sample(sample, cfg.roi)
     mask = loaded.mask if loaded.mask is not None else foreground_mask(loaded.crop, foreground)  # type: ignore[arg-type]
-    seed = int(hashlib.sha1(sample.key.encode()).hexdigest()[:8], 16)
-    return synthetic_sightings(loaded.crop, mask, cfg, cfg.vote.calibration_sightings, seed)
+    return synthetic_sightings(loaded.crop, mask, cfg, cfg.vote.calibration_sightings, pixel_seed(loaded.crop, mask))
 
 
 def describe_sightings(dataset: Dataset, indices: Iterable[int], cfg: OcularConfig, *, foreground: str = "grabcut",
                        cache: Path | None = None) -> dict[int, list[Sighting]]:
     """:func:`sample_sightings` of the samples at ``indices`` (index -> sightings), cached as the descriptors are;
     a sample that cannot be loaded gets none."""
-    params = json.dumps([descriptor_params(cfg), cfg.vote.calibration_sightings, SIGHTINGS_VERSION], sort_keys=True)
+    params = json.dumps([descriptor_params(cfg), cfg.vote.calibration_sightings, SIGHTINGS_VERSION, SIGHTING_SEED],
+                        sort_keys=True)
     cache_file = None
     stored: dict[str, list[tuple[Any, ...]]] = {}
     if cache is not None:
