@@ -9,7 +9,7 @@ import time
 import pytest
 
 from ocular_skill.evaluation.speed_probe import Probe
-from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler, UpdateTimer
+from ocular_skill.evaluation.speed_sampler import BareBlocks, ModeSplit, TickSampler, UpdateTimer
 
 
 def _busy(ms: float) -> None:
@@ -193,3 +193,29 @@ def test_a_sample_outside_the_tick_is_not_filed_and_its_time_goes_to_the_next():
         elapsed = time.perf_counter() - t0
     assert sampler.counts["tree"] == 0 and sampler.counts["stage"] > 0 and sampler.counts["glue"] > 0
     assert sum(sampler.seconds.values()) == pytest.approx(elapsed, abs=0.01)  # the 40 ms went to the tick's samples
+
+
+def test_the_mode_split_files_each_bare_tick_under_its_mode():
+    """What the sampler and the update timer gathered over a bare tick lands under that tick's mode only, so the
+    recognise ticks' overhead is not averaged with the idle ticks' (which do little work with as many nodes)."""
+    clock = FakeClock()
+    leaves = [Leaf(clock)]
+    timer = UpdateTimer(leaves, clock=clock.now)
+    sampler = TickSampler(set(), set())
+    split = ModeSplit(sampler, timer)
+    assert split.ratios() == {}
+    sampler.seconds.update(stage=9.0, glue=0.5, tree=0.5)  # a sampled recognise tick: 10 % overhead
+    split.add("recognise")
+    timer.start()
+    clock.t += 1.0  # the machinery, outside update()
+    leaves[0].update()  # 2 s inside
+    timer.stop()
+    split.add("idle")  # an exact idle tick: 1 of 3 s outside update()
+    sampler.seconds["stage"] += 1.0
+    sampler.seconds["tree"] += 1.0  # a sampled idle tick: 50 %
+    split.add("idle")
+    ratios = split.ratios()
+    assert ratios["recognise"] == {"sampled_overhead_ratio": pytest.approx(0.1), "outside_update_ratio": None,
+                                   "exact_ticks": 0}
+    assert ratios["idle"] == {"sampled_overhead_ratio": pytest.approx(0.5),
+                              "outside_update_ratio": pytest.approx(1 / 3), "exact_ticks": 1}

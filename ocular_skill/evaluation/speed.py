@@ -48,6 +48,8 @@ What is measured (see :class:`ScaleResult`):
   without the profiler, the wall time inside each behaviour's ``update()`` measured against the tick's
   (:class:`~ocular_skill.evaluation.speed_sampler.UpdateTimer`); ``outside_update`` gives those ``ticks``, their
   ``seconds`` and ``in_update_s``. The sampled ``tree`` share files part of this time elsewhere (see there).
+  ``overhead_by_mode``: both ratios per mode of the bare ticks (:class:`ModeSplit`; a learn tick is bare only where
+  learning began in it).
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
@@ -88,7 +90,7 @@ from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.speed_camera import SessionCamera
 from ocular_skill.evaluation.speed_probe import CollectorTime, Probe, instrumented, timer_clock
-from ocular_skill.evaluation.speed_sampler import BareBlocks, TickSampler, UpdateTimer
+from ocular_skill.evaluation.speed_sampler import BareBlocks, ModeSplit, TickSampler, UpdateTimer
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
@@ -219,6 +221,7 @@ class ScaleResult:
     sampled: dict[str, int] = field(default_factory=dict)  # their profiler's samples by kind (speed_sampler.KINDS)
     sampled_s: dict[str, float] = field(default_factory=dict)  # the bare time those samples stand for, by kind
     exact: dict[str, float] = field(default_factory=dict)  # the exact bare ticks: ticks, seconds, in_update_s
+    by_mode: dict[str, dict[str, float | None]] = field(default_factory=dict)  # ModeSplit.ratios()
     commits_ms: list[float] = field(default_factory=list)
     match_ticks: list[float] = field(default_factory=list)
     decision_latency_s: float | None = None
@@ -257,6 +260,7 @@ class ScaleResult:
             "sampled_overhead": {"bare_ticks": self.sampled_ticks, "samples": self.sampled, "seconds": self.sampled_s},
             "outside_update_ratio": (1.0 - self.exact["in_update_s"] / self.exact["seconds"]
                                      if self.exact.get("seconds") else None), "outside_update": self.exact,
+            "overhead_by_mode": self.by_mode,
             "peak_rss_mb": self.peak_rss_mb + (self.worker_peak_rss_mb or 0.0),
             "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
             "commit_ms": max(self.commits_ms) if self.commits_ms else None,
@@ -373,6 +377,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                 TickSampler(probe.stage_code, probe.step_code, inside=inside) as sampler:
             root.tick_once = timed_tick  # type: ignore[method-assign]
             gc.callbacks.append(collector)
+            split = ModeSplit(sampler, updates)
             try:
                 def on_step(info: Any) -> None:
                     rec = info.record
@@ -395,6 +400,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                     blocks.allow(mode != "learn" and not pending_commit)
                     if bare:
                         result.bare_ticks += 1
+                        split.add(mode)
                         return
                     result.tick_ms_total += dt
                     result.direct_ms += probe.direct
@@ -437,6 +443,7 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
             result.sampled, result.sampled_s, result.sampled_ticks = dict(sampler.counts), dict(sampler.seconds), \
                 sampler.ticks
             result.exact = {"ticks": updates.ticks, "seconds": updates.seconds, "in_update_s": updates.in_update_s}
+            result.by_mode = split.ratios()
         result.ticks = mode_of_tick
         result.slowest = slowest
         result.stages = dict(stage_values)

@@ -79,6 +79,10 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     if outside is not None:
         lines.append(f"py_trees' machinery alone, exactly (outside the behaviours' update(), wall time, "
                      f"{r.exact['ticks']:.0f} bare ticks without the profiler): {outside:.3f}")
+    if r.by_mode:
+        split = "; ".join(f"{mode} {_fmt(v['sampled_overhead_ratio'], '.3f')} / "
+                          f"{_fmt(v['outside_update_ratio'], '.3f')}" for mode, v in r.by_mode.items())
+        lines.append(f"  the same by mode of the bare ticks, sampled / exactly: {split}")
     ticks = len(r.all_ticks) - r.bare_ticks  # the timed ones
     if ticks:
         per_tick = 1000.0 / ticks  # ms over the timed ticks -> us per tick

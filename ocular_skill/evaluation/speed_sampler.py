@@ -212,3 +212,51 @@ class UpdateTimer:
     def outside_ratio(self) -> float | None:
         """The share of the timed ticks outside the behaviours' ``update()``; None before a tick."""
         return 1.0 - self.in_update_s / self.seconds if self.seconds > 0 else None
+
+
+class ModeSplit:
+    """The bare ticks' sampled and exact figures, split by each tick's mode (``recognise``, ``idle``, and
+    ``learn`` for a tick in which learning began, the only learn ticks run bare): an idle tick
+    does a fifth of a recognise tick's work with as many nodes ticked, so the share of the whole run hides what the
+    tick that fills the budget pays.
+
+    :meth:`add` files what ``sampler`` (:class:`TickSampler`) and ``updates`` (:class:`UpdateTimer`) gathered since
+    its last call under the mode of the bare tick just run. A sample's weight can hold the tail of the bare tick
+    before it, so at a change of mode up to one sampling interval goes to the other mode; modes come in runs of
+    seconds (a recognise interval, an empty hand), so that is rare."""
+
+    def __init__(self, sampler: TickSampler, updates: UpdateTimer) -> None:
+        self.sampler, self.updates = sampler, updates
+        self.sampled_s: dict[str, dict[str, float]] = {}  # mode -> kind -> seconds
+        self.exact: dict[str, dict[str, float]] = {}  # mode -> ticks, seconds, in_update_s
+        self._last = self._totals()
+
+    def _totals(self) -> tuple[dict[str, float], dict[str, float]]:
+        u = self.updates
+        return dict(self.sampler.seconds), {"ticks": u.ticks, "seconds": u.seconds, "in_update_s": u.in_update_s}
+
+    def add(self, mode: str) -> None:
+        """File the figures gathered since the last call under ``mode``: call it after each bare tick."""
+        now = self._totals()
+        (sampled, exact), (sampled_0, exact_0) = now, self._last
+        kinds = self.sampled_s.setdefault(mode, dict.fromkeys(KINDS, 0.0))
+        for kind, seconds in sampled.items():
+            kinds[kind] += seconds - sampled_0[kind]
+        timed = self.exact.setdefault(mode, {"ticks": 0, "seconds": 0.0, "in_update_s": 0.0})
+        for key, value in exact.items():
+            timed[key] += value - exact_0[key]
+        self._last = now
+
+    def ratios(self) -> dict[str, dict[str, float | None]]:
+        """Per mode: ``sampled_overhead_ratio`` ((glue + tree) / sampled time), ``outside_update_ratio`` (outside
+        the behaviours' ``update()``, exactly) and ``exact_ticks``; a ratio with nothing measured is None."""
+        out: dict[str, dict[str, float | None]] = {}
+        for mode in sorted(set(self.sampled_s) | set(self.exact)):
+            kinds, timed = self.sampled_s.get(mode, {}), self.exact.get(mode, {})
+            total, seconds = sum(kinds.values()), timed.get("seconds", 0.0)
+            out[mode] = {
+                "sampled_overhead_ratio": (kinds["glue"] + kinds["tree"]) / total if total > 0 else None,
+                "outside_update_ratio": 1.0 - timed["in_update_s"] / seconds if seconds > 0 else None,
+                "exact_ticks": timed.get("ticks", 0),
+            }
+        return out
