@@ -90,7 +90,7 @@ from ocular_skill.allocator import peak_rss_mb
 from ocular_skill.config import OcularConfig
 from ocular_skill.evaluation.speed_camera import SessionCamera
 from ocular_skill.evaluation.speed_probe import CollectorTime, Probe, instrumented, timer_clock
-from ocular_skill.evaluation.speed_sampler import BareBlocks, ModeSplit, TickSampler, UpdateTimer
+from ocular_skill.evaluation.speed_sampler import BareBlocks, ModeSplit, TickSampler, UpdateTimer, sampled_overhead
 from ocular_skill.evaluation.speed_store import build_pool
 from ocular_skill.evaluation.speed_store import synthetic_views as synthetic_views
 from ocular_skill.vocabulary import CUES
@@ -256,7 +256,7 @@ class ScaleResult:
             "tick_to_floor_ratio": sum(self.floored_ticks) / floor_total if floor_total > 0 else None,
             "tree_overhead_ratio": 1.0 - self.direct_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
             "probe_share": self.probe_ms / self.tick_ms_total if self.tick_ms_total > 0 else None,
-            "sampled_overhead_ratio": _sampled_overhead(self.sampled_s),
+            "sampled_overhead_ratio": sampled_overhead(self.sampled_s),
             "sampled_overhead": {"bare_ticks": self.sampled_ticks, "samples": self.sampled, "seconds": self.sampled_s},
             "outside_update_ratio": (1.0 - self.exact["in_update_s"] / self.exact["seconds"]
                                      if self.exact.get("seconds") else None), "outside_update": self.exact,
@@ -272,12 +272,6 @@ class ScaleResult:
     def scale_row(self) -> dict[str, Any]:
         return {"objects": self.objects, "views": self.views, "tick_ms_p95": _stats(self.all_ticks)["p95"],
                 "match_ms_p95": _stats(self.match_ticks)["p95"]}
-
-
-def _sampled_overhead(seconds: dict[str, float]) -> float | None:
-    """(glue + tree) / the sampled time of the bare ticks (:mod:`~ocular_skill.evaluation.speed_sampler`)."""
-    total = sum(seconds.values())
-    return (seconds.get("glue", 0.0) + seconds.get("tree", 0.0)) / total if total > 0 else None
 
 
 def _diagnosis(tick_ms: float, mode: str, usage: tuple[float, float, int, int], gc_ms: float,

@@ -52,6 +52,12 @@ INTERVAL_S = 0.0005
 KINDS = ("stage", "glue", "tree")
 
 
+def sampled_overhead(seconds: dict[str, float]) -> float | None:
+    """(glue + tree) / the sampled time, from the seconds each kind's samples stand for; None with none."""
+    total = sum(seconds.values())
+    return (seconds.get("glue", 0.0) + seconds.get("tree", 0.0)) / total if total > 0 else None
+
+
 class BareBlocks:
     """Which ticks run bare: every other block of :data:`BLOCK` ticks, when the tick before was not learning and
     no commit waits for its index update (:meth:`allow` says so after each tick). The bare blocks alternate between
@@ -253,9 +259,9 @@ class ModeSplit:
         out: dict[str, dict[str, float | None]] = {}
         for mode in sorted(set(self.sampled_s) | set(self.exact)):
             kinds, timed = self.sampled_s.get(mode, {}), self.exact.get(mode, {})
-            total, seconds = sum(kinds.values()), timed.get("seconds", 0.0)
+            seconds = timed.get("seconds", 0.0)
             out[mode] = {
-                "sampled_overhead_ratio": (kinds["glue"] + kinds["tree"]) / total if total > 0 else None,
+                "sampled_overhead_ratio": sampled_overhead(kinds),
                 "outside_update_ratio": 1.0 - timed["in_update_s"] / seconds if seconds > 0 else None,
                 "exact_ticks": timed.get("ticks", 0),
             }
