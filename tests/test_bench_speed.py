@@ -18,7 +18,7 @@ from ocular_skill.vocabulary import CUES
 KEYS = {"tick_ms", "over_budget", "stages_ms", "predictions_per_s", "floor_ms", "tick_to_floor_ratio",
         "tree_overhead_ratio", "probe_share", "peak_rss_mb", "peak_rss_parts_mb", "commit_ms", "decision_latency_s",
         "objects_scale", "slowest_ticks", "steal_ms", "sampled_overhead_ratio", "sampled_overhead",
-        "outside_update_ratio", "outside_update", "overhead_by_mode"}
+        "outside_update_ratio", "outside_update", "release_ratio", "overhead_by_mode"}
 
 
 def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
@@ -56,11 +56,14 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     exact = data["outside_update"]  # the other bare blocks: no profiler, the updates timed
     assert exact["ticks"] > 0 and 0 < exact["in_update_s"] < exact["seconds"]
     assert 0 < data["outside_update_ratio"] < 1 and "py_trees' machinery alone, exactly" in printed
+    assert 0 < exact["release_s"] < exact["in_update_s"]  # freeing the previous frame's data, inside update()
+    assert data["release_ratio"] == pytest.approx(exact["release_s"] / exact["seconds"])
+    assert "the sampled overhead net of it" in printed
     by_mode = data["overhead_by_mode"]  # the bare ticks by mode (a learn tick only where learning began in one)
     assert set(by_mode) <= set(speed.MODES) and "recognise" in by_mode
     assert sum(v["exact_ticks"] for v in by_mode.values()) == exact["ticks"]
-    assert all(r is None or 0 < r < 1 for v in by_mode.values()
-               for r in (v["sampled_overhead_ratio"], v["outside_update_ratio"]))
+    assert all(r is None or 0 <= r < 1 for v in by_mode.values()
+               for r in (v["sampled_overhead_ratio"], v["outside_update_ratio"], v["release_ratio"]))
     assert "the same by mode of the bare ticks" in printed
     parts = data["peak_rss_parts_mb"]
     assert parts["tree_process"] > 50 and parts["calibration_worker"] > 30  # the commit was calibrated by the worker

@@ -144,6 +144,57 @@ def test_the_update_timer_splits_the_tick_at_the_updates_and_takes_its_wrappers_
     assert leaves[0].update is own  # put back, not deleted
 
 
+class Costly:
+    """A value whose freeing takes 3 s of the fake clock."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        self.clock = clock
+
+    def __del__(self) -> None:
+        self.clock.t += 3.0
+
+
+class Writer(Leaf):
+    """A leaf with an OcularBehaviour's read / write: each update replaces its output."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        super().__init__(clock)
+        self.store: dict[str, object] = {"out": Costly(clock)}
+
+    def read(self, key: str, default: object = None) -> object:
+        return self.store.get(key, default)
+
+    def write(self, key: str, value: object) -> None:
+        self.store[key] = value
+
+    def update(self) -> str:
+        self.write("out", None)  # frees the previous output: 3 s
+        self.clock.t += 1.0
+        self.write("out", Costly(self.clock))
+        return "done"
+
+
+def test_the_update_timer_times_freeing_what_the_writes_overwrite():
+    """The time spent freeing an overwritten value is counted apart (it is the data's, not the tree's), inside the
+    update's time; the write wrappers come off after the tick, a node's own instance write put back."""
+    clock = FakeClock()
+    writer = Writer(clock)
+    timer = UpdateTimer([writer, Leaf(clock)], clock=clock.now)
+    assert timer.release_ratio is None
+    timer.start()
+    assert "write" in vars(writer)
+    clock.t += 1.0  # the machinery
+    assert writer.update() == "done"
+    timer.stop()
+    assert "write" not in vars(writer) and "update" not in vars(writer)
+    assert (timer.seconds, timer.in_update_s, timer.release_s) == (5.0, 4.0, 3.0)
+    assert timer.release_ratio == pytest.approx(0.6)
+    own = writer.write = lambda key, value: None  # type: ignore[method-assign]  # a spy set on the instance
+    timer.start()
+    timer.stop()
+    assert writer.write is own  # put back, not deleted
+
+
 class Work:
     def run(self) -> int:
         return 1
@@ -216,6 +267,6 @@ def test_the_mode_split_files_each_bare_tick_under_its_mode():
     split.add("idle")
     ratios = split.ratios()
     assert ratios["recognise"] == {"sampled_overhead_ratio": pytest.approx(0.1), "outside_update_ratio": None,
-                                   "exact_ticks": 0}
+                                   "release_ratio": None, "exact_ticks": 0}
     assert ratios["idle"] == {"sampled_overhead_ratio": pytest.approx(0.5),
-                              "outside_update_ratio": pytest.approx(1 / 3), "exact_ticks": 1}
+                              "outside_update_ratio": pytest.approx(1 / 3), "release_ratio": 0.0, "exact_ticks": 1}

@@ -48,8 +48,10 @@ What is measured (see :class:`ScaleResult`):
   without the profiler, the wall time inside each behaviour's ``update()`` measured against the tick's
   (:class:`~ocular_skill.evaluation.speed_sampler.UpdateTimer`); ``outside_update`` gives those ``ticks``, their
   ``seconds`` and ``in_update_s``. The sampled ``tree`` share files part of this time elsewhere (see there).
-  ``overhead_by_mode``: both ratios per mode of the bare ticks (:class:`ModeSplit`; a learn tick is bare only where
-  learning began in it).
+  ``release_ratio``: of those ticks, freeing the values the behaviours' writes overwrite (the previous tick's frame,
+  ROI, features: work a direct pipeline does too, filed as glue by the sampler; ``outside_update`` has its
+  ``release_s``). ``overhead_by_mode``: the three ratios per mode of the bare ticks (:class:`ModeSplit`; a learn tick
+  is bare only where learning began in it).
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).
@@ -260,6 +262,7 @@ class ScaleResult:
             "sampled_overhead": {"bare_ticks": self.sampled_ticks, "samples": self.sampled, "seconds": self.sampled_s},
             "outside_update_ratio": (1.0 - self.exact["in_update_s"] / self.exact["seconds"]
                                      if self.exact.get("seconds") else None), "outside_update": self.exact,
+            "release_ratio": self.exact["release_s"] / self.exact["seconds"] if self.exact.get("seconds") else None,
             "overhead_by_mode": self.by_mode,
             "peak_rss_mb": self.peak_rss_mb + (self.worker_peak_rss_mb or 0.0),
             "peak_rss_parts_mb": {"tree_process": self.peak_rss_mb, "calibration_worker": self.worker_peak_rss_mb},
@@ -436,7 +439,8 @@ def run_scale(objects: int, views: int, *, frames: int | None = None, seed: int 
                 updates.stop()  # a tick that raised leaves no timing wrapper behind
             result.sampled, result.sampled_s, result.sampled_ticks = dict(sampler.counts), dict(sampler.seconds), \
                 sampler.ticks
-            result.exact = {"ticks": updates.ticks, "seconds": updates.seconds, "in_update_s": updates.in_update_s}
+            result.exact = {"ticks": updates.ticks, "seconds": updates.seconds, "in_update_s": updates.in_update_s,
+                            "release_s": updates.release_s}
             result.by_mode = split.ratios()
         result.ticks = mode_of_tick
         result.slowest = slowest

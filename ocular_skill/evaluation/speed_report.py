@@ -79,10 +79,17 @@ def format_report(results: Sequence[ScaleResult]) -> str:
     if outside is not None:
         lines.append(f"py_trees' machinery alone, exactly (outside the behaviours' update(), wall time, "
                      f"{r.exact['ticks']:.0f} bare ticks without the profiler): {outside:.3f}")
+    release = s["release_ratio"]
+    if release is not None:
+        net = _fmt(sampled - release if sampled is not None else None, '.3f')
+        lines.append(f"freeing the values the behaviours' writes overwrite (the previous tick's frame, ROI, features: "
+                     f"a direct pipeline frees them too), exactly: {release:.3f}; "
+                     f"the sampled overhead net of it: {net}")
     if r.by_mode:
         split = "; ".join(f"{mode} {_fmt(v['sampled_overhead_ratio'], '.3f')} / "
-                          f"{_fmt(v['outside_update_ratio'], '.3f')}" for mode, v in r.by_mode.items())
-        lines.append(f"  the same by mode of the bare ticks, sampled / exactly: {split}")
+                          f"{_fmt(v['outside_update_ratio'], '.3f')} / {_fmt(v['release_ratio'], '.3f')}"
+                          for mode, v in r.by_mode.items())
+        lines.append(f"  the same by mode of the bare ticks, sampled / machinery exactly / freeing exactly: {split}")
     ticks = len(r.all_ticks) - r.bare_ticks  # the timed ones
     if ticks:
         per_tick = 1000.0 / ticks  # ms over the timed ticks -> us per tick

@@ -174,13 +174,21 @@ class UpdateTimer:
     :meth:`start` puts a timing wrapper on each node's ``update`` (an instance attribute, so the tree's code is
     untouched; two clock reads and a frame a call) and starts the tick's clock, :meth:`stop` stops it and takes the
     wrappers off. The node's own ``update()`` then runs inside its wrapper, with the behaviour's checks and its
-    ``step()``, so ``outside_ratio`` is the share a pipeline calling the behaviours directly would not spend."""
+    ``step()``, so ``outside_ratio`` is the share a pipeline calling the behaviours directly would not spend.
+
+    A node with ``read`` and ``write`` (an :class:`~ocular_skill.behaviours.base.OcularBehaviour`) gets a wrapper on
+    ``write`` too, which times freeing the value the write overwrites (``release_s``): the previous tick's frame,
+    ROI and features, freed where a behaviour clears or replaces its output. A pipeline calling the stages directly
+    frees the same data when it rebinds its variables, so that time is the work's, not the tree's; the profiler files
+    it as glue, because the free runs in the C code under the write's line. The wrapper's own read of the old value
+    (the behaviour's ``read``: a write key is readable through the client's route) adds about a microsecond a write
+    to the time inside ``update()``."""
 
     def __init__(self, nodes: Iterable[Any], clock: Callable[[], float] = time.perf_counter) -> None:
         self.nodes, self.clock = list(nodes), clock
-        self.ticks, self.seconds, self.in_update_s = 0, 0.0, 0.0
+        self.ticks, self.seconds, self.in_update_s, self.release_s = 0, 0.0, 0.0, 0.0
         self._started: float | None = None
-        self._own: list[Any] = []  # each node's own instance update (a stub, a spy) or None, put back by stop()
+        self._own: list[dict[str, Any]] = []  # each node's own instance update / write (a stub, a spy), put back
 
     def start(self) -> None:
         """Time the coming tick (ending one still going on first)."""
@@ -196,9 +204,25 @@ class UpdateTimer:
                     self.in_update_s += clock() - t0
             return update_timed
 
-        self._own = [vars(node).get("update") for node in self.nodes]
+        def releasing(write: Callable[[str, Any], None], read: Callable[[str], Any]) -> Callable[[str, Any], None]:
+            def write_timed(key: str, value: Any) -> None:
+                try:
+                    old = read(key)
+                except Exception:  # not readable here: the write itself decides what happens
+                    old = None
+                write(key, value)
+                t0 = clock()
+                del old  # the overwritten value is freed here unless something else still holds it
+                self.release_s += clock() - t0
+            return write_timed
+
+        self._own = []
         for node in self.nodes:
+            own = vars(node)
+            self._own.append({name: own.get(name) for name in ("update", "write")})
             node.update = timed(node.update)
+            if callable(getattr(node, "write", None)) and callable(getattr(node, "read", None)):
+                node.write = releasing(node.write, node.read)
         self.ticks += 1
         self._started = clock()
 
@@ -209,15 +233,22 @@ class UpdateTimer:
         self.seconds += self.clock() - self._started
         self._started = None
         for node, own in zip(self.nodes, self._own, strict=True):
-            if own is None:
-                del node.update  # the class's update() again
-            else:
-                node.update = own
+            for name, attribute in own.items():
+                if attribute is not None:
+                    setattr(node, name, attribute)
+                elif name in vars(node):
+                    delattr(node, name)  # the class's method again
 
     @property
     def outside_ratio(self) -> float | None:
         """The share of the timed ticks outside the behaviours' ``update()``; None before a tick."""
         return 1.0 - self.in_update_s / self.seconds if self.seconds > 0 else None
+
+    @property
+    def release_ratio(self) -> float | None:
+        """The share of the timed ticks spent freeing the values the behaviours' writes overwrote; None before a
+        tick."""
+        return self.release_s / self.seconds if self.seconds > 0 else None
 
 
 class ModeSplit:
@@ -239,7 +270,8 @@ class ModeSplit:
 
     def _totals(self) -> tuple[dict[str, float], dict[str, float]]:
         u = self.updates
-        return dict(self.sampler.seconds), {"ticks": u.ticks, "seconds": u.seconds, "in_update_s": u.in_update_s}
+        return dict(self.sampler.seconds), {"ticks": u.ticks, "seconds": u.seconds, "in_update_s": u.in_update_s,
+                                            "release_s": u.release_s}
 
     def add(self, mode: str) -> None:
         """File the figures gathered since the last call under ``mode``: call it after each bare tick."""
@@ -248,14 +280,15 @@ class ModeSplit:
         kinds = self.sampled_s.setdefault(mode, dict.fromkeys(KINDS, 0.0))
         for kind, seconds in sampled.items():
             kinds[kind] += seconds - sampled_0[kind]
-        timed = self.exact.setdefault(mode, {"ticks": 0, "seconds": 0.0, "in_update_s": 0.0})
+        timed = self.exact.setdefault(mode, dict.fromkeys(exact, 0.0))
         for key, value in exact.items():
             timed[key] += value - exact_0[key]
         self._last = now
 
     def ratios(self) -> dict[str, dict[str, float | None]]:
         """Per mode: ``sampled_overhead_ratio`` ((glue + tree) / sampled time), ``outside_update_ratio`` (outside
-        the behaviours' ``update()``, exactly) and ``exact_ticks``; a ratio with nothing measured is None."""
+        the behaviours' ``update()``, exactly), ``release_ratio`` (freeing overwritten values, exactly; see
+        :class:`UpdateTimer`) and ``exact_ticks``; a ratio with nothing measured is None."""
         out: dict[str, dict[str, float | None]] = {}
         for mode in sorted(set(self.sampled_s) | set(self.exact)):
             kinds, timed = self.sampled_s.get(mode, {}), self.exact.get(mode, {})
@@ -263,6 +296,7 @@ class ModeSplit:
             out[mode] = {
                 "sampled_overhead_ratio": sampled_overhead(kinds),
                 "outside_update_ratio": 1.0 - timed["in_update_s"] / seconds if seconds > 0 else None,
-                "exact_ticks": timed.get("ticks", 0),
+                "release_ratio": timed["release_s"] / seconds if seconds > 0 else None,
+                "exact_ticks": int(timed.get("ticks", 0)),
             }
         return out
