@@ -41,8 +41,9 @@ sys.path.insert(0, str(REPO))
 
 from ocular_skill.config import MatchingConfig, OcularConfig  # noqa: E402
 from ocular_skill.evaluation.datasets import core50, lmo  # noqa: E402
+from ocular_skill.perception.colour_index import ColourIndex  # noqa: E402
 from ocular_skill.perception.features2d import colour_histogram, extract_orb  # noqa: E402
-from ocular_skill.perception.match2d import ColourIndex, OrbIndex, distinctive_scores  # noqa: E402
+from ocular_skill.perception.match2d import OrbIndex, distinctive_scores  # noqa: E402
 from ocular_skill.types import UNKNOWN  # noqa: E402
 from ocular_skill.yamlsupport import coerce  # noqa: E402
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import MatchingConfig, OcularConfig
+from ocular_skill.perception.colour_index import ColourIndex, colour_similarity
 from ocular_skill.perception.features2d import colour_histogram, extract_orb
-from ocular_skill.perception.match2d import ColourIndex, OrbIndex, colour_similarity, distinctive_scores
+from ocular_skill.perception.match2d import OrbIndex, distinctive_scores
 from ocular_skill.types import UNKNOWN
 
 CFG = MatchingConfig()

@@ -20,9 +20,10 @@ import numpy as np
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import Calibration, calibrate_index, calibrates
+from ocular_skill.perception.colour_index import ColourIndex
 from ocular_skill.perception.features2d import OrbFeatures, colour_bins
 from ocular_skill.perception.index_rebuild import IndexRebuild, fresh_indexes, outgrown
-from ocular_skill.perception.match2d import ColourIndex, OrbIndex
+from ocular_skill.perception.match2d import OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.perception.orb_index import warm_up
 from ocular_skill.store import ObjectStore
