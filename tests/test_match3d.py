@@ -354,3 +354,27 @@ def test_kept_forest_survives_a_removal_followed_by_more_changes():
         q = _hists(rng, 10, p)
         assert third.rank(q).label == fresh.rank(q).label == name
     assert "b" not in {third.objects[i] for i in third.search(_hists(rng, 20, pats[1])).best if i >= 0}
+
+
+def test_the_exact_tail_keeps_its_objects_rows_over_a_store_change(monkeypatch):
+    """Issue 12: after a store change the exact tail takes the rows of the objects it already held from the previous
+    tail instead of computing their fast space again; its arrays are those of a tail built afresh, bit for bit."""
+    computed: list[int] = []
+    augmented = m3._augmented
+    monkeypatch.setattr(m3, "_augmented", lambda raw, chi2: computed.append(len(raw)) or augmented(raw, chi2))
+    rng = np.random.default_rng(4)
+    pats = _patterns(rng, 12)
+    views = {f"obj{k:02d}": [_hists(rng, 120, pats[k]).astype(np.float16) for _ in range(3)] for k in range(8)}
+    index = ShapeIndex.build(views, CFG)  # the forest (2 880 rows)
+    for k, name in enumerate(("obj03b", "aaa", "zzz")):  # learned since: the tail, amid its objects' order
+        views = dict(sorted({**views, name: [_hists(rng, 90, pats[8 + k]).astype(np.float16)]}.items()))
+        computed.clear()
+        index = ShapeIndex.build(views, CFG, previous=index)
+        assert computed == [90]  # the new object's rows only
+        tail = index._tail
+        assert tail is not None and index._base is not None and index._base.kd is not None
+        fresh = m3._Segment(tail.names, tail.entries, True, 0)
+        for a, b in ((tail.raw, fresh.raw), (tail.augmented, fresh.augmented), (tail.owner, fresh.owner)):
+            assert a is not None and b is not None and a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+    assert index._tail is not None and index._tail.names == ("aaa", "obj03b", "zzz")

@@ -7,9 +7,11 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pytest
 
 from ocular_skill.config import MatchingConfig
 from ocular_skill.perception import match2d as m2
+from ocular_skill.perception import orb_index
 from ocular_skill.perception.match2d import OrbIndex
 from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.perception.orb_index import Vocabulary
@@ -71,17 +73,21 @@ def test_a_store_change_reindexes_only_what_changed():
 
 
 def _filed_rows(ivf: Any) -> list[list[tuple[int, bytes]]]:
-    """Per leaf, the (owner, descriptor) rows filed under it, in a canonical order."""
+    """Per leaf, the (object, descriptor) rows filed under it in the file and its tail, in a canonical order."""
+    files = [f for f in (ivf, ivf.tail) if f is not None]
     out = []
-    for start, count in zip(ivf.start, ivf.count, strict=True):
-        rows = range(int(start), int(start + count))
-        out.append(sorted((int(ivf.owner[r]), ivf.desc64[r].tobytes()) for r in rows))
+    for leaf in range(len(ivf.count)):
+        rows = []
+        for f in files:
+            start, count = int(f.start[leaf]), int(f.count[leaf])
+            rows += [(int(f.objects[f.owner[r]]), f.desc64[r].tobytes()) for r in range(start, start + count)]
+        out.append(sorted(rows))
     return out
 
 
 def test_an_updated_inverted_file_is_the_one_built_afresh():
     """Adding (amid the others' order), replacing and removing objects files only their rows, and the inverted
-    file then holds and answers exactly what one built from scratch over the same objects does."""
+    file (with its tail) then holds and answers exactly what one built from scratch over the same objects does."""
     views = _objects(10, 150, 5, seed=7)
     index = OrbIndex.build(views, CFG)
     extra = _objects(3, 150, 5, seed=8)
@@ -90,8 +96,11 @@ def test_an_updated_inverted_file_is_the_one_built_afresh():
         {**{k: v for k, v in views.items() if k != "obj02"}, "obj04b": extra["obj00"]},  # removed
         {**{k: v for k, v in views.items() if k != "obj02"}, "obj04b": extra["obj00"], "obj07": extra["obj01"],
          "aaa": extra["obj02"]},  # replaced, and added first
+        {**{k: v for k, v in views.items() if k != "obj02"}, "obj04b": extra["obj00"], "obj07": extra["obj01"],
+         "aaa": extra["obj02"], "obj05b": _objects(1, 150, 5, seed=10)["obj00"]},  # added after a merge: a tail
     ]
     rng = np.random.default_rng(9)
+    tails = []
     for step in steps:
         step = dict(sorted(step.items()))  # the store's order
         updated = OrbIndex.build(step, CFG, previous=index)
@@ -99,6 +108,7 @@ def test_an_updated_inverted_file_is_the_one_built_afresh():
         afresh = m2._InvertedFile(updated._ivf.vocabulary, [e.train for e in updated._entries],
                                   [e.leaves for e in updated._entries])
         assert _filed_rows(updated._ivf) == _filed_rows(afresh)
+        tails.append(updated._ivf.tail is not None)
         for name in ("obj00", "obj04b", "obj09", "aaa"):
             if name in step:
                 query = _noisy(step[name][1][:100], rng)
@@ -107,6 +117,55 @@ def test_an_updated_inverted_file_is_the_one_built_afresh():
                     np.testing.assert_array_equal(a, b)
                 assert updated.rank(query).label == name
         index = updated
+    assert tails == [True, False, False, True]  # an addition goes to the tail; a removal or replacement merges
+
+
+def test_a_commit_files_the_new_object_in_a_tail_without_copying_the_store(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 12: a commit keeps the file's rows (the very arrays) and files only the objects learned since in the
+    tail, whose rows a query searches with the file's under the same leaves and budget: the same answers as one
+    file built afresh (also with a budget that cuts most queries' leaves); past the tail share it merges."""
+    views = _objects(30, 150, 5, seed=11)  # 22 500 rows: three objects fit in the tail (1 / _TAIL_SHARE)
+    index = OrbIndex.build(views, CFG)
+    extra = _objects(3, 150, 5, seed=12)
+    rng = np.random.default_rng(13)
+    store = dict(views)
+    for k, name in enumerate(("aab", "obj05b", "zzz")):  # first, amid, last: the file's objects renumbered
+        store = dict(sorted({**store, name: extra[f"obj0{k}"]}.items()))
+        updated = OrbIndex.build(store, CFG, previous=index)
+        assert updated._ivf.tail is not None and updated._ivf.desc64 is index._ivf.desc64  # not copied
+        assert updated._ivf.rows == sum(updated.n_descriptors)
+        afresh = m2._InvertedFile(updated._ivf.vocabulary, [e.train for e in updated._entries],
+                                  [e.leaves for e in updated._entries])
+        assert _filed_rows(updated._ivf) == _filed_rows(afresh)
+        queries = np.concatenate([_noisy(store[n][1][:60], rng) for n in ("obj00", name, "obj29")])
+        for budget in (orb_index._MAX_CANDIDATES, 40):
+            monkeypatch.setattr(orb_index, "_MAX_CANDIDATES", budget)
+            got, want = updated._ivf.pairs(queries, 3, CFG.orb_probes), afresh.pairs(queries, 3, CFG.orb_probes)
+            for a, b in zip(got, want, strict=True):
+                np.testing.assert_array_equal(a, b)
+        monkeypatch.undo()
+        assert updated.rank(_noisy(store[name][2][:100], rng)).label == name
+        index = updated
+    monkeypatch.setattr(m2, "_TAIL_SHARE", 1000)  # the tail is now too big: merged
+    store = dict(sorted({**store, "new": _objects(1, 150, 5, seed=14)["obj00"]}.items()))
+    merged = OrbIndex.build(store, CFG, previous=index)
+    assert merged._ivf.tail is None and merged._ivf.rows == sum(merged.n_descriptors)
+
+
+def test_an_object_without_descriptors_in_the_tail_survives_a_later_removal() -> None:
+    """An object with no ORB descriptors (a view too plain for any keypoint) goes to the tail as an empty entry; when a
+    removal then merges the tail, it adds no rows instead of failing, and the index answers as one built afresh."""
+    rng = np.random.default_rng(0)
+    views = {f"o{k}": [rng.integers(0, 256, (500, 32), dtype=np.uint8)] for k in range(6)}
+    index = OrbIndex.build(views, CFG)
+    assert index.backend == "ivf"
+    for change in (lambda v: {**v, "e": [np.zeros((0, 32), np.uint8)]},
+                   lambda v: {k: x for k, x in v.items() if k != "o0"}):
+        views = change(views)
+        index = OrbIndex.build(views, CFG, previous=index)
+        afresh = m2._InvertedFile(index._ivf.vocabulary, [e.train for e in index._entries],
+                                  [e.leaves for e in index._entries])
+        assert index.objects == tuple(views) and _filed_rows(index._ivf) == _filed_rows(afresh)
 
 
 def test_vocabulary_is_deterministic_and_files_rows_under_their_nearest_words():

@@ -87,3 +87,24 @@ def test_hamming16_is_the_popcount_sum_up_to_256() -> None:
     bits[0] = 64  # 256: every bit differs
     np.testing.assert_array_equal(orb_index._hamming16(bits), bits.sum(axis=1))
     assert orb_index._hamming16(bits).dtype == np.uint16
+
+
+@pytest.mark.parametrize(("n_obj", "budget"), [(6, 400), (6, 40), (200, 400), (200, 25)])
+def test_a_file_with_a_tail_answers_as_one_file(n_obj: int, budget: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # near-duplicate objects (ties between objects, crowded leaves): every third object is in the tail, amid the
+    # file's own in the objects' order, so the merge by (distance, object) and the shared budget are exercised
+    monkeypatch.setattr(orb_index, "_MAX_CANDIDATES", budget)
+    trains, queries = _store(n_obj, 3000 // n_obj + 20, seed=n_obj + budget + 1)
+    vocab = Vocabulary.train(np.concatenate(trains), 64)
+    leaves = [vocab.assign(t) for t in trains]
+    whole = _InvertedFile(vocab, trains, leaves)
+    mine = [k for k in range(n_obj) if k % 3 != 1]
+    rest = [k for k in range(n_obj) if k % 3 == 1]
+    file = _InvertedFile(vocab, [trains[k] for k in mine], [leaves[k] for k in mine])
+    tailed = file.with_tail(np.array(mine), [trains[k] for k in rest], [leaves[k] for k in rest], rest)
+    assert tailed.tail is not None and tailed.desc64 is file.desc64 and tailed.rows == len(whole.owner)
+    got, want = tailed.pairs(queries, 3, 6), whole.pairs(queries, 3, 6)
+    for g, w in zip(got, want, strict=True):
+        assert g.dtype == w.dtype
+        np.testing.assert_array_equal(g, w)
+    assert np.isfinite(got.d_other).any() and np.isin(got.best, rest).any() and np.isin(got.best, mine).any()

@@ -73,3 +73,31 @@ def test_after_setup_only_new_or_changed_objects_are_checked_and_a_bad_one_still
     with pytest.raises(ValueError, match="'blue_ball'"):
         index.refresh(store)
     assert seen == [["blue_ball"]]  # red_box, unchanged since setup, was not checked again
+
+
+def test_a_commit_lists_only_the_new_objects_views_and_the_indexes_are_those_built_afresh(tmp_path):
+    """Issue 12: the refresh after a commit reuses the views it listed of every model the store still holds (the
+    very lists the indexes saw) and the indexes it updates answer as a recogniser built on the store afresh."""
+    from ocular_skill.perception.store_index import Features2D, Features3D
+
+    cfg = OcularConfig()
+    store = _learned(tmp_path, cfg)
+    rng = np.random.default_rng(2)
+    for name in ("green_can", "blue_ball"):
+        store.commit(dataclasses.replace(store.create(name, params=descriptor_params(cfg)),
+                                         views=[make_view(rng) for _ in range(2)]))
+    index = StoreIndex(cfg)
+    index.refresh(store)
+    before = dict(index._described)
+    store.commit(dataclasses.replace(store.create("amber_jar", params=descriptor_params(cfg)),
+                                     views=[make_view(rng, kind="pfh"), make_view(rng)]))
+    assert index.refresh(store) and index.names == ["amber_jar", "blue_ball", "green_can", "red_box"]
+    assert all(index._described[n] is d for n, d in before.items())  # not listed again
+    assert index.skipped_3d == ["amber_jar"] and index.texture == {n: m.mean_keypoints for n, m in store.items()}
+    afresh = StoreIndex(cfg)
+    afresh.refresh(ObjectStore(store.directory))
+    for view in (make_view(rng), store.get("green_can").views[1]):
+        f2d = Features2D(None, view.colour)
+        assert index.colour_index.rank(f2d.colour) == afresh.colour_index.rank(f2d.colour)
+        assert index.orb_index.rank(view.orb) == afresh.orb_index.rank(view.orb)
+        assert index.rank_3d(Features3D(view.shape, "fpfh", 25)) == afresh.rank_3d(Features3D(view.shape, "fpfh", 25))

@@ -33,11 +33,12 @@ of a two-level binary vocabulary (:class:`Vocabulary`, k-majority as DBoW2/FBoW 
 candidates). The nearest other object is the nearest other-object descriptor among those candidates (none found:
 inf, and the ratio test passes, as in the exact rule whenever no other object is close). Cost per query
 descriptor: C1 + 3 C2 word distances plus the candidates, which grows with the square root of the store. A store
-change re-files only the objects that changed; the vocabulary is retrained when the store has grown 4x and that
-is cheap (:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup, or the tree's
+change files only the objects learned since, in the file's tail (the store's rows are not copied:
+:data:`_TAIL_SHARE`); the vocabulary is retrained when the store has grown 4x and that is cheap
+(:data:`_RETRAIN_BUDGET`), else at the next build from scratch (setup, or the tree's
 :class:`~ocular_skill.perception.store_index.StoreIndex` off the tick once the store is 1.5 times what the vocabulary
-was trained on: :mod:`~ocular_skill.perception.index_rebuild`). Below
-:data:`_IVF_MIN_DESCRIPTORS` stored descriptors the search is exact. "flann_lsh": one FLANN LSH index per object.
+was trained on: :mod:`~ocular_skill.perception.index_rebuild`). Below :data:`_IVF_MIN_DESCRIPTORS` stored descriptors
+the search is exact. "flann_lsh": one FLANN LSH index per object.
 Measured against the exact search (real LM-O + CORe50 crops, 10 objects x 10 views: 50 queries; 100 objects: 100
 queries; one core): the decided label agrees for 100 % / 98 % of the queries, the top-scored object for 96 % /
 75 %, at 2.0 ms / 4.4 ms per frame instead of 12 ms / 270 ms.
@@ -46,6 +47,7 @@ queries; one core): the decided label agrees for 100 % / 98 % of the queries, th
 from __future__ import annotations
 
 import dataclasses
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import cast
@@ -57,6 +59,7 @@ from ocular_skill.config import MatchingConfig
 from ocular_skill.perception.features2d import ORB_DESCRIPTOR_BYTES
 from ocular_skill.perception.orb_index import (
     _COARSE_PROBES,
+    _TAIL_SHARE,
     NearestPairs,
     Vocabulary,
     _InvertedFile,
@@ -215,8 +218,10 @@ class _ObjectEntry:
     vocabulary: Vocabulary | None = None  # the vocabulary ``leaves`` refer to
     leaves: np.ndarray | None = None  # leaf of each row of ``train``
 
-    def same(self, views: Sequence[np.ndarray]) -> bool:
-        return len(views) == len(self.views) and all(a is b for a, b in zip(views, self.views, strict=True))
+
+def _same_views(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> bool:
+    """Whether two objects' views are the very same arrays (an index reuses what it computed from them)."""
+    return len(a) == len(b) and all(map(operator.is_, a, b))
 
 
 @dataclass(frozen=True)
@@ -262,7 +267,7 @@ class OrbIndex:
                 raise ValueError(f"OrbIndex: views of '{name}' must be a sequence of per-view arrays, not one array")
             name = str(name)
             entry = old.get(name)
-            if entry is None or not entry.same(descs):
+            if entry is None or not _same_views(entry.views, descs):
                 stacked = [_check_orb(d, f"OrbIndex: object '{name}' view {i}") for i, d in enumerate(descs)]
                 train = np.ascontiguousarray(np.concatenate(stacked)) if stacked else \
                     np.zeros((0, ORB_DESCRIPTOR_BYTES), np.uint8)
@@ -294,18 +299,23 @@ class OrbIndex:
 
     @staticmethod
     def _filed(entries: Sequence[_ObjectEntry], vocabulary: Vocabulary, previous: OrbIndex | None) -> _InvertedFile:
-        """The inverted file of ``entries`` (each with leaves under ``vocabulary``): ``previous``'s updated with the
-        entries that are not its own when it has the same vocabulary (a commit files one object), else built."""
+        """The inverted file of ``entries`` (leaves under ``vocabulary``): ``previous``'s rows kept (same vocabulary)
+        and the entries not its own in a tail (:meth:`_InvertedFile.with_tail`) up to 1 / :data:`_TAIL_SHARE` of
+        its rows; past that, or once one of them is removed, replaced or reordered, :meth:`_InvertedFile.updated`."""
         prev_ivf = previous._ivf if previous is not None else None
         if previous is None or prev_ivf is None or prev_ivf.vocabulary is not vocabulary:
             leaves = cast(list[np.ndarray], [e.leaves for e in entries])  # each has leaves under this vocabulary
             return _InvertedFile(vocabulary, [e.train for e in entries], leaves)
         where = {id(e): i for i, e in enumerate(entries)}
-        remap = np.array([where.get(id(e), -1) for e in previous._entries], np.int64)
-        kept = {id(e) for e in previous._entries}
-        added = [(i, e) for i, e in enumerate(entries) if id(e) not in kept]
-        return _InvertedFile.updated(prev_ivf, remap, [e.train for _, e in added],
-                                     cast(list[np.ndarray], [e.leaves for _, e in added]), [i for i, _ in added])
+        objects = np.array([where.get(id(previous._entries[k]), -1) for k in prev_ivf.objects.tolist()], np.int64)
+        held = set(objects.tolist())  # the file's own objects (its tail's are filed again)
+        rest = [(i, e) for i, e in enumerate(entries) if i not in held]
+        trains, owners = [e.train for _, e in rest], [i for i, _ in rest]
+        leaves = cast(list[np.ndarray], [e.leaves for _, e in rest])
+        kept = len(objects) > 0 and bool(objects[0] >= 0) and bool(np.all(np.diff(objects) > 0))
+        if kept and _TAIL_SHARE * sum(len(t) for t in trains) <= len(prev_ivf.owner):
+            return prev_ivf.with_tail(objects, trains, leaves, owners)
+        return _InvertedFile.updated(prev_ivf, objects, trains, leaves, owners)
 
     def vocabulary_trained_on(self) -> int | None:
         """Stored descriptors the "ivf" vocabulary was trained on (None: no vocabulary, another search)."""

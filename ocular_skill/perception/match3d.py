@@ -84,6 +84,7 @@ ahead of it by less than ``min_margin`` times the best (relative margin); an emp
 from __future__ import annotations
 
 import functools
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -173,7 +174,7 @@ class _Entry:
     rows: int
 
     def same(self, views: Sequence[np.ndarray]) -> bool:
-        return len(views) == len(self.views) and all(a is b for a, b in zip(views, self.views, strict=True))
+        return len(views) == len(self.views) and all(map(operator.is_, views, self.views))  # 3x the generator's speed
 
 
 def _same_entry(a: _Entry, b: _Entry | None) -> bool:
@@ -191,31 +192,39 @@ class _Segment:
     exact segment keeps ``augmented``, the float32 fast space with the squared norms, for its matrix product. Row
     owners are int32."""
 
-    def __init__(self, names: Sequence[str], entries: Sequence[_Entry], chi2: bool, checks: int) -> None:
+    def __init__(self, names: Sequence[str], entries: Sequence[_Entry], chi2: bool, checks: int,
+                 reuse: _Segment | None = None) -> None:
         self.names = tuple(names)
+        # what an exact segment's rows are of, for the next tail to reuse them; a forest keeps none (it is kept over
+        # store changes, and would keep a removed object's histograms alive until the next rebuild)
+        self.entries: tuple[_Entry, ...] = ()
         kept = [v for e in entries for v in e.kept]
         dtype = np.float16 if all(v.dtype == np.float16 for v in kept) else np.float32
-        self.raw = np.concatenate(kept, dtype=dtype)  # one copy of the stored histograms
         self.owner = np.repeat(np.arange(len(entries), dtype=np.int32), [e.rows for e in entries])
         self.starts = np.cumsum([0] + [e.rows for e in entries])[:-1]  # first row of each object
         self.checks = checks
         self.kd = None
         self.augmented: np.ndarray | None = None
-        if checks > 0 and len(self.raw) >= _KD_MIN_ROWS:
+        if checks > 0 and len(self.owner) >= _KD_MIN_ROWS:
+            self.raw = np.concatenate(kept, dtype=dtype)  # one copy of the stored histograms
             # float32, C-contiguous (raw is one concatenation)
             fast = np.sqrt(self.raw, dtype=np.float32) if chi2 else self.raw.astype(np.float32, copy=False)
             cv2.setRNGSeed(0)  # FLANN draws its split dimensions from OpenCV's RNG: the same forest every build
             self.kd = cv2.flann_Index(fast, {"algorithm": 1, "trees": _KD_TREES})  # type: ignore[attr-defined]  # not in the cv2 stubs
             return
-        # [y, |y|^2] per row: [-2 x, 1] @ this^T is the squared fast distance up to |x|^2, in one product
-        dim = self.raw.shape[1]
-        self.augmented = np.empty((len(self.raw), dim + 1), np.float32)
-        fast = self.augmented[:, :dim]
-        if chi2:
-            np.sqrt(self.raw, out=fast)
-        else:
-            fast[:] = self.raw
-        self.augmented[:, dim] = np.einsum("ij,ij->i", fast, fast)
+        self.entries = tuple(entries)
+        if reuse is None or reuse.augmented is None or reuse.raw.dtype != dtype:
+            self.raw = np.concatenate(kept, dtype=dtype)
+            self.augmented = _augmented(self.raw, chi2)
+            return
+        # an exact segment (the tail) after a store change: the rows of the objects it held are the same values
+        where, ends = {id(e): k for k, e in enumerate(reuse.entries)}, np.r_[reuse.starts[1:], len(reuse.raw)]
+        raws, augs = [], []
+        for e in entries:
+            k = where.get(id(e))
+            raws.append(np.concatenate(e.kept, dtype=dtype) if k is None else reuse.raw[reuse.starts[k] : ends[k]])
+            augs.append(_augmented(raws[-1], chi2) if k is None else reuse.augmented[reuse.starts[k] : ends[k]])
+        self.raw, self.augmented = np.concatenate(raws), np.concatenate(augs)
 
     @property
     def nbytes(self) -> int:
@@ -248,6 +257,20 @@ class _Segment:
             return nearest
         objs = np.argpartition(per_object, k - 1, axis=1)[:, :k]
         return np.take_along_axis(nearest, objs, axis=1)
+
+
+def _augmented(raw: np.ndarray, chi2: bool) -> np.ndarray:
+    """[y, |y|^2] per row of ``raw`` (y: its fast space; [-2 x, 1] @ this^T is the squared fast distance up to |x|^2,
+    in one product), each row on its own: a tail keeps the rows of its objects over a store change (issue 12)."""
+    dim = raw.shape[1]
+    augmented = np.empty((len(raw), dim + 1), np.float32)
+    fast = augmented[:, :dim]
+    if chi2:
+        np.sqrt(raw, out=fast)
+    else:
+        fast[:] = raw
+    augmented[:, dim] = np.einsum("ij,ij->i", fast, fast)
+    return augmented
 
 
 @dataclass(frozen=True)
@@ -327,7 +350,8 @@ class ShapeIndex:
             base, dead, in_base, rest = None, frozenset(), set(), with_rows
         if base is None and rest:
             base, rest = _Segment([n for n, _ in rest], [e for _, e in rest], chi2, checks), []
-        tail = _Segment([n for n, _ in rest], [e for _, e in rest], chi2, 0) if rest else None
+        reuse = previous._tail if old and previous is not None else None  # its objects' rows are not computed again
+        tail = _Segment([n for n, _ in rest], [e for _, e in rest], chi2, 0, reuse) if rest else None
         counts = tuple(e.rows for e in entries)
         return cls(tuple(names), cfg, counts, dim, tuple(entries), base, tail, dead)
 

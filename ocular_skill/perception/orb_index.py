@@ -9,7 +9,7 @@ measurements.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, cast
 
@@ -42,6 +42,14 @@ _RETRAIN_BUDGET = 3_000_000
 _MAX_CANDIDATES = 1536
 """Candidates per query descriptor at most: leaves are searched nearest first until this many were compared
 (the first leaf always), which bounds a query's cost when it falls among many near-identical descriptors."""
+
+_TAIL_SHARE = 8
+"""A store change files the objects learned since the inverted file was last built or merged in its tail
+(:meth:`_InvertedFile.with_tail`, which sorts the tail's rows only) while the tail holds at most 1 / this of the
+file's rows; beyond, the tail is merged into the file (:meth:`_InvertedFile.updated`, a copy of the store), once
+per 1 / this of the store learned. A query searches the same candidates either way (the tail costs it one more
+gather per leaf list), and the tree's background rebuild (:mod:`~ocular_skill.perception.index_rebuild`) builds
+one file afresh, without a tail, once the store holds 1.5 times the descriptors its vocabulary was trained on."""
 
 _FAR = 1 << 20
 """A distance no Hamming distance reaches (marks a missing fine word in :meth:`Vocabulary._nearest_slots`)."""
@@ -242,40 +250,52 @@ def _spliced(rows: np.ndarray, at: np.ndarray, new: np.ndarray) -> np.ndarray:
 
 
 class _InvertedFile:
-    """Every learned descriptor filed under its vocabulary leaf, contiguous per leaf (one array for the store).
+    """Every learned descriptor filed under its vocabulary leaf, contiguous per leaf.
 
     Within a leaf the order of the descriptors does not matter (:meth:`pairs` reduces over each leaf's whole
-    list, ties broken by object index), so :meth:`updated` can file a new object's descriptors at the end of their
-    leaves instead of sorting the store again.
+    list, ties broken by object index), so a store change need not sort the store again. It need not copy it
+    either (issue 12: splicing one object's ~1 000 rows among the 289 000 of 300 objects x 10 views copied the
+    file, 10 MB, 4.3-6.2 of a commit's 22-24 ms of index update, one core): :meth:`with_tail` keeps its rows and
+    files the objects learned since in a small second file, :attr:`tail`, which :meth:`pairs` searches under the
+    same leaves, taking or leaving each leaf of both files together, so the answers are those of one file holding
+    both. Row owners are indices into :attr:`objects` (the index's object number of each of this file's own
+    objects, increasing, so the lowest owner is the lowest object), which a store change renumbers without
+    touching the rows.
     """
 
-    def __init__(self, vocabulary: Vocabulary, trains: Sequence[np.ndarray], leaves: Sequence[np.ndarray]) -> None:
+    def __init__(self, vocabulary: Vocabulary, trains: Sequence[np.ndarray], leaves: Sequence[np.ndarray],
+                 objects: Sequence[int] | None = None) -> None:
         self.vocabulary = vocabulary
         desc = np.concatenate(trains) if trains else np.zeros((0, ORB_DESCRIPTOR_BYTES), np.uint8)
         owner = np.repeat(np.arange(len(trains), dtype=np.uint32), [len(t) for t in trains])
         leaf = np.concatenate(leaves).astype(self._leaf_dtype(vocabulary)) if leaves else np.zeros(0, np.int16)
         order = np.argsort(leaf, kind="stable")  # radix sort for int16 leaf ids: linear in the store
         self._install(np.ascontiguousarray(np.take(desc, order, axis=0)).view(np.uint64), np.take(owner, order),
-                      np.bincount(leaf, minlength=vocabulary.n_leaves).astype(np.int64))
+                      np.bincount(leaf, minlength=vocabulary.n_leaves).astype(np.int64),
+                      np.arange(len(trains), dtype=np.int64) if objects is None else np.asarray(objects, np.int64))
 
     @staticmethod
     def _leaf_dtype(vocabulary: Vocabulary) -> type:
         return np.int16 if vocabulary.n_leaves < 2**15 else np.int32
 
-    def _install(self, desc64: np.ndarray, owner: np.ndarray, counts: np.ndarray) -> None:
+    def _install(self, desc64: np.ndarray, owner: np.ndarray, counts: np.ndarray, objects: np.ndarray,
+                 keys: tuple[int, np.ndarray] | None = None) -> None:
         self.desc64 = desc64  # (S, 4) uint64, sorted by leaf
-        self.owner = owner  # (S,) uint32 object index of each row
+        self.owner = owner  # (S,) uint32 index into objects of each row
         self.start = np.cumsum(counts) - counts
         self.count = counts
-        self._key_bits, self._own_key = _key_layout(owner)
+        self.objects = objects  # (O,) int64 the index's object number of each owner, increasing
+        self._key_bits, self._own_key = _key_layout(owner) if keys is None else keys
+        self.tail: _InvertedFile | None = None  # the objects filed since (with_tail), searched with these rows
+        self.listed = counts  # rows per leaf in this file and its tail together
 
     @classmethod
     def updated(cls, previous: _InvertedFile, remap: np.ndarray, trains: Sequence[np.ndarray],
                 leaves: Sequence[np.ndarray], owners: Sequence[int]) -> _InvertedFile:
-        """``previous`` (same vocabulary) after a store change, without sorting the store again: its rows of
-        object ``k`` are kept as object ``remap[k]`` (dropped where it is -1), and the descriptors ``trains[i]``
-        (leaves ``leaves[i]``) of object ``owners[i]`` are filed at the end of their leaves. Answers exactly what
-        an inverted file built from scratch over the same objects answers."""
+        """``previous`` (same vocabulary; its :attr:`tail` is not used) after a store change, in one file, without
+        sorting the store again: its rows of owner ``k`` are kept as object ``remap[k]`` (dropped where it is -1),
+        and the descriptors ``trains[i]`` (leaves ``leaves[i]``) of object ``owners[i]`` are filed at the end of
+        their leaves. Answers exactly what an inverted file built from scratch over the same objects answers."""
         out = cls.__new__(cls)
         out.vocabulary = vocab = previous.vocabulary
         n_leaves = vocab.n_leaves
@@ -286,7 +306,7 @@ class _InvertedFile:
             keep = new_owner >= 0
             desc64, owner, row_leaf = desc64[keep], owner[keep], row_leaf[keep]
             counts = np.bincount(row_leaf, minlength=n_leaves).astype(np.int64)
-        if trains:
+        if sum(len(t) for t in trains):  # objects without descriptors add no rows (_spliced needs one)
             add_leaf = np.concatenate(leaves).astype(row_leaf.dtype)
             order = np.argsort(add_leaf, kind="stable")
             add_leaf = add_leaf[order]
@@ -295,55 +315,104 @@ class _InvertedFile:
             at = np.cumsum(counts)[add_leaf]  # the end of each new row's leaf among the kept rows
             desc64, owner = _spliced(desc64, at, add_desc), _spliced(owner, at, add_owner)
             counts = counts + np.bincount(add_leaf, minlength=n_leaves)
-        out._install(np.ascontiguousarray(desc64), owner, counts.astype(np.int64))
+        n_objects = int(max(remap.max(initial=-1), max(owners, default=-1))) + 1
+        out._install(np.ascontiguousarray(desc64), owner, counts.astype(np.int64), np.arange(n_objects, dtype=np.int64))
         return out
 
+    def with_tail(self, objects: np.ndarray, trains: Sequence[np.ndarray], leaves: Sequence[np.ndarray],
+                  owners: Sequence[int]) -> _InvertedFile:
+        """This file's rows (not copied; its :attr:`tail` is dropped) as the objects ``objects`` (the new object
+        number of each of this file's owners, increasing), with the descriptors ``trains[i]`` (leaves ``leaves[i]``)
+        of object ``owners[i]`` (increasing) in a new :attr:`tail`: what :meth:`updated` answers, at the cost of
+        the tail's rows instead of the store's."""
+        out = self.__class__.__new__(self.__class__)
+        out.vocabulary = self.vocabulary
+        keys = (self._key_bits, self._own_key)  # the rows' owners are the same: so are their keys
+        out._install(self.desc64, self.owner, self.count, np.asarray(objects, np.int64), keys)
+        if sum(len(t) for t in trains):
+            out.tail = tail = _InvertedFile(self.vocabulary, trains, leaves, owners)
+            out.listed = self.count + tail.count
+        return out
+
+    @property
+    def rows(self) -> int:
+        """Rows filed in this file and its tail."""
+        return len(self.owner) + (0 if self.tail is None else len(self.tail.owner))
 
     def pairs(self, query: np.ndarray, coarse_probes: int, probes: int) -> NearestPairs:
         """:class:`NearestPairs` over the descriptors filed under each query descriptor's ``probes`` nearest
-        leaves (nearest first, up to :data:`_MAX_CANDIDATES` candidates): exact Hamming distances to those
-        candidates, no Python loop per descriptor or match.
+        leaves (nearest first, up to :data:`_MAX_CANDIDATES` candidates) in this file and its tail: exact Hamming
+        distances to those candidates, no Python loop per descriptor or match.
 
         Only the candidate set matters (each reduction is over a query's whole set, ties broken by object index),
         so only the queries whose leaves hold more than the budget have their leaves sorted nearest first; the
-        distances and the (distance, object) keys are 16-bit when the objects fit (:meth:`_key_layout`)."""
+        distances and the (distance, object) keys are 16-bit when the objects fit (:meth:`_key_layout`). The tail's
+        candidates are reduced apart and the two answers merged by (distance, object number)."""
         n = len(query)
-        if n == 0 or len(self.owner) == 0:
+        files = [f for f in (self, self.tail) if f is not None and len(f.owner)]
+        if n == 0 or not files:
             return _no_pairs(n)
         q = np.ascontiguousarray(query)
         vocab = self.vocabulary
         j, dist, slot = vocab._nearest_slots(q, coarse_probes, probes)
         lists = vocab._leaves(j, slot)
-        lengths = self.count[lists]  # (N, p)
+        lengths = self.listed[lists]  # (N, p)
         over = np.flatnonzero(lengths.sum(axis=1) > _MAX_CANDIDATES)
+        taken = None
         if len(over):  # nearest leaves first until the budget, for the queries that reach it
             lists[over] = vocab._leaves(j[over], _sorted_slots(dist[over], slot[over]))
-            sub = self.count[lists[over]]
-            lengths[over] = np.where(np.cumsum(sub, axis=1) - sub < _MAX_CANDIDATES, sub, 0)
+            sub = self.listed[lists[over]]
+            taken = np.cumsum(sub, axis=1) - sub < _MAX_CANDIDATES
+        found = [f._nearest(q, lists, over, taken) for f in files]
+        out = _no_pairs(n)
+        d_best = np.full(n, _NO_OTHER, np.int64)  # above any Hamming distance (<= 256): no candidate yet
+        for has, d, best, _ in found:  # the nearest (distance, object) of the files (each object is in one)
+            rows = np.flatnonzero(has)
+            was_d, was_best = d_best[rows], out.best[rows]
+            better = (d < was_d) | ((d == was_d) & (best < was_best))
+            d_best[rows[better]], out.best[rows[better]] = d[better], best[better]
+        has_any = d_best < _NO_OTHER
+        out.d_best[has_any] = d_best[has_any]
+        d_other = np.full(n, _NO_OTHER, np.uint16)
+        for has, _, best, other_of in found:
+            # where this file holds the nearest object, its other objects' rows compete; elsewhere all its rows do
+            d_other[has] = np.minimum(d_other[has], other_of(out.best[has] == best))
+        out.d_other[:] = np.where(d_other >= _NO_OTHER, np.float32(np.inf), d_other.astype(np.float32))
+        return out
+
+    def _nearest(self, q: np.ndarray, lists: np.ndarray, over: np.ndarray, taken: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]]:
+        """This file's part of :meth:`pairs` (``taken``: which leaves of the ``over`` queries are searched):
+        (queries with candidates here, their nearest distance, its object number, and a function giving each such
+        query's nearest distance to another object than that one where it is given True, to any object where
+        False, as uint16, :data:`_NO_OTHER` for none)."""
+        lengths = self.count[lists]  # (N, p)
+        if taken is not None:
+            lengths[over] = np.where(taken, lengths[over], 0)
         per_query = lengths.sum(axis=1)
         cand = _ranges(self.start[lists].ravel(), lengths.ravel())
+        has = per_query > 0
         if len(cand) == 0:
-            return _no_pairs(n)
+            return has, np.zeros(0, np.int64), np.zeros(0, np.int64), lambda mine: np.zeros(0, np.uint16)
         x = np.take(self.desc64, cand, axis=0)
         np.bitwise_xor(x, np.repeat(q.view(np.uint64), per_query, axis=0), out=x)
         d = _hamming16(np.bitwise_count(x))  # uint16, <= 256
         own = np.take(self._own_key, cand)
         bits, kind = self._key_bits, self._own_key.dtype.type
-        key = d.astype(kind)  # (distance << bits) | object: the min is the nearest, then the lowest object
+        key = d.astype(kind)  # (distance << bits) | owner: the min is the nearest, then the lowest owner
         key <<= kind(bits)
         key |= own
-        has = per_query > 0
         seg = (np.cumsum(per_query) - per_query)[has]
         nearest = np.minimum.reduceat(key, seg)
-        best = np.zeros(n, kind)
-        best[has] = nearest & kind((1 << bits) - 1)
-        out = _no_pairs(n)
-        out.best[has] = best[has]
-        out.d_best[has] = nearest >> kind(bits)
-        other = np.where(own != np.repeat(best, per_query), d, np.uint16(_NO_OTHER))
-        d_other = np.minimum.reduceat(other, seg)
-        out.d_other[has] = np.where(d_other >= _NO_OTHER, np.float32(np.inf), d_other.astype(np.float32))
-        return out
+        best = nearest & kind((1 << bits) - 1)
+        counts = per_query[has]
+
+        def other_of(mine: np.ndarray) -> np.ndarray:
+            local = np.where(mine, best, kind(np.iinfo(kind).max))  # no owner is the largest key value (9 spare bits)
+            other = np.where(own != np.repeat(local, counts), d, np.uint16(_NO_OTHER))
+            return np.minimum.reduceat(other, seg)
+
+        return has, (nearest >> kind(bits)).astype(np.int64), self.objects[best.astype(np.int64)], other_of
 
 
 def _hamming16(bits: np.ndarray) -> np.ndarray:
