@@ -49,7 +49,8 @@ def test_bench_speed_writes_the_issue_json(tmp_path, capsys):
     assert 0 <= data["tree_overhead_ratio"] < 1
     assert 0 < data["probe_share"] < data["tree_overhead_ratio"]  # the wrappers are part of the overhead measured
     sampled = data["sampled_overhead"]
-    assert sampled["bare_ticks"] > 0 and set(sampled["samples"]) == set(sampled["seconds"]) == {"stage", "glue", "tree"}
+    assert sampled["bare_ticks"] > 0
+    assert set(sampled["samples"]) == set(sampled["seconds"]) == {"stage", "core", "glue", "tree"}
     assert sampled["samples"]["stage"] > 0 and sampled["seconds"]["stage"] > 0  # the bare ticks ran the stages
     assert 0 < data["sampled_overhead_ratio"] < 1
     assert "tree overhead without the timing wrappers" in printed

@@ -9,7 +9,14 @@ import time
 import pytest
 
 from ocular_skill.evaluation.speed_probe import Probe
-from ocular_skill.evaluation.speed_sampler import BareBlocks, ModeSplit, TickSampler, UpdateTimer
+from ocular_skill.evaluation.speed_sampler import (
+    BareBlocks,
+    ModeSplit,
+    TickSampler,
+    UpdateTimer,
+    in_core,
+    sampled_overhead,
+)
 
 
 def _busy(ms: float) -> None:
@@ -54,6 +61,45 @@ def test_samples_are_filed_by_the_frame_they_interrupt():
     assert shares["glue"] == pytest.approx(0.375, abs=0.1)
     assert shares["tree"] == pytest.approx(0.25, abs=0.1)
     assert sampler.overhead_ratio() == pytest.approx(shares["glue"] + shares["tree"])
+
+
+def core_helper() -> None:
+    _busy(30.0)  # the core's own Python, called by the step besides its stages
+    stage()
+
+
+def step_with_core() -> None:
+    _busy(30.0)  # glue
+    core_helper()
+
+
+def test_the_core_called_from_a_step_is_work_not_glue():
+    """Time in a core function the step calls (and not in a stage) is ``core``; a stage inside it stays ``stage``;
+    the step's own code is still glue: the overhead is glue + tree only."""
+    with TickSampler({stage.__code__}, {step_with_core.__code__}, interval_s=0.001,
+                     core=lambda code: code is core_helper.__code__) as sampler:
+        sampler.start()
+        for _ in range(4):
+            step_with_core()  # 120 ms each of glue, core and stage
+        sampler.stop()
+    shares = sampler.shares()
+    assert shares is not None
+    for kind in ("stage", "core", "glue"):
+        assert shares[kind] == pytest.approx(1 / 3, abs=0.1)
+    assert sampler.overhead_ratio() == pytest.approx(shares["glue"] + shares["tree"])
+    assert sampled_overhead({"stage": 1.0, "core": 1.0, "glue": 1.0, "tree": 1.0}) == pytest.approx(0.5)
+
+
+def test_the_core_is_the_package_outside_the_tree_layer_and_the_bench():
+    from ocular_skill.behaviours.base import OcularBehaviour
+    from ocular_skill.clock import ManualClock
+    from ocular_skill.perception.pipeline import describe_colour
+    from ocular_skill.tree.composites import Sequence
+
+    assert in_core(describe_colour.__code__) and in_core(ManualClock.now.__code__)
+    for code in (OcularBehaviour.write.__code__, Sequence._tick_once.__code__, TickSampler.start.__code__,
+                 step.__code__, pytest.approx.__code__):
+        assert not in_core(code), code.co_filename
 
 
 def test_the_previous_handler_comes_back():

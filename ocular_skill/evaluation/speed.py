@@ -41,9 +41,10 @@ What is measured (see :class:`ScaleResult`):
 - ``sampled_overhead_ratio``: the same share measured without the wrappers (they cost more in a real tick than
   ``probe_share`` says): every other block of 30 ticks outside learning runs bare, wrappers off, sampled by a
   statistical profiler (:mod:`~ocular_skill.evaluation.speed_sampler`); ``sampled_overhead`` gives the bare ticks
-  and the samples by kind (``stage``, ``glue``: in a behaviour's ``step()`` outside its stages, ``tree``: outside
-  ``step()``). The stage, behaviour, floor and commit figures and ``tree_overhead_ratio`` come from the timed
-  ticks only; a bare tick holds the profiler's few us a sample instead of the wrappers' cost.
+  and the samples by kind (``stage``; ``core``: in the core's functions a ``step()`` calls besides its stages, work
+  too; ``glue``: in a behaviour's ``step()`` outside those; ``tree``: outside ``step()``). The stage, behaviour,
+  floor and commit figures and ``tree_overhead_ratio`` come from the timed ticks only; a bare tick holds the
+  profiler's few us a sample instead of the wrappers' cost.
 - ``outside_update_ratio``: py_trees' machinery and the lean nodes' alone, exactly: every other bare block runs
   without the profiler, the wall time inside each behaviour's ``update()`` measured against the tick's
   (:class:`~ocular_skill.evaluation.speed_sampler.UpdateTimer`); ``outside_update`` gives those ``ticks``, their

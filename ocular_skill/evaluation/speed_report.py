@@ -74,7 +74,9 @@ def format_report(results: Sequence[ScaleResult]) -> str:
         total = sum(seconds.values())
         lines.append(f"tree overhead without the timing wrappers (sampled: {r.sampled_ticks} bare ticks, "
                      f"{sum(r.sampled.values())} samples): {sampled:.3f} (in the behaviours' glue "
-                     f"{seconds['glue'] / total:.3f}, outside step() {seconds['tree'] / total:.3f})")
+                     f"{seconds['glue'] / total:.3f}, outside step() {seconds['tree'] / total:.3f}; counted as "
+                     f"work: the core's functions the steps call besides their stages "
+                     f"{seconds.get('core', 0.0) / total:.3f})")
     outside = s["outside_update_ratio"]
     if outside is not None:
         lines.append(f"py_trees' machinery alone, exactly (outside the behaviours' update(), wall time, "

@@ -15,15 +15,20 @@ process's CPU clock only at scheduler ticks, 4 ms here, which the CPU timer of t
 by the Python stack it interrupted (only a stack that holds ``inside``, the tick's code: a sample landing in the
 bench's own code around the tick is not filed, and its time goes to the next), innermost frame first: inside a stage
 function (the code the probe wraps as a stage) is ``stage``; inside a behaviour's ``step()`` but outside its stages
-is ``glue`` (the behaviours' own code: blackboard reads and writes, checks, feedback); anything else is ``tree``
-(py_trees and the lean nodes, the behaviours' ``update()``).
+is ``core`` where a frame between the two is the core's (:func:`in_core`: the perception functions, the store, the
+types and the clock the behaviours call, e.g. ``describe_colour`` around the colour stage, the learning cycle's
+state machine, the vote buffer's length: the same work a pipeline calling the core directly does), else ``glue``
+(the behaviours' own code: blackboard reads and writes, checks, feedback); anything else is ``tree`` (py_trees and
+the lean nodes, the behaviours' ``update()``). ``core`` is work, as ``stage`` is; before it had a kind of its own
+its samples were glue (0.6-0.7 % of the tick at 10 objects x 10 views).
 
 Each sample weighs the bare time since the one before: a sample due during a long C call (an OpenCV or Open3D stage)
 is taken when the call returns, in the frame that made it, and the expirations missed meanwhile do not queue, so
 counting samples would undercount the stages (two runs of ``ocular bench speed --objects 10 --timer cpu`` on one
 core: 9.2 % counted, 6.2 % weighted). Time the process waits for the core in a bare tick goes into the next sample's
 weight, wherever that lands (little, on a pinned core of its own). The overhead is (glue + tree) / the sampled time:
-the same split as the probe's ``tree_overhead_ratio`` and ``outside step()``, without the probe in the tick. A
+the split of the probe's ``tree_overhead_ratio`` and ``outside step()``, without the probe in the tick (the
+probe's glue holds the core's functions too, ``core`` here). A
 sample costs a walk of the stack, inside the tick time of the bare ticks: 11 us on average, 1.7 % of the bare
 ticks' time (19 us, 2.8 %, while code objects were looked up by hash; the first 1500 frames of the 10 x 10 session).
 
@@ -37,9 +42,11 @@ around ``update()`` 4.17 %; exact ticks without the sampler, 3.82 %.
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from collections.abc import Callable, Iterable, Set
+from pathlib import Path
 from types import CodeType, FrameType, TracebackType
 from typing import Any
 
@@ -49,11 +56,22 @@ BLOCK = 30
 INTERVAL_S = 0.0005
 """Seconds between two samples (19 000-23 000 samples over the bare ticks of a 10 x 10 run)."""
 
-KINDS = ("stage", "glue", "tree")
+KINDS = ("stage", "core", "glue", "tree")
+
+_PACKAGE = Path(__file__).resolve().parent.parent
+_NOT_CORE = tuple(str(_PACKAGE / layer) + os.sep for layer in ("behaviours", "tree", "evaluation"))
+
+
+def in_core(code: CodeType) -> bool:
+    """Whether ``code`` is the core's: a module of this package outside the tree layer (``behaviours/``,
+    ``tree/``) and the bench (``evaluation/``)."""
+    path = code.co_filename
+    return path.startswith(str(_PACKAGE) + os.sep) and not path.startswith(_NOT_CORE)
 
 
 def sampled_overhead(seconds: dict[str, float]) -> float | None:
-    """(glue + tree) / the sampled time, from the seconds each kind's samples stand for; None with none."""
+    """(glue + tree) / the sampled time, from the seconds each kind's samples stand for (``core`` is work, as
+    ``stage`` is); None with none."""
     total = sum(seconds.values())
     return (seconds.get("glue", 0.0) + seconds.get("tree", 0.0)) / total if total > 0 else None
 
@@ -88,7 +106,7 @@ class TickSampler:
     previous handler). Unix, main thread only, as Python's signal handlers are."""
 
     def __init__(self, stage_code: Set[CodeType], step_code: Set[CodeType], interval_s: float = INTERVAL_S,
-                 inside: CodeType | None = None) -> None:
+                 inside: CodeType | None = None, core: Callable[[CodeType], bool] = in_core) -> None:
         if not interval_s > 0:
             raise ValueError(f"interval_s must be > 0, got {interval_s}")
         self.stage_code, self.step_code, self.interval_s = frozenset(stage_code), frozenset(step_code), interval_s
@@ -96,6 +114,9 @@ class TickSampler:
         # run_scale's), which at a sample every 0.5 ms and a few dozen frames made the bare ticks slower
         self._stage_ids = frozenset(map(id, self.stage_code))
         self._step_ids = frozenset(map(id, self.step_code))
+        self.core = core
+        # id(code) -> (code, whether it is the core's); the code is held so that its id is never reused
+        self._core_ids: dict[int, tuple[CodeType, bool]] = {}
         self.inside = inside  # a sample whose stack lacks this code (the tick's) is not filed: its time goes on
         self.active = False
         self.ticks = 0  # started, i.e. the ticks sampled
@@ -133,13 +154,18 @@ class TickSampler:
     def _on_signal(self, _signum: int, frame: FrameType | None) -> None:
         if not self.active:
             return
-        kind, inside = None, self.inside
+        kind, inside, core = None, self.inside, False
         stage, step = self._stage_ids, self._step_ids
         while frame is not None:
             code = frame.f_code
             if kind is None:
                 key = id(code)
-                kind = "stage" if key in stage else "glue" if key in step else None
+                if key in stage:
+                    kind = "stage"
+                elif key in step:
+                    kind = "core" if core else "glue"
+                elif not core:
+                    core = self._in_core(code)
             if code is inside or (kind is not None and inside is None):
                 break
             frame = frame.f_back
@@ -152,6 +178,12 @@ class TickSampler:
         self.counts[kind] += 1
         self.seconds[kind] += weight
 
+    def _in_core(self, code: CodeType) -> bool:
+        known = self._core_ids.get(id(code))
+        if known is None:
+            known = self._core_ids[id(code)] = (code, self.core(code))
+        return known[1]
+
     @property
     def samples(self) -> int:
         return sum(self.counts.values())
@@ -162,7 +194,8 @@ class TickSampler:
         return {k: v / total for k, v in self.seconds.items()} if total > 0 else None
 
     def overhead_ratio(self) -> float | None:
-        """(glue + tree) / sampled time: the tick outside the stage functions; None before the first sample."""
+        """(glue + tree) / sampled time: the tick outside the stage functions and the core's; None before the first
+        sample."""
         shares = self.shares()
         return None if shares is None else shares["glue"] + shares["tree"]
 
