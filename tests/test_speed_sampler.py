@@ -302,6 +302,7 @@ def test_the_mode_split_files_each_bare_tick_under_its_mode():
     split = ModeSplit(sampler, timer)
     assert split.ratios() == {}
     sampler.seconds.update(stage=9.0, glue=0.5, tree=0.5)  # a sampled recognise tick: 10 % overhead
+    sampler.counts.update(stage=90, glue=5, tree=5)
     split.add("recognise")
     timer.start()
     clock.t += 1.0  # the machinery, outside update()
@@ -310,9 +311,11 @@ def test_the_mode_split_files_each_bare_tick_under_its_mode():
     split.add("idle")  # an exact idle tick: 1 of 3 s outside update()
     sampler.seconds["stage"] += 1.0
     sampler.seconds["tree"] += 1.0  # a sampled idle tick: 50 %
+    sampler.counts["stage"] += 10
+    sampler.counts["tree"] += 10
     split.add("idle")
     ratios = split.ratios()
-    assert ratios["recognise"] == {"sampled_overhead_ratio": pytest.approx(0.1), "outside_update_ratio": None,
-                                   "release_ratio": None, "exact_ticks": 0}
-    assert ratios["idle"] == {"sampled_overhead_ratio": pytest.approx(0.5),
+    assert ratios["recognise"] == {"sampled_overhead_ratio": pytest.approx(0.1), "samples": 100,
+                                   "outside_update_ratio": None, "release_ratio": None, "exact_ticks": 0}
+    assert ratios["idle"] == {"sampled_overhead_ratio": pytest.approx(0.5), "samples": 20,
                               "outside_update_ratio": pytest.approx(1 / 3), "release_ratio": 0.0, "exact_ticks": 1}

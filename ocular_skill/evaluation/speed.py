@@ -51,8 +51,8 @@ What is measured (see :class:`ScaleResult`):
   ``seconds`` and ``in_update_s``. The sampled ``tree`` share files part of this time elsewhere (see there).
   ``release_ratio``: of those ticks, freeing the values the behaviours' writes overwrite (the previous tick's frame,
   ROI, features: work a direct pipeline does too, filed as glue by the sampler; ``outside_update`` has its
-  ``release_s``). ``overhead_by_mode``: the three ratios per mode of the bare ticks (:class:`ModeSplit`; a learn tick
-  is bare only where learning began in it).
+  ``release_s``). ``overhead_by_mode``: the three ratios per mode of the bare ticks, with the samples the sampled one
+  rests on (:class:`ModeSplit`; a learn tick is bare only where learning began in it).
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
   causes on the next recognition tick. ``decision_latency_s``: the evaluation's mean latency from the start of a
   recognise interval to the first correct published answer (session time, as ``ocular demo`` reports it).

@@ -89,7 +89,8 @@ def format_report(results: Sequence[ScaleResult]) -> str:
                      f"the sampled overhead net of it: {net}")
     if r.by_mode:
         split = "; ".join(f"{mode} {_fmt(v['sampled_overhead_ratio'], '.3f')} / "
-                          f"{_fmt(v['outside_update_ratio'], '.3f')} / {_fmt(v['release_ratio'], '.3f')}"
+                          f"{_fmt(v['outside_update_ratio'], '.3f')} / {_fmt(v['release_ratio'], '.3f')} "
+                          f"({v['samples']} samples, {v['exact_ticks']} exact ticks)"
                           for mode, v in r.by_mode.items())
         lines.append(f"  the same by mode of the bare ticks, sampled / machinery exactly / freeing exactly: {split}")
     ticks = len(r.all_ticks) - r.bare_ticks  # the timed ones

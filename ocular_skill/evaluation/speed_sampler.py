@@ -298,36 +298,41 @@ class ModeSplit:
     def __init__(self, sampler: TickSampler, updates: UpdateTimer) -> None:
         self.sampler, self.updates = sampler, updates
         self.sampled_s: dict[str, dict[str, float]] = {}  # mode -> kind -> seconds
+        self.samples: dict[str, int] = {}  # mode -> samples
         self.exact: dict[str, dict[str, float]] = {}  # mode -> ticks, seconds, in_update_s
         self._last = self._totals()
 
-    def _totals(self) -> tuple[dict[str, float], dict[str, float]]:
+    def _totals(self) -> tuple[dict[str, float], int, dict[str, float]]:
         u = self.updates
-        return dict(self.sampler.seconds), {"ticks": u.ticks, "seconds": u.seconds, "in_update_s": u.in_update_s,
-                                            "release_s": u.release_s}
+        exact = {"ticks": u.ticks, "seconds": u.seconds, "in_update_s": u.in_update_s, "release_s": u.release_s}
+        return dict(self.sampler.seconds), self.sampler.samples, exact
 
     def add(self, mode: str) -> None:
         """File the figures gathered since the last call under ``mode``: call it after each bare tick."""
         now = self._totals()
-        (sampled, exact), (sampled_0, exact_0) = now, self._last
+        (sampled, samples, exact), (sampled_0, samples_0, exact_0) = now, self._last
         kinds = self.sampled_s.setdefault(mode, dict.fromkeys(KINDS, 0.0))
         for kind, seconds in sampled.items():
             kinds[kind] += seconds - sampled_0[kind]
+        self.samples[mode] = self.samples.get(mode, 0) + samples - samples_0
         timed = self.exact.setdefault(mode, dict.fromkeys(exact, 0.0))
         for key, value in exact.items():
             timed[key] += value - exact_0[key]
         self._last = now
 
     def ratios(self) -> dict[str, dict[str, float | None]]:
-        """Per mode: ``sampled_overhead_ratio`` ((glue + tree) / sampled time), ``outside_update_ratio`` (outside
-        the behaviours' ``update()``, exactly), ``release_ratio`` (freeing overwritten values, exactly; see
-        :class:`UpdateTimer`) and ``exact_ticks``; a ratio with nothing measured is None."""
+        """Per mode: ``sampled_overhead_ratio`` ((glue + tree) / sampled time) and the ``samples`` it rests on,
+        ``outside_update_ratio`` (outside the behaviours' ``update()``, exactly), ``release_ratio`` (freeing
+        overwritten values, exactly; see :class:`UpdateTimer`) and ``exact_ticks``; a ratio with nothing measured is
+        None. A learn tick runs bare only where learning begins, a few a session: its ratios rest on a few dozen
+        samples and a handful of ticks."""
         out: dict[str, dict[str, float | None]] = {}
         for mode in sorted(set(self.sampled_s) | set(self.exact)):
             kinds, timed = self.sampled_s.get(mode, {}), self.exact.get(mode, {})
             seconds = timed.get("seconds", 0.0)
             out[mode] = {
                 "sampled_overhead_ratio": sampled_overhead(kinds),
+                "samples": self.samples.get(mode, 0),
                 "outside_update_ratio": 1.0 - timed["in_update_s"] / seconds if seconds > 0 else None,
                 "release_ratio": timed["release_s"] / seconds if seconds > 0 else None,
                 "exact_ticks": int(timed.get("ticks", 0)),
