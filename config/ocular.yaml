@@ -74,7 +74,7 @@ vote:  # The decision over the last frames (the thesis' "system output"); weight
   min_confidence: 0.5  # winner needs this weighted share: one cue alone (ORB 0.43) is not enough
   min_margin: 0.1  # winner must lead the runner-up by this much, else unknown
   min_frames: 5  # fewer predictions than this in the window (all cues together): no decision yet
-  fusion: "scores"  # labels: thesis, label shares; scores: mean cue scores (vote.py)
+  fusion: "scores"  # labels: thesis; scores, confidence: vote.py
   calibration_folds: 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
   calibration_max_views: 10  # held-out views per object at most (bounds the work after each store change)
   calibration_slack: 0.7  # per-object threshold = this x the median score of its held-out views

@@ -212,7 +212,7 @@ class VoteConfig:
     min_confidence: float = 0.5  # winner needs this weighted share: one cue alone (ORB 0.43) is not enough
     min_margin: float = 0.1  # winner must lead the runner-up by this much, else unknown
     min_frames: int = 5  # fewer predictions than this in the window (all cues together): no decision yet
-    fusion: Literal["labels", "scores"] = "scores"  # labels: thesis, label shares; scores: mean cue scores (vote.py)
+    fusion: Literal["labels", "scores", "confidence"] = "scores"  # labels: thesis; scores, confidence: vote.py
     calibration_folds: int = 5  # scores: folds of held-out learned views for weights and thresholds (0: none)
     calibration_max_views: int = 10  # held-out views per object at most (bounds the work after each store change)
     calibration_slack: float = 0.7  # per-object threshold = this x the median score of its held-out views
@@ -222,8 +222,8 @@ class VoteConfig:
     def __post_init__(self) -> None:
         if self.window < 1:
             raise ValueError(f"vote.window must be >= 1, got {self.window}")
-        if self.fusion not in ("labels", "scores"):
-            raise ValueError(f"vote.fusion must be 'labels' or 'scores', got {self.fusion!r}")
+        if self.fusion not in ("labels", "scores", "confidence"):
+            raise ValueError(f"vote.fusion must be 'labels', 'scores' or 'confidence', got {self.fusion!r}")
         _number("vote", "calibration_folds", self.calibration_folds, 0, 100, why="0 or 1: no calibration")
         _number("vote", "calibration_max_views", self.calibration_max_views, 0, 10000, why="0: every view")
         _number("vote", "calibration_sightings", self.calibration_sightings, 0, 100, why="0: none")

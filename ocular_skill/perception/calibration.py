@@ -437,8 +437,8 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
 
 
 def calibrates(cfg: OcularConfig) -> bool:
-    """Whether ``cfg`` calibrates at all (score fusion with ``vote.calibration_folds`` >= 2)."""
-    return cfg.vote.calibration_folds >= 2 and cfg.vote.fusion == "scores"
+    """Whether ``cfg`` calibrates at all (score fusion, either form, with ``vote.calibration_folds`` >= 2)."""
+    return cfg.vote.calibration_folds >= 2 and cfg.vote.fusion != "labels"
 
 
 def calibrate_index(index: Any, models: Sequence[tuple[str, _Model]]) -> Calibration:

@@ -60,6 +60,16 @@ fusion every prediction also carries its cue's scores for every object (``Rankin
   give ORB nothing) and colour score at least the floor of that cue, for the cues active (the calibration
   module's doc has why and the figures).
 
+Confidence fusion (``VoteConfig.fusion: confidence``, opt-in): score fusion as above, except that with two or more
+active cues and calibrated weights the winner is ranked by ``S'(o) = sum_c v_c k_c n_c(o)``: ``n_c`` cue ``c``'s
+window means min-max normalised over the candidates, ``k_c`` in [0, 1] how sure that cue is on this query
+(:func:`_confident`: the peakedness of its own scores), so a cue that finds nothing distinctive (ORB on an unseen
+side: votes spread thin) has little say and one with a clear peak more. Acceptance is unchanged and stays on the raw
+``S`` the thresholds were calibrated on (the winner's raw ``S`` against its threshold, its colour level and floors);
+only the tie and the relative margin are judged on ``S'``. With TEBLID descriptors and ``matching.ratio`` 0.85
+(issue 11) CORe50 cross-session top-1 from one view goes 0.32 -> 0.42 and LM-O stays level; with the stock ORB
+descriptors CORe50 falls (0.24 -> 0.19), hence opt-in (r16's report has the figures and commands).
+
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
 - no predictions, fewer than ``min_frames`` in all windows together, or only unknowns: UNKNOWN;
@@ -285,7 +295,7 @@ class Vote:
         stamps = [summary.stamp for summary in summaries.values() if summary.stamp is not None]
         stamp = max(stamps) if stamps else None  # the first of the newest, as over all stamps in cue order
         active = [c for c in CUES if n[c] > 0]
-        scoring = cfg.fusion == "scores"
+        scoring = cfg.fusion != "labels"
         calibrated = calibration.weights_for(active) if scoring and calibration is not None else None
 
         config_sum = sum(float(getattr(cfg, f"weight_{c}")) for c in active)
@@ -329,6 +339,10 @@ class Vote:
             else:
                 w, wsum = shared, shared_sum
             scores[obj] = sum([w[c] * means[c].get(obj, 0.0) for c in active]) / wsum if wsum > 0 else 0.0
+        raw = scores  # what the calibrated thresholds were measured on
+        if cfg.fusion == "confidence" and len(active) > 1 and calibrated is not None and shared_sum > 0:
+            sure = {c: _confident(c, means[c], sorted(objects)) for c in active}
+            scores = {obj: sum([calibrated[c] * sure[c][obj] for c in active]) / shared_sum for obj in sorted(objects)}
 
         ranked = sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))
         if not ranked or ranked[0][1] <= EPS:
@@ -346,9 +360,9 @@ class Vote:
         else:
             need, source = cfg.min_confidence, ""
             need_lead, margin_what = cfg.min_margin, f"{cfg.min_margin:.2f}"
-        if best_score < need - EPS:
+        if raw.get(best, 0.0) < need - EPS:
             return Decision.unknown(
-                f"best {best!r} {best_score:.2f} < {need:.2f}{source}",
+                f"best {best!r} {raw.get(best, 0.0):.2f} < {need:.2f}{source}",
                 scores=scores, parts=parts, n_frames=total, stamp=stamp,
             )
         if second and lead <= EPS:
@@ -407,6 +421,30 @@ class _Summary:
     top: tuple[str, int]
     stamp: float | None
     means: dict[str, float]
+
+
+def _confident(cue: str, means: Mapping[str, float], objects: Sequence[str]) -> dict[str, float]:
+    """``fusion: confidence``: one cue's window-mean scores ``s`` over the ``K = len(objects)`` candidates, min-max
+    normalised and scaled by how sure the cue is on this query. ORB and 3D (shares of votes): by ``(1 - H / log K)
+    ** 2``, ``H`` the entropy of ``s / sum(s)`` (1: every vote on one object, 0: spread evenly, as on an unseen
+    side). Colour (a similarity every object gets some of): by ``sqrt(z)``, ``z = (max s - mean s) / (sd(s)
+    sqrt(K - 1))`` in [0, 1] (1: one object stands out alone, 0: all alike). Fewer than 2 candidates: unchanged."""
+    v = [means.get(obj, 0.0) for obj in objects]
+    k = len(v)
+    if k < 2:
+        return dict(zip(objects, v, strict=True))
+    hi, lo = max(v), min(v)
+    if hi - lo <= EPS:
+        return dict.fromkeys(objects, 0.0)
+    if cue == "colour":
+        mean = sum(v) / k
+        sd = math.sqrt(sum([(x - mean) ** 2 for x in v]) / k)
+        sure = math.sqrt(max(0.0, (hi - mean) / (sd * math.sqrt(k - 1)))) if sd > 0 else 0.0
+    else:
+        total = sum(v)
+        h = -sum([x / total * math.log(x / total) for x in v if x > 0]) if total > 0 else math.log(k)
+        sure = max(0.0, 1.0 - h / math.log(k)) ** 2
+    return {obj: min(1.0, sure * (x - lo) / (hi - lo)) for obj, x in zip(objects, v, strict=True)}
 
 
 def _check_scores(cue: str, scores: Mapping[str, float] | object) -> dict[str, float]:
