@@ -44,6 +44,13 @@ def _number(section: str, name: str, value: object, lo: float | None = None, hi:
                      f"got {value!r}")
 
 
+def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> None:
+    """``ValueError`` naming ``section.name`` and the ``choices`` unless ``value`` is one of them."""
+    if value not in choices:
+        spelled = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
+        raise ValueError(f"{section}.{name} must be {spelled}, got {value!r}")
+
+
 @dataclass(frozen=True)
 class RoiConfig:
     """3D box around the hand and the matching 2D crop."""
@@ -117,8 +124,7 @@ class ColourConfig:
     chroma_bins: int = 8  # with space lab: bins over each of a* and b* 0..256
 
     def __post_init__(self) -> None:
-        if self.space not in ("hsv", "lab"):
-            raise ValueError(f"colour.space must be hsv or lab, got {self.space!r}")
+        _choice("colour", "space", self.space, ("hsv", "lab"))
         _number("colour", "lightness_bins", self.lightness_bins, 1, 256, why="8-bit L*")
         _number("colour", "chroma_bins", self.chroma_bins, 1, 64, why="8-bit a*, b*; chroma_bins ** 2 bins")
         _number("colour", "hue_bins", self.hue_bins, 1, 180, why="OpenCV's 8-bit hue has 180 values")
@@ -222,8 +228,7 @@ class VoteConfig:
     def __post_init__(self) -> None:
         if self.window < 1:
             raise ValueError(f"vote.window must be >= 1, got {self.window}")
-        if self.fusion not in ("labels", "scores", "confidence"):
-            raise ValueError(f"vote.fusion must be 'labels', 'scores' or 'confidence', got {self.fusion!r}")
+        _choice("vote", "fusion", self.fusion, ("labels", "scores", "confidence"))
         _number("vote", "calibration_folds", self.calibration_folds, 0, 100, why="0 or 1: no calibration")
         _number("vote", "calibration_max_views", self.calibration_max_views, 0, 10000, why="0: every view")
         _number("vote", "calibration_sightings", self.calibration_sightings, 0, 100, why="0: none")
@@ -275,8 +280,7 @@ class GestureConfig:
         if self.max_reach <= self.learn_enter * self.max_scale:
             raise ValueError(f"gesture.max_reach {self.max_reach:g} m must exceed the largest LEARN threshold "
                              f"(learn_enter x max_scale = {self.learn_enter * self.max_scale:g} m)")
-        if self.rule not in ("distance", "distance_and_straight"):
-            raise ValueError(f"gesture.rule must be 'distance' or 'distance_and_straight', got {self.rule!r}")
+        _choice("gesture", "rule", self.rule, ("distance", "distance_and_straight"))
         for name in ("learn_enter", "learn_leave", "reference_distance", "min_scale", "max_scale", "straightness"):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -373,8 +377,7 @@ class SkeletonConfig:
     weak_factor: float = 0.4  # joint confidences are multiplied by this per weakness (two people, border, no torso)
 
     def __post_init__(self) -> None:
-        if self.source not in ("markers", "tf", "depth", "auto"):
-            raise ValueError(f"skeleton.source must be 'markers', 'tf', 'depth' or 'auto', got {self.source!r}")
+        _choice("skeleton", "source", self.source, ("markers", "tf", "depth", "auto"))
         _number("skeleton", "min_depth", self.min_depth, 0.1, 20.0, why="metres")
         _number("skeleton", "max_depth", self.max_depth, 0.1, 20.0, why="metres")
         if not self.min_depth < self.max_depth:
@@ -407,8 +410,7 @@ class SyncConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"sync.{name} must be a finite number of seconds >= 0, got {v!r}")
-        if self.person not in ("closest", "lowest_id"):
-            raise ValueError(f"sync.person must be 'closest' or 'lowest_id', got {self.person!r}")
+        _choice("sync", "person", self.person, ("closest", "lowest_id"))
 
 
 @dataclass(frozen=True)
