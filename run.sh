@@ -55,6 +55,11 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     return "$rc"
   }
   quiet_pip install -q --upgrade pip
+  # OpenCV's contrib build replaced the plain one (both install the cv2 package, so never both): the plain one
+  # goes first, with a contrib one installed over it, whose files it shared
+  if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
+    quiet_pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
+  fi
   quiet_pip install -q -e '.[ros,test]'
   echo "$want" > "$stamp"
 fi

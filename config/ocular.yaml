@@ -22,6 +22,8 @@ orb:  # OpenCV ORB detector/extractor on the masked crop.
   patch_size: 15  # px patch of the oriented BRIEF descriptor
   fast_threshold: 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
   min_side: 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
+  object_side: 0  # px; >0: upscaled (up to 3x) so the object's mask spans about this, not min_side (0: off)
+  descriptor: "orb"  # teblid: OpenCV contrib's TEBLID-256 on the ORB keypoints
 
 colour:  # Hue-saturation (or CIELAB) histogram of the masked crop (texture-poor objects still have colour).
   hue_bins: 16  # bins over OpenCV hue 0..180

@@ -47,8 +47,7 @@ def _number(section: str, name: str, value: object, lo: float | None = None, hi:
 def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> None:
     """``ValueError`` naming ``section.name`` and the ``choices`` unless ``value`` is one of them."""
     if value not in choices:
-        spelled = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
-        raise ValueError(f"{section}.{name} must be {spelled}, got {value!r}")
+        raise ValueError(f"{section}.{name} must be {' or '.join(map(repr, choices))}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -95,19 +94,20 @@ class OrbConfig:
     patch_size: int = 15  # px patch of the oriented BRIEF descriptor
     fast_threshold: int = 10  # FAST corner threshold (OpenCV default 20; lower finds more on low texture)
     min_side: int = 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
+    object_side: int = 0  # px; >0: upscaled (up to 3x) so the object's mask spans about this, not min_side (0: off)
+    descriptor: Literal["orb", "teblid"] = "orb"  # teblid: OpenCV contrib's TEBLID-256 on the ORB keypoints
 
     def __post_init__(self) -> None:
         _number("orb", "nfeatures", self.nfeatures, 1, 10_000, why="OpenCV allocates per feature and level")
         _number("orb", "scale_factor", self.scale_factor, 1, 4, lo_open=True, why="OpenCV ORB asserts > 1")
         _number("orb", "nlevels", self.nlevels, 1, 32)
-        total = self.scale_factor ** (self.nlevels - 1)
-        if total > 64:
-            raise ValueError(f"orb: scale_factor ** (nlevels - 1) = {total:.3g} shrinks the top pyramid level below "
-                             "a pixel (OpenCV fails); keep it <= 64")
+        top = self.scale_factor ** (self.nlevels - 1)  # how much the top pyramid level shrinks the crop
+        _number("orb", "scale_factor ** (nlevels - 1)", top, hi=64, why="beyond, below a pixel: OpenCV fails")
         _number("orb", "edge_threshold", self.edge_threshold, 0, 255)
         _number("orb", "patch_size", self.patch_size, 2, 255, why="OpenCV ORB asserts >= 2")
         _number("orb", "fast_threshold", self.fast_threshold, 0, 255, why="an 8-bit intensity difference")
         _number("orb", "min_side", self.min_side, 0, 1024, why="px; 0: off; larger crops cost ORB time on every frame")
+        _number("orb", "object_side", self.object_side, 0, 1024, why="px; 0: off")
 
 
 @dataclass(frozen=True)
@@ -481,8 +481,6 @@ class OcularConfig:
         if self.learning.min_keypoints > self.orb.nfeatures:
             raise ValueError(f"learning.min_keypoints {self.learning.min_keypoints} is more than orb.nfeatures "
                              f"{self.orb.nfeatures} keypoints: no view could ever be taken")
-
-
 
 
 def load_config(path: str | Path | None = None) -> OcularConfig:

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import ColourConfig, OcularConfig, OrbConfig
-from ocular_skill.perception.features2d import _orb, _upscaled, colour_bins, colour_histogram, extract_orb
+from ocular_skill.perception.features2d import (
+    _orb,
+    _upscale_factor,
+    _upscaled,
+    colour_bins,
+    colour_histogram,
+    extract_orb,
+)
 
 
 def _texture(h: int = 128, w: int = 128, seed: int = 0) -> np.ndarray:
@@ -73,11 +80,50 @@ def test_orb_min_side_detects_on_an_upscaled_crop_and_reports_crop_pixels():
 
 
 def test_orb_min_side_upscaling_of_a_sliver_is_bounded():
-    gray = np.zeros((10, 480), np.uint8)
-    out, mask, factor = _upscaled(gray, np.full((10, 480), 255, np.uint8), 256)
+    gray, cfg = np.zeros((10, 480), np.uint8), OrbConfig(min_side=256)
+    sliver = np.full((10, 480), 255, np.uint8)
+    out, mask, factor = _upscaled(gray, sliver, _upscale_factor(gray.shape, sliver, cfg))
     assert out.shape == mask.shape and out.shape[1] <= 4 * 256 and factor == pytest.approx(out.shape[1] / 480)
-    assert _upscaled(np.zeros((10, 2000), np.uint8), None, 256)[2] == 1.0  # already long: not upscaled
-    assert _upscaled(gray, None, 0)[2] == 1.0
+    assert _upscale_factor((10, 2000), None, cfg) == 1.0  # already long: not upscaled
+    assert _upscale_factor(gray.shape, None, OrbConfig()) == 1.0
+    assert _upscaled(gray, None, 1.0)[2] == 1.0
+
+
+def test_orb_object_side_upscales_by_the_objects_size_within_three_times():
+    """``orb.object_side``: the factor makes the mask's sqrt(area) about ``object_side``, 1x for a big object, 3x at
+    most; without a mask the crop's area stands for the object's; it takes the place of ``min_side``."""
+    cfg = OrbConfig(object_side=160, min_side=512)
+    mask = np.zeros((128, 128), np.uint8)
+    mask[44:84, 44:84] = 255  # a 40 x 40 object: 160 / 40 = 4, bounded to 3
+    assert _upscale_factor(mask.shape, mask, cfg) == 3.0
+    mask[:] = 0
+    mask[:80, :80] = 255  # 80 x 80: 2x
+    assert _upscale_factor(mask.shape, mask, cfg) == pytest.approx(2.0)
+    assert _upscale_factor((400, 400), None, cfg) == 1.0  # a big crop, no mask: unchanged (min_side unused)
+    crop = _texture()
+    big = extract_orb(crop, mask, dataclasses.replace(cfg, edge_threshold=31, patch_size=31))
+    assert len(big) > 0 and big.keypoints.min() >= 0 and big.keypoints.max() < 80 + 1  # in crop pixels, on the mask
+
+
+def test_teblid_describes_the_orb_keypoints_in_32_bytes():
+    """``orb.descriptor: teblid``: the same keypoints as ORB's, other 32-byte descriptors (the contrib build)."""
+    crop, base = _texture(), OrbConfig(nfeatures=300)
+    orb = extract_orb(crop, None, base)
+    teb = extract_orb(crop, None, dataclasses.replace(base, descriptor="teblid"))
+    assert teb.descriptors.dtype == np.uint8 and teb.descriptors.shape[1] == 32 and len(teb) > 50
+    assert set(map(tuple, teb.keypoints.tolist())) <= set(map(tuple, orb.keypoints.tolist()))  # ORB's detector
+    assert not np.array_equal(teb.descriptors[:10], orb.descriptors[:10])
+
+
+def test_teblid_without_the_contrib_build_says_what_to_install(monkeypatch):
+    import cv2
+
+    from ocular_skill.perception import features2d
+
+    monkeypatch.delattr(cv2, "xfeatures2d")
+    monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
+    with pytest.raises(RuntimeError, match="opencv-contrib-python-headless"):
+        extract_orb(_texture(), None, OrbConfig(descriptor="teblid"))
 
 
 def test_orb_detector_is_cached_per_config():

@@ -84,37 +84,80 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     if m is not None and not m.any():
         return _empty_features()
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)  # explicit: ORB's own conversion would assume BGR
-    gray, m, factor = _upscaled(gray, m, cfg.min_side)
-    kps, desc = _orb(cfg).detectAndCompute(gray, m)
+    gray, m, factor = _upscaled(gray, m, _upscale_factor(gray.shape[:2], m, cfg))
+    if cfg.descriptor == "teblid":
+        kps, desc = teblid().compute(gray, _orb(cfg).detect(gray, m))
+    else:
+        kps, desc = _orb(cfg).detectAndCompute(gray, m)
     if desc is None or len(kps) == 0:
         return _empty_features()
     pts = cast(np.ndarray, cv2.KeyPoint.convert(kps)).reshape(-1, 2) / np.float32(factor)  # float32 x, y: no loop
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
 
 
+TEBLID_MISSING = (
+    "orb.descriptor: teblid needs OpenCV's contrib modules (cv2.xfeatures2d.TEBLID_create, OpenCV >= 4.8): install "
+    "opencv-contrib-python-headless in place of opencv-python-headless (./run.sh does), or set orb.descriptor: orb"
+)
+"""Why ``orb.descriptor: teblid`` cannot run here: what :func:`teblid` raises without the contrib modules."""
+
+
+def teblid() -> cv2.Feature2D:
+    """OpenCV contrib's TEBLID-256 extractor (scale 1.0, the one for ORB keypoints), once per thread; RuntimeError
+    :data:`TEBLID_MISSING` where OpenCV has no contrib modules.
+
+    ``orb.descriptor: teblid`` (opt-in) describes the ORB keypoints with it: 32 bytes and Hamming distance as ORB's,
+    so the index, the matching rules and the vote are unchanged, but a learned triplet-ensemble descriptor, more
+    distinctive than ORB's BRIEF tests. Measured (issue 11, helpers r14 / r16; CORe50's 128 px crops with the
+    profile of ``config/cross_session.yaml``): the keypoint cue's top-1 across sessions from one view 0.16 -> 0.35,
+    and on LM-O 0.06 / 0.67 / 0.71 -> 0.28 / 0.82 / 0.88 at 1 / 5 / 10 views; 5-7 ms a small crop upscaled 3x, 3-4
+    ms an LM-O-sized one, against ORB's 1.2-1.6."""
+    extractor: cv2.Feature2D | None = getattr(_ORB_CACHE, "teblid", None)
+    if extractor is None:
+        make = getattr(getattr(cv2, "xfeatures2d", None), "TEBLID_create", None)
+        if make is None:
+            raise RuntimeError(TEBLID_MISSING)
+        extractor = _ORB_CACHE.teblid = make(1.0, cv2.xfeatures2d.TEBLID_SIZE_256_BITS)
+    return extractor
+
+
+_MAX_OBJECT_UPSCALE = 3.0
+"""``orb.object_side`` upscales a crop at most this many times (a sliver of a mask stays small)."""
+
 _MAX_UPSCALED_LONG = 4
 """``orb.min_side`` upscaling stops when the longer side would pass this many times ``min_side``."""
 
 
-def _upscaled(gray: np.ndarray, mask: np.ndarray | None, min_side: int) -> tuple[np.ndarray, np.ndarray | None, float]:
-    """``gray`` (bilinear) and ``mask`` (nearest) upscaled so the shorter side is at least ``min_side`` (0: never),
-    and the factor (1.0: unchanged). ``orb.min_side``: ORB's FAST corners and 31 px BRIEF patches need more pixels
-    than a 128 px hand-held crop has. Only ORB sees the upscaled image (colour, masks and the ROI are unchanged).
+def _upscale_factor(shape: tuple[int, ...], mask: np.ndarray | None, cfg: OrbConfig) -> float:
+    """How much ORB's grey crop is upscaled (1.0: not at all); only ORB sees the upscaled image (colour, masks and
+    the ROI are unchanged): its FAST corners and 31 px BRIEF patches need more pixels than a 128 px hand-held crop
+    has.
 
-    Off by default (0). Measured with ``min_side`` 256, ``patch_size`` 31, ``edge_threshold`` 31, ``fast_threshold``
-    5, ``nfeatures`` 500 (``--set orb.min_side=256 --set orb.patch_size=31 ...``) against the defaults: CORe50
-    (``ocular bench accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03)
-    ORB top-1 0.17 -> 0.29, fused 0.24 -> 0.26 (ORB from 2x crops without the 31 px patches and border: 0.25);
-    with ``matching.ratio`` 0.9 too ORB 0.34, fused 0.33, and with ``colour.space`` lab as well fused 0.38 (LM-O
-    fused macro F1 with the ratio: 0.83 / 0.98 / 0.98);
-    LM-O (``--views 1,5,10 --window 5``) fused macro F1 0.92 / 0.97 / 0.98 -> 0.87 / 0.98 / 0.99, ORB 0.06 / 0.67
-    / 0.71 -> 0.12 / 0.65 / 0.75; ORB 1.3 -> 2.9 ms per 128 px crop on one core, and the tick (``ocular bench
-    speed --objects 10 --timer cpu``, same sitting, a loaded machine) p95 19.6 -> 22.8 ms.
-    """
-    short, long = sorted(gray.shape[:2])
-    if min_side <= 0 or short >= min_side or short == 0:
-        return gray, mask, 1.0
-    factor = min(min_side / short, max(1.0, _MAX_UPSCALED_LONG * min_side / long))  # a sliver stays small
+    ``orb.object_side`` (when > 0) scales by the object's size, ``object_side / sqrt(area)`` of its mask (the
+    crop's without one) within [1, :data:`_MAX_OBJECT_UPSCALE`]: a hand-held object fills a crop's centre, not the
+    crop, so a small object far off the camera is upscaled and a near one left alone (the cross-session profile,
+    ``config/cross_session.yaml``). Else ``orb.min_side`` (0: off) scales the crop's shorter side up to it, until
+    the longer passes :data:`_MAX_UPSCALED_LONG` x ``min_side``. Measured with ``min_side`` 256, ``patch_size`` 31,
+    ``edge_threshold`` 31, ``fast_threshold`` 5, ``nfeatures`` 500 against the defaults: CORe50 (``ocular bench
+    accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03) ORB top-1 0.17 ->
+    0.29, fused 0.24 -> 0.26 (ORB from 2x crops without the 31 px patches and border: 0.25); with
+    ``matching.ratio`` 0.9 too ORB 0.34, fused 0.33, and with ``colour.space`` lab as well fused 0.38 (LM-O fused
+    macro F1 with the ratio: 0.83 / 0.98 / 0.98); LM-O (``--views 1,5,10 --window 5``) fused macro F1 0.92 / 0.97
+    / 0.98 -> 0.87 / 0.98 / 0.99, ORB 0.06 / 0.67 / 0.71 -> 0.12 / 0.65 / 0.75; ORB 1.3 -> 2.9 ms per 128 px crop
+    on one core, and the tick (``ocular bench speed --objects 10 --timer cpu``, same sitting, a loaded machine) p95
+    19.6 -> 22.8 ms."""
+    if cfg.object_side > 0:
+        area = float(cv2.countNonZero(mask)) if mask is not None else float(shape[0] * shape[1])
+        return min(_MAX_OBJECT_UPSCALE, max(1.0, cfg.object_side / max(1.0, area) ** 0.5))
+    short, long = sorted(shape)
+    if cfg.min_side <= 0 or short >= cfg.min_side or short == 0:
+        return 1.0
+    return min(cfg.min_side / short, max(1.0, _MAX_UPSCALED_LONG * cfg.min_side / long))  # a sliver stays small
+
+
+def _upscaled(gray: np.ndarray, mask: np.ndarray | None, factor: float) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """``gray`` (bilinear) and ``mask`` (nearest) upscaled by ``factor`` (:func:`_upscale_factor`), and the factor
+    the whole pixels give (1.0: unchanged)."""
     if factor <= 1.0:
         return gray, mask, 1.0
     size = (max(1, round(gray.shape[1] * factor)), max(1, round(gray.shape[0] * factor)))
