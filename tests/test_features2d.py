@@ -273,3 +273,22 @@ def test_orb_mask_is_any_nonzero_whatever_its_values_or_layout():
         got = extract_orb(crop, mask, OrbConfig())
         np.testing.assert_array_equal(got.keypoints, reference.keypoints)
         np.testing.assert_array_equal(got.descriptors, reference.descriptors)
+
+
+def test_descriptors2d_with_teblid_fails_at_setup_without_the_contrib_build(monkeypatch):
+    """A broken installation shows at setup(), before the first tick, not as a FAILURE on every frame."""
+    import cv2
+
+    from ocular_skill.behaviours.base import OcularContext
+    from ocular_skill.behaviours.descriptors import Descriptors2D
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.perception import features2d
+
+    cfg = OcularConfig(orb=OrbConfig(descriptor="teblid"))
+    Descriptors2D(name="teblid_ok", context=OcularContext(config=cfg, namespace="/teblid_ok")).setup()
+    monkeypatch.delattr(cv2, "xfeatures2d")
+    monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
+    node = Descriptors2D(name="teblid_missing", context=OcularContext(config=cfg, namespace="/teblid_missing"))
+    with pytest.raises(RuntimeError, match=r"orb\.descriptor: teblid needs OpenCV's contrib modules"):
+        node.setup()
+    Descriptors2D(name="orb_plain", context=OcularContext(namespace="/orb_plain")).setup()  # ORB needs no contrib

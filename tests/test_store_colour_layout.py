@@ -1,5 +1,6 @@
-"""A store learned with other colour settings than the configuration's: a clear error at setup, naming the object,
-its file and the keys, instead of a ValueError on every recognising frame; nothing in the store changes."""
+"""A store learned with other colour settings (or another ORB descriptor) than the configuration's: a clear error at
+setup, naming the object, its file and the keys, instead of a ValueError on every recognising frame (or matches at
+chance); nothing in the store changes."""
 
 from __future__ import annotations
 
@@ -101,3 +102,34 @@ def test_a_commit_lists_only_the_new_objects_views_and_the_indexes_are_those_bui
         assert index.colour_index.rank(f2d.colour) == afresh.colour_index.rank(f2d.colour)
         assert index.orb_index.rank(view.orb) == afresh.orb_index.rank(view.orb)
         assert index.rank_3d(Features3D(view.shape, "fpfh", 25)) == afresh.rank_3d(Features3D(view.shape, "fpfh", 25))
+
+
+def test_another_orb_descriptor_is_an_error_naming_the_object_its_file_and_the_key(tmp_path):
+    """ORB's and TEBLID's descriptors are both 32 bytes: mixed, they would match at chance without an error."""
+    cfg = OcularConfig()
+    teblid = dataclasses.replace(cfg, orb=dataclasses.replace(cfg.orb, descriptor="teblid"))
+    store = _learned(tmp_path, cfg)
+    before = store.path_for("red_box").read_bytes()
+    with pytest.raises(ValueError) as err:
+        StoreIndex(teblid).refresh(ObjectStore(store.directory))
+    message = str(err.value)
+    assert "'red_box'" in message and str(store.path_for("red_box")) in message
+    assert "orb.descriptor: learned 'orb', configured 'teblid'" in message
+    assert store.path_for("red_box").read_bytes() == before
+    other = _learned(tmp_path / "t", teblid)  # learned with TEBLID, run with the default
+    with pytest.raises(ValueError, match="learned 'teblid', configured 'orb'"):
+        StoreIndex(cfg).refresh(other)
+    assert StoreIndex(teblid).refresh(other)
+
+
+def test_an_object_saved_before_orb_descriptor_existed_was_learned_with_orb(tmp_path):
+    cfg = OcularConfig()
+    params = descriptor_params(cfg)
+    del params["orb"]["descriptor"]
+    store = ObjectStore(tmp_path / "store")
+    model = store.create("old_box", params=params)
+    store.commit(dataclasses.replace(model, views=[make_view(np.random.default_rng(1))]))
+    assert StoreIndex(cfg).refresh(store)
+    teblid = dataclasses.replace(cfg, orb=dataclasses.replace(cfg.orb, descriptor="teblid"))
+    with pytest.raises(ValueError, match="learned 'orb', configured 'teblid'"):
+        StoreIndex(teblid).refresh(store)

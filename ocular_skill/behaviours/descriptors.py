@@ -115,6 +115,13 @@ class Descriptors2D(_Describe):
 
     KEYS = {"roi_2d": "r", "gesture": "r", "learning": "r", "shape_due": "r", "features_2d": "w"}
 
+    def prepare(self, **kwargs: object) -> None:
+        super().prepare(**kwargs)
+        if self.context.config.orb.descriptor == "teblid":
+            from ocular_skill.perception.features2d import teblid
+
+            teblid()  # without OpenCV's contrib modules setup() fails here, saying what to install
+
     def reset(self) -> None:
         super().reset()
         self._pending: Any = None  # (OrbFeatures, stamp) computed on a 3D slot's tick, handed over on the next

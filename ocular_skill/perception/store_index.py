@@ -103,7 +103,8 @@ class StoreIndex:
     skill now runs FPFH) cannot be compared in 3D and are left out of the 3D index; ``skipped_3d`` names them. An
     object whose colour histograms the configured one cannot be compared with (learned with other colour bins or
     another colour space) is an error (:func:`check_colour_layout`), raised by :meth:`refresh`: at setup, before any
-    frame, instead of on every frame.
+    frame, instead of on every frame; so is one learned under another ``orb.descriptor`` (:func:`check_orb_descriptor`:
+    ORB's and TEBLID's 32 bytes look alike but do not compare).
 
     Calibration (:mod:`~ocular_skill.perception.calibration`) follows every change of the store. Without a
     ``worker`` it runs inside :meth:`refresh` (what the benchmarks and tools want: the answer at once). With a
@@ -160,6 +161,7 @@ class StoreIndex:
         known = self._described  # the objects indexed before, as listed then
         fresh = [(n, m) for n, m in models if (d := known.get(n)) is None or d.model is not m]
         check_colour_layout(fresh, self.cfg, store)  # only new or changed objects: 1.2 ms at 300 objects otherwise
+        check_orb_descriptor(fresh, self.cfg, store)
         described = dict(known)
         described.update((n, _Described.of(m, self.cfg.shape.descriptor)) for n, m in fresh)
         self._described = described = {n: described[n] for n, _ in models}
@@ -295,3 +297,19 @@ def check_colour_layout(models: Sequence[tuple[str, ObjectModel]], cfg: OcularCo
             f"{' / '.join(map(str, lengths))} bins{why}; the configuration's have {want}: colour scores cannot "
             "compare them. Run with the colour settings it was learned with, or learn it again (its file is "
             "unchanged)")
+
+
+def check_orb_descriptor(models: Sequence[tuple[str, ObjectModel]], cfg: OcularConfig, store: ObjectStore) -> None:
+    """Raise ``ValueError`` naming the first object learned under another ``orb.descriptor`` than the configured one
+    (from the parameters saved with it; an object saved before the key existed was learned with ORB's), and its
+    file: both descriptors are 32 bytes compared by Hamming distance, so a mix would match without an error, at
+    chance. The store is not changed: the object comes back when the configuration does."""
+    want = cfg.orb.descriptor
+    for name, model in models:
+        learned = model.params.get("orb") if isinstance(model.params, dict) else None
+        kind = learned.get("descriptor", "orb") if isinstance(learned, dict) else "orb"
+        if kind != want and model.views:
+            raise ValueError(
+                f"object '{name}' ({store.path_for(name)}) was learned with orb.descriptor: learned {kind!r}, "
+                f"configured {want!r}: its keypoint descriptors cannot be compared with this configuration's. Run "
+                f"with orb.descriptor {kind!r}, or learn it again (its file is unchanged)")
