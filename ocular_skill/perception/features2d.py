@@ -108,10 +108,11 @@ def teblid() -> cv2.Feature2D:
 
     ``orb.descriptor: teblid`` (opt-in) describes the ORB keypoints with it: 32 bytes and Hamming distance as ORB's,
     so the index, the matching rules and the vote are unchanged, but a learned triplet-ensemble descriptor, more
-    distinctive than ORB's BRIEF tests. Measured (issue 11, helpers r14 / r16; CORe50's 128 px crops with the
-    profile of ``config/cross_session.yaml``): the keypoint cue's top-1 across sessions from one view 0.16 -> 0.35,
-    and on LM-O 0.06 / 0.67 / 0.71 -> 0.28 / 0.82 / 0.88 at 1 / 5 / 10 views; 5-7 ms a small crop upscaled 3x, 3-4
-    ms an LM-O-sized one, against ORB's 1.2-1.6."""
+    distinctive than ORB's BRIEF tests. Measured with the profile of ``config/cross_session.yaml`` against the
+    defaults (issue 11, ``ocular bench accuracy``, one core): the keypoint cue's top-1 on CORe50 across sessions
+    from one view 0.16 -> 0.35; its macro F1 on LM-O (vote over 5 frames) 0.06 / 0.67 / 0.71 -> 0.22 / 0.80 / 0.89
+    at 1 / 5 / 10 views; extraction (median) 0.8 -> 4.0 ms a CORe50 crop (99 -> 391 keypoints), 1.1 -> 2.6 ms an
+    LM-O one."""
     extractor: cv2.Feature2D | None = getattr(_ORB_CACHE, "teblid", None)
     if extractor is None:
         make = getattr(getattr(cv2, "xfeatures2d", None), "TEBLID_create", None)
