@@ -42,23 +42,23 @@ if ! .venv/bin/python -m pip --version >/dev/null 2>&1; then   # also repairs a 
   rm -rf .venv
   "$PY" -m venv .venv
 fi
+quiet_pip() {  # pip, minus the one-line-per-package notices about this machine's unused local indexes
+  local log rc=0
+  log=$(mktemp)
+  .venv/bin/python -m pip "$@" >"$log" 2>&1 || rc=$?
+  grep -v "is ignored: it is neither a file nor a directory" "$log" || true
+  rm -f "$log"
+  return "$rc"
+}
 stamp=.venv/.ocular-installed
 want="$(cat setup.py | sha1sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[setup] installing ocular_skill and its dependencies into .venv (first run takes a few minutes)"
-  quiet_pip() {  # pip, minus the one-line-per-package notices about this machine's unused local indexes
-    local log rc=0
-    log=$(mktemp)
-    .venv/bin/python -m pip "$@" >"$log" 2>&1 || rc=$?
-    grep -v "is ignored: it is neither a file nor a directory" "$log" || true
-    rm -f "$log"
-    return "$rc"
-  }
   quiet_pip install -q --upgrade pip
-  # OpenCV's contrib build replaced the plain one (both install the cv2 package, so never both): the plain one
-  # goes first, with a contrib one installed over it, whose files it shared
-  if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
-    quiet_pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
+  if .venv/bin/python -m pip show -q opencv-contrib-python-headless >/dev/null 2>&1; then
+    # both builds install the cv2 package: the plain one setup.py names would overwrite half of the contrib one
+    echo "[setup] OpenCV's contrib build makes way for the plain one (for TEBLID see the README's cross-session profile)"
+    quiet_pip uninstall -q -y opencv-contrib-python-headless opencv-python-headless
   fi
   quiet_pip install -q -e '.[ros,test]'
   echo "$want" > "$stamp"
@@ -70,5 +70,17 @@ case "$job" in
   test)
     .venv/bin/ruff check ocular_skill tests benchmarks scripts launch
     .venv/bin/mypy   # configuration in pyproject.toml: the whole ocular_skill package
+    # OpenCV's contrib build, of the plain one's version, in a directory of its own, for the tests of
+    # orb.descriptor: teblid (they run it in a child process, first on its path); the skill itself keeps the
+    # plain build, whose library costs each process 15-25 MB less
+    contrib=.venv/opencv-contrib
+    version=$(.venv/bin/python -m pip show opencv-python-headless 2>/dev/null | sed -n 's/^Version: //p')
+    if [ -n "$version" ] && [ "$(cat "$contrib/.version" 2>/dev/null)" != "$version" ]; then
+      echo "[setup] installing OpenCV's contrib build $version into $contrib (for the TEBLID tests)"
+      rm -rf "$contrib"
+      quiet_pip install -q --no-deps --target "$contrib" "opencv-contrib-python-headless==$version"
+      echo "$version" > "$contrib/.version"
+    fi
+    export OCULAR_OPENCV_CONTRIB="$PWD/$contrib"
     exec .venv/bin/python -m pytest -q "$@" ;;
 esac

@@ -105,27 +105,6 @@ def test_orb_object_side_upscales_by_the_objects_size_within_three_times():
     assert len(big) > 0 and big.keypoints.min() >= 0 and big.keypoints.max() < 80 + 1  # in crop pixels, on the mask
 
 
-def test_teblid_describes_the_orb_keypoints_in_32_bytes():
-    """``orb.descriptor: teblid``: the same keypoints as ORB's, other 32-byte descriptors (the contrib build)."""
-    crop, base = _texture(), OrbConfig(nfeatures=300)
-    orb = extract_orb(crop, None, base)
-    teb = extract_orb(crop, None, dataclasses.replace(base, descriptor="teblid"))
-    assert teb.descriptors.dtype == np.uint8 and teb.descriptors.shape[1] == 32 and len(teb) > 50
-    assert set(map(tuple, teb.keypoints.tolist())) <= set(map(tuple, orb.keypoints.tolist()))  # ORB's detector
-    assert not np.array_equal(teb.descriptors[:10], orb.descriptors[:10])
-
-
-def test_teblid_without_the_contrib_build_says_what_to_install(monkeypatch):
-    import cv2
-
-    from ocular_skill.perception import features2d
-
-    monkeypatch.delattr(cv2, "xfeatures2d")
-    monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
-    with pytest.raises(RuntimeError, match="opencv-contrib-python-headless"):
-        extract_orb(_texture(), None, OrbConfig(descriptor="teblid"))
-
-
 def test_orb_detector_is_cached_per_config():
     a = OrbConfig()
     assert _orb(a) is _orb(OrbConfig())
@@ -274,21 +253,3 @@ def test_orb_mask_is_any_nonzero_whatever_its_values_or_layout():
         np.testing.assert_array_equal(got.keypoints, reference.keypoints)
         np.testing.assert_array_equal(got.descriptors, reference.descriptors)
 
-
-def test_descriptors2d_with_teblid_fails_at_setup_without_the_contrib_build(monkeypatch):
-    """A broken installation shows at setup(), before the first tick, not as a FAILURE on every frame."""
-    import cv2
-
-    from ocular_skill.behaviours.base import OcularContext
-    from ocular_skill.behaviours.descriptors import Descriptors2D
-    from ocular_skill.config import OcularConfig
-    from ocular_skill.perception import features2d
-
-    cfg = OcularConfig(orb=OrbConfig(descriptor="teblid"))
-    Descriptors2D(name="teblid_ok", context=OcularContext(config=cfg, namespace="/teblid_ok")).setup()
-    monkeypatch.delattr(cv2, "xfeatures2d")
-    monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
-    node = Descriptors2D(name="teblid_missing", context=OcularContext(config=cfg, namespace="/teblid_missing"))
-    with pytest.raises(RuntimeError, match=r"orb\.descriptor: teblid needs OpenCV's contrib modules"):
-        node.setup()
-    Descriptors2D(name="orb_plain", context=OcularContext(namespace="/orb_plain")).setup()  # ORB needs no contrib

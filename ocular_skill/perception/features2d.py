@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -97,7 +97,8 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
 
 TEBLID_MISSING = (
     "orb.descriptor: teblid needs OpenCV's contrib modules (cv2.xfeatures2d.TEBLID_create, OpenCV >= 4.8): install "
-    "opencv-contrib-python-headless in place of opencv-python-headless (./run.sh does), or set orb.descriptor: orb"
+    "opencv-contrib-python-headless in place of opencv-python-headless (README, \"The cross-session profile\"), or set "
+    "orb.descriptor: orb"
 )
 """Why ``orb.descriptor: teblid`` cannot run here: what :func:`teblid` raises without the contrib modules."""
 
@@ -115,10 +116,10 @@ def teblid() -> cv2.Feature2D:
     LM-O one."""
     extractor: cv2.Feature2D | None = getattr(_ORB_CACHE, "teblid", None)
     if extractor is None:
-        make = getattr(getattr(cv2, "xfeatures2d", None), "TEBLID_create", None)
-        if make is None:
+        contrib: Any = getattr(cv2, "xfeatures2d", None)  # Any: the plain build's stubs have no xfeatures2d
+        if not hasattr(contrib, "TEBLID_create"):
             raise RuntimeError(TEBLID_MISSING)
-        extractor = _ORB_CACHE.teblid = make(1.0, cv2.xfeatures2d.TEBLID_SIZE_256_BITS)
+        extractor = _ORB_CACHE.teblid = contrib.TEBLID_create(1.0, contrib.TEBLID_SIZE_256_BITS)
     return extractor
 
 
