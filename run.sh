@@ -78,8 +78,12 @@ case "$job" in
     if [ -n "$version" ] && [ "$(cat "$contrib/.version" 2>/dev/null)" != "$version" ]; then
       echo "[setup] installing OpenCV's contrib build $version into $contrib (for the TEBLID tests)"
       rm -rf "$contrib"
-      quiet_pip install -q --no-deps --target "$contrib" "opencv-contrib-python-headless==$version"
-      echo "$version" > "$contrib/.version"
+      if quiet_pip install -q --no-deps --target "$contrib" "opencv-contrib-python-headless==$version"; then
+        echo "$version" > "$contrib/.version"
+      else  # offline, say: the rest of the suite still runs
+        rm -rf "$contrib"
+        echo "[setup] could not install it: the TEBLID tests will skip" >&2
+      fi
     fi
     export OCULAR_OPENCV_CONTRIB="$PWD/$contrib"
     exec .venv/bin/python -m pytest -q "$@" ;;
