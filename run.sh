@@ -74,7 +74,9 @@ case "$job" in
     # orb.descriptor: teblid (they run it in a child process, first on its path); the skill itself keeps the
     # plain build, whose library costs each process 15-25 MB less
     contrib=.venv/opencv-contrib
-    version=$(.venv/bin/python -m pip show opencv-python-headless 2>/dev/null | sed -n 's/^Version: //p')
+    # || true: with the plain build swapped out (the README's cross-session profile) pip show fails, and under
+    # set -e / pipefail the assignment would end ./run.sh test here, silently
+    version=$(.venv/bin/python -m pip show opencv-python-headless 2>/dev/null | sed -n 's/^Version: //p' || true)
     if [ -n "$version" ] && [ "$(cat "$contrib/.version" 2>/dev/null)" != "$version" ]; then
       echo "[setup] installing OpenCV's contrib build $version into $contrib (for the TEBLID tests)"
       rm -rf "$contrib"

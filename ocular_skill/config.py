@@ -4,10 +4,9 @@
 subset, and :func:`load_config` rejects unknown keys and ill-typed values with the file, line and key.
 Defaults are the 2014 OCULAR thesis' figures unless a comment says why they differ.
 
-Every field is range-checked when its section is built (so ``load_config`` and ``ocular tree check --config``
-report it at the key's line): the ranges are what the libraries accept (OpenCV's ORB asserts ``scale_factor > 1``
-and ``patch_size >= 2``, FLANN's LSH ``1 <= key_size <= 32``, ...) and what keeps a tick bounded (a huge
-``crop_min_side`` or ``nfeatures`` would allocate gigabytes per frame). NaN and infinities are refused everywhere.
+Every field is checked as its section is built (``load_config``, ``ocular tree check --config``: at the key's line)
+against what the libraries accept (OpenCV's ORB asserts ``scale_factor > 1``, FLANN's LSH ``1 <= key_size <= 32``)
+and what keeps a tick bounded (a huge ``nfeatures`` would allocate gigabytes per frame); NaN and inf are refused.
 """
 
 from __future__ import annotations
@@ -108,6 +107,7 @@ class OrbConfig:
         _number("orb", "fast_threshold", self.fast_threshold, 0, 255, why="an 8-bit intensity difference")
         _number("orb", "min_side", self.min_side, 0, 1024, why="px; 0: off; larger crops cost ORB time on every frame")
         _number("orb", "object_side", self.object_side, 0, 1024, why="px; 0: off")
+        _choice("orb", "descriptor", self.descriptor, ("orb", "teblid"))
 
 
 @dataclass(frozen=True)

@@ -253,3 +253,7 @@ def test_orb_mask_is_any_nonzero_whatever_its_values_or_layout():
         np.testing.assert_array_equal(got.keypoints, reference.keypoints)
         np.testing.assert_array_equal(got.descriptors, reference.descriptors)
 
+
+def test_orb_descriptor_is_one_of_its_choices():
+    with pytest.raises(ValueError, match=r"orb\.descriptor must be 'orb' or 'teblid'"):
+        OrbConfig(descriptor="tebild")  # type: ignore[arg-type]

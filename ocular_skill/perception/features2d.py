@@ -138,7 +138,9 @@ def _upscale_factor(shape: tuple[int, ...], mask: np.ndarray | None, cfg: OrbCon
     ``orb.object_side`` (when > 0) scales by the object's size, ``object_side / sqrt(area)`` of its mask (the
     crop's without one) within [1, :data:`_MAX_OBJECT_UPSCALE`]: a hand-held object fills a crop's centre, not the
     crop, so a small object far off the camera is upscaled and a near one left alone (the cross-session profile,
-    ``config/cross_session.yaml``). Else ``orb.min_side`` (0: off) scales the crop's shorter side up to it, until
+    ``config/cross_session.yaml``; unlike ``min_side``'s, this factor is not bounded by the crop's length: a small
+    mask in a large crop, not the tree's hand-sized ROI crops, costs ORB the whole upscaled crop, 60-100 ms at
+    640 x 480). Else ``orb.min_side`` (0: off) scales the crop's shorter side up to it, until
     the longer passes :data:`_MAX_UPSCALED_LONG` x ``min_side``. Measured with ``min_side`` 256, ``patch_size`` 31,
     ``edge_threshold`` 31, ``fast_threshold`` 5, ``nfeatures`` 500 against the defaults: CORe50 (``ocular bench
     accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03) ORB top-1 0.17 ->

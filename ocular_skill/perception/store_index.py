@@ -312,4 +312,5 @@ def check_orb_descriptor(models: Sequence[tuple[str, ObjectModel]], cfg: OcularC
             raise ValueError(
                 f"object '{name}' ({store.path_for(name)}) was learned with orb.descriptor: learned {kind!r}, "
                 f"configured {want!r}: its keypoint descriptors cannot be compared with this configuration's. Run "
-                f"with orb.descriptor {kind!r}, or learn it again (its file is unchanged)")
+                f"with orb.descriptor {kind!r}, or delete it (ocular objects delete) and learn it again: the tree "
+                "refuses this store until then (its file is unchanged)")

@@ -68,7 +68,9 @@ side: votes spread thin) has little say and one with a clear peak more. Acceptan
 ``S`` the thresholds were calibrated on (the winner's raw ``S`` against its threshold, its colour level and floors);
 only the tie and the relative margin are judged on ``S'``. With TEBLID descriptors and ``matching.ratio`` 0.85
 (issue 11) CORe50 cross-session top-1 from one view goes 0.32 -> 0.42 and LM-O stays level; with the stock ORB
-descriptors CORe50 falls (0.24 -> 0.19), hence opt-in (r16's report has the figures and commands).
+descriptors CORe50 falls (0.24 -> 0.19), hence opt-in (README, the cross-session profile's
+row of "Accuracy", has the figures and commands). The decision's ``confidence`` is the winner's raw ``S`` (what
+``recognition.decisive_confidence`` and the published answer see); its ``scores`` are ``S'``.
 
 Decision (comparisons allow ``1e-9`` of float rounding, so a score exactly at a threshold passes):
 
@@ -347,10 +349,13 @@ class Vote:
         ranked = sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))
         if not ranked or ranked[0][1] <= EPS:
             why = "only unknown predictions" if not any(counts[c][UNKNOWN] < n[c] for c in active) else (
-                f"no weighted cue named an object (active cues: {', '.join(active)})"
+                "every cue scores the candidates alike (confidence fusion): tie"
+                if scores is not raw and max(raw.values(), default=0.0) > EPS  # each k_c n_c = 0, not "none named"
+                else f"no weighted cue named an object (active cues: {', '.join(active)})"
             )
             return Decision.unknown(why, scores=scores, parts=parts, n_frames=total, stamp=stamp)
         best, best_score = ranked[0]
+        confidence = raw.get(best, 0.0)  # reported and published on the raw scale the thresholds were measured on
         second, second_score = ranked[1] if len(ranked) > 1 else ("", 0.0)
         lead = best_score - second_score
         vs = f"{best!r} {best_score:.2f} vs {second!r} {second_score:.2f}" if second else f"{best!r} {best_score:.2f}"
@@ -375,7 +380,7 @@ class Vote:
                     f"{vs}: colour {colour:.2f} < {level:.2f} (its one-view colour level)",
                     scores=scores, parts=parts, n_frames=total, stamp=stamp,
                 )
-            return Decision(best, best_score, scores, parts, total, f"{vs} (colour {colour:.2f} >= {level:.2f})",
+            return Decision(best, confidence, scores, parts, total, f"{vs} (colour {colour:.2f} >= {level:.2f})",
                             stamp)
         if lead < need_lead - EPS:
             return Decision.unknown(
@@ -389,7 +394,7 @@ class Vote:
                     f"{vs}: {cue} {mean:.2f} < {level:.2f} (its {cue} floor)",
                     scores=scores, parts=parts, n_frames=total, stamp=stamp,
                 )
-        return Decision(best, best_score, scores, parts, total, vs, stamp)
+        return Decision(best, confidence, scores, parts, total, vs, stamp)
 
     def _acceptance(
         self,
