@@ -86,13 +86,20 @@ def test_config(tmp_path) -> None:
         VoteConfig(fusion="confident")  # type: ignore[arg-type]
 
 
+CAL_ABC = Calibration(weights={"orb": 0.9, "colour": 0.1}, fused_thresholds={"orb+colour": dict.fromkeys("ABC", 0.05)})
+
+
+def _decide_abc(orb: dict[str, float], colour: dict[str, float]):
+    """The confidence fusion's decision on one ORB and one colour prediction (both naming A) under CAL_ABC."""
+    vote = Vote(VoteConfig(fusion="confidence", min_frames=1))
+    vote.add("orb", "A", 0.0, orb)
+    vote.add("colour", "A", 0.0, colour)
+    return vote.decide(calibration=CAL_ABC)
+
+
 def test_the_decisions_confidence_is_the_raw_fused_score():
     """S' ranks; the confidence published (and recognition.decisive_confidence) stays on the raw scale."""
-    cal = Calibration(weights={"orb": 0.9, "colour": 0.1}, fused_thresholds={"orb+colour": dict.fromkeys("ABC", 0.05)})
-    vote = Vote(VoteConfig(fusion="confidence", min_frames=1))
-    vote.add("orb", "A", 0.0, {"A": 0.06, "B": 0.0, "C": 0.0})
-    vote.add("colour", "A", 0.0, {"A": 0.8, "B": 0.4, "C": 0.35})
-    d = vote.decide(calibration=cal)
+    d = _decide_abc({"A": 0.06, "B": 0.0, "C": 0.0}, {"A": 0.8, "B": 0.4, "C": 0.35})
     assert d.label == "A" and d.scores["A"] > 0.99
     assert d.confidence == pytest.approx(0.9 * 0.06 + 0.1 * 0.8) and not d.decisive(0.7)
 
@@ -107,9 +114,5 @@ def test_every_cue_flat_is_a_tie_not_nothing_named():
 
 def test_the_relative_margin_is_judged_on_the_confidence_scores():
     """S'(A) - S'(B) = 0.015: below 0.1 x S'(A) = 0.020 (unknown), though above 0.1 x the raw S(A) = 0.013."""
-    cal = Calibration(weights={"orb": 0.9, "colour": 0.1}, fused_thresholds={"orb+colour": dict.fromkeys("ABC", 0.05)})
-    vote = Vote(VoteConfig(fusion="confidence", min_frames=1))
-    vote.add("orb", "A", 0.0, {"A": 0.06, "B": 0.053, "C": 0.0})
-    vote.add("colour", "A", 0.0, {"A": 0.8, "B": 0.79, "C": 0.1})
-    d = vote.decide(calibration=cal)
+    d = _decide_abc({"A": 0.06, "B": 0.053, "C": 0.0}, {"A": 0.8, "B": 0.79, "C": 0.1})
     assert d.label == UNKNOWN and "margin" in d.reason
