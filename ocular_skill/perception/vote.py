@@ -365,9 +365,9 @@ class Vote:
         else:
             need, source = cfg.min_confidence, ""
             need_lead, margin_what = cfg.min_margin, f"{cfg.min_margin:.2f}"
-        if raw.get(best, 0.0) < need - EPS:
+        if confidence < need - EPS:
             return Decision.unknown(
-                f"best {best!r} {raw.get(best, 0.0):.2f} < {need:.2f}{source}",
+                f"best {best!r} {confidence:.2f} < {need:.2f}{source}",
                 scores=scores, parts=parts, n_frames=total, stamp=stamp,
             )
         if second and lead <= EPS:
