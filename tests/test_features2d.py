@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from ocular_skill.config import ColourConfig, OcularConfig, OrbConfig
+from ocular_skill.perception import features2d
 from ocular_skill.perception.features2d import (
+    _object_window,
     _orb,
     _upscale_factor,
     _upscaled,
@@ -103,6 +105,40 @@ def test_orb_object_side_upscales_by_the_objects_size_within_three_times():
     crop = _texture()
     big = extract_orb(crop, mask, dataclasses.replace(cfg, edge_threshold=31, patch_size=31))
     assert len(big) > 0 and big.keypoints.min() >= 0 and big.keypoints.max() < 80 + 1  # in crop pixels, on the mask
+
+
+def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeypatch):
+    """A small object in a large crop: ORB sees the mask's box and a margin, upscaled, not the whole upscaled crop
+    (its cost follows the object); the keypoints are in the crop's pixels, on the mask, and the same as those of
+    the crop cut to that window."""
+    cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)  # plain ORB: no contrib
+    crop, mask = _texture(480, 640), np.zeros((480, 640), np.uint8)
+    mask[300:360, 400:460] = 255  # 60 x 60 px: 160 / 60 = 2.67x
+    # the margin: 31 px of the top pyramid level (1.2 ** 7 = 3.58x smaller) in crop pixels, 31 * 3.58 / 2.67 = 42
+    assert _object_window(mask.shape, mask, 160 / 60, cfg) == (400 - 42, 300 - 42, 460 + 42, 360 + 42)
+    seen: list[tuple[int, ...]] = []
+    real = features2d._orb
+
+    class Spy:
+        def __init__(self, orb: cv2.ORB) -> None:
+            self.orb = orb
+
+        def detectAndCompute(self, image: np.ndarray, m: np.ndarray) -> tuple[object, object]:
+            seen.append(image.shape)
+            return self.orb.detectAndCompute(image, m)
+
+    monkeypatch.setattr(features2d, "_orb", lambda c: Spy(real(c)))
+    f = extract_orb(crop, mask, cfg)
+    assert seen == [(384, 384)]  # (60 + 2 * 42) x 2.67, not 1280 x 1707 (the whole crop upscaled)
+    assert len(f) > 50
+    assert f.keypoints[:, 0].min() >= 400 and f.keypoints[:, 0].max() < 460
+    assert f.keypoints[:, 1].min() >= 300 and f.keypoints[:, 1].max() < 360
+    cut = extract_orb(np.ascontiguousarray(crop[258:402, 358:502]), np.ascontiguousarray(mask[258:402, 358:502]), cfg)
+    np.testing.assert_array_equal(cut.keypoints + np.float32([358, 258]), f.keypoints)
+    np.testing.assert_array_equal(cut.descriptors, f.descriptors)
+    # without object_side (or not upscaled, or no mask) ORB sees the whole crop, as before
+    for c, factor, m in ((OrbConfig(), 1.0, mask), (cfg, 1.0, mask), (cfg, 2.0, None)):
+        assert _object_window(mask.shape, m, factor, c) == (0, 0, 640, 480)
 
 
 def test_orb_detector_is_cached_per_config():

@@ -27,9 +27,10 @@ from ocular_skill.perception.sightings import VERSION as SIGHTINGS_VERSION
 from ocular_skill.perception.sightings import synthetic_sightings
 from ocular_skill.types import Sighting
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 """Of the descriptor cache: raised whenever what a sample's description holds changes (2: rows with an empty mask or
-implausible depth are skipped, c4761ee), so a cached run never reports the old samples."""
+implausible depth are skipped, c4761ee; 3: ``orb.object_side`` detects on the mask's window), so a cached run never
+reports the old samples."""
 
 
 # ------------------------------------------------------------------------------------------------ descriptors

@@ -7,6 +7,7 @@ texture-poor household objects, so the colour histogram is the cue that still se
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass
 from typing import Any, cast
@@ -84,7 +85,11 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     if m is not None and not m.any():
         return _empty_features()
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)  # explicit: ORB's own conversion would assume BGR
-    gray, m, factor = _upscaled(gray, m, _upscale_factor(gray.shape[:2], m, cfg))
+    factor = _upscale_factor(gray.shape[:2], m, cfg)
+    x0, y0, x1, y1 = _object_window(gray.shape[:2], m, factor, cfg)
+    if m is not None and (x0, y0, x1, y1) != (0, 0, gray.shape[1], gray.shape[0]):
+        gray, m = gray[y0:y1, x0:x1], m[y0:y1, x0:x1]
+    gray, m, factor = _upscaled(gray, m, factor)
     if cfg.descriptor == "teblid":
         kps, desc = teblid().compute(gray, _orb(cfg).detect(gray, m))
     else:
@@ -92,6 +97,8 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     if desc is None or len(kps) == 0:
         return _empty_features()
     pts = cast(np.ndarray, cv2.KeyPoint.convert(kps)).reshape(-1, 2) / np.float32(factor)  # float32 x, y: no loop
+    if x0 or y0:
+        pts += np.array([x0, y0], np.float32)  # back to the crop's pixels
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
 
 
@@ -138,9 +145,9 @@ def _upscale_factor(shape: tuple[int, ...], mask: np.ndarray | None, cfg: OrbCon
     ``orb.object_side`` (when > 0) scales by the object's size, ``object_side / sqrt(area)`` of its mask (the
     crop's without one) within [1, :data:`_MAX_OBJECT_UPSCALE`]: a hand-held object fills a crop's centre, not the
     crop, so a small object far off the camera is upscaled and a near one left alone (the cross-session profile,
-    ``config/cross_session.yaml``; unlike ``min_side``'s, this factor is not bounded by the crop's length: a small
-    mask in a large crop, not the tree's hand-sized ROI crops, costs ORB the whole upscaled crop, 60-100 ms at
-    640 x 480). Else ``orb.min_side`` (0: off) scales the crop's shorter side up to it, until
+    ``config/cross_session.yaml``; unlike ``min_side``'s, this factor is not bounded by the crop's length, so ORB
+    sees only the mask's box and a margin, :func:`_object_window`, not the whole upscaled crop). Else
+    ``orb.min_side`` (0: off) scales the crop's shorter side up to it, until
     the longer passes :data:`_MAX_UPSCALED_LONG` x ``min_side``. Measured with ``min_side`` 256, ``patch_size`` 31,
     ``edge_threshold`` 31, ``fast_threshold`` 5, ``nfeatures`` 500 against the defaults: CORe50 (``ocular bench
     accuracy --dataset ../shared/data/core50 --protocol cross --views 1``, 218 queries, +- 0.03) ORB top-1 0.17 ->
@@ -157,6 +164,31 @@ def _upscale_factor(shape: tuple[int, ...], mask: np.ndarray | None, cfg: OrbCon
     if cfg.min_side <= 0 or short >= cfg.min_side or short == 0:
         return 1.0
     return min(cfg.min_side / short, max(1.0, _MAX_UPSCALED_LONG * cfg.min_side / long))  # a sliver stays small
+
+
+def _object_window(shape: tuple[int, ...], mask: np.ndarray | None, factor: float,
+                   cfg: OrbConfig) -> tuple[int, int, int, int]:
+    """The part of the crop ORB sees, ``x0, y0, x1, y1`` (the whole crop but under ``orb.object_side`` upscaling):
+    the mask's bounding box and a margin, within the crop.
+
+    Why: ``object_side``'s factor follows the mask, not the crop, so a small object in a large crop would cost
+    ORB the whole upscaled crop (a 60 x 60 px mask in a 640 x 480 crop: 2.67x, 1707 x 1280 px). The margin,
+    ``max(edge_threshold, patch_size)`` pixels of the top pyramid level, keeps every level's border (where ORB
+    detects nothing and its and TEBLID's patches would read past the window) off the mask, so the same
+    keypoints are found, up to the resampling of another image size (ORB's per-level budgets follow ``nfeatures``
+    and ``scale_factor``, not the image's area; a margin for level 0 alone found 417 keypoints on a can instead
+    of 500). Measured on one core with that profile (TEBLID), before -> after: a 60 x 60 px mask in a 640 x 480
+    LM-O frame 82 -> 8.3 ms, a can's mask in a 200 px crop 12.2 -> 9.0 ms; crops the window covers (full masks,
+    128-200 px) unchanged, byte for byte. 28 of 699 LM-O crops and 55 of 79 CORe50 ones get a smaller window;
+    83 % / 95 % of their keypoints are found again within 2 upscaled px, as many as when the crop loses its last
+    row and column (81 % / 93 %); ``ocular bench accuracy`` fused macro F1 unchanged (LM-O 0.94 / 0.99 / 0.99,
+    CORe50 cross 0.14), CORe50 fused top-1 0.42 -> 0.39, within the 0.36-0.42 of crops one pixel smaller."""
+    h, w = shape[:2]
+    if cfg.object_side <= 0 or factor <= 1.0 or mask is None:
+        return 0, 0, w, h
+    bx, by, bw, bh = cv2.boundingRect(mask)  # of the non-zero pixels
+    margin = math.ceil(max(cfg.edge_threshold, cfg.patch_size) * cfg.scale_factor ** (cfg.nlevels - 1) / factor)
+    return max(0, bx - margin), max(0, by - margin), min(w, bx + bw + margin), min(h, by + bh + margin)
 
 
 def _upscaled(gray: np.ndarray, mask: np.ndarray | None, factor: float) -> tuple[np.ndarray, np.ndarray | None, float]:
