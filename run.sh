@@ -55,11 +55,13 @@ want="$(cat setup.py | sha1sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[setup] installing ocular_skill and its dependencies into .venv (first run takes a few minutes)"
   quiet_pip install -q --upgrade pip
-  if .venv/bin/python -m pip show -q opencv-contrib-python-headless >/dev/null 2>&1; then
-    # both builds install the cv2 package: the plain one setup.py names would overwrite half of the contrib one
-    echo "[setup] OpenCV's contrib build makes way for the plain one (for TEBLID see the README's cross-session profile)"
-    quiet_pip uninstall -q -y opencv-contrib-python-headless opencv-python-headless
+  if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
+    # both builds install the cv2 package: the contrib one setup.py names would share files with the plain one,
+    # and uninstalling either later would break the other
+    echo "[setup] OpenCV's plain build makes way for its contrib build (the TEBLID descriptor)"
+    quiet_pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
   fi
+  rm -rf .venv/opencv-contrib   # where earlier versions kept the contrib build beside the plain one
   quiet_pip install -q -e '.[ros,test]'
   echo "$want" > "$stamp"
 fi
@@ -70,23 +72,5 @@ case "$job" in
   test)
     .venv/bin/ruff check ocular_skill tests benchmarks scripts launch
     .venv/bin/mypy   # configuration in pyproject.toml: the whole ocular_skill package
-    # OpenCV's contrib build, of the plain one's version, in a directory of its own, for the tests of
-    # orb.descriptor: teblid (they run it in a child process, first on its path); the skill itself keeps the
-    # plain build, whose library costs each process 15-25 MB less
-    contrib=.venv/opencv-contrib
-    # || true: with the plain build swapped out (the README's cross-session profile) pip show fails, and under
-    # set -e / pipefail the assignment would end ./run.sh test here, silently
-    version=$(.venv/bin/python -m pip show opencv-python-headless 2>/dev/null | sed -n 's/^Version: //p' || true)
-    if [ -n "$version" ] && [ "$(cat "$contrib/.version" 2>/dev/null)" != "$version" ]; then
-      echo "[setup] installing OpenCV's contrib build $version into $contrib (for the TEBLID tests)"
-      rm -rf "$contrib"
-      if quiet_pip install -q --no-deps --target "$contrib" "opencv-contrib-python-headless==$version"; then
-        echo "$version" > "$contrib/.version"
-      else  # offline, say: the rest of the suite still runs
-        rm -rf "$contrib"
-        echo "[setup] could not install it: the TEBLID tests will skip" >&2
-      fi
-    fi
-    export OCULAR_OPENCV_CONTRIB="$PWD/$contrib"
     exec .venv/bin/python -m pytest -q "$@" ;;
 esac

@@ -22,7 +22,7 @@ setup(
     python_requires=">=3.11",
     install_requires=[
         "numpy>=1.26",
-        "opencv-python-headless>=4.8",  # orb.descriptor: teblid needs the contrib build in its place (README)
+        "opencv-contrib-python-headless>=4.8",  # the contrib modules: orb.descriptor: teblid (README, cross-session profile)
         "open3d-cpu>=0.18; platform_machine == 'x86_64'",
         "open3d>=0.18; platform_machine != 'x86_64'",
         "py-trees>=2.2,<3",

@@ -7,7 +7,7 @@
 # ratio, and the vote weighting each cue per query by how peaked its scores are. CORe50 cross session from one
 # view, fused top-1 0.24 with the defaults, 0.42 with this profile; LM-O in one session keeps its level.
 # It costs the tick: ORB extraction 2.6-4 ms a crop instead of 0.8-1.1, and four times the keypoints to match.
-# TEBLID needs OpenCV's contrib build in place of the plain one (README, "The cross-session profile").
+# TEBLID is in OpenCV's contrib modules, which the skill's OpenCV dependency (opencv-contrib-python-headless) has.
 # Objects learned under one orb.descriptor cannot be recognised under the other: delete them and learn them again.
 
 orb:

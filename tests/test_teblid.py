@@ -1,63 +1,36 @@
 """``orb.descriptor: teblid``: OpenCV contrib's TEBLID-256 on ORB's keypoints (the cross-session profile).
 
-The skill depends on OpenCV's plain build (the contrib library costs each process 15-25 MB more), so TEBLID needs
-the contrib build in its place. ``./run.sh test`` installs it, of the plain one's version, in a directory of its
-own (``OCULAR_OPENCV_CONTRIB``), and the tests that need it run in a child Python with that directory first on its
-path; elsewhere they skip, saying so. What needs no contrib (the error without it) runs here."""
+The skill depends on OpenCV's contrib build (setup.py), so these tests need no set-up of their own; where OpenCV's
+plain build stands in its place, the first two fail saying what to install, and the last two check that message."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import textwrap
+import dataclasses
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.behaviours.descriptors import Descriptors2D
-from ocular_skill.config import OcularConfig, OrbConfig
+from ocular_skill.config import OcularConfig, OrbConfig, load_config
 from ocular_skill.perception import features2d
-from ocular_skill.perception.features2d import extract_orb
+from ocular_skill.perception.features2d import TEBLID_MISSING, extract_orb
 
 ROOT = Path(__file__).resolve().parents[1]
-CONTRIB = os.environ.get("OCULAR_OPENCV_CONTRIB", "")
-needs_contrib = pytest.mark.skipif(
-    not (CONTRIB and (Path(CONTRIB) / "cv2").is_dir()),
-    reason="OpenCV's contrib build not found (OCULAR_OPENCV_CONTRIB: ./run.sh test installs it)",
-)
 
 
-def in_contrib(code: str) -> str:
-    """Run ``code`` in a child Python whose cv2 is the contrib build; its stdout (the child's failure fails here)."""
-    path = os.pathsep.join(p for p in (CONTRIB, str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=dict(os.environ, PYTHONPATH=path),
-                           capture_output=True, text=True, timeout=120)
-    assert child.returncode == 0, child.stderr
-    return child.stdout
+def texture(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    small = (rng.random((16, 16, 3)) * 255).astype(np.uint8)
+    return cv2.resize(small, (128, 128), interpolation=cv2.INTER_NEAREST)
 
 
-PRELUDE = """
-    import dataclasses
-    import cv2
-    import numpy as np
-    from ocular_skill.config import OcularConfig, OrbConfig, load_config
-    from ocular_skill.perception.features2d import extract_orb
-    assert hasattr(cv2, "xfeatures2d"), cv2.__file__  # the contrib build, not the plain one
-
-    def texture(seed):
-        rng = np.random.default_rng(seed)
-        small = (rng.random((16, 16, 3)) * 255).astype(np.uint8)
-        return cv2.resize(small, (128, 128), interpolation=cv2.INTER_NEAREST)
-"""
-
-
-@needs_contrib
 def test_teblid_describes_the_orb_keypoints_in_32_bytes():
     """The same keypoints as ORB's detector, other 32-byte descriptors; a slightly rotated view of a crop finds its
     nearest descriptors in that crop more than in another (the descriptors carry the crop's appearance)."""
-    out = in_contrib(PRELUDE + """
+    assert hasattr(getattr(cv2, "xfeatures2d", None), "TEBLID_create"), f"{cv2.__file__}: {TEBLID_MISSING}"
     base = OrbConfig(nfeatures=300)
     crop = texture(0)
     orb = extract_orb(crop, None, base)
@@ -73,31 +46,19 @@ def test_teblid_describes_the_orb_keypoints_in_32_bytes():
     near = [m.distance for m in matcher.match(query, same)]
     far = [m.distance for m in matcher.match(query, other)]
     assert np.median(near) < np.median(far), (np.median(near), np.median(far))
-    print("ok", len(teb))
-    """)
-    assert out.startswith("ok")
 
 
-@needs_contrib
 def test_the_cross_session_profile_sets_up_a_descriptors2d_and_describes_a_crop():
-    out = in_contrib(PRELUDE + """
-    from ocular_skill.behaviours.base import OcularContext
-    from ocular_skill.behaviours.descriptors import Descriptors2D
-    cfg = load_config("config/cross_session.yaml")
+    cfg = load_config(ROOT / "config" / "cross_session.yaml")
     assert cfg.orb.descriptor == "teblid" and cfg.orb.object_side == 160 and cfg.vote.fusion == "confidence"
     Descriptors2D(context=OcularContext(config=cfg, namespace="/contrib")).setup()
     mask = np.zeros((128, 128), np.uint8)
     mask[44:84, 44:84] = 255  # a 40 px object: ORB detects on the crop upscaled 3x, reports crop pixels
     got = extract_orb(texture(2), mask, cfg.orb)
     assert len(got) > 20 and got.keypoints.min() >= 44 - 1 and got.keypoints.max() <= 84 + 1
-    print("ok")
-    """.replace('"config/', f'"{ROOT}/config/'))
-    assert out.startswith("ok")
 
 
 def test_teblid_without_the_contrib_build_says_what_to_install(monkeypatch):
-    import cv2
-
     monkeypatch.delattr(cv2, "xfeatures2d", raising=False)
     monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
     with pytest.raises(RuntimeError, match="opencv-contrib-python-headless"):
@@ -106,8 +67,6 @@ def test_teblid_without_the_contrib_build_says_what_to_install(monkeypatch):
 
 def test_descriptors2d_with_teblid_fails_at_setup_without_the_contrib_build(monkeypatch):
     """A broken installation shows at setup(), before the first tick, not as a FAILURE on every frame."""
-    import cv2
-
     monkeypatch.delattr(cv2, "xfeatures2d", raising=False)
     monkeypatch.delattr(features2d._ORB_CACHE, "teblid", raising=False)
     cfg = OcularConfig(orb=OrbConfig(descriptor="teblid"))
@@ -117,7 +76,5 @@ def test_descriptors2d_with_teblid_fails_at_setup_without_the_contrib_build(monk
     Descriptors2D(name="orb_plain", context=OcularContext(namespace="/orb_plain")).setup()  # ORB needs no contrib
 
 
-def features2d_crop():
-    import numpy as np
-
+def features2d_crop() -> np.ndarray:
     return (np.random.default_rng(0).random((64, 64, 3)) * 255).astype(np.uint8)

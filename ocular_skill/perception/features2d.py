@@ -103,9 +103,10 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
 
 
 TEBLID_MISSING = (
-    "orb.descriptor: teblid needs OpenCV's contrib modules (cv2.xfeatures2d.TEBLID_create, OpenCV >= 4.8): install "
-    "opencv-contrib-python-headless in place of opencv-python-headless (README, \"The cross-session profile\"), or set "
-    "orb.descriptor: orb"
+    "orb.descriptor: teblid needs OpenCV's contrib modules (cv2.xfeatures2d.TEBLID_create, OpenCV >= 4.8), and this "
+    "OpenCV has none (opencv-python-headless or a distribution's build in place of the skill's dependency, "
+    "opencv-contrib-python-headless): install opencv-contrib-python-headless (README, \"The cross-session profile\"), "
+    "or set orb.descriptor: orb"
 )
 """Why ``orb.descriptor: teblid`` cannot run here: what :func:`teblid` raises without the contrib modules."""
 
