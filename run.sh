@@ -42,11 +42,11 @@ if ! .venv/bin/python -m pip --version >/dev/null 2>&1; then   # also repairs a 
   rm -rf .venv
   "$PY" -m venv .venv
 fi
-quiet_pip() {  # pip, minus the one-line-per-package notices about this machine's unused local indexes
+quiet_pip() {  # pip, minus its notices about this machine's unused local indexes and packages not there to uninstall
   local log rc=0
   log=$(mktemp)
   .venv/bin/python -m pip "$@" >"$log" 2>&1 || rc=$?
-  grep -v "is ignored: it is neither a file nor a directory" "$log" || true
+  grep -v -e "is ignored: it is neither a file nor a directory" -e "as it is not installed" "$log" || true
   rm -f "$log"
   return "$rc"
 }
