@@ -141,6 +141,34 @@ def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeyp
         assert _object_window(mask.shape, m, factor, c) == (0, 0, 640, 480)
 
 
+def test_orb_object_side_window_at_the_crops_edge_and_not_square(monkeypatch):
+    """A mask touching the crop's left edge (x0 = 0, y0 > 0) in a window taller than wide, at a factor whose whole
+    pixels differ per axis: the keypoints are those of the crop cut to the window, moved back, and y is divided by
+    y's own factor (the window's rows upscaled), not x's."""
+    cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)
+    crop, mask = _texture(480, 640), np.zeros((480, 640), np.uint8)
+    mask[110:370, 0:70] = 255  # 70 x 260 px: 160 / sqrt(18200) = 1.186x; the window 164 x 448 px -> 195 x 531
+    x0, y0, x1, y1 = _object_window(mask.shape, mask, _upscale_factor(mask.shape, mask, cfg), cfg)
+    assert (x0, y0, x1, y1) == (0, 16, 164, 464)
+    f = extract_orb(crop, mask, cfg)
+    cut = extract_orb(np.ascontiguousarray(crop[y0:y1, x0:x1]), np.ascontiguousarray(mask[y0:y1, x0:x1]), cfg)
+    assert len(f) > 50
+    np.testing.assert_array_equal(cut.keypoints + np.float32([x0, y0]), f.keypoints)
+    # a keypoint at the upscaled window's last pixel comes back at the window's last pixel on both axes
+    seen: list[tuple[int, ...]] = []
+
+    class Corner:
+        def detectAndCompute(self, image: np.ndarray, m: np.ndarray) -> tuple[object, object]:
+            seen.append(image.shape)
+            return [cv2.KeyPoint(image.shape[1] - 1, image.shape[0] - 1, 31)], np.zeros((1, 32), np.uint8)
+
+    monkeypatch.setattr(features2d, "_orb", lambda c: Corner())
+    corner = extract_orb(crop, mask, cfg).keypoints[0]
+    (big_h, big_w), = seen
+    assert (big_w, big_h) == (195, 531) and 195 / 164 != 531 / 448  # whole pixels: the axes' factors differ
+    np.testing.assert_allclose(corner, [(big_w - 1) * 164 / big_w, y0 + (big_h - 1) * 448 / big_h], atol=1e-3)
+
+
 def test_orb_detector_is_cached_per_config():
     a = OrbConfig()
     assert _orb(a) is _orb(OrbConfig())

@@ -89,14 +89,17 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     x0, y0, x1, y1 = _object_window(gray.shape[:2], m, factor, cfg)
     if m is not None and (x0, y0, x1, y1) != (0, 0, gray.shape[1], gray.shape[0]):
         gray, m = gray[y0:y1, x0:x1], m[y0:y1, x0:x1]
-    gray, m, factor = _upscaled(gray, m, factor)
+    h, w = gray.shape[:2]
+    gray, m, _ = _upscaled(gray, m, factor)
     if cfg.descriptor == "teblid":
         kps, desc = teblid().compute(gray, _orb(cfg).detect(gray, m))
     else:
         kps, desc = _orb(cfg).detectAndCompute(gray, m)
     if desc is None or len(kps) == 0:
         return _empty_features()
-    pts = cast(np.ndarray, cv2.KeyPoint.convert(kps)).reshape(-1, 2) / np.float32(factor)  # float32 x, y: no loop
+    # x and y each by its own factor: the whole pixels of a small window round them apart (up to ~1 px at its far edge)
+    scale = np.array([gray.shape[1] / w, gray.shape[0] / h], np.float32)
+    pts = cast(np.ndarray, cv2.KeyPoint.convert(kps)).reshape(-1, 2) / scale  # float32 x, y: no loop
     if x0 or y0:
         pts += np.array([x0, y0], np.float32)  # back to the crop's pixels
     return OrbFeatures(pts, np.ascontiguousarray(desc, dtype=np.uint8))
@@ -105,8 +108,9 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
 TEBLID_MISSING = (
     "orb.descriptor: teblid needs OpenCV's contrib modules (cv2.xfeatures2d.TEBLID_create, OpenCV >= 4.8), and this "
     "OpenCV has none (opencv-python-headless or a distribution's build in place of the skill's dependency, "
-    "opencv-contrib-python-headless): install opencv-contrib-python-headless (README, \"The cross-session profile\"), "
-    "or set orb.descriptor: orb"
+    "opencv-contrib-python-headless): both wheels install cv2, so remove the plain one and reinstall the contrib one "
+    "(pip uninstall -y opencv-python-headless opencv-contrib-python-headless && pip install "
+    "opencv-contrib-python-headless; README, \"The cross-session profile\"), or set orb.descriptor: orb"
 )
 """Why ``orb.descriptor: teblid`` cannot run here: what :func:`teblid` raises without the contrib modules."""
 
@@ -183,7 +187,9 @@ def _object_window(shape: tuple[int, ...], mask: np.ndarray | None, factor: floa
     128-200 px) unchanged, byte for byte. 28 of 699 LM-O crops and 55 of 79 CORe50 ones get a smaller window;
     83 % / 95 % of their keypoints are found again within 2 upscaled px, as many as when the crop loses its last
     row and column (81 % / 93 %); ``ocular bench accuracy`` fused macro F1 unchanged (LM-O 0.94 / 0.99 / 0.99,
-    CORe50 cross 0.14), CORe50 fused top-1 0.42 -> 0.39, within the 0.36-0.42 of crops one pixel smaller."""
+    CORe50 cross 0.14), CORe50 fused top-1 0.42 -> 0.39, within the 0.36-0.42 of crops one pixel smaller. Not
+    bounded: a mask scattered over the crop (its box the whole crop, its few pixels upscaled 3x), e.g. a speckled
+    5 % mask in a 200 px crop, 17 ms against 7.6 for a compact one."""
     h, w = shape[:2]
     if cfg.object_side <= 0 or factor <= 1.0 or mask is None:
         return 0, 0, w, h
