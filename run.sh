@@ -50,17 +50,26 @@ quiet_pip() {  # pip, minus its notices about this machine's unused local indexe
   rm -f "$log"
   return "$rc"
 }
+plain_opencv() {  # OpenCV's plain build in the .venv: it and the contrib one setup.py names both install cv2
+  compgen -G ".venv/lib/python*/site-packages/opencv_python_headless-*.dist-info" >/dev/null
+}
+if plain_opencv; then
+  # the plain build goes only once the contrib wheel is here: offline, the .venv keeps a working cv2
+  wheels=$(mktemp -d)
+  if quiet_pip download -q --no-deps -d "$wheels" "opencv-contrib-python-headless>=4.8"; then
+    echo "[setup] OpenCV's plain build makes way for its contrib build (the TEBLID descriptor)"
+    quiet_pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
+    quiet_pip install -q --no-deps "$wheels"/opencv_contrib_python_headless-*.whl
+  else
+    echo "[setup] could not fetch OpenCV's contrib build: the plain one stays (orb.descriptor: teblid cannot run)" >&2
+  fi
+  rm -rf "$wheels"
+fi
 stamp=.venv/.ocular-installed
 want="$(cat setup.py | sha1sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[setup] installing ocular_skill and its dependencies into .venv (first run takes a few minutes)"
   quiet_pip install -q --upgrade pip
-  if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
-    # both builds install the cv2 package: the contrib one setup.py names would share files with the plain one,
-    # and uninstalling either later would break the other
-    echo "[setup] OpenCV's plain build makes way for its contrib build (the TEBLID descriptor)"
-    quiet_pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
-  fi
   rm -rf .venv/opencv-contrib   # where earlier versions kept the contrib build beside the plain one
   quiet_pip install -q -e '.[ros,test]'
   echo "$want" > "$stamp"
