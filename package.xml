@@ -21,6 +21,8 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>py_trees</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- the distribution's OpenCV; orb.descriptor: teblid (config/cross_session.yaml) needs OpenCV >= 4.8 with the
+       contrib modules: pip's opencv-contrib-python-headless, what setup.py installs -->
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -67,7 +67,8 @@ window means min-max normalised over the candidates, ``k_c`` in [0, 1] how sure 
 side: votes spread thin) has little say and one with a clear peak more. Acceptance is unchanged and stays on the raw
 ``S`` the thresholds were calibrated on (the winner's raw ``S`` against its threshold, its colour level and floors);
 only the tie and the relative margin are judged on ``S'``. With TEBLID descriptors and ``matching.ratio`` 0.85
-(issue 11) CORe50 cross-session top-1 from one view goes 0.32 -> 0.42 and LM-O stays level; with the stock ORB
+(issue 11) CORe50 cross-session top-1 from one view went 0.32 -> 0.42 and LM-O stayed level (0.39 with the
+profile since ORB sees only the mask's box, 83f09b2); with the stock ORB
 descriptors CORe50 falls (0.24 -> 0.19), hence opt-in (README, the cross-session profile's
 row of "Accuracy", has the figures and commands). The decision's ``confidence`` is the winner's raw ``S`` (what
 ``recognition.decisive_confidence`` and the published answer see); its ``scores`` are ``S'``.
