@@ -141,6 +141,38 @@ def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeyp
         assert _object_window(mask.shape, m, factor, c) == (0, 0, 640, 480)
 
 
+def test_orb_object_side_bounds_the_upscaled_window_of_a_scattered_mask(monkeypatch):
+    """A speckled mask's box is the whole crop and its few pixels ask for the largest factor: the factor drops so
+    the upscaled window holds at most _MAX_OBJECT_WINDOW times a compact object's pixels (none: the crop as it is),
+    and the keypoints stay in the crop's pixels, on the mask's box."""
+    cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)
+    limit = features2d._MAX_OBJECT_WINDOW * (160 + 2 * features2d._top_border(cfg)) ** 2
+    seen: list[tuple[int, ...]] = []
+    real = features2d._orb
+
+    class Spy:
+        def __init__(self, orb: cv2.ORB) -> None:
+            self.orb = orb
+
+        def detectAndCompute(self, image: np.ndarray, m: np.ndarray) -> tuple[object, object]:
+            seen.append(image.shape)
+            return self.orb.detectAndCompute(image, m)
+
+    monkeypatch.setattr(features2d, "_orb", lambda c: Spy(real(c)))
+    for h, w in ((480, 640), (200, 200)):
+        crop, speck = _texture(h, w), np.zeros((h, w), np.uint8)
+        for y, x in ((16, 16), (16, w - 40), (h - 40, 16), (h - 40, w - 40), (h // 2, w // 2)):
+            speck[y:y + 24, x:x + 24] = 255  # five 24 px specks in the corners and the middle: the box is the crop
+        assert _upscale_factor(speck.shape, speck, cfg) > 2.5  # what the factor alone would ask
+        seen.clear()
+        f = extract_orb(crop, speck, cfg)
+        (sh, sw), = seen
+        assert sh * sw <= limit * 1.01 or (sh, sw) == (h, w), (sh, sw)
+        assert len(f) > 0 and f.keypoints.min() >= 0
+        assert f.keypoints[:, 0].max() < w and f.keypoints[:, 1].max() < h
+    assert seen == [(540, 540)]  # the 200 px crop 2.7x, not 3x (the 640 x 480 one as it is, 1x)
+
+
 def test_orb_object_side_window_at_the_crops_edge_and_not_square(monkeypatch):
     """A mask touching the crop's left edge (x0 = 0, y0 > 0) in a window taller than wide, at a factor whose whole
     pixels differ per axis: the keypoints are those of the crop cut to the window, moved back, and y is divided by

@@ -85,8 +85,7 @@ def extract_orb(crop: np.ndarray, mask: np.ndarray | None, cfg: OrbConfig) -> Or
     if m is not None and not m.any():
         return _empty_features()
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)  # explicit: ORB's own conversion would assume BGR
-    factor = _upscale_factor(gray.shape[:2], m, cfg)
-    x0, y0, x1, y1 = _object_window(gray.shape[:2], m, factor, cfg)
+    factor, (x0, y0, x1, y1) = _object_view(gray.shape[:2], m, cfg)
     if m is not None and (x0, y0, x1, y1) != (0, 0, gray.shape[1], gray.shape[0]):
         gray, m = gray[y0:y1, x0:x1], m[y0:y1, x0:x1]
     h, w = gray.shape[:2]
@@ -187,15 +186,51 @@ def _object_window(shape: tuple[int, ...], mask: np.ndarray | None, factor: floa
     128-200 px) unchanged, byte for byte. 28 of 699 LM-O crops and 55 of 79 CORe50 ones get a smaller window;
     83 % / 95 % of their keypoints are found again within 2 upscaled px, as many as when the crop loses its last
     row and column (81 % / 93 %); ``ocular bench accuracy`` fused macro F1 unchanged (LM-O 0.94 / 0.99 / 0.99,
-    CORe50 cross 0.14), CORe50 fused top-1 0.42 -> 0.39, within the 0.36-0.42 of crops one pixel smaller. Not
-    bounded: a mask scattered over the crop (its box the whole crop, its few pixels upscaled 3x), e.g. a speckled
-    5 % mask in a 200 px crop, 17 ms against 7.6 for a compact one."""
+    CORe50 cross 0.14), CORe50 fused top-1 0.42 -> 0.39, within the 0.36-0.42 of crops one pixel smaller. A mask
+    scattered over the crop has the whole crop as its box: :func:`_object_view` bounds that case."""
     h, w = shape[:2]
     if cfg.object_side <= 0 or factor <= 1.0 or mask is None:
         return 0, 0, w, h
     bx, by, bw, bh = cv2.boundingRect(mask)  # of the non-zero pixels
-    margin = math.ceil(max(cfg.edge_threshold, cfg.patch_size) * cfg.scale_factor ** (cfg.nlevels - 1) / factor)
+    margin = math.ceil(_top_border(cfg) / factor)
     return max(0, bx - margin), max(0, by - margin), min(w, bx + bw + margin), min(h, by + bh + margin)
+
+
+def _top_border(cfg: OrbConfig) -> float:
+    """ORB's border at its top pyramid level, in the pixels of the image it is given: where it detects nothing and
+    its and TEBLID's patches would read past the image."""
+    return float(max(cfg.edge_threshold, cfg.patch_size) * cfg.scale_factor ** (cfg.nlevels - 1))
+
+
+_MAX_OBJECT_WINDOW = 2.0
+"""``orb.object_side``: ORB's upscaled window holds at most about this many times the pixels of a compact object's
+(``object_side`` and the margin on each side, squared)."""
+
+
+def _object_view(shape: tuple[int, ...], mask: np.ndarray | None,
+                 cfg: OrbConfig) -> tuple[float, tuple[int, int, int, int]]:
+    """The upscale factor (:func:`_upscale_factor`) and the window ORB sees (:func:`_object_window`), the factor
+    lowered (to none at the least) where the upscaled window would hold more than :data:`_MAX_OBJECT_WINDOW` times
+    a compact object's pixels.
+
+    Why: the factor follows the mask's area and the window its box, so a mask scattered over its crop (a speckled
+    depth mask) has few pixels, the largest factor and the whole crop as its window. Measured on one core with the
+    cross-session profile (TEBLID; an LM-O frame, median of alternating calls), before -> after, a speckled mask of
+    1 % / 5 % of the pixels: the 640 x 480 frame 80 / 23 -> 14 / 14 ms, a 320 px crop of it 29 / 21 -> 13 / 12 ms,
+    a 200 px one 13 / 12 -> 11 / 11 ms (a compact 60 px object: 7 ms). No crop of LM-O's 699 or CORe50's 78 reaches
+    the bound (their largest upscaled windows hold 1.7 and 1.0 times a compact object's pixels), so the benchmarks'
+    figures are unchanged."""
+    factor = _upscale_factor(shape, mask, cfg)
+    window = _object_window(shape, mask, factor, cfg)
+    if cfg.object_side <= 0 or factor <= 1.0:
+        return factor, window
+    x0, y0, x1, y1 = window
+    area = float((x1 - x0) * (y1 - y0))
+    limit = _MAX_OBJECT_WINDOW * (cfg.object_side + 2.0 * _top_border(cfg)) ** 2
+    if area * factor * factor <= limit:
+        return factor, window
+    bounded = max(1.0, math.sqrt(limit / area))
+    return bounded, _object_window(shape, mask, bounded, cfg)
 
 
 def _upscaled(gray: np.ndarray, mask: np.ndarray | None, factor: float) -> tuple[np.ndarray, np.ndarray | None, float]:
