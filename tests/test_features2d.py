@@ -107,15 +107,8 @@ def test_orb_object_side_upscales_by_the_objects_size_within_three_times():
     assert len(big) > 0 and big.keypoints.min() >= 0 and big.keypoints.max() < 80 + 1  # in crop pixels, on the mask
 
 
-def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeypatch):
-    """A small object in a large crop: ORB sees the mask's box and a margin, upscaled, not the whole upscaled crop
-    (its cost follows the object); the keypoints are in the crop's pixels, on the mask, and the same as those of
-    the crop cut to that window."""
-    cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)  # plain ORB: no contrib
-    crop, mask = _texture(480, 640), np.zeros((480, 640), np.uint8)
-    mask[300:360, 400:460] = 255  # 60 x 60 px: 160 / 60 = 2.67x
-    # the margin: 31 px of the top pyramid level (1.2 ** 7 = 3.58x smaller) in crop pixels, 31 * 3.58 / 2.67 = 42
-    assert _object_window(mask.shape, mask, 160 / 60, cfg) == (400 - 42, 300 - 42, 460 + 42, 360 + 42)
+def _images_orb_sees(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, ...]]:
+    """The shapes of the images ORB's detector is given from now on (the list fills as extract_orb runs)."""
     seen: list[tuple[int, ...]] = []
     real = features2d._orb
 
@@ -128,6 +121,19 @@ def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeyp
             return self.orb.detectAndCompute(image, m)
 
     monkeypatch.setattr(features2d, "_orb", lambda c: Spy(real(c)))
+    return seen
+
+
+def test_orb_object_side_sees_only_the_masks_box_and_reports_crop_pixels(monkeypatch):
+    """A small object in a large crop: ORB sees the mask's box and a margin, upscaled, not the whole upscaled crop
+    (its cost follows the object); the keypoints are in the crop's pixels, on the mask, and the same as those of
+    the crop cut to that window."""
+    cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)  # plain ORB: no contrib
+    crop, mask = _texture(480, 640), np.zeros((480, 640), np.uint8)
+    mask[300:360, 400:460] = 255  # 60 x 60 px: 160 / 60 = 2.67x
+    # the margin: 31 px of the top pyramid level (1.2 ** 7 = 3.58x smaller) in crop pixels, 31 * 3.58 / 2.67 = 42
+    assert _object_window(mask.shape, mask, 160 / 60, cfg) == (400 - 42, 300 - 42, 460 + 42, 360 + 42)
+    seen = _images_orb_sees(monkeypatch)
     f = extract_orb(crop, mask, cfg)
     assert seen == [(384, 384)]  # (60 + 2 * 42) x 2.67, not 1280 x 1707 (the whole crop upscaled)
     assert len(f) > 50
@@ -147,18 +153,7 @@ def test_orb_object_side_bounds_the_upscaled_window_of_a_scattered_mask(monkeypa
     and the keypoints stay in the crop's pixels, on the mask's box."""
     cfg = OrbConfig(object_side=160, edge_threshold=31, patch_size=31, nfeatures=500)
     limit = features2d._MAX_OBJECT_WINDOW * (160 + 2 * features2d._top_border(cfg)) ** 2
-    seen: list[tuple[int, ...]] = []
-    real = features2d._orb
-
-    class Spy:
-        def __init__(self, orb: cv2.ORB) -> None:
-            self.orb = orb
-
-        def detectAndCompute(self, image: np.ndarray, m: np.ndarray) -> tuple[object, object]:
-            seen.append(image.shape)
-            return self.orb.detectAndCompute(image, m)
-
-    monkeypatch.setattr(features2d, "_orb", lambda c: Spy(real(c)))
+    seen = _images_orb_sees(monkeypatch)
     for h, w in ((480, 640), (200, 200)):
         crop, speck = _texture(h, w), np.zeros((h, w), np.uint8)
         for y, x in ((16, 16), (16, w - 40), (h - 40, 16), (h - 40, w - 40), (h // 2, w // 2)):
