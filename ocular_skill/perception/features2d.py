@@ -217,7 +217,7 @@ def _object_view(shape: tuple[int, ...], mask: np.ndarray | None,
     depth mask) has few pixels, the largest factor and the whole crop as its window. Measured on one core with the
     cross-session profile (TEBLID; an LM-O frame, median of alternating calls), before -> after, a speckled mask of
     1 % / 5 % of the pixels: the 640 x 480 frame 80 / 23 -> 14 / 14 ms, a 320 px crop of it 29 / 21 -> 13 / 12 ms,
-    a 200 px one 13 / 12 -> 11 / 11 ms (a compact 60 px object: 7 ms). No crop of LM-O's 699 or CORe50's 78 reaches
+    a 200 px one 13 / 12 -> 11 / 11 ms (a compact 60 px object: 7 ms). No crop of LM-O's 699 or CORe50's 79 reaches
     the bound (their largest upscaled windows hold 1.7 and 1.0 times a compact object's pixels), so the benchmarks'
     figures are unchanged."""
     factor = _upscale_factor(shape, mask, cfg)
