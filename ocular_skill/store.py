@@ -18,7 +18,9 @@ Loading
     is in memory. A file that cannot be read (corrupt, truncated, foreign, wrong version, name disagreeing with
     its file name) is skipped and reported with its path and reason; it never stops the others loading. Each
     skipped file is logged once per store, however often the store is reloaded (every behaviour that needs the
-    store reloads it at setup). :meth:`ObjectStore.remove_skipped` deletes such a file.
+    store reloads it at setup). :meth:`ObjectStore.remove_skipped` deletes such a file. Its name stays taken
+    (case-insensitively): :meth:`~ObjectStore.next_free_name` passes over it, and writing an object of that name
+    raises ``FileExistsError`` naming the file and why it was skipped, writing nothing.
 
 Unicode normalisation
     Names are NFC on disk and on lookup. A file whose name is in another normalisation (``e`` + combining accent,
@@ -133,6 +135,11 @@ def _replace_file(path: Path, data: bytes) -> None:
 
 
 # -- the store -----------------------------------------------------------------------------------------------
+def _fold(file: str) -> str:
+    """A file name as a case- or normalisation-insensitive file system compares it (NFC, case-folded)."""
+    return unicodedata.normalize("NFC", file).casefold()
+
+
 def _check_directory(d: Path) -> None:
     """``NotADirectoryError`` when ``d`` or a directory above it exists as something else than a directory."""
     if d.exists():
@@ -300,13 +307,39 @@ class ObjectStore:
         return self._directory / file_name(name)
 
     def next_free_name(self, prefix: str = "object_") -> str:
-        """``<prefix>1``, ``<prefix>2``, ...: the first not in the store (case-insensitively)."""
+        """``<prefix>1``, ``<prefix>2``, ...: the first neither in the store nor a file in its directory (both
+        case-insensitively): a file the load skipped (a newer format version, unreadable) keeps its name."""
         self._ensure_loaded()
         taken = {n.casefold() for n in self._models}
+        on_disk = {_fold(entry) for entry in self._entries()}
         i = 1
-        while f"{prefix}{i}".casefold() in taken:
+        while f"{prefix}{i}".casefold() in taken or _fold(file_name(f"{prefix}{i}")) in on_disk:
             i += 1
         return sanitise_name(f"{prefix}{i}")
+
+    def _entries(self) -> list[str]:
+        """The names in the store directory (none when it does not exist yet)."""
+        try:
+            return os.listdir(self._directory)
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+
+    def _check_not_foreign(self, name: str) -> None:
+        """``FileExistsError`` when writing object ``name`` would replace a file that is not its loaded one: a
+        file the load skipped, or one another process wrote since; its data would be lost."""
+        target, own = file_name(name), self._files.get(name)
+        entries = self._entries()
+        if own is not None and own.name == target and target in entries:
+            return  # its own file, and the file system tells the other spellings apart: none is replaced
+        at_risk = [e for e in entries if _fold(e) == _fold(target) and (own is None or e != own.name)]
+        if not at_risk:
+            return
+        path = self._directory / at_risk[0]
+        why = next((f"skipped at load: {r}" for p, r in self._skipped if p == path),
+                   "not loaded: it appeared after the store was loaded")
+        raise FileExistsError(f"object '{name}' not written: {path} exists and is not that object ({why}); "
+                              f"writing would destroy it. Nothing was written: move that file away or remove it "
+                              f"(`ocular objects delete {path.name} --store {self._directory}`) first")
 
     # -- writing ---------------------------------------------------------------------------------------------
     def create(self, name: str, params: dict[str, Any] | None = None) -> ObjectModel:
@@ -378,6 +411,7 @@ class ObjectStore:
         if clash:
             raise ValueError(f"object name '{model.name}' differs from existing '{clash[0]}' only in case; "
                              "on case-insensitive file systems they would share one file")
+        self._check_not_foreign(model.name)
         model = dataclasses.replace(model, params=_json_params(model.params, f"object '{model.name}'"),
                                     views=[compact_view(v) if isinstance(v, ViewDescriptors) else v
                                            for v in model.views])

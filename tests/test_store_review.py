@@ -1,0 +1,79 @@
+"""Object-store defects from the store review (session r19): a skipped file is never overwritten, a directory
+fsync the file system does not support, the files' mode, a stored name that is not NFC, a bounded load cost."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ocular_skill import storefile
+from ocular_skill.store import ObjectModel, ObjectStore, encode_model
+from ocular_skill.types import ViewDescriptors
+
+
+def _view(seed: int = 0) -> ViewDescriptors:
+    rng = np.random.default_rng(seed)
+    colour = np.full(128, 1 / 128, np.float32)
+    return ViewDescriptors(orb=rng.integers(0, 256, (20, 32), dtype=np.uint8), colour=colour,
+                           shape=rng.random((10, 33)).astype(np.float32), shape_kind="fpfh", n_points=200, stamp=1.0)
+
+
+def _newer_version_file(path, monkeypatch, views: int = 3) -> bytes:
+    """An object file as a newer ocular_skill (format version 2) would write it: this one skips it."""
+    with monkeypatch.context() as m:
+        m.setattr(storefile, "FORMAT_VERSION", 2)
+        data = encode_model(ObjectModel(path.stem, views=[_view(i) for i in range(views)]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return data
+
+
+# -- 1: a file the load skipped is never overwritten -------------------------------------------------------------
+def test_next_free_name_skips_a_name_whose_file_was_skipped(tmp_path, monkeypatch):
+    d = tmp_path / "objects"
+    _newer_version_file(d / "object_1.npz", monkeypatch)
+    (d / "OBJECT_2.npz").write_bytes(b"PK\x03\x04 truncated")  # case-folded, as the case-clash checks compare
+    store = ObjectStore(d)
+    assert [p.name for p, _ in store.skipped] == ["OBJECT_2.npz", "object_1.npz"]
+    assert store.next_free_name() == "object_3"
+
+
+def test_commit_refuses_to_replace_a_skipped_file_and_writes_nothing(tmp_path, monkeypatch):
+    d = tmp_path / "objects"
+    before = _newer_version_file(d / "milk.npz", monkeypatch)
+    store = ObjectStore(d)
+    version = store.version
+    with pytest.raises(FileExistsError, match=r"milk\.npz exists and is not that object \(skipped at load: "
+                                              r"format version 2.*Nothing was written"):
+        store.commit(ObjectModel("milk", views=[_view()]))
+    with pytest.raises(FileExistsError, match=r"milk\.npz"):
+        store.create("Milk")
+    assert (d / "milk.npz").read_bytes() == before and sorted(p.name for p in d.iterdir()) == ["milk.npz"]
+    assert store.names() == [] and store.version == version
+    store.remove_skipped("milk.npz")  # once the user removed it, the name is free
+    assert store.commit(ObjectModel("milk", views=[_view()])).n_views == 1
+
+
+def test_commit_refuses_a_file_another_process_wrote_since_the_load(tmp_path):
+    d = tmp_path / "objects"
+    mine = ObjectStore(d)
+    mine.commit(ObjectModel("cup", views=[_view()]))
+    ObjectStore(d).commit(ObjectModel("pan", views=[_view(1), _view(2)]))
+    with pytest.raises(FileExistsError, match="appeared after the store was loaded"):
+        mine.commit(ObjectModel("pan", views=[_view(3)]))
+    assert ObjectStore(d).get("pan").n_views == 2
+    mine.commit(ObjectModel("cup", views=[_view(4), _view(5)]))  # its own file: replaced as before
+    assert mine.load_all() == [] and mine.get("cup").n_views == 2
+
+
+def test_a_learning_cycle_does_not_overwrite_a_skipped_file(tmp_path, monkeypatch):
+    from test_learning import Bench, ticks
+
+    d = tmp_path / "objects"
+    before = _newer_version_file(d / "object_1.npz", monkeypatch, views=7)
+    bench = Bench(tmp_path)
+    bench.tick(0.0, held="recognise")
+    for t in ticks(1.0, 4.0):
+        bench.tick(t)
+    assert [e["name"] for e in bench.events("learn_finished")] == ["object_2"]
+    assert (d / "object_1.npz").read_bytes() == before
