@@ -6,6 +6,12 @@ CameraInfo stamped no later than the frame, the newest skeleton at or before the
 takes the frame, so a tracker that lags the camera by a few ms still counts). :meth:`RosFrameSource.latest` gives the
 newest complete frame; frames the tree had no tick for are counted as ``superseded``, never queued.
 
+CameraInfo from an on-change driver comes once: the newest one held is kept over a deactivate/activate (stamped 0,
+so it serves any frame until a newer one comes), and the subscription is transient-local when every publisher
+discovered on the topic is latched (the message sent before the node subscribed is delivered), volatile otherwise
+(it matches any publisher; re-checked once a second while no CameraInfo is held, for a latched driver that came up
+after the node).
+
 A frame with the pixels of the previous one under a new stamp (a frozen driver) is dropped and counted too, so the
 tree keeps the earlier frame and finds it stale after ``intake.max_age``.
 
@@ -88,14 +94,20 @@ RELIABILITY = {
 }
 
 
-def qos_profile(reliability: str, depth: int) -> QoSProfile:
-    """A keep-last, volatile subscription profile with the named reliability."""
+def qos_profile(reliability: str, depth: int,
+                durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """A keep-last subscription profile with the named reliability (volatile unless told otherwise)."""
     try:
         policy = RELIABILITY[reliability]
     except KeyError:
         raise ValueError(f"QoS reliability must be one of {', '.join(RELIABILITY)}, got {reliability!r}") from None
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=policy,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=policy, durability=durability)
+
+
+def latched_only(publishers: list[Any]) -> bool:
+    """Whether every publisher of a topic (``get_publishers_info_by_topic``) is transient-local (latched), and there
+    is one: only then may a subscription be transient-local too (a volatile publisher never matches one)."""
+    return bool(publishers) and all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
 
 
 class RosFrameSource:
@@ -125,6 +137,9 @@ class RosFrameSource:
         default group), for a host that spins a multi-threaded executor. The node itself spins rclpy's
         single-threaded one: under a flood the multi-threaded one starved the tick (see ``ocular_skill.ros.node``)."""
         self.throttle = Throttle(self.ros.warn_period)
+        self._info_sub: Any = None
+        self._info_durability = DurabilityPolicy.VOLATILE
+        self._latched_checked = -math.inf
         self._reset()
 
     def _reset(self) -> None:
@@ -140,6 +155,8 @@ class RosFrameSource:
         self.frames = 0
         self.listening_since: float | None = None
         self.stats = {kind: TopicStats(name, self.ros.stall_timeout) for kind, name in self.topics.items()}
+        self.info_kept = False
+        """Whether the CameraInfo in use came before the last :meth:`listen` (kept over a deactivate/activate)."""
 
     # -- lifecycle ----------------------------------------------------------------------------------------------
     def attach(self, node: Any) -> None:
@@ -152,21 +169,58 @@ class RosFrameSource:
             raise RuntimeError("RosFrameSource.listen(): attach(node) first")
         self.unlisten()
         with self._lock:
+            kept = self._sync.infos.values[-1] if self._sync.infos.values else None
             self._reset()
+            if kept is not None:  # an on-change driver sent it once, before a deactivate: it is not sent again
+                self._sync.infos.add(0, kept)  # stamped 0: valid for any frame (the driver may have restarted
+                self.info_kept = True  # on another time base meanwhile) until a newer one comes
             self.listening_since = self._now()
         r = self.ros
+        self._info_durability = self._camera_info_durability()
+        self._info_sub = self._subscribe(CameraInfo, "camera_info", self._on_camera_info, r.camera_info_qos,
+                                         durability=self._info_durability)
         self._subs = [
             self._subscribe(Image, "colour", self._on_color, r.color_qos),
             self._subscribe(Image, "depth", self._on_depth, r.depth_qos),
-            self._subscribe(CameraInfo, "camera_info", self._on_camera_info, r.camera_info_qos),
+            self._info_sub,
             *self._skeleton_subscriptions(),
         ]
 
     def _subscribe(self, msg_type: Any, kind: str, callback: Callable[[Any], None], reliability: str,
-                   raw: bool = False) -> Any:
+                   raw: bool = False, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> Any:
         return self.node.create_subscription(msg_type, self.topics[kind], self._guard(kind, callback),
-                                             qos_profile(reliability, self.ros.qos_depth), callback_group=self.group,
-                                             raw=raw)
+                                             qos_profile(reliability, self.ros.qos_depth, durability),
+                                             callback_group=self.group, raw=raw)
+
+    def _camera_info_durability(self) -> DurabilityPolicy:
+        """Transient-local when every CameraInfo publisher discovered is (:func:`latched_only`: a latched on-change
+        driver's one message, sent before this subscription, is delivered), else volatile (it matches any).
+
+        Not rclpy's ``BEST_AVAILABLE`` durability: with no publisher discovered yet (the node up before the camera)
+        it resolves to transient-local, and a volatile CameraInfo publisher (most drivers) appearing later is
+        incompatible, never heard (measured on Jazzy)."""
+        latched = latched_only(self.node.get_publishers_info_by_topic(self.topics["camera_info"]))
+        return DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+
+    def _check_latched_camera_info(self) -> None:
+        """While no CameraInfo is held, at most once a second: a volatile CameraInfo subscription whose publishers
+        are now all latched (the driver came up after the node: its one message may have gone before the two
+        matched) is made again transient-local, which has the publisher deliver it."""
+        now = time.monotonic()
+        if (self._info_sub is None or self._sync.infos.values or now - self._latched_checked < 1.0
+                or self._info_durability == DurabilityPolicy.TRANSIENT_LOCAL):
+            return
+        self._latched_checked = now
+        if self._camera_info_durability() != DurabilityPolicy.TRANSIENT_LOCAL:
+            return
+        old = self._info_sub
+        self._info_durability = DurabilityPolicy.TRANSIENT_LOCAL
+        self._info_sub = self._subscribe(CameraInfo, "camera_info", self._on_camera_info, self.ros.camera_info_qos,
+                                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._subs = [self._info_sub if s is old else s for s in self._subs]
+        self.node.destroy_subscription(old)
+        self.node.get_logger().info(f"{self.topics['camera_info']}: no CameraInfo yet and its publishers are "
+                                    "latched (transient-local): subscribed again transient-local to get it")
 
     def _guard(self, kind: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
         """``callback`` with a catch-all: an unexpected exception drops the message (counted in the topic's
@@ -198,7 +252,7 @@ class RosFrameSource:
 
     def unlisten(self) -> None:
         """Destroy the subscriptions; the newest frame is forgotten (an old frame must not be ticked on later)."""
-        subs, self._subs = self._subs, []
+        subs, self._subs, self._info_sub = self._subs, [], None
         if self.node is not None:
             for sub in subs:
                 self.node.destroy_subscription(sub)
@@ -362,7 +416,9 @@ class RosFrameSource:
         time base than the node's clock (:meth:`~ocular_skill.ros.stats.TopicStats.clock_offset`); returns the
         stalled kinds.
 
-        CameraInfo counts as stalled only before its first message: on-change publishers send it once."""
+        CameraInfo counts as stalled only before its first message (or one kept over a deactivate/activate): on-change
+        publishers send it once. While none is held, a subscription to latched publishers is made transient-local
+        (:meth:`_check_latched_camera_info`)."""
         since = self.listening_since
         if since is None:
             return []
@@ -370,8 +426,9 @@ class RosFrameSource:
             since = self.listening_since = now
         stalled = []
         self._warn_clock_offsets(now)
+        self._check_latched_camera_info()
         for kind, st in self.stats.items():
-            if kind == "camera_info" and st.received:
+            if kind == "camera_info" and (st.received or self.info_kept):
                 continue
             if st.stalled(now, since):
                 stalled.append(kind)
