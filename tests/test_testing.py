@@ -282,6 +282,17 @@ def test_values_an_earlier_tree_left_on_the_blackboard_are_not_read_as_this_tree
     assert "/ocular/pending_label" not in storage
 
 
+def test_a_second_replay_in_one_process_gives_the_first_ones_answer(ocular_session):
+    # the first replay leaves its last (rate-limited) features_3d, which the second read as its own at 1.13 s
+    storage = py_trees.blackboard.Blackboard.storage
+    storage["/mine"] = "the user's own key"
+    first = replay(ocular_session, until=2.0)
+    assert "/ocular/features_3d" in storage
+    second = replay(ocular_session, until=2.0)
+    assert second.timeline.records == first.timeline.records and second.answers == first.answers
+    assert storage["/mine"] == "the user's own key"  # only the skill's namespace is cleared
+
+
 # --- the driver's event hook ----------------------------------------------------------------------------------------
 
 

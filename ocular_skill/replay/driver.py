@@ -191,14 +191,33 @@ def context_of(root: py_trees.behaviour.Behaviour) -> OcularContext:
     return next(iter(found.values()))
 
 
+def clear_skill_keys(root: py_trees.behaviour.Behaviour, namespace: str) -> None:
+    """Unset what an earlier tree in this process left for ``root``'s skill: every key under ``namespace`` (under
+    the root namespace ``/``, only the skill's own keys) and every key an ocular behaviour of ``root`` writes
+    (a remapped output may live elsewhere). A leftover would change the run: a rate-limited ``features_3d``
+    keeps the last value it finds, so a second replay in one process would read the first one's last features.
+    """
+    prefix = namespace.rstrip("/") + "/"
+    storage = py_trees.blackboard.Blackboard.storage
+    stale = {f"{prefix}{key}" for key in (*OBSERVED_KEYS, "result", "pending_label")}
+    if prefix != "/":
+        stale.update(key for key in storage if key.startswith(prefix))
+    for node in root.iterate():
+        if isinstance(node, OcularBehaviour):
+            client = node.blackboard
+            stale.update(client.remappings.get(key, key) for key in (*client.write, *client.exclusive))
+    for key in stale:
+        py_trees.blackboard.Blackboard.unset(key)
+
+
 class Replayer:
     """Drives ``root`` (a tree built with ``context``) from a sequence of :class:`SessionFrame`.
 
     ``context.clock`` must be a :class:`ManualClock` and ``context.source`` a :class:`LatestFrameSource`: the
     replayer owns time and input. ``labels`` name the objects learned, in order, through ``pending_label``
-    (unnamed objects become ``object_<n>``). Before the first tick the keys it observes and ``pending_label``
-    are cleared (a value left by an earlier tree in this process would read as this tree's) and
-    ``py_trees.trees.setup(root)`` runs.
+    (unnamed objects become ``object_<n>``). Before the first tick every key under the context's namespace is
+    cleared (:func:`clear_skill_keys`: a value left by an earlier tree in this process would change this run)
+    and ``py_trees.trees.setup(root)`` runs.
     """
 
     def __init__(
@@ -267,9 +286,7 @@ class Replayer:
     def _set_up_once(self) -> None:
         if self._set_up:
             return
-        # outputs of the tree about to run, and a label left unused by an earlier replay (names come from labels)
-        for key in (*OBSERVED_KEYS, "result", "pending_label"):
-            py_trees.blackboard.Blackboard.unset(f"{self.context.namespace.rstrip('/')}/{key}")
+        clear_skill_keys(self.root, self.context.namespace)
         try:  # every node's setup(); a composite's own setup() does not recurse
             py_trees.trees.setup(self.root)
         except Exception as exc:
