@@ -7,7 +7,8 @@ File names and the file format are :mod:`ocular_skill.storefile`'s (its names ar
 
 Crash safety
     Every change rewrites the object's whole file at once: a temp file ``.<file>.<random>.tmp`` in the same
-    directory is written, flushed and fsynced, ``os.replace``-d onto the target, then the directory is fsynced.
+    directory is written, flushed and fsynced, ``os.replace``-d onto the target, then the directory is fsynced
+    where the file system can (a directory fsync failing after the replace is logged, not raised: the change is made).
     A crash at any point leaves either the previous file or the new one, never a mix. Temp files a crash left
     behind are ignored by :meth:`ObjectStore.load_all` and removed once older than :data:`STALE_TEMP_SECONDS`
     (younger ones may belong to another process writing right now).
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import logging
 import os
 import tempfile
@@ -107,15 +109,33 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view):]
 
 
+_FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP})
+"""What a directory fsync raises where the file system cannot do it (some FUSE, 9p, vboxsf, drvfs mounts)."""
+
+
 def _fsync_directory(directory: Path) -> None:
-    """Make a rename/unlink in ``directory`` durable (no-op where directories cannot be opened, e.g. Windows)."""
+    """Make a rename/unlink in ``directory`` durable (no-op where directories cannot be opened, e.g. Windows, or
+    the file system does not support fsyncing them: :data:`_FSYNC_UNSUPPORTED`)."""
     if not hasattr(os, "O_DIRECTORY"):
         return
     fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
     try:
         os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in _FSYNC_UNSUPPORTED:
+            raise
     finally:
         os.close(fd)
+
+
+def _settle(directory: Path) -> None:
+    """:func:`_fsync_directory` after a rename/unlink that took place: the change is made whatever the fsync says,
+    so a failure is logged, never raised (the caller would report a change as not made that is)."""
+    try:
+        _fsync_directory(directory)
+    except OSError as exc:
+        log.warning("object store: cannot fsync directory %s after a change (%s); the change is made but may not "
+                    "survive a power loss", directory, exc)
 
 
 def _replace_file(path: Path, data: bytes) -> None:
@@ -251,7 +271,7 @@ class ObjectStore:
                 continue
             try:
                 os.rename(path, canonical)
-                _fsync_directory(self._directory)
+                _settle(self._directory)
                 files[name] = canonical
                 log.info("object store: renamed %s to its NFC name %s", path, canonical.name)
             except OSError as exc:  # read-only store: use the file where it is
@@ -402,7 +422,7 @@ class ObjectStore:
             del self._models[model.name]
             self._files.pop(model.name, None)
             self._version += 1
-            _fsync_directory(self._directory)
+            _settle(self._directory)
             return model
 
     def _write(self, model: ObjectModel) -> ObjectModel:
@@ -423,11 +443,11 @@ class ObjectStore:
         _replace_file(path, data)
         old = self._files.get(model.name)
         if old is not None and old != path:  # the object's file had a non-NFC name: the new file replaces it
-            with contextlib.suppress(FileNotFoundError):
+            with contextlib.suppress(OSError):  # the new file is in place: a leftover is skipped as a duplicate
                 old.unlink()
         self._models[model.name], self._files[model.name] = model, path
         self._version += 1
-        _fsync_directory(self._directory)
+        _settle(self._directory)
         return model
 
     def remove_skipped(self, path: str | Path) -> tuple[Path, str]:
@@ -440,7 +460,7 @@ class ObjectStore:
                 if wanted == skipped or (wanted.parent == Path(".") and wanted.name == skipped.name):
                     with contextlib.suppress(FileNotFoundError):
                         skipped.unlink()
-                    _fsync_directory(self._directory)
+                    _settle(self._directory)
                     del self._skipped[i]
                     return skipped, reason
             known = ", ".join(p.name for p, _ in self._skipped) or "none"

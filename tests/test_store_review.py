@@ -77,3 +77,48 @@ def test_a_learning_cycle_does_not_overwrite_a_skipped_file(tmp_path, monkeypatc
         bench.tick(t)
     assert [e["name"] for e in bench.events("learn_finished")] == ["object_2"]
     assert (d / "object_1.npz").read_bytes() == before
+
+
+# -- 2: a directory fsync the file system does not support --------------------------------------------------------
+def _directory_fsync_fails(monkeypatch, code: int) -> None:
+    import os
+    import stat
+
+    real = os.fsync
+
+    def fsync(fd: int) -> None:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            raise OSError(code, os.strerror(code))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+
+
+@pytest.mark.parametrize("code", ["EINVAL", "ENOTSUP", "EOPNOTSUPP"])
+def test_an_unsupported_directory_fsync_is_no_error(tmp_path, monkeypatch, code):
+    import errno
+
+    _directory_fsync_fails(monkeypatch, getattr(errno, code))
+    d = tmp_path / "objects"  # not created yet: its parent is fsynced too
+    store = ObjectStore(d)
+    store.commit(ObjectModel("milk", views=[_view()]))
+    store.commit(ObjectModel("cup", views=[_view(1)]))
+    store.delete("cup")
+    (d / "broken.npz").write_bytes(b"junk")
+    store.load_all()
+    store.remove_skipped("broken.npz")
+    assert store.names() == ["milk"] and ObjectStore(d).names() == ["milk"]
+    assert sorted(p.name for p in d.iterdir()) == ["milk.npz"]
+
+
+def test_a_failing_directory_fsync_after_the_change_is_logged_not_raised(tmp_path, monkeypatch, caplog):
+    import errno
+
+    d = tmp_path / "objects"
+    store = ObjectStore(d)
+    store.commit(ObjectModel("cup", views=[_view(1)]))
+    _directory_fsync_fails(monkeypatch, errno.EIO)
+    store.commit(ObjectModel("milk", views=[_view()]))  # the file is in place: the caller must not hear otherwise
+    store.delete("cup")
+    assert store.names() == ["milk"] and ObjectStore(d).names() == ["milk"]
+    assert "cannot fsync directory" in caplog.text and "change is made" in caplog.text
