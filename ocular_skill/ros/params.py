@@ -13,6 +13,9 @@ param get`` shows what the skill runs with; on a later configure a parameter sti
 value follows the (possibly changed) file, one set by hand keeps its value. Values are checked by the same
 coercion and invariants as the YAML loader; a bad one fails configure with a :class:`ParameterError` naming the
 parameter, and so does a parameter given for the config that names none of its fields (a misspelt key).
+``ros2 param set`` while the node runs is checked the same way against the other parameters' current values and
+refused with that message (:meth:`ConfigParameters.check_set`); an accepted value takes effect at the next
+configure. Parameters whose invariants tie them together are checked one at a time unless set atomically.
 rclpy is imported only to declare and set parameters (``rcl_interfaces``, ``rclpy.parameter``); the rest works
 on anything with rclpy's ``Node`` parameter methods.
 """
@@ -188,11 +191,62 @@ class ConfigParameters:
         self.node = node
         self.prefix = prefix
         self._file_values: dict[str, Any] | None = None
+        self._file_cfg: OcularConfig | None = None
+        self._loading = False
 
     def declare_node_parameters(self) -> None:
-        """Declare ``autostart``, ``tree`` and ``config_file`` (at node creation)."""
+        """Declare ``autostart``, ``tree`` and ``config_file`` (at node creation) and install :meth:`check_set`
+        as the node's on-set-parameters callback."""
         for p in NODE_PARAMETERS:
             self._declare(self.prefix + p.name, p.default, p.doc, "")
+        self.node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters: list[Any]) -> Any:
+        from rcl_interfaces.msg import SetParametersResult
+
+        if self._loading:  # configure declares and sets them: it checks the whole config itself, naming the bad one
+            return SetParametersResult(successful=True)
+        try:
+            self.check_set({p.name: p.value for p in parameters if p.value is not None})  # None: undeclared
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def check_set(self, changes: dict[str, Any]) -> None:
+        """Raise :class:`ParameterError` (configure's message) when the parameter values ``changes`` (full names)
+        would fail the next configure with the other parameters as they are: a node parameter's type; a config
+        parameter through :func:`config_from_values`, with the config file last loaded under it. Other names (the
+        host's, rclpy's) pass; so do config parameters before the first configure (they are not declared yet)."""
+        node_params = {self.prefix + p.name: p for p in NODE_PARAMETERS}
+        config: dict[str, Any] = {}
+        for name, value in changes.items():
+            if name in node_params:
+                try:
+                    _check_node_value(node_params[name], value)
+                except ParameterError as exc:
+                    raise self._prefixed(exc) from None
+            elif name.startswith(self.prefix):
+                config[name[len(self.prefix):]] = value
+        base = self._file_cfg
+        if not config or base is None:
+            return
+        fields = config_fields(base)
+        names = {f.name for f in fields}
+        config = {k: v for k, v in config.items() if k in names}  # unknown: refused by rclpy (undeclared)
+        if not config:
+            return
+        values = {f.name: from_ros_value(self.node.get_parameter(self.prefix + f.name).value)
+                  for f in fields if self.node.has_parameter(self.prefix + f.name)}
+        self._config(values | config, base)
+
+    def _prefixed(self, exc: ParameterError) -> ParameterError:
+        return ParameterError(str(exc).replace("parameter ", f"parameter {self.prefix}", 1)) if self.prefix else exc
+
+    def _config(self, values: dict[str, Any], base: OcularConfig) -> OcularConfig:
+        try:
+            return config_from_values(values, base)
+        except ParameterError as exc:
+            raise self._prefixed(exc) from None
 
     def node_value(self, name: str) -> Any:
         """The checked value of a node parameter (``ParameterError`` naming it when ill-typed)."""
@@ -213,6 +267,16 @@ class ConfigParameters:
             raise ParameterError(f"parameter '{self.prefix}config_file': {path} is not a file")
         file_cfg = load_config(path)
         self._refuse_unknown_overrides()
+        self._loading = True
+        try:
+            values = self._declared_values(file_cfg)
+        finally:
+            self._loading = False
+        self._file_cfg = file_cfg
+        return self._config(values, file_cfg)
+
+    def _declared_values(self, file_cfg: OcularConfig) -> dict[str, Any]:
+        """Declare the core parameters (first time, the file's values as defaults) and return their values."""
         file_values = {f.name: to_ros_value(f.default) for f in config_fields(file_cfg)}
         values: dict[str, Any] = {}
         for f in config_fields(file_cfg):
@@ -226,12 +290,7 @@ class ConfigParameters:
                 self._set(full, value)
             values[f.name] = value
         self._file_values = file_values
-        try:
-            return config_from_values(values, file_cfg)
-        except ParameterError as exc:
-            if self.prefix:
-                raise ParameterError(str(exc).replace("parameter ", f"parameter {self.prefix}", 1)) from None
-            raise
+        return values
 
     def _refuse_unknown_overrides(self) -> None:
         """:class:`ParameterError` (with did-you-mean) for a parameter given to the node (``--params-file``,
