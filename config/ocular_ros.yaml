@@ -28,6 +28,7 @@
       min_side: 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
       object_side: 0  # px; >0: upscaled (up to 3x) so the object's mask spans about this, not min_side (0: off)
       descriptor: "orb"  # teblid: OpenCV contrib's TEBLID-256 on the ORB keypoints
+      mirror_views: false  # a learned view also keeps the ORB of its crop mirrored (a symmetric object's far side)
     colour:  # Hue-saturation (or CIELAB) histogram of the masked crop (texture-poor objects still have colour).
       hue_bins: 16  # bins over OpenCV hue 0..180
       saturation_bins: 8  # bins over saturation 0..256

@@ -95,6 +95,7 @@ class OrbConfig:
     min_side: int = 0  # px; >0: detect on the grey crop upscaled so its shorter side is at least this (0: off)
     object_side: int = 0  # px; >0: upscaled (up to 3x) so the object's mask spans about this, not min_side (0: off)
     descriptor: Literal["orb", "teblid"] = "orb"  # teblid: OpenCV contrib's TEBLID-256 on the ORB keypoints
+    mirror_views: bool = False  # a learned view also keeps the ORB of its crop mirrored (a symmetric object's far side)
 
     def __post_init__(self) -> None:
         _number("orb", "nfeatures", self.nfeatures, 1, 10_000, why="OpenCV allocates per feature and level")
@@ -486,8 +487,7 @@ class OcularConfig:
 def load_config(path: str | Path | None = None) -> OcularConfig:
     """Load a YAML config (a partial one is fine: missing keys keep their defaults).
 
-    ``None`` gives the built-in defaults. Errors are :class:`~ocular_skill.yamlsupport.YamlError` naming
-    the file, line and key.
+    ``None`` gives the built-in defaults. Errors are :class:`~ocular_skill.yamlsupport.YamlError` (file, line, key).
     """
     if path is None:
         return OcularConfig()

@@ -462,3 +462,32 @@ def test_no_sightings_when_the_store_is_not_calibrated(tmp_path):
         b.bb.unregister(clear=True)
         for client in b.node.blackboards:
             client.unregister(clear=False)
+
+
+def _textured_crop(seed: int = 0) -> np.ndarray:
+    """A 128 px RGB crop of blocky noise: plenty of ORB corners, no mirror symmetry."""
+    small = np.random.default_rng(seed).integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    return np.ascontiguousarray(np.repeat(np.repeat(small, 8, axis=0), 8, axis=1))
+
+
+def test_with_mirror_views_each_view_keeps_the_mirrored_crops_orb_and_waits_for_its_crop(bench):
+    from ocular_skill.config import OrbConfig
+    from ocular_skill.perception.pipeline import describe_mirrored
+
+    b = bench(learning=LearningConfig(views=2, view_interval=0.5, timeout=10.0))
+    b.context.config = dataclasses.replace(b.context.config, orb=OrbConfig(mirror_views=True))
+    b.tick(0.0, held="recognise")
+    b.tick(0.1, held="learn")  # the cycle starts; no roi_2d of this frame: no view, and it says why
+    assert not b.events("view_captured") and "waiting for the 2D crop" in b.node.feedback_message
+    crop = _textured_crop()
+    for t in ticks(0.1 + 1 / FPS, 1.5):
+        b.tick(t, crop=crop)
+    assert b.store.names() == ["object_1"]
+    mirrored = describe_mirrored(Roi(points=np.zeros((0, 3), np.float32), colors=np.zeros((0, 3), np.uint8),
+                                     n_points_raw=0, box_min=np.zeros(3), box_max=np.ones(3), bbox=(0, 0, 128, 128),
+                                     crop=crop, mask=np.full((128, 128), 255, np.uint8), scale=1.0, valid=True,
+                                     has_crop=True), b.context.config)
+    assert mirrored is not None and len(mirrored) > 20
+    for view in b.store.get("object_1").views:  # the frame's 40 descriptors, then the mirrored crop's
+        assert view.orb.shape == (40 + len(mirrored), 32)
+        assert np.array_equal(view.orb[40:], mirrored.descriptors)

@@ -40,7 +40,10 @@ class LearningCycle(OcularBehaviour):
     on the injected clock. Every view comes from a frame no earlier view of the object came from (by its stamp): a
     frozen camera, whose last frame the source keeps handing out (or whose driver publishes it again), gives one
     view, not several. A view needs 3D descriptors of its own frame: when the rate-limited
-    ``Descriptors3D`` skipped it, this behaviour computes them for that frame itself. Views are kept in memory
+    ``Descriptors3D`` skipped it, this behaviour computes them for that frame itself. With ``config.orb.mirror_views``
+    (the cross-session profile) a view also keeps the ORB features of its frame's crop mirrored left-right
+    (:func:`~ocular_skill.perception.pipeline.describe_mirrored`, one more ORB extraction on the capture tick), so
+    it waits for that frame's ``roi_2d`` too. Views are kept in memory
     only; the finished object is written with one ``store.commit``, so nothing half-learned reaches the disk.
 
     Each view's crop (``roi_2d`` of its frame) is re-rendered as synthetic sightings
@@ -69,7 +72,7 @@ class LearningCycle(OcularBehaviour):
         * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState`
         * ``frame`` [r]: :class:`~ocular_skill.types.RGBDFrame` (its stamp identifies "this frame")
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi`
-        * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with the crop (one-view objects' sightings)
+        * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with the crop (the sightings; the mirrored view)
         * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
         * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D` (possibly of an older frame)
         * ``pending_label`` [w]: name for the next object (str or None), read and cleared when a cycle takes it
@@ -220,12 +223,16 @@ class LearningCycle(OcularBehaviour):
             return "no 3D descriptors on this frame"
         if frame.stamp in self._used:
             return f"waiting for a new frame: the camera repeats the frame stamped {frame.stamp:.3f}, already a view"
-        core.add_view(p.make_view(f2d, f3d, frame.stamp), now)
+        crop = self.read("roi_2d")
+        crop_ok = isinstance(crop, Roi) and crop.has_crop and crop.stamp == frame.stamp
+        if cfg.orb.mirror_views and not crop_ok:
+            return "waiting for the 2D crop of this frame (orb.mirror_views)"
+        mirrored = p.describe_mirrored(crop, cfg) if crop_ok else None
+        core.add_view(p.make_view(f2d, f3d, frame.stamp, mirrored), now)
         self._progress = None
         self._used.add(frame.stamp)
         if self._sightings is not None:
-            crop = self.read("roi_2d")
-            if isinstance(crop, Roi) and crop.has_crop and crop.stamp == frame.stamp:
+            if crop_ok:
                 seed = int(frame.stamp * 1000) % 2**32
                 self._sightings.append(p.iter_sightings(crop.crop, crop.mask, cfg, seed=seed))
                 self._seen.append([])

@@ -89,7 +89,7 @@ def learn_store(directory: Path, learn: Mapping[str, Sequence[int]], described: 
         views = []
         for k, i in enumerate(idx):
             d = described[i]
-            views.append(make_view(d.f2d, d.f3d if d.f3d is not None else _empty_3d(cfg), float(k)))
+            views.append(make_view(d.f2d, d.f3d if d.f3d is not None else _empty_3d(cfg), float(k), d.mirrored))
         per = sightings_per_view(cfg, len(idx))
         each = [list((sightings or {}).get(i, ()))[:per] for i in idx]
         seen = [s for e in each for s in e] if per and all(len(e) == per for e in each) else []

@@ -21,25 +21,35 @@ from ocular_skill.perception.features2d import OrbFeatures
 from ocular_skill.perception.foreground import METHODS as FOREGROUND_METHODS
 from ocular_skill.perception.foreground import VERSION as FOREGROUND_VERSION
 from ocular_skill.perception.foreground import foreground_mask
-from ocular_skill.perception.pipeline import Features2D, Features3D, describe_2d, describe_3d, descriptor_params
+from ocular_skill.perception.pipeline import (
+    Features2D,
+    Features3D,
+    describe_2d,
+    describe_3d,
+    describe_mirrored,
+    descriptor_params,
+)
 from ocular_skill.perception.roi import Roi
 from ocular_skill.perception.sightings import VERSION as SIGHTINGS_VERSION
 from ocular_skill.perception.sightings import synthetic_sightings
 from ocular_skill.types import Sighting
 
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 """Of the descriptor cache: raised whenever what a sample's description holds changes (2: rows with an empty mask or
-implausible depth are skipped, c4761ee; 3: ``orb.object_side`` detects on the mask's window), so a cached run never
-reports the old samples."""
+implausible depth are skipped, c4761ee; 3: ``orb.object_side`` detects on the mask's window; 4: the mirrored crop's
+ORB features, ``orb.mirror_views``), so a cached run never reports the old samples."""
 
 
 # ------------------------------------------------------------------------------------------------ descriptors
 @dataclass(frozen=True)
 class Described:
-    """One sample's descriptors: 2D always, 3D only with depth (and enough points)."""
+    """One sample's descriptors: 2D always, 3D only with depth (and enough points), and with ``orb.mirror_views``
+    the mirrored crop's ORB features, which the sample keeps when it is learned
+    (:func:`~ocular_skill.perception.pipeline.describe_mirrored`)."""
 
     f2d: Features2D
     f3d: Features3D | None
+    mirrored: OrbFeatures | None = None
 
 
 def _file_id(path: Path | None) -> str:
@@ -133,20 +143,22 @@ def describe_sample(sample: Sample, cfg: OcularConfig, foreground: str = "grabcu
     f3d = None
     if loaded.points is not None and loaded.n_points_raw >= cfg.roi.min_points:
         f3d = describe_3d(roi, cfg)
-    return Described(f2d, f3d)
+    return Described(f2d, f3d, describe_mirrored(roi, cfg))
 
 
 def _pack(d: Described) -> tuple[Any, ...]:
     f3 = d.f3d
     orb = d.f2d.require_orb()
+    mirrored = None if d.mirrored is None else (d.mirrored.keypoints, d.mirrored.descriptors)
     return (orb.keypoints, orb.descriptors, d.f2d.colour,
-            None if f3 is None else (f3.shape, f3.kind, f3.n_points))
+            None if f3 is None else (f3.shape, f3.kind, f3.n_points), mirrored)
 
 
 def _unpack(t: tuple[Any, ...]) -> Described:
-    kp, desc, colour, f3 = t
+    kp, desc, colour, f3, mirrored = t
     f3d = None if f3 is None else Features3D(f3[0], f3[1], f3[2])
-    return Described(Features2D(OrbFeatures(kp, desc), colour), f3d)
+    return Described(Features2D(OrbFeatures(kp, desc), colour), f3d,
+                     None if mirrored is None else OrbFeatures(*mirrored))
 
 
 def default_cache() -> Path:

@@ -47,7 +47,7 @@ def synthetic_model(index: int, views: int, config: OcularConfig, name: str) -> 
 
 def _described_views(index: int, views: int, config: OcularConfig) -> list[tuple[Any, Any]]:
     """(view descriptors, its 2D ROI) of each rendered view of synthetic object ``index`` (:func:`synthetic_views`)."""
-    from ocular_skill.perception.pipeline import describe_2d, describe_3d, make_view
+    from ocular_skill.perception.pipeline import describe_2d, describe_3d, describe_mirrored, make_view
     from ocular_skill.perception.roi import roi_2d, roi_3d
     from ocular_skill.sim.render import Canvas
     from ocular_skill.sim.room import render_room
@@ -73,7 +73,7 @@ def _described_views(index: int, views: int, config: OcularConfig) -> list[tuple
         f2d, f3d = describe_2d(roi, config, frame.stamp), describe_3d(roi, config, frame.stamp)
         if len(f3d.shape) == 0:
             continue
-        out.append((make_view(f2d, f3d, frame.stamp), roi))
+        out.append((make_view(f2d, f3d, frame.stamp, describe_mirrored(roi, config)), roi))
     return out
 
 

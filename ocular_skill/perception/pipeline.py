@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import calibrates
 from ocular_skill.perception.features2d import OrbFeatures, colour_histogram, extract_orb
@@ -21,7 +23,8 @@ from ocular_skill.perception.store_index import Features2D, Features3D, StoreInd
 from ocular_skill.types import ViewDescriptors
 
 __all__ = ["Features2D", "Features3D", "StoreIndex", "calibrates", "describe_2d", "describe_3d", "describe_colour",
-           "describe_orb", "descriptor_params", "iter_sightings", "make_view", "sightings_per_view", "wants_sightings"]
+           "describe_mirrored", "describe_orb", "descriptor_params", "iter_sightings", "make_view",
+           "sightings_per_view", "wants_sightings"]
 
 
 def describe_2d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features2D:
@@ -41,16 +44,39 @@ def describe_orb(roi: Roi, cfg: OcularConfig) -> OrbFeatures:
     return extract_orb(roi.crop, roi.mask, cfg.orb)
 
 
+def describe_mirrored(roi: Roi, cfg: OcularConfig) -> OrbFeatures | None:
+    """With ``orb.mirror_views``, the ORB features of the ROI's masked crop mirrored left-right (keypoints in the
+    crop's own coordinates), which a learned view keeps beside its own (:func:`make_view`); None when it is off.
+
+    Why: a view learned in one session is recognised in another from the side the person shows then, and for the
+    many objects that are (nearly) mirror-symmetric, a cup, a bottle, a bulb, a pair of scissors, the side not seen
+    looks like the mirror image of the side seen; the ORB and TEBLID descriptors are rotation- but not
+    mirror-invariant. Measured on CORe50 across sessions from one view with the cross-session profile (README,
+    "Accuracy on real data"): fused top-1 0.396 -> 0.431 over nine perturbed runs, higher in eight of the nine."""
+    if not cfg.orb.mirror_views:
+        return None
+    crop = np.ascontiguousarray(roi.crop[:, ::-1])
+    mask = None if roi.mask is None else np.ascontiguousarray(roi.mask[:, ::-1])
+    features = extract_orb(crop, mask, cfg.orb)
+    keypoints = features.keypoints.copy()
+    if len(keypoints):
+        keypoints[:, 0] = np.float32(crop.shape[1] - 1) - keypoints[:, 0]
+    return OrbFeatures(keypoints, features.descriptors)
+
+
 def describe_3d(roi: Roi, cfg: OcularConfig, stamp: float = 0.0) -> Features3D:
     """Per-point PFH or FPFH descriptors of the ROI's filtered, downsampled cloud."""
     return Features3D(shape_descriptors(roi.points, cfg.shape), cfg.shape.descriptor, roi.n_points, stamp)
 
 
-def make_view(f2d: Features2D, f3d: Features3D, stamp: float) -> ViewDescriptors:
-    """One learned view from a frame's 2D and 3D descriptors."""
+def make_view(f2d: Features2D, f3d: Features3D, stamp: float, mirrored: OrbFeatures | None = None) -> ViewDescriptors:
+    """One learned view from a frame's 2D and 3D descriptors; ``mirrored`` (:func:`describe_mirrored`) adds the ORB
+    descriptors of the mirrored crop to the view's own."""
+    orb = f2d.require_orb().descriptors
+    if mirrored is not None and len(mirrored):
+        orb = np.ascontiguousarray(np.concatenate([orb, mirrored.descriptors]))
     return ViewDescriptors(
-        orb=f2d.require_orb().descriptors, colour=f2d.colour, shape=f3d.shape, shape_kind=f3d.kind,
-        n_points=f3d.n_points, stamp=stamp,
+        orb=orb, colour=f2d.colour, shape=f3d.shape, shape_kind=f3d.kind, n_points=f3d.n_points, stamp=stamp,
     )
 
 
