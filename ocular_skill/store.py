@@ -39,7 +39,8 @@ import dataclasses
 import errno
 import logging
 import os
-import tempfile
+import secrets
+import stat
 import threading
 import time
 import unicodedata
@@ -138,9 +139,31 @@ def _settle(directory: Path) -> None:
                     "survive a power loss", directory, exc)
 
 
+def _create_temp(path: Path) -> tuple[int, str]:
+    """A new temp file ``.<file>.<random>.tmp`` beside ``path``, opened for writing, with the mode a new file gets
+    (0o666 less the umask; not ``mkstemp``'s 0o600, which would lock the other users sharing a store out) or,
+    replacing a file, that file's permissions."""
+    try:
+        mode: int | None = stat.S_IMODE(os.stat(path).st_mode) & 0o777
+    except OSError:
+        mode = None
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(os, "O_NOFOLLOW", 0)
+    for _ in range(100):
+        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(4)}{_TEMP_SUFFIX}")
+        try:
+            fd = os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+        if mode is not None and hasattr(os, "fchmod"):
+            with contextlib.suppress(OSError):  # some mounts refuse chmod: the new file's mode is kept
+                os.fchmod(fd, mode)
+        return fd, tmp
+    raise FileExistsError(f"no free temp file name beside {path}")
+
+
 def _replace_file(path: Path, data: bytes) -> None:
     """Atomically make ``path`` hold ``data``: temp file in the same directory, fsync, ``os.replace``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMP_SUFFIX, dir=path.parent)
+    fd, tmp = _create_temp(path)
     try:
         try:
             _write_all(fd, data)

@@ -122,3 +122,27 @@ def test_a_failing_directory_fsync_after_the_change_is_logged_not_raised(tmp_pat
     store.delete("cup")
     assert store.names() == ["milk"] and ObjectStore(d).names() == ["milk"]
     assert "cannot fsync directory" in caplog.text and "change is made" in caplog.text
+
+
+# -- 3: the files' mode --------------------------------------------------------------------------------------------
+@pytest.mark.skipif(not hasattr(__import__("os"), "fchmod"), reason="POSIX file modes")
+@pytest.mark.parametrize("umask", [0o022, 0o027, 0o002])
+def test_store_files_get_the_mode_a_new_file_gets_and_keep_theirs(tmp_path, umask):
+    import os
+    import stat
+
+    def mode(p) -> int:
+        return stat.S_IMODE(p.stat().st_mode)
+
+    old = os.umask(umask)
+    try:
+        store = ObjectStore(tmp_path)
+        store.commit(ObjectModel("milk", views=[_view()]))
+        plain = tmp_path / "plain"
+        plain.touch()
+        assert mode(tmp_path / "milk.npz") == mode(plain) == 0o666 & ~umask
+        os.chmod(tmp_path / "milk.npz", 0o640)
+        store.add_view("milk", _view(1))  # a replaced file keeps its permissions
+        assert mode(tmp_path / "milk.npz") == 0o640
+    finally:
+        os.umask(old)
