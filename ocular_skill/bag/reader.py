@@ -51,7 +51,7 @@ from ocular_skill.bag.common import (
     where_file,
 )
 from ocular_skill.bag.tf import ParentConvention, TfSkeletons, frame_name
-from ocular_skill.config import SyncConfig
+from ocular_skill.config import OcularConfig, SyncConfig
 from ocular_skill.messages.names import CAMERA_INFO, IMAGE, MARKER_ARRAY, STRING, TF_MESSAGE, MessageError
 from ocular_skill.messages.pairing import (
     DEFAULT_SYNC,
@@ -172,6 +172,16 @@ class BagReader:
             person=sync.person,
             **options,
         )
+
+    @classmethod
+    def for_config(
+        cls, path: str | Path, config: OcularConfig, topics: BagTopics = DEFAULT_TOPICS, **options: Any
+    ) -> BagReader:
+        """The reader a replay with ``config`` reads ``path`` with (``ocular replay`` and
+        :func:`ocular_skill.testing.replay` both open bags here): ``config.sync``'s synchronisation, and a skeleton
+        topic required unless ``config.skeleton.source`` finds skeletons in the depth image (``depth``/``auto``)."""
+        options.setdefault("require_skeleton", config.skeleton.source not in ("depth", "auto"))
+        return cls.from_config(path, topics, config.sync, **options)
 
     # -- checks ------------------------------------------------------------------------------------------
 

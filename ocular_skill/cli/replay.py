@@ -187,8 +187,7 @@ def _main(args: argparse.Namespace) -> int:
     except YamlError as exc:
         raise UserError(str(exc)) from None
     try:
-        reader = BagReader.from_config(args.bag, topics_from_args(args), config.sync,
-                                       require_skeleton=config.skeleton.source not in ("depth", "auto"))
+        reader = BagReader.for_config(args.bag, config, topics_from_args(args))
         frames = reader.frames()
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)

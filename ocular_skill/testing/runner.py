@@ -43,14 +43,17 @@ def _is_synthetic(source: Any) -> bool:
     return hasattr(source, "object_names") and hasattr(source, "views") and callable(getattr(source, "frames", None))
 
 
-def open_source(source: Any) -> _Source:
+def open_source(source: Any, config: OcularConfig | None = None) -> _Source:
     """Resolve ``source``: a bag path, a synthetic session (from ``generate_session``, a
     :class:`~ocular_skill.testing.sessions.RenderedSession`, or a mapping of ``generate_session`` arguments),
-    anything with ``frames()`` (a :class:`~ocular_skill.bag.reader.BagReader`), or an iterable of frames."""
+    anything with ``frames()`` (a :class:`~ocular_skill.bag.reader.BagReader`), or an iterable of frames.
+
+    A bag is opened for ``config`` (default :class:`OcularConfig`) as ``ocular replay`` opens it
+    (:meth:`~ocular_skill.bag.reader.BagReader.for_config`: ``config.sync``, ``config.skeleton.source``)."""
     if isinstance(source, str | os.PathLike):
         from ocular_skill.bag.reader import BagReader
 
-        reader = BagReader(Path(source))
+        reader = BagReader.for_config(Path(source), config if config is not None else OcularConfig())
         return _Source(reader.frames(), reader=reader)
     if isinstance(source, Mapping):
         from ocular_skill.sim.session import generate_session
@@ -104,20 +107,24 @@ def replay(
     a tree already built around a skill made with ``clock=ManualClock(), source=LatestFrameSource()``.
 
     ``config`` (not with a built tree) defaults to :class:`~ocular_skill.config.OcularConfig`; a synthetic
-    session sets ``learning.views`` / ``view_interval`` to what it was scripted with. ``store``: an
+    session sets ``learning.views`` / ``view_interval`` to what it was scripted with. A bag is read as
+    ``ocular replay --config`` reads it: with ``config.sync`` (the tree's config for a built tree), and without a
+    skeleton topic when ``skeleton.source`` is ``depth`` or ``auto``. ``store``: an
     ``ObjectStore``, a directory, or None for a fresh temporary one (kept as long as the result). ``labels``
     name the objects learned, in order (default: a synthetic session's object names, else ``object_<n>``).
     ``until``: replay only the first ``until`` seconds. ``on_step`` is called after every tick.
     """
-    src = open_source(source)
+    built = tree if isinstance(tree, _behaviour_type()) else None
+    if built is not None and config is not None:
+        raise ValueError("replay: config= applies to a tree replay builds; a built tree has its context's "
+                         "config (pass it to create_subtree, or pass tree as a builder)")
+    built_context = context_of(built) if built is not None else None
+    src = open_source(source, built_context.config if built_context is not None else config)
     if until is not None:
         src.frames = frames_until(src.frames, until)
     tmp = None
-    if isinstance(tree, _behaviour_type()):
-        if config is not None:
-            raise ValueError("replay: config= applies to a tree replay builds; a built tree has its context's "
-                             "config (pass it to create_subtree, or pass tree as a builder)")
-        root, context = tree, context_of(tree)
+    if built is not None and built_context is not None:
+        root, context = built, built_context
         if context.store is None:
             context.store, tmp = _store_of(store)
         elif store is not None and store is not context.store:
