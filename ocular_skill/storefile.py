@@ -287,7 +287,8 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
         if not isinstance(meta.get(key), kind):
             raise StoreFormatError(f"metadata field '{key}' missing or not a {kind.__name__}")
     try:
-        expected_file = file_name(meta["name"])
+        name = sanitise_name(meta["name"])  # NFC, as names are in memory (another tool may have stored NFD)
+        expected_file = file_name(name)
     except ValueError as exc:
         raise StoreFormatError(f"stored name is invalid: {exc}") from None
     actual_file = unicodedata.normalize("NFC", path.name)
@@ -324,5 +325,5 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
         except ValueError as exc:
             raise StoreFormatError(str(exc)) from None
         sightings.append(sighting)
-    return ObjectModel(name=meta["name"], created=meta["created"], updated=meta["updated"], views=views,
+    return ObjectModel(name=name, created=meta["created"], updated=meta["updated"], views=views,
                        params=meta["params"], sightings=sightings)

@@ -146,3 +146,22 @@ def test_store_files_get_the_mode_a_new_file_gets_and_keep_theirs(tmp_path, umas
         assert mode(tmp_path / "milk.npz") == 0o640
     finally:
         os.umask(old)
+
+
+# -- 4: a stored name that is not NFC ------------------------------------------------------------------------------
+def test_a_stored_name_in_nfd_loads_under_its_nfc_name(tmp_path, monkeypatch):
+    import unicodedata
+
+    from ocular_skill.store import file_name
+
+    nfc, nfd = unicodedata.normalize("NFC", "café"), unicodedata.normalize("NFD", "café")
+    with monkeypatch.context() as m:  # as another tool (or a copy of the metadata made on macOS) would store it
+        m.setattr(storefile, "sanitise_name", lambda n: n)
+        data = encode_model(ObjectModel(nfd, created="x", updated="x", views=[_view()]))
+    (tmp_path / file_name(nfc)).write_bytes(data)
+    store = ObjectStore(tmp_path)
+    assert store.load_all() == [] and store.names() == [nfc]
+    assert nfc in store and nfd in store and store.get(nfd).n_views == 1
+    store.commit(ObjectModel(nfd, views=[_view(1), _view(2)]))
+    assert store.names() == [nfc] and sorted(p.name for p in tmp_path.iterdir()) == [file_name(nfc)]
+    assert ObjectStore(tmp_path).get(nfc).n_views == 2
