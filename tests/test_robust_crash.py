@@ -25,13 +25,15 @@ def _acks(path: Path) -> list[list[str]]:
     return [line.split() for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def _wait_ready(path: Path, timeout: float) -> None:
+def _wait_for(path: Path, word: str, timeout: float) -> None:
+    """Until the child's ack file has a line starting with ``word`` (``ready``, ``committed``)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if any(a == ["ready"] for a in _acks(path)):
+        if any(a[:1] == [word] for a in _acks(path)):
             return
         time.sleep(0.01)
-    raise AssertionError(f"the child never got ready: {path.read_text() if path.exists() else 'no ack file'}")
+    raise AssertionError(f"the child never acknowledged {word!r}: "
+                         f"{path.read_text() if path.exists() else 'no ack file'}")
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +60,9 @@ def test_sigkill_at_random_moments_loses_nothing(zygote, tmp_path):
         zygote.stdin.write(f"{kind} {trial + 1} {store_dir} {ack}\n")
         zygote.stdin.flush()
         pid = int(zygote.stdout.readline().split()[1])
-        _wait_ready(ack, timeout=60)
+        _wait_for(ack, "ready", timeout=60)
+        if trial % 4 < 2:  # half the trials of each kind are killed after their first commit: on a loaded machine a
+            _wait_for(ack, "committed", timeout=60)  # child is slow, and kills all before it would test nothing
         time.sleep(float(rng.uniform(0.0, 0.4 if kind == "store" else 1.8)))
         os.kill(pid, signal.SIGKILL)
         status = int(zygote.stdout.readline().split()[1])
