@@ -156,6 +156,22 @@ def test_a_built_tree_without_a_store_learns_into_a_temporary_one(prefix):
     assert not directory.exists()
 
 
+def test_a_built_tree_replayed_again_from_an_earlier_stamp_is_an_error_not_a_frozen_clock(prefix):
+    skill = create_subtree(config=learning_matched(OcularConfig(), 2, 0.5), clock=ManualClock(),
+                           source=LatestFrameSource())
+    first = replay(prefix[:20], skill)
+    clock = skill.ocular_context.clock
+    assert clock.now() == prefix[19].frame.stamp and first.frames == 20
+    with pytest.raises(ValueError, match=r"first frame is stamped 0.000 s, before the skill's clock \(0.633 s\).*"
+                                         r"build a fresh tree with a fresh ManualClock"):
+        replay(prefix[:20], skill)
+    assert clock.now() == prefix[19].frame.stamp  # nothing ticked
+    later = replay(prefix[20:40], skill)  # a recording that goes on continues the clock
+    assert later.frames == 20 and clock.now() == prefix[39].frame.stamp
+    with pytest.raises(ValueError, match="before the skill's clock"):
+        driver.Replayer(skill, skill.ocular_context).run(prefix[:1])
+
+
 def test_a_built_tree_must_suit_the_source_and_own_its_settings(ocular_session):
     skill = create_subtree(clock=ManualClock(), source=LatestFrameSource())  # 5 views 1 s apart by default
     with pytest.raises(ValueError, match=r"scripted for 2 views 0.5 s apart.*learning_matched"):

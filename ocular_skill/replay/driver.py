@@ -217,7 +217,8 @@ class Replayer:
     replayer owns time and input. ``labels`` name the objects learned, in order, through ``pending_label``
     (unnamed objects become ``object_<n>``). Before the first tick every key under the context's namespace is
     cleared (:func:`clear_skill_keys`: a value left by an earlier tree in this process would change this run)
-    and ``py_trees.trees.setup(root)`` runs.
+    and ``py_trees.trees.setup(root)`` runs. A run continues the clock: its first frame stamped before the
+    clock's time (a tree replayed a second time over a recording that starts earlier) raises ValueError.
     """
 
     def __init__(
@@ -294,6 +295,16 @@ class Replayer:
         self._settle()
         self._set_up = True
 
+    def _check_start(self, stamp: float) -> None:
+        """A run's first frame must not be stamped before the clock: the clock cannot go back, and clamping it
+        would freeze the skill's time (no view interval, no vote period ever passing) for the whole recording."""
+        now = self.context.clock.now()
+        if stamp < now:
+            raise ValueError(
+                f"replay: the first frame is stamped {stamp:.3f} s, before the skill's clock ({now:.3f} s): this tree "
+                "already ran (a ManualClock cannot go back in time); build a fresh tree with a fresh ManualClock to "
+                "replay this recording")
+
     def _settle(self) -> None:
         """Wait for what the tick left running off the tick (the store calibration), so that its result lands on
         the next tick on every run: a replay is deterministic whatever the machine's speed."""
@@ -333,6 +344,8 @@ class Replayer:
             self._set_up_once()
             frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
             for index, item in enumerate(frames):
+                if index == 0:
+                    self._check_start(item.frame.stamp)
                 if self.t0 is None:
                     self.t0 = item.frame.stamp
                 if speed == "realtime":
