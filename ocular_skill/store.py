@@ -100,6 +100,8 @@ STALE_TEMP_SECONDS = 600.0
 """Temp files older than this are taken as left by a crash and removed on load."""
 
 _TEMP_SUFFIX = ".tmp"
+_MAX_REASON = 400
+"""A skip reason is cut to this many characters (a hostile file's could be megabytes, and each is logged)."""
 
 
 # -- writing -------------------------------------------------------------------------------------------------
@@ -273,6 +275,7 @@ class ObjectStore:
                             continue
                     models[model.name], files[model.name] = model, path
                 self._canonicalise(models, files, skipped)
+            skipped = [(p, r if len(r) <= _MAX_REASON else f"{r[:_MAX_REASON]}...") for p, r in skipped]
             for path, reason in skipped:
                 if (path, reason) not in self._reported:
                     self._reported.add((path, reason))

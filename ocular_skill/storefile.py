@@ -29,6 +29,7 @@ import io
 import json
 import math
 import os
+import re
 import unicodedata
 import zipfile
 import zlib
@@ -242,10 +243,49 @@ def encode_model(model: ObjectModel) -> bytes:
     return buf.getvalue()
 
 
+# -- reading -------------------------------------------------------------------------------------------------
+_MEMBER = re.compile(r"(?:(?:orb|colour|shape|sighting_orb|sighting_colour)_(?:0|[1-9][0-9]*)|meta)\.npy")
+"""The arrays an object file may hold (besides ``format_version.npy``, read first)."""
+
+_NPY_HEADER = 4096
+"""Room for an array's ``.npy`` header (numpy writes 128 bytes for these arrays)."""
+
+_MAX_MEMBER_BYTES = {
+    "format_version": _NPY_HEADER + 8,
+    # JSON of ~70 bytes a view and the descriptor params (~2 kB): 4 MiB is some 60 000 views (60 x learning.views'
+    # cap of 1000), and parses in a fraction of a second whatever it holds
+    "meta": _NPY_HEADER + 4 * 2**20,
+    # orb.nfeatures <= 10 000 (config's cap), doubled by orb.mirror_views, 32 bytes each: 640 kB; 4x room
+    "orb": _NPY_HEADER + 4 * 2 * 10_000 * ORB_BYTES,
+    # colour space lab: lightness_bins <= 256 x chroma_bins ** 2 <= 64 ** 2, + grey_bins <= 256, float64: 8.4 MB
+    "colour": _NPY_HEADER + (256 * 64**2 + 256) * 8,
+    # shape.max_descriptors 0 (every point) without a voxel grid: a descriptor per depth pixel, of a 1024 x 1024
+    # depth image (Azure Kinect's largest), PFH's 125 bins as float32 (older files): 524 MB
+    "shape": _NPY_HEADER + 1024 * 1024 * 125 * 4,
+}
+"""Largest plausible uncompressed size of each kind of array (``sighting_orb``/``sighting_colour`` as ``orb``/
+``colour``): a member beyond is refused before any of it is decompressed."""
+
+MAX_EXPANSION = 100
+"""All arrays of a file together decompress to at most ``64 MiB + MAX_EXPANSION x its size``: descriptors are
+close to random bytes (the stores measured expand 1.4 to 6.3 times), a zip bomb ~1000 times. Bounds a load's
+memory by the file's size, as the per-array bounds alone do not (a small file could hold many arrays)."""
+
+_EXPANSION_FLOOR = 64 * 2**20
+
+
+def _listing(names: list[str], most: int = 10) -> str:
+    """``a, b, c`` (at most ``most`` names, then how many more): a skip reason stays short."""
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    return ", ".join(names[:most]) + more
+
+
 def read_model(path: str | Path) -> ObjectModel:
     """Read one object file; :class:`StoreFormatError` (or ``OSError``) saying why it is not a valid one.
 
-    Also checks that the stored name is the one the file name says (a renamed or copied file is refused).
+    Also checks that the stored name is the one the file name says (a renamed or copied file is refused). The
+    archive's member list is checked before anything is decompressed (names, sizes: :data:`_MAX_MEMBER_BYTES`,
+    :data:`MAX_EXPANSION`), so a foreign file or a zip bomb costs no more than its directory to refuse.
     """
     path = Path(path)
     try:
@@ -254,11 +294,8 @@ def read_model(path: str | Path) -> ObjectModel:
             if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # zip signatures (a file, an empty archive)
                 raise StoreFormatError("not an .npz archive (no zip signature)" if magic else "empty file")
             f.seek(0)
-            archive = np.load(f, allow_pickle=False)
-            if not isinstance(archive, np.lib.npyio.NpzFile):
-                raise StoreFormatError("not an .npz archive")
-            with archive:
-                arrays = {key: archive[key] for key in archive.files}
+            with zipfile.ZipFile(f) as archive:
+                arrays = _read_arrays(archive, os.fstat(f.fileno()).st_size)
     except StoreFormatError:
         raise
     except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error) as exc:
@@ -266,14 +303,48 @@ def read_model(path: str | Path) -> ObjectModel:
     return _decode(arrays, path)
 
 
-def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
-    if "format_version" not in arrays:
+def _read_arrays(archive: zipfile.ZipFile, file_size: int) -> dict[str, np.ndarray]:
+    """The archive's arrays by name, once its members are known to be an object file's and of plausible sizes."""
+    members = {info.filename: info for info in archive.infolist()}
+
+    def read(member: str) -> np.ndarray:
+        with archive.open(members[member]) as data:
+            return np.lib.format.read_array(data, allow_pickle=False)
+
+    version = members.get("format_version.npy")
+    if version is None:
         raise StoreFormatError("not an ocular_skill object file (no 'format_version' array)")
-    fv = arrays["format_version"]
+    if version.file_size > _MAX_MEMBER_BYTES["format_version"]:
+        raise StoreFormatError(f"'format_version' is {version.file_size} bytes, not a 0-d integer")
+    arrays = {"format_version": read("format_version.npy")}
+    _check_version(arrays["format_version"])  # a newer version's file says so, whatever else it holds
+    extra = sorted(m.removesuffix(".npy") for m in members if m != "format_version.npy" and not _MEMBER.fullmatch(m))
+    if extra:
+        raise StoreFormatError(f"unexpected arrays {_listing(extra)}")
+    for member, info in members.items():
+        kind = member.removesuffix(".npy").removeprefix("sighting_").rstrip("0123456789").rstrip("_")
+        if info.file_size > _MAX_MEMBER_BYTES[kind]:
+            raise StoreFormatError(f"array {member.removesuffix('.npy')!r} would decompress to {info.file_size} "
+                                   f"bytes, more than any {kind} array can hold ({_MAX_MEMBER_BYTES[kind]})")
+    total = sum(info.file_size for info in members.values())
+    if total > _EXPANSION_FLOOR + MAX_EXPANSION * file_size:
+        raise StoreFormatError(f"its arrays would decompress to {total} bytes, {total / max(1, file_size):.0f} "
+                               f"times the file's {file_size}: not an object file (a zip bomb?)")
+    arrays.update((m.removesuffix(".npy"), read(m)) for m in members if m != "format_version.npy")
+    return arrays
+
+
+def _check_version(fv: np.ndarray) -> None:
     if fv.shape != () or not np.issubdtype(fv.dtype, np.integer):
         raise StoreFormatError(f"'format_version' must be a 0-d integer, got {_describe(fv)}")
     if int(fv) != FORMAT_VERSION:
         raise StoreFormatError(f"format version {int(fv)}; this ocular_skill reads version {FORMAT_VERSION}")
+
+
+def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
+    if "format_version" not in arrays:
+        raise StoreFormatError("not an ocular_skill object file (no 'format_version' array)")
+    _check_version(arrays["format_version"])
     raw = arrays.get("meta")
     if raw is None or raw.dtype != np.uint8 or raw.ndim != 1:
         raise StoreFormatError("missing or malformed 'meta' array (UTF-8 JSON bytes expected)")
@@ -298,13 +369,17 @@ def _decode(arrays: dict[str, np.ndarray], path: Path) -> ObjectModel:
     n_sightings = meta.get("sightings", 0)
     if isinstance(n_sightings, bool) or not isinstance(n_sightings, int) or n_sightings < 0:
         raise StoreFormatError(f"metadata field 'sightings' must be an integer >= 0, got {n_sightings!r}")
+    claimed = 2 + 3 * n + 2 * n_sightings
+    if claimed > 2 * len(arrays) + 16:  # not a few arrays missing: the counts are not this file's
+        raise StoreFormatError(f"metadata claims {n} views and {n_sightings} sightings ({claimed} arrays), the "
+                               f"file holds {len(arrays)} arrays")
     wanted = {"format_version", "meta"} | {f"{cue}_{i}" for i in range(n) for cue in ("orb", "colour", "shape")} \
         | {f"sighting_{cue}_{j}" for j in range(n_sightings) for cue in ("orb", "colour")}
     missing, extra = sorted(wanted - set(arrays)), sorted(set(arrays) - wanted)
     if missing:
-        raise StoreFormatError(f"missing arrays {', '.join(missing)} for {n} views and {n_sightings} sightings")
+        raise StoreFormatError(f"missing arrays {_listing(missing)} for {n} views and {n_sightings} sightings")
     if extra:
-        raise StoreFormatError(f"unexpected arrays {', '.join(extra)}")
+        raise StoreFormatError(f"unexpected arrays {_listing(extra)}")
     views = []
     for i, vm in enumerate(meta["views"]):
         if not isinstance(vm, dict) or not {"shape_kind", "n_points", "stamp"} <= set(vm):

@@ -165,3 +165,105 @@ def test_a_stored_name_in_nfd_loads_under_its_nfc_name(tmp_path, monkeypatch):
     store.commit(ObjectModel(nfd, views=[_view(1), _view(2)]))
     assert store.names() == [nfc] and sorted(p.name for p in tmp_path.iterdir()) == [file_name(nfc)]
     assert ObjectStore(tmp_path).get(nfc).n_views == 2
+
+
+# -- 5: a bounded load cost ------------------------------------------------------------------------------------------
+def _meta_only_file(path, **meta) -> None:
+    import io
+    import json
+
+    full = {"format": storefile.FORMAT, "name": path.stem, "created": "", "updated": "", "params": {}, "views": []}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, format_version=np.array(storefile.FORMAT_VERSION),
+                        meta=np.frombuffer(json.dumps(full | meta).encode(), np.uint8))
+    path.write_bytes(buf.getvalue())
+
+
+def _count_reads(monkeypatch) -> list[str]:
+    """The archive members whose data is decompressed."""
+    import zipfile
+
+    opened: list[str] = []
+    real = zipfile.ZipFile.open
+
+    def spy(self, name, *args, **kwargs):
+        opened.append(getattr(name, "filename", name))
+        return real(self, name, *args, **kwargs)
+
+    monkeypatch.setattr(zipfile.ZipFile, "open", spy)
+    return opened
+
+
+def test_metadata_claiming_huge_counts_is_refused_at_once(tmp_path):
+    import time
+
+    ObjectStore(tmp_path).commit(ObjectModel("milk", views=[_view()]))
+    _meta_only_file(tmp_path / "evil.npz", sightings=3_000_000)
+    _meta_only_file(tmp_path / "many.npz", views=[{}] * 200_000)
+    t = time.perf_counter()
+    store = ObjectStore(tmp_path)
+    skipped = dict(store.load_all())
+    assert time.perf_counter() - t < 5.0  # was 43 s and 1 GB for the first (review r7)
+    assert store.names() == ["milk"]
+    assert "claims 0 views and 3000000 sightings" in skipped[tmp_path / "evil.npz"]
+    assert "claims 200000 views" in skipped[tmp_path / "many.npz"]
+    assert all(len(reason) < 500 for reason in skipped.values())
+
+
+def test_unexpected_and_oversized_members_are_refused_before_decompressing(tmp_path, monkeypatch):
+    import io
+    import zipfile
+
+    path = tmp_path / "milk.npz"
+    good = encode_model(ObjectModel("milk", views=[_view()]))
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(good)) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            dst.writestr(info, src.read(info))
+        dst.writestr("junk.npy", bytes(2**20))
+    path.write_bytes(out.getvalue())
+    opened = _count_reads(monkeypatch)
+    with pytest.raises(storefile.StoreFormatError, match="unexpected arrays junk"):
+        storefile.read_model(path)
+    assert opened == ["format_version.npy"]
+
+    path.write_bytes(good)
+    monkeypatch.setitem(storefile._MAX_MEMBER_BYTES, "shape", 1000)  # this file's shape_0 is 1448 bytes
+    opened.clear()
+    with pytest.raises(storefile.StoreFormatError, match=r"'shape_0' would decompress to \d+ bytes, more than any "
+                                                         r"shape array can hold \(1000\)"):
+        storefile.read_model(path)
+    assert opened == ["format_version.npy"]
+
+
+def test_a_zip_bomb_is_refused_before_decompressing_and_the_others_load(tmp_path, monkeypatch):
+    import io
+    import zipfile
+
+    store = ObjectStore(tmp_path)
+    store.commit(ObjectModel("milk", views=[_view()]))
+    good = encode_model(ObjectModel("pan", views=[_view()]))
+    n = 80 * 2**20  # 80 MiB of zeros in ~80 kB: beyond 64 MiB + 100 x the file's size
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (n // 132, 33)})
+    with zipfile.ZipFile(io.BytesIO(good)) as src, \
+            zipfile.ZipFile(tmp_path / "pan.npz", "w", zipfile.ZIP_DEFLATED, compresslevel=9) as dst:
+        for info in src.infolist():
+            if info.filename != "shape_0.npy":
+                dst.writestr(info.filename, src.read(info))
+        with dst.open("shape_0.npy", "w") as member:
+            member.write(header.getvalue())
+            for _ in range(n // 2**22):
+                member.write(bytes(2**22))
+    assert (tmp_path / "pan.npz").stat().st_size < 2**20
+    opened = _count_reads(monkeypatch)
+    skipped = dict(store.load_all())
+    assert store.names() == ["milk"]
+    assert "times the file's" in skipped[tmp_path / "pan.npz"] and "zip bomb" in skipped[tmp_path / "pan.npz"]
+    assert opened.count("shape_0.npy") == 1  # milk's, not the bomb's
+
+
+def test_a_long_skip_reason_is_cut(tmp_path):
+    _meta_only_file(tmp_path / "x.npz", name="x" * 100_000)
+    (reason,) = dict(ObjectStore(tmp_path).load_all()).values()
+    assert reason.startswith("stored name is invalid") and len(reason) <= 403
