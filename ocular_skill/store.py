@@ -370,6 +370,12 @@ class ObjectStore:
         except (FileNotFoundError, NotADirectoryError):
             return []
 
+    def check_writable(self, name: str) -> None:
+        """Raise the ``FileExistsError`` a commit of ``name`` would raise when its file is not the object loaded
+        from it (:meth:`_check_not_foreign`): a learning cycle refuses such a name before it takes any view."""
+        self._ensure_loaded()
+        self._check_not_foreign(name)
+
     def _check_not_foreign(self, name: str) -> None:
         """``FileExistsError`` when writing object ``name`` would replace a file that is not its loaded one: a
         file the load skipped, or one another process wrote since; its data would be lost."""

@@ -491,3 +491,17 @@ def test_with_mirror_views_each_view_keeps_the_mirrored_crops_orb_and_waits_for_
     for view in b.store.get("object_1").views:  # the frame's 40 descriptors, then the mirrored crop's
         assert view.orb.shape == (40 + len(mirrored), 32)
         assert np.array_equal(view.orb[40:], mirrored.descriptors)
+
+
+def test_a_pending_label_naming_a_file_the_store_skipped_is_refused_before_any_view(bench):
+    b = bench(learning=LearningConfig(views=2, view_interval=0.5, timeout=10.0))
+    b.store.directory.mkdir(parents=True, exist_ok=True)
+    (b.store.directory / "milk.npz").write_bytes(b"not an object file")  # skipped at load; its name is taken
+    b.store.load_all()
+    b.bb.set("pending_label", "milk")
+    b.tick(0.0, held="recognise")
+    for t in ticks(0.1, 1.5):
+        b.tick(t)
+    started = b.events("learn_started")[0]
+    assert started["name"] == "object_1" and "milk.npz exists and is not that object" in started["warning"]
+    assert b.store.names() == ["object_1"] and (b.store.directory / "milk.npz").read_bytes() == b"not an object file"

@@ -176,7 +176,8 @@ class LearningCycle(OcularBehaviour):
                 clash = [n for n in store.names() if n != name and n.casefold() == name.casefold()]
                 if clash:  # the commit would refuse it after all views were taken: refuse it now
                     raise ValueError(f"differs from the existing object '{clash[0]}' only in case")
-            except ValueError as exc:
+                store.check_writable(name)  # likewise a file the store skipped at load under that name
+            except (ValueError, FileExistsError) as exc:
                 name = None
                 warning = f"pending_label {label!r} rejected: {exc}"
                 self.logger.warning(f"{self.name}: {warning}")
