@@ -14,7 +14,9 @@ Topics (:class:`BagTopics`, defaults after common ROS 2 camera drivers) and mess
   (counted, logged), so a recording that starts a few ms before the driver's first CameraInfo still plays.
 - skeleton ``/body_tracking_data`` as ``visualization_msgs/MarkerArray`` (the Azure Kinect driver's convention,
   :mod:`~ocular_skill.messages.skeletons`) or ``tf2_msgs/TFMessage``; when that topic is absent, ``/tf``
-  (+ ``/tf_static``), composed by :mod:`ocular_skill.bag.tf`. The format is taken from the topic's message type.
+  (+ ``/tf_static``), composed by :mod:`ocular_skill.bag.tf`; a warning names another topic that looks like the
+  skeleton (a renamed one) and tells when ``/tf`` holds no joint frame at all (no frame would get a skeleton).
+  The format is taken from the topic's message type.
   Marker positions are taken to be in the images' optical frame: with the real driver the markers are in the depth
   camera's frame, a few cm and degrees from the colour camera's; a differing ``frame_id`` is logged once.
 - ground truth ``/ocular/ground_truth``: ``std_msgs/String`` JSON (:mod:`~ocular_skill.messages.truth`). String
@@ -217,11 +219,26 @@ class BagReader:
                 )
         elif t.tf in have and have[t.tf].msgtype == TF_MESSAGE:
             self.skeleton_source = "tf"
+            # the documented fallback (openni_tracker, REP-155 publish on /tf), told with a warning when another
+            # topic looks like the skeleton and the replay needs the recorded one (not for a depth/auto source)
+            hint = self._skeleton_hint(have)
+            log.log(logging.WARNING if hint and self.require_skeleton else logging.INFO,
+                    "%s: skeleton topic '%s' is not in the bag%s; reading skeletons from the joint frames of '%s' "
+                    "instead", self.path, t.skeleton, hint, t.tf)
         elif self.require_skeleton:
             raise BagError(
                 f"{self.path}: no skeleton: neither '{t.skeleton}' (MarkerArray or TFMessage) nor '{t.tf}' is in the "
-                f"bag (pass require_skeleton=False to replay without one); topics: {topic_list(reader)}"
+                f"bag{self._skeleton_hint(have)} (pass require_skeleton=False to replay without one); topics: "
+                f"{topic_list(reader)}"
             )
+
+    def _skeleton_hint(self, have: dict[str, Any]) -> str:
+        """`` (did you mean 'x'? ...)``: the bag's skeleton-typed topic most like the one asked for, if any."""
+        t = self.topics
+        options = [name for name, info in have.items()
+                   if info.msgtype in (MARKER_ARRAY, TF_MESSAGE) and name not in (t.tf, t.tf_static)]
+        near = closest(t.skeleton, options) or (options[0] if len(options) == 1 else None)
+        return f" (did you mean '{near}'? --skeleton-topic / BagTopics(skeleton=...))" if near else ""
 
     def _skip(self, reason: str, stream: Stream, stamp: int, detail: str = "") -> None:
         t = self.topics
@@ -355,12 +372,19 @@ class BagReader:
                     marker_frames.add(bodies.frame_id)
         if tf is not None:
             try:
-                for stamp, skeleton in tf.samples(image_frame or ""):
-                    sync.add_skeleton(stamp, skeleton)
+                samples = tf.samples(image_frame or "")
             except MessageError as exc:
                 raise BagError(
                     f"{self.path}: topic {'/'.join(sorted(tf_topics))} at {fmt_ns(exc.stamp_ns or 0)}: {exc}"
                 ) from None
+            for stamp, skeleton in samples:
+                sync.add_skeleton(stamp, skeleton)
+            if not samples:
+                seen = sorted(tf.buffer.edges)
+                log.log(logging.WARNING if self.require_skeleton else logging.INFO,
+                        "%s: no skeleton joint frame (like 'head_1' or 'l_wrist_<id>') among its %d child frames "
+                        "%s%s: every frame replays without a recorded skeleton", where, len(seen), seen[:6],
+                        " ..." if len(seen) > 6 else "")
         if marker_frames:
             self._marker_frames(marker_frames, image_frame or "")
         return truths
