@@ -374,6 +374,13 @@ def test_behaviour_params_override_the_config_and_are_validated(bench):
 
     with pytest.raises(ValueError, match="views"):
         LearningCycle(name="bad", context=b.context, views=0)
+    # held to the config's own checks: its bounds, and a cycle that can finish before its timeout
+    with pytest.raises(ValueError, match=r"LearningCycle params .*no cycle could ever finish"):
+        LearningCycle(name="bad", context=b.context, views=10, view_interval=5.0, timeout=30.0)
+    with pytest.raises(ValueError, match=r"learning\.views must be"):
+        LearningCycle(name="bad", context=b.context, views=100000, timeout=9e8)
+    with pytest.raises(ValueError, match=r"learning\.timeout must be"):
+        LearningCycle(name="bad", context=b.context, timeout=9e8)
 
 
 def test_not_set_up_fails_with_a_message(tmp_path):

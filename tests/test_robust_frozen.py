@@ -130,3 +130,10 @@ def test_frame_intake_max_age_checked_when_built_in_python():
         FrameIntake(context=OcularContext(), max_age=math.nan)
     assert FrameIntake(context=OcularContext(), max_age=0.25).max_age == 0.25
     assert np.isfinite(FrameIntake(context=OcularContext()).max_age)  # None: the config's
+
+
+def test_a_param_in_place_of_a_config_key_is_held_to_that_keys_bounds():
+    # config.intake.max_age is at most 3600 s; the param that overrides it may not be more (a tree file too)
+    with pytest.raises(ValueError, match=r"FrameIntake params \(max_age\): intake\.max_age must be"):
+        FrameIntake(context=OcularContext(), max_age=1e9)
+    assert FrameIntake(context=OcularContext(), max_age=3600.0).max_age == 3600.0

@@ -30,6 +30,7 @@ FAILURE.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -183,6 +184,7 @@ class OcularBehaviour(LeanBehaviour):
                              f"declared: {sorted(self.KEYS)}")
         self.key_names = {k: remap.get(k, k) for k in self.KEYS}
         self.configure()  # before any key is registered: a bad value leaves no blackboard client behind
+        self._check_config_overrides()  # after the behaviour's own checks, which name its param
         self.is_set_up = False
         self.failures = 0
         """Ticks that returned FAILURE, ever (``/diagnostics`` reports the change over each period)."""
@@ -242,6 +244,22 @@ class OcularBehaviour(LeanBehaviour):
             else:
                 out[pname] = coerce(params[pname], spec.type, f"{cls.__name__}.{pname}")
         return out
+
+    def _check_config_overrides(self) -> None:
+        """Hold the params set in place of a config key (``Param.config``) to that config section's own checks (its
+        bounds and the rules between its keys, e.g. a learning cycle that can finish before its timeout): a value
+        ``load_config`` would refuse in a config file is refused in a tree file too, when the tree is built."""
+        sections: dict[str, dict[str, Any]] = {}
+        for pname, spec in self.PARAMS.items():
+            if spec.config is not None and self.params[pname] is not None:
+                section, key = spec.config.split(".")
+                sections.setdefault(section, {})[key] = self.params[pname]
+        for section, values in sections.items():
+            try:
+                dataclasses.replace(getattr(self.context.config, section), **values)
+            except ValueError as exc:
+                names = ", ".join(p for p, spec in self.PARAMS.items() if (spec.config or "").startswith(f"{section}."))
+                raise ValueError(f"{type(self).__name__} params ({names}): {exc}") from None
 
     def param_or(self, name: str, default: Any) -> Any:
         """The parameter ``name`` if the tree set it, else ``default`` (typically the config's value)."""

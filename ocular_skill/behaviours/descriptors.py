@@ -183,7 +183,8 @@ class Descriptors3D(_Describe):
           tick after the one that computed them
     """
 
-    PARAMS = {"rate_hz": Param(float | None, None, "3D descriptors per second at most (None: config.shape.rate_hz)"),
+    PARAMS = {"rate_hz": Param(float | None, None, "3D descriptors per second at most (None: config.shape.rate_hz)",
+                               "shape.rate_hz"),
               "match_next_tick": Param(bool | None, None,
                                        "hand 3D descriptors over on the next tick (None: config.shape)")}
     KEYS = {"roi_3d": "r", "gesture": "r", "features_3d": "w", "shape_due": "w"}

@@ -58,9 +58,10 @@ class FrameIntake(OcularBehaviour):
     """
 
     PARAMS = {
-        "max_age": Param(float | None, None, "seconds after which a frame is stale (None: config)"),
+        "max_age": Param(float | None, None, "seconds after which a frame is stale (None: config)", "intake.max_age"),
         "skeleton_source": Param(SkeletonSource | None, None,
-                                 "markers | tf | depth | auto: where the skeleton comes from (None: config)"),
+                                 "markers | tf | depth | auto: where the skeleton comes from (None: config)",
+                                 "skeleton.source"),
     }
     KEYS = {"frame": "w", "skeleton": "w", "skeleton_choice": "w"}
 

@@ -86,9 +86,11 @@ class LearningCycle(OcularBehaviour):
     """
 
     PARAMS = {
-        "views": Param(int | None, None, "views per object (None: config.learning.views)"),
-        "view_interval": Param(float | None, None, "seconds between views (None: config.learning.view_interval)"),
-        "timeout": Param(float | None, None, "seconds before an unfinished cycle aborts (None: config)"),
+        "views": Param(int | None, None, "views per object (None: config.learning.views)", "learning.views"),
+        "view_interval": Param(float | None, None, "seconds between views (None: config.learning.view_interval)",
+                               "learning.view_interval"),
+        "timeout": Param(float | None, None, "seconds before an unfinished cycle aborts (None: config)",
+                         "learning.timeout"),
     }
     KEYS = {
         "gesture": "r",

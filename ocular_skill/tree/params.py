@@ -16,11 +16,13 @@ from ocular_skill.yamlsupport import coerce
 
 @dataclass(frozen=True)
 class Param:
-    """A declared behaviour parameter: its type (a typing hint), default and what it does."""
+    """A declared behaviour parameter: its type (a typing hint), default and what it does; ``config`` names the
+    config key (``section.field``) it overrides when set, whose section's own checks then hold it too."""
 
     type: Any
     default: Any
     doc: str
+    config: str | None = None
 
 
 class _Required:
