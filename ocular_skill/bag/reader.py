@@ -134,7 +134,7 @@ class BagReader:
         tf_group_window: float = DEFAULT_SYNC.tf_group_window,
         strict: bool = False,
     ) -> None:
-        self.path = Path(path)
+        self.path = _storage_path(Path(path))
         self.topics = topics
         try:
             self.sync = SyncConfig(pair_tolerance, skeleton_max_age, tf_group_window, person)
@@ -411,10 +411,25 @@ class BagReader:
         yield from sync.flush()
 
 
+def _storage_path(path: Path) -> Path:
+    """``path``, or the one sqlite3 file of a directory without ``metadata.yaml`` (a recording interrupted before
+    rosbag2 wrote it: sqlite commits as it goes, so the file is whole; an MCAP one is salvaged as it is)."""
+    try:
+        if not path.is_dir() or (path / "metadata.yaml").exists():
+            return path
+        files = sorted(p for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
+    except (OSError, ValueError):  # a name over the file system's limit: open_any says so
+        return path
+    if len(files) != 1 or files[0].suffix != ".db3":
+        return path
+    log.warning("%s has no metadata.yaml (an interrupted recording?): reading its storage file %s", path, files[0].name)
+    return files[0]
+
+
 def bag_info(path: str | Path, topics: BagTopics = DEFAULT_TOPICS) -> dict[str, Any]:
     """Summary for the CLI: storage, start/end/duration (s), message count, per-topic type and count, has_truth,
     the skeleton format of ``topics.skeleton`` (``markers``/``tf``/None) and the bag's custom data."""
-    p = Path(path)
+    p = _storage_path(Path(path))
     reader = open_any(p)
     try:
         have = reader.topics
@@ -433,7 +448,7 @@ def bag_info(path: str | Path, topics: BagTopics = DEFAULT_TOPICS) -> dict[str, 
         suffixes = {f.suffix for f in storage_files(p)}
         storage = "mcap" if ".mcap" in suffixes else "sqlite3" if ".db3" in suffixes else "unknown"
         return {
-            "path": str(p),
+            "path": str(path),
             "storage": storage,
             "start": start,
             "end": end,

@@ -11,8 +11,9 @@ fixture of the same name wins over these, as pytest resolves the nearest):
 - ``ocular_blackboard``: py_trees' process-global blackboard, cleared before and after the test.
 - ``ocular_bags``: the user's bags directory (``--ocular-bags DIR``, the ini key ``ocular_bags``, or the
   environment variable ``OCULAR_BAGS``); skips the test, saying why, when none is set or it does not exist.
-- ``ocular_bag``: one bag of that directory; a test taking it runs once per bag (``*.mcap`` files and rosbag2
-  directories), restricted to a glob with ``@pytest.mark.ocular_bags("kitchen_*")``.
+- ``ocular_bag``: one bag of that directory; a test taking it runs once per bag (``*.mcap`` and ``*.db3`` files,
+  rosbag2 directories, with or without ``metadata.yaml``), restricted to a glob with
+  ``@pytest.mark.ocular_bags("kitchen_*")``.
 
 Only the standard library and pytest are imported here; ocular_skill's modules (numpy, py_trees, OpenCV, ...)
 load when a fixture is used.
@@ -65,9 +66,17 @@ def bags_directory(config: pytest.Config) -> tuple[Path | None, str]:
     return None, f"no bags directory given ({BAGS_OPTION} DIR, ini {BAGS_INI} or ${BAGS_ENV})"
 
 
+STORAGE_SUFFIXES = (".mcap", ".db3")
+
+
 def is_bag(path: Path) -> bool:
-    """A rosbag2 bag: an ``.mcap`` file or a directory with ``metadata.yaml``."""
-    return (path.is_file() and path.suffix == ".mcap") or (path.is_dir() and (path / "metadata.yaml").is_file())
+    """A rosbag2 bag, as the bag reader opens them: an ``.mcap`` or ``.db3`` file (not the storage file of a
+    directory with ``metadata.yaml``), or a directory with ``metadata.yaml`` or with a storage file (a recording
+    interrupted before rosbag2 wrote its ``metadata.yaml``)."""
+    if path.is_file():
+        return path.suffix in STORAGE_SUFFIXES and not (path.parent / "metadata.yaml").is_file()
+    return path.is_dir() and ((path / "metadata.yaml").is_file()
+                              or any(p.suffix in STORAGE_SUFFIXES and p.is_file() for p in path.iterdir()))
 
 
 class BagDirectory:
