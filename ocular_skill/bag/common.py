@@ -57,7 +57,7 @@ def open_any(path: Path) -> AnyReader:
     except Exception as exc:  # rosbags raises many types (ReaderError, sqlite3, struct, zstd, YAML) for bad files
         from ocular_skill.bag.salvage import salvage  # an MCAP recording cut short: read what is readable
 
-        salvaged = salvage(path, typestore())
+        salvaged = salvage(path, typestore(), exc)
         if salvaged is not None:
             return salvaged  # type: ignore[return-value]
         raise BagError(f"{where_file(path)}: not a readable rosbag2 bag (corrupt or truncated?): {exc}") from None

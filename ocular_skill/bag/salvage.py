@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 
 log = logging.getLogger(__name__)
@@ -53,6 +53,8 @@ class TruncatedMcap:
         channels: dict[int, str] = {}  # channel id -> topic
         first = last = None
         self.stopped = "the end of the file"
+        self.complete = False
+        """Whether the file ends with its footer (not cut short: rosbags refused it for another reason)."""
         offset = 0
         with open(path, "rb") as f:
             try:
@@ -62,6 +64,8 @@ class TruncatedMcap:
                         self._schema_of[record.id] = record.schema_id
                     elif isinstance(record, Schema):
                         self._schemas[record.id] = record.name
+                    elif isinstance(record, Footer):
+                        self.complete = True
                     elif isinstance(record, Message) and record.channel_id in channels:
                         counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
                         first = record.log_time if first is None else min(first, record.log_time)
@@ -104,9 +108,10 @@ class TruncatedMcap:
         """Nothing stays open between reads."""
 
 
-def salvage(path: Path, typestore: Any) -> TruncatedMcap | None:
+def salvage(path: Path, typestore: Any, error: BaseException | None = None) -> TruncatedMcap | None:
     """The readable part of the MCAP bag at ``path`` (a file, or a bag directory with one .mcap file) when it has
-    at least one message, else None; logs a warning saying where the readable part stops."""
+    at least one message, else None; logs a warning saying where the readable part stops, or, for a complete file
+    (rosbags refused it for ``error``, e.g. a message definition it cannot parse), why."""
     files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
     if len(files) != 1 or files[0].suffix != ".mcap" or not files[0].is_file():
         return None
@@ -120,6 +125,12 @@ def salvage(path: Path, typestore: Any) -> TruncatedMcap | None:
     if seen in _REPORTED:  # a BagReader opens the bag more than once: one warning
         return bag
     _REPORTED.add(seen)
-    log.warning("%s is truncated (an interrupted recording?): reading the %d messages up to %s", files[0],
-                bag.message_count, bag.stopped)
+    if bag.complete:  # its footer read: not the cut of an interrupted recording
+        text = " ".join(str(error).split())  # rosbags' parse errors span lines
+        why = f"{type(error).__name__}: {text[:200]}{'...' if len(text) > 200 else ''}" if error else "no reason given"
+        log.warning("%s is complete but rosbags cannot open it (%s): reading its %d messages with the stream "
+                    "reader instead", files[0], why, bag.message_count)
+    else:
+        log.warning("%s is truncated (an interrupted recording?): reading the %d messages up to %s", files[0],
+                    bag.message_count, bag.stopped)
     return bag
