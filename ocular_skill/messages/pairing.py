@@ -3,7 +3,9 @@
 The same rules for a recorded bag (:class:`~ocular_skill.bag.reader.BagReader`) and live topics (the ROS node):
 
 - the frame stamp is the colour stamp; colour and depth are paired one-to-one by nearest stamp within
-  ``sync.pair_tolerance`` (a message that has a nearer partner, or none within the tolerance, is skipped);
+  ``sync.pair_tolerance`` (a message that has a nearer partner, or none within the tolerance, is skipped; live,
+  one waiting :data:`PENDING_SPAN` behind the newest of its stream too); an image stamped exactly 0 beside images
+  of its stream stamped far from 0 is skipped (:data:`SKIP_ZERO_STAMP`);
 - a frame uses the newest CameraInfo stamped no later than the frame + ``pair_tolerance`` (drivers stamp it with
   the image; ``on_change`` publishers send it once); frames before the first CameraInfo are skipped;
 - the skeleton is the newest sample at or before the frame (never a future one), none when it is older than
@@ -61,6 +63,23 @@ SKIP_DEPTH_DATA = "depth: size, step and data length disagree"
 SKIP_COLOR_UNPAIRED = "colour: no depth within pair_tolerance"
 SKIP_DEPTH_UNPAIRED = "depth: no colour within pair_tolerance"
 SKIP_SIZE_MISMATCH = "colour and depth sizes differ"
+SKIP_ZERO_STAMP = "image header stamp is 0 (a driver not yet synced to its clock?)"
+"""An image stamped exactly 0 next to an image of its stream stamped more than :data:`ZERO_GAP_NS` later (the one
+before it, or else the one after it, held until it comes): taken, it would make the time base start at 0 (a bag's
+first frame at 0 put every later time 1.7e9 s after it) or restart live pairing for one frame. A stream whose time
+base starts at 0 (a simulation, a synthetic bag) keeps its first frame."""
+ZERO_GAP_NS = round(STAMP_JUMP_BACK * 1e9)
+"""Stamps further than this from 0 make an image stamped 0 beside them a glitch (as a live stream's jump back)."""
+PENDING_SPAN = 0.5
+"""Seconds of stamps (live) an image waits for its partner behind the newest of its own stream before it is given up
+as unpaired: a bound on memory when one stream dies (60 queued 1280x720 colour images were 160 MB). Not a multiple
+of ``pair_tolerance``: what it must cover is the other stream arriving late (depth registration, transport), which
+the tolerance says nothing about; and a frame paired this late is stale to the tree anyway (``intake.max_age``,
+0.5 s by default)."""
+SKIP_COLOR_WAITED = f"colour: no depth came within {PENDING_SPAN:g} s of stamps (given up for newer colour)"
+SKIP_DEPTH_WAITED = f"depth: no colour came within {PENDING_SPAN:g} s of stamps (given up for newer depth)"
+"""Live: an image given up after :data:`PENDING_SPAN` without a partner (the other stream stalled or far behind);
+the live source counts it as superseded, not dropped: the other stream is the one to blame (its stall is reported)."""
 SKIP_NO_CAMERA_INFO = "no CameraInfo yet"
 SKIP_BAD_CAMERA_INFO = "CameraInfo invalid"
 SKIP_CAMERA_INFO_SIZE = "CameraInfo size differs from the images"
@@ -131,13 +150,15 @@ class StampPairer(Generic[T]):
     :meth:`add` returns the pairs that became certain; :meth:`flush` ends the streams. ``max_pending`` (live use)
     bounds each queue: beyond it the oldest message is given up as unpaired. ``jump_back_ns`` (live use): a stamp
     more than that before its stream's previous one restarts pairing from it (:meth:`_restart`); None (a bag): it
-    is dropped like any stamp going backwards."""
+    is dropped like any stamp going backwards. ``max_span_ns`` (live use): a message stamped more than that before
+    the newest of its stream is given up as unpaired too (:data:`PENDING_SPAN`)."""
 
     def __init__(self, tolerance_ns: int, on_skip: SkipHook, max_pending: int | None = None,
-                 jump_back_ns: int | None = None) -> None:
+                 jump_back_ns: int | None = None, max_span_ns: int | None = None) -> None:
         self.tol = tolerance_ns
         self.on_skip = on_skip
         self.max_pending = max_pending
+        self.max_span_ns = max_span_ns
         self.jump_back_ns = jump_back_ns
         self.restarts = 0
         """Times the stamps jumped back and pairing restarted."""
@@ -164,7 +185,17 @@ class StampPairer(Generic[T]):
             other = "depth" if kind == "colour" else "colour"
             reason = SKIP_COLOR_UNPAIRED if kind == "colour" else SKIP_DEPTH_UNPAIRED
             self.on_skip(reason, kind, stamp, f"no {other} arrived")
+        span = self.max_span_ns
+        while span is not None and q and stamp_ns - q[0][0] > span:
+            stamp, _ = q.popleft()
+            reason = SKIP_COLOR_WAITED if kind == "colour" else SKIP_DEPTH_WAITED
+            self.on_skip(reason, kind, stamp, f"the newest {kind} stamped {fmt_ns(stamp_ns)}")
         return out
+
+    def clear(self) -> None:
+        """Forget the queued messages, uncounted (the subscriptions went: nothing is lost in the streams)."""
+        for q in self.queues.values():
+            q.clear()
 
     def _restart(self, kind: ImageKind, stamp_ns: int) -> None:
         """A new time base at ``stamp_ns``: queued messages stamped after it (the old time base's) are given up as
@@ -253,7 +284,8 @@ class FrameSync:
     Feed the side streams (:meth:`add_camera_info`, :meth:`add_markers` / :meth:`add_skeleton`) and the images
     (:meth:`add_image`, which returns the frames that became complete); :meth:`flush` at the end of a recording.
     ``history`` bounds the CameraInfo and skeleton histories and the pairing queues for live streams (None: keep
-    all, for a bag whose side topics are read first); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
+    all, for a bag whose side topics are read first; with it, queued images also span at most
+    :data:`PENDING_SPAN` of stamps); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
     restarts pairing when an image stream's stamps step back further (None: such images are dropped)."""
 
     def __init__(
@@ -268,7 +300,8 @@ class FrameSync:
         self._hook = on_skip
         self.pairer: StampPairer[_Pending] = StampPairer(
             self.tol_ns, self._skip, max_pending=history,
-            jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back))
+            jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back),
+            max_span_ns=None if history is None else seconds_to_ns(PENDING_SPAN))
         self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
         self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
         self._behind_ns = None if jump_back is None else max(seconds_to_ns(jump_back), self.skeleton_max_age_ns)
@@ -279,6 +312,8 @@ class FrameSync:
         """Stamp of the last frame paired (-1: none yet), to tell a frame stamped far ahead of it."""
         self.people = PersonTracker(sync.person)
         """Which body of the marker arrays is the person (see the module doc)."""
+        self._zero: dict[str, _Pending | None] = {"colour": None, "depth": None}
+        """An image stamped 0 of each stream, held until the stream's next image tells whether it was a glitch."""
 
     def _skip(self, reason: str, stream: Stream, stamp_ns: int, detail: str = "") -> None:
         if self._hook is not None:
@@ -352,8 +387,24 @@ class FrameSync:
         if problem is not None:
             self._skip(SKIP_COLOR_DATA if kind == "colour" else SKIP_DEPTH_DATA, kind, stamp, problem)
             return []
+        item = _Pending(msg, layout)
+        held, self._zero[kind] = self._zero[kind], None
+        if stamp == 0 and held is None and self.pairer.last[kind] <= ZERO_GAP_NS:
+            self._zero[kind] = item  # the stream's first, or near the ones before: its next image tells
+            return []
+        if stamp == 0 and self.pairer.last[kind] > ZERO_GAP_NS:
+            self._skip(SKIP_ZERO_STAMP, kind, 0, f"the {kind} image before it stamped {fmt_ns(self.pairer.last[kind])}")
+            return []
+        out: list[SyncedFrame] = []
+        if held is not None and stamp > ZERO_GAP_NS:
+            self._skip(SKIP_ZERO_STAMP, kind, 0, f"the next {kind} image stamped {fmt_ns(stamp)}")
+        elif held is not None:
+            out = self._add(kind, 0, held)  # a time base that starts at 0 (a simulation): a frame like any other
+        return out + self._add(kind, stamp, item)
+
+    def _add(self, kind: ImageKind, stamp: int, item: _Pending) -> list[SyncedFrame]:
         restarts = self.pairer.restarts
-        pairs = self.pairer.add(kind, stamp, _Pending(msg, layout))
+        pairs = self.pairer.add(kind, stamp, item)
         if self.pairer.restarts != restarts:  # a new time base: the CameraInfo and skeletons of the old one go
             self._new_time_base(stamp)
         if pairs and self._jump_ns is not None:
@@ -371,9 +422,19 @@ class FrameSync:
         self.skeletons.drop_after(stamp_ns)
         self.people.reset()
 
+    def drop_pending(self) -> None:
+        """Forget the images waiting for a partner, uncounted (a live source that stopped listening)."""
+        self.pairer.clear()
+        self._zero = {"colour": None, "depth": None}
+
     def flush(self) -> list[SyncedFrame]:
         """End of the recording: the last frames (unpaired messages are skipped)."""
-        return self._frames(self.pairer.flush())
+        out: list[SyncedFrame] = []
+        for kind in ("colour", "depth"):
+            held, self._zero[kind] = self._zero[kind], None
+            if held is not None:  # the stream's last image: nothing after it says it was a glitch
+                out += self._add(kind, 0, held)
+        return out + self._frames(self.pairer.flush())
 
     def _frames(self, pairs: list[tuple[_Pending, _Pending]]) -> list[SyncedFrame]:
         return [f for f in (self._frame(c, d) for c, d in pairs) if f is not None]

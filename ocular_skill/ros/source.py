@@ -54,7 +54,15 @@ from visualization_msgs.msg import MarkerArray
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
-from ocular_skill.messages.pairing import SKIP_BAD_CAMERA_INFO, STAMP_JUMP_BACK, FrameSync, ImageKind, SyncedFrame
+from ocular_skill.messages.pairing import (
+    SKIP_BAD_CAMERA_INFO,
+    SKIP_COLOR_WAITED,
+    SKIP_DEPTH_WAITED,
+    STAMP_JUMP_BACK,
+    FrameSync,
+    ImageKind,
+    SyncedFrame,
+)
 from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
 from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.clock import node_seconds
@@ -63,7 +71,8 @@ from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
 from ocular_skill.types import RGBDFrame, Skeleton
 
 HISTORY = 60
-"""CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz)."""
+"""CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz; unpaired images also at most
+:data:`~ocular_skill.messages.pairing.PENDING_SPAN` of stamps)."""
 
 SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver re-stamping its last image?)"
 """The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
@@ -259,6 +268,8 @@ class RosFrameSource:
         with self._lock:
             self._latest = None
             self.listening_since = None
+            self._sync.drop_pending()  # the images waiting for a partner: none will come while inactive
+            self._raw_markers.clear()
 
     @property
     def listening(self) -> bool:
@@ -299,6 +310,9 @@ class RosFrameSource:
             self.node.get_logger().warning(f"{topic}: dropped: {reason}{': ' + detail if detail else ''}{more}")
 
     def _on_skip(self, reason: str, stream: str, stamp_ns: int, detail: str) -> None:
+        if reason in (SKIP_COLOR_WAITED, SKIP_DEPTH_WAITED):  # the partner stream's fault: counted, not a drop
+            self.stats[stream].supersede()
+            return
         self.stats[stream].drop(reason)
         self._warn(stream, reason, detail)
 
