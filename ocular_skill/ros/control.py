@@ -8,6 +8,11 @@
 ``<prefix>/set_learning``  ``std_srvs/SetBool``  sets blackboard ``learning_enabled`` (``trees/ocular_supervised.yaml``
                                                  learns only while it is true)
 ========================= ===================== ==============================================================
+
+While the skill is not active (a lifecycle node inactive, a plugin not listening) ``label`` and ``forget`` are refused
+with a logged warning: the event publisher of a lifecycle node is disabled then, so a forget would delete learned
+objects with no outcome the caller could see, and a label would wait unseen for a later learning cycle. ``list``
+and ``set_learning`` answer as services do, active or not.
 """
 
 from __future__ import annotations
@@ -43,9 +48,11 @@ def learned_objects(store: Any) -> list[dict[str, Any]]:
 class RosControl:
     """Subscriptions and services of :mod:`ocular_skill.ros.control` on a node, acting on ``context``."""
 
-    def __init__(self, context: OcularContext, prefix: str = "~") -> None:
+    def __init__(self, context: OcularContext, prefix: str = "~", active: Callable[[], bool] | None = None) -> None:
         self.context = context
         self.prefix = prefix
+        self._active = active if active is not None else (lambda: True)
+        """Whether the skill is active (``label`` and ``forget`` are refused otherwise); None: always."""
         self.node: Any = None
         self._entities: list[tuple[str, Any]] = []
         self._client: py_trees.blackboard.Client | None = None
@@ -115,8 +122,17 @@ class RosControl:
         return self.node.get_logger() if self.node is not None else log
 
     # -- callbacks ---------------------------------------------------------------------------------------------
+    def _refused_inactive(self, name: str, request: str) -> bool:
+        if self._active():
+            return False
+        self._logger().warning(f"{topic(self.prefix, name)}: '{request}' refused: the skill is not active (its "
+                               "outcome could not be published); send it again once the node is active")
+        return True
+
     def on_label(self, msg: String) -> None:
         name = msg.data.strip()
+        if self._refused_inactive("label", name):
+            return
         if not name:
             self._logger().warning("label: empty name ignored")
             return
@@ -125,6 +141,8 @@ class RosControl:
 
     def on_forget(self, msg: String) -> None:
         request = msg.data.strip()
+        if self._refused_inactive("forget", request):
+            return  # nothing learned is deleted unseen
         store = self.context.store
         if store is None:
             self.context.emit("forget_failed", request=request, reason="the skill is not set up (no store)")

@@ -67,7 +67,7 @@ class RosSkill(LeanDecorator):
         self.listen_on_setup = listen_on_setup
         self.diagnostics = diagnostics
         self.publisher = RosResultPublisher(context.namespace, prefix)
-        self.control = RosControl(context, prefix)
+        self.control = RosControl(context, prefix, active=lambda: self.state == "active")
         self.ticks = TickStats(context.config.ros.rate_hz)
         self.node: Any = None
         self.state = "unconfigured"
