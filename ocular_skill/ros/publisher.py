@@ -18,6 +18,7 @@ Topics (``<prefix>`` is ``~`` for the standalone node, ``~/ocular`` by default i
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import py_trees
@@ -76,6 +77,9 @@ class RosResultPublisher:
         self._last_drawn_stamp: float | None = None
         self._markers_shown = False
         self.frame_id = ""
+        self.exact_ns: Callable[[float], int | None] = lambda stamp: None
+        """The exact header stamp (ns) of the frame stamped ``stamp`` (float seconds), None when unknown: the
+        source's (:meth:`~ocular_skill.ros.source.RosFrameSource.stamp_ns_of`), so outputs carry the image's stamp."""
         self.published: dict[str, int] = {}
         self.last_answer: str | None = None
 
@@ -143,7 +147,8 @@ class RosResultPublisher:
         return obs.get(key) if obs is not None and obs.exists(key) else None
 
     def _header(self, stamp: float) -> Header:
-        sec, nanosec = split_ns(round(stamp * 1e9))
+        exact = self.exact_ns(stamp)
+        sec, nanosec = split_ns(exact if exact is not None else round(stamp * 1e9))
         h = Header(frame_id=self.frame_id)
         h.stamp.sec, h.stamp.nanosec = sec, nanosec
         return h

@@ -102,6 +102,7 @@ class RosSkill(LeanDecorator):
         self.clock.bind(node)
         self.source.attach(node)
         self.publisher.attach(node)
+        self.publisher.exact_ns = self.source.stamp_ns_of
         self.control.attach(node)
         self.context.publish = self._publish
         self.context.event_hook = self._on_event

@@ -51,6 +51,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
+from ocular_skill.bag.tf import frame_name
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
@@ -147,8 +148,7 @@ class RosFrameSource:
         single-threaded one: under a flood the multi-threaded one starved the tick (see ``ocular_skill.ros.node``)."""
         self.throttle = Throttle(self.ros.warn_period)
         self._info_sub: Any = None
-        self._info_durability = DurabilityPolicy.VOLATILE
-        self._latched_checked = -math.inf
+        self._info_durability, self._latched_checked = DurabilityPolicy.VOLATILE, -math.inf
         self._reset()
 
     def _reset(self) -> None:
@@ -165,6 +165,8 @@ class RosFrameSource:
         self.listening_since: float | None = None
         self.stats = {kind: TopicStats(name, self.ros.stall_timeout) for kind, name in self.topics.items()}
         self.info_kept = False
+        self._marker_frame_warned = False
+        self._exact: deque[tuple[float, int]] = deque(maxlen=8)  # (frame.stamp, its header stamp in ns)
         """Whether the CameraInfo in use came before the last :meth:`listen` (kept over a deactivate/activate)."""
 
     # -- lifecycle ----------------------------------------------------------------------------------------------
@@ -290,7 +292,15 @@ class RosFrameSource:
         if synced is None:
             return None, None
         with self._lock:
+            if not self._exact or self._exact[-1][1] != synced.stamp_ns:
+                self._exact.append((synced.frame.stamp, synced.stamp_ns))
             return synced.frame, self._skeleton_for(synced)
+
+    def stamp_ns_of(self, stamp: float) -> int | None:
+        """The exact header stamp (ns) of a recent frame of :meth:`latest` by its ``frame.stamp`` (float seconds
+        lose an epoch stamp's ns; outputs are stamped with this), None for another."""
+        with self._lock:
+            return next((ns for s, ns in reversed(self._exact) if s == stamp), None)
 
     def _skeleton_for(self, synced: SyncedFrame) -> Skeleton | None:
         """The frame's skeleton by the chosen source: for markers, re-associated now (a lagging tracker's sample
@@ -419,10 +429,25 @@ class RosFrameSource:
         """Into the pairing's skeleton history (the caller holds the lock); a malformed array is a counted drop."""
         self._several_trackers()
         try:
-            self._sync.add_markers(msg, now_ns)
+            bodies = self._sync.add_markers(msg, now_ns)
         except MessageError as exc:
             self.stats["skeleton"].drop(str(exc))
             self._warn("skeleton", str(exc))
+            return
+        self._check_marker_frame(bodies.frame_id)
+
+    def _check_marker_frame(self, marker_frame: str) -> None:
+        """Warn once per :meth:`listen` when the markers are in another frame than the colour images (as the bag
+        reader does): their positions are used as if in the image frame (no TF lookup)."""
+        image = self.frame_id
+        if self._marker_frame_warned or not marker_frame or not image or frame_name(marker_frame) == frame_name(image):
+            return
+        self._marker_frame_warned = self.node is not None
+        if self.node is not None:
+            self.node.get_logger().warning(
+                f"{self.topics['skeleton']}: skeleton markers are in frame '{marker_frame}', the images in '{image}'; "
+                "positions are used as if in the image frame (for the Azure Kinect driver's depth_camera_link that "
+                "is a few cm off)")
 
     # -- health -------------------------------------------------------------------------------------------------
     def check_stalls(self, now: float) -> list[str]:
