@@ -71,3 +71,21 @@ def test_values_checked_against_the_others_current_values(node):
     result = _set(node, "skeleton.min_depth", 2.5)  # < the configured 3.0, not < the 2.0 just set
     assert not result.successful and "min_depth < max_depth" in result.reason, result.reason
     assert _set(node, "skeleton.min_depth", 1.5).successful
+
+
+def test_a_cross_section_rule_is_refused_and_the_node_keeps_answering(node):
+    """learning.min_keypoints > orb.nfeatures breaks a rule across sections (checked when the whole config is
+    built): refused with its reason, not an exception out of the callback (which ends the executor's spin)."""
+    result = _set(node, "learning.min_keypoints", 100000)
+    assert not result.successful and "is more than orb.nfeatures" in result.reason, result.reason
+    assert node.get_parameter("learning.min_keypoints").value != 100000
+    assert _set(node, "ros.rate_hz", 5.0).successful  # still answering
+
+
+def test_any_exception_in_the_check_is_a_refusal(node, monkeypatch):
+    def boom(changes: Any) -> None:
+        raise RuntimeError("unexpected")
+
+    monkeypatch.setattr(node.params, "check_set", boom)
+    result = _set(node, "ros.rate_hz", 5.0)
+    assert not result.successful and "RuntimeError: unexpected" in result.reason, result.reason

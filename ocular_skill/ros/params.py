@@ -143,7 +143,7 @@ def config_from_values(values: dict[str, Any], base: OcularConfig | None = None)
     """``base`` with the ROS parameter ``values`` (``section.key`` -> value) applied, checked like the YAML loader.
 
     Raises :class:`ParameterError` naming the parameter for an unknown name, an ill-typed value or a value that
-    breaks a section's invariants."""
+    breaks a section's invariants or a rule across sections."""
     base = base if base is not None else OcularConfig()
     known = {f.name: f for f in config_fields(base)}
     nested: dict[str, dict[str, Any]] = {}
@@ -159,7 +159,11 @@ def config_from_values(values: dict[str, Any], base: OcularConfig | None = None)
             build_dataclass(type(getattr(base, section)), data, section)
         except YamlError as exc:
             raise ParameterError(_name_parameter(exc.message, section)) from None
-    return build_dataclass(OcularConfig, nested, "config")
+    try:  # the cross-section rules (learning.min_keypoints <= orb.nfeatures, ...)
+        return build_dataclass(OcularConfig, nested, "config")
+    except YamlError as exc:
+        rest = exc.message[len("config: "):] if exc.message.startswith("config: ") else exc.message
+        raise ParameterError(f"parameters: {rest}") from None
 
 
 def _name_parameter(message: str, section: str) -> str:
@@ -210,6 +214,8 @@ class ConfigParameters:
             self.check_set({p.name: p.value for p in parameters if p.value is not None})  # None: undeclared
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # a set callback must never raise: it would end the executor's spin
+            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: {exc}")
         return SetParametersResult(successful=True)
 
     def check_set(self, changes: dict[str, Any]) -> None:
