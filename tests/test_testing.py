@@ -306,7 +306,15 @@ def test_a_second_replay_in_one_process_gives_the_first_ones_answer(ocular_sessi
     assert "/ocular/features_3d" in storage
     second = replay(ocular_session, until=2.0)
     assert second.timeline.records == first.timeline.records and second.answers == first.answers
-    assert storage["/mine"] == "the user's own key"  # only the skill's namespace is cleared
+    assert storage["/mine"] == "the user's own key"  # only what the skill writes is cleared
+
+
+def test_a_replay_keeps_an_input_key_the_user_set_in_the_skills_namespace(ocular_session):
+    # trees/ocular_supervised.yaml learns only while /ocular/learning_enabled is true, set by a service, a GUI or a test
+    supervised = Path(__file__).resolve().parent.parent / "trees" / "ocular_supervised.yaml"
+    py_trees.blackboard.Blackboard.set("/ocular/learning_enabled", True)
+    result = replay(ocular_session, supervised, until=10.0)
+    assert result.learned and py_trees.blackboard.Blackboard.storage["/ocular/learning_enabled"] is True
 
 
 # --- the driver's event hook ----------------------------------------------------------------------------------------

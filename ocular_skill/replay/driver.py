@@ -192,16 +192,14 @@ def context_of(root: py_trees.behaviour.Behaviour) -> OcularContext:
 
 
 def clear_skill_keys(root: py_trees.behaviour.Behaviour, namespace: str) -> None:
-    """Unset what an earlier tree in this process left for ``root``'s skill: every key under ``namespace`` (under
-    the root namespace ``/``, only the skill's own keys) and every key an ocular behaviour of ``root`` writes
-    (a remapped output may live elsewhere). A leftover would change the run: a rate-limited ``features_3d``
-    keeps the last value it finds, so a second replay in one process would read the first one's last features.
-    """
+    """Unset what an earlier tree in this process left for ``root``'s skill: the skill's own outputs under
+    ``namespace`` (what the replay observes, ``result``, ``pending_label``) and every key an ocular behaviour of
+    ``root`` writes (a remapped output may live elsewhere). A leftover would change the run: a rate-limited
+    ``features_3d`` keeps the last value it finds, so a second replay in one process would read the first one's
+    last features. Keys the tree only reads stay: they are inputs someone set on purpose (``learning_enabled``,
+    which ``trees/ocular_supervised.yaml`` learns under, is set by a service, a GUI or the test itself)."""
     prefix = namespace.rstrip("/") + "/"
-    storage = py_trees.blackboard.Blackboard.storage
     stale = {f"{prefix}{key}" for key in (*OBSERVED_KEYS, "result", "pending_label")}
-    if prefix != "/":
-        stale.update(key for key in storage if key.startswith(prefix))
     for node in root.iterate():
         if isinstance(node, OcularBehaviour):
             client = node.blackboard
@@ -215,8 +213,8 @@ class Replayer:
 
     ``context.clock`` must be a :class:`ManualClock` and ``context.source`` a :class:`LatestFrameSource`: the
     replayer owns time and input. ``labels`` name the objects learned, in order, through ``pending_label``
-    (unnamed objects become ``object_<n>``). Before the first tick every key under the context's namespace is
-    cleared (:func:`clear_skill_keys`: a value left by an earlier tree in this process would change this run)
+    (unnamed objects become ``object_<n>``). Before the first tick every key the skill writes is cleared
+    (:func:`clear_skill_keys`: a value left by an earlier tree in this process would change this run)
     and ``py_trees.trees.setup(root)`` runs. A run continues the clock: its first frame stamped before the
     clock's time (a tree replayed a second time over a recording that starts earlier) raises ValueError.
     """
