@@ -129,3 +129,41 @@ def test_the_live_source_counts_colour_given_up_for_a_dead_depth_as_superseded()
     colour = source.stats["colour"]
     assert not colour.dropped and colour.superseded >= 60 - 16
     assert len(source._sync.pairer.queues["colour"]) <= 16
+
+
+def _lagging_source_frames(max_age: float | None, lag: int) -> int:
+    """Frames the live source pairs from 120 colour images at 30 Hz whose depth comes ``lag`` frames later."""
+    pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels are not installed")
+    from dataclasses import replace
+
+    from ocular_skill.config import OcularConfig
+    from ocular_skill.messages import camera_info_message, color_message, depth_message
+    from ocular_skill.messages import python_message_class as f
+    from ocular_skill.ros.source import RosFrameSource
+
+    cfg = OcularConfig()
+    if max_age is not None:
+        cfg = replace(cfg, intake=replace(cfg.intake, max_age=max_age))
+    source = RosFrameSource(cfg, skeleton_source="depth")
+    rng = np.random.default_rng(8)
+    stamps = stream(10 * S, 120)
+    source._on_camera_info(camera_info_message(f, K, stamps[0], "c"))
+    for i, s in enumerate(stamps):
+        source._on_color(color_message(f, rng.integers(0, 256, (6, 8, 3), dtype=np.uint8), s, "c"))
+        if i >= lag:
+            d = stamps[i - lag] + 2 * MS
+            source._on_depth(depth_message(f, rng.uniform(0.5, 2.0, (6, 8)).astype(np.float32), d, "c"))
+    return source.frames
+
+
+@pytest.mark.ros
+def test_a_depth_lag_within_intake_max_age_pairs_every_frame_live():
+    """The reviewer's case: depth 0.6 s behind colour with intake.max_age raised to 1.0 s: such a frame is not stale
+    to the tree, so the live source waits max(PENDING_SPAN, intake.max_age) for it (a fixed 0.5 s paired none)."""
+    assert _lagging_source_frames(1.0, 18) == 120 - 18
+
+
+@pytest.mark.ros
+def test_by_default_the_live_source_waits_at_most_pending_span():
+    assert _lagging_source_frames(None, 9) == 120 - 9  # 0.3 s late: paired
+    assert _lagging_source_frames(None, 18) == 0  # 0.6 s > PENDING_SPAN (and > the default intake.max_age 0.5 s)

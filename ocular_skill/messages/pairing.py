@@ -71,14 +71,15 @@ base starts at 0 (a simulation, a synthetic bag) keeps its first frame."""
 ZERO_GAP_NS = round(STAMP_JUMP_BACK * 1e9)
 """Stamps further than this from 0 make an image stamped 0 beside them a glitch (as a live stream's jump back)."""
 PENDING_SPAN = 0.5
-"""Seconds of stamps (live) an image waits for its partner behind the newest of its own stream before it is given up
-as unpaired: a bound on memory when one stream dies (60 queued 1280x720 colour images were 160 MB). Not a multiple
-of ``pair_tolerance``: what it must cover is the other stream arriving late (depth registration, transport), which
-the tolerance says nothing about; and a frame paired this late is stale to the tree anyway (``intake.max_age``,
-0.5 s by default)."""
-SKIP_COLOR_WAITED = f"colour: no depth came within {PENDING_SPAN:g} s of stamps (given up for newer colour)"
-SKIP_DEPTH_WAITED = f"depth: no colour came within {PENDING_SPAN:g} s of stamps (given up for newer depth)"
-"""Live: an image given up after :data:`PENDING_SPAN` without a partner (the other stream stalled or far behind);
+"""Seconds of stamps (live, by default) an image waits for its partner behind the newest of its own stream before it
+is given up as unpaired: a bound on memory when one stream dies (60 queued 1280x720 colour images were 160 MB). Not a
+multiple of ``pair_tolerance``: what it must cover is the other stream arriving late (depth registration,
+transport), which the tolerance says nothing about. The live source waits ``max(PENDING_SPAN, intake.max_age)``:
+a frame paired that late is stale to the tree anyway, and one paired sooner is not."""
+SKIP_COLOR_WAITED = "colour: no depth came in time (given up for newer colour)"
+SKIP_DEPTH_WAITED = "depth: no colour came in time (given up for newer depth)"
+"""Live: an image given up after ``pending_span`` (:data:`PENDING_SPAN`) without a partner (the other stream
+stalled or far behind);
 the live source counts it as superseded, not dropped: the other stream is the one to blame (its stall is reported)."""
 SKIP_NO_CAMERA_INFO = "no CameraInfo yet"
 SKIP_BAD_CAMERA_INFO = "CameraInfo invalid"
@@ -189,7 +190,8 @@ class StampPairer(Generic[T]):
         while span is not None and q and stamp_ns - q[0][0] > span:
             stamp, _ = q.popleft()
             reason = SKIP_COLOR_WAITED if kind == "colour" else SKIP_DEPTH_WAITED
-            self.on_skip(reason, kind, stamp, f"the newest {kind} stamped {fmt_ns(stamp_ns)}")
+            self.on_skip(reason, kind, stamp, f"the newest {kind} stamped {fmt_ns(stamp_ns)}, more than "
+                         f"{fmt_gap(span)} later")
         return out
 
     def clear(self) -> None:
@@ -284,13 +286,13 @@ class FrameSync:
     Feed the side streams (:meth:`add_camera_info`, :meth:`add_markers` / :meth:`add_skeleton`) and the images
     (:meth:`add_image`, which returns the frames that became complete); :meth:`flush` at the end of a recording.
     ``history`` bounds the CameraInfo and skeleton histories and the pairing queues for live streams (None: keep
-    all, for a bag whose side topics are read first; with it, queued images also span at most
-    :data:`PENDING_SPAN` of stamps); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
+    all, for a bag whose side topics are read first; with it, queued images also span at most ``pending_span``
+    seconds of stamps, :data:`PENDING_SPAN` by default); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
     restarts pairing when an image stream's stamps step back further (None: such images are dropped)."""
 
     def __init__(
         self, sync: SyncConfig = DEFAULT_SYNC, *, on_skip: SkipHook | None = None, history: int | None = None,
-        jump_back: float | None = None,
+        jump_back: float | None = None, pending_span: float = PENDING_SPAN,
     ) -> None:
         self.sync = sync
         self.tol_ns = seconds_to_ns(sync.pair_tolerance)
@@ -301,7 +303,7 @@ class FrameSync:
         self.pairer: StampPairer[_Pending] = StampPairer(
             self.tol_ns, self._skip, max_pending=history,
             jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back),
-            max_span_ns=None if history is None else seconds_to_ns(PENDING_SPAN))
+            max_span_ns=None if history is None else seconds_to_ns(pending_span))
         self.infos: StampHistory[CameraIntrinsics | str] = StampHistory(history)
         self.skeletons: StampHistory[Skeleton | None] = StampHistory(history)
         self._behind_ns = None if jump_back is None else max(seconds_to_ns(jump_back), self.skeleton_max_age_ns)

@@ -56,6 +56,7 @@ from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import (
+    PENDING_SPAN,
     SKIP_BAD_CAMERA_INFO,
     SKIP_COLOR_WAITED,
     SKIP_DEPTH_WAITED,
@@ -73,7 +74,7 @@ from ocular_skill.types import RGBDFrame, Skeleton
 
 HISTORY = 60
 """CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz; unpaired images also at most
-:data:`~ocular_skill.messages.pairing.PENDING_SPAN` of stamps)."""
+``max(PENDING_SPAN, intake.max_age)`` of stamps: a frame paired later is stale to the tree)."""
 
 SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver re-stamping its last image?)"
 """The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
@@ -152,8 +153,8 @@ class RosFrameSource:
         self._reset()
 
     def _reset(self) -> None:
-        self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY,
-                               jump_back=STAMP_JUMP_BACK)
+        self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY, jump_back=STAMP_JUMP_BACK,
+                               pending_span=max(PENDING_SPAN, self.config.intake.max_age))
         self._latest: SyncedFrame | None = None
         self._publishers_checked = -math.inf
         self._raw_markers: deque[tuple[bytes, int, int | None]] = deque()  # (data, receipt ns, stamp ns)
