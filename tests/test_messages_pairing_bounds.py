@@ -88,6 +88,31 @@ def test_a_time_base_starting_at_zero_keeps_its_first_frame(history):
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("zeros", [1, 2, 3])
+@pytest.mark.parametrize("history", [None, 60], ids=["bag", "live"])
+def test_several_leading_frames_stamped_zero_in_an_epoch_stream_are_all_skipped(history, zeros):
+    """A second image stamped 0 while one is held sent the held one to the pairer: the first frame was stamped 0."""
+    got, sync = _sync_frames(history, [0] * zeros + stream(EPOCH, 10))
+    assert [g.stamp_ns for g in got] == stream(EPOCH, 10)
+    assert sync.skipped[SKIP_ZERO_STAMP] == 2 * zeros  # colour and depth of each  # type: ignore[attr-defined]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("history", [None, 60], ids=["bag", "live"])
+def test_a_time_base_starting_at_zero_with_a_repeated_zero_keeps_one_frame_at_zero(history):
+    got, sync = _sync_frames(history, [0, *stream(0, 10)])
+    assert [g.stamp_ns for g in got] == stream(0, 10), sync.skipped  # type: ignore[attr-defined]
+    assert not sync.skipped[SKIP_ZERO_STAMP]  # type: ignore[attr-defined]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("history", [None, 60], ids=["bag", "live"])
+def test_a_recording_of_only_frames_stamped_zero_keeps_one(history):
+    got, sync = _sync_frames(history, [0, 0, 0])
+    assert [g.stamp_ns for g in got] == [0] and not sync.skipped[SKIP_ZERO_STAMP]  # type: ignore[attr-defined]
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize("history", [None, 60], ids=["bag", "live"])
 def test_a_frame_stamped_zero_amid_an_epoch_stream_is_skipped(history):
     got, sync = _sync_frames(history, [*stream(EPOCH, 5), 0, *stream(EPOCH + S // 5, 5)])

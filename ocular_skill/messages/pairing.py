@@ -65,9 +65,10 @@ SKIP_DEPTH_UNPAIRED = "depth: no colour within pair_tolerance"
 SKIP_SIZE_MISMATCH = "colour and depth sizes differ"
 SKIP_ZERO_STAMP = "image header stamp is 0 (a driver not yet synced to its clock?)"
 """An image stamped exactly 0 next to an image of its stream stamped more than :data:`ZERO_GAP_NS` later (the one
-before it, or else the one after it, held until it comes): taken, it would make the time base start at 0 (a bag's
-first frame at 0 put every later time 1.7e9 s after it) or restart live pairing for one frame. A stream whose time
-base starts at 0 (a simulation, a synthetic bag) keeps its first frame."""
+before it, or else the one after it, held until it comes; several in a row stamped 0 are held as one and skipped
+together): taken, it would make the time base start at 0 (a bag's first frame at 0 put every later time 1.7e9 s after
+it) or restart live pairing for one frame. A stream whose time base starts at 0 (a simulation, a synthetic bag)
+keeps its first frame."""
 ZERO_GAP_NS = round(STAMP_JUMP_BACK * 1e9)
 """Stamps further than this from 0 make an image stamped 0 beside them a glitch (as a live stream's jump back)."""
 PENDING_SPAN = 0.5
@@ -316,6 +317,8 @@ class FrameSync:
         """Which body of the marker arrays is the person (see the module doc)."""
         self._zero: dict[str, _Pending | None] = {"colour": None, "depth": None}
         """An image stamped 0 of each stream, held until the stream's next image tells whether it was a glitch."""
+        self._zeros_before = {"colour": 0, "depth": 0}
+        """Images stamped 0 that came before the held one (the same glitch, or repeats of its stamp)."""
 
     def _skip(self, reason: str, stream: Stream, stamp_ns: int, detail: str = "") -> None:
         if self._hook is not None:
@@ -391,18 +394,29 @@ class FrameSync:
             return []
         item = _Pending(msg, layout)
         held, self._zero[kind] = self._zero[kind], None
-        if stamp == 0 and held is None and self.pairer.last[kind] <= ZERO_GAP_NS:
+        if stamp == 0 and self.pairer.last[kind] <= ZERO_GAP_NS:
             self._zero[kind] = item  # the stream's first, or near the ones before: its next image tells
+            self._zeros_before[kind] += held is not None  # several stamped 0: the newest is held, for them all
             return []
-        if stamp == 0 and self.pairer.last[kind] > ZERO_GAP_NS:
+        if stamp == 0:
             self._skip(SKIP_ZERO_STAMP, kind, 0, f"the {kind} image before it stamped {fmt_ns(self.pairer.last[kind])}")
             return []
         out: list[SyncedFrame] = []
         if held is not None and stamp > ZERO_GAP_NS:
-            self._skip(SKIP_ZERO_STAMP, kind, 0, f"the next {kind} image stamped {fmt_ns(stamp)}")
+            for _ in range(self._zeros_before[kind] + 1):
+                self._skip(SKIP_ZERO_STAMP, kind, 0, f"the next {kind} image stamped {fmt_ns(stamp)}")
+            self._zeros_before[kind] = 0
         elif held is not None:
-            out = self._add(kind, 0, held)  # a time base that starts at 0 (a simulation): a frame like any other
+            out = self._add_held_zero(kind, held)  # a time base that starts at 0 (a simulation)
         return out + self._add(kind, stamp, item)
+
+    def _add_held_zero(self, kind: ImageKind, held: _Pending) -> list[SyncedFrame]:
+        """The held image stamped 0, a frame like any other; the ones stamped 0 before it repeat its stamp."""
+        for _ in range(self._zeros_before[kind]):
+            self._skip(SKIP_COLOR_BACKWARDS if kind == "colour" else SKIP_DEPTH_BACKWARDS, kind, 0,
+                       f"the next {kind} image was stamped the same, 0 (the newest is kept)")
+        self._zeros_before[kind] = 0
+        return self._add(kind, 0, held)
 
     def _add(self, kind: ImageKind, stamp: int, item: _Pending) -> list[SyncedFrame]:
         restarts = self.pairer.restarts
@@ -428,6 +442,7 @@ class FrameSync:
         """Forget the images waiting for a partner, uncounted (a live source that stopped listening)."""
         self.pairer.clear()
         self._zero = {"colour": None, "depth": None}
+        self._zeros_before = {"colour": 0, "depth": 0}
 
     def flush(self) -> list[SyncedFrame]:
         """End of the recording: the last frames (unpaired messages are skipped)."""
@@ -435,7 +450,7 @@ class FrameSync:
         for kind in ("colour", "depth"):
             held, self._zero[kind] = self._zero[kind], None
             if held is not None:  # the stream's last image: nothing after it says it was a glitch
-                out += self._add(kind, 0, held)
+                out += self._add_held_zero(kind, held)
         return out + self._frames(self.pairer.flush())
 
     def _frames(self, pairs: list[tuple[_Pending, _Pending]]) -> list[SyncedFrame]:
