@@ -152,3 +152,20 @@ def test_the_camera_info_held_is_kept_over_deactivate_and_activate(rig):
     assert rig.frames(6), rig.source.stats["camera_info"].dropped
     now = rig.source._now() + 10 * rig.config.ros.stall_timeout
     assert "camera_info" not in rig.source.check_stalls(now)
+
+
+def test_an_invalid_camera_info_kept_over_deactivate_does_not_hide_the_stall(rig):
+    """Only a valid CameraInfo kept over unlisten/listen stops camera_info counting as stalled: a kept invalid one
+    (its reason) serves no frame, so /diagnostics must still report the topic."""
+    from ocular_skill.messages import camera_info_message, python_message_class
+
+    rig.source.listen()
+    bad = camera_info_message(python_message_class, K, rig.stamp, "cam")
+    bad.k = [0.0] * 9  # focal lengths 0
+    rig.source._on_camera_info(bad)
+    assert isinstance(rig.source._sync.infos.values[-1], str)
+    rig.source.unlisten()
+    rig.source.listen()
+    assert not rig.source.info_kept
+    now = rig.source._now() + 10 * rig.config.ros.stall_timeout
+    assert "camera_info" in rig.source.check_stalls(now)

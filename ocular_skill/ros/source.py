@@ -70,7 +70,7 @@ from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
-from ocular_skill.types import RGBDFrame, Skeleton
+from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
 
 HISTORY = 60
 """CameraInfo / skeleton samples and unpaired images FrameSync keeps (2 s at 30 Hz; unpaired images also at most
@@ -166,9 +166,9 @@ class RosFrameSource:
         self.listening_since: float | None = None
         self.stats = {kind: TopicStats(name, self.ros.stall_timeout) for kind, name in self.topics.items()}
         self.info_kept = False
+        """Whether the CameraInfo in use came before the last :meth:`listen` (kept over a deactivate/activate)."""
         self._marker_frame_warned = False
         self._exact: deque[tuple[float, int]] = deque(maxlen=8)  # (frame.stamp, its header stamp in ns)
-        """Whether the CameraInfo in use came before the last :meth:`listen` (kept over a deactivate/activate)."""
 
     # -- lifecycle ----------------------------------------------------------------------------------------------
     def attach(self, node: Any) -> None:
@@ -184,8 +184,8 @@ class RosFrameSource:
             kept = self._sync.infos.values[-1] if self._sync.infos.values else None
             self._reset()
             if kept is not None:  # an on-change driver sent it once, before a deactivate: it is not sent again
-                self._sync.infos.add(0, kept)  # stamped 0: valid for any frame (the driver may have restarted
-                self.info_kept = True  # on another time base meanwhile) until a newer one comes
+                self._sync.infos.add(0, kept)  # stamped 0: valid for any frame until a newer one comes (the
+                self.info_kept = isinstance(kept, CameraIntrinsics)  # driver may be on another time base now)
             self.listening_since = self._now()
         r = self.ros
         self._info_durability = self._camera_info_durability()
