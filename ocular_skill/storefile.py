@@ -240,12 +240,20 @@ def encode_model(model: ObjectModel) -> bytes:
     arrays["meta"] = np.frombuffer(json.dumps(meta, allow_nan=False).encode("utf-8"), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: a key could be allow_pickle
+    with zipfile.ZipFile(buf) as archive:
+        try:
+            check_members(archive.infolist())  # the loader's rule: what it would refuse is never written
+        except StoreFormatError as exc:
+            raise ValueError(f"object '{name}' cannot be stored, the store would not load it back: {exc}") from None
     return buf.getvalue()
 
 
 # -- reading -------------------------------------------------------------------------------------------------
-_MEMBER = re.compile(r"(?:(?:orb|colour|shape|sighting_orb|sighting_colour)_(?:0|[1-9][0-9]*)|meta)\.npy")
+_MEMBER = re.compile(r"(orb|colour|shape|sighting_orb|sighting_colour)_(0|[1-9][0-9]*)\.npy|meta\.npy")
 """The arrays an object file may hold (besides ``format_version.npy``, read first)."""
+
+_VIEW_CUES = ("orb", "colour", "shape")
+_SIGHTING_CUES = ("sighting_orb", "sighting_colour")
 
 _NPY_HEADER = 4096
 """Room for an array's ``.npy`` header (numpy writes 128 bytes for these arrays)."""
@@ -264,14 +272,12 @@ _MAX_MEMBER_BYTES = {
     "shape": _NPY_HEADER + 1024 * 1024 * 125 * 4,
 }
 """Largest plausible uncompressed size of each kind of array (``sighting_orb``/``sighting_colour`` as ``orb``/
-``colour``): a member beyond is refused before any of it is decompressed."""
+``colour``): a member beyond is refused before any of it is decompressed, and :func:`encode_model` refuses to
+write one (see :func:`check_members`)."""
 
-MAX_EXPANSION = 100
-"""All arrays of a file together decompress to at most ``64 MiB + MAX_EXPANSION x its size``: descriptors are
-close to random bytes (the stores measured expand 1.4 to 6.3 times), a zip bomb ~1000 times. Bounds a load's
-memory by the file's size, as the per-array bounds alone do not (a small file could hold many arrays)."""
-
-_EXPANSION_FLOOR = 64 * 2**20
+_COMPRESSION = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
+"""The member compressions numpy writes (``np.savez``, ``np.savez_compressed``). Deflate expands at most ~1030
+times; bzip2 and lzma, which zipfile would also read, far more."""
 
 
 def _listing(names: list[str], most: int = 10) -> str:
@@ -280,12 +286,49 @@ def _listing(names: list[str], most: int = 10) -> str:
     return ", ".join(names[:most]) + more
 
 
+def check_members(infos: list[zipfile.ZipInfo]) -> None:
+    """``StoreFormatError`` unless an archive's directory is one an object file can have: the rule both the loader
+    (before decompressing anything but ``format_version``) and :func:`encode_model` (before anything is written)
+    apply, so the store never writes what it would refuse to read.
+
+    Every member is an object file's array (:data:`_MEMBER`), stored or deflated (:data:`_COMPRESSION`), at most its
+    kind's largest size (:data:`_MAX_MEMBER_BYTES`), and the views' and sightings' arrays are complete: orb, colour
+    and shape of views 0..n-1, both arrays of sightings 0..k-1. So a file costs at most what n views and k sightings
+    of the largest kinds hold, and no more than deflate's ~1000 x its size; what it holds is not bounded by a
+    ratio, as sparse colour histograms legitimately compress some 200 times (lab 256 x 64 x 64 bins).
+    """
+    members = {info.filename: info for info in infos}
+    extra = sorted(m.removesuffix(".npy") for m in members if m != "format_version.npy" and not _MEMBER.fullmatch(m))
+    if extra:
+        raise StoreFormatError(f"unexpected arrays {_listing(extra)}")
+    indices: dict[str, set[int]] = {cue: set() for cue in (*_VIEW_CUES, *_SIGHTING_CUES)}
+    for member, info in members.items():
+        if info.compress_type not in _COMPRESSION:
+            raise StoreFormatError(f"array {member.removesuffix('.npy')!r} uses zip compression method "
+                                   f"{info.compress_type}, not numpy's (stored or deflated)")
+        found = _MEMBER.fullmatch(member)
+        cue = found.group(1) if found and found.group(1) else member.removesuffix(".npy")
+        kind = cue.removeprefix("sighting_")
+        if info.file_size > _MAX_MEMBER_BYTES[kind]:
+            raise StoreFormatError(f"array {member.removesuffix('.npy')!r} would decompress to {info.file_size} "
+                                   f"bytes, more than any {kind} array can hold ({_MAX_MEMBER_BYTES[kind]})")
+        if found and found.group(2):
+            indices[cue].add(int(found.group(2)))
+    for what, cues in (("views", _VIEW_CUES), ("sightings", _SIGHTING_CUES)):
+        every = set().union(*(indices[cue] for cue in cues))
+        missing = sorted(f"{cue}_{i}" for cue in cues for i in every - indices[cue])
+        if missing:
+            raise StoreFormatError(f"missing arrays {_listing(missing)} of the {what} the file holds")
+        if every and max(every) != len(every) - 1:
+            raise StoreFormatError(f"the file's {what} are numbered up to {max(every)}, but there are {len(every)}")
+
+
 def read_model(path: str | Path) -> ObjectModel:
     """Read one object file; :class:`StoreFormatError` (or ``OSError``) saying why it is not a valid one.
 
     Also checks that the stored name is the one the file name says (a renamed or copied file is refused). The
-    archive's member list is checked before anything is decompressed (names, sizes: :data:`_MAX_MEMBER_BYTES`,
-    :data:`MAX_EXPANSION`), so a foreign file or a zip bomb costs no more than its directory to refuse.
+    archive's member list is checked before anything is decompressed (:func:`check_members`), so a foreign file or
+    a zip bomb costs no more than its directory to refuse.
     """
     path = Path(path)
     try:
@@ -295,7 +338,7 @@ def read_model(path: str | Path) -> ObjectModel:
                 raise StoreFormatError("not an .npz archive (no zip signature)" if magic else "empty file")
             f.seek(0)
             with zipfile.ZipFile(f) as archive:
-                arrays = _read_arrays(archive, os.fstat(f.fileno()).st_size)
+                arrays = _read_arrays(archive)
     except StoreFormatError:
         raise
     except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error) as exc:
@@ -303,7 +346,7 @@ def read_model(path: str | Path) -> ObjectModel:
     return _decode(arrays, path)
 
 
-def _read_arrays(archive: zipfile.ZipFile, file_size: int) -> dict[str, np.ndarray]:
+def _read_arrays(archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
     """The archive's arrays by name, once its members are known to be an object file's and of plausible sizes."""
     members = {info.filename: info for info in archive.infolist()}
 
@@ -318,18 +361,7 @@ def _read_arrays(archive: zipfile.ZipFile, file_size: int) -> dict[str, np.ndarr
         raise StoreFormatError(f"'format_version' is {version.file_size} bytes, not a 0-d integer")
     arrays = {"format_version": read("format_version.npy")}
     _check_version(arrays["format_version"])  # a newer version's file says so, whatever else it holds
-    extra = sorted(m.removesuffix(".npy") for m in members if m != "format_version.npy" and not _MEMBER.fullmatch(m))
-    if extra:
-        raise StoreFormatError(f"unexpected arrays {_listing(extra)}")
-    for member, info in members.items():
-        kind = member.removesuffix(".npy").removeprefix("sighting_").rstrip("0123456789").rstrip("_")
-        if info.file_size > _MAX_MEMBER_BYTES[kind]:
-            raise StoreFormatError(f"array {member.removesuffix('.npy')!r} would decompress to {info.file_size} "
-                                   f"bytes, more than any {kind} array can hold ({_MAX_MEMBER_BYTES[kind]})")
-    total = sum(info.file_size for info in members.values())
-    if total > _EXPANSION_FLOOR + MAX_EXPANSION * file_size:
-        raise StoreFormatError(f"its arrays would decompress to {total} bytes, {total / max(1, file_size):.0f} "
-                               f"times the file's {file_size}: not an object file (a zip bomb?)")
+    check_members(list(members.values()))
     arrays.update((m.removesuffix(".npy"), read(m)) for m in members if m != "format_version.npy")
     return arrays
 

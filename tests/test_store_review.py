@@ -3,6 +3,9 @@ fsync the file system does not support, the files' mode, a stored name that is n
 
 from __future__ import annotations
 
+import dataclasses
+import io
+
 import numpy as np
 import pytest
 
@@ -236,31 +239,89 @@ def test_unexpected_and_oversized_members_are_refused_before_decompressing(tmp_p
     assert opened == ["format_version.npy"]
 
 
+def _rewritten(good: bytes, path, replace: dict, method: int = 8) -> None:
+    """``good``'s archive at ``path`` with the members in ``replace`` (name: bytes or None to drop) written anew."""
+    import zipfile
+
+    with zipfile.ZipFile(io.BytesIO(good)) as src, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            if info.filename not in replace:
+                dst.writestr(info.filename, src.read(info))
+        for name, data in replace.items():
+            if data is not None:
+                dst.writestr(name, data, compress_type=method)
+
+
 def test_a_zip_bomb_is_refused_before_decompressing_and_the_others_load(tmp_path, monkeypatch):
-    import io
     import zipfile
 
     store = ObjectStore(tmp_path)
     store.commit(ObjectModel("milk", views=[_view()]))
     good = encode_model(ObjectModel("pan", views=[_view()]))
-    n = 80 * 2**20  # 80 MiB of zeros in ~80 kB: beyond 64 MiB + 100 x the file's size
     header = io.BytesIO()
-    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (n // 132, 33)})
-    with zipfile.ZipFile(io.BytesIO(good)) as src, \
-            zipfile.ZipFile(tmp_path / "pan.npz", "w", zipfile.ZIP_DEFLATED, compresslevel=9) as dst:
-        for info in src.infolist():
-            if info.filename != "shape_0.npy":
-                dst.writestr(info.filename, src.read(info))
-        with dst.open("shape_0.npy", "w") as member:
-            member.write(header.getvalue())
-            for _ in range(n // 2**22):
-                member.write(bytes(2**22))
-    assert (tmp_path / "pan.npz").stat().st_size < 2**20
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (2**21 // 33, 33)})
+    zeros, small = header.getvalue() + bytes(2**23), encode_model(ObjectModel("x"))[:100]
+    bombs = {  # none is an object file's: an array beyond its kind's size, bzip2 (far beyond deflate's ~1000x),
+        "pan.npz": ({"shape_0.npy": zeros}, zipfile.ZIP_DEFLATED),  # arrays of views not there
+        "cup.npz": ({"shape_0.npy": small}, zipfile.ZIP_BZIP2),
+        "box.npz": ({f"shape_{i}.npy": small for i in range(1, 200)}, zipfile.ZIP_DEFLATED),
+        "jar.npz": ({"orb_0.npy": None, "colour_0.npy": None, "shape_0.npy": None, "shape_7.npy": small,
+                     "orb_7.npy": small, "colour_7.npy": small}, zipfile.ZIP_DEFLATED),
+    }
+    for file, (replace, method) in bombs.items():
+        _rewritten(good, tmp_path / file, replace, method)
+    monkeypatch.setitem(storefile._MAX_MEMBER_BYTES, "shape", 2**22)  # pan's 8 MiB shape_0 is beyond
     opened = _count_reads(monkeypatch)
     skipped = dict(store.load_all())
     assert store.names() == ["milk"]
-    assert "times the file's" in skipped[tmp_path / "pan.npz"] and "zip bomb" in skipped[tmp_path / "pan.npz"]
-    assert opened.count("shape_0.npy") == 1  # milk's, not the bomb's
+    assert "'shape_0' would decompress to 8388736 bytes, more than any shape array" in skipped[tmp_path / "pan.npz"]
+    assert "'shape_0' uses zip compression method 12" in skipped[tmp_path / "cup.npz"]
+    assert skipped[tmp_path / "box.npz"].startswith("missing arrays colour_1, colour_10, ")
+    assert "views are numbered up to 7, but there are 1" in skipped[tmp_path / "jar.npz"]
+    assert opened.count("shape_0.npy") == 1 and "shape_7.npy" not in opened  # milk's, none of the bombs'
+
+
+# -- 6: the store writes only what it reads back --------------------------------------------------------------------
+def test_a_sparse_lab_object_commits_and_loads_back(tmp_path):
+    """Lab 256 x 64 x 64 histograms (4 MiB, nearly all zeros) compress ~200 times: 30 views and 30 sightings
+    committed (1.2 MB) and were then refused at load as 'a zip bomb?' (final review, sparse2.py), the object lost."""
+    from ocular_skill.config import ColourConfig
+    from ocular_skill.perception.features2d import colour_histogram
+    from ocular_skill.types import Sighting
+
+    rng = np.random.default_rng(0)
+    cfg = ColourConfig(space="lab", lightness_bins=256, chroma_bins=64)
+    mask = np.ones((80, 80), bool)
+
+    def histogram() -> np.ndarray:  # a plain red cup with camera noise
+        crop = np.full((80, 80, 3), (40, 40, 200), np.float32) + rng.normal(0, 4, (80, 80, 3))
+        return colour_histogram(np.clip(crop, 0, 255).astype(np.uint8), mask, cfg)
+
+    views = [dataclasses.replace(_view(i), colour=histogram()) for i in range(30)]
+    sightings = [Sighting(orb=rng.integers(0, 256, (300, 32), dtype=np.uint8), colour=histogram()) for _ in range(30)]
+    store = ObjectStore(tmp_path)
+    store.commit(ObjectModel("cup", views=views, sightings=sightings))
+    assert views[0].colour.nbytes == 4 * 2**20
+    fresh = ObjectStore(tmp_path)
+    assert fresh.load_all() == [] and fresh.names() == ["cup"]
+    cup = fresh.get("cup")
+    assert cup.n_views == 30 and len(cup.sightings) == 30
+    assert all(np.array_equal(a.colour, b.colour) for a, b in zip(cup.views, views, strict=True))
+
+
+def test_commit_refuses_what_the_load_would_refuse_and_writes_nothing(tmp_path):
+    store = ObjectStore(tmp_path)
+    store.commit(ObjectModel("cup", views=[_view()]))
+    before, version = (tmp_path / "cup.npz").read_bytes(), store.version
+    big = np.zeros(storefile._MAX_MEMBER_BYTES["colour"] // 8, np.float64)  # beyond any config's histogram
+    with pytest.raises(ValueError, match=r"object 'cup' cannot be stored, the store would not load it back: array "
+                                         r"'colour_1' would decompress to \d+ bytes, more than any colour array"):
+        store.commit(ObjectModel("cup", views=[_view(), dataclasses.replace(_view(1), colour=big)]))
+    with pytest.raises(ValueError, match="object 'pan' cannot be stored"):
+        store.commit(ObjectModel("pan", views=[dataclasses.replace(_view(1), colour=big)]))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cup.npz"] and (tmp_path / "cup.npz").read_bytes() == before
+    assert store.version == version and store.names() == ["cup"] and store.get("cup").n_views == 1
+    assert ObjectStore(tmp_path).get("cup").n_views == 1
 
 
 def test_a_long_skip_reason_is_cut(tmp_path):
