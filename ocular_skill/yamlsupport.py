@@ -21,6 +21,7 @@ import os
 import re
 import reprlib
 import stat
+import sys
 import types
 import typing
 from pathlib import Path
@@ -133,6 +134,33 @@ class _MarkedLoader(yaml.SafeLoader):
             raise YamlError(f"collections are nested more than {MAX_NESTING} deep here (the limit, "
                             "ocular_skill.yamlsupport.MAX_NESTING)", self.source, mark.line + 1, mark.column + 1)
         return super().compose_node(parent, index)
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        # PyYAML's scalar constructors raise plain Python errors for values their resolver or tag promised (an
+        # implicit date that is no date, ``!!int abc``, an int over Python's digit limit): located here
+        try:
+            return super().construct_object(node, deep)
+        except YamlError:
+            raise
+        except (ValueError, TypeError, AttributeError, KeyError, OverflowError) as exc:
+            raise _invalid_value(self, node, exc) from None
+
+
+_TAG_PREFIX = "tag:yaml.org,2002:"
+
+
+def _invalid_value(loader: _MarkedLoader, node: yaml.Node, exc: Exception) -> YamlError:
+    tag = "!!" + node.tag[len(_TAG_PREFIX):] if node.tag.startswith(_TAG_PREFIX) else node.tag
+    value = short_repr(node.value) if isinstance(node, yaml.ScalarNode) else f"this {type(node).__name__}"
+    detail = f": {exc}" if isinstance(exc, (ValueError, OverflowError)) else ""
+    if "int_max_str_digits" in detail:  # Python's advice is for programmers, not for the file's author
+        detail = f": more than {sys.get_int_max_str_digits()} digits"
+    message = f"invalid YAML: {value} is not a valid {tag}{detail}"
+    if isinstance(node, yaml.ScalarNode) and node.style is None \
+            and loader.resolve(yaml.ScalarNode, node.value, (True, False)) == node.tag:
+        message += " (an unquoted value of that form is read as one: quote it if it is text)"
+    mark = node.start_mark
+    return YamlError(message, loader.source, mark.line + 1, mark.column + 1)
 
 
 def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> MarkedDict:

@@ -36,6 +36,10 @@ WORDS = ["type", "name", "params", "remap", "children", "child", "subtree", "inc
 CONFIG_WORDS = [f.name for f in OcularConfig.__dataclass_fields__.values()]
 CONFIG_WORDS += sorted({k for s in CONFIG_WORDS for k in getattr(OcularConfig(), s).__dataclass_fields__})
 
+# what a hand edit puts in place of a word: the file's own words, and numbers and scalars the loader must refuse
+# with its own located error (a date that is no date and bad explicit tags raise plain Python errors in PyYAML)
+MUTATION_WORDS = [*WORDS, *CONFIG_WORDS, "-1", ".nan", "1e23", "[", "{", "*a", "2026-02-30", "!!bool maybe", "!!int x"]
+
 scalars = st.one_of(
     st.none(), st.booleans(), st.integers(-10**30, 10**30), st.floats(allow_nan=True, allow_infinity=True),
     st.text(max_size=12), st.sampled_from(WORDS), st.sampled_from(CONFIG_WORDS),
@@ -126,9 +130,7 @@ def _mutate(text: str, data: st.DataObject) -> str:
             words = line.replace(":", " ").replace(",", " ").split()
             if words:
                 old = data.draw(st.sampled_from(words), label="old")
-                lines[i] = line.replace(old, data.draw(st.sampled_from(WORDS + CONFIG_WORDS + ["-1", ".nan", "1e23",
-                                                                                             "[", "{", "*a"]),
-                                                       label="new"), 1)
+                lines[i] = line.replace(old, data.draw(st.sampled_from(MUTATION_WORDS), label="new"), 1)
         elif kind == "char":
             pos = data.draw(st.integers(0, len(line)), label="pos")
             lines[i] = line[:pos] + data.draw(st.text(min_size=1, max_size=3), label="chars") + line[pos:]

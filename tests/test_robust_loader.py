@@ -260,3 +260,35 @@ def test_cli_reports_a_limit_with_rc_2(tmp_path, capsys):
     path = _write(tmp_path / "expo.yaml", "\n".join([*lines, "  s30: {type: Success}", "root: {subtree: s0}"]))
     code, err = _cli(capsys, "tree", "check", path)
     assert code == 2 and "MAX_TREE_NODES" in err and f"{path}:" in err
+
+
+# -- 5. scalars PyYAML's constructors refuse with a plain Python error ------------------------------------------
+BAD_SCALARS = {
+    "label: 2026-13-01\n": ("'2026-13-01' is not a valid !!timestamp: month must be in 1..12", 8, "quote it"),
+    "label: 0000-00-00\n": ("'0000-00-00' is not a valid !!timestamp", 8, "quote it"),
+    "a: !!int abc\n": ("'abc' is not a valid !!int", 4, None),
+    "a: !!float abc\n": ("'abc' is not a valid !!float", 4, None),
+    "a: !!timestamp soon\n": ("'soon' is not a valid !!timestamp", 4, None),
+    "a: !!bool maybe\n": ("'maybe' is not a valid !!bool", 4, None),
+    "a: [1, !!int 0x]\n": ("'0x' is not a valid !!int", 8, None),
+    "views: " + "1" * 5000 + "\n": ("is not a valid !!int: more than 4300 digits", 8, "quote it"),
+}
+
+
+@pytest.mark.parametrize("text", BAD_SCALARS, ids=lambda t: t[:20])
+def test_a_scalar_the_constructors_refuse_is_a_located_error(text):
+    words, column, hint = BAD_SCALARS[text]
+    with pytest.raises(YamlError) as err:
+        loads_marked(text, "t.yaml")
+    e = err.value
+    assert (e.file, e.line, e.column) == ("t.yaml", 1, column) and words in e.message, str(e)
+    assert (hint in e.message) if hint else ("quote" not in e.message), str(e)
+
+
+def test_cli_reports_an_impossible_date_with_rc_2(tmp_path, capsys):
+    tree = _write(tmp_path / "t.yaml", "root:\n  type: SetBlackboardVariable\n  params: {key: k, value: 2026-02-30}\n")
+    conf = _write(tmp_path / "c.yaml", "learning:\n  name_prefix: 2026-13-01\n")
+    code, err = _cli(capsys, "tree", "check", tree)
+    assert code == 2 and f"{tree}:3:27: invalid YAML: '2026-02-30'" in err and "Traceback" not in err, err
+    code, err = _cli(capsys, "tree", "check", Path(__file__).parent / "trees" / "all_nodes.yaml", "--config", conf)
+    assert code == 2 and f"{conf}:2:16: invalid YAML: '2026-13-01'" in err, err
