@@ -183,9 +183,18 @@ def _eternal_guard(name: str, context: OcularContext, child: Behaviour, key: Bla
     return node
 
 
+def _whole_key(value: Any, what: str, verb: str) -> BlackboardKey:
+    """A key a node writes or removes: no ``.attribute`` part (py_trees would set an attribute of the value there,
+    raising mid-tick while the variable does not exist, or writing into a frozen result)."""
+    key = BlackboardKey.from_yaml(value, what)
+    if key.base != str(key):
+        raise ValueError(f"{what}: cannot {verb} an attribute ('{key}'); name the key")
+    return key
+
+
 @_builtin("StatusToBlackboard", DECORATOR, {"key": _KEY}, "write the child's status to a blackboard key")
 def _status_to_blackboard(name: str, context: OcularContext, child: Behaviour, key: BlackboardKey) -> Behaviour:
-    key = BlackboardKey.from_yaml(key, "StatusToBlackboard.key")
+    key = _whole_key(key, "StatusToBlackboard.key", "write to")
     return py_trees.decorators.StatusToBlackboard(name=name, child=child, variable_name=key.absolute(context.namespace))
 
 
@@ -247,7 +256,7 @@ def _wait_value(name: str, context: OcularContext, key: BlackboardKey, op: str, 
     "write a value to the blackboard; SUCCESS",
 )
 def _set_variable(name: str, context: OcularContext, key: BlackboardKey, value: Any, overwrite: bool) -> Behaviour:
-    key = BlackboardKey.from_yaml(key, "SetBlackboardVariable.key")
+    key = _whole_key(key, "SetBlackboardVariable.key", "write to")
     if callable(value):
         raise ValueError("SetBlackboardVariable.value must be plain data, not a callable")
     return py_trees.behaviours.SetBlackboardVariable(
@@ -257,9 +266,7 @@ def _set_variable(name: str, context: OcularContext, key: BlackboardKey, value: 
 
 @_builtin("UnsetBlackboardVariable", LEAF, {"key": _KEY}, "remove a key from the blackboard; SUCCESS")
 def _unset_variable(name: str, context: OcularContext, key: BlackboardKey) -> Behaviour:
-    key = BlackboardKey.from_yaml(key, "UnsetBlackboardVariable.key")
-    if key.base != str(key):
-        raise ValueError(f"UnsetBlackboardVariable.key: cannot unset an attribute ('{key}'); name the key")
+    key = _whole_key(key, "UnsetBlackboardVariable.key", "unset")
     return py_trees.behaviours.UnsetBlackboardVariable(name=name, key=key.absolute(context.namespace))
 
 
