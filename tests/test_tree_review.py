@@ -44,3 +44,27 @@ def test_a_writer_of_a_whole_key_still_ticks(context):
     assert root.status == py_trees.common.Status.SUCCESS
     assert py_trees.blackboard.Blackboard.get("/review/status") == 3
     release_tree(root)
+
+
+# -- one node's declared keys keep distinct blackboard keys (#3) -----------------------------------------------
+@pytest.mark.parametrize(("remap", "words"), [
+    ("{roi_2d: roi_3d}", "cannot remap 'roi_2d' to 'roi_3d': that is Roi2D's key 'roi_3d' (not remapped)"),
+    ("{roi_2d: /review/roi_3d}", "cannot remap 'roi_2d' to '/review/roi_3d': that is Roi2D's key 'roi_3d'"),
+    ("{roi_3d: x, roi_2d: x}", "cannot remap 'roi_2d' to 'x': that is Roi2D's key 'roi_3d' (remapped to 'x')"),
+])
+def test_a_remap_onto_another_key_of_the_node_is_refused_where_it_is(remap, words, context):
+    text = ("root:\n  type: Sequence\n  params: {memory: false}\n  children:\n    - {type: Success}\n"
+            f"    - type: Roi2D\n      remap: {remap}\n    - {{type: Succes}}\n")
+    e = _error(text, context)
+    assert e.line == 7 and words in e.message, str(e)
+    assert _build(text.replace(f"remap: {remap}", "remap: {roi_2d: crop}").replace("Succes}", "Success}"),
+                  context) is not None  # and nothing of the failed build was left registered
+
+
+def test_release_tolerates_a_client_that_reads_and_writes_one_key(context):
+    from ocular_skill.behaviours.roi import Roi2D
+
+    node = Roi2D(context=context, remap={"roi_2d": "roi_3d"})  # Python may do it; py_trees unregisters it twice
+    release_tree(node)
+    assert node.blackboard.unique_identifier not in py_trees.blackboard.Blackboard.clients
+    assert "/review/roi_3d" not in py_trees.blackboard.Blackboard.metadata

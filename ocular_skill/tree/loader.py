@@ -57,6 +57,7 @@ most :data:`MAX_TREE_DEPTH` deep, and every file read obeys the YAML limits of :
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import re
 from dataclasses import dataclass
@@ -132,9 +133,13 @@ def release_tree(root: Behaviour) -> None:
 
 
 def _release_node(node: Behaviour) -> None:
-    for client in node.blackboards:
-        if client.unique_identifier in py_trees.blackboard.Blackboard.clients:
-            client.unregister(clear=False)
+    """Unregister ``node``'s clients, tolerating a key already gone (cleanup must never mask the real error)."""
+    clients = py_trees.blackboard.Blackboard.clients
+    for client in [c for c in node.blackboards if c.unique_identifier in clients]:
+        for key in {*client.read, *client.write, *client.exclusive}:
+            with contextlib.suppress(KeyError):  # registered twice over (read and write) and already unregistered
+                client.unregister_key(key, clear=False, update_namespace_cache=False)
+        clients.pop(client.unique_identifier, None)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -376,7 +381,21 @@ class _Builder:
                 raise _error(f"remap target for '{key}' must be a blackboard key like 'name' or '/ns/name', "
                              f"got {short_repr(target)}", where)
             out[key] = target
+        self._distinct_keys(node_type, out, remap, scope)
         return out
+
+    def _distinct_keys(self, node_type: NodeType, out: dict[str, str], remap: dict, scope: _Scope) -> None:
+        """Each declared key of a node needs its own blackboard key: one client reading and writing one key cannot
+        be unregistered by py_trees, and two outputs in one key overwrite each other."""
+        absolute, owner = py_trees.blackboard.Blackboard.absolute_name, dict[str, str]()
+        for key in sorted(node_type.keys, key=lambda k: k in out):  # keys left as they are first
+            entry = absolute(self.context.namespace, out.get(key, key))
+            other = owner.setdefault(entry, key)
+            if other != key:
+                how = f"remapped to '{out[other]}'" if other in out else "not remapped"
+                raise _error(f"cannot remap '{key}' to '{out[key]}': that is {node_type.name}'s key '{other}' "
+                             f"({how}); each declared key needs a blackboard key of its own",
+                             _where(remap, key, scope.file))
 
     def _children(self, data: dict, node_type: NodeType, at: Any, scope: _Scope) -> list[Behaviour]:
         kind, tname = node_type.kind, node_type.name
