@@ -135,3 +135,37 @@ def test_readme_running_on_a_robot_names_every_parameter_topic_and_service():
         src = inspect.getsource(cls.attach)
         for name in names:
             assert f'"{name}"' in src, (cls.__name__, name)
+
+
+class _Node:
+    """What ConfigParameters._refuse_unknown_overrides reads of an rclpy node: its overrides and declared names."""
+
+    def __init__(self, overrides: dict, declared: tuple = ("use_sim_time", "start_type_description_service")):
+        self._parameter_overrides, self.declared = overrides, declared
+
+    def has_parameter(self, name: str) -> bool:
+        return name in self.declared
+
+
+@pytest.mark.parametrize(("prefix", "name", "hint"), [
+    ("", "tree_file", "did you mean 'tree'?"), ("", "config", "did you mean 'config_file'?"),
+    ("", "autostrat", "did you mean 'autostart'?"), ("", "use_sim_tme", "did you mean 'use_sim_time'?"),
+    ("", "robot_model", ""), ("ocular.", "ocular.tree_file", "did you mean 'tree'?"),
+])
+def test_an_undotted_unknown_node_parameter_is_refused(prefix, name, hint):
+    from ocular_skill.ros.params import ConfigParameters
+
+    with pytest.raises(ParameterError) as err:
+        ConfigParameters(_Node({name: "x"}), prefix)._refuse_unknown_overrides()
+    assert str(err.value).startswith(f"parameter '{name}': no such parameter of the skill") and hint in str(err.value)
+
+
+@pytest.mark.parametrize(("prefix", "names"), [
+    ("", ["tree", "config_file", "autostart", "use_sim_time", "start_type_description_service", "learning.views",
+          "qos_overrides./parameter_events.publisher.depth", "camera.fps"]),
+    ("ocular.", ["ocular.tree", "ocular.learning.views", "robot_model", "tree_file", "ocular.robot_model"]),
+])
+def test_the_node_and_rclpy_parameters_and_a_host_s_own_pass(prefix, names):
+    from ocular_skill.ros.params import ConfigParameters
+
+    ConfigParameters(_Node(dict.fromkeys(names, 1)), prefix)._refuse_unknown_overrides()

@@ -12,7 +12,8 @@ set``). Core parameters are declared at the first configure with the file's valu
 param get`` shows what the skill runs with; on a later configure a parameter still holding the previous file's
 value follows the (possibly changed) file, one set by hand keeps its value. Values are checked by the same
 coercion and invariants as the YAML loader; a bad one fails configure with a :class:`ParameterError` naming the
-parameter, and so does a parameter given for the config that names none of its fields (a misspelt key).
+parameter, and so does a parameter given for the skill that names none of its parameters (a misspelt key,
+``learning.veiws`` or ``tree_file``).
 ``ros2 param set`` while the node runs is checked the same way against the other parameters' current values and
 refused with that message (:meth:`ConfigParameters.check_set`); an accepted value takes effect at the next
 configure. Parameters whose invariants tie them together are checked one at a time unless set atomically.
@@ -61,6 +62,9 @@ NODE_PARAMETERS = (
     NodeParameter("config_file", "", "ocular config YAML under the ROS parameters (empty: config/ocular.yaml)"),
 )
 """Node parameters, declared when the node is created (before configure)."""
+
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+"""The undotted parameters rclpy declares on every node itself (Jazzy)."""
 
 
 class ParameterError(ValueError):
@@ -300,19 +304,28 @@ class ConfigParameters:
 
     def _refuse_unknown_overrides(self) -> None:
         """:class:`ParameterError` (with did-you-mean) for a parameter given to the node (``--params-file``,
-        ``-p``, ``parameter_overrides``) that is meant for the config but names no field of it: its first dotted
-        part is a config section (or close to one) and the whole name no parameter. rclpy keeps such an override
-        unused and says nothing, so a typo like ``learning.veiws`` would silently run with the default."""
+        ``-p``, ``parameter_overrides``) that is meant for the skill but names none of its parameters: its first
+        dotted part is a config section (or close to one), or it has no dot and is close to a node parameter
+        (``tree_file``), or, standalone, it has no dot and is none of the node's parameters (rclpy's own, such as
+        ``use_sim_time``, are). rclpy keeps such an override unused and says nothing, so a typo like
+        ``learning.veiws`` or ``tree_file`` would silently run with the default."""
         overrides = getattr(self.node, "_parameter_overrides", None) or {}  # rclpy has no public getter
         fields = config_fields()
         sections = {f.section for f in fields}
-        known = {f.name for f in fields} | {p.name for p in NODE_PARAMETERS}
+        node_names = [p.name for p in NODE_PARAMETERS] + ([] if self.prefix else list(RCLPY_PARAMETERS))
+        known = {f.name for f in fields} | set(node_names)
+        declared = getattr(self.node, "has_parameter", lambda name: False)
         for name in sorted(overrides):
             if not name.startswith(self.prefix):
                 continue  # plugin mode: the host's own parameters
             local = name[len(self.prefix):]
             head = local.split(".", 1)[0]
-            if local in known or "." not in local:
+            if local in known:
+                continue
+            if "." not in local:
+                if closest(local, node_names) is not None or not (self.prefix or declared(name)):
+                    raise ParameterError(f"parameter '{name}': no such parameter of the skill"
+                                         f"{did_you_mean(local, node_names)}")
                 continue
             if head in sections or closest(head, sections) is not None:
                 raise ParameterError(f"parameter '{name}': no such parameter of the skill"
