@@ -68,3 +68,31 @@ def test_release_tolerates_a_client_that_reads_and_writes_one_key(context):
     release_tree(node)
     assert node.blackboard.unique_identifier not in py_trees.blackboard.Blackboard.clients
     assert "/review/roi_3d" not in py_trees.blackboard.Blackboard.metadata
+
+
+# -- --set overrides are applied together and checked once (#9) ------------------------------------------------
+@pytest.mark.parametrize("sets", [["learning.timeout=60", "learning.views=40"],
+                                  ["learning.views=40", "learning.timeout=60"],
+                                  ["vote.window=1", "vote.min_frames=2"], ["vote.min_frames=2", "vote.window=1"]])
+def test_set_overrides_are_checked_together_in_any_order(sets):
+    from ocular_skill.cli.bench_accuracy import apply_sets
+
+    cfg = apply_sets(OcularConfig(), sets)
+    assert (cfg.learning.views, cfg.learning.timeout) in ((40, 60.0), (5, 30.0))
+    assert (cfg.vote.window, cfg.vote.min_frames) in ((1, 2), (15, 5))
+
+
+@pytest.mark.parametrize(("sets", "words"), [
+    (["__class__.roi=1"], "--set __class__.roi=1: expected SECTION.KEY=VALUE with a known key"),
+    (["learning.veiws=3"], "with a known key (did you mean 'learning.views'?)"),
+    (["learning.views=40"], "learning: 40 views 1 s apart take 39 s, not less than timeout 30 s"),
+    (["vote.window=x"], "parameter 'vote.window': expected an integer, got 'x'"),
+    (["vote.window=[1"], "--set vote.window=[1: invalid YAML"),
+])
+def test_a_bad_set_override_is_a_user_error(sets, words):
+    from ocular_skill.cli import UserError
+    from ocular_skill.cli.bench_accuracy import apply_sets
+
+    with pytest.raises(UserError) as err:
+        apply_sets(OcularConfig(), sets)
+    assert words in str(err.value)

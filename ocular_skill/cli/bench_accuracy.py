@@ -6,17 +6,15 @@ Registered by :mod:`ocular_skill.cli.bench`; the work is :mod:`ocular_skill.eval
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import typing
 from pathlib import Path
 
-import yaml
-
 from ocular_skill.cli import UserError
 from ocular_skill.config import OcularConfig, load_config
-from ocular_skill.yamlsupport import YamlError, coerce
+from ocular_skill.vocabulary import did_you_mean
+from ocular_skill.yamlsupport import YamlError, loads_marked
 
 
 def _views(text: str) -> list[int]:
@@ -30,21 +28,27 @@ def _views(text: str) -> list[int]:
 
 
 def apply_sets(cfg: OcularConfig, sets: typing.Sequence[str]) -> OcularConfig:
-    """``section.key=value`` overrides (values parsed as YAML scalars and checked like the config file's)."""
+    """``section.key=value`` overrides, values read as the project's YAML reads them, applied together over ``cfg``
+    and checked once, as the keys of a config file are (the ROS node's parameters go through the same
+    :func:`~ocular_skill.ros.params.config_from_values`)."""
+    from ocular_skill.ros.params import ParameterError, config_fields, config_from_values
+
+    names = {f.name for f in config_fields(cfg)}
+    values: dict[str, typing.Any] = {}
     for item in sets:
         key, eq, raw = item.partition("=")
-        section, _, name = key.partition(".")
-        sec = getattr(cfg, section, None)
-        if not eq or sec is None or not dataclasses.is_dataclass(sec) \
-                or name not in {f.name for f in dataclasses.fields(sec)}:
-            raise UserError(f"--set {item}: expected SECTION.KEY=VALUE with a known key")
+        if not eq or key not in names:
+            raise UserError(f"--set {item}: expected SECTION.KEY=VALUE with a known key{did_you_mean(key, names)}")
         try:
-            value = coerce(yaml.safe_load(raw), typing.get_type_hints(type(sec))[name], key)
-            new_sec = dataclasses.replace(typing.cast(typing.Any, sec), **{name: value})  # a config section instance
-            cfg = dataclasses.replace(cfg, **{section: new_sec})
-        except (YamlError, ValueError, yaml.YAMLError) as exc:
-            raise UserError(f"--set {item}: {exc}") from None
-    return cfg
+            values[key] = loads_marked(raw, f"--set {key}")
+        except YamlError as exc:
+            raise UserError(f"--set {item}: {exc.message}") from None
+    if not values:
+        return cfg
+    try:
+        return config_from_values(values, cfg)
+    except ParameterError as exc:
+        raise UserError(f"--set {' '.join(sets)}: {exc}") from None
 
 
 def register_accuracy(sub: argparse._SubParsersAction) -> None:
