@@ -45,6 +45,7 @@ def _main(args: argparse.Namespace) -> int:
         script = generate_session(objects=args.objects, views=args.views, seed=args.seed)
     except ValueError as exc:
         raise UserError(f"cannot generate the session: {exc}") from None
+    labels = parse_labels(args.labels) if args.labels else script.object_names
     names = ", ".join(script.object_names)
     print(
         "ocular demo: a simulated person stands 1.5 m in front of a Kinect-like RGB-D camera (640x480, 30 Hz).\n"
@@ -61,6 +62,6 @@ def _main(args: argparse.Namespace) -> int:
             frames = (SessionFrame(item.frame, None, item.truth) for item in frames)
         result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
                              speed=args.speed, total=script.n_frames, quiet=args.quiet,
-                             labels=parse_labels(args.labels) if args.labels else script.object_names)
+                             labels=labels)
     finish(result, args.report)
     return 0

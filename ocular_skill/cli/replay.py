@@ -149,14 +149,24 @@ def run_session(
 
 
 def parse_labels(text: str) -> list[str]:
-    """``a,b,c`` -> names checked as the store will (no path separators, no ``..``)."""
+    """``a,b,c`` -> names checked as the store will (no path separators, no ``..``), each once: the store
+    compares names NFC-normalised and case-folded, and learning a name again replaces that object."""
     from ocular_skill.store import sanitise_name
 
     names = [part.strip() for part in text.split(",") if part.strip()]
     try:
-        return [sanitise_name(name) for name in names]
+        canonical = [sanitise_name(name) for name in names]
     except ValueError as exc:
         raise UserError(f"--labels: {exc}") from None
+    seen: dict[str, str] = {}
+    for given, name in zip(names, canonical, strict=True):
+        first = seen.get(name.casefold())
+        seen.setdefault(name.casefold(), given)
+        if first is not None:
+            same = f"'{given}' is given twice" if first == given else f"'{first}' and '{given}' are the same name"
+            raise UserError(f"--labels: {same} (names must differ, ignoring case and Unicode normalisation: "
+                            "learning a name again replaces the object learned under it)")
+    return canonical
 
 
 def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = None) -> None:
@@ -182,6 +192,7 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
 def _main(args: argparse.Namespace) -> int:
     from ocular_skill.bag.reader import BagError, BagReader
 
+    labels = parse_labels(args.labels)
     try:
         config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
@@ -192,7 +203,7 @@ def _main(args: argparse.Namespace) -> int:
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)
             result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir, speed=args.speed,
-                                 quiet=args.quiet, labels=parse_labels(args.labels))
+                                 quiet=args.quiet, labels=labels)
     except BagError as exc:
         raise UserError(str(exc)) from None
     if getattr(reader, "skipped", None):
