@@ -101,7 +101,8 @@ class Descriptors2D(_Describe):
     with feedback "not needed", ``features_2d`` None. Interleaving (module docstring): on a 3D slot's tick the
     features have no ORB (``orb`` None; it is computed and held), on the next they carry the held ORB features
     with their frame's ``orb_stamp``; a failure, LEARN or a tick not recognising drops ORB features not yet
-    handed over.
+    handed over. A tick on which a learning cycle can capture a view (the arm brought in during a cycle) does not
+    interleave: the view needs this frame's ORB features, now.
 
     Blackboard:
         * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with a crop
@@ -134,7 +135,7 @@ class Descriptors2D(_Describe):
             return self.succeed("not needed")
         roi = self._roi("roi_2d", need_crop=True)
         cfg = self.context.config
-        if held == "recognise" and cfg.shape.interleave:
+        if held == "recognise" and cfg.shape.interleave and not self._view_possible():
             if pending is not None:
                 orb, orb_stamp = pending
                 self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))

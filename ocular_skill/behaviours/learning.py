@@ -10,7 +10,7 @@ from typing import Any
 from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
-from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param, is_strict
 from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningCore, LearningProgress
@@ -62,7 +62,9 @@ class LearningCycle(OcularBehaviour):
     LEARN gesture after it ended starts the next object.
 
     Status: RUNNING while capturing, SUCCESS on the commit tick, FAILURE otherwise (feedback "idle" when no
-    cycle is active, so a parent Selector falls through to recognition; the reason on the tick it aborts).
+    cycle is active, so a parent Selector falls through to recognition; the reason on the tick it aborts). A tick
+    of a capturing cycle that raised (production mode) is RUNNING too, with the exception as feedback and counted
+    in ``exceptions``: it took no view, and the cycle goes on until its views or its timeout.
 
     Events (``context.emit``): ``learn_started`` (name, views=0, total), ``view_captured`` (name, views,
     captured, total, stamp), ``learn_finished`` (name, views, total), ``learn_aborted`` (name, views, total,
@@ -137,6 +139,12 @@ class LearningCycle(OcularBehaviour):
                 self._publish_progress()
                 return self.fail("idle")
             self._start(now)
+        try:  # zero cost without an exception (Python 3.11)
+            return self._step_capturing(now, core)
+        except Exception as exc:
+            return self._survive(exc)
+
+    def _step_capturing(self, now: float, core: LearningCore) -> Status:
         captured = len(core.views)
         why = self._try_capture(now)
         # a view's sightings start on the tick after the view's, so no tick describes both
@@ -153,6 +161,22 @@ class LearningCycle(OcularBehaviour):
             self._describe_sighting()
         self._publish_progress()
         self.defer_feedback("'{}': {}/{} views; {}", core.name, len(core.views), core.total, why)
+        return Status.RUNNING
+
+    def _survive(self, exc: Exception) -> Status:
+        """An unexpected exception in a capturing tick (production mode): counted and logged as the base class does,
+        but RUNNING: this tick took no view and the cycle goes on until its views or its timeout. A FAILURE would
+        make the parent Sequence stop the cycle on the next tick, every captured view lost "stopped by its parent".
+        A :class:`BehaviourFailure` likewise, as the feedback. Strict mode (but for a BehaviourFailure), or no cycle
+        capturing: raised (the base class's handling)."""
+        if not self.core.capturing or (is_strict() and not isinstance(exc, BehaviourFailure)):
+            raise exc
+        if isinstance(exc, BehaviourFailure):  # an expected failure of this tick: said, not counted
+            self.feedback_message = str(exc)
+            return Status.RUNNING
+        self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
+        self.exceptions += 1
+        self._log_exception()
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
@@ -217,6 +241,8 @@ class LearningCycle(OcularBehaviour):
         f2d = self.read("features_2d")
         if not isinstance(f2d, p.Features2D) or f2d.stamp != frame.stamp:
             return "waiting for 2D descriptors of this frame"
+        if f2d.orb is None or f2d.orb_frame != frame.stamp:
+            return "waiting for ORB features of this frame"  # interleaving: none this tick, or the last frame's
         if len(f2d.orb) < cfg.learning.min_keypoints:
             return f"{len(f2d.orb)} keypoints < {cfg.learning.min_keypoints}"
         f3d = self.read("features_3d")

@@ -1,0 +1,129 @@
+"""The learning cycle in the whole skill at its edges (review r20): the arm brought in while a view is due, a tree
+set up again mid-cycle, a label whose cycle aborts, the clock jumping back."""
+
+from __future__ import annotations
+
+import py_trees
+import pytest
+
+from ocular_skill import create_subtree
+from ocular_skill.clock import ManualClock
+from ocular_skill.config import IntakeConfig, LearningConfig, OcularConfig, VoteConfig
+from ocular_skill.sources import LatestFrameSource
+from ocular_skill.store import ObjectStore
+from tests.robust_scene import person, scene
+
+pytest.importorskip("ocular_skill.perception.pipeline", reason="perception (match2d/match3d) not available")
+
+RATE = 30.0
+LEARN, RECOGNISE = 0.7, 0.25  # the right hand's reach: arm stretched, arm in
+
+
+class Skill:
+    """The whole skill (create_subtree) on a ManualClock, ticked at 30 Hz with the robust scene's card."""
+
+    def __init__(self, store_dir, views: int = 3, interval: float = 0.1, timeout: float = 5.0) -> None:
+        self.config = OcularConfig(learning=LearningConfig(views=views, view_interval=interval, timeout=timeout),
+                                   intake=IntakeConfig(max_age=0.5), vote=VoteConfig(calibration_background=False))
+        self.clock, self.source, self.store = ManualClock(), LatestFrameSource(), ObjectStore(store_dir)
+        self.root = create_subtree(config=self.config, store=self.store, clock=self.clock, source=self.source)
+        py_trees.trees.setup(self.root)
+        self.cycle = next(b for b in self.root.iterate() if b.name == "LearningCycle")
+        self.t = 0.0
+
+    def tick(self, reach: float, seed: int = 0, dt: float = 1 / RATE) -> None:
+        hand = person(reach, 0.0).joints["right_hand"]
+        self.clock.set(self.t)
+        self.source.set(scene(hand, self.t, seed=seed, noise=round(self.t * RATE) + 1), person(reach, self.t))
+        self.root.tick_once()
+        self.t += dt
+
+    def events(self, kind: str) -> list[dict]:
+        return [data for _, k, data in self.root.ocular_context.events if k == kind]
+
+    def bb(self, key: str):
+        return py_trees.blackboard.Blackboard.storage.get(f"/ocular/{key}")
+
+
+@pytest.fixture
+def skill(tmp_path):
+    made: list[Skill] = []
+
+    def make(**kwargs) -> Skill:
+        made.append(Skill(tmp_path / f"s{len(made)}", **kwargs))
+        return made[-1]
+
+    return make
+
+
+@pytest.mark.parametrize("interval", [0.3, 1 / 3 + 0.01])
+def test_arm_brought_in_while_views_are_due_gives_full_2d_of_each_views_own_frame(skill, interval):
+    s = skill(views=4, interval=interval, timeout=10.0)
+    while not s.events("view_captured"):  # the arm stretched until the first view
+        s.tick(LEARN, seed=1)
+    orb_frames = []
+    for _ in range(90):  # then brought in (held RECOGNISE: Descriptors2D would interleave) until the cycle ends
+        n = len(s.events("view_captured"))
+        s.tick(RECOGNISE, seed=1)
+        if len(s.events("view_captured")) > n:
+            f2d = s.bb("features_2d")
+            orb_frames.append((f2d.stamp, f2d.orb_frame, f2d.orb is not None))
+        if s.events("learn_finished") or s.events("learn_aborted"):
+            break
+    assert s.cycle.exceptions == 0 and s.events("learn_aborted") == []
+    assert [e["views"] for e in s.events("learn_finished")] == [4] and s.store.names() == ["object_1"]
+    assert len(orb_frames) == 3 and all(stamp == orb and has for stamp, orb, has in orb_frames), orb_frames
+
+
+def test_a_cycle_waits_for_orb_features_of_its_frame(skill):
+    """LearningCycle alone guards too (a tree of the user's whose 2D step interleaves regardless)."""
+    s = skill(views=2, interval=0.1, timeout=10.0)
+    while not s.events("view_captured"):
+        s.tick(LEARN)
+    d2 = next(b for b in s.root.iterate() if b.name == "Descriptors2D")
+    real = d2.step
+
+    def interleaved():  # the features of this frame, ORB of none (a 3D slot's tick) or of the frame before
+        status = real()
+        f2d = s.bb("features_2d")
+        if f2d is not None:
+            py_trees.blackboard.Blackboard.storage["/ocular/features_2d"] = type(f2d)(
+                None if round(s.t * RATE) % 2 else f2d.orb, f2d.colour, f2d.stamp, f2d.stamp - 1 / RATE)
+        return status
+
+    d2.step = interleaved  # type: ignore[method-assign]
+    for _ in range(10):
+        s.tick(LEARN)
+    assert s.cycle.exceptions == 0 and len(s.events("view_captured")) == 1
+    assert "waiting for ORB features of this frame" in s.cycle.feedback_message
+    d2.step = real  # type: ignore[method-assign]
+    for _ in range(30):
+        s.tick(LEARN)
+        if s.events("learn_finished"):
+            break
+    assert s.store.names() == ["object_1"], s.cycle.feedback_message
+
+
+def test_an_exception_in_a_capturing_tick_costs_that_tick_not_the_cycle(skill, monkeypatch):
+    from ocular_skill.behaviours import base
+
+    s = skill(views=3, interval=0.1, timeout=10.0)
+    while not s.events("view_captured"):
+        s.tick(LEARN)
+    real = type(s.cycle)._try_capture
+    calls = {"n": 0}
+
+    def flaky(self, now):
+        calls["n"] += 1
+        if calls["n"] <= 2:
+            raise ZeroDivisionError("a bug")
+        return real(self, now)
+
+    monkeypatch.setattr(type(s.cycle), "_try_capture", flaky)
+    with base.strict_mode(False):
+        for _ in range(40):
+            s.tick(LEARN)
+            if s.events("learn_finished") or s.events("learn_aborted"):
+                break
+    assert s.cycle.exceptions == 2 and s.events("learn_aborted") == []
+    assert [e["views"] for e in s.events("learn_finished")] == [3] and s.store.names() == ["object_1"]
