@@ -16,6 +16,7 @@ whoever expands them (the tree loader) counts what it builds.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import math
 import os
 import re
@@ -183,6 +184,11 @@ def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> MarkedD
 
 
 _MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+# YAML 1.2's floats that YAML 1.1 reads as text: an exponent without a '.' or without a sign (1e-3, 5e-1, 1.5e2), as
+# people write them and as the ROS parameter file parser reads them
+_MarkedLoader.add_implicit_resolver("tag:yaml.org,2002:float",
+                                    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+                                    list("-+.0123456789"))
 
 
 def load_marked(path: str | Path) -> Any:
@@ -344,10 +350,18 @@ def coerce(value: Any, tp: Any, what: str) -> Any:
     if tp is str:
         if isinstance(value, str):
             return value
-        raise ValueError(f"{what}: expected a string, got {short_repr(value)}")
+        raise ValueError(f"{what}: expected a string, got {short_repr(value)}{text_hint(value)}")
     if isinstance(tp, type) and isinstance(value, tp):
         return value
     raise ValueError(f"{what}: expected {_type_name(tp)}, got {short_repr(value)}")
+
+
+def text_hint(value: Any) -> str:
+    """Why a value meant as text is not a string: YAML reads unquoted numbers (``1e5``), dates and words such as
+    ``yes``/``on`` as what they look like. Empty for other values."""
+    if value is None or isinstance(value, (bool, int, float, datetime.date)):
+        return " (YAML reads an unquoted number, date, true/false, yes/no, on/off or null as that: quote the text)"
+    return ""
 
 
 MAX_NUMBER = 1e9

@@ -96,3 +96,40 @@ def test_a_bad_set_override_is_a_user_error(sets, words):
     with pytest.raises(UserError) as err:
         apply_sets(OcularConfig(), sets)
     assert words in str(err.value)
+
+
+# -- YAML 1.2 exponent floats (#5) -----------------------------------------------------------------------------
+def test_exponent_floats_read_as_numbers():
+    import yaml
+
+    data = loads_marked("[1e-3, 5e-1, 1.5e2, 1E5, -2e+2, .5e1, 1.0e+2, '1e-3', 1e5x, e5, 1e]\n")
+    assert data == [0.001, 0.5, 150.0, 100000.0, -200.0, 5.0, 100.0, "1e-3", "1e5x", "e5", "1e"]
+    assert all(type(v) is float for v in data[:7])
+    assert yaml.safe_load("1e-3") == "1e-3"  # PyYAML's own SafeLoader is left as it is
+
+
+def test_an_exponent_in_a_typed_field_and_a_condition_is_a_number(tmp_path, context):
+    from ocular_skill.config import load_config
+
+    path = tmp_path / "c.yaml"
+    path.write_text("intake:\n  max_age: 5e-1\nlearning:\n  timeout: 1.5e2\n")
+    cfg = load_config(path)
+    assert (cfg.intake.max_age, cfg.learning.timeout) == (0.5, 150.0)
+    root = _build("root: {type: CheckBlackboardVariableValue, params: {key: score, op: '<', value: 1e-3}}\n", context)
+    py_trees.blackboard.Blackboard.set("/review/score", 0.0005)
+    root.tick_once()
+    assert root.status == py_trees.common.Status.SUCCESS
+    release_tree(root)
+
+
+def test_a_name_that_reads_as_a_number_says_to_quote_it(tmp_path, context):
+    from ocular_skill.config import load_config
+
+    e = _error("root: {type: Success, name: 1e5}\n", context)
+    assert "name: must be a non-empty string, got 100000.0" in e.message and "quote the text" in e.message, str(e)
+    assert _build("root: {type: Success, name: '1e5'}\n", context).name == "1e5"
+    path = tmp_path / "c.yaml"
+    path.write_text("learning:\n  name_prefix: 1e5\n")
+    with pytest.raises(YamlError) as err:
+        load_config(path)
+    assert err.value.line == 2 and "expected a string, got 100000.0 (YAML reads an unquoted number" in str(err.value)

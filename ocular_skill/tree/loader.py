@@ -77,7 +77,7 @@ from ocular_skill.tree.registry import (
     UnknownTypeError,
     coerce_param,
 )
-from ocular_skill.yamlsupport import MarkedDict, YamlError, closest, display_path, load_marked, short_repr
+from ocular_skill.yamlsupport import MarkedDict, YamlError, closest, display_path, load_marked, short_repr, text_hint
 
 NODE_KEYS = ("type", "name", "params", "remap", "children", "child")
 REFERENCE_KEYS = ("subtree", "include", "name")
@@ -291,7 +291,7 @@ class _Builder:
             return default
         name = data["name"]
         if not isinstance(name, str) or not name.strip():
-            raise _error(f"name: must be a non-empty string, got {short_repr(name)}", at("name"))
+            raise _error(f"name: must be a non-empty string, got {short_repr(name)}{text_hint(name)}", at("name"))
         return name
 
     def _type_node(self, data: dict, scope: _Scope, at: Any, name_override: str | None) -> Behaviour:
