@@ -133,3 +133,25 @@ def test_a_name_that_reads_as_a_number_says_to_quote_it(tmp_path, context):
     with pytest.raises(YamlError) as err:
         load_config(path)
     assert err.value.line == 2 and "expected a string, got 100000.0 (YAML reads an unquoted number" in str(err.value)
+
+
+# -- a NaN condition value could never hold (#6) ---------------------------------------------------------------
+@pytest.mark.parametrize("node", [
+    "{type: EternalGuard, params: {key: score, value: .nan}, child: {type: Success}}",
+    "{type: CheckBlackboardVariableValue, params: {key: score, op: '!=', value: .nan}}",
+    "{type: WaitForBlackboardVariableValue, params: {key: score, op: in, value: [1, [2, .NaN]]}}",
+])
+def test_a_nan_condition_value_is_refused_at_load(node, context):
+    e = _error(f"root: {node}\n", context)
+    assert e.line == 1 and ".value: NaN compares unequal to everything" in e.message, str(e)
+
+
+def test_a_condition_on_shared_values_is_checked_once(context):
+    from ocular_skill.tree.conditions import BlackboardKey, Condition
+
+    value: list = [0.5]
+    for _ in range(40):  # 2**40 paths through the shared lists
+        value = [value, value]
+    assert Condition(BlackboardKey("k"), "in", value).value is value
+    with pytest.raises(ValueError, match="NaN"):
+        Condition(BlackboardKey("k"), "==", float("nan"))

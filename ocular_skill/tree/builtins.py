@@ -24,7 +24,7 @@ from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.clock import Clock
 from ocular_skill.tree.composites import Selector, Sequence
-from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison
+from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison, refuse_nan
 from ocular_skill.tree.decorators import DECORATORS
 from ocular_skill.tree.nodetype import COMPOSITE, DECORATOR, LEAF, Kind, NodeType, RegistryError, factory_node_type
 from ocular_skill.tree.params import REQUIRED, Param
@@ -170,6 +170,7 @@ _VALUE = Param(Any, REQUIRED, "the value the blackboard variable is compared wit
 def _eternal_guard(name: str, context: OcularContext, child: Behaviour, key: BlackboardKey, op: str,
                    value: Any) -> Behaviour:
     key = BlackboardKey.from_yaml(key, "EternalGuard.key")
+    refuse_nan(value, "EternalGuard.value")
     condition = Condition(key, op, value)
     namespace = context.namespace
 

@@ -7,6 +7,7 @@ mismatched types (``'a' < 3``) are False instead of raising mid-tick, and a miss
 
 from __future__ import annotations
 
+import math
 import operator
 import re
 from collections.abc import Callable
@@ -84,6 +85,20 @@ if set(get_args(Operator)) != set(OPERATORS):  # two spellings of one table: ref
     raise ImportError(f"ocular_skill.tree.conditions: Operator {get_args(Operator)} != OPERATORS {tuple(OPERATORS)}")
 
 
+def refuse_nan(value: Any, what: str) -> None:
+    """ValueError for a NaN in ``value`` (or in a list, tuple or mapping of it): NaN equals nothing and orders
+    against nothing, so a condition on it could never hold (``!=``: always). Shared parts are visited once."""
+    todo, seen = [value], set()
+    while todo:
+        item = todo.pop()
+        if isinstance(item, float) and math.isnan(item):
+            raise ValueError(f"{what}: NaN compares unequal to everything, so this condition could never hold "
+                             f"(or always, with !=); got {item}")
+        if isinstance(item, (list, tuple, dict)) and id(item) not in seen:
+            seen.add(id(item))
+            todo.extend([*item.keys(), *item.values()] if isinstance(item, dict) else item)
+
+
 @dataclass(frozen=True)
 class Condition:
     """``blackboard[key] <op> value``: a condition a tree file can state without code. Missing key: False."""
@@ -95,6 +110,7 @@ class Condition:
     def __post_init__(self) -> None:
         if self.op not in OPERATORS:
             raise ValueError(f"unknown operator {self.op!r}; use one of {', '.join(OPERATORS)}")
+        refuse_nan(self.value, "value")
 
     def check(self, blackboard: py_trees.blackboard.Client, namespace: str) -> bool:
         try:
@@ -116,4 +132,5 @@ def comparison(namespace: str, key: BlackboardKey, op: str, value: Any, what: st
     # a YAML value is never callable; the guard keeps a Python caller from passing code as the "value"
     if callable(value):
         raise ValueError(f"{what}.value must be plain data, not a callable")
+    refuse_nan(value, f"{what}.value")
     return ComparisonExpression(variable=key.absolute(namespace), value=value, operator=OPERATORS[op])
