@@ -164,20 +164,36 @@ def _invalid_value(loader: _MarkedLoader, node: yaml.Node, exc: Exception) -> Ya
     return YamlError(message, loader.source, mark.line + 1, mark.column + 1)
 
 
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
 def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> MarkedDict:
+    # merge keys (<<) as PyYAML resolves them: the mapping's own keys override merged ones, and of the merged
+    # ones the first source's win (flatten_mapping orders them so that the later pair wins); only a key written
+    # twice in the mapping itself is a duplicate
+    own = {id(k) for k, _ in node.value if k.tag != _MERGE_TAG} if not getattr(node, "_flattened", False) else None
+    merges = [k for k, _ in node.value if k.tag == _MERGE_TAG]
+    if len(merges) > 1:  # PyYAML would keep the last one silently
+        mark = merges[1].start_mark
+        raise YamlError("duplicate key '<<' (merge several mappings with <<: [*a, *b])", loader.source,
+                        mark.line + 1, mark.column + 1)
     loader.flatten_mapping(node)
     out = MarkedDict()
     out.file = loader.source
     out.line, out.column = node.start_mark.line + 1, node.start_mark.column + 1
-    for key_node, value_node in node.value:
+    explicit: set[Any] = set()
+    pairs = node.value if own is None else sorted(node.value, key=lambda kv: id(kv[0]) in own)  # merged first
+    for key_node, value_node in pairs:
         key = loader.construct_object(key_node, deep=True)
         try:
             hash(key)
         except TypeError:
             raise YamlError("mapping keys must be plain scalars", loader.source, key_node.start_mark.line + 1) from None
-        if key in out:
-            mark = key_node.start_mark
-            raise YamlError(f"duplicate key '{key}'", loader.source, mark.line + 1, mark.column + 1)
+        if own is None or id(key_node) in own:
+            if key in explicit:
+                mark = key_node.start_mark
+                raise YamlError(f"duplicate key '{key}'", loader.source, mark.line + 1, mark.column + 1)
+            explicit.add(key)
         out[key] = loader.construct_object(value_node, deep=True)
         out.key_marks[key] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
     return out

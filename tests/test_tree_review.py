@@ -155,3 +155,30 @@ def test_a_condition_on_shared_values_is_checked_once(context):
     assert Condition(BlackboardKey("k"), "in", value).value is value
     with pytest.raises(ValueError, match="NaN"):
         Condition(BlackboardKey("k"), "==", float("nan"))
+
+
+# -- YAML merge keys as PyYAML resolves them (#7) --------------------------------------------------------------
+MERGES = {
+    "subtrees:\n  base: &n {type: Sequence, name: Base, params: {memory: true}}\nroot:\n  <<: *n\n  name: Copy\n":
+        {"type": "Sequence", "name": "Copy", "params": {"memory": True}},
+    "a: &a {type: Success, name: A}\nb: &b {type: Failure, name: B}\nroot: {<<: [*a, *b]}\n":
+        {"type": "Success", "name": "A"},
+    "a: &a {x: 1}\nroot: {y: 2, <<: *a, x: 3}\n": {"x": 3, "y": 2},
+}
+
+
+@pytest.mark.parametrize("text", MERGES)
+def test_merge_keys_resolve_as_pyyaml_does(text):
+    import yaml
+
+    assert loads_marked(text, "t.yaml")["root"] == MERGES[text] == yaml.safe_load(text)["root"]
+
+
+@pytest.mark.parametrize(("text", "where", "words"), [
+    ("a: &a {x: 1}\nroot: {<<: *a, x: 2, x: 3}\n", (2, 22), "duplicate key 'x'"),
+    ("a: &a {x: 1}\nb: &b {y: 1}\nroot:\n  <<: *a\n  <<: *b\n", (5, 3), "duplicate key '<<'"),
+])
+def test_a_key_written_twice_in_one_mapping_is_still_a_duplicate(text, where, words):
+    with pytest.raises(YamlError) as err:
+        loads_marked(text, "t.yaml")
+    assert (err.value.line, err.value.column) == where and words in err.value.message, str(err.value)
