@@ -127,3 +127,35 @@ def test_an_exception_in_a_capturing_tick_costs_that_tick_not_the_cycle(skill, m
                 break
     assert s.cycle.exceptions == 2 and s.events("learn_aborted") == []
     assert [e["views"] for e in s.events("learn_finished")] == [3] and s.store.names() == ["object_1"]
+
+
+def test_a_tree_set_up_again_mid_cycle_aborts_it_and_starts_afresh(skill):
+    s = skill(views=4, interval=0.2, timeout=10.0)
+    for _ in range(12):  # card 1: the cycle starts and takes 2 of 4 views, then the run ends
+        s.tick(LEARN, seed=1)
+    assert len(s.events("view_captured")) == 2 and s.cycle.core.capturing
+    py_trees.trees.setup(s.root)  # a new run (testing.replay(tree=...), a host's re-setup)
+    aborted = s.events("learn_aborted")
+    assert [(e["name"], e["views"], e["reason"]) for e in aborted] == [
+        ("object_1", 2, "the tree was set up again (a new run starts afresh)")]
+    assert s.bb("learning") is None and not s.cycle.core.capturing
+    s.t += 0.6
+    first = s.t
+    for _ in range(45):  # card 2, arm stretched from the run's first frame: a cycle of its own
+        s.tick(LEARN, seed=2)
+        if s.events("learn_finished"):
+            break
+    assert [e["name"] for e in s.events("learn_started")] == ["object_1", "object_1"]
+    ((_, model),) = s.store.items()
+    assert model.n_views == 4 and all(v.stamp >= first for v in model.views), [v.stamp for v in model.views]
+
+
+def test_a_run_starting_with_the_arm_stretched_starts_a_cycle_after_a_re_setup(skill):
+    s = skill(views=1, interval=0.1, timeout=5.0)
+    for _ in range(30):  # the first held gesture is LEARN: one cycle, committed; the arm stays out
+        s.tick(LEARN, seed=1)
+    assert [e["name"] for e in s.events("learn_finished")] == ["object_1"]
+    py_trees.trees.setup(s.root)
+    for _ in range(30):  # as in a fresh tree: the run's first held gesture being LEARN starts a cycle
+        s.tick(LEARN, seed=2)
+    assert [e["name"] for e in s.events("learn_finished")] == ["object_1", "object_2"]

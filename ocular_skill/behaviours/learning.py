@@ -19,6 +19,9 @@ from ocular_skill.store import ObjectModel, sanitise_name
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Sighting
 
+SET_UP_AGAIN = "the tree was set up again (a new run starts afresh)"
+"""The abort reason of a cycle still capturing when ``setup()`` runs again (:meth:`LearningCycle.reset`)."""
+
 STOPPED_BY_PARENT = "stopped by its parent (a higher-priority branch or the tree being halted)"
 """The abort reason of a cycle stopped by a plain ``terminate(INVALID)``: who stopped it and why is not known here."""
 
@@ -58,8 +61,9 @@ class LearningCycle(OcularBehaviour):
     Once started a cycle runs to completion whatever the gesture does (the person may bring the arm in to turn
     the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when it is stopped
     (``terminate(INVALID)``: a higher-priority branch took over, the tree was halted, the node deactivated; the
-    reason says which when whoever stopped it told, see :func:`stop_with_reason`), or when the commit fails. A
-    LEARN gesture after it ended starts the next object.
+    reason says which when whoever stopped it told, see :func:`stop_with_reason`), when the tree is set up again
+    (:meth:`reset`: a new run starts afresh, :data:`SET_UP_AGAIN`), or when the commit fails. A LEARN gesture after
+    it ended starts the next object.
 
     Status: RUNNING while capturing, SUCCESS on the commit tick, FAILURE otherwise (feedback "idle" when no
     cycle is active, so a parent Selector falls through to recognition; the reason on the tick it aborts). A tick
@@ -106,26 +110,41 @@ class LearningCycle(OcularBehaviour):
         "learning": "w",
     }
     NEEDS_SETUP = True  # the perception module and the store come from setup()
+    core: LearningCore  # the cycle's state machine, made afresh by reset()
 
     def configure(self) -> None:
         cfg = self.context.config.learning
-        self.core = LearningCore(
-            views=self.param_or("views", cfg.views),
-            interval=self.param_or("view_interval", cfg.view_interval),
-            timeout=self.param_or("timeout", cfg.timeout),
-        )  # validates: a bad value fails when the tree is built, not mid-run
+        self._settings = {"views": self.param_or("views", cfg.views),
+                          "interval": self.param_or("view_interval", cfg.view_interval),
+                          "timeout": self.param_or("timeout", cfg.timeout)}
+        LearningCore(**self._settings)  # validates: a bad value fails when the tree is built, not mid-run
         self._perception: ModuleType | None = None
+        self.stop_reason: str | None = None
+        """The abort reason of the next ``terminate(INVALID)`` (set by :func:`stop_with_reason`); None: a parent's."""
+
+    def reset(self) -> None:
+        """A fresh cycle state (in ``__init__`` and at every ``setup()``): a cycle still capturing from the last run is
+        aborted (:data:`SET_UP_AGAIN`; its views are not this run's), the gesture history forgotten (the first held
+        gesture of the run being LEARN starts a cycle, as in a new tree)."""
+        old: LearningCore | None = getattr(self, "core", None)  # None in __init__ (no blackboard client yet)
+        if old is not None and old.capturing:
+            captured = len(old.views)
+            old.abort(SET_UP_AGAIN)
+            self.context.emit(EventKind.LEARN_ABORTED, name=old.name, views=captured, total=old.total,
+                              reason=SET_UP_AGAIN)
+        self.core = LearningCore(**self._settings)
         self._last_held: str | None = None
         self._used: set[float] = set()  # stamps of the frames this cycle's views came from
         self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
         self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
         self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
-        self.stop_reason: str | None = None
-        """The abort reason of the next ``terminate(INVALID)`` (set by :func:`stop_with_reason`); None: a parent's."""
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
         self._perception = perception()
+        # no progress of this run yet (Descriptors2D reads it before this behaviour's first tick; the blackboard is
+        # process-global, so it would otherwise see the last run's cycle)
+        self.write("learning", None)
 
     # -- tick -------------------------------------------------------------------------------------------
     def step(self) -> Status:
