@@ -3,7 +3,8 @@
 What is kept is descriptors only (ORB, colour histogram, 3D descriptors and a few figures per view), never
 images: nothing a person showed the camera can be reconstructed from the store.
 
-File names and the file format are :mod:`ocular_skill.storefile`'s (its names are re-exported here).
+File names and the file format are :mod:`ocular_skill.storefile`'s (its names are re-exported here); the file
+system steps (temp files, directory fsyncs) :mod:`ocular_skill.storeio`'s.
 
 Crash safety
     Every change rewrites the object's whole file at once: a temp file ``.<file>.<random>.tmp`` in the same
@@ -36,11 +37,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import errno
 import logging
 import os
-import secrets
-import stat
 import threading
 import time
 import unicodedata
@@ -71,6 +69,12 @@ from ocular_skill.storefile import (
     sanitise_name,
     utc_now,
 )
+from ocular_skill.storeio import TEMP_SUFFIX as _TEMP_SUFFIX
+from ocular_skill.storeio import check_directory as _check_directory
+from ocular_skill.storeio import create_temp as _create_temp
+from ocular_skill.storeio import fold as _fold
+from ocular_skill.storeio import fsync_directory as _fsync_directory
+from ocular_skill.storeio import settle as _settle
 from ocular_skill.types import ViewDescriptors
 
 __all__ = [
@@ -99,7 +103,6 @@ log = logging.getLogger(__name__)
 STALE_TEMP_SECONDS = 600.0
 """Temp files older than this are taken as left by a crash and removed on load."""
 
-_TEMP_SUFFIX = ".tmp"
 _MAX_REASON = 400
 """A skip reason is cut to this many characters (a hostile file's could be megabytes, and each is logged)."""
 
@@ -110,57 +113,6 @@ def _write_all(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
         view = view[os.write(fd, view):]
-
-
-_FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP})
-"""What a directory fsync raises where the file system cannot do it (some FUSE, 9p, vboxsf, drvfs mounts)."""
-
-
-def _fsync_directory(directory: Path) -> None:
-    """Make a rename/unlink in ``directory`` durable (no-op where directories cannot be opened, e.g. Windows, or
-    the file system does not support fsyncing them: :data:`_FSYNC_UNSUPPORTED`)."""
-    if not hasattr(os, "O_DIRECTORY"):
-        return
-    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    except OSError as exc:
-        if exc.errno not in _FSYNC_UNSUPPORTED:
-            raise
-    finally:
-        os.close(fd)
-
-
-def _settle(directory: Path) -> None:
-    """:func:`_fsync_directory` after a rename/unlink that took place: the change is made whatever the fsync says,
-    so a failure is logged, never raised (the caller would report a change as not made that is)."""
-    try:
-        _fsync_directory(directory)
-    except OSError as exc:
-        log.warning("object store: cannot fsync directory %s after a change (%s); the change is made but may not "
-                    "survive a power loss", directory, exc)
-
-
-def _create_temp(path: Path) -> tuple[int, str]:
-    """A new temp file ``.<file>.<random>.tmp`` beside ``path``, opened for writing, with the mode a new file gets
-    (0o666 less the umask; not ``mkstemp``'s 0o600, which would lock the other users sharing a store out) or,
-    replacing a file, that file's permissions."""
-    try:
-        mode: int | None = stat.S_IMODE(os.stat(path).st_mode) & 0o777
-    except OSError:
-        mode = None
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(os, "O_NOFOLLOW", 0)
-    for _ in range(100):
-        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(4)}{_TEMP_SUFFIX}")
-        try:
-            fd = os.open(tmp, flags, 0o666)
-        except FileExistsError:
-            continue
-        if mode is not None and hasattr(os, "fchmod"):
-            with contextlib.suppress(OSError):  # some mounts refuse chmod: the new file's mode is kept
-                os.fchmod(fd, mode)
-        return fd, tmp
-    raise FileExistsError(f"no free temp file name beside {path}")
 
 
 def _replace_file(path: Path, data: bytes) -> None:
@@ -180,22 +132,6 @@ def _replace_file(path: Path, data: bytes) -> None:
 
 
 # -- the store -----------------------------------------------------------------------------------------------
-def _fold(file: str) -> str:
-    """A file name as a case- or normalisation-insensitive file system compares it (NFC, case-folded)."""
-    return unicodedata.normalize("NFC", file).casefold()
-
-
-def _check_directory(d: Path) -> None:
-    """``NotADirectoryError`` when ``d`` or a directory above it exists as something else than a directory."""
-    if d.exists():
-        if not d.is_dir():
-            raise NotADirectoryError(f"object store {d} exists but is not a directory")
-        return
-    for parent in d.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise NotADirectoryError(f"object store {d} cannot be created: {parent} is a file, not a directory")
-            return
 class ObjectStore:
     """Learned objects in ``directory`` (``~`` expanded; default :class:`StoreConfig`'s), one file each.
 
