@@ -182,3 +182,26 @@ def test_check_an_included_directory_is_located_at_the_include(ocular, capsys, t
     code, _, err = ocular(capsys, "tree", "check", top)
     assert code == 2 and err.startswith(f"ocular: {top}:3:11: cannot read tree file {tmp_path / 'sub'}: ")
     assert "not found" not in err
+
+
+def test_check_builds_every_subtree_and_accepts_a_library_of_subtrees(ocular, capsys, tmp_path):
+    import py_trees
+
+    host = tmp_path / "host.yaml"
+    host.write_text("subtrees:\n  spare: {type: Timeout, params: {duraton: 5}, child: {type: Success}}\n"
+                    "root: {type: Success}\n")
+    code, out, err = ocular(capsys, "tree", "check", host)  # the root does not use 'spare': checked all the same
+    assert code == 2 and out == "" and err.startswith(f"ocular: {host}:2:35: unknown parameter 'duraton'"), err
+    host.write_text("subtrees:\n  spare: {type: Timeout, params: {duration: 5}, child: {type: Success}}\n"
+                    "root: {type: Success}\n")
+    code, out, err = ocular(capsys, "tree", "check", host)
+    assert code == 0 and f"{host}: OK (1 node)\n{host}: subtrees OK: spare (2 nodes)\n" in out, err
+    lib = tmp_path / "lib.yaml"
+    lib.write_text("subtrees:\n  a: {type: Success, name: A}\n  b: {type: Inverter, child: {subtree: a}}\n")
+    code, out, err = ocular(capsys, "tree", "check", lib)
+    assert code == 0 and out.endswith(f"{lib}: OK (2 subtrees: a (1 node), b (2 nodes))\n"), err
+    assert "A" in out and "Inverter" in out
+    assert not py_trees.blackboard.Blackboard.clients  # each definition was released
+    lib.write_text("subtrees: {}\n")
+    code, _, err = ocular(capsys, "tree", "check", lib)
+    assert code == 2 and "the tree file has no root: node" in err

@@ -25,7 +25,7 @@ from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.cli import UserError
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import load_config
-from ocular_skill.tree.loader import load_tree
+from ocular_skill.tree.loader import load_definitions, load_tree, release_tree
 from ocular_skill.tree.registry import load_errors
 from ocular_skill.yamlsupport import YamlError
 
@@ -66,24 +66,50 @@ def offline_context(config_path: str | None) -> Iterator[OcularContext]:
         yield OcularContext(config=config, clock=ManualClock())
 
 
-def _load(args: argparse.Namespace, context: OcularContext) -> Behaviour:
+def _load_errors() -> None:
     with warnings.catch_warnings():  # reported once below, as one line each
         warnings.simplefilter("ignore", RuntimeWarning)
         errors = load_errors()
     for what, error in errors.items():
         print(f"ocular: warning: {what} failed to load: {error}", file=sys.stderr)
+
+
+def _load(args: argparse.Namespace, context: OcularContext) -> Behaviour:
+    _load_errors()
     try:
         return load_tree(args.file, context)
     except YamlError as exc:
         raise UserError(str(exc)) from None
 
 
+def _nodes(tree: Behaviour) -> str:
+    count = sum(1 for _ in tree.iterate())
+    return f"{count} node{'s' if count != 1 else ''}"
+
+
 def cmd_check(args: argparse.Namespace) -> int:
+    """Build and print the root, and build each of the file's subtrees on its own (one the root does not use is
+    checked too; a file of subtrees only is a library for ``{include: FILE, subtree: NAME}``)."""
     with offline_context(args.config) as context:
-        root = _load(args, context)
-        print(py_trees.display.unicode_tree(root), end="")
-        count = sum(1 for _ in root.iterate())
-        print(f"{args.file}: OK ({count} node{'s' if count != 1 else ''})")
+        _load_errors()
+        try:
+            trees = load_definitions(args.file, context)
+        except YamlError as exc:
+            raise UserError(str(exc)) from None
+        try:
+            root = trees.pop(None, None)
+            for tree in [root] if root is not None else trees.values():
+                print(py_trees.display.unicode_tree(tree), end="")
+            subtrees = ", ".join(f"{name} ({_nodes(tree)})" for name, tree in trees.items())
+            if root is None:
+                print(f"{args.file}: OK ({len(trees)} subtree{'s' if len(trees) != 1 else ''}: {subtrees})")
+            else:
+                print(f"{args.file}: OK ({_nodes(root)})")
+                if trees:
+                    print(f"{args.file}: subtrees OK: {subtrees}")
+        finally:
+            for tree in [*trees.values(), *([root] if root is not None else [])]:
+                release_tree(tree)
     return 0
 
 

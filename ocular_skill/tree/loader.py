@@ -22,13 +22,9 @@ Example::
         type: Sequence
         name: Learn
         params: {memory: true}
-        children:
-          - type: Descriptors3D
-            params: {rate_hz: 10}        # int accepted for a float param
-            remap: {features_3d: learn_features_3d}
-          - type: Timeout
-            params: {duration: 30.0}
-            child: {type: LearningCycle}
+        children:                        # rate_hz: an int accepted for a float param
+          - {type: Descriptors3D, params: {rate_hz: 10}, remap: {features_3d: learn_features_3d}}
+          - {type: Timeout, params: {duration: 30.0}, child: {type: LearningCycle}}
     root:
       type: Parallel
       name: Ocular
@@ -37,10 +33,8 @@ Example::
         - {include: intake.yaml}         # intake.yaml's root:, resolved next to this file
         - type: Selector
           params: {memory: false}
-          children:
-            - type: EternalGuard         # tick the learner only while /ocular/mode == "learn"
-              params: {key: mode, op: "==", value: learn}
-              child: {subtree: learn}
+          children:                      # the learner ticks only while /ocular/mode == "learn"
+            - {type: EternalGuard, params: {key: mode, op: "==", value: learn}, child: {subtree: learn}}
             - {type: Recognise}
 
 Relative blackboard keys (in params like ``key:`` and in ``remap:`` values) live under the context's namespace
@@ -105,23 +99,28 @@ def load_tree(path: str | Path, context: OcularContext, *, registry: Registry | 
     return builder.build_document(data, str(path), path.parent, path.resolve())
 
 
-def build_tree(
-    data: Any,
-    context: OcularContext,
-    source: str = "<tree>",
-    *,
-    base_dir: str | Path | None = None,
-    registry: Registry | None = None,
-) -> Behaviour:
-    """Build a tree from parsed YAML (a document with ``root:`` or a single node).
+def load_definitions(path: str | Path, context: OcularContext, *, registry: Registry | None = None) -> dict:
+    """Build every definition of the tree file at ``path`` on its own: the root (key None; none in a library of
+    ``subtrees:`` only, for ``{include: FILE, subtree: NAME}``) and each subtree by name, so that a subtree the root
+    does not use is checked too. Errors as :func:`load_tree` (nothing stays registered); release the trees after."""
+    builder, path = _Builder(context, registry or REGISTRY), Path(path)
+    data = builder.parse(path, (str(path), None, None))
+    root, subtrees, is_doc = builder._split_document(data, str(path))
+    built: dict[str | None, Behaviour] = {}
+    for entry in [None] * (root is not None or not is_doc or not subtrees) + list(subtrees):
+        builder._nodes = 0  # each definition is held to the limits on its own
+        built[entry] = builder.build_document(data, str(path), path.parent, path.resolve(), entry)
+    return built
 
-    ``source`` names the data in errors; includes resolve against ``base_dir`` (default: the directory of
-    ``source`` if it is a file path, else the working directory). Data from
-    :func:`~ocular_skill.yamlsupport.load_marked` gives errors with lines; plain dicts give the source only.
-    """
+
+def build_tree(data: Any, context: OcularContext, source: str = "<tree>", *, base_dir: str | Path | None = None,
+               registry: Registry | None = None) -> Behaviour:
+    """Build a tree from parsed YAML (a document with ``root:`` or a single node). ``source`` names the data in
+    errors; includes resolve against ``base_dir`` (default: the directory of ``source`` if it is a file path, else
+    the working directory). Data from :func:`~ocular_skill.yamlsupport.load_marked` gives errors with lines;
+    plain dicts give the source only."""
     if base_dir is None:
-        src = Path(source)
-        base_dir = src.parent if not source.startswith("<") else Path.cwd()
+        base_dir = Path(source).parent if not source.startswith("<") else Path.cwd()
     resolved = Path(source).resolve() if not source.startswith("<") else None
     return _Builder(context, registry or REGISTRY).build_document(data, source, Path(base_dir), resolved)
 
@@ -140,9 +139,6 @@ def _release_node(node: Behaviour) -> None:
             with contextlib.suppress(KeyError):  # registered twice over (read and write) and already unregistered
                 client.unregister_key(key, clear=False, update_namespace_cache=False)
         clients.pop(client.unique_identifier, None)
-
-
-# --------------------------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -166,9 +162,7 @@ class _Scope:
 
 
 def _where(mapping: Any, key: Any = None, fallback: str | None = None) -> Where:
-    if isinstance(mapping, MarkedDict):
-        return mapping.where(key)
-    return (fallback, None, None)
+    return mapping.where(key) if isinstance(mapping, MarkedDict) else (fallback, None, None)
 
 
 def _error(message: str, where: Where) -> YamlError:
@@ -236,13 +230,16 @@ class _Builder:
                 raise _error(f"subtree names must be plain names, got {short_repr(name)}", _where(subtrees, name, file))
         return data.get("root"), subtrees, True
 
-    def build_document(self, data: Any, file: str, base_dir: Path, resolved: Path | None) -> Behaviour:
+    def build_document(self, data: Any, file: str, base_dir: Path, resolved: Path | None,
+                       entry: str | None = None) -> Behaviour:
         key = str(resolved) if resolved is not None else file
         try:
             root, subtrees, is_doc = self._split_document(data, file)
-            if is_doc and root is None:
+            if is_doc and root is None and entry is None:
                 raise _error("the tree file has no root: node", _where(data, None, file))
-            scope = _Scope(file, base_dir, key, subtrees, (_Frame((key, "root"), file, False),))
+            scope = _Scope(file, base_dir, key, subtrees, (_Frame((key, entry or "root"), file, False),))
+            if entry is not None:  # one of the file's subtrees (load_definitions)
+                return self.node(subtrees[entry], scope, _where(subtrees, entry, file))
             where = _where(data, "root", file) if is_doc else _where(data, None, file)
             return self.node(root, scope, where)
         except YamlError:
