@@ -182,3 +182,16 @@ def test_a_key_written_twice_in_one_mapping_is_still_a_duplicate(text, where, wo
     with pytest.raises(YamlError) as err:
         loads_marked(text, "t.yaml")
     assert (err.value.line, err.value.column) == where and words in err.value.message, str(err.value)
+
+
+# -- a type that is no identifier is not called an import path (#10) -------------------------------------------
+@pytest.mark.parametrize(("type_name", "why", "near"), [
+    ("Failure-Is-Success", "node type names are letters, digits and _ only", "FailureIsSuccess"),
+    ('"Success "', "node type names are letters, digits and _ only", "Success"),
+    ("py_trees.composites.Sequence", "import paths are not allowed", "Sequence"),
+    ("os:system", "import paths are not allowed", None),
+])
+def test_a_type_that_is_not_an_identifier_says_why(type_name, why, near, context):
+    e = _error(f"root: {{type: {type_name}}}\n", context)
+    assert e.line == 1 and f"is not a registered name; {why}" in e.message, str(e)
+    assert (f"(did you mean '{near}'?)" in e.message) if near else ("import paths" in e.message), str(e)

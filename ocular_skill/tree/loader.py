@@ -302,8 +302,9 @@ class _Builder:
             last = re.split(r"[.:]", type_name)[-1]
             near = closest(last, self.registry.names()) if last else None
             hint = f" (did you mean '{near}'?)" if near else ""
-            raise _error(f"type '{type_name}' is not a registered name; import paths are not allowed{hint}",
-                         at("type"))
+            why = "import paths are not allowed" if re.search(r"[.:]", type_name) else \
+                "node type names are letters, digits and _ only"
+            raise _error(f"type '{type_name}' is not a registered name; {why}{hint}", at("type"))
         try:
             node_type = self.registry.get(type_name)
         except UnknownTypeError as exc:
