@@ -31,10 +31,12 @@ class Skill:
         self.cycle = next(b for b in self.root.iterate() if b.name == "LearningCycle")
         self.t = 0.0
 
-    def tick(self, reach: float, seed: int = 0, dt: float = 1 / RATE) -> None:
-        hand = person(reach, 0.0).joints["right_hand"]
+    def tick(self, reach: float | None, seed: int = 0, dt: float = 1 / RATE) -> None:
+        """One tick at ``self.t`` (then ``dt`` later); ``reach`` None: the card alone, nobody tracked."""
+        hand = person(reach or RECOGNISE, 0.0).joints["right_hand"]
         self.clock.set(self.t)
-        self.source.set(scene(hand, self.t, seed=seed, noise=round(self.t * RATE) + 1), person(reach, self.t))
+        skeleton = person(reach, self.t) if reach is not None else None
+        self.source.set(scene(hand, self.t, seed=seed, noise=round(self.t * RATE) + 1), skeleton)
         self.root.tick_once()
         self.t += dt
 
@@ -43,6 +45,19 @@ class Skill:
 
     def bb(self, key: str):
         return py_trees.blackboard.Blackboard.storage.get(f"/ocular/{key}")
+
+    def set_bb(self, key: str, value) -> None:
+        py_trees.blackboard.Blackboard.storage[f"/ocular/{key}"] = value
+
+    def learn(self, seed: int = 0, ticks: int = 60) -> None:
+        """The arm in, then stretched until a cycle ends (committed or aborted)."""
+        for _ in range(10):
+            self.tick(RECOGNISE, seed)
+        ended = len(self.events("learn_finished")) + len(self.events("learn_aborted"))
+        for _ in range(ticks):
+            self.tick(LEARN, seed)
+            if len(self.events("learn_finished")) + len(self.events("learn_aborted")) > ended:
+                return
 
 
 @pytest.fixture
@@ -159,3 +174,72 @@ def test_a_run_starting_with_the_arm_stretched_starts_a_cycle_after_a_re_setup(s
     for _ in range(30):  # as in a fresh tree: the run's first held gesture being LEARN starts a cycle
         s.tick(LEARN, seed=2)
     assert [e["name"] for e in s.events("learn_finished")] == ["object_1", "object_2"]
+
+
+def _walk_away(s: Skill) -> None:
+    """The cycle starts and takes a view; then nobody is tracked until it times out."""
+    for _ in range(10):
+        s.tick(RECOGNISE)
+    while not s.events("view_captured"):
+        s.tick(LEARN)
+    while not s.events("learn_aborted"):
+        s.tick(None)
+
+
+def test_a_label_taken_by_a_cycle_that_times_out_names_the_next_object(skill):
+    s = skill(views=3, interval=0.5, timeout=2.0)
+    s.set_bb("pending_label", "cup")
+    _walk_away(s)
+    assert [(e["name"], e["reason"]) for e in s.events("learn_aborted")] == [("cup", "timeout: 1/3 views in 2 s")]
+    assert s.bb("pending_label") == "cup"  # given back
+    s.learn()
+    assert s.store.names() == ["cup"] and s.bb("pending_label") is None
+
+
+def test_a_label_set_while_the_cycle_ran_is_not_overwritten_when_it_aborts(skill):
+    s = skill(views=3, interval=0.5, timeout=2.0)
+    s.set_bb("pending_label", "cup")
+    for _ in range(10):
+        s.tick(RECOGNISE)
+    while not s.events("view_captured"):
+        s.tick(LEARN)
+    s.set_bb("pending_label", "mug")  # the operator renames the next object while this one is captured
+    while not s.events("learn_aborted"):
+        s.tick(None)
+    assert s.bb("pending_label") == "mug"
+    s.learn()
+    assert s.store.names() == ["mug"]
+
+
+def test_a_label_comes_back_after_a_failed_commit_and_a_stop_but_not_after_a_refusal(skill, monkeypatch):
+    from ocular_skill.behaviours.learning import stop_with_reason
+
+    s = skill(views=3, interval=0.1, timeout=5.0)
+    s.set_bb("pending_label", "cup")
+
+    def full(model):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(s.store, "commit", full)
+        s.learn()
+    assert s.events("learn_aborted")[-1]["reason"].startswith("commit failed: OSError")
+    assert s.bb("pending_label") == "cup" and s.store.names() == []
+    for _ in range(10):
+        s.tick(RECOGNISE)
+    while not s.cycle.core.capturing:
+        s.tick(LEARN)
+    assert s.bb("pending_label") is None
+    stop_with_reason(s.root, "node deactivated")
+    assert s.events("learn_aborted")[-1]["reason"] == "node deactivated" and s.bb("pending_label") == "cup"
+    py_trees.trees.setup(s.root)  # and after a re-setup mid-cycle
+    for _ in range(10):
+        s.tick(RECOGNISE)
+    while not s.cycle.core.capturing:
+        s.tick(LEARN)
+    assert s.bb("pending_label") is None
+    py_trees.trees.setup(s.root)
+    assert s.bb("pending_label") == "cup"
+    s.set_bb("pending_label", "bad/name")  # refused at the start: dropped, not given back
+    s.learn()
+    assert "path separator" in s.events("learn_started")[-1]["warning"] and s.bb("pending_label") is None

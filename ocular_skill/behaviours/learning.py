@@ -33,7 +33,10 @@ class LearningCycle(OcularBehaviour):
     Start: when the held gesture turns to LEARN from RECOGNISE (through a tracking gap too), or when the very
     first held gesture is LEARN. A LEARN gesture re-acquired after a gap in LEARN is the same gesture and starts
     nothing. The object is named by ``pending_label`` if set (then cleared; the CLI or a ROS topic sets it),
-    else ``store.next_free_name(config.learning.name_prefix)``; an existing name is replaced at the commit.
+    else ``store.next_free_name(config.learning.name_prefix)``; an existing name is replaced at the commit. A label
+    taken by a cycle that then aborts (timeout, failed commit, stopped, the tree set up again) is put back in
+    ``pending_label`` for the next cycle, unless a new label was set meanwhile (``pending_label`` not None then); a
+    label refused at the start is dropped (the warning of ``learn_started`` says why).
 
     Capture (rules in :mod:`ocular_skill.perception.learning`): a view is taken on a frame whose ``roi_3d`` is valid
     with at
@@ -81,7 +84,8 @@ class LearningCycle(OcularBehaviour):
         * ``roi_2d`` [r]: :class:`~ocular_skill.perception.roi.Roi` with the crop (the sightings; the mirrored view)
         * ``features_2d`` [r]: :class:`~ocular_skill.perception.pipeline.Features2D`
         * ``features_3d`` [r]: :class:`~ocular_skill.perception.pipeline.Features3D` (possibly of an older frame)
-        * ``pending_label`` [w]: name for the next object (str or None), read and cleared when a cycle takes it
+        * ``pending_label`` [w]: name for the next object (str or None), read and cleared when a cycle takes it,
+          written back when that cycle aborts (above)
           (write access, which reads too, so others can still set it)
         * ``learning`` [w]: :class:`~ocular_skill.perception.learning.LearningProgress`
 
@@ -130,6 +134,7 @@ class LearningCycle(OcularBehaviour):
         if old is not None and old.capturing:
             captured = len(old.views)
             old.abort(SET_UP_AGAIN)
+            self._give_label_back()  # (setup(): the blackboard client exists; __init__ never gets here)
             self.context.emit(EventKind.LEARN_ABORTED, name=old.name, views=captured, total=old.total,
                               reason=SET_UP_AGAIN)
         self.core = LearningCore(**self._settings)
@@ -138,6 +143,7 @@ class LearningCycle(OcularBehaviour):
         self._progress: LearningProgress | None = None  # the core's progress since its last change (None: changed)
         self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
         self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
+        self._label: str | None = None  # the pending_label the capturing cycle took (given back if it aborts)
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -213,7 +219,7 @@ class LearningCycle(OcularBehaviour):
     def _start(self, now: float) -> None:
         store = ensure_store(self.context)
         label, warning = self.read("pending_label"), ""
-        name = None
+        name = self._label = None
         if label is not None:
             self.write("pending_label", None)  # consumed, valid or not
             try:
@@ -226,7 +232,9 @@ class LearningCycle(OcularBehaviour):
                 name = None
                 warning = f"pending_label {label!r} rejected: {exc}"
                 self.logger.warning(f"{self.name}: {warning}")
-        if name is None:
+        if name is not None:
+            self._label = label
+        else:
             name = store.next_free_name(self.context.config.learning.name_prefix)
         self.core.start(name, now)
         self._progress = None
@@ -320,6 +328,7 @@ class LearningCycle(OcularBehaviour):
         except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
             return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
         core.committed()
+        self._label = None
         self._progress = None
         self._publish_progress()
         self.context.emit(EventKind.LEARN_FINISHED, name=core.name, views=len(core.views), total=core.total)
@@ -329,11 +338,18 @@ class LearningCycle(OcularBehaviour):
         core = self.core
         captured = len(core.views)
         core.abort(reason)
+        self._give_label_back()
         self._sightings, self._seen = None, []
         self._progress = None
         self._publish_progress()
         self.context.emit(EventKind.LEARN_ABORTED, name=core.name, views=captured, total=core.total, reason=reason)
         return self.fail(f"learning '{core.name}' aborted: {reason}")
+
+    def _give_label_back(self) -> None:
+        """The aborted cycle's label back in ``pending_label`` for the next cycle, unless a new one was set since."""
+        label, self._label = self._label, None
+        if label is not None and self.read("pending_label") is None:
+            self.write("pending_label", label)
 
     def _publish_progress(self) -> None:
         """Write the core's progress; the same (frozen) record while the core did not change: only start, a view,
