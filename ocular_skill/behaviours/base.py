@@ -44,7 +44,8 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 from py_trees.blackboard import Blackboard
 from py_trees.common import Access, Status
 
-from ocular_skill.behaviours.lean import KeyClient, LeanBehaviour  # py_trees' tick and blackboard client, leaner
+# py_trees' tick and blackboard client, leaner; the Status members as globals (lean.py says why)
+from ocular_skill.behaviours.lean import FAILURE, SUCCESS, KeyClient, LeanBehaviour
 from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event
@@ -76,7 +77,6 @@ STRICT_ENV = "OCULAR_STRICT"
 _strict: bool | None = None
 
 T = TypeVar("T")
-_FAILURE = Status.FAILURE  # Status.FAILURE, read from the Enum class, costs ~0.1 us on Python 3.11; a global 0.01 us
 
 
 def set_strict(on: bool | None) -> None:
@@ -331,7 +331,7 @@ class OcularBehaviour(LeanBehaviour):
             self.exceptions += 1
             self._log_exception()
             status = Status.FAILURE
-        if status is _FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
+        if status is FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
             self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read
         return status
@@ -365,10 +365,10 @@ class OcularBehaviour(LeanBehaviour):
     def fail(self, reason: str) -> Status:
         """Return FAILURE with ``reason`` as the feedback message."""
         self.feedback_message = reason
-        return Status.FAILURE
+        return FAILURE
 
     def succeed(self, message: str = "", *args: Any) -> Status:
         """Return SUCCESS with ``message`` as the feedback message: ``message.format(*args)`` when ``args`` are
         given, formatted only when the message is read (:meth:`LeanBehaviour.defer_feedback`)."""
         self._feedback = (message, args) if args else message  # defer_feedback() without the call
-        return Status.SUCCESS
+        return SUCCESS

@@ -37,6 +37,10 @@ from py_trees.common import Access, Status
 
 from ocular_skill.allocator import tune
 
+# Status members as module globals: ``Status.SUCCESS`` is an attribute lookup through the Enum metaclass, 0.20 us
+# against 0.02 us for a global (Python 3.11, hot); the default tree's tick reads them about 80 times (issue 12)
+SUCCESS, FAILURE, RUNNING, INVALID = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.INVALID
+
 
 class KeyClient(Client):
     """A py_trees blackboard client with a direct path for the keys it registered (module docstring)."""
@@ -171,8 +175,8 @@ def take_status(node: py_trees.behaviour.Behaviour, new_status: typing.Any) -> N
     becomes INVALID, a finished one stops ``node``, and ``node`` takes it (lean behaviours and decorators)."""
     if not isinstance(new_status, Status):
         node.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{new_status}][{node.name}]")
-        new_status = Status.INVALID
-    if new_status != Status.RUNNING:
+        new_status = INVALID
+    if new_status != RUNNING:
         node.stop(new_status)
     node.status = new_status
 
@@ -247,14 +251,14 @@ class LeanBehaviour(LazyIterator, LeanTickOnce, py_trees.behaviour.Behaviour):
         if _logging.level < _INFO:
             yield from super().tick()
             return
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         take_status(self, self.update())
         yield self
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick` without the generator."""
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         take_status(self, self.update())
 

@@ -41,15 +41,24 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import LazyIterator, LeanTickOnce, debugging, tick_child
+from ocular_skill.behaviours.lean import (
+    FAILURE,
+    INVALID,
+    RUNNING,
+    SUCCESS,
+    LazyIterator,
+    LeanTickOnce,
+    debugging,
+    tick_child,
+)
 
 
 def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
     """``Composite.stop`` of py_trees, with the iterator left to :class:`LazyIterator`."""
-    if new_status == Status.INVALID:
+    if new_status == INVALID:
         node.current_child = None
         for child in node.children:
-            if child.status != Status.INVALID:
+            if child.status != INVALID:
                 child.stop(new_status)
     node.terminate(new_status)
     node.status = new_status
@@ -58,12 +67,12 @@ def _stop(node: py_trees.composites.Composite, new_status: Status) -> None:
 
 def _unsuccessful(status: Status) -> bool:
     """A sequence decides on a child that did not succeed."""
-    return status != Status.SUCCESS
+    return status != SUCCESS
 
 
 def _running_or_successful(status: Status) -> bool:
     """A selector decides on a child that runs or succeeded."""
-    return status == Status.RUNNING or status == Status.SUCCESS
+    return status is RUNNING or status is SUCCESS
 
 
 class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
@@ -81,7 +90,7 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
                 child = children[index]
                 for node in child.tick():
                     yield node
-                    if node is child and node.status != Status.SUCCESS:
+                    if node is child and node.status != SUCCESS:
                         self._decide(index, node.status)
                         yield self
                         return
@@ -89,7 +98,7 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
                 if index >= len(children):
                     break
                 self.current_child = children[index]
-            self.stop(Status.SUCCESS)
+            self.stop(SUCCESS)
         yield self
 
     def _tick_once(self) -> None:
@@ -101,25 +110,25 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
         while True:
             child = children[index]
             tick_child(child, _unsuccessful)
-            if child.status != Status.SUCCESS:
+            if child.status != SUCCESS:
                 self._decide(index, child.status)
                 return
             index += 1
             if index >= len(children):
                 break
             self.current_child = children[index]
-        self.stop(Status.SUCCESS)
+        self.stop(SUCCESS)
 
     def _start(self) -> int | None:
         """Initialise unless RUNNING (after stopping every child that is not INVALID), resume at the current child
         with memory; the index of the first child to tick, None when there is none (then stopped with SUCCESS)."""
         children = self.children
         index = 0
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.current_child = children[0] if children else None
             for child in children:
-                if child.status != Status.INVALID:
-                    child.stop(Status.INVALID)
+                if child.status != INVALID:
+                    child.stop(INVALID)
             self.initialise()
         elif self.memory and self.current_child is not None:
             index = children.index(self.current_child)
@@ -127,7 +136,7 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
             self.current_child = children[0] if children else None
         if not children:
             self.current_child = None
-            self.stop(Status.SUCCESS)
+            self.stop(SUCCESS)
             return None
         return index
 
@@ -136,9 +145,9 @@ class Sequence(LazyIterator, LeanTickOnce, py_trees.composites.Sequence):
         runners), then stop with its status or, when RUNNING, take it."""
         if not self.memory:
             for later in self.children[index + 1:]:
-                if later.status != Status.INVALID:
-                    later.stop(Status.INVALID)
-        if status != Status.RUNNING:
+                if later.status != INVALID:
+                    later.stop(INVALID)
+        if status != RUNNING:
             self.stop(status)
         else:
             self.status = status
@@ -186,36 +195,36 @@ class Selector(LazyIterator, LeanTickOnce, py_trees.composites.Selector):
         """Initialise unless RUNNING; with memory stop the children before the current one. (The index of the
         first child to tick, the current child before this tick), None when there is none (then FAILURE)."""
         children = self.children
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.current_child = children[0] if children else None
             self.initialise()
         if not children:
             self.current_child = None
-            self.stop(Status.FAILURE)
+            self.stop(FAILURE)
             return None
         index = 0
         if self.memory:
             assert self.current_child is not None  # set whenever there are children
             index = children.index(self.current_child)
             for child in children[:index]:
-                if child.status != Status.INVALID:
-                    child.stop(Status.INVALID)
+                if child.status != INVALID:
+                    child.stop(INVALID)
         return index, self.current_child
 
     def _take(self, child: py_trees.behaviour.Behaviour, previous: py_trees.behaviour.Behaviour | None) -> bool:
         """After ``child`` ticked: when it runs or succeeds, it becomes the current child (a change stops every
         child of lower priority) and the selector takes its status (True); False to go on to the next child."""
         status = child.status
-        if status != Status.RUNNING and status != Status.SUCCESS:
+        if status != RUNNING and status != SUCCESS:
             return False
         self.current_child = child
         if previous is None or previous != child:  # interrupted: invalidate everything at a lower priority
             passed = False
             for other in self.children:
-                if passed and other.status != Status.INVALID:
-                    other.stop(Status.INVALID)
+                if passed and other.status != INVALID:
+                    other.stop(INVALID)
                 passed = passed or other == child
-        if status == Status.SUCCESS:
+        if status == SUCCESS:
             self.stop(status)
         else:
             self.status = status
@@ -223,7 +232,7 @@ class Selector(LazyIterator, LeanTickOnce, py_trees.composites.Selector):
 
     def _all_failed(self) -> None:
         """Every child failed: FAILURE, with the last child as the current one."""
-        self.stop(Status.FAILURE)
+        self.stop(FAILURE)
         self.current_child = self.children[-1] if self.children else None
 
     def stop(self, new_status: Status = Status.INVALID) -> None:

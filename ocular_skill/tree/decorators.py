@@ -18,7 +18,14 @@ import typing
 import py_trees
 from py_trees.common import Status
 
-from ocular_skill.behaviours.lean import LeanTickOnce, debugging, take_status, tick_child
+from ocular_skill.behaviours.lean import (
+    INVALID,
+    RUNNING,
+    LeanTickOnce,
+    debugging,
+    take_status,
+    tick_child,
+)
 
 
 def _never(status: Status) -> bool:
@@ -34,7 +41,7 @@ class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
         if debugging():
             yield from super().tick()
             return
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         yield from self.decorated.tick()
         take_status(self, self.update())
@@ -42,7 +49,7 @@ class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
 
     def _tick_once(self) -> None:
         """The steps of :meth:`tick` without generators (the child ticked to the end, as ``yield from`` does)."""
-        if self.status != Status.RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         tick_child(self.decorated, _never)
         take_status(self, self.update())
@@ -52,10 +59,10 @@ class LeanDecorator(LeanTickOnce, py_trees.decorators.Decorator):
             super().stop(new_status)
             return
         self.terminate(new_status)
-        if new_status == Status.INVALID:  # a pre-empting parent: the child stops too
+        if new_status == INVALID:  # a pre-empting parent: the child stops too
             self.decorated.stop(new_status)
-        if self.decorated.status == Status.RUNNING:  # a decided decorator leaves no child running
-            self.decorated.stop(Status.INVALID)
+        if self.decorated.status == RUNNING:  # a decided decorator leaves no child running
+            self.decorated.stop(INVALID)
         self.status = new_status
 
 
