@@ -28,40 +28,26 @@ import argparse
 import dataclasses
 import sys
 import time
-import typing
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from ocular_skill.cli import UserError  # noqa: E402
+from ocular_skill.cli.bench_accuracy import apply_sets  # noqa: E402
 from ocular_skill.config import MatchingConfig, OcularConfig  # noqa: E402
 from ocular_skill.evaluation.datasets import core50, lmo  # noqa: E402
 from ocular_skill.perception.colour_index import ColourIndex  # noqa: E402
 from ocular_skill.perception.features2d import colour_histogram, extract_orb  # noqa: E402
 from ocular_skill.perception.match2d import OrbIndex, distinctive_scores  # noqa: E402
 from ocular_skill.types import UNKNOWN  # noqa: E402
-from ocular_skill.yamlsupport import coerce  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data"
 MIN_SIDE = OcularConfig().roi.crop_min_side
-
-
-def apply_sets(cfg: OcularConfig, sets: Sequence[str]) -> OcularConfig:
-    """``section.key=value`` overrides (values parsed as YAML scalars, checked against the field's type)."""
-    for item in sets:
-        key, _, raw = item.partition("=")
-        section, _, name = key.partition(".")
-        sec = getattr(cfg, section, None)
-        if sec is None or not dataclasses.is_dataclass(sec) or name not in {f.name for f in dataclasses.fields(sec)}:
-            raise SystemExit(f"--set {item}: unknown key {key!r}")
-        value = coerce(yaml.safe_load(raw), typing.get_type_hints(type(sec))[name], key)
-        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sec, **{name: value})})
-    return cfg
 
 
 # ----------------------------------------------------------------------------------------------------- timings
@@ -302,7 +288,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--no-alternatives", action="store_true", help="with --accuracy: only the shipped designs")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
     args = ap.parse_args(argv)
-    cfg = apply_sets(OcularConfig(), args.set)
+    try:
+        cfg = apply_sets(OcularConfig(), args.set)  # the CLI's: all overrides applied together, checked once
+    except UserError as exc:
+        raise SystemExit(str(exc)) from None
     for section in (cfg.orb, cfg.colour):
         print(f"{type(section).__name__}: {dataclasses.asdict(section)}")
     print("MatchingConfig(2D): " + ", ".join(f"{k}={v}" for k, v in dataclasses.asdict(cfg.matching).items()
