@@ -15,9 +15,11 @@ Why perception sits under ``FailureIsSuccess`` rather than gating the tree: a py
 stops (``terminate(INVALID)``) every later child the moment an earlier one fails, and a stopped
 ``LearningCycle`` aborts. With the intake or the gesture as gates, a camera stall of half a second or a
 tracking loss of a sixth of a second would throw away a five-second learning cycle, which has its own timeout
-for that. So a failed perception step only leaves its outputs empty (every behaviour writes None on failure
-and the consumers compare stamps with the frame's), the cycle keeps running and recognition simply has
-nothing to rank until perception recovers.
+for that. So a failed perception step only leaves its outputs empty (a behaviour that fails writes None), the
+cycle keeps running and recognition simply has nothing to rank until perception recovers. The steps after a
+failed one do not tick, so their keys keep the last frame's values: every consumer (the learning cycle,
+recognition, ``Roi2D``, the ROS node's publishers) compares their ``stamp`` with ``frame``'s, and a host's
+behaviour reading them must too.
 
 The blackboard lives under ``namespace`` (default ``/ocular``), so a larger tree can hold this subtree (or
 several, with different namespaces) next to its own behaviours; the keys are listed in
@@ -51,8 +53,8 @@ BLACKBOARD_KEYS = {
     "skeleton_choice": "sources.SkeletonChoice: where the skeleton came from (tracker, depth, none) and why",
     "gesture": "GestureState: mode, held gesture, side, reason",
     "hand": "HandSelection of the held hand, None when this frame has none",
-    "roi_3d": "Roi without crop: the box points (None when invalid)",
-    "roi_2d": "Roi with crop and mask (None when invalid)",
+    "roi_3d": "Roi without crop: the box points (None after Roi3D failed; compare its stamp with frame's)",
+    "roi_2d": "Roi with crop and mask (None after Roi2D failed; compare its stamp with frame's)",
     "features_2d": "perception.Features2D: colour of this frame, ORB of it or (interleaving) of the one before or none",
     "features_3d": "perception.Features3D (PFH/FPFH), possibly of an older frame (rate-limited)",
     "pending_label": "name for the next learned object (set by the CLI / a ROS topic; cleared when used)",
