@@ -30,7 +30,11 @@ Unicode normalisation
     acts on the one file; when the NFC file exists as well, the other one is skipped as a duplicate. If the
     rename fails (a read-only store) the file is used under its own name.
 
-One process should write a store at a time; another process's changes are seen after ``load_all()``.
+Other processes
+    Another process's changes are seen after ``load_all()``. A change never undoes one made by another process
+    since the load: under an advisory lock (``fcntl.flock`` on the directory), each write or delete
+    checks that the object's file is still the one loaded (inode, size, times) and otherwise raises
+    :class:`StoreChangedError` (a ``FileExistsError``), changing nothing.
 """
 
 from __future__ import annotations
@@ -70,6 +74,7 @@ from ocular_skill.storefile import (
     utc_now,
 )
 from ocular_skill.storeio import TEMP_SUFFIX as _TEMP_SUFFIX
+from ocular_skill.storeio import FileStamp, StoreChangedError, changed_error, stamp, write_lock
 from ocular_skill.storeio import check_directory as _check_directory
 from ocular_skill.storeio import create_temp as _create_temp
 from ocular_skill.storeio import fold as _fold
@@ -89,6 +94,7 @@ __all__ = [
     "SUFFIX",
     "ObjectModel",
     "ObjectStore",
+    "StoreChangedError",
     "StoreFormatError",
     "compact_view",
     "encode_model",
@@ -146,6 +152,7 @@ class ObjectStore:
         self._models: dict[str, ObjectModel] = {}
         self._files: dict[str, Path] = {}  # the file each model was read from (differs from path_for if not NFC)
         self._skipped: list[tuple[Path, str]] = []
+        self._stamps: dict[Path, FileStamp | None] = {}  # each file (object or skipped) as loaded or last written
         self._reported: set[tuple[Path, str]] = set()  # skipped files already logged
         self._loaded = False
         self._version = 0
@@ -184,6 +191,7 @@ class ObjectStore:
             models: dict[str, ObjectModel] = {}
             files: dict[str, Path] = {}
             skipped: list[tuple[Path, str]] = []
+            stamps: dict[Path, FileStamp | None] = {}
             d = self._directory
             _check_directory(d)
             if d.is_dir():
@@ -191,6 +199,7 @@ class ObjectStore:
                 for path in sorted(d.iterdir()):
                     if path.name.startswith(".") or path.suffix != SUFFIX:
                         continue
+                    stamps[path] = stamp(path)  # before the read: a change during it makes a write refuse
                     if not path.is_file():
                         skipped.append((path, "not a regular file"))
                         continue
@@ -210,18 +219,19 @@ class ObjectStore:
                         if keep is not path:
                             continue
                     models[model.name], files[model.name] = model, path
-                self._canonicalise(models, files, skipped)
+                self._canonicalise(models, files, skipped, stamps)
             skipped = [(p, r if len(r) <= _MAX_REASON else f"{r[:_MAX_REASON]}...") for p, r in skipped]
             for path, reason in skipped:
                 if (path, reason) not in self._reported:
                     self._reported.add((path, reason))
                     log.warning("object store: skipped %s: %s", path, reason)
             self._models, self._files, self._skipped, self._loaded = models, files, skipped, True
+            self._stamps = stamps
             self._version += 1
             return list(skipped)
 
     def _canonicalise(self, models: dict[str, ObjectModel], files: dict[str, Path],
-                      skipped: list[tuple[Path, str]]) -> None:
+                      skipped: list[tuple[Path, str]], stamps: dict[Path, FileStamp | None]) -> None:
         """Rename files whose names are not NFC to their NFC name (a second file of the same object is skipped)."""
         for name, path in list(files.items()):
             canonical = self.path_for(name)
@@ -234,7 +244,7 @@ class ObjectStore:
             try:
                 os.rename(path, canonical)
                 _settle(self._directory)
-                files[name] = canonical
+                files[name], stamps[canonical] = canonical, stamp(canonical)
                 log.info("object store: renamed %s to its NFC name %s", path, canonical.name)
             except OSError as exc:  # read-only store: use the file where it is
                 log.info("object store: cannot rename %s to its NFC name (%s); using it as it is", path, exc)
@@ -308,9 +318,18 @@ class ObjectStore:
 
     def check_writable(self, name: str) -> None:
         """Raise the ``FileExistsError`` a commit of ``name`` would raise when its file is not the object loaded
-        from it (:meth:`_check_not_foreign`): a learning cycle refuses such a name before it takes any view."""
+        from it (:meth:`_check_not_foreign`, :meth:`_check_unchanged`): a learning cycle refuses such a name before
+        it takes any view."""
         self._ensure_loaded()
         self._check_not_foreign(name)
+        self._check_unchanged(name, "written")
+
+    def _check_unchanged(self, name: str, action: str) -> None:
+        """:class:`StoreChangedError` when loaded object ``name``'s file was changed or deleted on disk since it
+        was loaded or last written here (by another process: writing over it would undo that change)."""
+        own = self._files.get(name)
+        if own is not None and (now := stamp(own)) != self._stamps.get(own):
+            raise changed_error(name, own, now, action)
 
     def _check_not_foreign(self, name: str) -> None:
         """``FileExistsError`` when writing object ``name`` would replace a file that is not its loaded one: a
@@ -385,10 +404,15 @@ class ObjectStore:
         """Delete an object and its file; return the deleted model. ``KeyError`` if there is none."""
         with self._lock:
             model = self.get(name)
-            with contextlib.suppress(FileNotFoundError):  # already gone on disk: the goal is reached
-                self._files.get(model.name, self.path_for(model.name)).unlink()
+            path = self._files.get(model.name, self.path_for(model.name))
+            with write_lock(self._directory):
+                if (now := stamp(path)) is not None and now != self._stamps.get(path):  # gone: the goal is reached
+                    raise changed_error(model.name, path, now, "deleted")
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
             del self._models[model.name]
             self._files.pop(model.name, None)
+            self._stamps.pop(path, None)
             self._version += 1
             _settle(self._directory)
             return model
@@ -399,7 +423,6 @@ class ObjectStore:
         if clash:
             raise ValueError(f"object name '{model.name}' differs from existing '{clash[0]}' only in case; "
                              "on case-insensitive file systems they would share one file")
-        self._check_not_foreign(model.name)
         model = dataclasses.replace(model, params=_json_params(model.params, f"object '{model.name}'"),
                                     views=[compact_view(v) if isinstance(v, ViewDescriptors) else v
                                            for v in model.views])
@@ -408,7 +431,11 @@ class ObjectStore:
         if not self._directory.is_dir():
             self._directory.mkdir(parents=True, exist_ok=True)
             _fsync_directory(self._directory.parent)
-        _replace_file(path, data)
+        with write_lock(self._directory):  # another process's change cannot come between the checks and the write
+            self._check_not_foreign(model.name)
+            self._check_unchanged(model.name, "written")
+            _replace_file(path, data)
+            self._stamps[path] = stamp(path)
         old = self._files.get(model.name)
         if old is not None and old != path:  # the object's file had a non-NFC name: the new file replaces it
             with contextlib.suppress(OSError):  # the new file is in place: a leftover is skipped as a duplicate
@@ -426,8 +453,11 @@ class ObjectStore:
             wanted = Path(path)
             for i, (skipped, reason) in enumerate(self._skipped):
                 if wanted == skipped or (wanted.parent == Path(".") and wanted.name == skipped.name):
-                    with contextlib.suppress(FileNotFoundError):
-                        skipped.unlink()
+                    with write_lock(self._directory):
+                        if (now := stamp(skipped)) is not None and now != self._stamps.get(skipped):
+                            raise changed_error(skipped.name, skipped, now, "deleted")  # it may be an object now
+                        with contextlib.suppress(FileNotFoundError):
+                            skipped.unlink()
                     _settle(self._directory)
                     del self._skipped[i]
                     return skipped, reason

@@ -1,4 +1,5 @@
-"""The object store's file system steps (:mod:`ocular_skill.store`): temp files, directory fsyncs, name folding.
+"""The object store's file system steps (:mod:`ocular_skill.store`): temp files, directory fsyncs, name folding,
+and the guard against another process's change (an advisory lock, and a check that a file is the one loaded).
 
 Messages are logged as the store's (``ocular_skill.store``), where the store's own warnings are.
 """
@@ -11,8 +12,15 @@ import logging
 import os
 import secrets
 import stat
+import time
 import unicodedata
+from collections.abc import Iterator
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks
+    fcntl = None  # type: ignore[assignment]
 
 log = logging.getLogger("ocular_skill.store")
 
@@ -87,3 +95,69 @@ def check_directory(d: Path) -> None:
             if not parent.is_dir():
                 raise NotADirectoryError(f"object store {d} cannot be created: {parent} is a file, not a directory")
             return
+
+
+# -- writers in other processes ------------------------------------------------------------------------------
+FileStamp = tuple[int, int, int]
+"""What tells a file's versions apart: inode, size and mtime in ns (a replace gives a new inode; not the ctime,
+which a chmod changes too)."""
+
+LOCK_TIMEOUT = 10.0
+"""Seconds a change waits for another process's change of the same store to finish."""
+
+
+class StoreChangedError(FileExistsError):
+    """An object's file on disk is not the one loaded: another process changed or deleted it since the load."""
+
+
+def stamp(path: Path) -> FileStamp | None:
+    """``path``'s :data:`FileStamp` (the entry itself, not what a link points to); None when it is not there."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def changed_error(name: str, path: Path, now: FileStamp | None, action: str) -> StoreChangedError:
+    """The error for a change of object ``name`` refused because ``path`` is not the file loaded."""
+    what = "deleted" if now is None else "changed"
+    return StoreChangedError(
+        f"object '{name}' not {action}: {path} was {what} by another process since the store was loaded (this "
+        "change would undo that one). Nothing was changed: load the store again (for `ocular objects`, run the "
+        "command again) to act on what is there now")
+
+
+@contextlib.contextmanager
+def write_lock(directory: Path, timeout: float | None = None) -> Iterator[None]:
+    """Hold an exclusive advisory lock (``fcntl.flock``) on the store ``directory`` itself (no lock file to leave
+    behind) while a change checks the file on disk and replaces or deletes it, so two processes' changes cannot
+    interleave. Waits up to ``timeout`` (default :data:`LOCK_TIMEOUT`) s, then ``TimeoutError``. Without
+    ``fcntl`` or ``O_DIRECTORY`` (Windows), or where the directory cannot be locked (a file system without
+    locks), the change goes on unlocked: the check of the file alone still refuses most lost updates."""
+    if fcntl is None or not hasattr(os, "O_DIRECTORY"):
+        yield
+        return
+    try:
+        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        log.debug("object store: cannot open %s to lock it (%s); changing it unlocked", directory, exc)
+        yield
+        return
+    try:
+        deadline = time.monotonic() + (LOCK_TIMEOUT if timeout is None else timeout)
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f"object store {directory} is being changed by another process (it holds "
+                                       "the store's lock); nothing was changed: try again") from None
+                time.sleep(0.02)
+            except OSError as exc:  # e.g. a file system without flock: go on unlocked
+                log.debug("object store: cannot lock %s (%s); changing it unlocked", directory, exc)
+                break
+        yield
+    finally:
+        os.close(fd)  # releases the lock

@@ -13,7 +13,7 @@ import numpy as np
 
 from ocular_skill.cli import UserError
 from ocular_skill.config import StoreConfig
-from ocular_skill.store import ObjectModel, ObjectStore
+from ocular_skill.store import ObjectModel, ObjectStore, StoreChangedError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -175,6 +175,8 @@ def cmd_delete(args: argparse.Namespace) -> int:
             raise UserError(f"cannot delete {path}: {_removal_hint(store, path)}")
         try:
             store.remove_skipped(path)
+        except StoreChangedError as exc:  # says what and what to do
+            raise UserError(str(exc)) from None
         except OSError as exc:
             raise UserError(f"cannot delete {path}: {exc}") from None
         print(f"deleted unreadable object file {path} (it was skipped: {reason})")
@@ -183,6 +185,8 @@ def cmd_delete(args: argparse.Namespace) -> int:
     path = store.path_for(m.name)
     try:
         store.delete(m.name)
+    except StoreChangedError as exc:
+        raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"cannot delete {path}: {exc}") from None
     print(f"deleted object '{m.name}' ({m.n_views} view(s)): removed {path}")
@@ -196,6 +200,8 @@ def cmd_delete_view(args: argparse.Namespace) -> int:
         updated = store.delete_view(m.name, args.index)
     except IndexError as exc:
         raise UserError(exc.args[0]) from None
+    except StoreChangedError as exc:
+        raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"cannot rewrite {store.path_for(m.name)}: {exc}") from None
     later = " (later views moved down by one)" if args.index < updated.n_views else ""
