@@ -13,10 +13,18 @@ TIME_EPS = 1e-6
 """Seconds of tolerance when comparing clock times: a view due at t0 + 1.0 is taken on the frame stamped
 t0 + 1.0 despite float rounding of accumulated 1/30 s stamps."""
 
+CLOCK_BACK_TOLERANCE = 0.25
+"""Seconds the clock may go back between two readings before the skill takes it as a new time base (a looped bag
+played with ``--clock``, a simulator reset under ``use_sim_time``) and restarts its run
+(:func:`ocular_skill.behaviours.timebase.restart_run`): far above float rounding and the jitter of a ``/clock``
+publisher, far below the periods that matter (views, answers), so the skill is quiet for at most this long."""
+
 
 @runtime_checkable
 class Clock(Protocol):
-    """Anything with ``now() -> float`` seconds (monotonic within a run)."""
+    """Anything with ``now() -> float`` seconds (monotonic within a run). ROS time under ``use_sim_time`` is not: a
+    jump back by more than :data:`CLOCK_BACK_TOLERANCE` starts a new run of the skill (its schedules, sessions and
+    learning cycle restart)."""
 
     def now(self) -> float: ...
 

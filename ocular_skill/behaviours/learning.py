@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
@@ -11,6 +12,8 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param, is_strict
+from ocular_skill.behaviours.timebase import restart_run
+from ocular_skill.clock import CLOCK_BACK_TOLERANCE
 from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningCore, LearningProgress
@@ -65,7 +68,9 @@ class LearningCycle(OcularBehaviour):
     the object). It aborts, writing nothing, when ``timeout`` seconds pass without all views, when it is stopped
     (``terminate(INVALID)``: a higher-priority branch took over, the tree was halted, the node deactivated; the
     reason says which when whoever stopped it told, see :func:`stop_with_reason`), when the tree is set up again
-    (:meth:`reset`: a new run starts afresh, :data:`SET_UP_AGAIN`), or when the commit fails. A LEARN gesture after
+    (:meth:`reset`: a new run starts afresh, :data:`SET_UP_AGAIN`), when the clock goes back (a looped bag, a
+    simulator reset: :mod:`~ocular_skill.behaviours.timebase`, the reason says by how much), or when the commit
+    fails. A LEARN gesture after
     it ended starts the next object.
 
     Status: RUNNING while capturing, SUCCESS on the commit tick, FAILURE otherwise (feedback "idle" when no
@@ -144,6 +149,18 @@ class LearningCycle(OcularBehaviour):
         self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
         self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
         self._label: str | None = None  # the pending_label the capturing cycle took (given back if it aborts)
+        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
+
+    def restart(self, reason: str) -> None:
+        """The run restarts mid-tick (:func:`~ocular_skill.behaviours.timebase.restart_run`: the clock went back): a
+        capturing cycle aborts with ``reason`` (its label given back), the rest as :meth:`reset`; the aborted cycle
+        stays the one ``learning`` shows, with its reason."""
+        if self.core.capturing:
+            self._abort(reason)
+        last = self.core
+        self.reset()
+        if last.state == "aborted":
+            self.core = last
 
     def prepare(self, **kwargs: object) -> None:
         ensure_store(self.context).load_all()  # read the directory now, not inside the first learning tick
@@ -155,6 +172,9 @@ class LearningCycle(OcularBehaviour):
     # -- tick -------------------------------------------------------------------------------------------
     def step(self) -> Status:
         now = self.context.clock.now()
+        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
+            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
+        self._clock_floor = now - CLOCK_BACK_TOLERANCE
         core = self.core
         started = self._gesture_starts_learning(self.read("gesture"))
         if core.capturing and core.expired(now):

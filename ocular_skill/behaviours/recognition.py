@@ -10,6 +10,8 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
+from ocular_skill.behaviours.timebase import restart_run
+from ocular_skill.clock import CLOCK_BACK_TOLERANCE
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.tree.registry import register
 from ocular_skill.types import Ranking, RGBDFrame
@@ -32,7 +34,8 @@ class Recognise(OcularBehaviour):
     ``prediction_orb`` when they carry ORB features newer than the last ORB prediction (interleaving brings them
     on every other tick, of the frame before, stamped with that frame) and ``prediction_shape`` only when
     ``features_3d`` is newer than the last shape prediction (3D is rate-limited). ORB and 3D descriptors older
-    than the session's first frame are not used. The recogniser is built in
+    than the session's first frame are not used, nor 3D descriptors stamped after this frame (left on the
+    blackboard from before the clock went back). The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
     once with ``load_all``); every tick, whatever the gesture, it refreshes, which updates the indexes only when
     the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the
@@ -110,6 +113,7 @@ class Recognise(OcularBehaviour):
         self._last_3d = -math.inf
         self._floor = -math.inf  # descriptors older than the session's first frame are not used
         self._calibration_serial: int | None = None  # the store_index calibration last written
+        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def step(self) -> Status:
         # every tick, whatever the gesture: the indexes follow a commit at once and its calibration is asked for
@@ -122,6 +126,9 @@ class Recognise(OcularBehaviour):
             return self.fail(f"held gesture is {held}, not recognise")
         frame = self.require("frame", RGBDFrame)
         now = self.context.clock.now()
+        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
+            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
+        self._clock_floor = now - CLOCK_BACK_TOLERANCE
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
                 or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)
@@ -144,7 +151,8 @@ class Recognise(OcularBehaviour):
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
             self._last_2d = f2d.stamp
             said.append(f"colour {colour.label}")
-        if isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d and f3d.stamp >= self._floor:
+        if (isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d
+                and self._floor <= f3d.stamp <= frame.stamp):  # not of a later frame: an earlier time base's
             shape = self.store_index.rank_3d(f3d)
             self.write("prediction_shape", _stamped(shape, f3d.stamp))
             self._last_3d = f3d.stamp
