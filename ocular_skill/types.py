@@ -136,11 +136,12 @@ class Skeleton:
             self.joints[name] = a
 
     def get(self, name: str, min_confidence: float = 0.0) -> np.ndarray | None:
-        """The joint's position if present, finite and at least ``min_confidence`` confident, else None."""
+        """The joint's position if present, finite and at least ``min_confidence`` confident (a NaN confidence is
+        not), else None."""
         xyz = self.joints.get(name)
         if xyz is None or not np.all(np.isfinite(xyz)):
             return None
-        if self.confidence.get(name, 1.0) < min_confidence:
+        if not self.confidence.get(name, 1.0) >= min_confidence:  # a NaN confidence is no confidence
             return None
         return xyz
 

@@ -39,3 +39,20 @@ def test_score_rows_over_the_same_objects_share_one_names_tuple() -> None:
     assert one._names is two._names
     with pytest.raises(ValueError, match="unique"):
         ScoreRow([("x", 1.0), ("x", 0.5)])
+
+
+def test_a_joint_with_a_nan_confidence_is_not_confident():
+    import numpy as np
+
+    from ocular_skill.types import Skeleton
+
+    skeleton = Skeleton(joints={"right_hand": np.array([0.1, 0.0, 1.2])},
+                        confidence={"right_hand": float("nan")})
+    assert skeleton.get("right_hand", min_confidence=0.5) is None
+    assert skeleton.get("right_hand") is None  # not even at the default 0: nothing says it is a joint at all
+    skeleton.confidence["right_hand"] = 0.5
+    assert skeleton.get("right_hand", min_confidence=0.5) is not None
+    skeleton.confidence["right_hand"] = 0.2
+    assert skeleton.get("right_hand", min_confidence=0.5) is None
+    del skeleton.confidence["right_hand"]  # no confidence given: confident
+    assert skeleton.get("right_hand", min_confidence=0.5) is not None
