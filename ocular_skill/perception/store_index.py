@@ -157,6 +157,9 @@ class StoreIndex:
             if self._rebuild is not None:
                 self._rebuild.start()  # asked for by an earlier tick (settle() starts it sooner in a replay)
             return False
+        # the version first, then the objects: a change from another thread in between (plugin mode, a host's
+        # callback) is then newer than the version recorded, and the next refresh indexes it
+        version = store.version
         models = store.items()
         known = self._described  # the objects indexed before, as listed then
         fresh = [(n, m) for n, m in models if (d := known.get(n)) is None or d.model is not m]
@@ -177,18 +180,18 @@ class StoreIndex:
         self.colour_index = ColourIndex.build(colour, self.cfg.matching)
         self.shape_index = ShapeIndex.build(shape, self.cfg.matching, previous=self.shape_index)
         self.texture = {name: d.texture for name, d in described.items()}
-        self.version = store.version
+        self.version = version
         orb_stale, shape_stale = outgrown(self.orb_index, self.shape_index)
         if orb_stale or shape_stale:
             views = (orb if orb_stale else None, shape if shape_stale else None)
             if self.worker is None:
                 self._install_indexes(*fresh_indexes(*views, self.cfg.matching))
             else:  # started after this tick; one for an older version still running is dropped (_take_rebuild)
-                self._rebuild = IndexRebuild(store.version, *views, self.cfg.matching)
+                self._rebuild = IndexRebuild(version, *views, self.cfg.matching)
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
         else:
-            self.worker.submit(self._channel, self.cfg, models, store.version)
+            self.worker.submit(self._channel, self.cfg, models, version)
         return True
 
     @property
