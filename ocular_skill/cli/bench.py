@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ocular_skill.cli import UserError
 from ocular_skill.cli.bench_accuracy import register_accuracy
+from ocular_skill.cli.outputs import check_output_file, write_text
 from ocular_skill.config import load_config
 from ocular_skill.yamlsupport import YamlError
 
@@ -60,6 +61,7 @@ def _speed(args: argparse.Namespace) -> int:
 
     if args.frames is not None and args.frames < 1:
         raise UserError(f"--frames must be >= 1, got {args.frames}")
+    check_output_file(args.json, "--json")
     try:
         config = load_config(args.config)
     except (YamlError, OSError) as exc:
@@ -73,8 +75,7 @@ def _speed(args: argparse.Namespace) -> int:
                         progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(format_report(results))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report_json(results), indent=2) + "\n")
+        write_text("--json", args.json, json.dumps(report_json(results), indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
 

@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from ocular_skill.cli import UserError
-from ocular_skill.cli.replay import add_run_options, finish, parse_labels, run_session
+from ocular_skill.cli.replay import add_run_options, check_outputs, finish, parse_labels, run_session
 from ocular_skill.cli.synth import add_session_options
 from ocular_skill.config import load_config
 from ocular_skill.session import SessionFrame, learning_matched
@@ -46,6 +46,7 @@ def _main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"cannot generate the session: {exc}") from None
     labels = parse_labels(args.labels) if args.labels else script.object_names
+    check_outputs(args)
     names = ", ".join(script.object_names)
     print(
         "ocular demo: a simulated person stands 1.5 m in front of a Kinect-like RGB-D camera (640x480, 30 Hz).\n"

@@ -16,6 +16,7 @@ from typing import TextIO
 
 from ocular_skill.behaviours.intake import skeleton_origins
 from ocular_skill.cli import UserError
+from ocular_skill.cli.outputs import check_output_directory, check_store_directory, writing
 from ocular_skill.cli.topics import add_topic_options, topics_from_args
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.evaluation.report import format_report, write_report
@@ -169,6 +170,12 @@ def parse_labels(text: str) -> list[str]:
     return canonical
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """``--report`` and ``--store`` checked before the run (a long one must not end in a write error)."""
+    check_output_directory(args.report, "--report")
+    check_store_directory(args.store)
+
+
 def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = None) -> None:
     """Print the evaluation (when the session has ground truth) and write the report files."""
     out = out if out is not None else sys.stdout
@@ -179,13 +186,16 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
     if origins is not None:
         out.write(f"Skeleton source {origins[0]}: {origin_summary(origins[1])}.\n")
     evaluation = result.evaluation  # None without ground truth
-    if evaluation is not None:
-        if report_dir is not None:
-            write_report(evaluation, timeline, report_dir)
+    if evaluation is not None:  # printed first: a report that cannot be written does not take the results along
         out.write(format_report(evaluation, report_dir=report_dir) + "\n")
+        out.flush()
+        if report_dir is not None:
+            with writing("--report", report_dir):
+                write_report(evaluation, timeline, report_dir)
     elif report_dir is not None:
-        report_dir.mkdir(parents=True, exist_ok=True)
-        path = timeline.save_json(report_dir / "timeline.json")
+        with writing("--report", report_dir):
+            report_dir.mkdir(parents=True, exist_ok=True)
+            path = timeline.save_json(report_dir / "timeline.json")
         out.write(f"The bag has no ground truth, so nothing was scored; the timeline is in {path}\n")
 
 
@@ -193,6 +203,7 @@ def _main(args: argparse.Namespace) -> int:
     from ocular_skill.bag.reader import BagError, BagReader
 
     labels = parse_labels(args.labels)
+    check_outputs(args)
     try:
         config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
