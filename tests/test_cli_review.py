@@ -3,6 +3,8 @@ one-line ``ocular: ...`` error with a non-zero exit, before anything runs, and n
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 import ocular_skill.cli as cli
@@ -125,3 +127,85 @@ def test_a_json_that_cannot_be_written_at_the_end_is_one_line(tmp_path, monkeypa
     monkeypatch.setattr(type(path), "write_text", lambda self, text: (_ for _ in ()).throw(OSError(28, "full")))
     with pytest.raises(UserError, match=r"^--json .*x\.json: cannot write: \[Errno 28\] full$"):
         write_text("--json", path, "{}\n")
+
+
+# -- #4 / #5 Ctrl-C: while the parser imports the commands, during setup ------------------------------------
+def test_choices_the_parser_offers_are_the_sources_own():
+    from ocular_skill.cli import choices
+    from ocular_skill.evaluation.accuracy_splits import PROTOCOLS
+    from ocular_skill.perception.foreground import METHODS
+
+    assert choices.PROTOCOLS == PROTOCOLS and choices.METHODS == METHODS
+
+
+def test_ctrl_c_while_the_commands_are_imported_exits_130_without_a_traceback(capsys, monkeypatch):
+    def interrupted_import():
+        raise KeyboardInterrupt  # as in register_accuracy importing cv2, the first second of every command
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_import)
+    code, out, err = run(capsys, "demo")
+    assert (code, out, err) == (130, "", "ocular: interrupted\n")
+
+
+def _fake_command(monkeypatch, func) -> None:
+    """An ``ocular fake`` subcommand running ``func(args)``."""
+    import sys
+    import types
+
+    def register(sub):
+        sub.add_parser("fake").set_defaults(func=func)
+
+    monkeypatch.setitem(sys.modules, "ocular_skill.cli.fake", types.SimpleNamespace(register=register))
+    monkeypatch.setattr(cli, "SUBCOMMANDS", ("fake",))
+
+
+def test_ctrl_c_that_a_setup_reports_as_its_failure_is_an_interrupt(capsys, monkeypatch):
+    """SIGINT landing in an extension module's import inside a behaviour's setup() surfaces as 'ImportError:
+    initialization failed', which the replayer turns into SetupError and the command into a UserError: that
+    was reported as 'ocular: setting up the tree failed: ...' with exit 2."""
+    import os
+    import signal
+
+    def setup_cut_short(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
+            for _ in range(1000):
+                pass
+        except BaseException:
+            raise UserError("setting up the tree failed: ImportError: initialization failed") from None
+        return 0
+
+    _fake_command(monkeypatch, setup_cut_short)
+    code, out, err = run(capsys, "fake")
+    assert (code, out, err) == (130, "", "ocular: interrupted\n")
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_a_user_error_without_ctrl_c_is_still_one(capsys, monkeypatch):
+    def bad(args):
+        raise UserError("bad input")
+
+    _fake_command(monkeypatch, bad)
+    assert run(capsys, "fake") == (2, "", "ocular: bad input\n")
+
+
+@pytest.mark.parametrize("delay", [0.3, 0.9, 1.6, 2.4])
+def test_ctrl_c_at_any_time_of_a_real_demo_exits_130_without_a_traceback(tmp_path, delay):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from ocular_skill.cli import main; sys.exit(main(sys.argv[1:]))",
+         "demo", "--objects", "1", "--views", "1", "--quiet", "--store", str(tmp_path / "s"),
+         "--report", str(tmp_path / "r")],
+        cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(root)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (out, err)
+    assert "Traceback" not in err and err.startswith("ocular: interrupted"), err

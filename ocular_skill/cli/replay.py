@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TextIO
 
 from ocular_skill.behaviours.intake import skeleton_origins
-from ocular_skill.cli import UserError
+from ocular_skill.cli import UserError, sigint_deferred
 from ocular_skill.cli.outputs import check_output_directory, check_store_directory, writing
 from ocular_skill.cli.topics import add_topic_options, topics_from_args
 from ocular_skill.config import OcularConfig, load_config
@@ -127,12 +127,17 @@ def run_session(
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
     context = replay_context(config, ObjectStore(store_dir))
-    try:
-        root = make_tree(tree, context)
-    except YamlError as exc:
-        raise UserError(str(exc)) from None
+    with sigint_deferred():  # building and setting up import OpenCV and Open3D: Ctrl-C waits for them
+        try:
+            root = make_tree(tree, context)
+        except YamlError as exc:
+            raise UserError(str(exc)) from None
+        replayer = Replayer(root, context, labels=labels)
+        try:
+            replayer.set_up()
+        except SetupError as exc:
+            raise UserError(str(exc)) from None
     progress = Progress(total, err, quiet)
-    replayer = Replayer(root, context, labels=labels)
 
     def on_event(t: float, kind: str, data: dict) -> None:
         line = describe_event(t - (replayer.t0 or 0.0), kind, data)

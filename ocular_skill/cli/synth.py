@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from ocular_skill.cli import UserError
+from ocular_skill.cli import Interrupted, UserError
 from ocular_skill.cli.tree import require_output_directory
 
 
@@ -78,6 +78,7 @@ def _main(args: argparse.Namespace) -> int:
         if args.out.is_dir():
             shutil.rmtree(args.out, ignore_errors=True)
             print(f"ocular: interrupted: removed the unfinished bag {args.out}", file=sys.stderr)
+            raise Interrupted from None
         raise
     return 0
 

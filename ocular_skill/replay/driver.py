@@ -282,6 +282,11 @@ class Replayer:
         )
         return StepInfo(index, record, self.root.status, events=events)
 
+    def set_up(self) -> None:
+        """Clear the skill's keys and set the tree up (:meth:`run` does it first, once): a caller may do it
+        beforehand, e.g. with Ctrl-C held back while it imports extension modules. ``SetupError`` naming why."""
+        self._set_up_once()
+
     def _set_up_once(self) -> None:
         if self._set_up:
             return
