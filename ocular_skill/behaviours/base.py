@@ -46,7 +46,7 @@ from py_trees.common import Access, Status
 
 # py_trees' tick and blackboard client, leaner; the Status members as globals (lean.py says why)
 from ocular_skill.behaviours.lean import FAILURE, SUCCESS, KeyClient, LeanBehaviour
-from ocular_skill.clock import Clock, MonotonicClock
+from ocular_skill.clock import CLOCK_BACK_TOLERANCE, Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.events import Event
 from ocular_skill.sources import FrameSource
@@ -195,6 +195,7 @@ class OcularBehaviour(LeanBehaviour):
         self._exception_logged_at = -math.inf  # monotonic time of the last exception logged (_log_exception)
         self._exceptions_logged = 0  # self.exceptions then
         self._failed: str | tuple[str, tuple[Any, ...]] = ""  # see last_failure
+        self._clock_floor = -math.inf  # the last clock_now() reading - CLOCK_BACK_TOLERANCE
         self.reset()
         self.blackboard = self.attach_blackboard_client(name=self.name, namespace=self.context.namespace)
         for logical, access in self.KEYS.items():
@@ -229,6 +230,7 @@ class OcularBehaviour(LeanBehaviour):
         self.is_set_up = False
         self.prepare(**kwargs)
         self.reset()
+        self._clock_floor = -math.inf
         self.is_set_up = True
 
     @classmethod
@@ -260,6 +262,19 @@ class OcularBehaviour(LeanBehaviour):
             except ValueError as exc:
                 names = ", ".join(p for p, spec in self.PARAMS.items() if (spec.config or "").startswith(f"{section}."))
                 raise ValueError(f"{type(self).__name__} params ({names}): {exc}") from None
+
+    def clock_now(self) -> float:
+        """The injected clock's time. A reading more than :data:`~ocular_skill.clock.CLOCK_BACK_TOLERANCE` below this
+        behaviour's last one is a new time base (a looped bag played with ``--clock``, a simulator reset): the run
+        restarts (:func:`~ocular_skill.behaviours.timebase.restart_run`) before the time is returned. A behaviour
+        whose state depends on time reads it here."""
+        now: float = self.context.clock.now()
+        if now < self._clock_floor:
+            from ocular_skill.behaviours.timebase import restart_run
+
+            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
+        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        return now
 
     def param_or(self, name: str, default: Any) -> Any:
         """The parameter ``name`` if the tree set it, else ``default`` (typically the config's value)."""

@@ -38,8 +38,7 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param
-from ocular_skill.behaviours.timebase import restart_run
-from ocular_skill.clock import CLOCK_BACK_TOLERANCE, TIME_EPS
+from ocular_skill.clock import TIME_EPS
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.perception.roi import Roi
@@ -214,7 +213,6 @@ class Descriptors3D(_Describe):
         super().reset()
         self._next_due = -math.inf  # clock time of the next 3D slot
         self._pending: Any = None  # Features3D computed on the previous tick, handed over on this one
-        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def step(self) -> Status:
         if self._held() == "learn":
@@ -233,10 +231,7 @@ class Descriptors3D(_Describe):
         if handed is not None:
             self._pending = None
             self.write("features_3d", handed)
-        now = self.context.clock.now()
-        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
-            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
-        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         if now + TIME_EPS < self._next_due or handed is not None:
             return self.succeed("rate-limited" if handed is None else "handed over the last tick's descriptors")
         period = 1.0 / self.rate_hz

@@ -11,8 +11,6 @@ from typing import Any
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, Param
-from ocular_skill.behaviours.timebase import restart_run
-from ocular_skill.clock import CLOCK_BACK_TOLERANCE
 from ocular_skill.config import SkeletonSource
 from ocular_skill.messages.time_base import CLOCK_HINT, CLOCK_OFFSET
 from ocular_skill.sources import SkeletonSelector, frame_fingerprint
@@ -81,7 +79,6 @@ class FrameIntake(OcularBehaviour):
         self.repeats = 0  # frames in a row that repeated them
         self._frozen_reported = False
         self.off_clock = 0  # new frames in a row more than CLOCK_OFFSET old
-        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
@@ -110,10 +107,7 @@ class FrameIntake(OcularBehaviour):
             return self.fail(f"source gave a {type(skeleton).__name__} as the skeleton, not a Skeleton")
         new = frame.stamp != self._last_stamp
         frame = self._same_pixels_same_frame(frame)
-        now = self.context.clock.now()
-        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
-            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
-        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         age = now - frame.stamp
         if not age <= self.max_age:  # also catches a NaN stamp
             if self.repeats:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
@@ -12,8 +11,6 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param, is_strict
-from ocular_skill.behaviours.timebase import restart_run
-from ocular_skill.clock import CLOCK_BACK_TOLERANCE
 from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningCore, LearningProgress
@@ -149,7 +146,6 @@ class LearningCycle(OcularBehaviour):
         self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
         self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
         self._label: str | None = None  # the pending_label the capturing cycle took (given back if it aborts)
-        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def restart(self, reason: str) -> None:
         """The run restarts mid-tick (:func:`~ocular_skill.behaviours.timebase.restart_run`: the clock went back): a
@@ -171,10 +167,7 @@ class LearningCycle(OcularBehaviour):
 
     # -- tick -------------------------------------------------------------------------------------------
     def step(self) -> Status:
-        now = self.context.clock.now()
-        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
-            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
-        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         core = self.core
         started = self._gesture_starts_learning(self.read("gesture"))
         if core.capturing and core.expired(now):

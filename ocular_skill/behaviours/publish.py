@@ -8,8 +8,7 @@ from dataclasses import dataclass
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour
-from ocular_skill.behaviours.timebase import restart_run
-from ocular_skill.clock import CLOCK_BACK_TOLERANCE, TIME_EPS
+from ocular_skill.clock import TIME_EPS
 from ocular_skill.events import EventKind
 from ocular_skill.perception.vote import Decision
 from ocular_skill.tree.registry import register
@@ -69,14 +68,10 @@ class PublishResult(OcularBehaviour):
         self._session: float | None = None  # session_start of the schedule below
         self._next: float | None = None  # clock time the next periodic answer is due
         self._last_label: str | None = None  # the last answer published in this session
-        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def step(self) -> Status:
         cfg = self.context.config.recognition
-        now = self.context.clock.now()
-        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
-            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
-        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         session = self.read_as("session_start", float)
         if session != self._session or self._next is None:
             self._session, self._last_label = session, None

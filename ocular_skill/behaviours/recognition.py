@@ -10,8 +10,6 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
-from ocular_skill.behaviours.timebase import restart_run
-from ocular_skill.clock import CLOCK_BACK_TOLERANCE
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.tree.registry import register
 from ocular_skill.types import Ranking, RGBDFrame
@@ -113,7 +111,6 @@ class Recognise(OcularBehaviour):
         self._last_3d = -math.inf
         self._floor = -math.inf  # descriptors older than the session's first frame are not used
         self._calibration_serial: int | None = None  # the store_index calibration last written
-        self._clock_floor = -math.inf  # the last clock reading - CLOCK_BACK_TOLERANCE (behaviours.timebase)
 
     def step(self) -> Status:
         # every tick, whatever the gesture: the indexes follow a commit at once and its calibration is asked for
@@ -125,10 +122,7 @@ class Recognise(OcularBehaviour):
             self._last_tick = None  # the session ends
             return self.fail(f"held gesture is {held}, not recognise")
         frame = self.require("frame", RGBDFrame)
-        now = self.context.clock.now()
-        if now < self._clock_floor:  # the clock went back: a new time base (behaviours.timebase)
-            restart_run(self, now, self._clock_floor, CLOCK_BACK_TOLERANCE)
-        self._clock_floor = now - CLOCK_BACK_TOLERANCE
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
                 or self._version != self.store_index.version):
             self._new_session(now, frame.stamp)

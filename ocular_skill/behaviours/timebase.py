@@ -5,15 +5,16 @@ window, the publishing schedule, the learning cycle's next view and deadline, th
 the injected clock never goes back, as :class:`~ocular_skill.clock.Clock` says. ROS time does under ``use_sim_time``
 when a bag played with ``--clock --loop`` starts again or a simulator is reset: every schedule then lies in the
 future and the skill goes quiet until the clock climbs back past it. One mechanism covers them all: each behaviour
-that reads the clock keeps a floor (the last reading minus :data:`~ocular_skill.clock.CLOCK_BACK_TOLERANCE`, one
-comparison a tick) and, on a reading below it, calls :func:`restart_run`, which restarts every ocular behaviour of
-the tree sharing that context as ``setup()`` would (their ``reset()``; a capturing learning cycle aborts saying why,
-its label kept for the next). Replays never go back (:class:`~ocular_skill.clock.ManualClock` refuses to), so they
-are unchanged and deterministic.
+that reads the clock through :meth:`~ocular_skill.behaviours.base.OcularBehaviour.clock_now` keeps a floor (the last
+reading minus :data:`~ocular_skill.clock.CLOCK_BACK_TOLERANCE`, one comparison a reading) and, on a reading below
+it, calls :func:`restart_run`, which restarts every ocular behaviour of the tree sharing that context as ``setup()``
+would (their ``reset()``; a capturing learning cycle aborts saying why, its label kept for the next). Replays never
+go back (:class:`~ocular_skill.clock.ManualClock` refuses to), so they are unchanged and deterministic.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 CLOCK_JUMPED_BACK = "clock_jumped_back"
@@ -41,6 +42,7 @@ def restart_run(node: Any, now: float, floor: float, tolerance: float) -> str:
                 restart(reason)
             else:
                 behaviour.reset()
+            behaviour._clock_floor = -math.inf  # as after setup(): the new time base's first reading sets it
     node.logger.warning(f"{node.name}: {reason}")
     context.emit(CLOCK_JUMPED_BACK, back=before - now, before=before, now=now)
     return reason
