@@ -2,7 +2,9 @@
 # Set up (or refresh) the local .venv and run one job: `./run.sh demo`, `./run.sh test`, or `./run.sh ocular ARGS`.
 # Installs the apt packages open3d and graphviz need when run as root, else names them and stops.
 set -euo pipefail
+here=$PWD   # the caller's directory: demo and ocular run there, so relative paths in ARGS mean what they say
 cd "$(dirname "$0")"
+root=$PWD
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   # DDS discovery never leaves loopback here
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
@@ -76,8 +78,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
 fi
 
 case "$job" in
-  demo) exec .venv/bin/ocular demo "$@" ;;
-  ocular) exec .venv/bin/ocular "$@" ;;
+  demo) cd "$here" && exec "$root/.venv/bin/ocular" demo "$@" ;;
+  ocular) cd "$here" && exec "$root/.venv/bin/ocular" "$@" ;;
   test)
     .venv/bin/ruff check ocular_skill tests benchmarks scripts launch
     .venv/bin/mypy   # configuration in pyproject.toml: the whole ocular_skill package

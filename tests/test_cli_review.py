@@ -209,3 +209,37 @@ def test_ctrl_c_at_any_time_of_a_real_demo_exits_130_without_a_traceback(tmp_pat
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in err and err.startswith("ocular: interrupted"), err
+
+
+# -- #6 run.sh ocular ARGS: relative paths resolved against the checkout, not the caller's directory -----------
+def test_run_sh_runs_ocular_in_the_callers_directory(tmp_path):
+    """run.sh in a stand-in checkout whose setup steps are all no-ops (stubbed tools, a matching stamp), its
+    .venv/bin/ocular a stub printing where it runs and with what."""
+    import hashlib
+    import os
+    import shutil
+    import subprocess
+
+    checkout, caller, tools = tmp_path / "checkout", tmp_path / "caller", tmp_path / "tools"
+    for d in (checkout / ".venv" / "bin", caller / "work", tools):
+        d.mkdir(parents=True)
+    shutil.copy(Path(__file__).resolve().parents[1] / "run.sh", checkout / "run.sh")
+    (checkout / "setup.py").write_text("# stand-in\n")
+    (checkout / ".venv" / ".ocular-installed").write_text(hashlib.sha1(b"# stand-in\n").hexdigest() + "\n")
+
+    def stub(path, body):
+        path.write_text(f"#!/bin/sh\n{body}\n")
+        path.chmod(0o755)
+
+    stub(tools / "dpkg-query", "printf 'install ok installed'")
+    stub(tools / "dot", "exit 0")
+    stub(tools / "python3", "exit 0")  # the version and ensurepip checks
+    stub(checkout / ".venv" / "bin" / "python", "exit 0")  # pip --version
+    stub(checkout / ".venv" / "bin" / "ocular", 'echo "cwd=$(pwd) args=$*"')
+    env = {**os.environ, "PATH": f"{tools}:/usr/bin:/bin", "PYTHON": str(tools / "python3")}
+    for argv, words in ((["ocular", "objects", "list", "--store", "work/s"], "args=objects list --store work/s"),
+                        (["demo", "--quiet"], "args=demo --quiet")):
+        done = subprocess.run(["bash", str(checkout / "run.sh"), *argv], cwd=caller, env=env, capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout == f"cwd={caller} {words}\n"
