@@ -243,3 +243,101 @@ def test_run_sh_runs_ocular_in_the_callers_directory(tmp_path):
                               text=True, timeout=60)
         assert done.returncode == 0, done.stderr
         assert done.stdout == f"cwd={caller} {words}\n"
+
+
+# -- #7 Ctrl-C during demo, replay or play: a silent exit 130, no partial report -------------------------------
+@pytest.fixture
+def ctrl_c_at_frame(monkeypatch):
+    """The demo's session, Ctrl-C raised as its frame ``n`` is due (set ``.n``)."""
+    import types
+
+    import ocular_skill.sim.session as sim_session
+
+    when = types.SimpleNamespace(n=0)
+    real = sim_session.generate_session
+
+    def interrupted(*args, **kwargs):
+        session = real(*args, **kwargs)
+        frames = session.frames
+
+        def then_ctrl_c():
+            for i, frame in enumerate(frames()):
+                if i == when.n:
+                    raise KeyboardInterrupt
+                yield frame
+
+        session.frames = then_ctrl_c
+        return session
+
+    monkeypatch.setattr(sim_session, "generate_session", interrupted)
+    return when
+
+
+def test_ctrl_c_during_the_demo_says_where_and_what_is_kept_and_writes_a_partial_report(
+        capsys, tmp_path, ctrl_c_at_frame):
+    ctrl_c_at_frame.n = 150  # red_box is learned (1 view) by frame ~107
+    store, report = tmp_path / "store", tmp_path / "report"
+    code, out, err = run(capsys, "demo", "--objects", "2", "--views", "1", "--quiet", "--store", store,
+                         "--report", report)
+    assert code == 130
+    assert err.startswith("ocular: interrupted after frame 150 of ") and err.count("\n") == 1, err
+    assert f"; the 1 object(s) learned (red_box) are in {store}\n" in err
+    assert [p.name for p in store.iterdir()] == ["red_box.npz"]
+    assert "Partial report: the 150 frame(s) replayed before the interrupt." in out
+    assert sorted(p.name for p in report.iterdir()) == ["confusion.png", "evaluation.json", "timeline.json",
+                                                        "timeline.png"]
+    import json
+    assert len(json.loads((report / "timeline.json").read_text())["records"]) == 150
+
+
+def test_ctrl_c_during_a_demo_with_a_temporary_store_says_it_is_discarded(capsys, tmp_path, ctrl_c_at_frame):
+    ctrl_c_at_frame.n = 150
+    code, _, err = run(capsys, "demo", "--objects", "2", "--views", "1", "--quiet", "--report", tmp_path / "r")
+    assert code == 130
+    assert err.endswith("; the 1 object(s) learned (red_box) were in a temporary store and are discarded "
+                        "(--store DIR keeps them)\n"), err
+
+
+def test_the_interrupted_line_names_a_learning_cycle_cut_short():
+    import types
+
+    from ocular_skill.cli.replay import interrupted_line
+
+    def rec(t, learning=None, views=0):
+        return types.SimpleNamespace(t=t, learning=learning, views=views)
+
+    result = types.SimpleNamespace(frames=612, learned=["red_box", "striped_can"],
+                                   timeline=types.SimpleNamespace(records=[rec(0.0), rec(20.37, "blue_ball", 4)]))
+    line = interrupted_line(result, 1956, Path("work/s7"), store_kept=True)  # type: ignore[arg-type]
+    assert line == ("ocular: interrupted after frame 612 of 1956 (20.4 s into the session); the 2 object(s) "
+                    "learned (red_box, striped_can) are in work/s7; learning 'blue_ball' at 4 view(s) was cut "
+                    "short: an object is stored only with all its views")
+    result.learned = []
+    assert interrupted_line(result, None, Path("s"), store_kept=False).startswith(
+        "ocular: interrupted after frame 612 (20.4 s into the session); nothing was learned; learning 'blue_ball'")
+
+
+def test_ctrl_c_during_play_says_how_far_it_got(capsys, monkeypatch, tmp_path):
+    import contextlib
+    import types
+
+    play = pytest.importorskip("ocular_skill.ros.play")
+
+    class Player:
+        def __init__(self, *args, **kwargs):
+            self.topics = ["/a"]
+            self.stats = types.SimpleNamespace(skipped_topics={}, bag_seconds=65.0, published={"/a": 40, "/b": 20},
+                                               passes=0, wall_seconds=0.0)
+
+        def play(self):
+            self.stats.wall_seconds = 2.04
+            raise KeyboardInterrupt
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(play, "BagPlayer", Player)
+    monkeypatch.setattr(play, "player_node", contextlib.nullcontext)
+    code, out, err = run(capsys, "play", tmp_path / "b.mcap", "--delay", "0")
+    assert code == 130 and out.startswith("Playing ")
+    assert err == "ocular: interrupted after 2.0 s of playing (pass 1): 60 message(s) published, the rest not\n"

@@ -13,7 +13,15 @@ import tempfile
 from pathlib import Path
 
 from ocular_skill.cli import UserError
-from ocular_skill.cli.replay import add_run_options, check_outputs, finish, parse_labels, run_session
+from ocular_skill.cli.replay import (
+    SessionInterrupted,
+    add_run_options,
+    check_outputs,
+    finish,
+    finish_interrupted,
+    parse_labels,
+    run_session,
+)
 from ocular_skill.cli.synth import add_session_options
 from ocular_skill.config import load_config
 from ocular_skill.session import SessionFrame, learning_matched
@@ -61,8 +69,12 @@ def _main(args: argparse.Namespace) -> int:
         frames = script.frames()
         if config.skeleton.source == "depth":  # withheld, not only ignored: the skeleton comes from depth alone
             frames = (SessionFrame(item.frame, None, item.truth) for item in frames)
-        result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
-                             speed=args.speed, total=script.n_frames, quiet=args.quiet,
-                             labels=labels)
+        try:
+            result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
+                                 speed=args.speed, total=script.n_frames, quiet=args.quiet,
+                                 labels=labels, store_kept=args.store is not None)
+        except SessionInterrupted as exc:
+            finish_interrupted(exc, args.report)
+            raise
     finish(result, args.report)
     return 0

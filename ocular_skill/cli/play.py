@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from ocular_skill.cli import UserError
+from ocular_skill.cli import Interrupted, UserError
 from ocular_skill.messages.names import DEFAULT_TOPICS
 
 
@@ -69,6 +69,11 @@ def _main(args: argparse.Namespace) -> int:
                 stats = player.play()
             except BagError as exc:
                 raise UserError(str(exc)) from None
+            except KeyboardInterrupt:
+                stats = player.stats
+                print(f"ocular: interrupted after {stats.wall_seconds:.1f} s of playing (pass {stats.passes + 1}): "
+                      f"{sum(stats.published.values())} message(s) published, the rest not", file=sys.stderr)
+                raise Interrupted from None
             unacked = player.wait_for_acks(args.wait_acked) if args.wait_acked > 0 else []
             if unacked and not args.quiet:
                 print(f"not every message acknowledged after {args.wait_acked:g} s on: {', '.join(unacked)}",

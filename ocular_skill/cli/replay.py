@@ -15,14 +15,22 @@ from pathlib import Path
 from typing import TextIO
 
 from ocular_skill.behaviours.intake import skeleton_origins
-from ocular_skill.cli import UserError, sigint_deferred
+from ocular_skill.cli import Interrupted, UserError, sigint_deferred
 from ocular_skill.cli.outputs import check_output_directory, check_store_directory, writing
 from ocular_skill.cli.topics import add_topic_options, topics_from_args
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.evaluation.report import format_report, write_report
 from ocular_skill.events import EventKind
 from ocular_skill.paths import DEFAULT_TREE_FILE
-from ocular_skill.replay.driver import Replayer, ReplayResult, SetupError, StepInfo, make_tree, replay_context
+from ocular_skill.replay.driver import (
+    Replayer,
+    ReplayInterrupted,
+    ReplayResult,
+    SetupError,
+    StepInfo,
+    make_tree,
+    replay_context,
+)
 from ocular_skill.session import SessionFrame
 from ocular_skill.sources import SKELETON_SOURCES, origin_summary, with_skeleton_source
 from ocular_skill.store import ObjectStore
@@ -119,24 +127,31 @@ def run_session(
     labels: Iterable[str] = (),
     out: TextIO | None = None,
     err: TextIO | None = None,
+    store_kept: bool = True,
 ) -> ReplayResult:
     """Build the tree with a replay clock and source, tick it over ``frames`` with the replay driver (the one
     :func:`ocular_skill.testing.replay` runs too), print events and progress.
 
+    Ctrl-C prints on ``err`` where the run stopped and what of it is kept (``store_kept``: whether ``store_dir``
+    outlives the command) and raises :class:`SessionInterrupted` with the partial result.
     ``out`` / ``err`` default to the streams current at the call (not at import: tests redirect them)."""
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
     context = replay_context(config, ObjectStore(store_dir))
-    with sigint_deferred():  # building and setting up import OpenCV and Open3D: Ctrl-C waits for them
-        try:
-            root = make_tree(tree, context)
-        except YamlError as exc:
-            raise UserError(str(exc)) from None
-        replayer = Replayer(root, context, labels=labels)
-        try:
-            replayer.set_up()
-        except SetupError as exc:
-            raise UserError(str(exc)) from None
+    try:
+        with sigint_deferred():  # building and setting up import OpenCV and Open3D: Ctrl-C waits for them
+            try:
+                root = make_tree(tree, context)
+            except YamlError as exc:
+                raise UserError(str(exc)) from None
+            replayer = Replayer(root, context, labels=labels)
+            try:
+                replayer.set_up()
+            except SetupError as exc:
+                raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        err.write("ocular: interrupted while setting up the tree: nothing was replayed or learned\n")
+        raise Interrupted from None
     progress = Progress(total, err, quiet)
 
     def on_event(t: float, kind: str, data: dict) -> None:
@@ -150,8 +165,48 @@ def run_session(
         return replayer.run(frames, speed=speed, on_step=progress, on_event=on_event)  # type: ignore[arg-type]
     except SetupError as exc:
         raise UserError(str(exc)) from None
+    except ReplayInterrupted as exc:
+        progress.close()
+        err.write(interrupted_line(exc.result, total, store_dir, store_kept) + "\n")
+        raise SessionInterrupted(exc.result) from None
     finally:
         progress.close()
+
+
+class SessionInterrupted(Interrupted):
+    """Ctrl-C during :func:`run_session`, said on stderr already; ``result`` is the frames replayed until then."""
+
+    def __init__(self, result: ReplayResult) -> None:
+        super().__init__()
+        self.result = result
+
+
+def interrupted_line(result: ReplayResult, total: int | None, store_dir: Path, store_kept: bool) -> str:
+    """Where the run stopped, what it learned and where that is, and the learning cycle it cut short."""
+    records = result.timeline.records
+    of = f" of {total}" if total else ""
+    at = f" ({records[-1].t:.1f} s into the session)" if records else ""
+    line = f"ocular: interrupted after frame {result.frames}{of}{at}"
+    learned = list(dict.fromkeys(result.learned))
+    if not learned:
+        line += "; nothing was learned"
+    elif store_kept:
+        line += f"; the {len(learned)} object(s) learned ({', '.join(learned)}) are in {store_dir}"
+    else:
+        line += (f"; the {len(learned)} object(s) learned ({', '.join(learned)}) were in a temporary store and are "
+                 "discarded (--store DIR keeps them)")
+    if records and records[-1].learning and records[-1].learning not in learned[-1:]:
+        line += (f"; learning '{records[-1].learning}' at {records[-1].views} view(s) was cut short: an object is "
+                 "stored only with all its views")
+    return line
+
+
+def finish_interrupted(exc: SessionInterrupted, report_dir: Path | None, out: TextIO | None = None) -> None:
+    """With ``--report``, the report of the frames replayed before Ctrl-C (said to be partial)."""
+    out = out if out is not None else sys.stdout
+    if report_dir is not None and exc.result.frames:
+        out.write(f"\nPartial report: the {exc.result.frames} frame(s) replayed before the interrupt.\n")
+        finish(exc.result, report_dir, out=out)
 
 
 def parse_labels(text: str) -> list[str]:
@@ -218,8 +273,13 @@ def _main(args: argparse.Namespace) -> int:
         frames = reader.frames()
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)
-            result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir, speed=args.speed,
-                                 quiet=args.quiet, labels=labels)
+            try:
+                result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
+                                     speed=args.speed, quiet=args.quiet, labels=labels,
+                                     store_kept=args.store is not None)
+            except SessionInterrupted as exc:
+                finish_interrupted(exc, args.report)
+                raise
     except BagError as exc:
         raise UserError(str(exc)) from None
     if getattr(reader, "skipped", None):

@@ -57,6 +57,15 @@ class SetupError(RuntimeError):
     """A behaviour's setup() failed (e.g. the store directory is a file); the message names the node."""
 
 
+class ReplayInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :meth:`Replayer.run`; ``result`` is what the frames replayed so far gave (a KeyboardInterrupt:
+    callers that do not look for it see Ctrl-C as before)."""
+
+    def __init__(self, result: ReplayResult) -> None:
+        super().__init__(f"interrupted after {result.frames} frame(s)")
+        self.result = result
+
+
 @dataclass
 class StepInfo:
     """What one replay step did, for progress displays (``events`` carry the clock's own times)."""
@@ -326,7 +335,8 @@ class Replayer:
         """Tick once per frame; returns the timeline (with the names learned, in order) and this run's events.
 
         ``on_event(t, kind, data)`` sees every event as it happens (clock time), after the context's own
-        ``event_hook``, which is restored however the run ends."""
+        ``event_hook``, which is restored however the run ends. Ctrl-C raises :class:`ReplayInterrupted` with
+        the result of the frames replayed until then."""
         user_hook = self.context.event_hook
         run_events: list[Event] = []
 
@@ -343,6 +353,7 @@ class Replayer:
         records: list[TimelineRecord] = []
         start_wall = time.monotonic()
         frozen = False
+        interrupted = False
         try:
             self._set_up_once()
             frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
@@ -360,13 +371,15 @@ class Replayer:
                 records.append(info.record)
                 if on_step is not None:
                     on_step(info)
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
             if frozen:
                 thaw()
             self.context.event_hook = user_hook
         t0 = self.t0 if self.t0 is not None else 0.0
         learned = [e.data["name"] for e in run_events if e.kind == EventKind.LEARN_FINISHED]
-        return ReplayResult(
+        result = ReplayResult(
             timeline=Timeline(records=records, learned=learned),
             events=[Event(e.t - t0, e.kind, e.data) for e in run_events],
             frames=len(records),
@@ -375,3 +388,6 @@ class Replayer:
             tree=self.root,
             store=self.context.store,
         )
+        if interrupted:
+            raise ReplayInterrupted(result)
+        return result
