@@ -46,7 +46,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
@@ -68,6 +68,7 @@ from ocular_skill.messages.pairing import (
 from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
 from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.clock import node_seconds
+from ocular_skill.ros.qos import latched_only, qos_profile
 from ocular_skill.ros.stats import Throttle, TopicStats
 from ocular_skill.sources import SKELETON_SOURCES, frame_fingerprint
 from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
@@ -97,28 +98,6 @@ def tf_unavailable() -> str:
                 "wheel: source a ROS 2 install that has it (ros-jazzy-tf2-msgs), or use markers, depth or auto")
     return ("skeleton.source 'tf': the node does not subscribe to TF skeletons yet (ocular replay reads them from a "
             "bag's /tf); use markers, depth or auto")
-
-RELIABILITY = {
-    "reliable": ReliabilityPolicy.RELIABLE,
-    "best_effort": ReliabilityPolicy.BEST_EFFORT,
-    "best_available": ReliabilityPolicy.BEST_AVAILABLE,
-}
-
-
-def qos_profile(reliability: str, depth: int,
-                durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
-    """A keep-last subscription profile with the named reliability (volatile unless told otherwise)."""
-    try:
-        policy = RELIABILITY[reliability]
-    except KeyError:
-        raise ValueError(f"QoS reliability must be one of {', '.join(RELIABILITY)}, got {reliability!r}") from None
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=policy, durability=durability)
-
-
-def latched_only(publishers: list[Any]) -> bool:
-    """Whether every publisher of a topic (``get_publishers_info_by_topic``) is transient-local (latched), and there
-    is one: only then may a subscription be transient-local too (a volatile publisher never matches one)."""
-    return bool(publishers) and all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
 
 
 class RosFrameSource:
