@@ -74,7 +74,7 @@ from ocular_skill.storefile import (
     utc_now,
 )
 from ocular_skill.storeio import TEMP_SUFFIX as _TEMP_SUFFIX
-from ocular_skill.storeio import FileStamp, StoreChangedError, changed_error, stamp, write_lock
+from ocular_skill.storeio import FileStamp, StoreChangedError, changed_error, delete_command, stamp, write_lock
 from ocular_skill.storeio import check_directory as _check_directory
 from ocular_skill.storeio import create_temp as _create_temp
 from ocular_skill.storeio import fold as _fold
@@ -346,7 +346,7 @@ class ObjectStore:
                    "not loaded: it appeared after the store was loaded")
         raise FileExistsError(f"object '{name}' not written: {path} exists and is not that object ({why}); "
                               f"writing would destroy it. Nothing was written: move that file away or remove it "
-                              f"(`ocular objects delete {path.name} --store {self._directory}`) first")
+                              f"(`{delete_command(path.name, self._directory)}`) first")
 
     # -- writing ---------------------------------------------------------------------------------------------
     def create(self, name: str, params: dict[str, Any] | None = None) -> ObjectModel:

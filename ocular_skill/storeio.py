@@ -11,6 +11,7 @@ import errno
 import logging
 import os
 import secrets
+import shlex
 import stat
 import time
 import unicodedata
@@ -95,6 +96,15 @@ def check_directory(d: Path) -> None:
             if not parent.is_dir():
                 raise NotADirectoryError(f"object store {d} cannot be created: {parent} is a file, not a directory")
             return
+
+
+def delete_command(file: str, directory: Path) -> str:
+    """The ``ocular objects delete`` command removing ``file`` from the store ``directory``, ready to paste into a
+    shell (names with spaces or quotes quoted; ``--`` before one that starts with ``-``)."""
+    name, store = shlex.quote(file), shlex.quote(str(directory))
+    if file.startswith("-"):  # an option to the parser, but after "--"
+        return f"ocular objects delete --store {store} -- {name}"
+    return f"ocular objects delete {name} --store {store}"
 
 
 # -- writers in other processes ------------------------------------------------------------------------------

@@ -341,3 +341,32 @@ def test_ctrl_c_during_play_says_how_far_it_got(capsys, monkeypatch, tmp_path):
     code, out, err = run(capsys, "play", tmp_path / "b.mcap", "--delay", "0")
     assert code == 130 and out.startswith("Playing ")
     assert err == "ocular: interrupted after 2.0 s of playing (pass 1): 60 message(s) published, the rest not\n"
+
+
+# -- #9 removal hints that cannot be pasted: a space, a quote or a leading '-' in a file or store name ----------
+@pytest.mark.parametrize("bad", ["bad file.npz", "caf\u00e9 \u2615.npz", "-rf.npz", "it's.npz"])
+def test_the_removal_hint_is_a_command_that_removes_the_file(capsys, tmp_path, monkeypatch, bad):
+    import re
+    import shlex
+
+    monkeypatch.setattr(cli, "SUBCOMMANDS", ("objects",))
+    store = tmp_path / "my store"
+    store.mkdir()
+    (store / bad).write_bytes(b"garbage")
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(capsys, "objects", "show", "--store", "my store", "--", bad[:-4])
+    assert code == 2
+    hint = re.search(r"remove it with `([^`]*)`", err).group(1)
+    argv = shlex.split(hint)
+    assert argv[:3] == ["ocular", "objects", "delete"]
+    assert run(capsys, *argv[1:])[0] == 0
+    assert not (store / bad).exists()
+
+
+def test_the_list_hint_quotes_the_store(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(cli, "SUBCOMMANDS", ("objects",))
+    store = tmp_path / "my store"
+    store.mkdir()
+    (store / "bad.npz").write_bytes(b"garbage")
+    code, out, _ = run(capsys, "objects", "list", "--store", store)
+    assert code == 0 and f"`ocular objects delete FILE.npz --store '{store}'`" in out

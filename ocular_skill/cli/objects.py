@@ -14,6 +14,7 @@ import numpy as np
 from ocular_skill.cli import UserError
 from ocular_skill.config import StoreConfig
 from ocular_skill.store import ObjectModel, ObjectStore, StoreChangedError
+from ocular_skill.storeio import delete_command
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -101,7 +102,7 @@ def _print_skipped(store: ObjectStore) -> None:
         for path, reason in skipped:
             print(f"  {path}: {reason}" + (f" ({_removal_hint(store, path)})" if _is_directory(path) else ""))
         if not all(_is_directory(path) for path, _ in skipped):
-            print(f"  (remove a skipped file with `ocular objects delete FILE.npz --store {store.directory}`)")
+            print(f"  (remove a skipped file with `{delete_command('FILE.npz', store.directory)}`)")
 
 
 def _is_directory(path: Path) -> bool:
@@ -114,7 +115,7 @@ def _removal_hint(store: ObjectStore, path: Path) -> str:
     """How to remove the skipped ``path``: ``ocular objects delete`` for a file, by hand for a directory."""
     if _is_directory(path):
         return "a directory, which ocular never deletes: move it out of the store or remove it by hand"
-    return f"remove it with `ocular objects delete {path.name} --store {store.directory}`"
+    return f"remove it with `{delete_command(path.name, store.directory)}`"
 
 
 def cmd_list(args: argparse.Namespace) -> int:
