@@ -1,8 +1,9 @@
 """The node when its clock jumps back (use_sim_time: a bag looped with ``--loop --clock``, a simulator reset): the
 tick timer (an rclpy timer on the node's ROS clock) keeps firing on the new time base, the skill restarts its run
-(a ``clock_jumped_back`` event, the log line; answers resume, a learning cycle at the jump aborts saying why). In
-process, loopback only, every wait bounded (the harness of ``test_ros_robust_inputs``; the skill's side with a
-plain clock: ``test_clock_jump_back``)."""
+(a ``clock_jumped_back`` event, the log line; answers resume, a learning cycle at the jump aborts saying why), and a
+topic that stops right at the jump is reported stalled ``ros.stall_timeout`` after it, not once the clock climbs
+back past its last message (``test_ros_stats_clock_back``). In process, loopback only, every wait bounded (the
+harness of ``test_ros_robust_inputs``; the skill's side with a plain clock: ``test_clock_jump_back``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from test_ros_robust_inputs import LEARN, RECOGNISE, Harness, Sessions  # noqa: E402
+from test_ros_robust_inputs import LEARN, RECOGNISE, WARN, Harness, Sessions  # noqa: E402
 
 from ocular_skill.behaviours.base import OcularBehaviour  # noqa: E402
 from ocular_skill.behaviours.timebase import CLOCK_JUMPED_BACK  # noqa: E402
@@ -82,6 +83,33 @@ def test_the_node_ticks_on_after_the_clock_jumps_back_and_its_answers_resume(ros
     for kind in ("colour", "depth", "skeleton"):  # every topic came on the new base: none stalled, no age < 0
         _, message, values = ros.diagnostics()[f"ocular: input {kind}"]
         assert "stalled" not in message and 0.0 <= float(values["age_s"]) < 0.5, (kind, message, values)
+
+
+def test_a_topic_stopping_at_the_jump_is_reported_stalled_after_the_stall_timeout(ros: Harness, sessions: Sessions,
+                                                                                  capfd):
+    """The colour camera stops with the loop (depth, skeleton and /clock go on): stalled 0.5 s later, as without a
+    jump. Before, the topic's last receipt (22 s) lay ahead of the clock (5 s): not stalled until 22.5 s."""
+    node = ros.start(**{"ros.stall_timeout": 0.5})
+    for k in range(60):
+        ros.feed(sessions.get("full", RECOGNISE[k % len(RECOGNISE)], ros.next_stamp()))
+    ros.stamp_ns = AFTER_NS
+    for k in range(40):  # 1.3 s of the new pass without colour
+        n = ros.ticks()
+        ros.camera.publish(sessions.get("full", RECOGNISE[k % len(RECOGNISE)], ros.next_stamp()), color=False)
+        assert ros.spin(lambda n=n: ros.ticks() > n, 2.0) or k == 0, "the node stopped ticking"
+    ros.diagnostics()  # the 1 Hz check: the first one after the jump counts the old receipt as now
+    for _ in range(20):  # 0.67 s more: past the stall timeout from that check
+        n = ros.ticks()
+        ros.camera.publish(sessions.get("full", RECOGNISE[0], ros.next_stamp()), color=False)
+        assert ros.spin(lambda n=n: ros.ticks() > n, 2.0), "the node stopped ticking"
+    diagnostics = ros.diagnostics()
+    level, message, values = diagnostics["ocular: input colour"]
+    assert level == WARN and message.startswith("stalled: no message for"), message
+    assert 0.5 < float(values["age_s"]) < 2.0, values
+    level, message, values = diagnostics["ocular: input depth"]
+    assert "stalled" not in message and float(values["age_s"]) >= 0.0, (message, values)
+    assert "/camera/color/image_raw: stalled" in capfd.readouterr().err
+    assert exceptions(node) == 0
 
 
 def test_a_learning_cycle_at_the_jump_aborts_saying_why_and_the_object_is_learned_again(ros: Harness,

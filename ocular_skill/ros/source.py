@@ -437,12 +437,16 @@ class RosFrameSource:
 
         CameraInfo counts as stalled only before its first message (or one kept over a deactivate/activate): on-change
         publishers send it once. While none is held, a subscription to latched publishers is made transient-local
-        (:meth:`_check_latched_camera_info`)."""
+        (:meth:`_check_latched_camera_info`).
+
+        When node time went back (use_sim_time: a looped bag, a simulator reset), the start of listening and each
+        topic's last receipt, later than ``now``, count as ``now`` (:class:`~ocular_skill.ros.stats.TopicStats`): a
+        topic that stops at the jump is stalled ``stall_timeout`` after this check, not once the clock climbs back."""
         since = self.listening_since
         if since is None:
             return []
-        if since <= 0.0 < now:  # use_sim_time: listening began before the first /clock; count from that
-            since = self.listening_since = now
+        if since <= 0.0 < now or since > now:  # use_sim_time: listening began before the first /clock, or the
+            since = self.listening_since = now  # clock went back since: count from now
         stalled = []
         self._warn_clock_offsets(now)
         self._check_latched_camera_info()

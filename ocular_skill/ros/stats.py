@@ -158,6 +158,11 @@ class TopicStats:
     it. A node clock at 0 (``use_sim_time`` without ``/clock``) does not advance: there :data:`CLOCKLESS_MESSAGES`
     messages far off count instead. Per message on time this costs a subtraction and two comparisons (topics arrive
     at 30 Hz and more).
+
+    Node time goes back under ``use_sim_time`` (a bag looped with ``--loop --clock``, a simulator reset): a receipt
+    time later than the ``now`` of a later call counts as that ``now`` from then on (:meth:`_not_after`), so a
+    topic that stops right at the jump is stalled ``stall_timeout`` after it (not once the clock climbs back past
+    its last message), no age is negative, and a run of messages far off restarts at the jump.
     """
 
     def __init__(self, topic: str, stall_timeout: float) -> None:
@@ -186,7 +191,7 @@ class TopicStats:
         offset = self.offset = now - stamp
         self.offset_at = now
         if offset > CLOCK_OFFSET or offset < -CLOCK_OFFSET:
-            if self.offset_since is None:
+            if self.offset_since is None or self.offset_since > now:  # a run begins (or node time went back)
                 self.offset_since = now
                 self.clockless = 0
             if now == 0.0:
@@ -212,14 +217,24 @@ class TopicStats:
             reason = OTHER_REASONS
         self.dropped[reason] += 1
 
+    def _not_after(self, now: float) -> float | None:
+        """The last receipt time, taken as ``now`` from now on when it is later (node time went back: see the
+        class doc)."""
+        last = self.last_receipt
+        if last is not None and last > now:
+            last = self.last_receipt = now
+        return last
+
     def age(self, now: float) -> float | None:
-        """Seconds since the last message (None before the first)."""
-        return None if self.last_receipt is None else now - self.last_receipt
+        """Seconds since the last message (None before the first; never negative)."""
+        last = self._not_after(now)
+        return None if last is None else now - last
 
     def stalled(self, now: float, since: float) -> bool:
         """No message for ``stall_timeout`` s: since the last one, or since ``since`` (when the node started
-        listening) if none came yet."""
-        ref = self.last_receipt if self.last_receipt is not None else since
+        listening; the caller's, taken as given) if none came yet."""
+        last = self._not_after(now)
+        ref = last if last is not None else since
         return now - ref > self.stall_timeout
 
     def clock_offset(self) -> float | None:
