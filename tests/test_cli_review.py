@@ -370,3 +370,19 @@ def test_the_list_hint_quotes_the_store(capsys, tmp_path, monkeypatch):
     (store / "bad.npz").write_bytes(b"garbage")
     code, out, _ = run(capsys, "objects", "list", "--store", store)
     assert code == 0 and f"`ocular objects delete FILE.npz --store '{store}'`" in out
+
+
+# -- #10 a bag without the skeleton topic: the CLI's error recommended Python API arguments ---------------------
+def test_replay_of_a_bag_without_its_skeleton_topic_names_the_cli_options(capsys, tmp_path):
+    from ocular_skill.bag.common import BagTopics
+    from ocular_skill.bag.writer import BagWriter
+    from tests.test_bag import person, write_images
+
+    with BagWriter(tmp_path / "bag", BagTopics(skeleton="/k4a/body_tracking_data")) as w:
+        write_images(w, 1.0)
+        w.write_skeletons([person(0)], 1.0)
+    code, out, err = run(capsys, "replay", tmp_path / "bag", "--quiet")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "(did you mean '/k4a/body_tracking_data'? --skeleton-topic) (--skeleton-topic TOPIC names another; " \
+           "--skeleton depth finds the person in the depth image instead); topics: " in err
+    assert "require_skeleton" not in err and "BagTopics" not in err

@@ -37,6 +37,7 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -110,6 +111,21 @@ def k4abt_index() -> dict[str, int]:
     return dict(K4ABT_INDEX)
 
 
+@dataclass(frozen=True)
+class SkeletonHints:
+    """How a missing skeleton topic's error and warning say to name another topic and to replay without one:
+    the Python API's words by default; ``ocular replay`` passes its options' (:data:`CLI_SKELETON_HINTS`)."""
+
+    topic: str = "--skeleton-topic / BagTopics(skeleton=...)"
+    without: str = "pass require_skeleton=False to replay without one"
+
+
+CLI_SKELETON_HINTS = SkeletonHints(
+    topic="--skeleton-topic",
+    without="--skeleton-topic TOPIC names another; --skeleton depth finds the person in the depth image instead",
+)
+
+
 class BagReader:
     """Replay a rosbag2 bag as time-ordered :class:`SessionFrame` s (see the module docstring for conventions).
 
@@ -133,8 +149,10 @@ class BagReader:
         tf_swap_left_right: bool = False,
         tf_group_window: float = DEFAULT_SYNC.tf_group_window,
         strict: bool = False,
+        skeleton_hints: SkeletonHints | None = None,
     ) -> None:
         self.path = _storage_path(Path(path))
+        self.skeleton_hints = skeleton_hints or SkeletonHints()
         self.topics = topics
         try:
             self.sync = SyncConfig(pair_tolerance, skeleton_max_age, tf_group_window, person)
@@ -228,7 +246,7 @@ class BagReader:
         elif self.require_skeleton:
             raise BagError(
                 f"{self.path}: no skeleton: neither '{t.skeleton}' (MarkerArray or TFMessage) nor '{t.tf}' is in the "
-                f"bag{self._skeleton_hint(have)} (pass require_skeleton=False to replay without one); topics: "
+                f"bag{self._skeleton_hint(have)} ({self.skeleton_hints.without}); topics: "
                 f"{topic_list(reader)}"
             )
 
@@ -238,7 +256,7 @@ class BagReader:
         options = [name for name, info in have.items()
                    if info.msgtype in (MARKER_ARRAY, TF_MESSAGE) and name not in (t.tf, t.tf_static)]
         near = closest(t.skeleton, options) or (options[0] if len(options) == 1 else None)
-        return f" (did you mean '{near}'? --skeleton-topic / BagTopics(skeleton=...))" if near else ""
+        return f" (did you mean '{near}'? {self.skeleton_hints.topic})" if near else ""
 
     def _skip(self, reason: str, stream: Stream, stamp: int, detail: str = "") -> None:
         t = self.topics

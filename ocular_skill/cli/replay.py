@@ -260,7 +260,7 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ocular_skill.bag.reader import BagError, BagReader
+    from ocular_skill.bag.reader import CLI_SKELETON_HINTS, BagError, BagReader
 
     labels = parse_labels(args.labels)
     check_outputs(args)
@@ -269,7 +269,7 @@ def _main(args: argparse.Namespace) -> int:
     except YamlError as exc:
         raise UserError(str(exc)) from None
     try:
-        reader = BagReader.for_config(args.bag, config, topics_from_args(args))
+        reader = BagReader.for_config(args.bag, config, topics_from_args(args), skeleton_hints=CLI_SKELETON_HINTS)
         frames = reader.frames()
         with tempfile.TemporaryDirectory(prefix="ocular-store-") as tmp:
             store_dir = args.store if args.store is not None else Path(tmp)
