@@ -97,7 +97,7 @@ def test_a_topic_stopping_at_the_jump_is_reported_stalled_after_the_stall_timeou
         n = ros.ticks()
         ros.camera.publish(sessions.get("full", RECOGNISE[k % len(RECOGNISE)], ros.next_stamp()), color=False)
         assert ros.spin(lambda n=n: ros.ticks() > n, 2.0) or k == 0, "the node stopped ticking"
-    ros.diagnostics()  # the 1 Hz check: the first one after the jump counts the old receipt as now
+    ros.diagnostics()  # a check (the node has its own at 1 Hz): the first after the jump takes the old receipt as now
     for _ in range(20):  # 0.67 s more: past the stall timeout from that check
         n = ros.ticks()
         ros.camera.publish(sessions.get("full", RECOGNISE[0], ros.next_stamp()), color=False)
@@ -105,7 +105,7 @@ def test_a_topic_stopping_at_the_jump_is_reported_stalled_after_the_stall_timeou
     diagnostics = ros.diagnostics()
     level, message, values = diagnostics["ocular: input colour"]
     assert level == WARN and message.startswith("stalled: no message for"), message
-    assert 0.5 < float(values["age_s"]) < 2.0, values
+    assert 0.5 < float(values["age_s"]) < 3.0, values  # timed from the first check after the jump
     level, message, values = diagnostics["ocular: input depth"]
     assert "stalled" not in message and float(values["age_s"]) >= 0.0, (message, values)
     assert "/camera/color/image_raw: stalled" in capfd.readouterr().err
