@@ -386,3 +386,74 @@ def test_replay_of_a_bag_without_its_skeleton_topic_names_the_cli_options(capsys
     assert "(did you mean '/k4a/body_tracking_data'? --skeleton-topic) (--skeleton-topic TOPIC names another; " \
            "--skeleton depth finds the person in the depth image instead); topics: " in err
     assert "require_skeleton" not in err and "BagTopics" not in err
+
+
+# -- #13-#15 messages: demo's help and introduction, a config's store, play's flags, plurals, wide names ---------
+def test_demo_help_states_its_own_defaults(capsys):
+    for argv, words in ((["demo", "--help"], ["default: the session's object names", "default: ocular-demo-report"]),
+                        (["replay", "--help"], ["default: object_1, object_2", "default: none: no report files"])):
+        with pytest.raises(SystemExit):
+            cli.main(argv)
+        text = " ".join(capsys.readouterr().out.split())
+        assert all(w in text for w in words), (argv, text)
+
+
+def test_demo_with_a_tree_that_is_not_there_prints_no_introduction(capsys, tmp_path):
+    code, out, err = run(capsys, "demo", "--objects", "1", "--views", "1", "--quiet", "--tree", tmp_path / "no.yaml",
+                         "--report", tmp_path / "r")
+    assert code == 2 and out == "" and "tree file not found" in err and err.count("\n") == 1
+
+
+def test_a_store_directory_from_the_config_is_said_to_be_unused(capsys, tmp_path):
+    import argparse
+    import dataclasses
+
+    from ocular_skill.cli.replay import check_outputs
+    from ocular_skill.config import OcularConfig
+
+    config = OcularConfig()
+    config = dataclasses.replace(config, store=dataclasses.replace(config.store, directory=str(tmp_path / "cfg")))
+    check_outputs(argparse.Namespace(report=None, store=None), config)
+    assert capsys.readouterr().err == (
+        f"ocular: note: store.directory from --config ({tmp_path / 'cfg'}) is not used: this run learns into a fresh "
+        "temporary store; pass --store DIR to learn into that one\n")
+    check_outputs(argparse.Namespace(report=None, store=tmp_path / "s"), config)
+    check_outputs(argparse.Namespace(report=None, store=None), OcularConfig())
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--rate", "0"], "ocular: --rate: play rate must be a finite number > 0, got 0.0\n"),
+    (["--rate", "nan"], "ocular: --rate: play rate must be a finite number > 0, got nan\n"),
+    (["--clock-hz", "-1"], "ocular: --clock-hz: clock rate must be a finite number of Hz > 0, got -1.0\n"),
+    (["--qos-depth", "0"], "ocular: --qos-depth: QoS depth must be >= 1, got 0\n"),
+])
+def test_play_names_the_flag_it_refuses(capsys, tmp_path, argv, words):
+    pytest.importorskip("ocular_skill.ros.play")
+    assert run(capsys, "play", tmp_path / "b.mcap", *argv) == (2, "", words)
+
+
+def test_counts_of_one_are_singular():
+    from ocular_skill.cli.synth import _n
+
+    assert (_n(1, "object"), _n(1, "view"), _n(3, "object")) == ("1 object", "1 view", "3 objects")
+
+
+def test_objects_list_aligns_wide_names(capsys, tmp_path, monkeypatch):
+    import numpy as np
+
+    from ocular_skill.store import ObjectModel, ObjectStore
+    from ocular_skill.types import ViewDescriptors
+
+    monkeypatch.setattr(cli, "SUBCOMMANDS", ("objects",))
+    rng = np.random.default_rng(0)
+    view = ViewDescriptors(orb=rng.integers(0, 256, (4, 32), dtype=np.uint8), colour=np.full(128, 1 / 128, np.float32),
+                           shape=rng.random((2, 33)).astype(np.float32), shape_kind="fpfh", n_points=9, stamp=1.0)
+    s = ObjectStore(tmp_path)
+    for name in ("caf\u00e9 \u2615", "cup", "e\u0301clair"):
+        s.commit(ObjectModel(name, views=[view]))
+    _, out, _ = run(capsys, "objects", "list", "--store", tmp_path)
+    rows = [line for line in out.splitlines()[1:]]
+    import unicodedata
+    ends = {sum(2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in row.split("  1  ")[0]) for row in rows[1:]}
+    assert len(ends) == 1, rows  # the VIEWS column starts at one terminal column on every row

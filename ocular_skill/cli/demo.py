@@ -32,7 +32,8 @@ from ocular_skill.yamlsupport import YamlError
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="learn and recognise objects in the built-in synthetic session, then report")
     add_session_options(p)
-    add_run_options(p)
+    add_run_options(p, labels_default="the session's object names, red_box, striped_can, ...",
+                    report_default="ocular-demo-report")
     p.set_defaults(func=_main, report=Path("ocular-demo-report"))  # --labels: default, the objects' own names
 
 
@@ -54,15 +55,16 @@ def _main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"cannot generate the session: {exc}") from None
     labels = parse_labels(args.labels) if args.labels else script.object_names
-    check_outputs(args)
+    check_outputs(args, config)
     names = ", ".join(script.object_names)
-    print(
+    intro = (
         "ocular demo: a simulated person stands 1.5 m in front of a Kinect-like RGB-D camera (640x480, 30 Hz).\n"
         f"They stretch an arm towards the camera to teach the robot each of {args.objects} objects ({names}),\n"
         f"turning it while {args.views} views are captured one second apart, then hold each near the body to have\n"
         "it recognised, then show an empty hand and an object the robot never learned.\n"
         f"The session ({script.duration:.0f} s, {script.n_frames} frames, seed {args.seed}) is rendered as it is "
-        f"replayed through {args.tree}\nwith a fresh, empty object store.\n"
+        f"replayed through {args.tree}\n"
+        + (f"learning into the object store {args.store}.\n" if args.store else "with a fresh, empty object store.\n")
     )
     with tempfile.TemporaryDirectory(prefix="ocular-demo-store-") as tmp:
         store_dir = args.store if args.store is not None else Path(tmp)
@@ -72,7 +74,8 @@ def _main(args: argparse.Namespace) -> int:
         try:
             result = run_session(frames, tree=args.tree, config=config, store_dir=store_dir,
                                  speed=args.speed, total=script.n_frames, quiet=args.quiet,
-                                 labels=labels, store_kept=args.store is not None)
+                                 labels=labels, store_kept=args.store is not None,
+                                 before_run=lambda: print(intro, flush=True))
         except SessionInterrupted as exc:
             finish_interrupted(exc, args.report)
             raise

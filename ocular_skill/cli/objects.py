@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import json
 import logging
+import unicodedata
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -118,6 +119,11 @@ def _removal_hint(store: ObjectStore, path: Path) -> str:
     return f"remove it with `{delete_command(path.name, store.directory)}`"
 
 
+def _columns(text: str) -> int:
+    """Terminal columns ``text`` takes: wide characters (CJK, emoji) two, combining marks none."""
+    return sum(0 if unicodedata.combining(c) else 2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in text)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     store = _open(args)
     d = store.directory
@@ -129,10 +135,11 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(f"no objects in store {d}")
     else:
         print(f"{len(items)} object(s) in store {d}:")
-        width = max(len("NAME"), *(len(n) for n, _ in items))
+        width = max(len("NAME"), *(_columns(n) for n, _ in items))
         print(f"  {'NAME':<{width}}  VIEWS  MEAN KEYPOINTS  CREATED")
         for name, m in items:
-            print(f"  {name:<{width}}  {m.n_views:>5}  {m.mean_keypoints:>14.1f}  {m.created}")
+            pad = " " * (width - _columns(name))
+            print(f"  {name}{pad}  {m.n_views:>5}  {m.mean_keypoints:>14.1f}  {m.created}")
     _print_skipped(store)
     return 0
 

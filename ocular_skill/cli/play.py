@@ -46,6 +46,12 @@ def _main(args: argparse.Namespace) -> int:
     for flag, value in (("--delay", args.delay), ("--wait", args.wait), ("--wait-acked", args.wait_acked)):
         if not (value >= 0 and value < float("inf")):
             raise UserError(f"{flag} must be a finite number of seconds >= 0, got {value}")
+    for flag, what, value in (("--rate", "play rate must be a finite number > 0", args.rate),  # before ROS starts
+                              ("--clock-hz", "clock rate must be a finite number of Hz > 0", args.clock_hz)):
+        if not (value > 0 and value < float("inf")):
+            raise UserError(f"{flag}: {what}, got {value}")
+    if args.qos_depth < 1:
+        raise UserError(f"--qos-depth: QoS depth must be >= 1, got {args.qos_depth}")
     with player_node() as node:
         try:
             player = BagPlayer(node, args.bag, rate=args.rate, clock=args.clock, clock_hz=args.clock_hz,

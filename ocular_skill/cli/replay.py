@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TextIO
 
@@ -45,17 +45,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_main)
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    """Options shared by ``replay`` and ``demo``."""
+def add_run_options(p: argparse.ArgumentParser, *, labels_default: str = "object_1, object_2, ...",
+                    report_default: str = "none: no report files") -> None:
+    """Options shared by ``replay`` and ``demo`` (each saying its own defaults for ``--labels`` and ``--report``)."""
     p.add_argument("--tree", type=Path, default=DEFAULT_TREE_FILE,
                    help="YAML tree to tick (default: trees/ocular.yaml)")
     p.add_argument("--config", type=Path, default=None, help="YAML config overriding config/ocular.yaml defaults")
     p.add_argument("--store", type=Path, default=None,
                    help="object store directory (default: a fresh temporary one, so runs do not mix)")
     p.add_argument("--speed", choices=("max", "realtime"), default="max", help="replay speed (default: max)")
-    p.add_argument("--report", type=Path, default=None, help="write timeline.json (+ evaluation and plots) here")
+    p.add_argument("--report", type=Path, default=None, metavar="DIR",
+                   help=f"write timeline.json (+ evaluation and plots) here (default: {report_default})")
     p.add_argument("--labels", default="", metavar="NAME[,NAME...]",
-                   help="names for the objects learned, in order (else object_1, object_2, ...)")
+                   help=f"names for the objects learned, in order (default: {labels_default})")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--skeleton", choices=SKELETON_SOURCES, default=None,
                    help="skeleton source (default: config skeleton.source): markers/tf = the recorded tracker's, "
@@ -128,12 +130,14 @@ def run_session(
     out: TextIO | None = None,
     err: TextIO | None = None,
     store_kept: bool = True,
+    before_run: Callable[[], None] | None = None,
 ) -> ReplayResult:
     """Build the tree with a replay clock and source, tick it over ``frames`` with the replay driver (the one
     :func:`ocular_skill.testing.replay` runs too), print events and progress.
 
-    Ctrl-C prints on ``err`` where the run stopped and what of it is kept (``store_kept``: whether ``store_dir``
-    outlives the command) and raises :class:`SessionInterrupted` with the partial result.
+    ``before_run()`` is called once the tree is built and set up (the demo's introduction: not printed before a
+    tree file's error). Ctrl-C prints on ``err`` where the run stopped and what of it is kept (``store_kept``:
+    whether ``store_dir`` outlives the command) and raises :class:`SessionInterrupted` with the partial result.
     ``out`` / ``err`` default to the streams current at the call (not at import: tests redirect them)."""
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
@@ -152,6 +156,8 @@ def run_session(
     except KeyboardInterrupt:
         err.write("ocular: interrupted while setting up the tree: nothing was replayed or learned\n")
         raise Interrupted from None
+    if before_run is not None:
+        before_run()
     progress = Progress(total, err, quiet)
 
     def on_event(t: float, kind: str, data: dict) -> None:
@@ -230,10 +236,16 @@ def parse_labels(text: str) -> list[str]:
     return canonical
 
 
-def check_outputs(args: argparse.Namespace) -> None:
-    """``--report`` and ``--store`` checked before the run (a long one must not end in a write error)."""
+def check_outputs(args: argparse.Namespace, config: OcularConfig) -> None:
+    """``--report`` and ``--store`` checked before the run (a long one must not end in a write error); a
+    ``store.directory`` from ``--config`` told to be unused (the run learns into a temporary store)."""
     check_output_directory(args.report, "--report")
     check_store_directory(args.store)
+    from ocular_skill.config import StoreConfig
+
+    if args.store is None and config.store.directory != StoreConfig().directory:
+        print(f"ocular: note: store.directory from --config ({config.store.directory}) is not used: this run learns "
+              "into a fresh temporary store; pass --store DIR to learn into that one", file=sys.stderr)
 
 
 def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = None) -> None:
@@ -263,11 +275,11 @@ def _main(args: argparse.Namespace) -> int:
     from ocular_skill.bag.reader import CLI_SKELETON_HINTS, BagError, BagReader
 
     labels = parse_labels(args.labels)
-    check_outputs(args)
     try:
         config = with_skeleton_source(load_config(args.config), args.skeleton)
     except YamlError as exc:
         raise UserError(str(exc)) from None
+    check_outputs(args, config)
     try:
         reader = BagReader.for_config(args.bag, config, topics_from_args(args), skeleton_hints=CLI_SKELETON_HINTS)
         frames = reader.frames()

@@ -38,6 +38,10 @@ def add_session_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed renders the same session")
 
 
+def _n(count: int, noun: str) -> str:
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 def write_synthetic_bag(
     out: Path, objects: int, views: int, seed: int, *, quiet: bool = False, compression: str = "zstd"
 ) -> int:
@@ -51,8 +55,8 @@ def write_synthetic_bag(
     except ValueError as exc:
         raise UserError(f"cannot generate the session: {exc}") from None
     if not quiet:
-        print(f"Rendering {script.duration:.0f} s of RGB-D frames at 30 Hz: a person learns {objects} objects "
-              f"({views} views each), then shows them again, an empty hand and an unknown object.")
+        print(f"Rendering {script.duration:.0f} s of RGB-D frames at 30 Hz: a person learns {_n(objects, 'object')} "
+              f"({_n(views, 'view')} each), then shows them again, an empty hand and an unknown object.")
     start = time.monotonic()
     try:
         n = write_session(out, script.frames(), compression=compression)
