@@ -8,7 +8,10 @@ Transitions (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``, as
   the reason logged (naming the parameter) and the node stays unconfigured.
 - **activate**: the input subscriptions and the tick timer at ``ros.rate_hz`` on the node's clock (so with
   ``use_sim_time`` a ``/clock`` replay is deterministic). A tick that overruns its period is counted; missed
-  periods are skipped by the timer, never queued.
+  periods are skipped by the timer, never queued. When ``/clock`` jumps back (``ocular play --loop --clock``, a
+  simulator reset) the timer keeps firing: rcl's jump callback restarts its period, so the first tick on the new
+  time base comes one period after the jump, and the skill restarts its run there
+  (:mod:`ocular_skill.behaviours.timebase`; ``tests/test_ros_clock_back.py``).
 - **deactivate**: stops ticking and unsubscribes; a learning cycle in progress aborts with nothing written (its
   ``learn_aborted`` event is still published, reason "node deactivated").
 - **cleanup** / **shutdown**: release the tree, the store and everything created on the node.
