@@ -120,7 +120,8 @@ class FrameIntake(OcularBehaviour):
         self.off_clock = 0
         if age < -self.max_age:
             return self.fail(f"newest frame is stamped {-age:.2f} s in the future: do the clock and the frame "
-                             "stamps use the same time base (ROS time vs monotonic)?")
+                             "stamps use the same time base (ROS time vs monotonic), or did the clock jump back (a "
+                             "looped bag, a simulator reset) before the camera's frames did?")
         self.write("frame", frame)
         choice = self.selector.select(frame, skeleton)
         self.write("skeleton", choice.skeleton)
