@@ -457,3 +457,13 @@ def test_objects_list_aligns_wide_names(capsys, tmp_path, monkeypatch):
     import unicodedata
     ends = {sum(2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in row.split("  1  ")[0]) for row in rows[1:]}
     assert len(ends) == 1, rows  # the VIEWS column starts at one terminal column on every row
+
+
+def test_a_label_naming_an_object_in_the_store_is_noted(capsys, tmp_path):
+    from ocular_skill.cli.replay import note_relearned
+
+    (tmp_path / "cup.npz").write_bytes(b"")
+    note_relearned(["box", "cup"], tmp_path)
+    note_relearned(["cup"], None)  # a temporary store: nothing to replace
+    assert capsys.readouterr().err == (f"ocular: note: --labels 'cup' is an object in {tmp_path} already: learning "
+                                       "it replaces that object\n")

@@ -236,6 +236,18 @@ def parse_labels(text: str) -> list[str]:
     return canonical
 
 
+def note_relearned(labels: Iterable[str], store: Path | None) -> None:
+    """A note for each ``--labels`` name already an object in ``--store``: learning it replaces that object."""
+    from ocular_skill.store import file_name
+
+    if store is None:
+        return
+    for name in labels:
+        if (store / file_name(name)).exists():
+            print(f"ocular: note: --labels '{name}' is an object in {store} already: learning it replaces that "
+                  "object", file=sys.stderr)
+
+
 def check_outputs(args: argparse.Namespace, config: OcularConfig) -> None:
     """``--report`` and ``--store`` checked before the run (a long one must not end in a write error); a
     ``store.directory`` from ``--config`` told to be unused (the run learns into a temporary store)."""
@@ -280,6 +292,7 @@ def _main(args: argparse.Namespace) -> int:
     except YamlError as exc:
         raise UserError(str(exc)) from None
     check_outputs(args, config)
+    note_relearned(labels, args.store)
     try:
         reader = BagReader.for_config(args.bag, config, topics_from_args(args), skeleton_hints=CLI_SKELETON_HINTS)
         frames = reader.frames()
