@@ -146,6 +146,19 @@ class _MarkedLoader(yaml.SafeLoader):
         except (ValueError, TypeError, AttributeError, KeyError, OverflowError) as exc:
             raise _invalid_value(self, node, exc) from None
 
+    def flatten_mapping(self, node: yaml.MappingNode) -> None:
+        # PyYAML flattens a merged mapping in place, before its own construction when it is a merge source (defined
+        # inside the mapping that merges it): its own keys are recorded at the first flattening, for
+        # _construct_mapping's duplicate check, and two '<<' are refused there too
+        if not hasattr(node, "own_keys"):
+            merges = [k for k, _ in node.value if k.tag == _MERGE_TAG]
+            if len(merges) > 1:  # PyYAML would keep the last one silently
+                mark = merges[1].start_mark
+                raise YamlError("duplicate key '<<' (merge several mappings with <<: [*a, *b])", self.source,
+                                mark.line + 1, mark.column + 1)
+            node.own_keys = {id(k) for k, _ in node.value if k.tag != _MERGE_TAG}  # type: ignore[attr-defined]
+        super().flatten_mapping(node)
+
 
 _TAG_PREFIX = "tag:yaml.org,2002:"
 
@@ -171,25 +184,20 @@ def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> MarkedD
     # merge keys (<<) as PyYAML resolves them: the mapping's own keys override merged ones, and of the merged
     # ones the first source's win (flatten_mapping orders them so that the later pair wins); only a key written
     # twice in the mapping itself is a duplicate
-    own = {id(k) for k, _ in node.value if k.tag != _MERGE_TAG} if not getattr(node, "_flattened", False) else None
-    merges = [k for k, _ in node.value if k.tag == _MERGE_TAG]
-    if len(merges) > 1:  # PyYAML would keep the last one silently
-        mark = merges[1].start_mark
-        raise YamlError("duplicate key '<<' (merge several mappings with <<: [*a, *b])", loader.source,
-                        mark.line + 1, mark.column + 1)
     loader.flatten_mapping(node)
+    own: set[int] = node.own_keys  # type: ignore[attr-defined]  # recorded by _MarkedLoader.flatten_mapping
     out = MarkedDict()
     out.file = loader.source
     out.line, out.column = node.start_mark.line + 1, node.start_mark.column + 1
     explicit: set[Any] = set()
-    pairs = node.value if own is None else sorted(node.value, key=lambda kv: id(kv[0]) in own)  # merged first
+    pairs = sorted(node.value, key=lambda kv: id(kv[0]) in own)  # merged first
     for key_node, value_node in pairs:
         key = loader.construct_object(key_node, deep=True)
         try:
             hash(key)
         except TypeError:
             raise YamlError("mapping keys must be plain scalars", loader.source, key_node.start_mark.line + 1) from None
-        if own is None or id(key_node) in own:
+        if id(key_node) in own:
             if key in explicit:
                 mark = key_node.start_mark
                 raise YamlError(f"duplicate key '{key}'", loader.source, mark.line + 1, mark.column + 1)

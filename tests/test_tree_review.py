@@ -164,6 +164,9 @@ MERGES = {
     "a: &a {type: Success, name: A}\nb: &b {type: Failure, name: B}\nroot: {<<: [*a, *b]}\n":
         {"type": "Success", "name": "A"},
     "a: &a {x: 1}\nroot: {y: 2, <<: *a, x: 3}\n": {"x": 3, "y": 2},
+    # a merge source with a merge of its own, defined inside the mapping that merges it (flattened before it is built)
+    "base: &b {x: 1, y: 1}\nroot:\n  defs: &m\n    <<: *b\n    x: 2\n  <<: *m\n":
+        {"x": 2, "y": 1, "defs": {"x": 2, "y": 1}},
 }
 
 
@@ -177,6 +180,8 @@ def test_merge_keys_resolve_as_pyyaml_does(text):
 @pytest.mark.parametrize(("text", "where", "words"), [
     ("a: &a {x: 1}\nroot: {<<: *a, x: 2, x: 3}\n", (2, 22), "duplicate key 'x'"),
     ("a: &a {x: 1}\nb: &b {y: 1}\nroot:\n  <<: *a\n  <<: *b\n", (5, 3), "duplicate key '<<'"),
+    ("a: &a {x: 1}\nroot:\n  defs: &m {x: 1, x: 2}\n  <<: *m\n", (3, 19), "duplicate key 'x'"),
+    ("a: &a {x: 1}\nb: &b {y: 1}\nroot:\n  defs: &m {<<: *a, <<: *b}\n  <<: *m\n", (4, 21), "duplicate key '<<'"),
 ])
 def test_a_key_written_twice_in_one_mapping_is_still_a_duplicate(text, where, words):
     with pytest.raises(YamlError) as err:
