@@ -101,3 +101,36 @@ def test_a_clock_going_back_within_the_tolerance_restarts_nothing(skill):
     s.run(1.0, 2.0, RECOGNISE)
     answers = s.run(3.0 - CLOCK_BACK_TOLERANCE + 0.05, 2.0, RECOGNISE)["answers"]
     assert s.events(CLOCK_JUMPED_BACK) == [] and answers >= 3
+
+
+def test_the_tree_builtins_timer_and_timeout_time_again_from_a_jump_back():
+    """A Timer / Timeout entered before the clock went back times its duration from the jump, as the skill's run
+    restarts there, not until the clock climbs back past the old finish time (final review r20 #2)."""
+    from ocular_skill.tree.builtins import Timeout, Timer
+
+    clock = SimClock()
+    clock.t = 60.0
+    timer = Timer("Pause", duration=2.0, clock=clock)
+    child = Timer("Long", duration=100.0, clock=clock)
+    timeout = Timeout("Limit", child=child, duration=2.0, clock=clock)
+    for node in (timer, timeout):
+        node.tick_once()
+        assert node.status == py_trees.common.Status.RUNNING
+    clock.t = 5.0  # the bag loops
+    for node in (timer, timeout):
+        node.tick_once()
+        assert node.status == py_trees.common.Status.RUNNING, node.feedback_message
+    clock.t = 6.9
+    timer.tick_once()
+    timeout.tick_once()
+    assert timer.status == timeout.status == py_trees.common.Status.RUNNING
+    clock.t = 7.0
+    timer.tick_once()
+    timeout.tick_once()
+    assert timer.status == py_trees.common.Status.SUCCESS, timer.feedback_message
+    assert timeout.status == py_trees.common.Status.FAILURE and "timed out" in timeout.feedback_message
+    clock.t = 7.0 - CLOCK_BACK_TOLERANCE / 2  # a step back within the tolerance is the same time base
+    timer.tick_once()  # entered afresh at 6.875: due at 8.875
+    clock.t = 8.7
+    timer.tick_once()
+    assert timer.status == py_trees.common.Status.RUNNING

@@ -9,7 +9,9 @@ that reads the clock through :meth:`~ocular_skill.behaviours.base.OcularBehaviou
 reading minus :data:`~ocular_skill.clock.CLOCK_BACK_TOLERANCE`, one comparison a reading) and, on a reading below
 it, calls :func:`restart_run`, which restarts every ocular behaviour of the tree sharing that context as ``setup()``
 would (their ``reset()``; a capturing learning cycle aborts saying why, its label kept for the next). Replays never
-go back (:class:`~ocular_skill.clock.ManualClock` refuses to), so they are unchanged and deterministic.
+go back (:class:`~ocular_skill.clock.ManualClock` refuses to), so they are unchanged and deterministic. The tree
+builtins timed on the clock (``Timer``, ``Timeout``) take a jump back the same way: their duration is timed again
+from it (:class:`~ocular_skill.tree.builtins._Timed`).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ from py_trees.behaviour import Behaviour
 from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 
 from ocular_skill.behaviours.base import OcularContext
-from ocular_skill.clock import Clock
+from ocular_skill.clock import CLOCK_BACK_TOLERANCE, Clock
 from ocular_skill.tree.composites import Selector, Sequence
 from ocular_skill.tree.conditions import BlackboardKey, Condition, Operator, comparison, refuse_nan
 from ocular_skill.tree.decorators import DECORATORS
@@ -286,11 +286,35 @@ def _duration(value: float, what: str) -> float:
     return float(value)
 
 
-class Timeout(py_trees.decorators.Decorator):
+class _Timed:
+    """The timing of :class:`Timeout` and :class:`Timer` on the injected clock: ``duration`` seconds from entry. A
+    reading more than :data:`~ocular_skill.clock.CLOCK_BACK_TOLERANCE` below the last one is a new time base (a looped
+    bag, a simulator reset: as the ocular behaviours take it, :mod:`~ocular_skill.behaviours.timebase`), and the
+    timing starts again from it instead of waiting for the clock to climb back."""
+
+    clock: Clock
+    duration: float
+    finish_time: float
+    _floor: float
+
+    def _start(self) -> None:
+        now = self.clock.now()
+        self.finish_time, self._floor = now + self.duration, now - CLOCK_BACK_TOLERANCE
+
+    def _now(self) -> float:
+        now = self.clock.now()
+        if now < self._floor:
+            self.finish_time = now + self.duration
+        self._floor = now - CLOCK_BACK_TOLERANCE
+        return now
+
+
+class Timeout(_Timed, py_trees.decorators.Decorator):
     """Fail (and cancel the child) if the child is still RUNNING ``duration`` seconds after entry.
 
     Otherwise reflects the child's status. The clock starts in :meth:`initialise`, i.e. each time the decorator
-    is entered afresh (a parent restarting it, or the previous run having finished).
+    is entered afresh (a parent restarting it, or the previous run having finished), and again when the clock goes
+    back (:class:`_Timed`).
     """
 
     PARAMS: ClassVar[dict[str, Param]] = {
@@ -301,14 +325,14 @@ class Timeout(py_trees.decorators.Decorator):
         super().__init__(name=name, child=child)
         self.duration = _duration(duration, f"Timeout '{name}'")
         self.clock = clock
-        self.finish_time = 0.0
+        self.finish_time = self._floor = 0.0
 
     def initialise(self) -> None:
-        self.finish_time = self.clock.now() + self.duration
+        self._start()
         self.feedback_message = ""
 
     def update(self) -> Status:
-        now = self.clock.now()
+        now = self._now()
         if self.decorated.status == Status.RUNNING and now >= self.finish_time:
             self.feedback_message = f"timed out after {self.duration:g} s"
             self.decorated.stop(Status.INVALID)
@@ -320,8 +344,9 @@ class Timeout(py_trees.decorators.Decorator):
         return self.decorated.status
 
 
-class Timer(py_trees.behaviour.Behaviour):
-    """RUNNING until ``duration`` seconds after entry, then SUCCESS: a pause on the injected clock."""
+class Timer(_Timed, py_trees.behaviour.Behaviour):
+    """RUNNING until ``duration`` seconds after entry, then SUCCESS: a pause on the injected clock (started again
+    when the clock goes back, :class:`_Timed`)."""
 
     PARAMS: ClassVar[dict[str, Param]] = {
         "duration": Param(float, REQUIRED, "seconds to stay RUNNING"),
@@ -331,14 +356,14 @@ class Timer(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.duration = _duration(duration, f"Timer '{name}'")
         self.clock = clock
-        self.finish_time = 0.0
+        self.finish_time = self._floor = 0.0
 
     def initialise(self) -> None:
-        self.finish_time = self.clock.now() + self.duration
+        self._start()
         self.feedback_message = ""
 
     def update(self) -> Status:
-        if self.clock.now() >= self.finish_time:
+        if self._now() >= self.finish_time:
             self.feedback_message = f"{self.duration:g} s elapsed"
             return Status.SUCCESS
         self.feedback_message = "waiting"
