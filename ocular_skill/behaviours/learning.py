@@ -134,11 +134,7 @@ class LearningCycle(OcularBehaviour):
         gesture of the run being LEARN starts a cycle, as in a new tree)."""
         old: LearningCore | None = getattr(self, "core", None)  # None in __init__ (no blackboard client yet)
         if old is not None and old.capturing:
-            captured = len(old.views)
-            old.abort(SET_UP_AGAIN)
-            self._give_label_back()  # (setup(): the blackboard client exists; __init__ never gets here)
-            self.context.emit(EventKind.LEARN_ABORTED, name=old.name, views=captured, total=old.total,
-                              reason=SET_UP_AGAIN)
+            self._end_cycle(SET_UP_AGAIN)  # (setup(): the blackboard client exists; __init__ never gets here)
         self.core = LearningCore(**self._settings)
         self._last_held: str | None = None
         self._used: set[float] = set()  # stamps of the frames this cycle's views came from
@@ -348,15 +344,21 @@ class LearningCycle(OcularBehaviour):
         return self.succeed(f"learned '{core.name}' with {len(core.views)} views")
 
     def _abort(self, reason: str) -> Status:
+        self._sightings, self._seen = None, []
+        self._end_cycle(reason, publish=True)
+        return self.fail(f"learning '{self.core.name}' aborted: {reason}")
+
+    def _end_cycle(self, reason: str, publish: bool = False) -> None:
+        """Abort the capturing core with ``reason``: its label back for the next cycle, the aborted cycle's progress
+        written when ``publish`` (in a tick; not at a re-setup, whose prepare() cleared it), then ``learn_aborted``."""
         core = self.core
         captured = len(core.views)
         core.abort(reason)
         self._give_label_back()
-        self._sightings, self._seen = None, []
-        self._progress = None
-        self._publish_progress()
+        if publish:
+            self._progress = None
+            self._publish_progress()
         self.context.emit(EventKind.LEARN_ABORTED, name=core.name, views=captured, total=core.total, reason=reason)
-        return self.fail(f"learning '{core.name}' aborted: {reason}")
 
     def _give_label_back(self) -> None:
         """The aborted cycle's label back in ``pending_label`` for the next cycle, unless a new one was set since."""
