@@ -243,3 +243,25 @@ def test_a_label_comes_back_after_a_failed_commit_and_a_stop_but_not_after_a_ref
     s.set_bb("pending_label", "bad/name")  # refused at the start: dropped, not given back
     s.learn()
     assert "path separator" in s.events("learn_started")[-1]["warning"] and s.bb("pending_label") is None
+
+
+def test_a_second_replay_names_its_object_with_its_own_label_not_the_aborted_cycles(skill):
+    """Replaying a built tree again: the setup aborts the last run's cycle and gives its label back
+    (LearningCycle.reset), but that label is the last recording's; the new replay's own label names its object
+    (final review r20 #1)."""
+    from ocular_skill.replay.driver import Replayer
+    from ocular_skill.session import SessionFrame
+
+    def frames(t0: float, seconds: float, seed: int):
+        for i in range(round(seconds * RATE)):
+            t = t0 + i / RATE
+            reach = RECOGNISE if i < 10 else LEARN
+            hand = person(reach, 0.0).joints["right_hand"]
+            yield SessionFrame(scene(hand, t, seed=seed, noise=round(t * RATE) + 1), person(reach, t))
+
+    s = skill(views=4, interval=0.2, timeout=10.0)
+    Replayer(s.root, s.root.ocular_context, labels=["card A"]).run(frames(0.0, 0.8, seed=1))
+    assert s.cycle.core.capturing  # the recording ended mid-cycle
+    Replayer(s.root, s.root.ocular_context, labels=["card B"]).run(frames(2.0, 3.0, seed=2))
+    assert [e["name"] for e in s.events("learn_finished")] == ["card B"]
+    assert s.store.names() == ["card B"] and s.bb("pending_label") is None
