@@ -305,7 +305,7 @@ class Replayer:
         except Exception as exc:
             raise SetupError(f"setting up the tree failed: {type(exc).__name__}: {exc}") from exc
         # a cycle the setup aborted gave its label back (LearningCycle.reset): the last recording's, not this one's
-        self._observer.set("pending_label", None)
+        self._observer.unset("pending_label")
         self._settle()
         self._set_up = True
 
