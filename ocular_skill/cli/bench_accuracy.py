@@ -12,6 +12,7 @@ import typing
 from pathlib import Path
 
 from ocular_skill.cli import UserError
+from ocular_skill.cli.outputs import check_output_directory, check_output_file, write_text, writing
 from ocular_skill.config import OcularConfig, load_config
 from ocular_skill.vocabulary import did_you_mean
 from ocular_skill.yamlsupport import YamlError, loads_marked
@@ -52,8 +53,7 @@ def apply_sets(cfg: OcularConfig, sets: typing.Sequence[str]) -> OcularConfig:
 
 
 def register_accuracy(sub: argparse._SubParsersAction) -> None:
-    from ocular_skill.evaluation.accuracy_splits import PROTOCOLS
-    from ocular_skill.perception.foreground import METHODS
+    from ocular_skill.cli.choices import METHODS, PROTOCOLS  # not their sources': those import OpenCV
 
     p = sub.add_parser(
         "accuracy",
@@ -79,9 +79,10 @@ def register_accuracy(sub: argparse._SubParsersAction) -> None:
                    help="override one config value (repeatable), e.g. --set vote.fusion=labels")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the figures as JSON to OUT")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write confusion and F1 plots to DIR")
-    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
-                   help="descriptor cache folder (default: ocular-accuracy-cache in the temp dir)")
-    p.add_argument("--no-cache", action="store_true", help="describe every sample afresh, store nothing")
+    caching = p.add_mutually_exclusive_group()  # --no-cache with --cache DIR: which one was meant?
+    caching.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                         help="descriptor cache folder (default: ocular-accuracy-cache in the temp dir)")
+    caching.add_argument("--no-cache", action="store_true", help="describe every sample afresh, store nothing")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=_accuracy)
 
@@ -96,6 +97,8 @@ def _accuracy(args: argparse.Namespace) -> int:
         raise UserError(f"--window must be >= 1, got {args.window}")
     if args.splits < 1:
         raise UserError(f"--splits must be >= 1, got {args.splits}")
+    check_output_file(args.json, "--json")
+    check_output_directory(args.plots, "--plots")
     try:
         config = apply_sets(load_config(args.config), args.set)
     except (YamlError, OSError) as exc:
@@ -121,10 +124,11 @@ def _accuracy(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     print(format_report(report))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report.to_json(), indent=1, allow_nan=False) + "\n")
+        write_text("--json", args.json, json.dumps(report.to_json(), indent=1, allow_nan=False) + "\n")
         print(f"wrote {args.json}")
     if args.plots is not None:
-        for path in write_plots(report, args.plots):
+        with writing("--plots", args.plots):
+            paths = write_plots(report, args.plots)
+        for path in paths:
             print(f"wrote {path}")
     return 0

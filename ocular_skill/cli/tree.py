@@ -23,6 +23,7 @@ from py_trees.behaviour import Behaviour
 
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.cli import UserError
+from ocular_skill.cli.outputs import check_output_file
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import load_config
 from ocular_skill.tree.loader import load_definitions, load_tree, release_tree
@@ -194,6 +195,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if fmt is None:
         raise UserError(f"cannot tell the format of '{out}': use an extension among {', '.join(FORMATS)}")
     require_output_directory(out)
+    check_output_file(out, "-o")  # /proc/x.svg: refused as unwritable, not blamed on graphviz
     if fmt != "raw" and shutil.which("dot") is None:
         raise UserError(
             f"rendering {out.suffix} needs graphviz's 'dot' program, which is not on PATH: install the "
@@ -205,6 +207,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         try:
             graph.write(str(out), format=fmt)
         except FileNotFoundError as exc:
+            if exc.filename is not None and Path(exc.filename) == out:
+                raise UserError(f"cannot write {out}: {exc}") from None
             raise UserError(f"graphviz 'dot' could not be run ({exc}); install the graphviz package") from None
         except Exception as exc:  # pydot reports dot's own failures as plain exceptions
             raise UserError(f"cannot write {out}: {exc}") from None
