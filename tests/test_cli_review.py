@@ -467,3 +467,46 @@ def test_a_label_naming_an_object_in_the_store_is_noted(capsys, tmp_path):
     note_relearned(["cup"], None)  # a temporary store: nothing to replace
     assert capsys.readouterr().err == (f"ocular: note: --labels 'cup' is an object in {tmp_path} already: learning "
                                        "it replaces that object\n")
+
+
+def test_a_partial_report_that_cannot_be_written_says_so_after_ctrl_c(capsys, tmp_path, ctrl_c_at_frame):
+    """After Ctrl-C main() reports only the interrupt, so the partial report's write error is said where it happens
+    (final review r20 #2: 'Report files in ...' and nothing written, without a word)."""
+    ctrl_c_at_frame.n = 150
+    report = tmp_path / "report"
+    (report / "timeline.json").mkdir(parents=True)  # the file cannot be written there
+    code, _, err = run(capsys, "demo", "--objects", "2", "--views", "1", "--quiet", "--report", report)
+    assert code == 130
+    assert f"ocular: --report {report}: cannot write" in err, err
+
+
+def test_the_relearning_note_says_where_the_name_came_from(capsys, tmp_path):
+    from ocular_skill.cli.replay import note_relearned
+
+    (tmp_path / "red_box.npz").write_bytes(b"")
+    note_relearned(["red_box"], tmp_path, "the session's name")  # the demo without --labels
+    assert capsys.readouterr().err.startswith("ocular: note: the session's name 'red_box' is an object in ")
+
+
+def test_the_setup_can_leave_its_background_work_to_the_next_call(tmp_path):
+    """The CLI sets the tree up with Ctrl-C held back and waits for the store calibration after, where Ctrl-C goes
+    through (final review r20 #1: a 40-object store held an interrupt back for 10 s)."""
+    from ocular_skill.replay.driver import Replayer, make_tree, replay_context
+    from ocular_skill.store import ObjectStore
+
+    class Work:
+        settled = 0
+
+        def settle(self, timeout):
+            self.settled += 1
+            return True
+
+    context = replay_context(store=ObjectStore(tmp_path))
+    replayer = Replayer(make_tree(None, context), context)
+    work = Work()
+    context.background.append(work)
+    replayer.set_up(settle=False)
+    assert work.settled == 0
+    replayer.set_up()
+    replayer.set_up()
+    assert work.settled == 1

@@ -57,7 +57,7 @@ def _main(args: argparse.Namespace) -> int:
         raise UserError(f"cannot generate the session: {exc}") from None
     labels = parse_labels(args.labels) if args.labels else script.object_names
     check_outputs(args, config)
-    note_relearned(labels, args.store)
+    note_relearned(labels, args.store, "--labels" if args.labels else "the session's name")
     names = ", ".join(script.object_names)
     intro = (
         "ocular demo: a simulated person stands 1.5 m in front of a Kinect-like RGB-D camera (640x480, 30 Hz).\n"

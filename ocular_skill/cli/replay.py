@@ -150,9 +150,10 @@ def run_session(
                 raise UserError(str(exc)) from None
             replayer = Replayer(root, context, labels=labels)
             try:
-                replayer.set_up()
+                replayer.set_up(settle=False)
             except SetupError as exc:
                 raise UserError(str(exc)) from None
+        replayer.set_up()  # waits for the store's calibration (seconds for a large store): Ctrl-C goes through
     except KeyboardInterrupt:
         err.write("ocular: interrupted while setting up the tree: nothing was replayed or learned\n")
         raise Interrupted from None
@@ -212,7 +213,10 @@ def finish_interrupted(exc: SessionInterrupted, report_dir: Path | None, out: Te
     out = out if out is not None else sys.stdout
     if report_dir is not None and exc.result.frames:
         out.write(f"\nPartial report: the {exc.result.frames} frame(s) replayed before the interrupt.\n")
-        finish(exc.result, report_dir, out=out)
+        try:
+            finish(exc.result, report_dir, out=out)
+        except UserError as error:  # said here: after an interrupt, main() reports only the interrupt
+            print(f"ocular: {error}", file=sys.stderr)
 
 
 def parse_labels(text: str) -> list[str]:
@@ -236,15 +240,16 @@ def parse_labels(text: str) -> list[str]:
     return canonical
 
 
-def note_relearned(labels: Iterable[str], store: Path | None) -> None:
-    """A note for each ``--labels`` name already an object in ``--store``: learning it replaces that object."""
+def note_relearned(labels: Iterable[str], store: Path | None, given_by: str = "--labels") -> None:
+    """A note for each name the run will learn (``given_by``: where the names come from) already an object in
+    ``--store``: learning it replaces that object."""
     from ocular_skill.store import file_name
 
     if store is None:
         return
     for name in labels:
         if (store / file_name(name)).exists():
-            print(f"ocular: note: --labels '{name}' is an object in {store} already: learning it replaces that "
+            print(f"ocular: note: {given_by} '{name}' is an object in {store} already: learning it replaces that "
                   "object", file=sys.stderr)
 
 

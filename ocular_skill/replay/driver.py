@@ -245,7 +245,7 @@ class Replayer:
         self._labels = list(labels)  # names for the next objects learned, in order (like a user typing them)
         self._last: dict[str, Any] = {}
         self._step_events: list[Event] = []
-        self._set_up = False
+        self._set_up, self._unsettled = False, False  # _unsettled: set up, its background work not waited for
         self.t0: float | None = None  # stamp of the first replayed frame
 
     def _read(self, key: str) -> Any:
@@ -291,13 +291,18 @@ class Replayer:
         )
         return StepInfo(index, record, self.root.status, events=events)
 
-    def set_up(self) -> None:
+    def set_up(self, settle: bool = True) -> None:
         """Clear the skill's keys and set the tree up (:meth:`run` does it first, once): a caller may do it
-        beforehand, e.g. with Ctrl-C held back while it imports extension modules. ``SetupError`` naming why."""
-        self._set_up_once()
+        beforehand, e.g. with Ctrl-C held back while it imports extension modules. ``SetupError`` naming why.
+        ``settle=False``: without waiting for the background work the setup started (the store calibration, up to
+        :data:`SETTLE_TIMEOUT` s): the next call, or :meth:`run`, waits for it."""
+        self._set_up_once(settle)
 
-    def _set_up_once(self) -> None:
+    def _set_up_once(self, settle: bool = True) -> None:
         if self._set_up:
+            if settle and self._unsettled:
+                self._settle()
+                self._unsettled = False
             return
         clear_skill_keys(self.root, self.context.namespace)
         try:  # every node's setup(); a composite's own setup() does not recurse
@@ -306,8 +311,10 @@ class Replayer:
             raise SetupError(f"setting up the tree failed: {type(exc).__name__}: {exc}") from exc
         # a cycle the setup aborted gave its label back (LearningCycle.reset): the last recording's, not this one's
         self._observer.unset("pending_label")
-        self._settle()
-        self._set_up = True
+        self._set_up, self._unsettled = True, True
+        if settle:
+            self._settle()
+            self._unsettled = False
 
     def _check_start(self, stamp: float) -> None:
         """A run's first frame must not be stamped before the clock: the clock cannot go back, and clamping it
