@@ -342,14 +342,19 @@ class OcularBehaviour(LeanBehaviour):
         except Exception as exc:  # a programming error: re-raised in strict mode, else the tree goes on
             if is_strict():
                 raise
-            self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
-            self.exceptions += 1
-            self._log_exception()
-            status = Status.FAILURE
+            self._count_exception(exc)
+            status = FAILURE
         if status is FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
             self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read
         return status
+
+    def _count_exception(self, exc: Exception) -> None:
+        """An unexpected exception of this tick (production mode): its ``Type: message`` as the feedback and
+        ``last_exception``, counted, logged (:meth:`_log_exception`)."""
+        self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
+        self.exceptions += 1
+        self._log_exception()
 
     def _log_exception(self) -> None:
         """Log the exception just counted: the first one, then at most one line per :data:`EXCEPTION_LOG_PERIOD`

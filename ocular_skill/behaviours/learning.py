@@ -208,9 +208,7 @@ class LearningCycle(OcularBehaviour):
         if isinstance(exc, BehaviourFailure):  # an expected failure of this tick: said, not counted
             self.feedback_message = str(exc)
             return Status.RUNNING
-        self.feedback_message = self.last_exception = f"{type(exc).__name__}: {exc}"
-        self.exceptions += 1
-        self._log_exception()
+        self._count_exception(exc)
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
