@@ -205,3 +205,49 @@ def test_check_builds_every_subtree_and_accepts_a_library_of_subtrees(ocular, ca
     lib.write_text("subtrees: {}\n")
     code, _, err = ocular(capsys, "tree", "check", lib)
     assert code == 2 and "the tree file has no root: node" in err
+
+
+def test_check_reports_a_remap_onto_another_nodes_output_and_a_key_nothing_writes(ocular, capsys, tmp_path):
+    tree = tmp_path / "flow.yaml"
+    tree.write_text("root:\n  type: Sequence\n  params: {memory: false}\n  children:\n"
+                    "    - {type: FrameIntake}\n    - {type: Gesture}\n    - {type: Roi3D}\n"
+                    "    - {type: Roi2D, remap: {roi_3d: roi3d}}\n"
+                    "    - {type: Descriptors2D, name: Orb, remap: {features_2d: features_3d}}\n"
+                    "    - {type: Descriptors3D}\n")
+    code, out, err = ocular(capsys, "tree", "check", tree)
+    assert code == 0, err  # reported, not refused: two writers or an outside input can be meant
+    assert (f"{tree}: warning: /ocular/features_3d is written by 2 nodes: Orb [Descriptors2D], Descriptors3D "
+            "(the last to tick wins; a remap onto another node's output?)\n") in out
+    inputs = next(line for line in out.splitlines() if "written by no node" in line)
+    assert "/ocular/roi3d (Roi2D)" in inputs and "/ocular/learning (Orb [Descriptors2D])" in inputs
+
+
+def test_check_of_the_shipped_tree_reports_no_data_flow_warning(ocular, capsys):
+    shipped = Path(__file__).parent.parent / "trees" / "ocular.yaml"
+    code, out, err = ocular(capsys, "tree", "check", shipped)
+    assert code == 0 and out.endswith(f"{shipped}: OK (15 nodes)\n"), err
+
+
+def test_data_flow_counts_py_trees_own_nodes_and_remappings():
+    import py_trees
+
+    from ocular_skill.tree.dataflow import data_flow
+
+    root = py_trees.composites.Sequence("Root", memory=False, children=[
+        py_trees.behaviours.SetBlackboardVariable("Set", variable_name="/a/x", variable_value=1, overwrite=True),
+        py_trees.behaviours.CheckBlackboardVariableExists("Has y", variable_name="/a/y"),
+    ])
+    try:
+        flow = data_flow(root)
+        assert flow.writers == {"/a/x": ("Set [SetBlackboardVariable]",)}
+        assert flow.inputs == {"/a/y": ("Has y [CheckBlackboardVariableExists]",)} and not flow.shared_writes
+        # a key remapped by its client is reported where it really lands
+        client = root.children[1].blackboards[0]
+        client.unregister_key("/a/y")
+        client.register_key(key="/a/y", access=py_trees.common.Access.READ, remap_to="/a/x")
+        assert data_flow(root).inputs == {}
+        assert data_flow(root).readers == {"/a/x": ("Has y [CheckBlackboardVariableExists]",)}
+    finally:
+        for node in root.iterate():
+            for client in node.blackboards:
+                client.unregister(clear=True)

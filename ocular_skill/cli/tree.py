@@ -26,6 +26,7 @@ from ocular_skill.cli import UserError
 from ocular_skill.cli.outputs import check_output_file
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import load_config
+from ocular_skill.tree.dataflow import data_flow, describe
 from ocular_skill.tree.loader import load_definitions, load_tree, release_tree
 from ocular_skill.tree.registry import load_errors
 from ocular_skill.yamlsupport import YamlError
@@ -108,6 +109,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                 print(f"{args.file}: OK ({_nodes(root)})")
                 if trees:
                     print(f"{args.file}: subtrees OK: {subtrees}")
+                for line in describe(data_flow(root)):  # across nodes: what no single node's checks can see
+                    print(f"{args.file}: {line}")
         finally:
             for tree in [*trees.values(), *([root] if root is not None else [])]:
                 release_tree(tree)
