@@ -186,6 +186,75 @@ class Camera:
         self.clock.publish(clock_message(stamp_ns))
 
 
+# -- the lifecycle node in-process ---------------------------------------------------------------------------------
+class NodeHarness:
+    """The node under test in-process beside a feeder node (a :class:`Camera` and /clock) that collects the node's
+    ``/ocular/event`` (decoded) and ``/ocular/object`` messages, one single-threaded executor spinning both; every
+    wait bounded. The test files add how they feed frames."""
+
+    def __init__(self, tmp_path: Path, feeder: str = "ocular_test_feeder") -> None:
+        import json
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import String
+
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        self.store_dir = tmp_path / "objects"
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.feeder = rclpy.create_node(feeder, context=self.ctx)
+        self.executor.add_node(self.feeder)
+        self.camera = Camera(self.feeder)
+        self.events: list[dict] = []
+        self.objects: list[str] = []
+        self.node: Any = None
+        for name, sink in (("event", lambda m: self.events.append(json.loads(m.data))),
+                           ("object", lambda m: self.objects.append(m.data))):
+            self.feeder.create_subscription(String, f"/ocular/{name}", sink, 50)
+
+    def start(self, autostart: bool = True, **params: Any) -> Any:
+        """An ``OcularNode`` on sim time and the test's store, ``params`` its other parameter overrides, spun."""
+        from rclpy.parameter import Parameter
+
+        from ocular_skill.ros.node import OcularNode
+
+        overrides = {"use_sim_time": True, "store.directory": str(self.store_dir), **params}
+        self.node = OcularNode(context=self.ctx, autostart=autostart,
+                               parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.executor.add_node(self.node)
+        return self.node
+
+    def spin(self, condition: Any, timeout: float = 5.0) -> bool:
+        return spin_until(self.executor, condition, timeout)
+
+    def ticks(self) -> int:
+        return self.node.skill.ticks.ticks if self.node.skill is not None else 0
+
+    def wait_matched(self) -> None:
+        assert self.spin(self.camera.matched, 10.0), "the node's subscriptions never matched the feeder"
+
+    def call(self, srv_type: Any, name: str, request: Any) -> Any:
+        """Call the service ``name`` from the feeder and return its answer (bounded)."""
+        client = self.feeder.create_client(srv_type, name)
+        try:
+            assert self.spin(client.service_is_ready, 10.0), f"service {name} not available"
+            future = client.call_async(request)
+            assert self.spin(future.done, 10.0), f"service {name} did not answer"
+            return future.result()
+        finally:
+            self.feeder.destroy_client(client)
+
+    def close(self) -> None:
+        import rclpy
+
+        if self.node is not None:
+            self.node.close()
+        self.feeder.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.ctx)
+
+
 # -- the small synthetic bag of the end-to-end tests ---------------------------------------------------------------
 SMALL_BAG_FRAMES = range(90, 450)
 """3.0-15.0 s of the 1-object, 2-view synthetic session: the person stretches the arm (learn 3.4-7.4 s), then

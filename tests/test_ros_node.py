@@ -16,18 +16,15 @@ rclpy = pytest.importorskip("rclpy")
 
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from ros_support import (  # noqa: E402
-    DOMAIN_ID,
-    Camera,
     FrameMessages,
+    NodeHarness,
     raw_image,
     restamped,
     session_frames,
-    spin_until,
 )
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
@@ -46,64 +43,14 @@ def frames() -> Any:
     return session_frames()
 
 
-class Harness:
+class Harness(NodeHarness):
     """The node under test, a feeder (camera + /clock) and a listener, spun by one executor."""
-
-    def __init__(self, tmp_path: Path) -> None:
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
-        self.store_dir = tmp_path / "objects"
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.feeder = rclpy.create_node("ocular_test_feeder", context=self.ctx)
-        self.executor.add_node(self.feeder)
-        self.camera = Camera(self.feeder)
-        self.events: list[dict] = []
-        self.objects: list[str] = []
-        self.node: Any = None
-        for name, sink in (("event", lambda m: self.events.append(json.loads(m.data))),
-                           ("object", lambda m: self.objects.append(m.data))):
-            self.feeder.create_subscription(String, f"/ocular/{name}", sink, 50)
-
-    def start(self, autostart: bool = True, **params: Any) -> Any:
-        overrides = {"use_sim_time": True, "store.directory": str(self.store_dir), **params}
-        from ocular_skill.ros.node import OcularNode
-
-        self.node = OcularNode(context=self.ctx, autostart=autostart,
-                               parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.executor.add_node(self.node)
-        return self.node
-
-    def spin(self, condition: Any, timeout: float = 5.0) -> bool:
-        return spin_until(self.executor, condition, timeout)
-
-    def ticks(self) -> int:
-        return self.node.skill.ticks.ticks if self.node.skill is not None else 0
 
     def feed(self, m: FrameMessages, **kw: Any) -> bool:
         """Publish one frame and its /clock; True once the node ticked after it (bounded)."""
         n = self.ticks()
         self.camera.publish(m, **kw)
         return self.spin(lambda: self.ticks() > n, 2.0)
-
-    def wait_matched(self) -> None:
-        assert self.spin(self.camera.matched, 10.0), "the node's subscriptions never matched the feeder"
-
-    def call(self, srv_type: Any, name: str, request: Any) -> Any:
-        client = self.feeder.create_client(srv_type, name)
-        try:
-            assert self.spin(client.service_is_ready, 10.0), f"service {name} not available"
-            future = client.call_async(request)
-            assert self.spin(future.done, 10.0), f"service {name} did not answer"
-            return future.result()
-        finally:
-            self.feeder.destroy_client(client)
-
-    def close(self) -> None:
-        if self.node is not None:
-            self.node.close()
-        self.feeder.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ bounded; retried twice (the node's timer and the executor run in real time)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +14,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from ros_support import DOMAIN_ID, Camera, FrameMessages, frame_messages, restamped, spin_until  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
+from ros_support import FrameMessages, NodeHarness, frame_messages, restamped  # noqa: E402
 
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
 
@@ -54,40 +50,19 @@ def sessions() -> Sessions:
     return Sessions()
 
 
-class Harness:
+class Harness(NodeHarness):
     """The node under test, a feeder (camera + /clock) and a listener, spun by one executor; stamps advance by
     one camera period per frame fed."""
 
     def __init__(self, tmp_path: Path) -> None:
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
-        self.store_dir = tmp_path / "objects"
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.feeder = rclpy.create_node("ocular_robust_feeder", context=self.ctx)
-        self.executor.add_node(self.feeder)
-        self.camera = Camera(self.feeder)
-        self.events: list[dict] = []
-        self.objects: list[str] = []
-        self.node: Any = None
+        super().__init__(tmp_path, feeder="ocular_robust_feeder")
         self.stamp_ns = 10_000_000_000
-        self.feeder.create_subscription(String, "/ocular/event", lambda m: self.events.append(json.loads(m.data)), 50)
-        self.feeder.create_subscription(String, "/ocular/object", lambda m: self.objects.append(m.data), 50)
 
     def start(self, **params: Any) -> Any:
-        from ocular_skill.ros.node import OcularNode
-
-        overrides = {"use_sim_time": True, "store.directory": str(self.store_dir), **params}
-        self.node = OcularNode(context=self.ctx, autostart=True,
-                               parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.executor.add_node(self.node)
-        assert self.spin(self.camera.matched, 10.0), "the node's subscriptions never matched the feeder"
-        return self.node
-
-    def spin(self, condition: Any, timeout: float = 5.0) -> bool:
-        return spin_until(self.executor, condition, timeout)
-
-    def ticks(self) -> int:
-        return self.node.skill.ticks.ticks
+        """The node, started, once its subscriptions matched the feeder."""
+        node = super().start(**params)
+        self.wait_matched()
+        return node
 
     def next_stamp(self) -> int:
         self.stamp_ns += PERIOD_NS
@@ -115,13 +90,6 @@ class Harness:
         """The node's /diagnostics statuses now, by name: (level, message, values)."""
         return {s.name: (s.level, s.message, {kv.key: kv.value for kv in s.values})
                 for s in self.node.skill.diagnostic_statuses()}
-
-    def close(self) -> None:
-        if self.node is not None:
-            self.node.close()
-        self.feeder.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture
