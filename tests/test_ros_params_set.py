@@ -89,3 +89,87 @@ def test_any_exception_in_the_check_is_a_refusal(node, monkeypatch):
     monkeypatch.setattr(node.params, "check_set", boom)
     result = _set(node, "ros.rate_hz", 5.0)
     assert not result.successful and "RuntimeError: unexpected" in result.reason, result.reason
+
+
+BAD_FILES = {
+    "passwd.txt": "root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n",
+    "list.yaml": "- a\n- b\n",
+    "unknown_key.yaml": "vote:\n  windw: 3\n",
+    "bad_topic.yaml": "ros:\n  color_topic: camera/color image\n",  # the parameter follows the file: refused
+}
+
+
+@pytest.mark.parametrize(("name", "value", "message"), [
+    ("ros.color_topic", "camera/color image", "parameter 'ros.color_topic': 'camera/color image' is not a valid "
+                                              "topic name"),
+    ("ros.depth_topic", "/camera/depth/{bad}", "unknown substitution: {bad}"),
+    ("tree", "{tmp}/missing.yaml", "parameter 'tree': {tmp}/missing.yaml is not a file"),
+    ("tree", "{tmp}", "parameter 'tree': {tmp} is not a file"),
+    ("tree", "{tmp}/passwd.txt", "parameter 'tree': {tmp}/passwd.txt: not a tree file (a str, not a mapping"),
+    ("tree", "{tmp}/list.yaml", "not a tree file (a list, not a mapping"),
+    ("config_file", "/nonexistent/ocular.yaml", "parameter 'config_file': /nonexistent/ocular.yaml is not a file"),
+    ("config_file", "{tmp}/passwd.txt", "parameter 'config_file': {tmp}/passwd.txt:1: a config file must be a "
+                                        "mapping of sections"),
+    ("config_file", "{tmp}/unknown_key.yaml",
+     "unknown_key.yaml:2:3: unknown key 'config.vote.windw' (did you mean 'window'?)"),
+    ("config_file", "{tmp}/bad_topic.yaml", "parameter 'ros.color_topic': 'camera/color image' is not a valid topic"),
+], ids=["topic-space", "topic-substitution", "tree-missing", "tree-directory", "tree-text",
+        "tree-list", "config-missing", "config-text", "config-unknown-key", "config-bad-topic"])
+def test_a_value_the_next_configure_refuses_is_refused_at_once_with_its_message(node, tmp_path, name, value,
+                                                                                 message):
+    """Topic names, the tree file and the config file were checked by configure only: a set was accepted, and the
+    next configure (a lifecycle manager's cleanup + configure, a respawn) failed. Now refused by the same check,
+    with the message configure gives for that value (a node started with it fails configure with it)."""
+    from ocular_skill.ros.node import OcularNode
+
+    for file, text in BAD_FILES.items():
+        (tmp_path / file).write_text(text)
+    value, message = value.replace("{tmp}", str(tmp_path)), message.replace("{tmp}", str(tmp_path))
+    before = node.get_parameter(name).value
+    result = _set(node, name, value)
+    assert not result.successful and message in result.reason, result.reason
+    assert node.get_parameter(name).value == before
+    node.trigger_deactivate()
+    node.trigger_cleanup()
+    node.trigger_configure()
+    assert node.error is None and node._state_machine.current_state[1] == "inactive"
+    fresh = OcularNode("ocular_fresh", context=node.context, parameter_overrides=[
+        Parameter("store.directory", value=str(tmp_path / "objects")), Parameter(name, value=value)])
+    try:  # the same value given at start-up: configure fails with the message the set was refused with
+        assert fresh._state_machine.current_state[1] == "unconfigured"
+        assert fresh.error is not None and result.reason in fresh.error, (result.reason, fresh.error)
+    finally:
+        fresh.close()
+
+
+def test_a_config_file_is_checked_with_the_parameters_set_by_hand(node, tmp_path):
+    """A new config_file is checked with the values the next configure would use: a parameter set by hand keeps
+    its value (here it breaks the file's skeleton.max_depth), one still at the old file's value follows the file."""
+    assert _set(node, "skeleton.min_depth", 2.5).successful  # < the configured max_depth 3.0
+    shallow = tmp_path / "shallow.yaml"
+    shallow.write_text("skeleton:\n  max_depth: 2.0\n")
+    result = _set(node, "config_file", str(shallow))
+    assert not result.successful and "min_depth < max_depth" in result.reason, result.reason
+    assert _set(node, "skeleton.min_depth", 1.5).successful
+    assert _set(node, "config_file", str(shallow)).successful
+    node.trigger_deactivate()
+    node.trigger_cleanup()
+    node.trigger_configure()
+    assert node.error is None and node.config.skeleton.max_depth == 2.0 and node.config.skeleton.min_depth == 1.5
+
+
+def test_a_good_tree_and_config_file_are_accepted_and_taken_at_the_next_configure(node, tmp_path):
+    from ocular_skill.paths import DEFAULT_TREE_FILE
+
+    tree = tmp_path / "tree.yaml"
+    tree.write_text(DEFAULT_TREE_FILE.read_text())
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("vote:\n  window: 17\nros:\n  color_topic: camera/rgb\n")
+    result = node.set_parameters_atomically([Parameter("tree", value=str(tree)),
+                                             Parameter("config_file", value=str(cfg))])
+    assert result.successful, result.reason
+    node.trigger_deactivate()
+    node.trigger_cleanup()
+    node.trigger_configure()
+    assert node.error is None and node.config.vote.window == 17 and node.config.ros.color_topic == "camera/rgb"
+    assert node.get_parameter("vote.window").value == 17  # followed the file: it held the old file's value

@@ -32,7 +32,6 @@ import gc
 import os
 import signal
 import sys
-from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -40,7 +39,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ocular_skill.collector import freeze_setup, thaw
-from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.ros.node_cli import check_arguments
 from ocular_skill.ros.params import ConfigParameters
 from ocular_skill.ros.skill import RosSkill, create_ros_subtree
@@ -138,12 +136,8 @@ class OcularNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.error = None
         try:
-            self.config = self.params.load()
-            self._check_topics()
-            tree_file = self.params.node_value("tree")
-            tree_path = Path(tree_file).expanduser() if tree_file else DEFAULT_TREE_FILE
-            if not tree_path.is_file():
-                raise ValueError(f"parameter 'tree': {tree_path} is not a file")
+            self.config = self.params.load()  # its topic names checked too, as a runtime set is
+            tree_path = self.params.tree_file()
             self.store = ObjectStore(self.config.store.directory)
             self.skill = create_ros_subtree(self.config, self.store, tree=tree_path, prefix="~",
                                             listen_on_setup=False)
@@ -160,20 +154,6 @@ class OcularNode(LifecycleNode):
         self.get_logger().info(f"configured: tree {tree_path}, store {self.store.directory} ({n} objects), "
                                f"ticking at {self.config.ros.rate_hz:g} Hz once active")
         return super().on_configure(state)
-
-    def _check_topics(self) -> None:
-        """Each ``ros.*_topic`` is a valid ROS topic name (else configure fails naming the parameter, rather than
-        activate failing inside rclpy)."""
-        from rclpy.expand_topic_name import expand_topic_name
-        from rclpy.validate_full_topic_name import validate_full_topic_name
-
-        for key in ("color_topic", "depth_topic", "camera_info_topic", "skeleton_topic"):
-            name = getattr(self.config.ros, key)
-            try:
-                validate_full_topic_name(expand_topic_name(name, self.get_name(), self.get_namespace()))
-            except Exception as exc:  # rclpy raises ValueError or InvalidTopicNameException
-                reason = str(exc).split(", at /")[0].replace("\n", " ")
-                raise ValueError(f"parameter 'ros.{key}': {name!r} is not a valid topic name ({reason})") from None
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         result = super().on_activate(state)  # activates the lifecycle publishers first

@@ -14,11 +14,15 @@ value follows the (possibly changed) file, one set by hand keeps its value. Valu
 coercion and invariants as the YAML loader; a bad one fails configure with a :class:`ParameterError` naming the
 parameter, and so does a parameter given for the skill that names none of its parameters (a misspelt key,
 ``learning.veiws`` or ``tree_file``).
-``ros2 param set`` while the node runs is checked the same way against the other parameters' current values and
-refused with that message (:meth:`ConfigParameters.check_set`); an accepted value takes effect at the next
-configure. Parameters whose invariants tie them together are checked one at a time unless set atomically.
-rclpy is imported only to declare and set parameters (``rcl_interfaces``, ``rclpy.parameter``); the rest works
-on anything with rclpy's ``Node`` parameter methods.
+Configure also checks the topic names, the ``tree`` file and the ``config_file``
+(:mod:`~ocular_skill.ros.param_checks`).
+``ros2 param set`` while the node runs is checked the same way, by the same functions, against the other
+parameters' current values and refused with that message (:meth:`ConfigParameters.check_set`): a topic name rclpy
+would refuse, a tree file that is missing or not YAML, a config file the loader refuses (or one under which a
+parameter set by hand breaks an invariant). An accepted value takes effect at the next configure. Parameters whose
+invariants tie them together are checked one at a time unless set atomically.
+rclpy is imported only to declare and set parameters (``rcl_interfaces``, ``rclpy.parameter``) and to check topic
+names; the rest works on anything with rclpy's ``Node`` parameter methods.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import argparse
 import array
 import ast
 import dataclasses
+import functools
 import inspect
 import json
 import re
@@ -38,8 +43,9 @@ from pathlib import Path
 from typing import Any
 
 from ocular_skill import config as config_module
-from ocular_skill.config import OcularConfig, load_config
+from ocular_skill.config import OcularConfig
 from ocular_skill.paths import DEFAULT_CONFIG_FILE, share_dir
+from ocular_skill.ros import param_checks
 from ocular_skill.vocabulary import closest, did_you_mean
 from ocular_skill.yamlsupport import YamlError, build_dataclass
 
@@ -100,9 +106,11 @@ def _inline_comments() -> dict[tuple[str, str], str]:
     return out
 
 
-def config_fields(cfg: OcularConfig | None = None) -> list[ConfigField]:
-    """Every leaf of the config in declaration order, with ``cfg``'s values as defaults (the dataclass' if None)."""
-    cfg = cfg if cfg is not None else OcularConfig()
+@functools.cache
+def _dataclass_fields() -> tuple[ConfigField, ...]:
+    """:func:`config_fields` of the dataclass defaults, computed once: the comments come from parsing config.py
+    and the types from ``typing.get_type_hints``, ~40 ms a call, which every ``ros2 param set`` paid twice."""
+    cfg = OcularConfig()
     comments = _inline_comments()
     hints = typing.get_type_hints(OcularConfig)
     out = []
@@ -116,7 +124,14 @@ def config_fields(cfg: OcularConfig | None = None) -> list[ConfigField]:
                 name=f"{section.name}.{f.name}", section=section.name, key=f.name, type=sub_hints[f.name],
                 default=getattr(sub, f.name), doc=comments.get((cls.__name__, f.name), ""), section_doc=section_doc,
             ))
-    return out
+    return tuple(out)
+
+
+def config_fields(cfg: OcularConfig | None = None) -> list[ConfigField]:
+    """Every leaf of the config in declaration order, with ``cfg``'s values as defaults (the dataclass' if None)."""
+    if cfg is None:
+        return list(_dataclass_fields())
+    return [dataclasses.replace(f, default=getattr(getattr(cfg, f.section), f.key)) for f in _dataclass_fields()]
 
 
 def to_ros_value(value: Any) -> Any:
@@ -158,15 +173,15 @@ def config_from_values(values: dict[str, Any], base: OcularConfig | None = None)
             raise ParameterError(f"unknown parameter '{name}'")
         f = known[name]
         nested[f.section][f.key] = from_ros_value(value)
-    for section, data in nested.items():  # one section at a time, so an error names its parameter
-        try:
-            build_dataclass(type(getattr(base, section)), data, section)
-        except YamlError as exc:
-            raise ParameterError(_name_parameter(exc.message, section)) from None
-    try:  # the cross-section rules (learning.min_keypoints <= orb.nfeatures, ...)
+    try:  # the sections' invariants, then the cross-section rules (learning.min_keypoints <= orb.nfeatures, ...)
         return build_dataclass(OcularConfig, nested, "config")
-    except YamlError as exc:
-        rest = exc.message[len("config: "):] if exc.message.startswith("config: ") else exc.message
+    except YamlError as whole:  # rebuilt one section at a time (in the same order), so the error names its parameter
+        for section, data in nested.items():
+            try:
+                build_dataclass(type(getattr(base, section)), data, section)
+            except YamlError as exc:
+                raise ParameterError(_name_parameter(exc.message, section)) from None
+        rest = whole.message[len("config: "):] if whole.message.startswith("config: ") else whole.message
         raise ParameterError(f"parameters: {rest}") from None
 
 
@@ -224,9 +239,12 @@ class ConfigParameters:
 
     def check_set(self, changes: dict[str, Any]) -> None:
         """Raise :class:`ParameterError` (configure's message) when the parameter values ``changes`` (full names)
-        would fail the next configure with the other parameters as they are: a node parameter's type; a config
-        parameter through :func:`config_from_values`, with the config file last loaded under it. Other names (the
-        host's, rclpy's) pass; so do config parameters before the first configure (they are not declared yet)."""
+        would fail the next configure with the other parameters as they are: a node parameter's type; ``tree``
+        and ``config_file`` by the checks of :mod:`~ocular_skill.ros.param_checks`; the config parameters (and a
+        new ``config_file`` under them, with the parameters that follow the file following it) as :meth:`load`
+        checks them, the topic names included. Other names (the host's, rclpy's) pass; so do config parameters
+        before the first configure (they are not declared yet). A set reads at most the new ``config_file`` and
+        ``tree`` (each at most 64 kB: see :mod:`~ocular_skill.ros.param_checks`); the file last loaded is kept."""
         node_params = {self.prefix + p.name: p for p in NODE_PARAMETERS}
         config: dict[str, Any] = {}
         for name, value in changes.items():
@@ -237,26 +255,51 @@ class ConfigParameters:
                     raise self._prefixed(exc) from None
             elif name.startswith(self.prefix):
                 config[name[len(self.prefix):]] = value
-        base = self._file_cfg
-        if not config or base is None:
-            return
-        fields = config_fields(base)
+        if self.prefix + "tree" in changes:
+            param_checks.tree_file(changes[self.prefix + "tree"], self.prefix + "tree")
+        new_file = changes.get(self.prefix + "config_file")
+        file_cfg = param_checks.config_file(new_file, self.prefix + "config_file") if new_file is not None \
+            else self._file_cfg
+        if self._file_cfg is None or file_cfg is None:
+            return  # before the first configure: no config parameter is declared yet
+        fields = config_fields(file_cfg)
         names = {f.name for f in fields}
         config = {k: v for k, v in config.items() if k in names}  # unknown: refused by rclpy (undeclared)
-        if not config:
+        if not config and new_file is None:
             return
-        values = {f.name: from_ros_value(self.node.get_parameter(self.prefix + f.name).value)
-                  for f in fields if self.node.has_parameter(self.prefix + f.name)}
-        self._config(values | config, base)
+        file_values = {f.name: to_ros_value(f.default) for f in fields}
+        values = {}
+        for f in fields:
+            if f.name in config:
+                value = from_ros_value(config[f.name])
+            elif self.node.has_parameter(self.prefix + f.name):
+                value = from_ros_value(self.node.get_parameter(self.prefix + f.name).value)
+            else:
+                continue
+            values[f.name] = self._follow(f.name, value, file_values)
+        self._checked(values, file_cfg)
 
     def _prefixed(self, exc: ParameterError) -> ParameterError:
         return ParameterError(str(exc).replace("parameter ", f"parameter {self.prefix}", 1)) if self.prefix else exc
 
-    def _config(self, values: dict[str, Any], base: OcularConfig) -> OcularConfig:
+    def _checked(self, values: dict[str, Any], base: OcularConfig) -> OcularConfig:
+        """The config of the parameter ``values`` over ``base`` (the config file's), checked: by
+        :func:`config_from_values` and the topic names (:func:`~ocular_skill.ros.param_checks.check_topic_names`).
+        What configure runs and what a set is checked with."""
         try:
-            return config_from_values(values, base)
+            cfg = config_from_values(values, base)
         except ParameterError as exc:
             raise self._prefixed(exc) from None
+        param_checks.check_topic_names(cfg.ros, self.node.get_name(), self.node.get_namespace(), self.prefix)
+        return cfg
+
+    def _follow(self, name: str, value: Any, file_values: dict[str, Any]) -> Any:
+        """``value`` of the config parameter ``name``, or the new file's when it still holds the value of the file
+        loaded before (it was not set by hand) and the file changed it."""
+        previous = self._file_values.get(name) if self._file_values is not None else None
+        if previous is not None and value == previous and previous != file_values[name]:
+            return file_values[name]
+        return value
 
     def node_value(self, name: str) -> Any:
         """The checked value of a node parameter (``ParameterError`` naming it when ill-typed)."""
@@ -268,14 +311,17 @@ class ConfigParameters:
         value = self.node_value("config_file") if self.node.has_parameter(self.prefix + "config_file") else ""
         return Path(value).expanduser() if value else DEFAULT_CONFIG_FILE
 
-    def load(self) -> OcularConfig:
-        """Load ``config_file``, declare the core parameters (first time) and return the config they give.
+    def tree_file(self) -> Path:
+        """The tree file of ``tree`` (empty: the shipped one), checked as a set of it is; :class:`ParameterError`
+        naming the parameter."""
+        return param_checks.tree_file(self.node_value("tree"), self.prefix + "tree")
 
-        Raises :class:`ParameterError` naming a bad parameter, ``YamlError`` naming a bad config file."""
-        path = self.config_file()
-        if not path.is_file():
-            raise ParameterError(f"parameter '{self.prefix}config_file': {path} is not a file")
-        file_cfg = load_config(path)
+    def load(self) -> OcularConfig:
+        """Load ``config_file``, declare the core parameters (first time) and return the config they give, its
+        topic names checked. Raises :class:`ParameterError` naming the bad parameter (the config file's problem
+        under ``config_file``, with its file, line and key)."""
+        value = self.node_value("config_file") if self.node.has_parameter(self.prefix + "config_file") else ""
+        file_cfg = param_checks.config_file(value, self.prefix + "config_file")
         self._refuse_unknown_overrides()
         self._loading = True
         try:
@@ -283,7 +329,7 @@ class ConfigParameters:
         finally:
             self._loading = False
         self._file_cfg = file_cfg
-        return self._config(values, file_cfg)
+        return self._checked(values, file_cfg)
 
     def _declared_values(self, file_cfg: OcularConfig) -> dict[str, Any]:
         """Declare the core parameters (first time, the file's values as defaults) and return their values."""
@@ -294,11 +340,10 @@ class ConfigParameters:
             if not self.node.has_parameter(full):
                 self._declare(full, file_values[f.name], f.doc, type_description(f.type))
             value = from_ros_value(self.node.get_parameter(full).value)
-            previous = self._file_values.get(f.name) if self._file_values is not None else None
-            if previous is not None and value == previous and previous != file_values[f.name]:
-                value = file_values[f.name]  # still the old file's value: follow the file
-                self._set(full, value)
-            values[f.name] = value
+            followed = self._follow(f.name, value, file_values)
+            if followed != value:  # still the old file's value: follow the file
+                self._set(full, followed)
+            values[f.name] = followed
         self._file_values = file_values
         return values
 
