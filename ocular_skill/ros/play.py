@@ -9,7 +9,11 @@ Messages are forwarded as their recorded CDR bytes when the bag's definition of 
 Jazzy one (no decoding, no copy of the image buffers); otherwise (another distro's definitions) the message is
 decoded with the bag's own definitions and copied field by field into the rclpy class, fields the bag lacks left at
 their defaults. Topics whose type has no installed Python package (``tf2_msgs`` has no wheel) are skipped, named
-in :attr:`PlayStats.skipped_topics`. QoS: reliable, keep last ``qos_depth`` (``/tf_static``: transient local).
+in :attr:`PlayStats.skipped_topics`. A bag with nothing to play (every topic skipped, or no message on the played
+ones) is refused when the player is made (:class:`BagError` saying which), and a pass that publishes nothing (a
+bag whose metadata counts messages its storage no longer holds) ends :meth:`BagPlayer.play` with a
+:class:`BagError`: a loop would otherwise reopen the bag forever. QoS: reliable, keep last ``qos_depth``
+(``/tf_static``: transient local).
 """
 
 from __future__ import annotations
@@ -152,6 +156,10 @@ class BagPlayer:
                 bag_types = getattr(reader, "typestore", None) or typestore()  # salvaged: the installed one
                 if field_copy or not _same_definition(bag_types, typestore(), msgtype):
                     self._copy.add(topic)
+            counts = {t: have[t].msgcount for t in self._classes}
+            self._refuse_nothing_to_play(counts)
+            self._messages = sum(counts.values())
+            for topic, cls in self._classes.items():
                 self._publishers[topic] = node.create_publisher(cls, topic, self._qos(topic, qos_depth))
             self.stats.converted_topics = sorted(self._copy)
             self.start_ns = reader.start_time if reader.message_count else 0
@@ -165,6 +173,18 @@ class BagPlayer:
 
             self._clock_cls = Clock
             self._clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=1))
+
+    def _refuse_nothing_to_play(self, counts: dict[str, int]) -> None:
+        """:class:`BagError` saying why when the topics to play (``counts``: topic -> messages in the bag) are none
+        or hold no message: rosbags reads every connection when asked for none, and a loop over no message would
+        reopen the bag forever."""
+        if not counts:
+            skipped = "; ".join(f"{t}: {why}" for t, why in sorted(self.stats.skipped_topics.items()))
+            why = f"every topic is skipped ({skipped})" if skipped else "the bag has no topic"
+            raise BagError(f"{self.path}: nothing to play: {why}")
+        if not any(counts.values()):
+            skipped = f" (skipped: {', '.join(sorted(self.stats.skipped_topics))})" if self.stats.skipped_topics else ""
+            raise BagError(f"{self.path}: nothing to play: no message on {', '.join(sorted(counts))}{skipped}")
 
     @staticmethod
     def _qos(topic: str, depth: int) -> QoSProfile:
@@ -244,13 +264,21 @@ class BagPlayer:
                 self._publish_clock(self.start_ns + round((time.monotonic() - wall0) * self.rate * 1e9))
 
     def play(self, stop: threading.Event | None = None) -> PlayStats:
-        """Play the bag (every pass when looping) until it ends or ``stop`` is set; returns :attr:`stats`."""
+        """Play the bag (every pass when looping) until it ends or ``stop`` is set; returns :attr:`stats`.
+        :class:`BagError` when a pass published no message (the loop stops there)."""
         stop = stop or threading.Event()
         begin = time.monotonic()
         try:
             while not stop.is_set():
+                before = sum(self.stats.published.values())
                 self._pass(stop)
                 self.stats.passes += 1
+                if stop.is_set():
+                    break
+                if sum(self.stats.published.values()) == before:  # else a loop would reopen the bag forever
+                    raise BagError(f"{self.path}: pass {self.stats.passes} published no message: none of the "
+                                   f"{self._messages} message(s) on {', '.join(self.topics)} could be read"
+                                   f"{'; stopped looping' if self.loop else ''}")
                 if not self.loop:
                     break
         finally:
@@ -261,6 +289,8 @@ class BagPlayer:
         reader = open_any(self.path)
         try:
             conns = [c for c in reader.connections if c.topic in self._publishers]
+            if not conns:  # rosbags reads every connection when given none
+                return
             wall0 = 0.0
             for conn, stamp, raw in reader.messages(connections=conns):
                 if not wall0:  # the pace starts at the first message read (opening a chunk takes time)
