@@ -29,7 +29,6 @@ Pairing holds a colour until it is sure no nearer depth can follow (one frame pe
 
 from __future__ import annotations
 
-import bisect
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,6 +36,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 from ocular_skill.config import SyncConfig
 from ocular_skill.messages.camera_info import intrinsics_or_reason
+from ocular_skill.messages.history import StampHistory
 from ocular_skill.messages.images import (
     ImageKind,
     ImageLayout,
@@ -98,7 +98,6 @@ SkipHook = Callable[[str, Stream, int, str], None]
 DEFAULT_SYNC = SyncConfig()
 
 T = TypeVar("T")
-V = TypeVar("V")
 
 
 def seconds_to_ns(seconds: float) -> int:
@@ -110,40 +109,6 @@ def fmt_gap(ns: int) -> str:
     are :func:`~ocular_skill.messages.stamps.fmt_ns`, after the word "stamped", so neither reads as the other)."""
     ns = abs(ns)
     return f"{ns / 1e6:.1f} ms" if ns < 999_950_000 else f"{ns / 1e9:.3f} s"
-
-
-class StampHistory(Generic[V]):
-    """Values by stamp for "newest at or before" lookups; of equal stamps the later added wins.
-
-    ``maxlen`` bounds it for live streams (the oldest are dropped); None keeps everything (a bag's whole topic)."""
-
-    def __init__(self, maxlen: int | None = None) -> None:
-        if maxlen is not None and maxlen < 1:
-            raise ValueError(f"StampHistory maxlen must be >= 1 or None, got {maxlen}")
-        self.maxlen = maxlen
-        self.stamps: list[int] = []
-        self.values: list[V] = []
-
-    def __len__(self) -> int:
-        return len(self.stamps)
-
-    def add(self, stamp_ns: int, value: V) -> None:
-        i = bisect.bisect_right(self.stamps, stamp_ns)
-        self.stamps.insert(i, stamp_ns)
-        self.values.insert(i, value)
-        if self.maxlen is not None and len(self.stamps) > self.maxlen:
-            del self.stamps[0], self.values[0]
-
-    def drop_after(self, stamp_ns: int) -> None:
-        """Forget the entries stamped after ``stamp_ns`` (an old time base's, when the stamps jumped back: a full
-        history of them would evict every new entry at once, as the oldest by stamp)."""
-        i = bisect.bisect_right(self.stamps, stamp_ns)
-        del self.stamps[i:], self.values[i:]
-
-    def at_or_before(self, stamp_ns: int) -> tuple[int, V] | None:
-        """(stamp, value) of the newest entry stamped at or before ``stamp_ns``, or None."""
-        i = bisect.bisect_right(self.stamps, stamp_ns) - 1
-        return (self.stamps[i], self.values[i]) if i >= 0 else None
 
 
 class StampPairer(Generic[T]):
