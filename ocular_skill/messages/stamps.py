@@ -46,7 +46,8 @@ def serialized_stamp_ns(data: bytes, offset: int = 0) -> int | None:
     """The ``builtin_interfaces/Time`` at byte ``offset`` of a message's CDR body in the serialised ``data`` (as
     rclpy's ``raw=True`` subscriptions and bags hold it), without deserialising the message: ``offset`` 0 is the
     ``header.stamp`` of a message that starts with a Header (Image, CameraInfo), 4 the first element's of a
-    sequence of such (a MarkerArray's first marker). None when ``data`` is too short or not CDR.
+    sequence of such (a MarkerArray's first marker, which may be a DELETEALL stamped 0: the array's stamp is
+    :func:`~ocular_skill.messages.marker_cdr.marker_array_stamp_ns`). None when ``data`` is too short or not CDR.
 
     Offset 0 reads plain CDR or XCDR2 (final: no DHEADER before a Header-first struct), either byte order. A
     positive offset reads plain CDR only: XCDR2 puts a DHEADER (the byte size) before a sequence of structs, which

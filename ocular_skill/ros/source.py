@@ -24,7 +24,8 @@ Skeleton arrays are taken serialised (``raw``) and decoded only when the tree ta
 or before that frame (the one it is associated with) and any empty array (no header) after it; later ones wait for
 a later frame (at most :data:`SKELETONS_WAITING`). Decoding one Azure Kinect MarkerArray into Python objects takes
 about 1.3 ms, so a flooded skeleton topic would otherwise starve the tick. The others are counted as ``superseded``
-in the topic's statistics (each stamp, read from the serialised header, still counts as received).
+in the topic's statistics (each stamp, read from the serialised bytes, still counts as received: the first joint ADD
+marker's, as the decoder takes it, not a leading DELETEALL's; :mod:`~ocular_skill.messages.marker_cdr`).
 
 Of several people on the skeleton topic the node follows one (:class:`~ocular_skill.messages.skeletons.PersonTracker`:
 the nearest when nobody is tracked, then that person while the tracker sees them); when another node publishes on
@@ -54,6 +55,7 @@ from visualization_msgs.msg import MarkerArray
 from ocular_skill.bag.tf import frame_name
 from ocular_skill.behaviours.base import is_strict
 from ocular_skill.config import OcularConfig
+from ocular_skill.messages.marker_cdr import marker_array_stamp_ns
 from ocular_skill.messages.names import MessageError
 from ocular_skill.messages.pairing import (
     PENDING_SPAN,
@@ -65,7 +67,7 @@ from ocular_skill.messages.pairing import (
     ImageKind,
     SyncedFrame,
 )
-from ocular_skill.messages.stamps import header_ns, serialized_stamp_ns
+from ocular_skill.messages.stamps import header_ns
 from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.clock import node_seconds
 from ocular_skill.ros.qos import latched_only, qos_profile
@@ -369,7 +371,7 @@ class RosFrameSource:
         """A serialised MarkerArray: received now (its stamp read from the bytes), decoded when the tree takes a
         frame (:meth:`_decode_markers`); the oldest waiting beyond :data:`SKELETONS_WAITING` is superseded."""
         now_ns = self._now_ns()
-        stamp = serialized_stamp_ns(data, 4)  # the first marker's header, after the sequence length
+        stamp = marker_array_stamp_ns(data)  # the first joint ADD marker's (not a DELETEALL's, stamped 0)
         with self._lock:
             self.stats["skeleton"].receive(stamp * 1e-9 if stamp is not None else None, now_ns * 1e-9)
             self._raw_markers.append((data, now_ns, stamp))
