@@ -95,8 +95,12 @@ def test_bad_tree_and_config_files_fail_configure(ros, tmp_path):
     assert node._state_machine.current_state[1] == "unconfigured" and "parameter 'tree'" in node.error
     bad = tmp_path / "bad.yaml"
     bad.write_text("vote:\n  windw: 3\n")
-    node.set_parameters([Parameter("tree", value=""), Parameter("config_file", value=str(bad))])
-    assert not node.start() and "vote.windw" in node.error and "did you mean 'window'" in node.error
+    tree, config = node.set_parameters([Parameter("tree", value=""), Parameter("config_file", value=str(bad))])
+    assert tree.successful and not config.successful  # refused at once, with configure's message
+    assert "parameter 'config_file'" in config.reason and "vote.windw" in config.reason
+    assert "did you mean 'window'" in config.reason
+    assert node.start() and node.error is None  # the tree fixed, the bad file not taken
+    # a bad config_file given at start-up fails configure with that message: tests/test_ros_params_set.py
 
 
 def test_config_file_under_parameters(ros, tmp_path):
