@@ -79,6 +79,16 @@ same session, CORe50 and the ``ocular demo`` runs unchanged. The form was chosen
 impostor maximum, there ``--seed 0`` 5 views 0.048 -> 0.052 rejected, capped by the real minimum as the ORB floor
 is; ``1 - min_margin`` is that 0.9 with the default margin); seeds 3-7 were measured after.
 
+One learned object (the weights): ORB's and 3D's scores are shares of votes between the learned objects, and with one
+there is no other: every descriptor within ``matching.max_hamming`` (3D: any) votes for it, whatever the query, and no
+impostor view shows that. No absolute distance stands in for the missing competitor on real crops: one LM-O object's 5
+views learned, the median query of another object has 62 % of its ORB descriptors within Hamming 32 of them, one of its
+own 66 % (64: 99.0 / 99.3 %). So while the held-out scores cover one object, colour (an absolute similarity) gets all
+the weight. ``ocular bench accuracy --dataset /work/shared/data/lmo --protocol open --unseen 7 --splits 3 --views 1,5
+--window 5`` fused, 5 / 1 views, before -> after: unseen->unknown 0.532 -> 0.913 / 0.848 -> 0.965 (colour alone's),
+known rejected 0.000 -> 0.000 / 0.049 -> 0.197 (glue 1.00 -> 0.51, below ``matching.colour_min_score``); 2 or more
+objects unchanged.
+
 Synthetic sightings (:mod:`~ocular_skill.perception.sightings`): an object learned from one view keeps
 re-renderings of its crop (``ObjectModel.sightings``, made by the learning cycle and ``ocular bench accuracy``):
 its held-out views for the weights, never for a cue's or a fused threshold nor for the open set, which is
@@ -417,6 +427,8 @@ def calibrate(held: Sequence[HeldOut], vc: VoteConfig, impostors: Sequence[HeldO
             return (round(right, 9), -round(errors, 9), round(separation, 9), closeness)
 
         weights = max(_grid(cues), key=key)
+        if len(table.objects) < 2 and "colour" in cues:  # one object: only colour is open-set evidence (module doc)
+            weights = {c: float(c == "colour") for c in cues}
         accuracy["fused"] = _rating(table, weights)[0]
     # the weights the vote will use: the calibrated ones, else the configured ones (renormalised per subset)
     use = weights or {c: float(getattr(vc, f"weight_{c}")) for c in cues}
