@@ -149,8 +149,7 @@ def test_the_worker_is_sent_only_the_models_that_changed(tmp_path: Path, worker:
     _commit(store, rng, "white", 120)
     before = worker.sent_models
     _follow(index, store)
-    if index.calibration_error is not None:  # the request went to the dead child; the next starts a new one
-        _commit(store, rng, "black", 45)
+    if index.calibration_error is not None:  # the request went to the dead child: asked again, of a new one
         before = worker.sent_models
         _follow(index, store)
     assert worker.sent_models - before == len(store)  # a new child holds nothing: the whole store
@@ -183,8 +182,8 @@ def test_a_channel_forgotten_while_its_request_is_served_leaves_no_mirror(tmp_pa
 
 
 def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: CalibrationWorker) -> None:
-    """SIGKILL the worker process: the index says why it has no new calibration, keeps the one it had, and the
-    next store change starts a new worker that calibrates again."""
+    """SIGKILL the worker process: the index says why it has no new calibration, keeps the one it had, and asks
+    again, of a new worker, without another store change (tests/test_calibration_retry.py: when and how often)."""
     rng = np.random.default_rng(2)
     store = ObjectStore(tmp_path)
     _commit(store, rng, "red", 3)
@@ -200,8 +199,7 @@ def test_a_dead_worker_is_reported_and_replaced(tmp_path: Path, worker: Calibrat
     if index.calibration_error is not None:  # the request went to the dead worker
         assert "exited (signal 9)" in index.calibration_error
         assert index.calibration is first
-        _commit(store, rng, "grey", 90)
-        _follow(index, store)
+        _follow(index, store)  # settle() submits the due retry at once, as in a replay
     assert index.calibration_error is None
     assert "green" in index.calibration.cue_thresholds["colour"]
     assert worker.started == 2

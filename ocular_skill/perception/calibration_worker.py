@@ -21,8 +21,9 @@ tree's process in ``ocular bench speed --objects 100`` 250 -> 223 MB). A model t
 child waiting mid-request: it is stopped, and the next request starts a new one.
 :meth:`~CalibrationWorker.settle` waits for a channel's answer: the replay driver calls it after every tick, so a
 replay applies each calibration on the tick after the commit, on every run alike (deterministic), while a robot's
-tick never waits. A child that dies (killed, out of memory) answers with an error naming its exit status; the
-next request starts a new one, sent every model again.
+tick never waits. A child that dies (killed, out of memory) answers with an error naming its exit status
+(``worker_died``); the next request starts a new one, sent every model again (a :class:`StoreIndex` re-submits
+the request the death lost, a bounded number of times).
 
 The child is ``python -m ocular_skill.perception.calibration_worker FD``: it imports the recogniser only (OpenCV,
 not Open3D: ~0.3 s and ~55 MB) and serves requests on the socket ``FD`` until its parent closes it.
@@ -50,11 +51,14 @@ from ocular_skill.perception.calibration import Calibration
 
 @dataclass(frozen=True)
 class CalibrationAnswer:
-    """What the worker answered for one request: the ``calibration`` of store ``version``, or an ``error``."""
+    """What the worker answered for one request: the ``calibration`` of store ``version``, or an ``error``;
+    ``worker_died``: the error is the child's death (killed, out of memory), not the request's, so asking again
+    (a new child) may succeed."""
 
     version: int
     calibration: Calibration | None
     error: str | None = None
+    worker_died: bool = False
 
 
 @dataclass(frozen=True)
@@ -219,7 +223,8 @@ class CalibrationWorker:
         except (EOFError, OSError) as exc:
             status = self._reap()
             reason = "closed" if self._closed else f"exited ({status})" if status else f"failed: {exc}"
-            return CalibrationAnswer(request.version, None, f"the calibration worker process {reason}")
+            return CalibrationAnswer(request.version, None, f"the calibration worker process {reason}",
+                                     worker_died=not self._closed)
         except Exception as exc:  # e.g. a model that cannot be pickled: say so, keep serving
             return CalibrationAnswer(request.version, None, f"calibration request failed: {type(exc).__name__}: {exc}")
 

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ocular_skill.clock import Clock, MonotonicClock
 from ocular_skill.config import OcularConfig
 from ocular_skill.perception.calibration import Calibration, calibrate_index, calibrates
 from ocular_skill.perception.colour_index import ColourIndex
@@ -32,6 +33,14 @@ from ocular_skill.types import Ranking
 
 if TYPE_CHECKING:
     from ocular_skill.perception.calibration_worker import CalibrationWorker
+
+CALIBRATION_RETRIES = 3
+"""Times a calibration the worker's death lost (the OOM killer, a user's kill) is asked for again, for the same
+store version (a new child each time): without it the object just learned (or, at setup, the whole store) would
+stay uncalibrated until the store next changed."""
+CALIBRATION_RETRY_BACKOFF_S = 1.0
+"""Clock seconds before the first re-submission, doubled for each next one: a child killed for its memory is not
+restarted at once into the same pressure."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +121,11 @@ class StoreIndex:
     ``vote.calibration_background``) :meth:`refresh` only asks for it and returns; a later :meth:`refresh` installs
     the answer for the current version (``calibration_serial`` counts installs), and until then ``calibration``
     stays the previous one. ``calibration_error`` says why the last request failed (the previous calibration
-    stays); :meth:`settle` waits for the answer.
+    stays); :meth:`settle` waits for the answer. A request the worker's death lost (``worker_died``) is submitted
+    again by a later :meth:`refresh`, up to :data:`CALIBRATION_RETRIES` times for a version, the first
+    :data:`CALIBRATION_RETRY_BACKOFF_S` s after the failure on ``clock`` (doubling): the tick never waits for it;
+    :meth:`settle` submits a due retry at once, so a replay retries on the tick after the failure on every run
+    alike. ``calibration_retries`` counts re-submissions; :meth:`calibration_state` says when one is due or made.
 
     The incremental indexes slow down as a session learns (the ORB vocabulary's leaves fill up, new objects' 3D
     histograms are searched exactly): once one has :func:`~ocular_skill.perception.index_rebuild.outgrown` the store,
@@ -123,15 +136,21 @@ class StoreIndex:
     waits for it too, so a replay installs it on the tick after the commit on every run alike.
     """
 
-    def __init__(self, cfg: OcularConfig, worker: CalibrationWorker | None = None) -> None:
+    def __init__(self, cfg: OcularConfig, worker: CalibrationWorker | None = None, clock: Clock | None = None) -> None:
         self.cfg = cfg
         self.worker = worker
+        self.clock = clock if clock is not None else MonotonicClock()
         self._channel = worker.channel() if worker is not None else 0
         if worker is not None:
             weakref.finalize(self, worker.forget, self._channel)
         self.calibration_serial = 0
         warm_up()  # once per process: the first vocabulary training then costs no first-use overhead in a tick
         self.calibration_error: str | None = None
+        self.calibration_retries = 0  # requests submitted again after the worker died (every version)
+        self._asked: list[tuple[str, ObjectModel]] = []  # the models the current version's request carried
+        self._retried = 0  # re-submissions of the current version's request
+        self._retry_due: tuple[float, float] | None = None  # (clock time scheduled, due) of the next one
+        self._retry_why: str | None = None  # the death the last re-submission of this version follows
         self.version: int | None = None
         self.orb_index = OrbIndex.build({}, cfg.matching)
         self.colour_index = ColourIndex.build({}, cfg.matching)
@@ -153,6 +172,7 @@ class StoreIndex:
         calibration the worker has finished for the current version."""
         if self.version == store.version:
             self._take_calibration()
+            self._retry_calibration()
             self._take_rebuild()
             if self._rebuild is not None:
                 self._rebuild.start()  # asked for by an earlier tick (settle() starts it sooner in a replay)
@@ -191,6 +211,7 @@ class StoreIndex:
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
         else:
+            self._asked, self._retried, self._retry_due, self._retry_why = models, 0, None, None
             self.worker.submit(self._channel, self.cfg, models, version)
         return True
 
@@ -201,14 +222,23 @@ class StoreIndex:
 
     def calibration_state(self) -> str:
         """The calibration in words, for diagnostics: "measuring", "failed: <why>" (the previous one applies),
-        "ready (<n> held-out views)" or "none" (nothing to hold out, or calibration switched off); followed by
+        "ready (<n> held-out views)" or "none" (nothing to hold out, or calibration switched off); a request the
+        worker's death lost says which retry is due or running ("failed: <why>; retry 1 of 3 in 1.0 s",
+        "measuring (retry 1 of 3 after: <why>)", "ready (<n> held-out views; after 1 retry)"); followed by
         "; index rebuild failed: <why>" when the last background rebuild failed (the incremental indexes apply)."""
         if self.calibrating:
-            state = "measuring"
+            state = "measuring" if self._retry_why is None else (
+                f"measuring (retry {self._retried} of {CALIBRATION_RETRIES} after: {self._retry_why})")
         elif self.calibration_error is not None:
             state = f"failed: {self.calibration_error}"
+            if self._retry_due is not None:
+                wait = max(0.0, self._retry_due[1] - self.clock.now())
+                state += f"; retry {self._retried + 1} of {CALIBRATION_RETRIES} in {wait:.1f} s"
+            elif self._retried:
+                state += f" (retried {self._retried} times)"
         elif self.calibration.calibrated:
-            state = f"ready ({self.calibration.n_held_out} held-out views)"
+            after = f"; after {self._retried} retr{'y' if self._retried == 1 else 'ies'}" if self._retried else ""
+            state = f"ready ({self.calibration.n_held_out} held-out views{after})"
         else:
             state = "none"
         return state if self.rebuild_error is None else f"{state}; index rebuild failed: {self.rebuild_error}"
@@ -217,6 +247,7 @@ class StoreIndex:
         """Wait for the worker's calibration and an index rebuild (installed by the next :meth:`refresh`); False on
         timeout."""
         deadline = None if timeout is None else time.monotonic() + timeout
+        self._retry_calibration(now=True)  # a replay does not wait out the backoff: it retries on the next tick
         job = self._rebuild
         if job is not None and not job.wait(timeout):
             return False
@@ -255,8 +286,25 @@ class StoreIndex:
             return
         if answer.calibration is None:
             self.calibration_error = answer.error
+            if answer.worker_died and self._retried < CALIBRATION_RETRIES:
+                now = self.clock.now()
+                self._retry_due = (now, now + CALIBRATION_RETRY_BACKOFF_S * 2 ** self._retried)
         else:
             self._install(answer.calibration)
+
+    def _retry_calibration(self, now: bool = False) -> None:
+        """Submit again the current version's request the worker's death lost, once its backoff has passed on the
+        clock (``now``: at once; a clock that went back, a new time base, counts as passed)."""
+        if self._retry_due is None or self.worker is None or self.version is None:
+            return
+        scheduled, due = self._retry_due
+        t = self.clock.now()
+        if not now and scheduled <= t < due:
+            return
+        self._retry_due, self._retry_why = None, self.calibration_error
+        self._retried += 1
+        self.calibration_retries += 1
+        self.worker.submit(self._channel, self.cfg, self._asked, self.version)
 
     def _install(self, calibration: Calibration) -> None:
         self.calibration = calibration
