@@ -28,12 +28,14 @@ class Recognise(OcularBehaviour):
     """Rank the frame's descriptors against the store with a :class:`~ocular_skill.perception.pipeline.StoreIndex`.
 
     FAILURE when the held gesture is not recognise, or when this frame brought no descriptors (no hand, bad
-    ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_colour`` for the frame's 2D features,
-    ``prediction_orb`` when they carry ORB features newer than the last ORB prediction (interleaving brings them
-    on every other tick, of the frame before, stamped with that frame) and ``prediction_shape`` only when
-    ``features_3d`` is newer than the last shape prediction (3D is rate-limited). ORB and 3D descriptors older
-    than the session's first frame are not used, nor 3D descriptors stamped after this frame (left on the
-    blackboard from before the clock went back). The recogniser is built in
+    ROI: nothing to say about it). Otherwise SUCCESS, writing ``prediction_colour`` for the frame's 2D features
+    when the frame is newer than the last colour prediction, ``prediction_orb`` when they carry ORB features
+    newer than the last ORB prediction (interleaving brings them on every other tick, of the frame before,
+    stamped with that frame; ranked whether or not this frame's colour was: with a camera slower than the tick
+    rate that tick shows the same frame again) and ``prediction_shape`` only when ``features_3d`` is newer than
+    the last shape prediction (3D is rate-limited). Each frame's ORB features are ranked once at most. ORB and 3D
+    descriptors older than the session's first frame are not used, nor those stamped after this frame (left from
+    before the clock went back). The recogniser is built in
     ``setup()`` from the context's store (created from ``config.store.directory`` if the context has none; loaded
     once with ``load_all``); every tick, whatever the gesture, it refreshes, which updates the indexes only when
     the store's version changed (after a learning commit). With ``vote.calibration_background`` (default) the
@@ -134,13 +136,17 @@ class Recognise(OcularBehaviour):
         if not has_2d and not (isinstance(f3d, self._perception.Features3D) and f3d.stamp == frame.stamp):
             return self.fail("no 2D descriptors for this frame")  # nor 3D ones (a tree without 2D may bring 3D)
         said = []
-        if has_2d and f2d.stamp > self._last_2d:
-            orb_frame = f2d.orb_frame  # interleaving hands ORB over a tick late, of the frame before
-            if f2d.orb is not None and orb_frame > self._last_orb and orb_frame >= self._floor:
+        if has_2d:
+            # ORB apart from colour: interleaving hands it over a tick late, of the frame before, and with a camera
+            # slower than the tick rate that tick shows the same frame again, whose colour was ranked already
+            orb_frame = f2d.orb_frame
+            if (f2d.orb is not None and orb_frame > self._last_orb
+                    and self._floor <= orb_frame <= f2d.stamp):  # not of a later frame: an earlier time base's
                 orb = self.store_index.rank_orb(f2d)
                 self.write("prediction_orb", _stamped(orb, orb_frame))
                 self._last_orb = orb_frame
                 said.append(f"orb {orb.label}")
+        if has_2d and f2d.stamp > self._last_2d:
             colour = self.store_index.rank_colour(f2d)
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
             self._last_2d = f2d.stamp
