@@ -20,7 +20,9 @@ Loading
     is in memory. A file that cannot be read (corrupt, truncated, foreign, wrong version, name disagreeing with
     its file name) is skipped and reported with its path and reason; it never stops the others loading. Each
     skipped file is logged once per store, however often the store is reloaded (every behaviour that needs the
-    store reloads it at setup). :meth:`ObjectStore.remove_skipped` deletes such a file. Its name stays taken
+    store reloads it at setup). :meth:`ObjectStore.remove_skipped` deletes such a file, but one the system could
+    not read (an ``OSError``: permissions, an I/O error; :attr:`ObjectStore.unreadable`) only with ``force``: it
+    may be a valid object, back once its permissions or the disk are fixed. Its name stays taken
     (case-insensitively): :meth:`~ObjectStore.next_free_name` passes over it, and writing an object of that name
     raises ``FileExistsError`` naming the file and why it was skipped, writing nothing.
 
@@ -154,6 +156,7 @@ class ObjectStore:
         self._skipped: list[tuple[Path, str]] = []
         self._stamps: dict[Path, FileStamp | None] = {}  # each file (object or skipped) as loaded or last written
         self._reported: set[tuple[Path, str]] = set()  # skipped files already logged
+        self._unreadable: frozenset[Path] = frozenset()  # skipped files the system could not read (OSError)
         self._loaded = False
         self._version = 0
         self._lock = threading.RLock()
@@ -174,6 +177,13 @@ class ObjectStore:
         return list(self._skipped)
 
     @property
+    def unreadable(self) -> frozenset[Path]:
+        """The skipped files the system could not read (an ``OSError``: permissions, an I/O error), not files of
+        another format: maybe valid objects, which a fix of the permissions or the disk brings back."""
+        self._ensure_loaded()
+        return self._unreadable
+
+    @property
     def version(self) -> int:
         """Increments on every change of the store's content (loads included)."""
         self._ensure_loaded()
@@ -191,6 +201,7 @@ class ObjectStore:
             models: dict[str, ObjectModel] = {}
             files: dict[str, Path] = {}
             skipped: list[tuple[Path, str]] = []
+            unreadable: set[Path] = set()
             stamps: dict[Path, FileStamp | None] = {}
             d = self._directory
             _check_directory(d)
@@ -205,8 +216,12 @@ class ObjectStore:
                         continue
                     try:
                         model = read_model(path)
-                    except (StoreFormatError, OSError) as exc:
+                    except StoreFormatError as exc:
                         skipped.append((path, str(exc)))
+                        continue
+                    except OSError as exc:  # EACCES, EIO: not the file's fault; it may be a valid object
+                        skipped.append((path, f"could not be read: {exc}"))
+                        unreadable.add(path)
                         continue
                     except Exception as exc:  # whatever a hostile file provokes, the other files still load
                         skipped.append((path, f"unreadable ({type(exc).__name__}: {exc})"))
@@ -226,6 +241,7 @@ class ObjectStore:
                     self._reported.add((path, reason))
                     log.warning("object store: skipped %s: %s", path, reason)
             self._models, self._files, self._skipped, self._loaded = models, files, skipped, True
+            self._unreadable = frozenset(unreadable)
             self._stamps = stamps
             self._version += 1
             return list(skipped)
@@ -344,9 +360,11 @@ class ObjectStore:
         path = self._directory / at_risk[0]
         why = next((f"skipped at load: {r}" for p, r in self._skipped if p == path),
                    "not loaded: it appeared after the store was loaded")
+        fix = "fix its permissions or the disk (it may be a valid object) or move it away" \
+            if path in self._unreadable else \
+            f"move that file away or remove it (`{delete_command(path.name, self._directory)}`)"
         raise FileExistsError(f"object '{name}' not written: {path} exists and is not that object ({why}); "
-                              f"writing would destroy it. Nothing was written: move that file away or remove it "
-                              f"(`{delete_command(path.name, self._directory)}`) first")
+                              f"writing would destroy it. Nothing was written: {fix} first")
 
     # -- writing ---------------------------------------------------------------------------------------------
     def create(self, name: str, params: dict[str, Any] | None = None) -> ObjectModel:
@@ -445,14 +463,19 @@ class ObjectStore:
         _settle(self._directory)
         return model
 
-    def remove_skipped(self, path: str | Path) -> tuple[Path, str]:
+    def remove_skipped(self, path: str | Path, force: bool = False) -> tuple[Path, str]:
         """Delete a file the last load skipped (given by path or file name); return it with the reason it was
-        skipped. ``KeyError`` naming the skipped files when ``path`` is not one of them."""
+        skipped. ``KeyError`` naming the skipped files when ``path`` is not one of them; ``PermissionError``, deleting
+        nothing, for one the system could not read (:attr:`unreadable`) unless ``force``."""
         with self._lock:
             self._ensure_loaded()
             wanted = Path(path)
             for i, (skipped, reason) in enumerate(self._skipped):
                 if wanted == skipped or (wanted.parent == Path(".") and wanted.name == skipped.name):
+                    if skipped in self._unreadable and not force:
+                        raise PermissionError(f"not deleted: {skipped} was skipped because it {reason}, not for its "
+                                              "format: it may be a valid object (fix its permissions or the disk); "
+                                              "force=True deletes it regardless")
                     with write_lock(self._directory):
                         if (now := stamp(skipped)) is not None and now != self._stamps.get(skipped):
                             raise changed_error(skipped.name, skipped, now, "deleted")  # it may be an object now

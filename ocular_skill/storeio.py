@@ -98,13 +98,15 @@ def check_directory(d: Path) -> None:
             return
 
 
-def delete_command(file: str, directory: Path) -> str:
+def delete_command(file: str, directory: Path, force: bool = False) -> str:
     """The ``ocular objects delete`` command removing ``file`` from the store ``directory``, ready to paste into a
-    shell (names with spaces or quotes quoted; ``--`` before one that starts with ``-``)."""
+    shell (names with spaces or quotes quoted; ``--`` before one that starts with ``-``; ``--force`` for a file the
+    system could not read)."""
     name, store = shlex.quote(file), shlex.quote(str(directory))
+    options = f"--store {store}" + (" --force" if force else "")
     if file.startswith("-"):  # an option to the parser, but after "--"
-        return f"ocular objects delete --store {store} -- {name}"
-    return f"ocular objects delete {name} --store {store}"
+        return f"ocular objects delete {options} -- {name}"
+    return f"ocular objects delete {name} {options}"
 
 
 # -- writers in other processes ------------------------------------------------------------------------------

@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = actions.add_parser("delete", parents=[common],
                            help="delete an object and its file (or an unreadable file `list` shows as skipped)")
     p.add_argument("name", metavar="NAME", help="an object name, or the file name of a skipped file (x.npz)")
+    p.add_argument("--force", action="store_true",
+                   help="also delete a skipped file the system could not read (permissions, an I/O error): it may "
+                        "be a valid object")
     p.set_defaults(func=cmd_delete)
 
     p = actions.add_parser("delete-view", parents=[common],
@@ -89,7 +92,8 @@ def _model(store: ObjectStore, name: str) -> ObjectModel:
         raise UserError(str(exc)) from None
     for skipped, reason in store.skipped:
         if skipped == path:
-            raise UserError(f"object file {path} could not be read: {reason} ({_removal_hint(store, path)})")
+            why = reason if path in store.unreadable else f"could not be read: {reason}"
+            raise UserError(f"object file {path} {why} ({_removal_hint(store, path)})")
     try:
         return store.get(name)
     except KeyError as exc:
@@ -97,13 +101,22 @@ def _model(store: ObjectStore, name: str) -> ObjectModel:
 
 
 def _print_skipped(store: ObjectStore) -> None:
-    skipped = store.skipped
+    unreadable = store.unreadable
+    skipped = [(p, r) for p, r in store.skipped if p not in unreadable]
     if skipped:
         print(f"skipped {len(skipped)} file(s) that are not readable object files:")
         for path, reason in skipped:
             print(f"  {path}: {reason}" + (f" ({_removal_hint(store, path)})" if _is_directory(path) else ""))
         if not all(_is_directory(path) for path, _ in skipped):
             print(f"  (remove a skipped file with `{delete_command('FILE.npz', store.directory)}`)")
+    denied = [(p, r) for p, r in store.skipped if p in unreadable]
+    if denied:
+        print(f"skipped {len(denied)} file(s) the system could not read (permissions, an I/O error): they may be "
+              "valid objects:")
+        for path, reason in denied:
+            print(f"  {path}: {reason}")
+        print(f"  (fix their permissions or the disk and they load again; "
+              f"`{delete_command('FILE.npz', store.directory, force=True)}` deletes one regardless)")
 
 
 def _is_directory(path: Path) -> bool:
@@ -113,9 +126,13 @@ def _is_directory(path: Path) -> bool:
 
 
 def _removal_hint(store: ObjectStore, path: Path) -> str:
-    """How to remove the skipped ``path``: ``ocular objects delete`` for a file, by hand for a directory."""
+    """How to remove the skipped ``path``: ``ocular objects delete`` for a file, by hand for a directory; for a file
+    the system could not read, how to get it back first (``--force`` deletes it)."""
     if _is_directory(path):
         return "a directory, which ocular never deletes: move it out of the store or remove it by hand"
+    if path in store.unreadable:
+        return (f"it may be a valid object: fix its permissions or the disk and run again; "
+                f"`{delete_command(path.name, store.directory, force=True)}` deletes it regardless")
     return f"remove it with `{delete_command(path.name, store.directory)}`"
 
 
@@ -181,8 +198,10 @@ def cmd_delete(args: argparse.Namespace) -> int:
         path, reason = found
         if _is_directory(path):
             raise UserError(f"cannot delete {path}: {_removal_hint(store, path)}")
+        if path in store.unreadable and not args.force:
+            raise UserError(f"not deleted: {path} {reason}: {_removal_hint(store, path)}")
         try:
-            store.remove_skipped(path)
+            store.remove_skipped(path, force=args.force)
         except StoreChangedError as exc:  # says what and what to do
             raise UserError(str(exc)) from None
         except OSError as exc:
