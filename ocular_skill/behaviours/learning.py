@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
@@ -25,6 +26,10 @@ SET_UP_AGAIN = "the tree was set up again (a new run starts afresh)"
 STOPPED_BY_PARENT = "stopped by its parent (a higher-priority branch or the tree being halted)"
 """The abort reason of a cycle stopped by a plain ``terminate(INVALID)``: who stopped it and why is not known here."""
 
+AUTO_NAME_TRIES = 5
+"""Next free names an automatically named cycle tries when its commit finds the name taken (another process
+sharing the store committed an object of that name since this cycle started) before it aborts."""
+
 
 @register("LearningCycle")
 class LearningCycle(OcularBehaviour):
@@ -36,7 +41,10 @@ class LearningCycle(OcularBehaviour):
     else ``store.next_free_name(config.learning.name_prefix)``; an existing name is replaced at the commit. A label
     taken by a cycle that then aborts (timeout, failed commit, stopped, the tree set up again) is put back in
     ``pending_label`` for the next cycle, unless a new label was set meanwhile (``pending_label`` not None then); a
-    label refused at the start is dropped (the warning of ``learn_started`` says why).
+    label refused at the start is dropped (the warning of ``learn_started`` says why). An automatic name another
+    process sharing the store took meanwhile (its commit found the file there) is not the capture's end: the commit
+    is retried under the next free name, up to :data:`AUTO_NAME_TRIES` times, and ``learn_finished`` and the
+    feedback say so (a label's name is the user's choice: that commit fails, the label given back).
 
     Capture (rules in :mod:`ocular_skill.perception.learning`): a view is taken on a frame whose ``roi_3d`` is valid
     with at
@@ -76,8 +84,8 @@ class LearningCycle(OcularBehaviour):
     in ``exceptions``: it took no view, and the cycle goes on until its views or its timeout.
 
     Events (``context.emit``): ``learn_started`` (name, views=0, total), ``view_captured`` (name, views,
-    captured, total, stamp), ``learn_finished`` (name, views, total), ``learn_aborted`` (name, views, total,
-    reason).
+    captured, total, stamp), ``learn_finished`` (name, views, total; ``renamed_from`` and ``warning`` when the
+    automatic name was taken, above), ``learn_aborted`` (name, views, total, reason).
 
     Blackboard:
         * ``gesture`` [r]: :class:`~ocular_skill.perception.gesture.GestureState`
@@ -142,6 +150,7 @@ class LearningCycle(OcularBehaviour):
         self._sightings: list[Iterator[Sighting]] | None = None  # per view, describes the sightings of its crop
         self._seen: list[list[Sighting]] = []  # per view, its sightings described so far
         self._label: str | None = None  # the pending_label the capturing cycle took (given back if it aborts)
+        self._auto_named = False  # the capturing cycle's name is store.next_free_name's (no label)
 
     def restart(self, reason: str) -> None:
         """The run restarts mid-tick (:func:`~ocular_skill.behaviours.timebase.restart_run`: the clock went back): a
@@ -243,6 +252,7 @@ class LearningCycle(OcularBehaviour):
             self._label = label
         else:
             name = store.next_free_name(self.context.config.learning.name_prefix)
+        self._auto_named = self._label is None
         self.core.start(name, now)
         self._progress = None
         self._used = set()
@@ -330,16 +340,34 @@ class LearningCycle(OcularBehaviour):
                             params=self._perception.descriptor_params(self.context.config),  # type: ignore[union-attr]
                             sightings=[s for seen in self._seen for s in seen])
         self._sightings, self._seen = None, []
-        try:
-            ensure_store(self.context).commit(model)
-        except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
-            return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
+        store, first, taken = ensure_store(self.context), model.name, []
+        while True:
+            try:
+                store.commit(model)
+                break
+            except FileExistsError as exc:  # another process wrote that name since the cycle started
+                taken.append(model.name)
+                name = store.next_free_name(self.context.config.learning.name_prefix) if self._auto_named else None
+                if name is None or name in taken or len(taken) > AUTO_NAME_TRIES:
+                    tried = f" (names tried: {', '.join(taken)})" if len(taken) > 1 else ""
+                    return self._abort(f"commit failed: {type(exc).__name__}: {exc}{tried}")
+                model, core.name = dataclasses.replace(model, name=name), name
+            except Exception as exc:  # disk full, read-only store, ...: the cycle ends, nothing half-written
+                return self._abort(f"commit failed: {type(exc).__name__}: {exc}")
         core.committed()
         self._label = None
         self._progress = None
         self._publish_progress()
-        self.context.emit(EventKind.LEARN_FINISHED, name=core.name, views=len(core.views), total=core.total)
-        return self.succeed(f"learned '{core.name}' with {len(core.views)} views")
+        data: dict[str, Any] = {"name": core.name, "views": len(core.views), "total": core.total}
+        renamed = ""
+        if taken:
+            renamed = (f"{', '.join(repr(n) for n in taken)} taken meanwhile (another process sharing the store): "
+                       f"stored as '{core.name}'")
+            data.update(renamed_from=first, warning=renamed)
+            self.logger.warning(f"{self.name}: {renamed}")
+        self.context.emit(EventKind.LEARN_FINISHED, **data)
+        learned = f"learned '{core.name}' with {len(core.views)} views"
+        return self.succeed(f"{learned} ({renamed})" if renamed else learned)
 
     def _abort(self, reason: str) -> Status:
         self._sightings, self._seen = None, []
