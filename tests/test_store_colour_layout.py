@@ -36,6 +36,9 @@ def test_other_colour_bins_are_an_error_naming_the_object_its_file_and_the_key(t
     assert "'red_box'" in message and str(store.path_for("red_box")) in message
     assert "colour.saturation_bins: learned 8, configured 4" in message
     assert "128 bins" in message and "have 64" in message
+    # the refused tree cannot learn it again: the advice says to delete it first, with the command to do so
+    assert "or learn it again" not in message
+    assert f"or delete it (`ocular objects delete red_box --store {store.directory}`) and learn it again" in message
     assert store.path_for("red_box").read_bytes() == before  # nothing learned is lost
 
 
@@ -115,6 +118,7 @@ def test_another_orb_descriptor_is_an_error_naming_the_object_its_file_and_the_k
     message = str(err.value)
     assert "'red_box'" in message and str(store.path_for("red_box")) in message
     assert "orb.descriptor: learned 'orb', configured 'teblid'" in message
+    assert f"or delete it (`ocular objects delete red_box --store {store.directory}`) and learn it again" in message
     assert store.path_for("red_box").read_bytes() == before
     other = _learned(tmp_path / "t", teblid)  # learned with TEBLID, run with the default
     with pytest.raises(ValueError, match="learned 'teblid', configured 'orb'"):

@@ -29,6 +29,7 @@ from ocular_skill.perception.match3d import ShapeIndex
 from ocular_skill.perception.orb_index import warm_up
 from ocular_skill.store import ObjectStore
 from ocular_skill.storefile import ObjectModel
+from ocular_skill.storeio import delete_command
 from ocular_skill.types import Ranking
 
 if TYPE_CHECKING:
@@ -346,8 +347,9 @@ def check_colour_layout(models: Sequence[tuple[str, ObjectModel]], cfg: OcularCo
         raise ValueError(
             f"object '{name}' ({store.path_for(name)}) was learned with colour histograms of "
             f"{' / '.join(map(str, lengths))} bins{why}; the configuration's have {want}: colour scores cannot "
-            "compare them. Run with the colour settings it was learned with, or learn it again (its file is "
-            "unchanged)")
+            f"compare them. Run with the colour settings it was learned with, or delete it "
+            f"(`{delete_command(name, store.directory)}`) and learn it again: the tree refuses this store until "
+            "then (its file is unchanged)")
 
 
 def check_orb_descriptor(models: Sequence[tuple[str, ObjectModel]], cfg: OcularConfig, store: ObjectStore) -> None:
@@ -363,5 +365,5 @@ def check_orb_descriptor(models: Sequence[tuple[str, ObjectModel]], cfg: OcularC
             raise ValueError(
                 f"object '{name}' ({store.path_for(name)}) was learned with orb.descriptor: learned {kind!r}, "
                 f"configured {want!r}: its keypoint descriptors cannot be compared with this configuration's. Run "
-                f"with orb.descriptor {kind!r}, or delete it (ocular objects delete) and learn it again: the tree "
-                "refuses this store until then (its file is unchanged)")
+                f"with orb.descriptor {kind!r}, or delete it (`{delete_command(name, store.directory)}`) and learn "
+                "it again: the tree refuses this store until then (its file is unchanged)")
