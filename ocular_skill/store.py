@@ -124,7 +124,8 @@ def _write_all(fd: int, data: bytes) -> None:
 
 
 def _replace_file(path: Path, data: bytes) -> None:
-    """Atomically make ``path`` hold ``data``: temp file in the same directory, fsync, ``os.replace``."""
+    """Atomically make ``path`` hold ``data``: temp file in the same directory, fsync, ``os.replace``. An error
+    naming no file (``ENOSPC``, ``EIO`` from a write, fsync or close) is raised naming ``path``."""
     fd, tmp = _create_temp(path)
     try:
         try:
@@ -133,9 +134,12 @@ def _replace_file(path: Path, data: bytes) -> None:
         finally:
             os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, f"{exc.strerror} (writing the object file; its previous version, if any, is "
+                                     "kept)", str(path)) from exc
         raise
 
 
