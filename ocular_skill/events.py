@@ -7,7 +7,8 @@ them back by kind. The kinds are a :class:`~enum.StrEnum`, so an event compares 
 
 - ``learn_started``: ``name``, ``views`` (0), ``total``; ``warning`` when a pending label was rejected
 - ``view_captured``: ``name``, ``views`` and ``captured`` (views so far), ``total``, ``stamp`` (the frame's)
-- ``learn_finished``: ``name``, ``views``, ``total`` (the object is in the store)
+- ``learn_finished``: ``name``, ``views``, ``total`` (the object is in the store); ``renamed_from`` and ``warning``
+  when the automatic name was taken meanwhile (another process sharing the store) and the next free one was used
 - ``learn_aborted``: ``name``, ``views`` (captured before the abort), ``total``, ``reason`` (nothing was stored)
 - ``answer``: ``name`` (an object or ``unknown``), ``confidence``, ``trigger`` ("period" or "early")
 """
