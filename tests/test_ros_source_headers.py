@@ -1,5 +1,6 @@
 """What the live source reads from the messages' headers (its callbacks fed directly, a stand-in node for the clock
-and the log, no ROS graph): the stamp of a skeleton array that starts with a DELETEALL."""
+and the log, no ROS graph): the stamp of a skeleton array that starts with a DELETEALL, the output frame_id (the
+paired frames', not a dropped image's), and one warning when depth is in another frame than colour."""
 
 from __future__ import annotations
 
@@ -93,3 +94,39 @@ def test_an_array_that_starts_with_a_deleteall_is_stamped_by_its_body():
     assert source.stats["skeleton"].clock_offset() is None
     source._warn_clock_offsets(node.now_ns * 1e-9)
     assert not any("time base" in w or "clock" in w for w in node.warnings), node.warnings
+
+
+def test_the_output_frame_id_is_the_paired_frames_not_a_dropped_or_waiting_images():
+    """The reviewer's case: a mono8 image from another camera on the colour topic (dropped) re-labelled the markers
+    and object_position of the frames in use."""
+    from ocular_skill.messages import color_message, python_message_class
+
+    source, _node = make_source("depth")
+    feed(source, T)
+    assert source.latest()[0] is not None and source.frame_id == COLOUR_FRAME
+    mono = color_message(python_message_class, np.zeros((6, 8, 3), np.uint8), T + 33 * MS, "ir_camera_optical_frame")
+    mono.encoding, mono.step, mono.data = "mono8", 8, bytes(48)
+    source._guard("colour", source._on_color)(mono)
+    assert dict(source.stats["colour"].dropped) == {"unsupported colour encoding 'mono8'": 1}
+    assert source.frame_id == COLOUR_FRAME
+    waiting = color_message(python_message_class, np.zeros((6, 8, 3), np.uint8), T + 66 * MS, "other_optical_frame")
+    source._on_color(waiting)  # valid, but no depth for it yet: not a frame
+    assert source.frame_id == COLOUR_FRAME
+
+
+@pytest.mark.parametrize(("depth_frame", "warned"), [
+    ("camera_depth_optical_frame", True), (COLOUR_FRAME, False), (f"cam1/{COLOUR_FRAME}", False), ("", False)],
+    ids=["unregistered", "registered", "tf-prefix", "unnamed"])
+def test_depth_in_another_frame_than_colour_warns_once_and_is_paired(depth_frame, warned):
+    """The reviewer's case: a RealSense with align_depth off (both 640x480, depth in camera_depth_optical_frame) was
+    paired silently, so the 3D ROI read depth from the wrong pixels."""
+    source, node = make_source("depth")
+    for i in range(5):
+        feed(source, T + i * 33 * MS, depth_frame=depth_frame)
+    assert source.frames == 5
+    said = [w for w in node.warnings if "depth must be registered" in w]
+    assert len(said) == (1 if warned else 0), node.warnings
+    if warned:
+        assert said[0].startswith(f"{source.topics['colour']}, {source.topics['depth']}: depth images are in frame "
+                                  f"'{depth_frame}', colour images in '{COLOUR_FRAME}'")
+        assert "aligned_depth_to_color" in said[0]

@@ -24,11 +24,14 @@ the ``on_skip`` hook with the stream (``colour``, ``depth``, ``camera_info``, ``
 frame whose CameraInfo is invalid is a ``colour`` skip (:data:`SKIP_BAD_CAMERA_INFO`, one per frame lost): the invalid
 CameraInfo message itself is the caller's to count, once, with :meth:`FrameSync.add_camera_info`'s reason. An
 unsupported encoding raises :class:`~ocular_skill.messages.names.MessageError` (it would hit every message).
-Pairing holds a colour until it is sure no nearer depth can follow (one frame period of latency live).
+Pairing holds a colour until it is sure no nearer depth can follow (one frame period of latency live). Depth in
+another frame than colour (by ``frame_id``: not registered to it?) is paired with one warning
+(:func:`~ocular_skill.messages.registration.unregistered_depth`) to the ``on_warn`` hook, else this module's logger.
 """
 
 from __future__ import annotations
 
+import logging
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -47,6 +50,7 @@ from ocular_skill.messages.images import (
     unsupported_encoding,
 )
 from ocular_skill.messages.names import MessageError
+from ocular_skill.messages.registration import unregistered_depth
 from ocular_skill.messages.skeletons import MarkerBodies, PersonTracker, skeletons_from_markers
 from ocular_skill.messages.stamps import fmt_ns, header_ns
 from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
@@ -94,10 +98,13 @@ it can never be a frame's skeleton."""
 Stream = Literal["colour", "depth", "camera_info", "skeleton"]
 SkipHook = Callable[[str, Stream, int, str], None]
 """``on_skip(reason, stream, stamp_ns, detail)``; it may raise to make skips errors (a strict reader)."""
+WarnHook = Callable[[str], None]
+"""``on_warn(text)``: a problem that is not a skip (frames are still made), told once per :class:`FrameSync`."""
 
 DEFAULT_SYNC = SyncConfig()
 
 T = TypeVar("T")
+log = logging.getLogger(__name__)
 
 
 def seconds_to_ns(seconds: float) -> int:
@@ -244,6 +251,8 @@ class SyncedFrame:
     skeleton: Skeleton | None
     stamp_ns: int
     """The colour header stamp, exact (``frame.stamp`` is seconds as a float)."""
+    frame_id: str = ""
+    """The colour image's ``header.frame_id`` (the optical frame of the frame's pixels and points)."""
 
 
 class FrameSync:
@@ -254,11 +263,12 @@ class FrameSync:
     ``history`` bounds the CameraInfo and skeleton histories and the pairing queues for live streams (None: keep
     all, for a bag whose side topics are read first; with it, queued images also span at most ``pending_span``
     seconds of stamps, :data:`PENDING_SPAN` by default); ``jump_back`` (seconds, live streams: :data:`STAMP_JUMP_BACK`)
-    restarts pairing when an image stream's stamps step back further (None: such images are dropped)."""
+    restarts pairing when an image stream's stamps step back further (None: such images are dropped); ``on_warn``
+    takes the warnings that are not skips (default: this module's logger)."""
 
     def __init__(
         self, sync: SyncConfig = DEFAULT_SYNC, *, on_skip: SkipHook | None = None, history: int | None = None,
-        jump_back: float | None = None, pending_span: float = PENDING_SPAN,
+        jump_back: float | None = None, pending_span: float = PENDING_SPAN, on_warn: WarnHook | None = None,
     ) -> None:
         self.sync = sync
         self.tol_ns = seconds_to_ns(sync.pair_tolerance)
@@ -266,6 +276,8 @@ class FrameSync:
         self.skipped: Counter[str] = Counter()
         """Messages/frames skipped so far, by reason (``SKIP_*``)."""
         self._hook = on_skip
+        self._warn: WarnHook = on_warn or log.warning
+        self._registration_warned = False
         self.pairer: StampPairer[_Pending] = StampPairer(
             self.tol_ns, self._skip, max_pending=history,
             jump_back_ns=None if jump_back is None else seconds_to_ns(jump_back),
@@ -436,6 +448,11 @@ class FrameSync:
             detail = f"colour {cm.width}x{cm.height}, depth {dm.width}x{dm.height} (depth must be registered)"
             self._skip(SKIP_SIZE_MISMATCH, "colour", stamp, detail)
             return None
+        if not self._registration_warned:
+            problem = unregistered_depth(str(cm.header.frame_id), str(dm.header.frame_id))
+            if problem is not None:
+                self._registration_warned = True
+                self._warn(problem)
         found = self.infos.at_or_before(stamp + self.tol_ns)
         if found is None:
             first = "none received"
@@ -454,4 +471,5 @@ class FrameSync:
             return None
         color = color_array(cm, c.layout)
         depth = depth_array(dm, d.layout)
-        return SyncedFrame(RGBDFrame(color, depth, intrinsics, stamp / 1e9), self.skeleton_at(stamp), stamp)
+        frame = RGBDFrame(color, depth, intrinsics, stamp / 1e9)
+        return SyncedFrame(frame, self.skeleton_at(stamp), stamp, str(cm.header.frame_id))

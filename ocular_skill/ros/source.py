@@ -135,7 +135,8 @@ class RosFrameSource:
 
     def _reset(self) -> None:
         self._sync = FrameSync(self.config.sync, on_skip=self._on_skip, history=HISTORY, jump_back=STAMP_JUMP_BACK,
-                               pending_span=max(PENDING_SPAN, self.config.intake.max_age))
+                               pending_span=max(PENDING_SPAN, self.config.intake.max_age),
+                               on_warn=self._on_sync_warning)
         self._latest: SyncedFrame | None = None
         self._publishers_checked = -math.inf
         self._raw_markers: deque[tuple[bytes, int, int | None]] = deque()  # (data, receipt ns, stamp ns)
@@ -339,10 +340,15 @@ class RosFrameSource:
                     self.superseded += 1
                 self._latest, self._taken = synced, False
                 self.frames += 1
+                self.frame_id = synced.frame_id or self.frame_id  # the optical frame markers and points are in
+
+    def _on_sync_warning(self, text: str) -> None:
+        """A pairing problem that drops nothing (depth in another frame than colour): warned once per :meth:`listen`."""
+        if self.node is not None:
+            self.node.get_logger().warning(f"{self.topics['colour']}, {self.topics['depth']}: {text}")
 
     def _on_color(self, msg: Image) -> None:
-        self.frame_id = msg.header.frame_id or self.frame_id  # the optical frame markers and points are in
-        self._on_image("colour", msg)
+        self._on_image("colour", msg)  # the output frame_id is the paired frames' (not a dropped image's)
 
     def _on_depth(self, msg: Image) -> None:
         self._on_image("depth", msg)
