@@ -3,8 +3,10 @@
 
 Modules: :mod:`~.names` (type and topic names, :class:`MessageError`), :mod:`~.stamps` (header stamps in ns),
 :mod:`~.factory` (message classes by type name), :mod:`~.images` (Image <-> arrays), :mod:`~.camera_info`
-(CameraInfo <-> intrinsics), :mod:`~.skeletons` (Azure Kinect MarkerArray, TF), :mod:`~.truth` (ground-truth
-JSON), :mod:`~.pairing` (colour/depth pairing, CameraInfo and skeleton association: :class:`FrameSync`).
+(CameraInfo <-> intrinsics), :mod:`~.skeletons` (Azure Kinect MarkerArray, TF), :mod:`~.marker_cdr` (a
+serialised MarkerArray's stamp without decoding it), :mod:`~.truth` (ground-truth JSON), :mod:`~.pairing`
+(colour/depth pairing, CameraInfo and skeleton association: :class:`FrameSync`), :mod:`~.history` (the stamps
+seen, :class:`StampHistory`), :mod:`~.registration` (whether depth is registered to colour).
 """
 
 from ocular_skill.messages.camera_info import camera_info_message, intrinsics_from_camera_info, intrinsics_or_reason
