@@ -19,8 +19,11 @@ names every tunable):
    an arm, count). A cabinet, a ball on a box, a desk partition or the floor is no person; people standing close
    together are one region with several heads. Small regions touching the person in front or at their depth (an arm
    stretched to the camera is foreshortened into depth steps: its own region, and the object in its hand another)
-   are the person's too. The person is the nearest person-shaped region; more heads in it, or another such region
-   of at least ``second_person`` times its area, is "N people in range".
+   are the person's too, nearer than ``min_depth`` as well: ``min_depth`` bounds the body, not the hand, which
+   someone standing 1.1-1.4 m away stretches (or holds the object) to 0.5-0.8 m, where a Kinect still measures.
+   (Clutter in front of the trunk is joined the same way: from the depth alone it is a held object.) The person is
+   the nearest person-shaped region; more heads in it, or another such region of at least ``second_person`` times
+   its area, is "N people in range".
 4. Torso, robust to arms: in the head's column (+-0.12 m) and 0.35-0.85 m below the top of the head, the median x
    and depth of the cells, leaving out those more than 5 cm in front of the band's trunk depth (its 75th percentile:
    an arm or an object held before the chest is nearer and covers less than half the band); y is
@@ -38,7 +41,10 @@ names every tunable):
    every joint is multiplied by ``weak_factor`` for each weakness: another person, the region touching the left,
    right or top border of the image's valid depth (partly out of frame), no torso cells or the torso below the
    image (too close). With the defaults one weakness puts every joint under the 0.5 the gesture needs, so nothing
-   is learned on weak evidence. A reach further than an arm (0.9 m) is no hand.
+   is learned on weak evidence. A hand next to near depth left out of the person (too large, too far in front, or
+   past the chain of attached regions) is "cut by the near end of the range": the real hand may be further out, so
+   its confidence (and its elbow's) is multiplied by ``weak_factor`` too. A reach further than an arm (0.9 m) is
+   no hand.
 
 Shoulders, neck and head come from the torso and the head with fixed offsets (an adult's); the finder reports
 what it is unsure of through the confidences and :attr:`DepthPerson.reason`, never by raising on a frame.
@@ -192,9 +198,10 @@ class DepthSkeletonFinder:
             return DepthPerson(None, f"no person: no depth within {span}{close}")
         x = z * rx[None, :]
         y = z * ry[:, None]
-        keep = cells & ~self._cuts(z)
+        usable = data & ~self._cuts(z)  # cells kept by depth steps and horizontal surfaces, in the range or not
         if cfg.drop_horizontal:
-            keep &= ~self._horizontal(x, y, z)
+            usable &= ~self._horizontal(x, y, z)
+        keep = cells & usable
         n, labels, stats, _ = cv2.connectedComponentsWithStats(keep.view(np.uint8), connectivity=4)
         cell_area = (step / intrinsics.fx) * (step / intrinsics.fy)
         z0 = np.where(keep, z, 0.0)
@@ -241,16 +248,30 @@ class DepthSkeletonFinder:
             weak.append(f"{people} people in range")
         if info.borders:
             weak.append(f"partly out of frame (touches the {' and '.join(info.borders)} border)")
-        counts = np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
+        # the valid depth nearer than the range is regions of its own (cut the same way), attachable like the rest:
+        # an arm stretched to the camera by someone standing close leaves the range with its hand
+        close_cells = data & (z < cfg.min_depth)
+        near_keep = close_cells & usable
+        if near_keep.any():
+            m, near_labels = cv2.connectedComponents(near_keep.view(np.uint8), connectivity=4)
+            labels = np.where(near_keep, near_labels + np.int32(n - 1), labels)
+            n += m - 1
+            z0 = np.where(keep | near_keep, z, 0.0)
+            areas = np.bincount(labels.ravel(), weights=(z0 * z0).ravel(), minlength=n) * cell_area
+            areas[0] = 0.0
+        counts = np.maximum(np.bincount(labels.ravel(), minlength=n), 1)
         mean_z = np.bincount(labels.ravel(), weights=z0.ravel(), minlength=n) / counts
         sel = self._with_attached(labels, main, mean_z, areas)
-        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics)
+        # a hand next to near depth left out (too large or too far in front to be an arm) may be cut by the range:
+        # per cell, the depth of the nearest such cell beside it
+        cut = cv2.erode(np.where(near_keep & ~sel, z, np.float32(np.inf)), _KERNEL)[sel] if near_keep.any() else None
+        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics, cut)
 
     def _with_attached(self, labels: np.ndarray, main: int, mean_z: np.ndarray, areas: np.ndarray) -> np.ndarray:
         """The person's cells plus the small regions that touch them, in front or at their depth: an arm stretched
         towards the camera and the object in its hand are foreshortened into depth steps larger than ``depth_jump``,
-        so they are regions of their own in front of the body, next to it (or to each other) in the image; and the
-        cut along such an arm may split a part of the body off."""
+        so they are regions of their own in front of the body, next to it (or to each other) in the image, nearer
+        than the range too; and the cut along such an arm may split a part of the body off."""
         sel = labels == main
         body_z = float(mean_z[main])
         attachable = (areas <= ATTACH_MAX_AREA) & (mean_z < body_z + PROTRUDING) & \
@@ -316,7 +337,8 @@ class DepthSkeletonFinder:
 
     # -- the skeleton -----------------------------------------------------------------------------------------------
     def _skeleton(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, info: Region, weak: list[str],
-                  regions: list[Region], people: int, stamp: float, k: CameraIntrinsics) -> DepthPerson:
+                  regions: list[Region], people: int, stamp: float, k: CameraIntrinsics,
+                  cut: np.ndarray | None = None) -> DepthPerson:
         cfg = self.config
         top = float(np.partition(y, MIN_CELLS - 1)[MIN_CELLS - 1]) if y.shape[0] >= MIN_CELLS else float(y.min())
         head = y < top + HEAD_TOP_ROWS
@@ -341,11 +363,15 @@ class DepthSkeletonFinder:
         for side, sx in (("left", 1.0), ("right", -1.0)):
             joints[f"{side}_shoulder"] = torso + (sx * SHOULDER_OFFSET[0], SHOULDER_OFFSET[1], 0.0)
         confidence = {name: conf for name in joints}
-        hands, reach = self._hands(x, y, z, torso, surface)
+        hands, reach = self._hands(x, y, z, torso, surface, cut)
         sides = self._sides([h[0] for h in hands], torso_x)
-        parts = []
-        for (hand, extent, elbow_dir), side in zip(hands, sides, strict=True):
+        parts, unsure = [], list(weak)
+        for (hand, extent, elbow_dir, is_cut), side in zip(hands, sides, strict=True):
             r = float(np.clip((extent - cfg.min_reach / 2) / (cfg.min_reach / 2), 0.0, 1.0))
+            if is_cut:  # the arm goes on nearer than the range: the real hand is further out, unseen
+                r *= cfg.weak_factor
+                unsure.append(f"{side} hand cut by the near end of the range (depth nearer than "
+                              f"{cfg.min_depth:g} m beside it)")
             if elbow_dir is None:
                 elbow_dir = _unit(joints[f"{side}_shoulder"] - hand)
                 elbow_conf = 0.6
@@ -366,14 +392,18 @@ class DepthSkeletonFinder:
             parts.append(f"no hand reaches out of the body ({best:.2f} m < {cfg.min_reach / 2:.2f} m)")
         reach.pop("best", None)
         what = f"person at {torso[2]:.2f} m, {', '.join(parts)}"
-        reason = f"{what}; unsure: {'; '.join(weak)}" if weak else what
+        reason = f"{what}; unsure: {'; '.join(unsure)}" if unsure else what
         return DepthPerson(skeleton, reason, conf, tuple(weak), people, tuple(regions), tuple(sides), reach)
 
-    def _hands(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, torso: np.ndarray, surface: float
-               ) -> tuple[list[tuple[np.ndarray, float, np.ndarray | None]], dict[str, float]]:
-        """Up to two (hand, reach, unit vector towards the elbow or None) extremities, furthest first."""
+    def _hands(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, torso: np.ndarray, surface: float,
+               cut: np.ndarray | None = None
+               ) -> tuple[list[tuple[np.ndarray, float, np.ndarray | None, bool]], dict[str, float]]:
+        """Up to two (hand, reach, unit vector towards the elbow or None, whether it is cut) extremities, furthest
+        first; a hand is cut when ``cut`` (per cell: the depth of the nearest cell beside it that is nearer than the
+        range and left out of the person, else inf) is within an arm's reach in front of it."""
         zone = (y > torso[1] + HAND_ROWS[0]) & (y < torso[1] + HAND_ROWS[1])
         px, py, pz = x[zone], y[zone], z[zone]
+        pcut = cut[zone] if cut is not None else np.full(px.shape[0], np.inf, np.float32)
         if px.shape[0] < MIN_CELLS:
             return [], {"best": 0.0}
         ext = np.maximum(surface - pz, np.abs(px - torso[0]) - SHOULDER_HALF)
@@ -385,7 +415,7 @@ class DepthSkeletonFinder:
         def median(m: np.ndarray) -> np.ndarray:
             return np.array([np.median(px[m]), np.median(py[m]), np.median(pz[m])])
 
-        found: list[tuple[np.ndarray, float, np.ndarray | None]] = []
+        found: list[tuple[np.ndarray, float, np.ndarray | None, bool]] = []
         free = np.ones(px.shape[0], bool)
         best = 0.0
         for _ in range(2):
@@ -410,8 +440,11 @@ class DepthSkeletonFinder:
             elbow_dir = _unit(median(arm) - hand) if np.count_nonzero(arm) >= MIN_CELLS else None
             # depth: the hand's (or its object's) nearest surface, then into the hand; the blob's median depth
             # would move with the object's shape (a flat box face against a ball's cap), learning versus recognising
-            hand[2] = float(np.partition(pz[blob], MIN_CELLS - 1)[MIN_CELLS - 1]) + HAND_BEHIND_SURFACE
-            found.append((hand, extent, elbow_dir))
+            near_surface = float(np.partition(pz[blob], MIN_CELLS - 1)[MIN_CELLS - 1])
+            hand[2] = near_surface + HAND_BEHIND_SURFACE
+            # cut: beside near depth left out, within an arm of it (where the rest of the arm would go on)
+            beside = float(pcut[blob].min())
+            found.append((hand, extent, elbow_dir, math.isfinite(beside) and near_surface - beside < MAX_REACH))
             free &= d2 > SECOND_HAND_APART ** 2
         return found, {"best": best}
 

@@ -1,0 +1,87 @@
+"""The depth-only skeleton when the hand leaves the working range towards the camera: someone standing 1.1-1.4 m
+away who stretches the arm to learn puts the hand nearer than ``skeleton.min_depth`` (0.8 m), where a Kinect still
+measures. The hand is found where it is, or, when the arm's near part cannot be joined to the person, flagged as cut
+with a weak confidence: never the arm's clipped end as a confident hand (which once gave RECOGNISE for LEARN)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import ocular_skill.perception.depth_skeleton as depth_skeleton
+from ocular_skill.config import GestureConfig, OcularConfig
+from ocular_skill.perception.gesture import GestureClassifier
+from ocular_skill.sim.body import ref_joints
+from ocular_skill.sim.shapes import Box
+from tests.test_depth_skeleton import body, depth_of, find
+
+TORSO_Z = float(ref_joints("right")["torso"][2])
+
+
+def stretched(torso_z: float, holding: str | None = None):
+    """Joints and primitives of the person with the torso ``torso_z`` from the camera, arm stretched to it."""
+    return body("far", offset=(0.0, 0.0, torso_z - TORSO_Z), holding=holding)
+
+
+def gesture_of(skeleton, frames: int = 10) -> str:
+    """What the gesture classifier holds after ``frames`` frames of the same skeleton (30 fps)."""
+    g = GestureClassifier(GestureConfig())
+    state = None
+    for i in range(frames):
+        state = g.update(None if skeleton is None else dataclasses.replace(skeleton, stamp=i / 30))
+    assert state is not None
+    return state.held
+
+
+@pytest.mark.parametrize("holding", [None, "red_box", "striped_can"])
+@pytest.mark.parametrize("torso_z", [1.2, 1.3, 1.4])
+def test_a_hand_stretched_nearer_than_the_working_range_is_found_where_it_is(torso_z, holding):
+    j, prims = stretched(torso_z, holding)
+    assert j["right_hand"][2] < 0.85  # the hand is at (or past) the near end of the range
+    person = find(depth_of(prims))
+    sk = person.skeleton
+    assert sk is not None and person.weaknesses == (), person.reason
+    hand = sk.get("right_hand", 0.5)
+    assert hand is not None and np.linalg.norm(hand - j["right_hand"]) < 0.05, (hand, j["right_hand"], person.reason)
+    assert sk.confidence["right_hand"] == 1.0 and "cut" not in person.reason
+    assert np.linalg.norm(hand - sk.joints["torso"]) > GestureConfig().learn_enter
+    assert gesture_of(sk) == "learn"
+
+
+def test_a_hand_whose_near_part_is_left_out_is_cut_and_decides_no_gesture(monkeypatch):
+    """When the arm's near part is not joined (here: the attach reach shortened so that it is not), the hand found
+    is the arm's end at the range's edge: flagged, weak, with the reason, and no gesture is decided on it."""
+    monkeypatch.setattr(depth_skeleton, "ATTACH_MAX_REACH", 0.4)
+    _, prims = stretched(1.2)
+    person = find(depth_of(prims))
+    sk = person.skeleton
+    assert sk is not None
+    assert "right hand cut by the near end of the range (depth nearer than 0.8 m beside it)" in person.reason
+    assert max(c for name, c in sk.confidence.items() if name.endswith(("_hand", "_elbow"))) \
+        < OcularConfig().gesture.min_confidence
+    assert person.weaknesses == ()  # the hand's weakness, not the person's: torso and head stay confident
+    assert sk.confidence["torso"] == 1.0
+    assert gesture_of(sk) == "none"
+
+
+def test_clutter_nearer_than_the_range_and_further_than_an_arm_in_front_is_no_hand():
+    """A small box at 0.7 m seen over the belly of someone 2 m away is more than an arm in front of them: not joined.
+    (Nearer people join such a box as a held object; from the depth alone it is one.)"""
+    j, prims = body("low", offset=(0.0, 0.0, 2.0 - TORSO_Z))
+    at = j["torso"] + (-0.1, 0.1, -0.1)
+    person = find(depth_of(prims + [Box(at * 0.7 / at[2], (0.04, 0.04, 0.04), ((120, 90, 60),))]))
+    sk = person.skeleton
+    assert sk is not None, person.reason
+    for side in ("left", "right"):
+        hand = sk.joints.get(f"{side}_hand")
+        assert hand is None or hand[2] > 1.5, (side, hand, person.reason)
+    assert "cut" not in person.reason
+
+
+def test_the_near_end_of_the_range_still_bounds_the_body():
+    """Someone whose body is nearer than the range is still no person (only an arm may leave it)."""
+    _, prims = stretched(0.65)
+    person = find(depth_of(prims))
+    assert person.skeleton is None and "nearer than 0.8 m (someone too close?)" in person.reason
