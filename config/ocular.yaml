@@ -12,6 +12,7 @@ roi:  # 3D box around the hand and the matching 2D crop.
   voxel_size: 0.01  # metres; 0 disables voxel downsampling
   min_points: 50  # a ROI with fewer 3D points (before downsampling) is invalid
   crop_min_side: 128  # px; smaller 2D crops are upscaled so ORB finds keypoints (0 disables)
+  max_crop_side: 512  # px; longer crops shrink to it (1080p at 0.3 m: ~800 px; 640x480 from 1 m: <290; 0: off)
   mask_2d: true  # mask colour pixels whose depth is outside the 3D ROI
 
 orb:  # OpenCV ORB detector/extractor on the masked crop.

@@ -63,15 +63,14 @@ class RoiConfig:
     voxel_size: float = 0.01  # metres; 0 disables voxel downsampling
     min_points: int = 50  # a ROI with fewer 3D points (before downsampling) is invalid
     crop_min_side: int = 128  # px; smaller 2D crops are upscaled so ORB finds keypoints (0 disables)
+    max_crop_side: int = 512  # px; longer crops shrink to it (1080p at 0.3 m: ~800 px; 640x480 from 1 m: <290; 0: off)
     mask_2d: bool = True  # mask colour pixels whose depth is outside the 3D ROI
 
     def __post_init__(self) -> None:
         if len(self.half_size) != 3 or not all(math.isfinite(h) and h > 0 for h in self.half_size):
             raise ValueError(f"roi.half_size must be positive x/y/z half-extents (3 numbers), got {self.half_size}")
         for name in ("background_margin", "forearm_radius", "forearm_keep", "voxel_size"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"roi.{name} must be a finite number >= 0, got {v}")
+            _number("roi", name, getattr(self, name), 0)
         for h in self.half_size:
             _number("roi", "half_size", h, 0, 2.0, lo_open=True, why="metres; an arm's reach around the hand at most")
         _number("roi", "min_hand_confidence", self.min_hand_confidence, 0, 1)
@@ -80,6 +79,9 @@ class RoiConfig:
         _number("roi", "min_points", self.min_points, 0)
         _number("roi", "crop_min_side", self.crop_min_side, 0, 1024,
                 why="px; 0 disables upscaling; larger crops cost memory and ORB time on every frame")
+        lo = max(self.crop_min_side, 64) if self.max_crop_side else 0
+        _number("roi", "max_crop_side", self.max_crop_side, lo, 4096, why="px, or 0 for no bound; at least 64 and "
+                "crop_min_side, which small crops are upscaled to")
 
 
 @dataclass(frozen=True)
@@ -151,9 +153,7 @@ class ShapeConfig:
 
     def __post_init__(self) -> None:
         for name in ("normal_radius", "feature_radius", "rate_hz"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"shape.{name} must be a finite number > 0, got {v}")
+            _number("shape", name, getattr(self, name), 0, lo_open=True)
         for name in ("normal_radius", "feature_radius"):
             _number("shape", name, getattr(self, name), 0, 1.0, lo_open=True, why="metres")
         _number("shape", "max_neighbours", self.max_neighbours, 3, 1000,

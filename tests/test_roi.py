@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 
@@ -326,6 +327,97 @@ def test_upscaling_a_sliver_at_the_border_is_bounded():
     # a sliver already longer than the bound (4 x 100 < 480) keeps its size
     long = extract_roi(frame, hand, None, replace(tall, crop_min_side=100))
     assert long.scale == 1.0 and long.crop.shape[:2] == (480, 1)
+
+
+def gradient_frame(depth: np.ndarray, k: CameraIntrinsics = K) -> RGBDFrame:
+    """A colour image whose red is 0.25 x the column and green 0.4 x the row (smooth: a resized crop's colour
+    says which image pixel it came from)."""
+    v, u = np.mgrid[0 : k.height, 0 : k.width].astype(np.float64)
+    color = np.stack([0.25 * u + 40, 0.4 * v + 20, np.full_like(u, 128)], axis=2)
+    return RGBDFrame(np.rint(color).astype(np.uint8), depth, k, 0.0)
+
+
+@pytest.mark.parametrize("max_side", [128, 64], ids=["factor_below_2", "factor_3_blocks_first"])
+def test_a_large_crop_is_downscaled_to_max_crop_side_with_a_consistent_scale(max_side):
+    # hand 0.6 m away: the box projects to ~196 x 187 px, as a 1080p camera's box does at ~1.1 m
+    hand = np.array([0.01, -0.02, 0.6])
+    depth, _ = render(K, [(WALL, -10, 10, -10, 10, 3.0), (OBJECT, -0.04, 0.07, -0.06, 0.05, 0.59)])
+    depth[np.random.default_rng(3).random(depth.shape) < 0.2] = 0.0  # holes: an irregular mask
+    frame = gradient_frame(depth)
+    full = extract_roi(frame, hand, None, replace(BARE, max_crop_side=0))
+    h, w = full.mask.shape
+    assert min(h, w) > 180 and 0 < full.mask.sum() < full.mask.size * 255
+    roi = extract_roi(frame, hand, None, replace(BARE, max_crop_side=max_side))
+    nh, nw = roi.mask.shape
+    assert roi.valid and max(nh, nw) == max_side and roi.crop.shape == (nh, nw, 3) and roi.crop.dtype == np.uint8
+    assert roi.scale == pytest.approx(max_side / max(h, w)) and roi.scale < 1
+    assert abs(nw / nh - w / h) <= 1.0 / min(nh, nw)  # aspect kept to the pixel
+    assert roi.bbox == full.bbox and roi.n_points_raw == full.n_points_raw  # the 3D half does not change
+    assert np.array_equal(roi.pixels, full.pixels)
+    # the mask: nearest neighbour, centre-aligned (destination pixel centre -> source pixel), still 0/255
+    assert set(np.unique(roi.mask)) <= {0, 255}
+    si = np.minimum(((np.arange(nh) + 0.5) * h / nh).astype(int), h - 1)
+    sj = np.minimum(((np.arange(nw) + 0.5) * w / nw).astype(int), w - 1)
+    np.testing.assert_array_equal(roi.mask, full.mask[np.ix_(si, sj)])
+    # Roi.scale maps crop pixels back to image pixels (what ros/outgoing.py does with keypoints): the colour of
+    # crop pixel (i, j) is the gradient's at x0 + (j + 0.5) / scale - 0.5, y0 + (i + 0.5) / scale - 0.5
+    x0, y0 = roi.bbox[:2]
+    u = x0 + (np.arange(nw) + 0.5) / roi.scale - 0.5
+    v = y0 + (np.arange(nh) + 0.5) / roi.scale - 0.5
+    inner = (slice(2, nh - 2), slice(2, nw - 2))  # OpenCV replicates the border pixel at the edges
+    np.testing.assert_allclose(roi.crop[..., 0][inner], np.broadcast_to(0.25 * u + 40, (nh, nw))[inner], atol=1.5)
+    np.testing.assert_allclose(roi.crop[..., 1][inner], np.broadcast_to((0.4 * v + 20)[:, None], (nh, nw))[inner],
+                               atol=1.5)
+    assert not np.shares_memory(roi.crop, frame.color)  # a new array, never a view of the frame
+
+
+def test_a_crop_within_max_crop_side_is_unchanged_bit_for_bit():
+    """Below the bound the crop is what it was before the bound existed: the plain cut, or the upscaled crop."""
+    depth, _ = person_scene()
+    frame = frame_of(depth, seed=5)
+    for cfg in (RoiConfig(), BARE, replace(BARE, crop_min_side=256)):  # upscaled (x ~2 and x ~4), and not
+        off = extract_roi(frame, HAND, None, replace(cfg, max_crop_side=0))
+        assert max(off.crop.shape[:2]) < 512
+        for max_side in (512, max(off.crop.shape[:2]), 4096):
+            on = extract_roi(frame, HAND, None, replace(cfg, max_crop_side=max(max_side, cfg.crop_min_side)))
+            assert on.scale == off.scale and on.crop.tobytes() == off.crop.tobytes() and on.crop.shape == off.crop.shape
+            assert on.mask.tobytes() == off.mask.tobytes() and on.mask.shape == off.mask.shape
+        x0, y0, x1, y1 = off.bbox
+        if off.scale == 1.0:
+            assert off.crop.tobytes() == frame.color[y0:y1, x0:x1].tobytes()
+    assert RoiConfig().max_crop_side == 512  # the default: what no 640x480 crop of a person 1-2.5 m away reaches
+    # the sliver of test_upscaling_a_sliver_at_the_border_is_bounded, upscaled to 4 x 128 = 512 px: the default bound
+    # leaves it as it was; a smaller one bounds the upscaling too
+    tall = replace(BARE, half_size=(0.1, 0.5, 0.05), crop_min_side=128)
+    hand = np.array([(0.5 - K.cx) * 1.05 / K.fx - 0.1, 0.0, 1.0])
+    wall = frame_of(render(K, [(WALL, -10, 10, -10, 10, 1.049)])[0])
+    sliver = extract_roi(wall, hand, None, replace(tall, max_crop_side=0))
+    same = extract_roi(wall, hand, None, tall)
+    assert same.crop.shape == (512, 1, 3) and same.crop.tobytes() == sliver.crop.tobytes()
+    assert same.mask.tobytes() == sliver.mask.tobytes() and same.scale == sliver.scale
+    bounded = extract_roi(wall, hand, None, replace(tall, max_crop_side=300))
+    assert bounded.crop.shape == (300, 1, 3) and bounded.scale == pytest.approx(300 / 480)
+
+
+@pytest.mark.parametrize(("value", "crop_min_side", "why"), [
+    (-1, 128, r"in \[128, 4096\]"), (32, 0, r"in \[64, 4096\]"), (100, 128, "crop_min_side"), (5000, 128, "4096"),
+])
+def test_max_crop_side_is_validated_naming_the_key(value, crop_min_side, why, tmp_path):
+    with pytest.raises(ValueError, match=r"roi\.max_crop_side must be") as err:
+        RoiConfig(max_crop_side=value, crop_min_side=crop_min_side)
+    assert re.search(why, str(err.value)), str(err.value)
+    for ok in (0, 64, 512, 4096):
+        assert RoiConfig(max_crop_side=ok, crop_min_side=min(ok, 64)).max_crop_side == ok
+    # from YAML: refused at the key's line, naming it; so is a fractional number of pixels
+    from ocular_skill.config import load_config
+    from ocular_skill.yamlsupport import YamlError
+
+    p = tmp_path / "c.yaml"
+    for text in (str(value), "512.5"):
+        p.write_text(f"roi:\n  crop_min_side: {crop_min_side}\n  max_crop_side: {text}\n")
+        with pytest.raises(YamlError) as yaml_err:
+            load_config(p)
+        assert yaml_err.value.line == 3 and "max_crop_side" in str(yaml_err.value), str(yaml_err.value)
 
 
 # --- voxel grid ----------------------------------------------------------------------------------------------------

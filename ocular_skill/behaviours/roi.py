@@ -54,7 +54,7 @@ class Roi2D(OcularBehaviour):
         * ``roi_3d`` [r]: :class:`~ocular_skill.perception.roi.Roi` from :class:`Roi3D`
         * ``roi_2d`` [w]: :class:`~ocular_skill.perception.roi.Roi` with ``crop`` and ``mask``, or None
 
-    Parameters: none (crop upscaling and masking are ``config.roi``).
+    Parameters: none (crop scaling, ``crop_min_side`` and ``max_crop_side``, and masking are ``config.roi``).
     """
 
     KEYS = {"frame": "r", "roi_3d": "r", "roi_2d": "w"}

@@ -33,7 +33,11 @@ the box. The mask marks the crop pixels whose back-projected depth point survive
 point before downsampling). Crops whose shorter side is below ``crop_min_side`` are upscaled, keeping the aspect
 ratio (colour bilinear, mask nearest-neighbour with centre-aligned sampling so mask and colour stay registered), but
 never so far that the longer side passes ``MAX_UPSCALED_FACTOR * crop_min_side`` (a thin sliver at the image border
-would otherwise allocate tens of MB).
+would otherwise allocate tens of MB) or ``max_crop_side``. Crops whose longer side passes ``max_crop_side`` are
+downscaled to it (colour averaged over blocks, then bilinear; mask nearest-neighbour, centre-aligned as above; see
+:func:`_downscale`): with a 1080p camera and the hand 0.3-0.5 m from it the box projects to ~800 px, and ORB, the
+colour histogram and the learned views' sightings cost in proportion to the pixels. ``Roi.scale`` is then below 1;
+the pixel mapping of :class:`Roi` holds either way.
 """
 
 from __future__ import annotations
@@ -67,7 +71,7 @@ class Roi:
     - ``n_points_raw``: points in the box after the filters, before downsampling (what ``min_points`` checks).
     - ``box_min``, ``box_max``: (3,) corners of the 3D box in metres.
     - ``bbox``: (x0, y0, x1, y1) of the crop in the full image, clipped, x1/y1 exclusive; (0, 0, 0, 0) if empty.
-    - ``crop``: hxwx3 uint8 RGB, upscaled by ``scale``; ``mask``: hxw uint8, 255 where the pixel's depth is in
+    - ``crop``: hxwx3 uint8 RGB, resized by ``scale``; ``mask``: hxw uint8, 255 where the pixel's depth is in
       the 3D ROI (all 255 with ``mask_2d`` off). Crop pixel (i, j) is full-image pixel about
       ``(x0 + (j + 0.5) / scale - 0.5, y0 + (i + 0.5) / scale - 0.5)``.
     - ``valid``/``reason``: False with a human-readable reason when the ROI must not be used. Fields computed
@@ -239,17 +243,22 @@ longer): a sliver of a crop at the image border (1 x 480 px) scaled until its sh
 would otherwise be 128 x 61,440 px, ~31 MB of colour and mask per frame."""
 
 
-def _upscale(crop: np.ndarray, mask: np.ndarray, min_side: int) -> tuple[np.ndarray, np.ndarray, float]:
+def _upscale(
+    crop: np.ndarray, mask: np.ndarray, min_side: int, max_side: int = 0
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Upscale so the shorter side is ``min_side`` (aspect kept); colour bilinear, mask nearest.
 
-    A sliver is scaled less, only until its longer side reaches the bound of :data:`MAX_UPSCALED_FACTOR` (its
-    shorter side then stays below ``min_side``; a crop that thin has no ORB keypoints to find anyway)."""
+    A sliver is scaled less, only until its longer side reaches the bound of :data:`MAX_UPSCALED_FACTOR` or a
+    non-zero ``max_side``, whichever is smaller (its shorter side then stays below ``min_side``; a crop that thin
+    has no ORB keypoints to find anyway). ``crop``'s longer side must not pass ``max_side`` (:func:`_downscale`)."""
     h, w = mask.shape
     short, long = min(h, w), max(h, w)
     if short >= min_side:
         return crop, mask, 1.0
     scale = min_side / short
     bound = max(long, MAX_UPSCALED_FACTOR * min_side)
+    if 0 < max_side < bound and round(long * scale) > max_side:  # a longer side rounded to max_side is within it
+        bound = max_side
     if long * scale > bound:
         scale = bound / long
         if scale <= 1.0:
@@ -257,6 +266,27 @@ def _upscale(crop: np.ndarray, mask: np.ndarray, min_side: int) -> tuple[np.ndar
         nh, nw = min(bound, max(1, round(h * scale))), min(bound, max(1, round(w * scale)))
     else:
         nh, nw = (min_side, max(min_side, round(w * scale))) if h <= w else (max(min_side, round(h * scale)), min_side)
+    crop = cv2.resize(crop, (nw, nh), interpolation=cv2.INTER_LINEAR)
+    mask = cv2.resize(mask, (nw, nh), interpolation=cv2.INTER_NEAREST_EXACT)
+    return crop, mask, scale
+
+
+def _downscale(crop: np.ndarray, mask: np.ndarray, max_side: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Downscale so the longer side is ``max_side`` (aspect kept, the shorter side at least 1 px); the mask
+    nearest-neighbour centre-aligned (0/255 kept, registered with the colour).
+
+    The colour is first averaged over k x k blocks, k the integer part of the factor when it is 2 or more (OpenCV's
+    area filter for an integer factor: no aliasing), then resized bilinearly by the rest (a factor below 2): ~1 ms
+    for 1080 x 1080 px to 512 on one core, where OpenCV's area filter at a fractional factor costs 7-9 ms a crop
+    (790 or 1080 px to 512), more than the smaller crop saves in ORB. Both steps map pixel centres as the single resize
+    would, to within a source pixel. The scale is ``max_side / longer side``, exact along the longer side; the
+    shorter side is rounded, as when upscaling. The results are new arrays (never views of ``crop``)."""
+    h, w = mask.shape
+    scale = max_side / max(h, w)
+    nh, nw = (max_side, max(1, round(w * scale))) if h >= w else (max(1, round(h * scale)), max_side)
+    k = max(h, w) // max_side
+    if k >= 2 and min(h, w) >= k:
+        crop = cv2.resize(crop, None, fx=1 / k, fy=1 / k, interpolation=cv2.INTER_AREA)
     crop = cv2.resize(crop, (nw, nh), interpolation=cv2.INTER_LINEAR)
     mask = cv2.resize(mask, (nw, nh), interpolation=cv2.INTER_NEAREST_EXACT)
     return crop, mask, scale
@@ -449,5 +479,8 @@ def _roi_2d(frame: RGBDFrame, roi: Roi, cfg: RoiConfig, what: str) -> Roi:
     color = frame.color[y0:y1, x0:x1]
     keep = roi.pixels
     mask = keep.astype(np.uint8) * 255 if cfg.mask_2d else np.full(keep.shape, 255, np.uint8)
-    crop, mask, scale = _upscale(color.copy(), mask, cfg.crop_min_side)  # copy: never alias the frame's buffer
+    if cfg.max_crop_side and max(keep.shape) > cfg.max_crop_side:
+        crop, mask, scale = _downscale(color, mask, cfg.max_crop_side)  # new arrays: no copy of the frame's needed
+    else:  # copy: never alias the frame's buffer
+        crop, mask, scale = _upscale(color.copy(), mask, cfg.crop_min_side, cfg.max_crop_side)
     return replace(roi, crop=crop, mask=mask, scale=scale, has_crop=True)
