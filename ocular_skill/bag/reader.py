@@ -24,12 +24,15 @@ Topics (:class:`BagTopics`, defaults after common ROS 2 camera drivers) and mess
   holds until the next truth message (nearest earlier), so a hand-made bag may carry it only where it changes.
 
 Bad input: a problem that would hit every message (a required topic missing, a wrong message type, an unsupported
-encoding, a skeleton in millimetres, invalid ground truth, a corrupt or truncated bag file) raises
-:class:`BagError` naming the bag (or its storage file), the topic and the stamp. A problem with one message (its
-header stamp going backwards or repeating, truncated image data, a step/height/data-length mismatch, colour and depth
-of different sizes, a CameraInfo of another size or with invalid intrinsics, an unpaired image, no CameraInfo yet) is
-a skip: counted in :attr:`BagReader.skipped` by reason, the first of each reason logged as a warning (``strict=True``
-makes every skip a BagError). A bag from which no frame at all can be read raises BagError with the skip counts.
+encoding, a skeleton in millimetres, invalid ground truth, a bag file that does not open) raises
+:class:`BagError` naming the bag (or its storage file), the topic and the stamp. A damaged part of a bag that opened
+(:mod:`~ocular_skill.bag.damage`: an unreadable MCAP chunk is stepped over, sqlite stops there) is a skip of its
+messages, told in :attr:`BagReader.damage` and a warning saying where and which log times. A problem with one
+message (its header stamp going backwards or repeating, truncated image data, a step/height/data-length mismatch,
+colour and depth of different sizes, a CameraInfo of another size or with invalid intrinsics, an unpaired image, no
+CameraInfo yet) is a skip: counted in :attr:`BagReader.skipped` by reason, the first of each reason logged as a
+warning (``strict=True`` makes every skip a BagError). A bag from which no frame at all can be read raises BagError
+with the skip counts.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from ocular_skill.bag.common import (
     typestore,
     where_file,
 )
+from ocular_skill.bag.damage import SKIP_DAMAGED, Damage, readable_messages
 from ocular_skill.bag.tf import ParentConvention, TfSkeletons, frame_name
 from ocular_skill.config import OcularConfig, SyncConfig
 from ocular_skill.messages.names import CAMERA_INFO, IMAGE, MARKER_ARRAY, STRING, TF_MESSAGE, MessageError
@@ -88,6 +92,7 @@ __all__ = [
     "SKIP_COLOR_BACKWARDS",
     "SKIP_COLOR_DATA",
     "SKIP_COLOR_UNPAIRED",
+    "SKIP_DAMAGED",
     "SKIP_DEPTH_BACKWARDS",
     "SKIP_DEPTH_DATA",
     "SKIP_DEPTH_UNPAIRED",
@@ -170,6 +175,8 @@ class BagReader:
         self.skipped: Counter[str] = Counter()
         """Frames/messages skipped in the last :meth:`frames` pass, by reason (``SKIP_*`` constants)."""
         self.skeleton_source: Literal["markers", "tf"] | None = None
+        self.damage: list[Damage] = []
+        """The damaged parts of the bag met in the last :meth:`frames` pass (their messages skipped)."""
         self._logged: set[str] = set()
         reader = open_any(self.path)
         try:
@@ -278,25 +285,14 @@ class BagReader:
     # -- reading -----------------------------------------------------------------------------------------
 
     def _messages(self, reader: AnyReader, topics: Iterable[str]) -> Iterator[tuple[str, int, Any]]:
-        """(topic, log time ns, message) in log order; storage and decoding errors become BagError."""
+        """(topic, log time ns, message) in log order, past damaged parts where the storage allows
+        (:mod:`ocular_skill.bag.damage`: each told by :meth:`_damaged`); a message that does not decode is a
+        BagError."""
         wanted = set(topics)
         conns = [c for c in reader.connections if c.topic in wanted]
         if not conns:
             return
-        counts: Counter[str] = Counter()
-        expected: Counter[str] = Counter()
-        for c in conns:
-            expected[c.topic] += c.msgcount
-        it = reader.messages(connections=conns)
-        while True:
-            try:
-                conn, logtime, raw = next(it)
-            except StopIteration:
-                break
-            except Exception as exc:
-                raise BagError(
-                    f"{where_file(self.path)}: cannot read messages (corrupt or truncated?): {exc}"
-                ) from None
+        for conn, logtime, raw in readable_messages(reader, conns, self._damaged, where_file(self.path)):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
@@ -304,20 +300,24 @@ class BagReader:
                     f"{self.path}: topic {conn.topic}: message at log time {fmt_ns(logtime)} is not a valid "
                     f"{conn.msgtype}: {exc}"
                 ) from None
-            counts[conn.topic] += 1
             yield conn.topic, logtime, msg
-        for topic, n in expected.items():
-            if counts[topic] < n:
-                raise BagError(
-                    f"{where_file(self.path)}: truncated: topic {topic} has {n} messages in the bag's index, only "
-                    f"{counts[topic]} could be read"
-                )
+
+    def _damaged(self, damage: Damage) -> None:
+        """A part of the bag lost: its messages counted among the skips, one warning per part (BagError when
+        strict)."""
+        if self.strict:
+            raise BagError(damage.describe())
+        self.skipped[SKIP_DAMAGED] += damage.count
+        if damage.key not in {d.key for d in self.damage}:
+            self.damage.append(damage)
+            log.warning("%s", damage.describe())
 
     def frames(self) -> Iterator[SessionFrame]:
         """Time-ordered frames (by colour header stamp); resets and fills :attr:`skipped`."""
         self._logged = set()
         sync = FrameSync(self.sync, on_skip=self._skip)
         self.skipped = sync.skipped
+        self.damage = []
         reader = open_any(self.path)
         n = 0
         try:
