@@ -6,7 +6,8 @@ filled the disk cannot be opened at all. :class:`TruncatedMcap` streams the file
 ``rosbags.highlevel.AnyReader`` the bag reader uses (``topics``, ``connections``, ``messages``, ``deserialize``,
 ``message_count``, ``start_time``, ``end_time``, ``readers``, ``close``). :attr:`TruncatedMcap.stopped` says where
 the readable part ends (log time and byte offset) and why. Messages are decoded with the ROS 2 typestore (the
-standard message types the skill reads).
+standard message types the skill reads). A split bag (several .mcap files) one of whose files was cut, or without
+its ``metadata.yaml``, is read file by file (:mod:`ocular_skill.bag.split`).
 """
 
 from __future__ import annotations
@@ -15,10 +16,13 @@ import logging
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
+
+if TYPE_CHECKING:
+    from ocular_skill.bag.split import SplitMcap
 
 log = logging.getLogger(__name__)
 _REPORTED: set[tuple[Path, int]] = set()
@@ -108,11 +112,16 @@ class TruncatedMcap:
         """Nothing stays open between reads."""
 
 
-def salvage(path: Path, typestore: Any, error: BaseException | None = None) -> TruncatedMcap | None:
-    """The readable part of the MCAP bag at ``path`` (a file, or a bag directory with one .mcap file) when it has
-    at least one message, else None; logs a warning saying where the readable part stops, or, for a complete file
-    (rosbags refused it for ``error``, e.g. a message definition it cannot parse), why."""
+def salvage(path: Path, typestore: Any, error: BaseException | None = None) -> TruncatedMcap | SplitMcap | None:
+    """The readable part of the MCAP bag at ``path`` (a file, or a bag directory with one .mcap file, or a split
+    bag's several: :func:`salvage_split`) when it has at least one message, else None; logs a warning saying where
+    the readable part stops, or, for a complete file (rosbags refused it for ``error``, e.g. a message definition
+    it cannot parse), why."""
     files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    if len(files) > 1:
+        from ocular_skill.bag.split import salvage_split
+
+        return salvage_split(path, files, typestore)
     if len(files) != 1 or files[0].suffix != ".mcap" or not files[0].is_file():
         return None
     try:
