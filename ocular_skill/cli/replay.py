@@ -12,7 +12,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from ocular_skill.behaviours.intake import skeleton_origins
 from ocular_skill.cli import Interrupted, UserError, sigint_deferred
@@ -23,6 +23,7 @@ from ocular_skill.evaluation.report import format_report, write_report
 from ocular_skill.events import EventKind
 from ocular_skill.paths import DEFAULT_TREE_FILE
 from ocular_skill.replay.driver import (
+    ReplayAborted,
     Replayer,
     ReplayInterrupted,
     ReplayResult,
@@ -35,6 +36,9 @@ from ocular_skill.session import SessionFrame
 from ocular_skill.sources import SKELETON_SOURCES, origin_summary, with_skeleton_source
 from ocular_skill.store import ObjectStore
 from ocular_skill.yamlsupport import YamlError
+
+if TYPE_CHECKING:
+    from ocular_skill.bag.reader import BagReader
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -138,6 +142,7 @@ def run_session(
     ``before_run()`` is called once the tree is built and set up (the demo's introduction: not printed before a
     tree file's error). Ctrl-C prints on ``err`` where the run stopped and what of it is kept (``store_kept``:
     whether ``store_dir`` outlives the command) and raises :class:`SessionInterrupted` with the partial result.
+    The frames failing to read after one was replayed raise :class:`SessionAborted` with the partial result.
     ``out`` / ``err`` default to the streams current at the call (not at import: tests redirect them)."""
     out = out if out is not None else sys.stdout
     err = err if err is not None else sys.stderr
@@ -176,8 +181,22 @@ def run_session(
         progress.close()
         err.write(interrupted_line(exc.result, total, store_dir, store_kept) + "\n")
         raise SessionInterrupted(exc.result) from None
+    except ReplayAborted as exc:
+        raise SessionAborted(exc.result, exc.error, total) from None
     finally:
         progress.close()
+
+
+class SessionAborted(UserError):
+    """The frames failed to read after some were replayed (a bag damaged or invalid further on): an error (exit 2)
+    naming the error and where the run stopped; ``result`` is the frames replayed until then."""
+
+    def __init__(self, result: ReplayResult, error: Exception, total: int | None = None) -> None:
+        records = result.timeline.records
+        at = f", {records[-1].t:.1f} s into the session" if records else ""
+        of = f" of {total}" if total else ""
+        super().__init__(f"{error} (the replay stopped there, after frame {result.frames}{of}{at})")
+        self.result = result
 
 
 class SessionInterrupted(Interrupted):
@@ -208,11 +227,13 @@ def interrupted_line(result: ReplayResult, total: int | None, store_dir: Path, s
     return line
 
 
-def finish_interrupted(exc: SessionInterrupted, report_dir: Path | None, out: TextIO | None = None) -> None:
-    """With ``--report``, the report of the frames replayed before Ctrl-C (said to be partial)."""
+def finish_interrupted(exc: SessionInterrupted | SessionAborted, report_dir: Path | None,
+                       out: TextIO | None = None) -> None:
+    """With ``--report``, the report of the frames replayed before Ctrl-C or a read error (said to be partial)."""
     out = out if out is not None else sys.stdout
     if report_dir is not None and exc.result.frames:
-        out.write(f"\nPartial report: the {exc.result.frames} frame(s) replayed before the interrupt.\n")
+        why = "the interrupt" if isinstance(exc, SessionInterrupted) else "the read error"
+        out.write(f"\nPartial report: the {exc.result.frames} frame(s) replayed before {why}.\n")
         try:
             finish(exc.result, report_dir, out=out)
         except UserError as error:  # said here: after an interrupt, main() reports only the interrupt
@@ -310,10 +331,25 @@ def _main(args: argparse.Namespace) -> int:
             except SessionInterrupted as exc:
                 finish_interrupted(exc, args.report)
                 raise
+            except SessionAborted as exc:  # the report of what was replayed, then the error (exit 2)
+                print_skipped(reader, args.bag)
+                finish_interrupted(exc, args.report)
+                raise
     except BagError as exc:
         raise UserError(str(exc)) from None
+    print_skipped(reader, args.bag)
+    finish(result, args.report)
+    damage = getattr(reader, "damage", None)
+    if damage:  # read past: the report covers the rest, but the run is not a whole bag's
+        lost = sum(d.count for d in damage)
+        parts = len({(d.file, d.where) for d in damage})  # a part met by both of the reader's passes: once
+        raise UserError(f"{args.bag} is damaged: {parts} unreadable part(s), {lost} message(s) lost "
+                        f"(the warnings above say where); the results cover the {result.frames} frame(s) read")
+    return 0
+
+
+def print_skipped(reader: BagReader, bag: Path) -> None:
+    """What the reader skipped, by reason (a line on stdout, before the results)."""
     if getattr(reader, "skipped", None):
         skipped = ", ".join(f"{n} x {why}" for why, n in reader.skipped.items())
-        print(f"Skipped while reading {args.bag}: {skipped}")
-    finish(result, args.report)
-    return 0
+        print(f"Skipped while reading {bag}: {skipped}")

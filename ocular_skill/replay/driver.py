@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import bisect
 import functools
+import logging
+import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast
@@ -38,6 +40,8 @@ if TYPE_CHECKING:
     from ocular_skill.evaluation.scoring import Evaluation
     from ocular_skill.tree.registry import Registry
 
+log = logging.getLogger(__name__)
+
 Speed = Literal["max", "realtime"]
 
 OBSERVED_KEYS = ("gesture", "learning", "prediction_orb", "prediction_colour", "prediction_shape", "decision")
@@ -55,6 +59,21 @@ minutes on one core)."""
 
 class SetupError(RuntimeError):
     """A behaviour's setup() failed (e.g. the store directory is a file); the message names the node."""
+
+
+class ReplayAborted(RuntimeError):
+    """The frame source failed to read after frames were replayed (a ``BagError``: a bag damaged or invalid further
+    on; an ``OSError``): ``result`` is what those frames gave, ``error`` the source's exception (also the
+    ``__cause__``). A source failing before any frame, or with another exception (a wrong item type, a bug),
+    raises its own error."""
+
+    def __init__(self, result: ReplayResult, error: Exception) -> None:
+        super().__init__(f"the frame source failed after {result.frames} frame(s): {error}")
+        self.result, self.error = result, error
+
+
+SKIP_STAMP = "frame stamp not a finite number"
+"""The reason (:attr:`ReplayResult.skipped`) a frame stamped NaN or +-inf is not ticked: it has no place in time."""
 
 
 class ReplayInterrupted(KeyboardInterrupt):
@@ -101,7 +120,8 @@ class ReplayResult:
     tree: py_trees.behaviour.Behaviour | None = None
     store: Any = None
     skipped: dict[str, int] = field(default_factory=dict)
-    """Input the source dropped (a bag's unreadable or unpaired messages, by reason)."""
+    """Input dropped, by reason: by the source (a bag's unreadable or unpaired messages) or by the replay (frames
+    stamped NaN or +-inf, :data:`SKIP_STAMP`)."""
     workdir: Any = field(default=None, repr=False)
     """A temporary store directory made for this replay, removed with the result."""
 
@@ -345,7 +365,8 @@ class Replayer:
 
         ``on_event(t, kind, data)`` sees every event as it happens (clock time), after the context's own
         ``event_hook``, which is restored however the run ends. Ctrl-C raises :class:`ReplayInterrupted` with
-        the result of the frames replayed until then."""
+        the result of the frames replayed until then; ``frames`` failing to read after one was replayed (a damaged
+        bag), :class:`ReplayAborted` with it. A frame stamped NaN or +-inf is skipped, a warning naming its index."""
         user_hook = self.context.event_hook
         run_events: list[Event] = []
 
@@ -360,14 +381,24 @@ class Replayer:
 
         self.context.event_hook = collect
         records: list[TimelineRecord] = []
+        skipped: dict[str, int] = {}
         start_wall = time.monotonic()
         frozen = False
         interrupted = False
+        failed: Exception | None = None
         try:
             self._set_up_once()
             frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
-            for index, item in enumerate(frames):
-                if index == 0:
+            for index, item in _source(frames):
+                if isinstance(item, Exception):  # the source failed: the frames so far may be a result
+                    if not records or not _read_failure(item):
+                        raise item
+                    failed = item
+                    break
+                if not math.isfinite(item.frame.stamp):
+                    _skip_stamp(index, item.frame.stamp, skipped)
+                    continue
+                if not records:
                     self._check_start(item.frame.stamp)
                 if self.t0 is None:
                     self.t0 = item.frame.stamp
@@ -396,7 +427,45 @@ class Replayer:
             t0=t0,
             tree=self.root,
             store=self.context.store,
+            skipped=skipped,
         )
         if interrupted:
             raise ReplayInterrupted(result)
+        if failed is not None:
+            raise ReplayAborted(result, failed) from failed
         return result
+
+
+def _source(frames: Iterable[SessionFrame]) -> Iterator[tuple[int, SessionFrame | Exception]]:
+    """(index, frame) of ``frames``, then (index, the exception) if reading the next one raised."""
+    iterator = iter(frames)
+    index = 0
+    while True:
+        try:
+            item = next(iterator)
+        except StopIteration:
+            return
+        except Exception as exc:  # a bag reader's BagError, a user's generator failing
+            yield index, exc
+            return
+        yield index, item
+        index += 1
+
+
+def _read_failure(error: Exception) -> bool:
+    """Whether the source's exception is a failure to read its input (a damaged or invalid bag, an I/O error)."""
+    if isinstance(error, OSError):
+        return True
+    from ocular_skill.bag.common import BagError  # here: a replay of frames in memory needs no rosbags
+
+    return isinstance(error, BagError)
+
+
+def _skip_stamp(index: int, stamp: float, skipped: dict[str, int]) -> None:
+    """A frame stamped NaN or +-inf skipped (the clock cannot be set to it), as the bag reader skips a message
+    whose stamp goes backwards: counted, the first one a warning naming the frame."""
+    first = SKIP_STAMP not in skipped
+    skipped[SKIP_STAMP] = skipped.get(SKIP_STAMP, 0) + 1
+    further = " (further ones are logged at debug level)" if first else ""
+    log.log(logging.WARNING if first else logging.DEBUG, "replay: skipping the frame at index %d of the source: "
+            "stamped %r, not a finite number of seconds%s", index, stamp, further)
