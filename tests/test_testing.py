@@ -299,11 +299,13 @@ def test_values_an_earlier_tree_left_on_the_blackboard_are_not_read_as_this_tree
 
 
 def test_a_second_replay_in_one_process_gives_the_first_ones_answer(ocular_session):
-    # the first replay leaves its last (rate-limited) features_3d, which the second read as its own at 1.13 s
+    # a replay's last (rate-limited) features_3d, left on the blackboard, was read by the next as its own at 1.13 s:
+    # the Replayer clears the skill's keys before the setup, replay() after the run too
     storage = py_trees.blackboard.Blackboard.storage
     storage["/mine"] = "the user's own key"
     first = replay(ocular_session, until=2.0)
-    assert "/ocular/features_3d" in storage
+    assert "/ocular/features_3d" not in storage
+    storage["/ocular/features_3d"] = SimpleNamespace(stamp=1.0)  # as another tree in this process would leave it
     second = replay(ocular_session, until=2.0)
     assert second.timeline.records == first.timeline.records and second.answers == first.answers
     assert storage["/mine"] == "the user's own key"  # only what the skill writes is cleared

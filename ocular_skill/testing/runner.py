@@ -7,11 +7,14 @@ a tree file, a builder or a tree already built) into what the driver needs.
 
 from __future__ import annotations
 
+import math
 import os
+import shutil
 import tempfile
+import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, get_args
 
 from ocular_skill.config import OcularConfig
 from ocular_skill.replay.driver import (
@@ -20,6 +23,7 @@ from ocular_skill.replay.driver import (
     Speed,
     StepInfo,
     TreeSpec,
+    clear_skill_keys,
     context_of,
     make_tree,
     replay_context,
@@ -70,16 +74,89 @@ def open_source(source: Any, config: OcularConfig | None = None) -> _Source:
                     "session, or an iterable of SessionFrame / (frame, skeleton) items")
 
 
-def _store_of(store: Any) -> tuple[Any, tempfile.TemporaryDirectory | None]:
+class TemporaryStore:
+    """The directory of a store made for one replay (``ReplayResult.workdir``): removed by :meth:`cleanup`, or
+    when the result holding it is garbage-collected, or at interpreter exit, whichever comes first. Unlike
+    ``tempfile.TemporaryDirectory`` the implicit removal is silent, so a suite run with ``filterwarnings = error``
+    sees no ``ResourceWarning``."""
+
+    def __init__(self) -> None:
+        self.name = tempfile.mkdtemp(prefix="ocular-replay-store-")
+        self._finalizer = weakref.finalize(self, shutil.rmtree, self.name, ignore_errors=True)
+
+    def cleanup(self) -> None:
+        """Remove the directory now (again: nothing)."""
+        self._finalizer()
+
+    def __repr__(self) -> str:
+        return f"TemporaryStore({self.name!r}{'' if self._finalizer.alive else ', removed'})"
+
+
+def _store_of(store: Any) -> tuple[Any, TemporaryStore | None]:
     """An ObjectStore from ``store`` (a store, a directory, or None: a fresh temporary directory)."""
     from ocular_skill.store import ObjectStore
 
     if store is None:
-        tmp = tempfile.TemporaryDirectory(prefix="ocular-replay-store-")
+        tmp = TemporaryStore()
         return ObjectStore(tmp.name), tmp
     if isinstance(store, str | os.PathLike):
         return ObjectStore(Path(store)), None
     return store, None
+
+
+def _at_configured_directory(store: Any, config: OcularConfig) -> bool:
+    """Whether ``store`` is the one at ``config.store.directory``: what setting a tree up without a store gives
+    it (``ensure_store``), the user's real objects, never what a replay learns into unless ``store=`` says so."""
+    directory = getattr(store, "directory", None)
+    if directory is None:
+        return False
+    mine = Path(config.store.directory).expanduser().resolve()
+    return bool(Path(directory).expanduser().resolve() == mine)
+
+
+def _built_store(context: Any, store: Any) -> tuple[Any, TemporaryStore | None]:
+    """The store a built tree's replay learns into: ``store=`` if given, else the skill's own unless that is the
+    configured directory (the tree was set up without one: ``ensure_store`` made it), else a temporary one."""
+    current = context.store
+    if store is not None:
+        if current is not None and store is not current and not _at_configured_directory(current, context.config):
+            where = getattr(current, "directory", current)
+            raise ValueError(f"replay: the tree's skill already has a store ({where}); store= would be ignored: "
+                             "build the skill without one, or leave store= out")
+        return _store_of(store)
+    if current is None or _at_configured_directory(current, context.config):
+        return _store_of(None)
+    return current, None
+
+
+SPEEDS: tuple[str, ...] = get_args(Speed)
+"""The accepted ``speed=`` values: ``max`` (as fast as the tree runs) and ``realtime`` (the recorded pace)."""
+
+
+def _labels_of(labels: Any) -> tuple[str, ...] | None:
+    """``labels=`` as a tuple of names (None: the source's); a clear error naming what is not a name."""
+    if labels is None:
+        return None
+    if isinstance(labels, str):
+        return (labels,)
+    if isinstance(labels, bytes | Mapping) or not isinstance(labels, Iterable):
+        raise TypeError(f"replay: labels= must be a name or a list of names (str) for the objects learned, in "
+                        f"order; got {type(labels).__name__} {labels!r}")
+    names = tuple(labels)
+    for i, name in enumerate(names):
+        if not isinstance(name, str):
+            raise TypeError(f"replay: labels[{i}] is {type(name).__name__} {name!r}, not a name (str)")
+    return names
+
+
+def _check_arguments(speed: Any, until: Any) -> None:
+    if not isinstance(speed, str) or speed not in SPEEDS:
+        raise ValueError(f"replay: speed= must be one of {', '.join(map(repr, SPEEDS))} ('max': as fast as the "
+                         f"tree runs, 'realtime': the recorded pace); got {speed!r}")
+    if until is not None and (isinstance(until, bool) or not isinstance(until, int | float)
+                              or math.isnan(until) or until < 0):
+        raise ValueError(f"replay: until= must be None or a number of seconds >= 0 (replay the first until "
+                         f"seconds of the source); got {until!r}")
 
 
 def replay(
@@ -109,11 +186,19 @@ def replay(
     ``config`` (not with a built tree) defaults to :class:`~ocular_skill.config.OcularConfig`; a synthetic
     session sets ``learning.views`` / ``view_interval`` to what it was scripted with. A bag is read as
     ``ocular replay --config`` reads it: with ``config.sync`` (the tree's config for a built tree), and without a
-    skeleton topic when ``skeleton.source`` is ``depth`` or ``auto``. ``store``: an
-    ``ObjectStore``, a directory, or None for a fresh temporary one (kept as long as the result). ``labels``
-    name the objects learned, in order (default: a synthetic session's object names, else ``object_<n>``).
-    ``until``: replay only the first ``until`` seconds. ``on_step`` is called after every tick.
+    skeleton topic when ``skeleton.source`` is ``depth`` or ``auto``. ``store``: an ``ObjectStore``, a directory,
+    or None for a fresh temporary one (:class:`TemporaryStore`, ``result.workdir``: removed with the result). A
+    built tree learns into its skill's own store, except one at ``config.store.directory`` (what setting the tree
+    up without a store gives it: the user's real objects), which is replaced by a temporary one for the run
+    unless ``store=`` names it; the tree gets its own store back afterwards. ``labels`` name the objects learned,
+    in order (default: a synthetic session's object names, else ``object_<n>``). ``speed``: ``"max"`` or
+    ``"realtime"``. ``until``: replay only the first ``until`` seconds. ``on_step`` is called after every tick.
+    However the run ends, the blackboard keys the skill wrote are unset afterwards
+    (:func:`~ocular_skill.replay.driver.clear_skill_keys`: a label the run did not use would name the next
+    tree's first object); the result keeps what it observed.
     """
+    names = _labels_of(labels)
+    _check_arguments(speed, until)
     built = tree if isinstance(tree, _behaviour_type()) else None
     if built is not None and config is not None:
         raise ValueError("replay: config= applies to a tree replay builds; a built tree has its context's "
@@ -122,31 +207,43 @@ def replay(
     src = open_source(source, built_context.config if built_context is not None else config)
     if until is not None:
         src.frames = frames_until(src.frames, until)
-    tmp = None
-    if built is not None and built_context is not None:
-        root, context = built, built_context
-        if context.store is None:
-            context.store, tmp = _store_of(store)
-        elif store is not None and store is not context.store:
-            raise ValueError("replay: the tree's skill already has a store; store= would be ignored")
-        if src.learning is not None:
-            _check_learning(context.config, *src.learning)
-    else:
-        config = config if config is not None else OcularConfig()
-        if src.learning is not None:
-            config = learning_matched(config, *src.learning)
-        object_store, tmp = _store_of(store)
-        context = replay_context(config, object_store, namespace=namespace)
-        root = make_tree(tree, context, registry=registry)
-    if labels is None:
-        labels = src.labels
-    elif isinstance(labels, str):
-        labels = (labels,)
-    result = Replayer(root, context, labels=labels).run(src.frames, speed=speed, on_step=on_step)
+    if built is not None and built_context is not None and src.learning is not None:
+        _check_learning(built_context.config, *src.learning)
+    tmp: TemporaryStore | None = None
+    root: Any = None
+    context: Any = None
+    own_store: Any = None
+    try:
+        if built is not None and built_context is not None:
+            root, context = built, built_context
+            own_store = context.store
+            context.store, tmp = _built_store(context, store)
+        else:
+            config = config if config is not None else OcularConfig()
+            if src.learning is not None:
+                config = learning_matched(config, *src.learning)
+            object_store, tmp = _store_of(store)
+            context = replay_context(config, object_store, namespace=namespace)
+            root = make_tree(tree, context, registry=registry)
+        run_labels = names if names is not None else src.labels
+        result = Replayer(root, context, labels=run_labels).run(src.frames, speed=speed, on_step=on_step)
+    except BaseException as exc:
+        held = getattr(exc, "result", None)  # ReplayInterrupted / ReplayAborted: what the frames so far gave
+        if tmp is not None:
+            if isinstance(held, ReplayResult):
+                held.workdir = tmp
+            else:
+                tmp.cleanup()
+        raise
+    finally:
+        if root is not None:
+            clear_skill_keys(root, context.namespace)
+        if built is not None and tmp is not None:
+            context.store = own_store  # never a directory that goes with the result
     result.workdir = tmp
     skipped = getattr(src.reader, "skipped", None)
-    if skipped:
-        result.skipped = dict(skipped)
+    if skipped:  # the source's drops first, then the replay's own (frames it could not tick)
+        result.skipped = {**dict(skipped), **result.skipped}
     return result
 
 
