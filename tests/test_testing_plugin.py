@@ -1,11 +1,14 @@
 """The pytest plugin (entry point pytest11): installed, cheap to load, fixtures that yield to a project's own, the
-bags directory option / ini key / environment variable and the per-bag parametrisation."""
+bags directory option / ini key / environment variable and the per-bag parametrisation (an unreadable entry
+named, not fatal), strict behaviours unless production mode is asked for."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -110,3 +113,77 @@ def test_the_bags_directory_from_the_ini_or_the_environment_or_skips_saying_why(
     result = pytester.runpytest(*NO_OTHERS, "--ocular-bags", str(project / "typo"))
     assert result.ret == pytest.ExitCode.USAGE_ERROR
     result.stderr.fnmatch_lines(["*--ocular-bags*typo: not a directory*"])
+
+
+STRICT_TESTS = '''
+import numpy as np
+from py_trees.common import Status
+
+from ocular_skill.behaviours.base import OcularBehaviour
+from ocular_skill.testing import replay
+from ocular_skill.types import CameraIntrinsics, RGBDFrame
+
+
+class Announce(OcularBehaviour):
+    """A user's behaviour with a bug: a KeyError on every tick."""
+
+    def step(self):
+        return Status.SUCCESS if {}["typo"] else Status.FAILURE
+
+
+def test_mine():
+    k = CameraIntrinsics(50.0, 50.0, 15.5, 11.5, 32, 24)
+    frames = [RGBDFrame(np.zeros((24, 32, 3), np.uint8), np.ones((24, 32), np.float32), k, i / 30) for i in range(3)]
+    assert replay(frames, lambda context: Announce(context=context)).frames == 3
+'''
+
+
+def test_an_exception_in_a_users_behaviour_fails_the_test_unless_production_mode_is_asked_for(pytester, monkeypatch):
+    monkeypatch.delenv("OCULAR_STRICT", raising=False)  # as in a user's shell (this suite's conftest sets it)
+    pytester.makepyfile(test_strict=STRICT_TESTS)
+    result = pytester.runpytest(*NO_OTHERS)
+    result.assert_outcomes(failed=1)
+    result.stdout.fnmatch_lines(["ocular_skill: strict behaviours, an exception in a tick fails the test*",
+                                 "*KeyError: 'typo'*"])
+    assert "OCULAR_STRICT" not in os.environ  # the run's setting went with it
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-no-strict")
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines(["ocular_skill: production behaviours, an exception in a tick becomes FAILURE*"])
+    pytester.makeini("[pytest]\nocular_strict = false\n")
+    pytester.runpytest(*NO_OTHERS).assert_outcomes(passed=1)
+    monkeypatch.setenv("OCULAR_STRICT", "1")  # the environment wins over the ini
+    pytester.runpytest(*NO_OTHERS).assert_outcomes(failed=1)
+
+
+UNREADABLE_TEST = """
+def test_listed(ocular_bags):
+    assert [p.name for p in ocular_bags.bags()] == ["a.mcap", "b_dir"]
+    assert [(p.name, why) for p, why in ocular_bags.unreadable] == [("lost+found", "Permission denied")]
+"""
+
+
+def test_an_unreadable_entry_of_the_bags_directory_is_named_not_an_interrupted_collection(pytester, project,
+                                                                                          monkeypatch):
+    (project / "lost+found").mkdir()  # mode 000 on a disk; root reads it anyway, so the refusal is simulated
+    denied = project / "lost+found"
+    real_iterdir, real_is_file = Path.iterdir, Path.is_file
+
+    def iterdir(self):
+        if self == denied:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_iterdir(self)
+
+    def is_file(self):
+        if self.parent == denied:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_is_file(self)
+
+    monkeypatch.setattr(Path, "iterdir", iterdir)
+    monkeypatch.setattr(Path, "is_file", is_file)
+    pytester.makepyfile(test_listed=UNREADABLE_TEST)
+    # the files named: pytest's own walk of the rootdir would stop at lost+found, which holds no test
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-bags", str(project), "-v", "-rs", "test_bags.py",
+                                "test_listed.py")
+    result.assert_outcomes(passed=4, skipped=2)
+    result.stdout.fnmatch_lines(["*test_each?unreadable:lost+found? SKIPPED*",
+                                 "*lost+found cannot be read (Permission denied): not collected as a bag*"])

@@ -13,7 +13,14 @@ fixture of the same name wins over these, as pytest resolves the nearest):
   environment variable ``OCULAR_BAGS``); skips the test, saying why, when none is set or it does not exist.
 - ``ocular_bag``: one bag of that directory; a test taking it runs once per bag (``*.mcap`` and ``*.db3`` files,
   rosbag2 directories, with or without ``metadata.yaml``), restricted to a glob with
-  ``@pytest.mark.ocular_bags("kitchen_*")``.
+  ``@pytest.mark.ocular_bags("kitchen_*")``. An entry that cannot be read (a disk's ``lost+found``) is no bag:
+  it gives one skipped case naming it and why, instead of failing the collection.
+
+Strict behaviours: for the whole run the plugin sets ``OCULAR_STRICT=1``
+(:func:`ocular_skill.behaviours.base.is_strict`), so an unexpected exception inside an ocular behaviour's tick
+(yours or the skill's) fails the test instead of becoming FAILURE with a logged warning, as it does on the
+robot. Off with the ini key ``ocular_strict = false`` or ``--ocular-no-strict``; an ``OCULAR_STRICT`` already in
+the environment, ``set_strict()`` and ``with strict_mode(False):`` (a test of the production behaviour) win.
 
 Only the standard library and pytest are imported here; ocular_skill's modules (numpy, py_trees, OpenCV, ...)
 load when a fixture is used.
@@ -32,6 +39,10 @@ BAGS_OPTION = "--ocular-bags"
 BAGS_INI = "ocular_bags"
 BAGS_ENV = "OCULAR_BAGS"
 BAGS_MARKER = "ocular_bags"
+STRICT_INI = "ocular_strict"
+NO_STRICT_OPTION = "--ocular-no-strict"
+STRICT_ENV = "OCULAR_STRICT"  # ocular_skill.behaviours.base.STRICT_ENV (not imported: this module stays light)
+_STRICT_SET = pytest.StashKey[bool]()  # this run set STRICT_ENV, so it unsets it at the end
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -41,6 +52,11 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                          f"(else the ini key {BAGS_INI}, else ${BAGS_ENV})")
     parser.addini(BAGS_INI, "directory of recorded bags for ocular_bags / ocular_bag (relative to the rootdir)",
                   default="")
+    group.addoption(NO_STRICT_OPTION, dest="ocular_no_strict", action="store_true", default=False,
+                    help="run ocular behaviours in production mode: an exception in a tick becomes FAILURE "
+                         f"instead of failing the test (also: ini {STRICT_INI} = false)")
+    parser.addini(STRICT_INI, "an exception inside an ocular behaviour's tick fails the test (default true)",
+                  type="bool", default=True)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -50,6 +66,29 @@ def pytest_configure(config: pytest.Config) -> None:
     given = config.getoption("ocular_bags")
     if given is not None and not Path(given).expanduser().is_dir():
         raise pytest.UsageError(f"{BAGS_OPTION} {given}: not a directory")
+    if strict_wanted(config) and STRICT_ENV not in os.environ:
+        os.environ[STRICT_ENV] = "1"  # read at each exception: the CLI subprocesses a test starts are strict too
+        config.stash[_STRICT_SET] = True
+
+
+def strict_wanted(config: pytest.Config) -> bool:
+    """Whether this run asks for strict behaviours (module doc): not ``--ocular-no-strict`` nor ini false."""
+    return not config.getoption("ocular_no_strict") and bool(config.getini(STRICT_INI))
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if config.stash.get(_STRICT_SET, False):
+        os.environ.pop(STRICT_ENV, None)
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """One line saying whether an exception inside an ocular behaviour's tick fails the test, and why."""
+    value = os.environ.get(STRICT_ENV)
+    if value is not None and value.strip().lower() in ("1", "true", "yes", "on"):
+        return (f"ocular_skill: strict behaviours, an exception in a tick fails the test ({STRICT_ENV}={value}; "
+                f"production mode: ini {STRICT_INI} = false or {NO_STRICT_OPTION})")
+    why = f"{STRICT_ENV}={value}" if value is not None else f"ini {STRICT_INI} = false or {NO_STRICT_OPTION}"
+    return f"ocular_skill: production behaviours, an exception in a tick becomes FAILURE ({why})"
 
 
 def bags_directory(config: pytest.Config) -> tuple[Path | None, str]:
@@ -72,11 +111,38 @@ STORAGE_SUFFIXES = (".mcap", ".db3")
 def is_bag(path: Path) -> bool:
     """A rosbag2 bag, as the bag reader opens them: an ``.mcap`` or ``.db3`` file (not the storage file of a
     directory with ``metadata.yaml``), or a directory with ``metadata.yaml`` or with a storage file (a recording
-    interrupted before rosbag2 wrote its ``metadata.yaml``)."""
+    interrupted before rosbag2 wrote its ``metadata.yaml``). An entry that cannot be read is not one."""
+    try:
+        return _is_bag(path)
+    except OSError:
+        return False
+
+
+def _is_bag(path: Path) -> bool:
+    """:func:`is_bag`, raising ``OSError`` for an entry it cannot read (a directory it may not list)."""
     if path.is_file():
         return path.suffix in STORAGE_SUFFIXES and not (path.parent / "metadata.yaml").is_file()
     return path.is_dir() and ((path / "metadata.yaml").is_file()
                               or any(p.suffix in STORAGE_SUFFIXES and p.is_file() for p in path.iterdir()))
+
+
+def scan_bags(root: Path, pattern: str = "*") -> tuple[list[Path], list[tuple[Path, str]]]:
+    """The bags under ``root`` matching the glob ``pattern``, sorted, and the entries that could not be read
+    (path, why): a ``lost+found`` the user may not list is reported, not a reason to stop."""
+    bags: list[Path] = []
+    unreadable: list[tuple[Path, str]] = []
+    try:
+        with os.scandir(root):
+            pass
+    except OSError as exc:
+        return [], [(root, exc.strerror or str(exc))]
+    for path in sorted(root.glob(pattern)):
+        try:
+            if _is_bag(path):
+                bags.append(path)
+        except OSError as exc:
+            unreadable.append((path, exc.strerror or str(exc)))
+    return bags, unreadable
 
 
 class BagDirectory:
@@ -84,6 +150,8 @@ class BagDirectory:
 
     def __init__(self, root: Path) -> None:
         self.root = root
+        self.unreadable: list[tuple[Path, str]] = []
+        """The entries the last :meth:`bags` could not read, with why (they are not listed as bags)."""
 
     def path(self, *parts: str) -> Path:
         """A path inside the directory; skips the calling test, with the reason, when it does not exist."""
@@ -93,8 +161,9 @@ class BagDirectory:
         return path
 
     def bags(self, pattern: str = "*") -> list[Path]:
-        """The bags matching the glob ``pattern``, sorted."""
-        return sorted(p for p in self.root.glob(pattern) if is_bag(p))
+        """The bags matching the glob ``pattern``, sorted (entries it cannot read: :attr:`unreadable`)."""
+        bags, self.unreadable = scan_bags(self.root, pattern)
+        return bags
 
     def __repr__(self) -> str:
         return f"BagDirectory({str(self.root)!r})"
@@ -109,7 +178,8 @@ def _pattern(node: Any) -> str:
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
-    """A test taking ``ocular_bag`` runs once per bag; without bags once, and that run skips with the reason."""
+    """A test taking ``ocular_bag`` runs once per bag; without bags once, and that run skips with the reason. Each
+    entry that cannot be read adds a case that skips naming it (collection goes on)."""
     if "ocular_bag" not in metafunc.fixturenames:
         return
     root, why = bags_directory(metafunc.config)
@@ -118,9 +188,12 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
         params: list[Any] = [f"skip: {why if root is None else f'bags directory {root} ({why}) does not exist'}"]
         ids = ["no-bags"]
     else:
-        bags = sorted(p for p in root.glob(pattern) if is_bag(p))
-        params = list(bags) or [f"skip: no bag matching {pattern!r} in {root}"]
-        ids = [str(p.relative_to(root)) for p in bags] or ["no-bags"]
+        bags, unreadable = scan_bags(root, pattern)
+        params = list(bags) or ([] if unreadable else [f"skip: no bag matching {pattern!r} in {root}"])
+        ids = [str(p.relative_to(root)) for p in bags] or ([] if unreadable else ["no-bags"])
+        for path, why in unreadable:
+            params.append(f"skip: {path} cannot be read ({why}): not collected as a bag")
+            ids.append(f"unreadable:{path.relative_to(root) if path != root else path.name}")
     metafunc.parametrize("ocular_bag", params, indirect=True, ids=ids)
 
 
