@@ -112,9 +112,10 @@
     intake:  # Taking frames from a source.
       max_age: 0.5  # seconds; older frames are stale and the intake fails
       max_skeleton_age: 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+      detect_frozen: true  # new stamps on the last pixels are a frozen driver (off: a noise-free sim camera)
     skeleton:  # Where the skeleton comes from: a body tracker, or the person and hand found in the depth image alone.
       source: "markers"  # markers/tf: a tracker (replay: the bag's); depth: from depth alone; auto: both
-      min_depth: 0.8  # metres; nearer depth is not the person (the working range starts here)
+      min_depth: 0.8  # metres; the body's range starts here (an arm or object stretched nearer is joined)
       max_depth: 3.0  # metres; farther depth is background (the working range ends here)
       grid_width: 160  # cells; the depth image is subsampled to about this width (640x480 -> step 4)
       depth_jump: 0.05  # neighbouring cells further apart in depth than this share of their depth are separate

@@ -249,10 +249,8 @@ class VoteConfig:
                 raise ValueError(f"vote.{name} must be in [0, 1], got {v}")
         most = len(CUES) * self.window  # every cue's window full: more can never be reached
         if not (0 <= self.min_frames <= most):
-            raise ValueError(
-                f"vote.min_frames must be in [0, {most}] ({len(CUES)} cues x window {self.window}), "
-                f"got {self.min_frames}"
-            )
+            raise ValueError(f"vote.min_frames must be in [0, {most}] ({len(CUES)} cues x window {self.window}), "
+                             f"got {self.min_frames}")
 
 
 @dataclass(frozen=True)
@@ -348,6 +346,7 @@ class IntakeConfig:
 
     max_age: float = 0.5  # seconds; older frames are stale and the intake fails
     max_skeleton_age: float = 0.5  # seconds between frame and skeleton stamps before the skeleton is dropped
+    detect_frozen: bool = True  # new stamps on the last pixels are a frozen driver (off: a noise-free sim camera)
 
     def __post_init__(self) -> None:
         _number("intake", "max_age", self.max_age, 0, 3600, lo_open=True, why="seconds")
@@ -363,7 +362,7 @@ class SkeletonConfig:
     """Where the skeleton comes from: a body tracker, or the person and hand found in the depth image alone."""
 
     source: SkeletonSource = "markers"  # markers/tf: a tracker (replay: the bag's); depth: from depth alone; auto: both
-    min_depth: float = 0.8  # metres; nearer depth is not the person (the working range starts here)
+    min_depth: float = 0.8  # metres; the body's range starts here (an arm or object stretched nearer is joined)
     max_depth: float = 3.0  # metres; farther depth is background (the working range ends here)
     grid_width: int = 160  # cells; the depth image is subsampled to about this width (640x480 -> step 4)
     depth_jump: float = 0.05  # neighbouring cells further apart in depth than this share of their depth are separate

@@ -137,3 +137,36 @@ def test_a_param_in_place_of_a_config_key_is_held_to_that_keys_bounds():
     with pytest.raises(ValueError, match=r"FrameIntake params \(max_age\): intake\.max_age must be"):
         FrameIntake(context=OcularContext(), max_age=1e9)
     assert FrameIntake(context=OcularContext(), max_age=3600.0).max_age == 3600.0
+
+
+def test_detect_frozen_off_takes_repeated_pixels_as_new_frames(tmp_path):
+    """A simulated camera without a noise model, watching a still scene, repeats its pixels exactly while it works:
+    ``intake.detect_frozen: false`` takes each new stamp as a new frame instead of failing as frozen."""
+    hand = person(REACH, 0.0).joints["right_hand"]
+    still = scene(hand, 0.0, noise=1)
+    for detect, expect_frozen in ((True, True), (False, False)):
+        config = OcularConfig(intake=IntakeConfig(max_age=0.5, detect_frozen=detect))
+        clock, source = ManualClock(), LatestFrameSource()
+        intake = FrameIntake(context=OcularContext(config=config, clock=clock, source=source))
+        intake.setup()
+        statuses = []
+        for i in range(45):  # 1.5 s of the same pixels, three times max_age
+            t = i / RATE
+            clock.set(t)
+            source.set(restamped(still, t), person(REACH, t))
+            statuses.append(intake.update())
+        frozen = "camera frozen" in intake.feedback_message
+        assert frozen == expect_frozen, intake.feedback_message
+        assert (statuses[-1] == Status.SUCCESS) == (not expect_frozen)
+        if not detect:
+            assert intake.read("frame").stamp == pytest.approx(44 / RATE)  # the newest stamp, not the first
+        intake.blackboard.unregister(clear=True)
+
+
+def test_detect_frozen_must_be_a_boolean(tmp_path):
+    from ocular_skill.config import load_config
+
+    path = tmp_path / "c.yaml"
+    path.write_text("intake:\n  detect_frozen: 3\n")
+    with pytest.raises(YamlError, match=r"c.yaml:2:.*detect_frozen"):
+        load_config(path)

@@ -14,6 +14,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from py_trees.common import Status  # noqa: E402
 from ros_support import FrameMessages, NodeHarness, frame_messages, restamped  # noqa: E402
 
 from ocular_skill.types import CameraIntrinsics  # noqa: E402
@@ -247,3 +248,18 @@ def test_a_frozen_driver_restamping_its_image_is_dropped_and_reported(ros, sessi
     for i in RECOGNISE[5:10]:  # the driver recovers
         ros.feed(sessions.get("full", i, ros.next_stamp()))
     assert ros.blackboard("frame") is not None
+
+
+def test_with_detect_frozen_off_repeated_pixels_are_new_frames(ros, sessions):
+    """A simulated camera without a noise model repeats its pixels while it works: with ``intake.detect_frozen``
+    off the node neither drops them nor lets the tree's frame go stale."""
+    from ocular_skill.ros.source import SKIP_REPEATED_PIXELS
+
+    node = ros.start(**{"intake.detect_frozen": False})
+    for _ in range(24):  # 0.8 s of the same pixels, more than intake.max_age
+        stamp = ros.next_stamp()
+        ros.feed(sessions.get("full", RECOGNISE[4], stamp))
+    assert SKIP_REPEATED_PIXELS not in node.skill.source.stats["colour"].dropped
+    intake = next(n for n in node.skill.iterate() if n.name == "FrameIntake")
+    assert intake.status == Status.SUCCESS, intake.feedback_message
+    assert ros.blackboard("frame").stamp == pytest.approx(stamp / 1e9)

@@ -39,6 +39,8 @@ class FrameIntake(OcularBehaviour):
     frame that had those pixels, so it turns stale after ``max_age`` like any frozen camera (FAILURE "camera
     frozen: ...", and one ``camera_frozen`` event per freeze), and a learning cycle, which takes one view per
     frame stamp, never takes two views of the same pixels. The feedback message says when a frame repeats.
+    ``config.intake.detect_frozen: false`` turns this off, for a camera whose pixels repeat exactly while it works:
+    a simulated one without a noise model, watching a still scene, would otherwise fail as frozen.
 
     The skeleton is chosen by :class:`~ocular_skill.sources.SkeletonSelector` from ``skeleton_source``
     (``config.skeleton.source``): the tracker's the source gave (``markers`` / ``tf``; None when it is stamped
@@ -106,7 +108,8 @@ class FrameIntake(OcularBehaviour):
         if skeleton is not None and not isinstance(skeleton, Skeleton):
             return self.fail(f"source gave a {type(skeleton).__name__} as the skeleton, not a Skeleton")
         new = frame.stamp != self._last_stamp
-        frame = self._same_pixels_same_frame(frame)
+        if self.context.config.intake.detect_frozen:
+            frame = self._same_pixels_same_frame(frame)
         now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
         age = now - frame.stamp
         if not age <= self.max_age:  # also catches a NaN stamp

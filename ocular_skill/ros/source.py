@@ -81,7 +81,8 @@ HISTORY = 60
 
 SKIP_REPEATED_PIXELS = "pixels repeat the previous frame (a frozen camera driver re-stamping its last image?)"
 """The drop reason of a frame whose pixels equal the previous frame's (:func:`~ocular_skill.sources.frame_fingerprint`):
-the tree keeps the earlier frame, which turns stale after ``intake.max_age``."""
+the tree keeps the earlier frame, which turns stale after ``intake.max_age``. Not checked with
+``intake.detect_frozen: false`` (a noise-free simulated camera repeats its pixels while it works)."""
 
 SKELETONS_WAITING = 3
 """Serialised skeleton arrays kept for the next frame the tree takes (the newest: the tracker's sample at or before
@@ -330,8 +331,8 @@ class RosFrameSource:
                 self._warn(kind, f"invalid frame: {exc}")
                 return
             for synced in frames:
-                fingerprint = frame_fingerprint(synced.frame)
-                if fingerprint == self._fingerprint:  # a frozen driver re-stamping its last image: nothing new
+                fingerprint = frame_fingerprint(synced.frame) if self.config.intake.detect_frozen else None
+                if fingerprint is not None and fingerprint == self._fingerprint:  # a frozen driver re-stamping
                     self.stats["colour"].drop(SKIP_REPEATED_PIXELS)
                     self._warn("colour", SKIP_REPEATED_PIXELS, f"stamp {synced.stamp_ns / 1e9:.3f} s")
                     continue
