@@ -579,3 +579,18 @@ def test_depth_window_test_selects_what_the_float64_test_selects():
         assert got.dtype == bool and np.array_equal(got, want), (lo, hi, depth[0][got[0] != want[0]])
     wide = np.array([[0.0, 1.3, 1.5]], np.float64)  # not float32: the plain test
     assert roi_module._depth_in(wide, 1.2, 1.4).tolist() == [[False, True, False]]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_voxel_downsample_refuses_non_finite_points_naming_them(bad):
+    pts = np.zeros((5, 3))
+    pts[3, 1] = bad
+    with pytest.raises(ValueError, match=r"1 of 5 points are not finite \(NaN or inf\), the first at row 3"):
+        voxel_downsample(pts, 0.01)
+
+
+def test_voxel_downsample_refuses_an_extent_too_large_to_index():
+    pts = np.array([[0.0, 0.0, 0.0], [1e7, 1e7, 1e7]])  # 10,000 km cubed in millimetre voxels
+    with pytest.raises(ValueError, match="too many to index"):
+        voxel_downsample(pts, 0.001)
+    assert voxel_downsample(pts, 1e6)[0].shape == (2, 3)  # the same points in 1000 km voxels are fine

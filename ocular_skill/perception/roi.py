@@ -187,6 +187,14 @@ def voxel_downsample(
         raise ValueError(f"voxel_downsample: colors must be Nx3 like points, got {np.shape(colors)}")
     if p.shape[0] == 0:
         return p.astype(np.float32), None if colors is None else np.zeros((0, 3), np.uint8)
+    finite = np.isfinite(p).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"voxel_downsample: {int(np.count_nonzero(~finite))} of {p.shape[0]} points are not finite "
+                         f"(NaN or inf), the first at row {int(np.argmin(finite))}")
+    cells = (p.max(axis=0) - p.min(axis=0)) / voxel_size + 1
+    if float(np.prod(cells)) >= 2.0**62:  # the voxels' linear index would overflow int64
+        raise ValueError(f"voxel_downsample: the points span {' x '.join(f'{c:.3g}' for c in cells)} voxels of "
+                         f"{voxel_size:g}: too many to index (outliers far away, or a voxel_size in the wrong unit?)")
     return _voxel_grid(p.T.copy(), voxel_size, None if colors is None else np.asarray(colors, dtype=np.float64))
 
 
