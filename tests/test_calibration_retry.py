@@ -124,3 +124,19 @@ def test_retries_are_bounded_and_back_off_and_a_new_version_starts_afresh(tmp_pa
     before = len(dying.submitted)
     assert index.settle(WAIT)  # what a replay does after every tick: a due retry goes at once, not after 1 s
     assert len(dying.submitted) == before + 1 and dying.submitted[-1] == store.version
+
+
+def test_the_recognisers_index_retries_on_the_skills_injected_clock(tmp_path: Path) -> None:
+    """Recognise builds its index with the context's clock, so a replay's backoff runs on the recording's time."""
+    from ocular_skill.behaviours.base import OcularContext
+    from ocular_skill.behaviours.recognition import Recognise
+
+    clock = ManualClock(5.0)
+    context = OcularContext(config=OcularConfig(), clock=clock, store=ObjectStore(tmp_path))
+    recognise = Recognise(context=context)
+    try:
+        recognise.setup()
+        assert recognise.store_index.clock is clock
+    finally:
+        recognise.blackboard.unregister(clear=True)
+        context.settle(WAIT)

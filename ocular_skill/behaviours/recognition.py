@@ -101,7 +101,7 @@ class Recognise(OcularBehaviour):
         previous = getattr(self, "store_index", None)
         if previous in self.context.background:  # set up again: the old recogniser's work is not waited for
             self.context.background.remove(previous)
-        self.store_index = self._perception.StoreIndex(cfg, worker=worker)
+        self.store_index = self._perception.StoreIndex(cfg, worker=worker, clock=self.context.clock)
         self.context.background.append(self.store_index)
         self.store_index.refresh(store)
 
