@@ -126,8 +126,9 @@ def _chunk_plan(reader: Any, conns: Sequence[Any]) -> Plan | None:
         if storage is None or getattr(getattr(storage, "metadata", None), "compression_mode", "") == "message":
             return None
         for part in getattr(storage, "storages", None) or [storage]:
-            if not isinstance(part, McapReader) or not part.chunks or part.bio is None:
-                return None
+            indexed = getattr(part, "chunks", None) and getattr(part, "bio", None) is not None
+            if not isinstance(part, McapReader) or not indexed:
+                return None  # not an MCAP file, no chunk index (or another rosbags layout): read as rosbags reads
             plan.append((part, {x.id: wanted[(x.topic, x.msgtype)] for x in part.connections
                                 if (x.topic, x.msgtype) in wanted}))
     return plan or None
