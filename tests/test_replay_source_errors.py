@@ -102,3 +102,41 @@ def test_replay_of_a_damaged_bag_writes_the_report_and_exits_2(tmp_path, capsys)
     assert (report / "timeline.json").is_file()
     assert f"Skipped while reading {bag}:" in out and SKIP_DAMAGED in out
     assert f"ocular: {bag} is damaged: 1 unreadable part(s)" in err and "Traceback" not in err
+
+
+def broken(context) -> py_trees.behaviour.Behaviour:
+    """A tree of one ocular behaviour with a bug: a KeyError on every other tick."""
+    from ocular_skill.behaviours.base import OcularBehaviour
+
+    class Buggy(OcularBehaviour):
+        def step(self):
+            self.ticks = getattr(self, "ticks", 0) + 1
+            if self.ticks % 2:
+                raise KeyError("no such thing")
+            return self.succeed()
+
+    return Buggy(name="buggy", context=context)
+
+
+def test_the_result_counts_the_behaviours_unexpected_exceptions_in_production_mode():
+    from ocular_skill.behaviours.base import strict_mode
+
+    with strict_mode(False):
+        result = replay(frames(10), broken)
+    assert result.exceptions == {"buggy": 5}  # each failed its tick; the run went on
+    assert replay(frames(4), idle).exceptions == {}
+    with strict_mode(True), pytest.raises(KeyError, match="no such thing"):  # strict: the first one propagates
+        replay(frames(4), broken)
+
+
+def test_ocular_replay_prints_the_behaviours_unexpected_exceptions(capsys):
+    from ocular_skill.cli.replay import finish
+    from ocular_skill.evaluation.timeline import Timeline
+    from ocular_skill.replay.driver import ReplayResult
+
+    result = ReplayResult(timeline=Timeline(records=[], learned=[]), events=[], frames=3, wall_seconds=1.0,
+                          exceptions={"Recognise": 2})
+    finish(result, None)
+    out = capsys.readouterr().out
+    assert "Unexpected exceptions in behaviours (each failed its tick; the warnings above say what): Recognise 2." \
+        in out

@@ -292,6 +292,10 @@ def finish(result: ReplayResult, report_dir: Path | None, out: TextIO | None = N
     report_dir = report_dir.resolve() if report_dir is not None else None  # say exactly where the files went
     timeline = result.timeline
     out.write(f"\nReplayed {result.frames} frames in {result.wall_seconds:.1f} s ({result.fps:.1f} frames/s).\n")
+    if result.exceptions:  # a bug in a behaviour: the run went on (production mode), the logged lines say what
+        raised = ", ".join(f"{name} {n}" for name, n in result.exceptions.items())
+        out.write(f"Unexpected exceptions in behaviours (each failed its tick; the warnings above say what): "
+                  f"{raised}.\n")
     origins = skeleton_origins(result.tree) if result.tree is not None else None
     if origins is not None:
         out.write(f"Skeleton source {origins[0]}: {origin_summary(origins[1])}.\n")

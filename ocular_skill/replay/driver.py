@@ -124,6 +124,9 @@ class ReplayResult:
     stamped NaN or +-inf, :data:`SKIP_STAMP`)."""
     workdir: Any = field(default=None, repr=False)
     """A temporary store directory made for this replay, removed with the result."""
+    exceptions: dict[str, int] = field(default_factory=dict)
+    """Unexpected exceptions the behaviours raised during the run, by node name: each became that tick's FAILURE
+    (production mode; in strict mode the first one propagates instead). A test asserts it is empty."""
 
     @property
     def fps(self) -> float:
@@ -386,6 +389,7 @@ class Replayer:
         frozen = False
         interrupted = False
         failed: Exception | None = None
+        raised = _exceptions(self.root)  # counts before the run: a built tree may have ticked already
         try:
             self._set_up_once()
             frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
@@ -428,12 +432,24 @@ class Replayer:
             tree=self.root,
             store=self.context.store,
             skipped=skipped,
+            exceptions={name: n - raised.get(name, 0) for name, n in _exceptions(self.root).items()
+                        if n > raised.get(name, 0)},
         )
         if interrupted:
             raise ReplayInterrupted(result)
         if failed is not None:
             raise ReplayAborted(result, failed) from failed
         return result
+
+
+def _exceptions(root: py_trees.behaviour.Behaviour) -> dict[str, int]:
+    """The unexpected exceptions each ocular behaviour under ``root`` counted so far, by name (summed over nodes
+    of one name)."""
+    counts: dict[str, int] = {}
+    for node in root.iterate():
+        if isinstance(node, OcularBehaviour):
+            counts[node.name] = counts.get(node.name, 0) + node.exceptions
+    return counts
 
 
 def _source(frames: Iterable[SessionFrame]) -> Iterator[tuple[int, SessionFrame | Exception]]:
