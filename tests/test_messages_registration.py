@@ -79,3 +79,5 @@ def test_the_bag_reader_says_it(tmp_path, caplog):
         got = list(BagReader(tmp_path / "bag", require_skeleton=False).frames())
     assert len(got) == 3
     assert sum(WARNED in r.getMessage() for r in caplog.records) == 1, caplog.text
+    said = next(r.getMessage() for r in caplog.records if WARNED in r.getMessage())
+    assert said.startswith(f"{tmp_path / 'bag'}: /camera/color/image_raw, /camera/depth/image_raw: "), said

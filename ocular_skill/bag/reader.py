@@ -315,7 +315,9 @@ class BagReader:
     def frames(self) -> Iterator[SessionFrame]:
         """Time-ordered frames (by colour header stamp); resets and fills :attr:`skipped`."""
         self._logged = set()
-        sync = FrameSync(self.sync, on_skip=self._skip)
+        t = self.topics
+        sync = FrameSync(self.sync, on_skip=self._skip,  # a warning names the bag and topics, as the node's does
+                         on_warn=lambda text: self._warn_once(text, f"{self.path}: {t.color}, {t.depth}: {text}"))
         self.skipped = sync.skipped
         self.damage = []
         reader = open_any(self.path)
