@@ -594,3 +594,6 @@ def test_voxel_downsample_refuses_an_extent_too_large_to_index():
     with pytest.raises(ValueError, match="too many to index"):
         voxel_downsample(pts, 0.001)
     assert voxel_downsample(pts, 1e6)[0].shape == (2, 3)  # the same points in 1000 km voxels are fine
+    far = np.array([[1e17, 0.0, 0.0], [1e17 + 1e3, 0.0, 0.0]])  # a small extent far away: its voxel numbers overflow
+    with pytest.raises(ValueError, match="too many to index"):
+        voxel_downsample(far, 0.01)

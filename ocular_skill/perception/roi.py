@@ -192,9 +192,10 @@ def voxel_downsample(
         raise ValueError(f"voxel_downsample: {int(np.count_nonzero(~finite))} of {p.shape[0]} points are not finite "
                          f"(NaN or inf), the first at row {int(np.argmin(finite))}")
     cells = (p.max(axis=0) - p.min(axis=0)) / voxel_size + 1
-    if float(np.prod(cells)) >= 2.0**62:  # the voxels' linear index would overflow int64
+    if float(np.prod(cells)) >= 2.0**62 or float(np.abs(p).max()) / voxel_size >= 2.0**62:  # past int64's voxel index
         raise ValueError(f"voxel_downsample: the points span {' x '.join(f'{c:.3g}' for c in cells)} voxels of "
-                         f"{voxel_size:g}: too many to index (outliers far away, or a voxel_size in the wrong unit?)")
+                         f"{voxel_size:g}, up to {float(np.abs(p).max()):.3g} from the origin: too many to index "
+                         "(outliers far away, or a voxel_size in the wrong unit?)")
     return _voxel_grid(p.T.copy(), voxel_size, None if colors is None else np.asarray(colors, dtype=np.float64))
 
 
