@@ -186,6 +186,29 @@ class Camera:
         self.clock.publish(clock_message(stamp_ns))
 
 
+# -- the frame source without a node ------------------------------------------------------------------------------
+class StandInNode:
+    """What :class:`~ocular_skill.ros.source.RosFrameSource` asks of its node: the clock (set by the test), the
+    logger (its warnings kept in ``warnings``), the publisher count."""
+
+    def __init__(self) -> None:
+        self.now_ns = 0
+        self.warnings: list[str] = []
+        self.logger = type("Logger", (), {"warning": lambda _, text: self.warnings.append(text),
+                                          "info": lambda _, text: None})()
+
+    def get_clock(self) -> Any:
+        now = type("Time", (), {"nanoseconds": self.now_ns})()
+        return type("Clock", (), {"now": lambda _: now})()
+
+    def get_logger(self) -> Any:
+        return self.logger
+
+    def count_publishers(self, topic: str) -> int:
+        return 1
+
+
+
 # -- the lifecycle node in-process ---------------------------------------------------------------------------------
 class NodeHarness:
     """The node under test in-process beside a feeder node (a :class:`Camera` and /clock) that collects the node's

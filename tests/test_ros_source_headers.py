@@ -12,6 +12,7 @@ import pytest
 pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels are not installed")
 
 from rclpy.serialization import serialize_message
+from ros_support import StandInNode
 
 from ocular_skill.types import CameraIntrinsics
 
@@ -21,26 +22,6 @@ MS = 1_000_000
 T = 1_700_000_000 * 1_000_000_000  # a camera and a tracker on the system clock
 K = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
 COLOUR_FRAME = "camera_color_optical_frame"
-
-
-class StandInNode:
-    """What the source asks of its node: the clock (set by the test), the logger, the publisher count."""
-
-    def __init__(self) -> None:
-        self.now_ns = 0
-        self.warnings: list[str] = []
-        self.logger = type("Logger", (), {"warning": lambda _, text: self.warnings.append(text),
-                                          "info": lambda _, text: None})()
-
-    def get_clock(self) -> Any:
-        now = type("Time", (), {"nanoseconds": self.now_ns})()
-        return type("Clock", (), {"now": lambda _: now})()
-
-    def get_logger(self) -> Any:
-        return self.logger
-
-    def count_publishers(self, topic: str) -> int:
-        return 1
 
 
 def make_source(skeleton_source: str = "markers") -> tuple[Any, StandInNode]:

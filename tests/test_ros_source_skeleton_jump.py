@@ -4,14 +4,13 @@ graph). /diagnostics' skeleton row says why no skeleton is associated any more; 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy", reason="the ROS 2 Jazzy wheels are not installed")
 
 from rclpy.serialization import serialize_message
+from ros_support import StandInNode
 
 from ocular_skill.types import JOINTS, CameraIntrinsics, Skeleton
 
@@ -20,25 +19,6 @@ pytestmark = pytest.mark.ros
 MS = 1_000_000
 S = 1_000_000_000
 K = CameraIntrinsics(fx=60.0, fy=61.0, cx=31.5, cy=23.5, width=8, height=6)
-
-
-class StandInNode:
-    """What the source asks of its node: the clock (set by the test), the logger, the publisher count."""
-
-    def __init__(self) -> None:
-        self.now_ns = 0
-        self.warnings: list[str] = []
-        self.logger = type("Logger", (), {"warning": lambda _, text: self.warnings.append(text)})()
-
-    def get_clock(self) -> Any:
-        now = type("Time", (), {"nanoseconds": self.now_ns})()
-        return type("Clock", (), {"now": lambda _: now})()
-
-    def get_logger(self) -> Any:
-        return self.logger
-
-    def count_publishers(self, topic: str) -> int:
-        return 1
 
 
 def test_a_tracker_restarted_on_its_own_time_base_is_reported_in_the_skeleton_row():
