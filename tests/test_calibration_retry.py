@@ -140,3 +140,26 @@ def test_the_recognisers_index_retries_on_the_skills_injected_clock(tmp_path: Pa
     finally:
         recognise.blackboard.unregister(clear=True)
         context.settle(WAIT)
+
+
+def test_a_retry_due_when_the_store_changes_is_not_sent_for_the_old_objects(tmp_path: Path) -> None:
+    """The worker died, then the store was emptied before the backoff passed: the new version's (inline, empty)
+    calibration stands and the deleted objects' request is not sent again under it (final review)."""
+    rng = np.random.default_rng(4)
+    store = ObjectStore(tmp_path)
+    for name, hue in (("red", 3), ("blue", 60)):
+        _commit(store, rng, name, hue)
+    dying, clock = _DyingWorker(), ManualClock()
+    index = StoreIndex(OcularConfig(), worker=cast(CalibrationWorker, dying), clock=clock)
+    index.refresh(store)  # submits the first version
+    clock.advance(0.1)
+    index.refresh(store)  # takes the death: a retry due in 1 s
+    assert "retry 1 of" in index.calibration_state()
+    store.delete("red")
+    store.delete("blue")
+    index.refresh(store)  # a new version without models: calibrated in the tick, nothing to submit
+    sent = len(dying.submitted)
+    clock.advance(2.0)
+    index.refresh(store)
+    assert index.settle(WAIT)
+    assert len(dying.submitted) == sent and index.calibration_state() == "none"

@@ -209,10 +209,11 @@ class StoreIndex:
                 self._install_indexes(*fresh_indexes(*views, self.cfg.matching))
             else:  # started after this tick; one for an older version still running is dropped (_take_rebuild)
                 self._rebuild = IndexRebuild(version, *views, self.cfg.matching)
+        # a new version: a retry still due was the previous version's request (its models may be gone)
+        self._asked, self._retried, self._retry_due, self._retry_why = models, 0, None, None
         if self.worker is None or not calibrates(self.cfg) or not models:
             self._install(calibrate_index(self, models))  # after the indexes: it ranks
         else:
-            self._asked, self._retried, self._retry_due, self._retry_why = models, 0, None, None
             self.worker.submit(self._channel, self.cfg, models, version)
         return True
 
