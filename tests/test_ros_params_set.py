@@ -173,3 +173,82 @@ def test_a_good_tree_and_config_file_are_accepted_and_taken_at_the_next_configur
     node.trigger_configure()
     assert node.error is None and node.config.vote.window == 17 and node.config.ros.color_topic == "camera/rgb"
     assert node.get_parameter("vote.window").value == 17  # followed the file: it held the old file's value
+
+
+def _reconfigure(node: Any) -> None:
+    node.trigger_deactivate()
+    node.trigger_cleanup()
+    node.trigger_configure()
+
+
+def test_a_set_after_a_pending_config_file_is_checked_under_it(node, tmp_path):
+    """A config_file set (accepted, not configured yet) is the file the next configure loads: a later set of a
+    config parameter was checked under the file configured before, so learning.min_keypoints 200 was accepted
+    (the configured orb.nfeatures is 250) and the next configure failed under the pending file's 100."""
+    few = tmp_path / "few.yaml"
+    few.write_text("orb:\n  nfeatures: 100\n")
+    assert _set(node, "config_file", str(few)).successful
+    result = _set(node, "learning.min_keypoints", 200)
+    assert not result.successful and "200 is more than orb.nfeatures 100" in result.reason, result.reason
+    assert _set(node, "learning.min_keypoints", 80).successful
+    _reconfigure(node)
+    assert node.error is None and node._state_machine.current_state[1] == "inactive"
+    assert node.config.orb.nfeatures == 100 and node.config.learning.min_keypoints == 80
+
+
+def test_a_value_a_pending_config_file_allows_is_accepted(node, tmp_path):
+    """The other direction: skeleton.min_depth 3.5 is fine under a pending file with max_depth 5 (the configured
+    max_depth is 3); it was refused against the configured file."""
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("skeleton:\n  max_depth: 5.0\n")
+    assert _set(node, "config_file", str(deep)).successful
+    result = _set(node, "skeleton.min_depth", 3.5)
+    assert result.successful, result.reason
+    _reconfigure(node)
+    assert node.error is None and node.config.skeleton.max_depth == 5.0 and node.config.skeleton.min_depth == 3.5
+
+
+def test_a_pending_config_file_edited_on_disk_is_read_again(node, tmp_path):
+    """The pending file is kept as read, not read at every set, unless it changed on disk: the next configure
+    reads it again."""
+    few = tmp_path / "few.yaml"
+    few.write_text("orb:\n  nfeatures: 100\n")
+    assert _set(node, "config_file", str(few)).successful
+    few.write_text("orb:\n  nfeatures: 3000\n")  # another size: a coarse mtime alone may not tell
+    result = _set(node, "learning.min_keypoints", 200)
+    assert result.successful, result.reason
+
+
+@pytest.mark.parametrize(("file", "text", "message"), [
+    ("bad_topic.yaml", "ros:\n  color_topic: camera/color image\n",
+     "parameter 'ros.color_topic': 'camera/color image' is not a valid topic name"),
+    ("few.yaml", "orb:\n  nfeatures: 100\n", "200 is more than orb.nfeatures 100"),
+], ids=["topic", "start-up-override"])
+def test_a_config_file_set_after_a_failed_first_configure_is_checked(tmp_path, file, text, message):
+    """When the first configure failed on its config file, no config parameter is declared; a new config_file was
+    then only loaded, not checked with the topic names or the parameters given at start-up, and configure failed
+    again. Now refused with configure's message; a good file is accepted and configures."""
+    from ocular_skill.ros.node import OcularNode
+
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("vote: [1\n")
+    (tmp_path / file).write_text(text)
+    good = tmp_path / "good.yaml"
+    good.write_text("orb:\n  nfeatures: 400\n")
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    n = OcularNode(context=ctx, parameter_overrides=[
+        Parameter("store.directory", value=str(tmp_path / "objects")), Parameter("config_file", value=str(broken)),
+        Parameter("learning.min_keypoints", value=200)])
+    try:
+        assert n._state_machine.current_state[1] == "unconfigured" and n.error is not None
+        result = _set(n, "config_file", str(tmp_path / file))
+        assert not result.successful and message in result.reason, result.reason
+        assert n.get_parameter("config_file").value == str(broken)
+        assert _set(n, "config_file", str(good)).successful
+        n.trigger_configure()
+        assert n.error is None and n._state_machine.current_state[1] == "inactive"
+        assert n.config.orb.nfeatures == 400 and n.config.learning.min_keypoints == 200
+    finally:
+        n.close()
+        rclpy.try_shutdown(context=ctx)

@@ -5,10 +5,14 @@ and the config file. One function per check, called by configure and by a runtim
 Every problem is a :class:`~ocular_skill.ros.params.ParameterError` naming the parameter. A file is read through
 :func:`~ocular_skill.yamlsupport.load_marked`: a regular UTF-8 file of at most
 :data:`~ocular_skill.yamlsupport.MAX_FILE_BYTES` (64 kB), which bounds what a set of ``tree`` or ``config_file``
-costs the executor (a set runs in its thread, between ticks): ~20 ms of CPU for the shipped 12 kB config, ~1 s
-for 64 kB of dense YAML. The tree file is parsed, not built: building it registers blackboard clients beside the
-running tree's (a key written exclusively would clash) and depends on the config of the next configure; configure
-builds it and names a bad node.
+costs the executor (a set runs in its thread, between ticks). Measured on one core with ``time.process_time``:
+``load_config(DEFAULT_CONFIG_FILE)`` takes 20-27 ms of CPU (the shipped config is 12,437 bytes), ``load_marked``
+of 64 kB of dense YAML (a list of short lists) 730 ms; a ``config_file`` set of a copy of the shipped config (load
+and check of every parameter) 27-46 ms (medians of 15 ``set_parameters`` on an in-process node, 5 runs), a set of
+a config parameter 5-8 ms (the file is not read again unless it changed on disk). Wall time was 4-5 times that on
+a core shared with other work (load average 5.5: 104 ms and 3.1 s). The tree file is parsed, not built: building it
+registers blackboard clients beside the running tree's (a key written exclusively would clash) and depends on the
+config of the next configure; configure builds it and names a bad node.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ Configure also checks the topic names, the ``tree`` file and the ``config_file``
 ``ros2 param set`` while the node runs is checked the same way, by the same functions, against the other
 parameters' current values and refused with that message (:meth:`ConfigParameters.check_set`): a topic name rclpy
 would refuse, a tree file that is missing or not YAML, a config file the loader refuses (or one under which a
-parameter set by hand breaks an invariant). An accepted value takes effect at the next configure. Parameters whose
-invariants tie them together are checked one at a time unless set atomically.
+parameter set by hand breaks an invariant). Each is checked under the config file the next configure loads (a
+``config_file`` set and not configured yet included). An accepted value takes effect at the next configure.
+Parameters whose invariants tie them together are checked one at a time unless set atomically.
 rclpy is imported only to declare and set parameters (``rcl_interfaces``, ``rclpy.parameter``) and to check topic
 names; the rest works on anything with rclpy's ``Node`` parameter methods.
 """
@@ -214,7 +215,7 @@ class ConfigParameters:
         self.node = node
         self.prefix = prefix
         self._file_values: dict[str, Any] | None = None
-        self._file_cfg: OcularConfig | None = None
+        self._read: dict[str, tuple[tuple[int, ...], OcularConfig]] = {}  # see _file_config
         self._loading = False
 
     def declare_node_parameters(self) -> None:
@@ -242,9 +243,11 @@ class ConfigParameters:
         would fail the next configure with the other parameters as they are: a node parameter's type; ``tree``
         and ``config_file`` by the checks of :mod:`~ocular_skill.ros.param_checks`; the config parameters (and a
         new ``config_file`` under them, with the parameters that follow the file following it) as :meth:`load`
-        checks them, the topic names included. Other names (the host's, rclpy's) pass; so do config parameters
-        before the first configure (they are not declared yet). A set reads at most the new ``config_file`` and
-        ``tree`` (each at most 64 kB: see :mod:`~ocular_skill.ros.param_checks`); the file last loaded is kept."""
+        checks them, the topic names included. Each is checked under the config file the next configure loads: the
+        new one, else one set before and still pending, else the configured one. A config parameter not declared
+        yet (no configure got that far) counts with its start-up override, as configure would declare it; other
+        names (the host's, rclpy's) pass. A set reads at most ``tree`` and the config file, and the latter only
+        when it changed on disk since last read (each at most 64 kB: see :mod:`~ocular_skill.ros.param_checks`)."""
         node_params = {self.prefix + p.name: p for p in NODE_PARAMETERS}
         config: dict[str, Any] = {}
         for name, value in changes.items():
@@ -258,22 +261,26 @@ class ConfigParameters:
         if self.prefix + "tree" in changes:
             param_checks.tree_file(changes[self.prefix + "tree"], self.prefix + "tree")
         new_file = changes.get(self.prefix + "config_file")
-        file_cfg = param_checks.config_file(new_file, self.prefix + "config_file") if new_file is not None \
-            else self._file_cfg
-        if self._file_cfg is None or file_cfg is None:
-            return  # before the first configure: no config parameter is declared yet
+        if new_file is None and not config:
+            return
+        # the file the next configure loads: the new one, else the one set and pending, else the one configured
+        file_cfg = self._file_config(new_file if new_file is not None else self._config_file_value())
         fields = config_fields(file_cfg)
         names = {f.name for f in fields}
         config = {k: v for k, v in config.items() if k in names}  # unknown: refused by rclpy (undeclared)
         if not config and new_file is None:
             return
+        overrides = getattr(self.node, "_parameter_overrides", None) or {}  # rclpy has no public getter
         file_values = {f.name: to_ros_value(f.default) for f in fields}
         values = {}
         for f in fields:
+            full = self.prefix + f.name
             if f.name in config:
                 value = from_ros_value(config[f.name])
-            elif self.node.has_parameter(self.prefix + f.name):
-                value = from_ros_value(self.node.get_parameter(self.prefix + f.name).value)
+            elif self.node.has_parameter(full):
+                value = from_ros_value(self.node.get_parameter(full).value)
+            elif full in overrides:  # not declared yet (no configure got that far): configure declares it so
+                value = from_ros_value(overrides[full].value)
             else:
                 continue
             values[f.name] = self._follow(f.name, value, file_values)
@@ -306,10 +313,36 @@ class ConfigParameters:
         (p,) = [p for p in NODE_PARAMETERS if p.name == name]
         return _check_node_value(p, self.node.get_parameter(self.prefix + name).value)
 
+    def _config_file_value(self) -> str:
+        return str(self.node_value("config_file")) if self.node.has_parameter(self.prefix + "config_file") else ""
+
     def config_file(self) -> Path:
         """The ocular YAML under the parameters: ``config_file`` or the shipped defaults."""
-        value = self.node_value("config_file") if self.node.has_parameter(self.prefix + "config_file") else ""
+        value = self._config_file_value()
         return Path(value).expanduser() if value else DEFAULT_CONFIG_FILE
+
+    def _file_config(self, value: str, fresh: bool = False) -> OcularConfig:
+        """The config of the ``config_file`` value (:func:`~ocular_skill.ros.param_checks.config_file`), read again
+        only when ``fresh`` or when the file changed on disk (device, inode, mtime, size) since it was last read: a
+        set of a config parameter is checked under the file the next configure loads (the one set and pending
+        included) without paying its load (20 ms of CPU for the shipped config) each time. The last two files read
+        are kept."""
+        path = Path(value).expanduser() if value else DEFAULT_CONFIG_FILE
+        try:
+            st = path.stat()
+            key: tuple[int, ...] | None = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+        except (OSError, ValueError):  # missing, a NUL byte: config_file names the problem
+            key = None
+        cached = self._read.get(str(path))
+        if not fresh and key is not None and cached is not None and cached[0] == key:
+            return cached[1]
+        cfg = param_checks.config_file(value, self.prefix + "config_file")
+        if key is not None:
+            self._read.pop(str(path), None)
+            self._read[str(path)] = (key, cfg)
+            while len(self._read) > 2:
+                del self._read[next(iter(self._read))]
+        return cfg
 
     def tree_file(self) -> Path:
         """The tree file of ``tree`` (empty: the shipped one), checked as a set of it is; :class:`ParameterError`
@@ -320,15 +353,13 @@ class ConfigParameters:
         """Load ``config_file``, declare the core parameters (first time) and return the config they give, its
         topic names checked. Raises :class:`ParameterError` naming the bad parameter (the config file's problem
         under ``config_file``, with its file, line and key)."""
-        value = self.node_value("config_file") if self.node.has_parameter(self.prefix + "config_file") else ""
-        file_cfg = param_checks.config_file(value, self.prefix + "config_file")
+        file_cfg = self._file_config(self._config_file_value(), fresh=True)
         self._refuse_unknown_overrides()
         self._loading = True
         try:
             values = self._declared_values(file_cfg)
         finally:
             self._loading = False
-        self._file_cfg = file_cfg
         return self._checked(values, file_cfg)
 
     def _declared_values(self, file_cfg: OcularConfig) -> dict[str, Any]:
