@@ -33,7 +33,7 @@ import yaml
 from ocular_skill.vocabulary import closest as closest  # re-exported: the did-you-mean helper lives there
 
 MAX_FILE_BYTES = 64 * 1024
-"""Largest YAML file read (bytes). The shipped config with a comment per key is 8 kB and the default tree 2 kB;
+"""Largest YAML file read (bytes). The shipped config with a comment per key is 12 kB and the default tree 2 kB;
 PyYAML's pure-Python parser takes seconds per 100 kB, so a larger file is refused instead of parsed."""
 
 MAX_NESTING = 150
