@@ -60,3 +60,30 @@ def test_split_files_are_read_in_recording_order(tmp_path):
     (tmp_path / "metadata.yaml").write_text(yaml.safe_dump(
         {"rosbag2_bagfile_information": {"relative_file_paths": ["rec_10.mcap", "rec_2.mcap"]}}))
     assert [f.name for f in recording_order(tmp_path, files)][:2] == ["rec_10.mcap", "rec_2.mcap"]
+
+
+@pytest.mark.parametrize(("names", "error"), [
+    (("kitchen", "office"), "not named as one split bag's .*: kitchen.mcap, office.mcap"),
+    (("rec_0", "rec_1"), r"not one split bag: rec_0.mcap \(log time 1.000 to 1.633 s\) and rec_1.mcap \(1.000 to "
+                         r"1.633 s\) overlap"),
+], ids=["names", "overlap"])
+def test_separate_recordings_in_one_directory_are_refused_naming_them(bags, tmp_path, names, error):
+    """Two recordings copied into one directory (no metadata.yaml) are not read as one split bag: the second's
+    frames would all be dropped as going backwards, or replayed as one session with the first."""
+    from ocular_skill.bag.common import BagError
+
+    for name in names:
+        shutil.copy(next((bags / "a").glob("*.mcap")), tmp_path / f"{name}.mcap")
+    with pytest.raises(BagError, match=error):
+        list(BagReader(tmp_path).frames())
+
+
+@pytest.mark.parametrize(("content", "said"), [(b"\0" * 200_000, "is not an MCAP file"), (b"", "is empty")],
+                         ids=["zeroed", "empty"])
+def test_a_split_file_that_is_not_mcap_is_named_and_left_out(bags, tmp_path, caplog, content, said):
+    split = split_bag(bags, tmp_path, metadata=False)
+    (split / "split_2.mcap").write_bytes(content)  # zeroed by a bad copy / the next file just opened
+    with caplog.at_level(logging.WARNING, logger="ocular_skill.bag"):
+        got = list(BagReader(split).frames())
+    assert len(got) > 20 and f"split_2.mcap {said}" in caplog.text
+    assert "split_2.mcap is truncated" not in caplog.text
