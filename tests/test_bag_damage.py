@@ -98,3 +98,52 @@ def test_a_damaged_sqlite_page_stops_the_reading_there(bags, tmp_path, caplog):
     assert 0 < len(got) < FRAMES and got == pytest.approx([1.0 + i / 30 for i in range(len(got))])
     assert reader.skipped[SKIP_DAMAGED] >= 2 * (FRAMES - len(got))  # the colour and depth images not read
     assert f"{f} is damaged: the rest of the file after log time" in caplog.text
+
+
+def corrupt_markers(bags: Path, tmp_path: Path, which: list[int]) -> tuple[Path, list[int]]:
+    """The uncompressed bag (``ros2 bag record``'s fastwrite preset: nothing checks a chunk's bytes) with the
+    MarkerArray messages numbered ``which`` made undecodable (their marker count set to 2**31 - 1); their log
+    times."""
+    bag = tmp_path / "bag"
+    shutil.copytree(bags / "none", bag)
+    (f,) = bag.glob("*.mcap")
+    reader = McapReader(f)
+    reader.open()
+    markers = [(t, raw) for c, t, raw in reader.messages([c for c in reader.connections
+                                                          if c.topic == "/body_tracking_data"])]
+    reader.close()
+    data = bytearray(f.read_bytes())
+    for i in which:
+        at = data.find(markers[i][1])
+        assert at > 0 and data.find(markers[i][1], at + 1) < 0
+        data[at + 4 : at + 8] = (2**31 - 1).to_bytes(4, "little")
+    f.write_bytes(bytes(data))
+    return bag, [markers[i][0] for i in which]
+
+
+@pytest.fixture(scope="module")
+def uncompressed(bags: Path) -> Path:
+    write_session(bags / "none", frames(), compression="none")
+    return bags
+
+
+@pytest.mark.parametrize("which", [[FRAMES // 2], [0]], ids=["middle", "first"])
+def test_an_undecodable_message_in_an_uncompressed_bag_is_damage(uncompressed, tmp_path, caplog, which):
+    bag, (stamp,) = corrupt_markers(uncompressed, tmp_path, which)
+    with caplog.at_level(logging.WARNING, logger="ocular_skill.bag"):
+        reader = BagReader(bag)
+        got = list(reader.frames())
+    assert len(got) == FRAMES and sum(g.skeleton is None for g in got) <= 1
+    assert reader.skipped[SKIP_DAMAGED] == 1 and [d.lost for d in reader.damage] == [(("/body_tracking_data", 1),)]
+    (f,) = bag.glob("*.mcap")
+    assert (f"{f} is damaged: a visualization_msgs/msg/MarkerArray message (log time {stamp / 1e9:.9f} s) is "
+            "unreadable") in caplog.text
+
+
+def test_a_topic_whose_messages_do_not_decode_is_an_error(uncompressed, tmp_path):
+    from ocular_skill.bag.common import BagError
+
+    bag, (first, _) = corrupt_markers(uncompressed, tmp_path, [0, 1])
+    with pytest.raises(BagError, match=f"topic /body_tracking_data: message at log time {first / 1e9:.9f} s is not "
+                                       "a valid visualization_msgs/msg/MarkerArray"):
+        list(BagReader(bag).frames())

@@ -10,6 +10,11 @@ image). :func:`readable_messages` reads instead:
 - anything else (sqlite3, an MCAP without a chunk index, a salvaged one) with rosbags' reader, stopping at the
   damage: a sqlite query cannot step over a malformed page.
 
+A chunk read whole can still hold a damaged message: nothing checks an uncompressed chunk's bytes (``ros2 bag
+record``'s fastwrite preset). :func:`decoded_messages` decodes the messages read and tells one that does not decode
+as damage too, when others of its topic do (its first two, or its only one, not decoding is a wrong message type:
+BagError).
+
 Each part lost is told as a :class:`Damage` (file, where in it, the log-time range and the messages lost) to a
 callback; the bag reader counts the messages among its skips and logs a warning.
 """
@@ -49,13 +54,15 @@ class Damage:
         return sum(n for _, n in self.lost)
 
     @property
-    def key(self) -> tuple[str, str, tuple[tuple[str, int], ...]]:
+    def key(self) -> tuple[str, str, int | None, tuple[tuple[str, int], ...]]:
         """The same damage met again (by a second read of the same topics): one warning."""
-        return self.file, self.where, self.lost
+        return self.file, self.where, self.start_ns, self.lost
 
     def describe(self) -> str:
         if self.start_ns is None:
             span = ""
+        elif self.end_ns == self.start_ns:
+            span = f" (log time {fmt_ns(self.start_ns)})"
         elif self.end_ns is None:
             span = f" (log time {fmt_ns(self.start_ns)} to the end)"
         else:
@@ -106,6 +113,43 @@ def readable_messages(
     if short and not told:  # a damaged record read as another?
         text = ", ".join(f"{t}: {n} in the bag's index, {counts[t]} read" for t, n in expected.items() if counts[t] < n)
         tell(Damage(files, "somewhere", None, None, short, f"no read error; {text}"))
+
+
+def decoded_messages(
+    reader: Any, conns: Sequence[Any], on_damage: Callable[[Damage], None], files: str, bag: Any
+) -> Iterator[tuple[Any, int, Any]]:
+    """(connection, log time ns, message) of :func:`readable_messages`, decoded with ``reader.deserialize``. A
+    message that does not decode is damage (told, left out) once another of its connection decoded, or when the
+    next one does; its connection's first two, or its only one, not decoding is BagError naming ``bag``, the
+    topic, the log time and the error (the bag's type does not fit its data: every message would fail)."""
+    decoded: set[tuple[str, str]] = set()
+    pending: dict[tuple[str, str], tuple[Any, int, Exception]] = {}
+
+    def damaged(conn: Any, logtime: int, exc: Exception) -> None:
+        on_damage(Damage(files, f"a {conn.msgtype} message", logtime, logtime, ((conn.topic, 1),), _error(exc)))
+
+    def mismatch(conn: Any, logtime: int, exc: Exception) -> BagError:
+        return BagError(f"{bag}: topic {conn.topic}: message at log time {fmt_ns(logtime)} is not a valid "
+                        f"{conn.msgtype}: {exc}")
+
+    for conn, logtime, raw in readable_messages(reader, conns, on_damage, files):
+        key = (conn.topic, conn.msgtype)
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:  # rosbags raises several types for bad CDR (ValueError, struct.error, ...)
+            if key in decoded:
+                damaged(conn, logtime, exc)
+            elif key in pending:
+                raise mismatch(*pending[key]) from None
+            else:
+                pending[key] = (conn, logtime, exc)
+            continue
+        if key in pending:
+            damaged(*pending.pop(key))
+        decoded.add(key)
+        yield conn, logtime, msg
+    for first in pending.values():
+        raise mismatch(*first)
 
 
 Plan = list[tuple[Any, dict[int, Any]]]

@@ -56,7 +56,7 @@ from ocular_skill.bag.common import (
     typestore,
     where_file,
 )
-from ocular_skill.bag.damage import SKIP_DAMAGED, Damage, readable_messages
+from ocular_skill.bag.damage import SKIP_DAMAGED, Damage, decoded_messages
 from ocular_skill.bag.tf import ParentConvention, TfSkeletons, frame_name
 from ocular_skill.config import OcularConfig, SyncConfig
 from ocular_skill.messages.names import CAMERA_INFO, IMAGE, MARKER_ARRAY, STRING, TF_MESSAGE, MessageError
@@ -285,21 +285,14 @@ class BagReader:
     # -- reading -----------------------------------------------------------------------------------------
 
     def _messages(self, reader: AnyReader, topics: Iterable[str]) -> Iterator[tuple[str, int, Any]]:
-        """(topic, log time ns, message) in log order, past damaged parts where the storage allows
-        (:mod:`ocular_skill.bag.damage`: each told by :meth:`_damaged`); a message that does not decode is a
-        BagError."""
+        """(topic, log time ns, message) in log order, past damaged parts and messages where the storage allows
+        (:mod:`ocular_skill.bag.damage`: each told by :meth:`_damaged`); a topic whose messages do not decode (its
+        first two, or only one) is a BagError."""
         wanted = set(topics)
         conns = [c for c in reader.connections if c.topic in wanted]
         if not conns:
             return
-        for conn, logtime, raw in readable_messages(reader, conns, self._damaged, where_file(self.path)):
-            try:
-                msg = reader.deserialize(raw, conn.msgtype)
-            except Exception as exc:
-                raise BagError(
-                    f"{self.path}: topic {conn.topic}: message at log time {fmt_ns(logtime)} is not a valid "
-                    f"{conn.msgtype}: {exc}"
-                ) from None
+        for conn, logtime, msg in decoded_messages(reader, conns, self._damaged, where_file(self.path), self.path):
             yield conn.topic, logtime, msg
 
     def _damaged(self, damage: Damage) -> None:
