@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import logging
 import math
 import tempfile
 import warnings
@@ -17,7 +18,10 @@ import pytest
 
 from ocular_skill.clock import ManualClock
 from ocular_skill.config import OcularConfig, StoreConfig
+from ocular_skill.replay.driver import SKIP_STAMP
+from ocular_skill.session import SessionFrame
 from ocular_skill.sources import LatestFrameSource
+from ocular_skill.store import ObjectStore
 from ocular_skill.testing import frames_until, learning_matched, replay
 from ocular_skill.tree.subtree import create_subtree
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
@@ -104,3 +108,51 @@ def test_bad_arguments_are_named_with_what_is_accepted():
         with pytest.raises(ValueError, match=r"until= must be None or a number of seconds >= 0"):
             replay([], until=until)  # type: ignore[arg-type]
     assert replay([], labels="mug", speed="realtime", until=0).frames == 0
+
+
+def restamped(frame: RGBDFrame, stamp: float) -> RGBDFrame:
+    return RGBDFrame(frame.color, frame.depth, frame.intrinsics, stamp)
+
+
+@pytest.mark.parametrize("at", [0, 3])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "minus_inf"])
+def test_until_counts_from_the_first_finite_stamp_and_passes_a_non_finite_one_to_the_driver(caplog, bad, at):
+    """A frame stamped NaN / +-inf neither starts the until= prefix nor ends it: the driver skips and names it."""
+    items = tiny_frames(60)  # 2 s at 30 fps
+    items[at] = restamped(items[at], bad)
+    with caplog.at_level(logging.WARNING, logger="ocular_skill.replay"):
+        result = replay(items, lambda context: py_trees.behaviours.Success(name="Idle"), until=0.5)
+    inside = 15 if at == 0 else 14  # 0.5 s from the first finite stamp: 15 frames, less the skipped one inside
+    assert result.frames == inside and result.skipped == {SKIP_STAMP: 1}
+    assert result.timeline.records[-1].t == pytest.approx(14 / 30)
+    assert f"skipping the frame at index {at} of the source: stamped {bad!r}" in caplog.text
+    kept = list(frames_until([SessionFrame(f, None, None) for f in items], 0.5))
+    assert len(kept) == inside + 1 and kept[at].frame is items[at]
+
+
+@pytest.mark.parametrize("until", [np.float32(0.2), np.int64(1), np.float64(0.2), np.inf], ids=repr)
+def test_until_may_be_a_numpy_number(until):
+    """An until= computed from an array of stamps; inf: the whole source."""
+    expected = {0.2: 6, 1: 12, math.inf: 12}[round(float(until), 6) if math.isfinite(until) else math.inf]
+    assert replay(tiny_frames(12), lambda context: py_trees.behaviours.Success(name="Idle"),
+                  until=until).frames == expected
+    for bad in (np.float64(math.nan), np.int64(-1), np.bool_(True), True):
+        with pytest.raises(ValueError, match=r"until= must be None or a number of seconds >= 0.*got "):
+            replay([], until=bad)  # type: ignore[arg-type]
+
+
+def test_a_refused_replay_of_a_built_tree_leaves_its_keys_on_the_blackboard(tmp_path):
+    """Nothing ran: the live tree's next label (set by the user) must not be wiped with the skill's keys."""
+    storage = py_trees.blackboard.Blackboard.storage
+    skill = create_subtree(OcularConfig(), clock=ManualClock(), source=LatestFrameSource(),
+                           store=ObjectStore(tmp_path / "mine"))
+    storage["/ocular/pending_label"] = "mug"
+    with pytest.raises(ValueError, match="already has a store"):
+        replay([], skill, store=tmp_path / "other")
+    assert storage.get("/ocular/pending_label") == "mug"
+    no_manual_clock = create_subtree(OcularConfig(), source=LatestFrameSource(), store=ObjectStore(tmp_path / "a"))
+    with pytest.raises(TypeError, match="ManualClock"):
+        replay([], no_manual_clock)
+    assert storage.get("/ocular/pending_label") == "mug"
+    replay([], skill)  # a run (of no frames) clears them
+    assert "/ocular/pending_label" not in storage

@@ -8,6 +8,7 @@ a tree file, a builder or a tree already built) into what the driver needs.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import shutil
 import tempfile
@@ -153,10 +154,11 @@ def _check_arguments(speed: Any, until: Any) -> None:
     if not isinstance(speed, str) or speed not in SPEEDS:
         raise ValueError(f"replay: speed= must be one of {', '.join(map(repr, SPEEDS))} ('max': as fast as the "
                          f"tree runs, 'realtime': the recorded pace); got {speed!r}")
-    if until is not None and (isinstance(until, bool) or not isinstance(until, int | float)
+    # numbers.Real: a numpy number (an until computed from an array of stamps) is one; a bool is not meant as one
+    if until is not None and (isinstance(until, bool) or not isinstance(until, numbers.Real)
                               or math.isnan(until) or until < 0):
         raise ValueError(f"replay: until= must be None or a number of seconds >= 0 (replay the first until "
-                         f"seconds of the source); got {until!r}")
+                         f"seconds of the source); got {type(until).__name__} {until!r}")
 
 
 def replay(
@@ -192,10 +194,11 @@ def replay(
     up without a store gives it: the user's real objects), which is replaced by a temporary one for the run
     unless ``store=`` names it; the tree gets its own store back afterwards. ``labels`` name the objects learned,
     in order (default: a synthetic session's object names, else ``object_<n>``). ``speed``: ``"max"`` or
-    ``"realtime"``. ``until``: replay only the first ``until`` seconds. ``on_step`` is called after every tick.
-    However the run ends, the blackboard keys the skill wrote are unset afterwards
-    (:func:`~ocular_skill.replay.driver.clear_skill_keys`: a label the run did not use would name the next
-    tree's first object); the result keeps what it observed.
+    ``"realtime"``. ``until``: replay only the first ``until`` seconds (a real number, numpy's too; counted from
+    the first frame stamped a finite time). ``on_step`` is called after every tick. However the run ends, the
+    blackboard keys the skill wrote are unset afterwards (:func:`~ocular_skill.replay.driver.clear_skill_keys`: a
+    label the run did not use would name the next tree's first object); the result keeps what it observed. A
+    replay refused before it runs (its arguments, a built tree's store or clock) leaves the blackboard alone.
     """
     names = _labels_of(labels)
     _check_arguments(speed, until)
@@ -213,6 +216,7 @@ def replay(
     root: Any = None
     context: Any = None
     own_store: Any = None
+    started = False  # the driver ran (it clears the skill's keys first): a refused replay leaves the keys alone
     try:
         if built is not None and built_context is not None:
             root, context = built, built_context
@@ -226,7 +230,9 @@ def replay(
             context = replay_context(config, object_store, namespace=namespace)
             root = make_tree(tree, context, registry=registry)
         run_labels = names if names is not None else src.labels
-        result = Replayer(root, context, labels=run_labels).run(src.frames, speed=speed, on_step=on_step)
+        replayer = Replayer(root, context, labels=run_labels)
+        started = True
+        result = replayer.run(src.frames, speed=speed, on_step=on_step)
     except BaseException as exc:
         held = getattr(exc, "result", None)  # ReplayInterrupted / ReplayAborted: what the frames so far gave
         if tmp is not None:
@@ -236,7 +242,7 @@ def replay(
                 tmp.cleanup()
         raise
     finally:
-        if root is not None:
+        if started:
             clear_skill_keys(root, context.namespace)
         if built is not None and tmp is not None:
             context.store = own_store  # never a directory that goes with the result
@@ -264,10 +270,14 @@ def _check_learning(config: OcularConfig, views: int, view_interval: float) -> N
 
 
 def frames_until(frames: Iterable[SessionFrame], t: float) -> Iterator[SessionFrame]:
-    """The frames of the first ``t`` seconds (since the first frame): replay a prefix of a session."""
+    """The frames of the first ``t`` seconds (since the first frame stamped a finite time): replay a prefix of a
+    session. A frame stamped NaN or +-inf is passed through, wherever it is, for the driver to skip and report
+    (it has no place in time: it neither starts the prefix nor ends it)."""
     t0 = None
     for item in frames:
-        t0 = item.frame.stamp if t0 is None else t0
-        if item.frame.stamp - t0 >= t - 1e-9:
-            return
+        stamp = item.frame.stamp
+        if math.isfinite(stamp):
+            t0 = stamp if t0 is None else t0
+            if stamp - t0 >= t - 1e-9:
+                return
         yield item
