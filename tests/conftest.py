@@ -1,4 +1,8 @@
-"""Shared test setup: loopback-only DDS, the real-data location, and a fresh blackboard per test."""
+"""Shared test setup: loopback-only DDS, the real-data location, and a fresh blackboard per test.
+
+Strict behaviours (an unexpected exception inside a tick fails the test, ``OCULAR_STRICT=1`` in the environment so
+the CLI subprocesses of the tests are strict too) come from ocular_skill's pytest plugin, as in a user's project;
+``OCULAR_STRICT=0 pytest`` or ``--ocular-no-strict`` runs the suite with the production behaviour."""
 
 from __future__ import annotations
 
@@ -32,13 +36,6 @@ def shared_data() -> type:
         path = staticmethod(shared_path)
 
     return _Shared
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    """Strict behaviours for the whole suite: an unexpected exception inside a tick fails the test instead of
-    becoming FAILURE with a warning (ocular_skill.behaviours.base.is_strict). Set in the environment, so the CLI
-    subprocesses of the tests are strict too; ``OCULAR_STRICT=0 pytest`` runs with the production behaviour."""
-    os.environ.setdefault("OCULAR_STRICT", "1")
 
 
 @pytest.fixture(autouse=True)

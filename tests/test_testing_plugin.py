@@ -139,7 +139,7 @@ def test_mine():
 
 
 def test_an_exception_in_a_users_behaviour_fails_the_test_unless_production_mode_is_asked_for(pytester, monkeypatch):
-    monkeypatch.delenv("OCULAR_STRICT", raising=False)  # as in a user's shell (this suite's conftest sets it)
+    monkeypatch.delenv("OCULAR_STRICT", raising=False)  # as in a user's shell (this run's plugin set it)
     pytester.makepyfile(test_strict=STRICT_TESTS)
     result = pytester.runpytest(*NO_OTHERS)
     result.assert_outcomes(failed=1)
@@ -153,6 +153,38 @@ def test_an_exception_in_a_users_behaviour_fails_the_test_unless_production_mode
     pytester.runpytest(*NO_OTHERS).assert_outcomes(passed=1)
     monkeypatch.setenv("OCULAR_STRICT", "1")  # the environment wins over the ini
     pytester.runpytest(*NO_OTHERS).assert_outcomes(failed=1)
+
+
+def test_the_header_says_where_strict_mode_came_from_and_an_environment_variable_wins_over_the_option(pytester,
+                                                                                                    monkeypatch):
+    pytester.makepyfile(test_strict=STRICT_TESTS)
+    monkeypatch.setenv("OCULAR_STRICT", "1")
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-no-strict")
+    result.assert_outcomes(failed=1)  # the environment wins: the header must not offer the option as the way out
+    result.stdout.fnmatch_lines(["ocular_skill: strict behaviours, an exception in a tick fails the test "
+                                 "(OCULAR_STRICT=1 from the environment, over --ocular-no-strict; "
+                                 "unset OCULAR_STRICT or set it to 0 for production mode)"])
+    monkeypatch.setenv("OCULAR_STRICT", "0")
+    result = pytester.runpytest(*NO_OTHERS)
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines(["ocular_skill: production behaviours, an exception in a tick becomes FAILURE "
+                                 "(OCULAR_STRICT=0 from the environment; unset OCULAR_STRICT for strict)"])
+    monkeypatch.delenv("OCULAR_STRICT")
+    result = pytester.runpytest(*NO_OTHERS)
+    result.stdout.fnmatch_lines(["ocular_skill: strict behaviours, * (OCULAR_STRICT=1 set for the run; "
+                                 "production mode: ini ocular_strict = false or --ocular-no-strict)"])
+    result = pytester.runpytest(*NO_OTHERS, "--ocular-no-strict")
+    result.stdout.fnmatch_lines(["ocular_skill: production behaviours, * (--ocular-no-strict)"])
+
+
+def test_this_suite_and_its_subprocesses_are_strict_through_the_plugin_alone():
+    """tests/conftest.py no longer sets OCULAR_STRICT: the plugin does, as in a user's project."""
+    from ocular_skill.behaviours.base import is_strict
+
+    code = ("import os; from ocular_skill.behaviours.base import is_strict; "
+            "print(os.environ['OCULAR_STRICT'], is_strict())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert is_strict() and out == ["1", "True"]
 
 
 UNREADABLE_TEST = """

@@ -20,7 +20,9 @@ Strict behaviours: for the whole run the plugin sets ``OCULAR_STRICT=1``
 (:func:`ocular_skill.behaviours.base.is_strict`), so an unexpected exception inside an ocular behaviour's tick
 (yours or the skill's) fails the test instead of becoming FAILURE with a logged warning, as it does on the
 robot. Off with the ini key ``ocular_strict = false`` or ``--ocular-no-strict``; an ``OCULAR_STRICT`` already in
-the environment, ``set_strict()`` and ``with strict_mode(False):`` (a test of the production behaviour) win.
+the environment, ``set_strict()`` and ``with strict_mode(False):`` (a test of the production behaviour) win. The
+report header says which mode the run is in and where it came from (an ``OCULAR_STRICT`` from the environment is
+named, with how to change it: the option does not override it).
 
 Only the standard library and pytest are imported here; ocular_skill's modules (numpy, py_trees, OpenCV, ...)
 load when a fixture is used.
@@ -82,13 +84,31 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 def pytest_report_header(config: pytest.Config) -> str:
-    """One line saying whether an exception inside an ocular behaviour's tick fails the test, and why."""
+    """One line saying whether an exception inside an ocular behaviour's tick fails the test, why, and how to
+    change it: an ``OCULAR_STRICT`` from the environment wins over the ini key and the option, so it is named."""
     value = os.environ.get(STRICT_ENV)
-    if value is not None and value.strip().lower() in ("1", "true", "yes", "on"):
-        return (f"ocular_skill: strict behaviours, an exception in a tick fails the test ({STRICT_ENV}={value}; "
-                f"production mode: ini {STRICT_INI} = false or {NO_STRICT_OPTION})")
-    why = f"{STRICT_ENV}={value}" if value is not None else f"ini {STRICT_INI} = false or {NO_STRICT_OPTION}"
+    strict = value is not None and value.strip().lower() in ("1", "true", "yes", "on")
+    if config.stash.get(_STRICT_SET, False):
+        why = f"{STRICT_ENV}={value} set for the run; production mode: ini {STRICT_INI} = false or {NO_STRICT_OPTION}"
+    elif value is not None:
+        asked = _opt_out(config)
+        unless = f", over {asked}" if strict and asked else ""
+        how = (f"; unset {STRICT_ENV} or set it to 0 for production mode" if strict
+               else "" if asked else f"; unset {STRICT_ENV} for strict")
+        why = f"{STRICT_ENV}={value} from the environment{unless}{how}"
+    else:
+        why = _opt_out(config) or f"{STRICT_ENV} unset"  # the latter: a conftest took it out after the plugin
+    if strict:
+        return f"ocular_skill: strict behaviours, an exception in a tick fails the test ({why})"
     return f"ocular_skill: production behaviours, an exception in a tick becomes FAILURE ({why})"
+
+
+def _opt_out(config: pytest.Config) -> str:
+    """What in this run asks for production mode (the option, the ini key), or '' when nothing does."""
+    asked = [NO_STRICT_OPTION] if config.getoption("ocular_no_strict") else []
+    if not config.getini(STRICT_INI):
+        asked.append(f"ini {STRICT_INI} = false")
+    return " and ".join(asked)
 
 
 def bags_directory(config: pytest.Config) -> tuple[Path | None, str]:
