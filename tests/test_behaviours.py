@@ -183,7 +183,7 @@ def test_an_exception_on_every_tick_logs_once_per_period_with_the_count(ctx, cap
 
 
 def test_strict_mode_re_raises_programming_errors_but_not_expected_failures(ctx, bb, monkeypatch):
-    assert is_strict()  # tests/conftest.py turns it on for the suite
+    assert is_strict()  # the ocular_skill pytest plugin turns it on for the run (OCULAR_STRICT=1)
     with pytest.raises(ZeroDivisionError, match="bad frame"):
         tick(Boom(name="strict", context=ctx))
 
