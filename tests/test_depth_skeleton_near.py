@@ -67,8 +67,7 @@ def test_a_hand_whose_near_part_is_left_out_is_cut_and_decides_no_gesture(monkey
 
 
 def test_clutter_nearer_than_the_range_and_further_than_an_arm_in_front_is_no_hand():
-    """A small box at 0.7 m seen over the belly of someone 2 m away is more than an arm in front of them: not joined.
-    (Nearer people join such a box as a held object; from the depth alone it is one.)"""
+    """A small box at 0.7 m seen over the belly of someone 2 m away is more than an arm in front of them: not joined."""
     j, prims = body("low", offset=(0.0, 0.0, 2.0 - TORSO_Z))
     at = j["torso"] + (-0.1, 0.1, -0.1)
     person = find(depth_of(prims + [Box(at * 0.7 / at[2], (0.04, 0.04, 0.04), ((120, 90, 60),))]))
@@ -85,3 +84,39 @@ def test_the_near_end_of_the_range_still_bounds_the_body():
     _, prims = stretched(0.65)
     person = find(depth_of(prims))
     assert person.skeleton is None and "nearer than 0.8 m (someone too close?)" in person.reason
+
+
+def test_a_box_nearer_than_the_range_before_the_belly_of_someone_with_the_arms_down_is_no_hand():
+    """A 12 cm box 0.62 m from the camera over the belly of someone 1.4 m away, both arms down: it touches the trunk
+    in the image, but no arm from a shoulder can end there (0.9 m away, the chest seen behind the line to it), so it
+    is not joined. Joined, it was a confidence-1.0 hand reaching 0.74 m: LEARN, learning the clutter."""
+    _, prims = body("low", offset=(0.0, 0.0, 1.4 - TORSO_Z))
+    box = Box(np.array([-0.12, 0.2, 0.62]), (0.06, 0.06, 0.03), ((120, 90, 60),))
+    person = find(depth_of(prims + [box]))
+    sk = person.skeleton
+    assert sk is not None, person.reason
+    for side in ("left", "right"):
+        hand = sk.joints.get(f"{side}_hand")
+        assert hand is None or hand[2] > 1.2 or sk.confidence[f"{side}_hand"] < GestureConfig().min_confidence, \
+            (side, hand, person.reason)
+    assert gesture_of(sk) == "none"
+
+
+@pytest.mark.parametrize(("torso_z", "pose"), [(1.2, "far"), (1.6, "low")])
+def test_a_desk_nearer_than_the_range_in_the_bottom_rows_does_not_move_the_torso(torso_z, pose):
+    """Clutter at 0.75 m over the lower body (image rows 300 on) is small in square metres that near, touches the
+    person and was joined: the torso band's depth was the clutter's ("person at 0.82 m"). Now the torso is the body's
+    and a hand stretched past the clutter is still found where it is."""
+    j, prims = body(pose, offset=(0.0, 0.0, torso_z - TORSO_Z), holding="red_box")
+    d = depth_of(prims).astype(np.float32)
+    d[300:, :] = np.minimum(d[300:, :], 0.75)
+    person = find(d)
+    sk = person.skeleton
+    assert sk is not None, person.reason
+    assert abs(sk.joints["torso"][2] - j["torso"][2]) < 0.05, (sk.joints["torso"], j["torso"], person.reason)
+    if pose == "far":
+        hand = sk.get("right_hand", 0.5)
+        assert hand is not None and np.linalg.norm(hand - j["right_hand"]) < 0.05, (hand, person.reason)
+        assert gesture_of(sk) == "learn"
+    else:
+        assert gesture_of(sk) == "none"

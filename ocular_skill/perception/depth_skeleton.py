@@ -19,16 +19,17 @@ names every tunable):
    an arm, count). A cabinet, a ball on a box, a desk partition or the floor is no person; people standing close
    together are one region with several heads. Small regions touching the person in front or at their depth (an arm
    stretched to the camera is foreshortened into depth steps: its own region, and the object in its hand another)
-   are the person's too, nearer than ``min_depth`` as well: ``min_depth`` bounds the body, not the hand, which
-   someone standing 1.1-1.4 m away stretches (or holds the object) to 0.5-0.8 m, where a Kinect still measures.
-   (Clutter in front of the trunk is joined the same way: from the depth alone it is a held object.) The person is
+   are the person's too. ``min_depth`` bounds the body, not the hand, which someone standing 1.1-1.4 m away
+   stretches (or holds the object) to 0.5-0.8 m, where a Kinect still measures: such near regions join only where
+   they can be the end of an arm from a shoulder (:mod:`~ocular_skill.perception.depth_near`), so clutter before
+   the belly or a desk in the bottom rows is no hand (LEARN would learn it) and never moves the torso. The person is
    the nearest person-shaped region; more heads in it, or another such region of at least ``second_person`` times
    its area, is "N people in range".
-4. Torso, robust to arms: in the head's column (+-0.12 m) and 0.35-0.85 m below the top of the head, the median x
-   and depth of the cells, leaving out those more than 5 cm in front of the band's trunk depth (its 75th percentile:
-   an arm or an object held before the chest is nearer and covers less than half the band); y is
-   ``torso_below_head`` below the top; the joint lies ``torso_behind_surface`` behind the surface (trackers put it
-   inside the trunk).
+4. Torso, robust to arms, from the cells in the range (what joined nearer is an arm or what it holds): in the
+   head's column (+-0.12 m) and 0.35-0.85 m below the top of the head, the median x and depth of the cells, leaving
+   out those more than 5 cm in front of the band's trunk depth (its 75th percentile: an arm or an object held
+   before the chest is nearer and covers less than half the band); y is ``torso_below_head`` below the top; the
+   joint lies ``torso_behind_surface`` behind the surface (trackers put it inside the trunk).
 5. Hands: every cell from the shoulders down to the hips reaches out of the body by the larger of how far it is in
    front of the torso surface (towards the camera) and how far it is sideways past the shoulders (0.2 m from the
    torso's x). The hand is the median x and y of the cells within 0.06 m of the furthest reach (the third furthest
@@ -41,10 +42,10 @@ names every tunable):
    every joint is multiplied by ``weak_factor`` for each weakness: another person, the region touching the left,
    right or top border of the image's valid depth (partly out of frame), no torso cells or the torso below the
    image (too close). With the defaults one weakness puts every joint under the 0.5 the gesture needs, so nothing
-   is learned on weak evidence. A hand next to near depth left out of the person (too large, too far in front, or
-   past the chain of attached regions) is "cut by the near end of the range": the real hand may be further out, so
-   its confidence (and its elbow's) is multiplied by ``weak_factor`` too. A reach further than an arm (0.9 m) is
-   no hand.
+   is learned on weak evidence. A hand next to near depth left out of the person (too large, too far in front, no
+   arm's end, or past the chain of attached regions) is "cut by the near end of the range": the real hand may be
+   further out, so its confidence (and its elbow's) is multiplied by ``weak_factor`` too. A reach further than an
+   arm (0.9 m) is no hand.
 
 Shoulders, neck and head come from the torso and the head with fixed offsets (an adult's); the finder reports
 what it is unsure of through the confidences and :attr:`DepthPerson.reason`, never by raising on a frame.
@@ -61,6 +62,7 @@ import cv2
 import numpy as np
 
 from ocular_skill.config import SkeletonConfig
+from ocular_skill.perception.depth_near import join_arms
 from ocular_skill.perception.depth_regions import TRUNK_CORE, Region, _borders, _valid_edges, count_heads
 from ocular_skill.types import CameraIntrinsics, Skeleton
 
@@ -248,10 +250,11 @@ class DepthSkeletonFinder:
             weak.append(f"{people} people in range")
         if info.borders:
             weak.append(f"partly out of frame (touches the {' and '.join(info.borders)} border)")
-        # the valid depth nearer than the range is regions of its own (cut the same way), attachable like the rest:
-        # an arm stretched to the camera by someone standing close leaves the range with its hand
+        # the valid depth nearer than the range is regions of its own (cut the same way), joined where an arm can
+        # end there (join_arms): someone standing close who stretches the arm to the camera leaves the range with it
         close_cells = data & (z < cfg.min_depth)
         near_keep = close_cells & usable
+        n_body = n  # labels from here on are regions nearer than the range
         if near_keep.any():
             m, near_labels = cv2.connectedComponents(near_keep.view(np.uint8), connectivity=4)
             labels = np.where(near_keep, near_labels + np.int32(n - 1), labels)
@@ -261,22 +264,31 @@ class DepthSkeletonFinder:
             areas[0] = 0.0
         counts = np.maximum(np.bincount(labels.ravel(), minlength=n), 1)
         mean_z = np.bincount(labels.ravel(), weights=z0.ravel(), minlength=n) / counts
-        sel = self._with_attached(labels, main, mean_z, areas)
-        # a hand next to near depth left out (too large or too far in front to be an arm) may be cut by the range:
-        # per cell, the depth of the nearest such cell beside it
-        cut = cv2.erode(np.where(near_keep & ~sel, z, np.float32(np.inf)), _KERNEL)[sel] if near_keep.any() else None
-        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics, cut)
-
-    def _with_attached(self, labels: np.ndarray, main: int, mean_z: np.ndarray, areas: np.ndarray) -> np.ndarray:
-        """The person's cells plus the small regions that touch them, in front or at their depth: an arm stretched
-        towards the camera and the object in its hand are foreshortened into depth steps larger than ``depth_jump``,
-        so they are regions of their own in front of the body, next to it (or to each other) in the image, nearer
-        than the range too; and the cut along such an arm may split a part of the body off."""
-        sel = labels == main
         body_z = float(mean_z[main])
         attachable = (areas <= ATTACH_MAX_AREA) & (mean_z < body_z + PROTRUDING) & \
             (mean_z > body_z - ATTACH_MAX_REACH)
         attachable[0] = attachable[main] = False
+        near_ok = attachable.copy()
+        near_ok[:n_body] = False
+        attachable[n_body:] = False
+        sel = self._with_attached(labels, main, attachable)
+        trunk = self._trunk(x[sel], y[sel], z[sel])  # the body's, before anything nearer than the range joins
+        if near_ok.any():  # an arm stretched to the camera by someone standing close leaves the range with its hand
+            torso = np.array([trunk[4], trunk[0] + cfg.torso_below_head, trunk[3] + cfg.torso_behind_surface])
+            shoulders = [torso + (sx * SHOULDER_OFFSET[0], SHOULDER_OFFSET[1], 0.0) for sx in (1.0, -1.0)]
+            sel = join_arms(sel, labels, near_ok, shoulders, (x, y, z), (rx, ry), ATTACH_ROUNDS, ATTACH_CELLS)
+        # a hand next to near depth left out (too large, too far in front, no arm's end) may be cut by the range:
+        # per cell, the depth of the nearest such cell beside it
+        cut = cv2.erode(np.where(near_keep & ~sel, z, np.float32(np.inf)), _KERNEL)[sel] if near_keep.any() else None
+        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics, trunk, cut)
+
+    def _with_attached(self, labels: np.ndarray, main: int, attachable: np.ndarray) -> np.ndarray:
+        """The person's cells plus the small regions that touch them, in front or at their depth: an arm stretched
+        towards the camera and the object in its hand are foreshortened into depth steps larger than ``depth_jump``,
+        so they are regions of their own in front of the body, next to it (or to each other) in the image;
+        and the cut along such an arm may split a part of the body off. ``attachable``: per label, whether it may
+        join (small, at most ``ATTACH_MAX_REACH`` in front); cleared for the regions joined."""
+        sel = labels == main
         for _ in range(ATTACH_ROUNDS):
             ring = cv2.dilate(sel.view(np.uint8), _KERNEL, iterations=ATTACH_CELLS).view(bool) & ~sel
             touching = np.unique(labels[ring])
@@ -338,22 +350,12 @@ class DepthSkeletonFinder:
     # -- the skeleton -----------------------------------------------------------------------------------------------
     def _skeleton(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, info: Region, weak: list[str],
                   regions: list[Region], people: int, stamp: float, k: CameraIntrinsics,
-                  cut: np.ndarray | None = None) -> DepthPerson:
+                  trunk: tuple[float, float, float, float, float, bool], cut: np.ndarray | None = None) -> DepthPerson:
         cfg = self.config
-        top = float(np.partition(y, MIN_CELLS - 1)[MIN_CELLS - 1]) if y.shape[0] >= MIN_CELLS else float(y.min())
-        head = y < top + HEAD_TOP_ROWS
-        x_head = float(np.median(x[head]))
-        head_z = float(np.median(z[head]))
+        top, x_head, head_z, surface, torso_x, has_band = trunk  # the body's: what joined nearer is arm or object
         torso_y = top + cfg.torso_below_head
-        band = (np.abs(x - x_head) < TORSO_BAND[0]) & (y > top + TORSO_BAND[1]) & (y < top + TORSO_BAND[2])
-        if np.count_nonzero(band) >= MIN_CELLS:
-            zb = z[band]
-            trunk = zb > np.percentile(zb, TRUNK_PERCENTILE) - PROTRUDING
-            surface = float(np.median(zb[trunk]))
-            torso_x = float(np.median(x[band][trunk]))
-        else:
+        if not has_band:
             weak.append("no torso in view (too close, or the trunk is hidden)")
-            surface, torso_x = head_z, x_head
         torso = np.array([torso_x, torso_y, surface + cfg.torso_behind_surface])
         if torso_y > (k.height - 1 - k.cy) / k.fy * surface:
             weak.append("torso below the image (too close?)")
@@ -394,6 +396,21 @@ class DepthSkeletonFinder:
         what = f"person at {torso[2]:.2f} m, {', '.join(parts)}"
         reason = f"{what}; unsure: {'; '.join(unsure)}" if unsure else what
         return DepthPerson(skeleton, reason, conf, tuple(weak), people, tuple(regions), tuple(sides), reach)
+
+    @staticmethod
+    def _trunk(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> tuple[float, float, float, float, float, bool]:
+        """(top of the head's y, head's x and depth, trunk surface depth, torso's x, whether the torso band had
+        cells) of a person's cells (module doc, step 4); without band cells the surface and x are the head's."""
+        top = float(np.partition(y, MIN_CELLS - 1)[MIN_CELLS - 1]) if y.shape[0] >= MIN_CELLS else float(y.min())
+        head = y < top + HEAD_TOP_ROWS
+        x_head = float(np.median(x[head]))
+        head_z = float(np.median(z[head]))
+        band = (np.abs(x - x_head) < TORSO_BAND[0]) & (y > top + TORSO_BAND[1]) & (y < top + TORSO_BAND[2])
+        if np.count_nonzero(band) < MIN_CELLS:
+            return top, x_head, head_z, head_z, x_head, False
+        zb = z[band]
+        trunk = zb > np.percentile(zb, TRUNK_PERCENTILE) - PROTRUDING
+        return top, x_head, head_z, float(np.median(zb[trunk])), float(np.median(x[band][trunk])), True
 
     def _hands(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, torso: np.ndarray, surface: float,
                cut: np.ndarray | None = None
