@@ -112,7 +112,7 @@ def test_the_evaluation_is_printed_before_the_report_is_written(tmp_path, monkey
     monkeypatch.setattr(replay, "format_report", lambda evaluation, report_dir: "THE EVALUATION")
     monkeypatch.setattr(replay, "write_report", disk_full)
     result = types.SimpleNamespace(frames=3, wall_seconds=1.0, fps=3.0, tree=None, evaluation=object(),
-                                   timeline=None)
+                                   timeline=None, exceptions={})
     out = io.StringIO()
     with pytest.raises(UserError, match=r"^--report .*rep: cannot write: \[Errno 28\] No space left on device$"):
         replay.finish(result, tmp_path / "rep", out=out)
