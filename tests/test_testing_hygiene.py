@@ -156,3 +156,8 @@ def test_a_refused_replay_of_a_built_tree_leaves_its_keys_on_the_blackboard(tmp_
     assert storage.get("/ocular/pending_label") == "mug"
     replay([], skill)  # a run (of no frames) clears them
     assert "/ocular/pending_label" not in storage
+    replay(tiny_frames(3), skill)  # the tree ran: its clock is at the last stamp
+    storage["/ocular/pending_label"] = "mug"
+    with pytest.raises(ValueError, match="before the skill's clock"):  # a recording before it: refused, as the store
+        replay(tiny_frames(3), skill)
+    assert storage.get("/ocular/pending_label") == "mug"

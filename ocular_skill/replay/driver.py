@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import bisect
 import functools
+import itertools
 import logging
 import math
 import time
@@ -59,6 +60,10 @@ minutes on one core)."""
 
 class SetupError(RuntimeError):
     """A behaviour's setup() failed (e.g. the store directory is a file); the message names the node."""
+
+
+class ReplayRefused(ValueError):
+    """A run refused before its first tick: the recording starts before the built tree's clock (nothing ticked)."""
 
 
 class ReplayAborted(RuntimeError):
@@ -344,7 +349,7 @@ class Replayer:
         would freeze the skill's time (no view interval, no vote period ever passing) for the whole recording."""
         now = self.context.clock.now()
         if stamp < now:
-            raise ValueError(
+            raise ReplayRefused(
                 f"replay: the first frame is stamped {stamp:.3f} s, before the skill's clock ({now:.3f} s): this tree "
                 "already ran (a ManualClock cannot go back in time); build a fresh tree with a fresh ManualClock to "
                 "replay this recording")
@@ -391,9 +396,13 @@ class Replayer:
         failed: Exception | None = None
         raised = _exceptions(self.root)  # counts before the run: a built tree may have ticked already
         try:
+            source = _source(frames)
+            first = next(source, None)
+            if first is not None and isinstance(first[1], SessionFrame) and math.isfinite(first[1].frame.stamp):
+                self._check_start(first[1].frame.stamp)  # before setup clears the keys: refused, they stay
             self._set_up_once()
             frozen = freeze_setup()  # no full collection of what setup built inside a tick (ocular_skill.collector)
-            for index, item in _source(frames):
+            for index, item in itertools.chain([first] if first is not None else [], source):
                 if isinstance(item, Exception):  # the source failed: the frames so far may be a result
                     if not records or not _read_failure(item):
                         raise item

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, get_args
 from ocular_skill.config import OcularConfig
 from ocular_skill.replay.driver import (
     Replayer,
+    ReplayRefused,
     ReplayResult,
     Speed,
     StepInfo,
@@ -232,7 +233,11 @@ def replay(
         run_labels = names if names is not None else src.labels
         replayer = Replayer(root, context, labels=run_labels)
         started = True
-        result = replayer.run(src.frames, speed=speed, on_step=on_step)
+        try:
+            result = replayer.run(src.frames, speed=speed, on_step=on_step)
+        except ReplayRefused:  # the recording starts before the tree's clock: nothing ticked, the keys stay
+            started = False
+            raise
     except BaseException as exc:
         held = getattr(exc, "result", None)  # ReplayInterrupted / ReplayAborted: what the frames so far gave
         if tmp is not None:
