@@ -12,6 +12,7 @@ import pytest
 
 import ocular_skill.perception.depth_skeleton as depth_skeleton
 from ocular_skill.config import GestureConfig, OcularConfig
+from ocular_skill.perception.depth_near import join_arms
 from ocular_skill.perception.gesture import GestureClassifier
 from ocular_skill.sim.body import ref_joints
 from ocular_skill.sim.shapes import Box
@@ -120,3 +121,55 @@ def test_a_desk_nearer_than_the_range_in_the_bottom_rows_does_not_move_the_torso
         assert gesture_of(sk) == "learn"
     else:
         assert gesture_of(sk) == "none"
+
+
+@pytest.mark.parametrize("target", [(0.30, -0.12, -0.50), (0.30, -0.30, -0.50)])
+def test_a_bent_arm_stretched_forward_and_out_gives_the_hand_or_a_cut_never_a_confident_wrong_hand(target):
+    """Forward and out to the side (person at 1.2 m), the near hand's region may fail the straight shoulder-to-hand
+    line test (a bent arm sags behind that line): the hand is then flagged cut, weak, with no gesture decided on it,
+    never its forearm at the range's edge as a confident hand (once 16 cm off at confidence 1.0, learning)."""
+    j, prims = body("far", hand="right", offset=(0.0, 0.0, 1.2 - TORSO_Z), target=target, holding="red_box")
+    person = find(depth_of(prims))
+    sk = person.skeleton
+    assert sk is not None
+    hand = sk.joints.get("right_hand")
+    assert hand is not None, person.reason
+    if np.linalg.norm(hand - j["right_hand"]) >= 0.05:
+        assert "right hand cut by the near end of the range" in person.reason, (hand, j["right_hand"], person.reason)
+        assert sk.confidence["right_hand"] < OcularConfig().gesture.min_confidence
+        assert gesture_of(sk) == "none"
+
+
+class _CountingLabels(np.ndarray):
+    """A label grid counting its ``==`` comparisons (one full-grid pass each)."""
+
+    comparisons = 0
+
+    def __eq__(self, other):  # type: ignore[override]
+        _CountingLabels.comparisons += 1
+        return np.asarray(self) == other
+
+
+def test_joining_near_regions_makes_no_full_grid_pass_per_candidate():
+    """Near speckle touching the person is many candidate regions: each one's cells are gathered once (the cost of
+    the arm test grows with the candidates' cells, not with grid x candidates, which broke the 30 Hz budget)."""
+    rows, cols = 60, 80
+    sel = np.zeros((rows, cols), bool)
+    sel[10:50, 30:50] = True  # the person
+    labels = np.zeros((rows, cols), np.int32)
+    labels[sel] = 1
+    n = 2
+    for r in range(10, 50, 3):  # 2x2 near regions along both sides of the person, touching it
+        for c in (27, 51):
+            labels[r:r + 2, c:c + 2] = n
+            n += 1
+    candidates = np.ones(n, bool)
+    candidates[:2] = False
+    ry = (np.arange(rows) - rows / 2) / 100.0
+    rx = (np.arange(cols) - cols / 2) / 100.0
+    z = np.where(labels > 1, 0.6, np.where(sel, 1.2, np.nan)).astype(np.float32)
+    x, y = (rx[None, :] * z).astype(np.float32), (ry[:, None] * z).astype(np.float32)
+    shoulders = [np.array([0.18, -0.1, 1.2]), np.array([-0.18, -0.1, 1.2])]
+    _CountingLabels.comparisons = 0
+    join_arms(sel, labels.view(_CountingLabels), candidates, shoulders, (x, y, z), (rx, ry), 3, 2)
+    assert _CountingLabels.comparisons <= 3, f"{_CountingLabels.comparisons} comparisons for {n - 2} candidates"

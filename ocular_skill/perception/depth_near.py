@@ -24,6 +24,10 @@ LINE_TOLERANCE = 0.10
 """Metres the depth seen may be behind the line's (the arm's radius, the shoulder's offset being an adult's)."""
 LINE_WINDOW = 7
 """Grid cells (square) over which the nearest depth is taken at each sample: the arm is a few cells wide."""
+MIN_REGION_CELLS = 4
+"""Grid cells a near region needs to be an arm's end: a hand at 0.6 m covers many more; fewer is speckle."""
+MAX_CANDIDATES = 8
+"""Near regions (the largest) tested per round: an arm's end is one or two regions (hand, object)."""
 _KERNEL = np.ones((3, 3), np.uint8)
 
 
@@ -42,31 +46,48 @@ def _line_clear(shoulder: np.ndarray, end: np.ndarray, nearest: np.ndarray, rx: 
 
 def join_arms(sel: np.ndarray, labels: np.ndarray, candidates: np.ndarray, shoulders: list[np.ndarray],
               xyz: tuple[np.ndarray, np.ndarray, np.ndarray], rays: tuple[np.ndarray, np.ndarray],
-              rounds: int, ring_cells: int) -> np.ndarray:
+              rounds: int, ring_cells: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """``sel`` (the person's grid cells) plus the regions of ``labels`` that ``candidates`` (per label: small, near,
     not too far in front) allows, that touch the person within ``ring_cells`` (in a chain of at most ``rounds``)
-    and can be the end of an arm from one of ``shoulders`` (module doc)."""
+    and can be the end of an arm from one of ``shoulders`` (module doc); and the middles of the regions refused
+    that touched it and were within an arm of a shoulder (an arm the line test missed: the hand beside is cut).
+    Regions of fewer than ``MIN_REGION_CELLS`` (speckle) are not candidates; each region's cells are gathered once
+    (one sort of the candidates' cells), so the cost grows with the candidates' cells, not with grid x candidates."""
     x, y, z = xyz
     rx, ry = rays
     if rx.shape[0] < 2 or ry.shape[0] < 2:
-        return sel
+        return sel, []
+    flat = labels.ravel()
+    counts = np.bincount(flat, minlength=candidates.shape[0])[:candidates.shape[0]]
+    candidates = candidates & (counts >= MIN_REGION_CELLS)
+    cells = np.flatnonzero(candidates[flat])
+    if cells.size == 0:
+        return sel, []
+    cells = cells[np.argsort(flat[cells], kind="stable")]
+    starts = np.searchsorted(flat[cells], np.arange(candidates.shape[0] + 1))
+    xs, ys, zs = x.ravel()[cells], y.ravel()[cells], z.ravel()[cells]
     window = np.ones((LINE_WINDOW, LINE_WINDOW), np.uint8)
     nearest = cv2.erode(np.where(np.isfinite(z), z, np.float32(np.inf)).astype(np.float32), window)
-    candidates = candidates.copy()
     sel = sel.copy()
+    refused: list[np.ndarray] = []
     for _ in range(rounds):
         ring = cv2.dilate(sel.view(np.uint8), _KERNEL, iterations=ring_cells).view(bool) & ~sel
         touching = np.unique(labels[ring])
         touching = touching[candidates[touching]]
         candidates[touching] = False
+        touching = touching[np.argsort(-counts[touching], kind="stable")][:MAX_CANDIDATES]  # the largest first
         new = []
         for label in touching:
-            m = labels == label
-            end = np.array([np.median(x[m]), np.median(y[m]), np.median(z[m])])
-            if any(float(np.linalg.norm(end - s)) <= ARM_LENGTH and _line_clear(s, end, nearest, rx, ry)
-                   for s in shoulders):
+            a, b = starts[label], starts[label + 1]
+            end = np.array([np.median(xs[a:b]), np.median(ys[a:b]), np.median(zs[a:b])])
+            reach = [float(np.linalg.norm(end - s)) <= ARM_LENGTH for s in shoulders]
+            if any(r and _line_clear(s, end, nearest, rx, ry) for r, s in zip(reach, shoulders, strict=True)):
                 new.append(label)
+            elif any(reach):
+                refused.append(end)
         if not new:
             break
-        sel |= np.isin(labels, new)
-    return sel
+        join = np.zeros(candidates.shape[0], bool)
+        join[new] = True
+        sel |= join[labels]
+    return sel, refused

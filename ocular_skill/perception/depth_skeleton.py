@@ -62,7 +62,7 @@ import cv2
 import numpy as np
 
 from ocular_skill.config import SkeletonConfig
-from ocular_skill.perception.depth_near import join_arms
+from ocular_skill.perception.depth_near import MIN_REGION_CELLS, join_arms
 from ocular_skill.perception.depth_regions import TRUNK_CORE, Region, _borders, _valid_edges, count_heads
 from ocular_skill.types import CameraIntrinsics, Skeleton
 
@@ -104,6 +104,11 @@ ARM_CELLS = (0.10, 0.35, 0.04)
 """Arm cells for the elbow: this far from the hand (min, max), reaching out at least this much (metres)."""
 SIDE_DEADBAND = 0.04
 """Metres about the torso's x within which a hand keeps the side it had."""
+REFUSED_NEAR_HAND = 0.30
+"""Metres from a hand to the middle of a near region refused as an arm's end within which the hand counts as cut
+(when that region is ``REFUSED_IN_FRONT`` nearer than the hand: where the arm would go on)."""
+REFUSED_IN_FRONT = 0.10
+"""Metres a refused near region must be in front of a hand to cut it (a desk level with a near hand does not)."""
 NEAR_SHARE = 0.05
 """Share of the view nearer than the working range at which a "no person" reason says someone may be too close."""
 MIN_CELLS = 3
@@ -276,11 +281,18 @@ class DepthSkeletonFinder:
         if near_ok.any():  # an arm stretched to the camera by someone standing close leaves the range with its hand
             torso = np.array([trunk[4], trunk[0] + cfg.torso_below_head, trunk[3] + cfg.torso_behind_surface])
             shoulders = [torso + (sx * SHOULDER_OFFSET[0], SHOULDER_OFFSET[1], 0.0) for sx in (1.0, -1.0)]
-            sel = join_arms(sel, labels, near_ok, shoulders, (x, y, z), (rx, ry), ATTACH_ROUNDS, ATTACH_CELLS)
-        # a hand next to near depth left out (too large, too far in front, no arm's end) may be cut by the range:
-        # per cell, the depth of the nearest such cell beside it
-        cut = cv2.erode(np.where(near_keep & ~sel, z, np.float32(np.inf)), _KERNEL)[sel] if near_keep.any() else None
-        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics, trunk, cut)
+            sel, refused = join_arms(sel, labels, near_ok, shoulders, (x, y, z), (rx, ry), ATTACH_ROUNDS,
+                                     ATTACH_CELLS)
+        else:
+            refused = []
+        # a hand next to near depth left out (too large, too far in front, no arm's end; speckle aside) may be cut
+        # by the range: per cell, the depth of the nearest such cell beside it
+        cut = None
+        if near_keep.any():
+            left_out = near_keep & ~sel & (np.bincount(labels.ravel(), minlength=n)[labels] >= MIN_REGION_CELLS)
+            cut = cv2.erode(np.where(left_out, z, np.float32(np.inf)), _KERNEL)[sel]
+        return self._skeleton(x[sel], y[sel], z[sel], info, weak, regions, people, stamp, intrinsics, trunk, cut,
+                              refused)
 
     def _with_attached(self, labels: np.ndarray, main: int, attachable: np.ndarray) -> np.ndarray:
         """The person's cells plus the small regions that touch them, in front or at their depth: an arm stretched
@@ -350,7 +362,8 @@ class DepthSkeletonFinder:
     # -- the skeleton -----------------------------------------------------------------------------------------------
     def _skeleton(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, info: Region, weak: list[str],
                   regions: list[Region], people: int, stamp: float, k: CameraIntrinsics,
-                  trunk: tuple[float, float, float, float, float, bool], cut: np.ndarray | None = None) -> DepthPerson:
+                  trunk: tuple[float, float, float, float, float, bool], cut: np.ndarray | None = None,
+                  refused: list[np.ndarray] | None = None) -> DepthPerson:
         cfg = self.config
         top, x_head, head_z, surface, torso_x, has_band = trunk  # the body's: what joined nearer is arm or object
         torso_y = top + cfg.torso_below_head
@@ -370,6 +383,10 @@ class DepthSkeletonFinder:
         parts, unsure = [], list(weak)
         for (hand, extent, elbow_dir, is_cut), side in zip(hands, sides, strict=True):
             r = float(np.clip((extent - cfg.min_reach / 2) / (cfg.min_reach / 2), 0.0, 1.0))
+            # near depth touching the person within an arm of a shoulder but refused as its end, next to this hand:
+            # the arm may go on there (bent out to the side), so the hand found may be its forearm
+            is_cut = is_cut or any(float(np.linalg.norm(hand - e)) < REFUSED_NEAR_HAND and
+                                   e[2] < hand[2] - REFUSED_IN_FRONT for e in refused or ())
             if is_cut:  # the arm goes on nearer than the range: the real hand is further out, unseen
                 r *= cfg.weak_factor
                 unsure.append(f"{side} hand cut by the near end of the range (depth nearer than "
