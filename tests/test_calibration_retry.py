@@ -95,13 +95,18 @@ class _DyingWorker:
         return True
 
 
-def test_retries_are_bounded_and_back_off_and_a_new_version_starts_afresh(tmp_path: Path) -> None:
+def _two_objects_dying_worker(tmp_path: Path) -> tuple[Any, ObjectStore, _DyingWorker, ManualClock, StoreIndex]:
+    """(rng, a store of two objects, a worker that dies on every request, the index's clock, the index)."""
     rng = np.random.default_rng(4)
     store = ObjectStore(tmp_path)
     for name, hue in (("red", 3), ("blue", 60)):
         _commit(store, rng, name, hue)
     dying, clock = _DyingWorker(), ManualClock()
-    index = StoreIndex(OcularConfig(), worker=cast(CalibrationWorker, dying), clock=clock)
+    return rng, store, dying, clock, StoreIndex(OcularConfig(), worker=cast(CalibrationWorker, dying), clock=clock)
+
+
+def test_retries_are_bounded_and_back_off_and_a_new_version_starts_afresh(tmp_path: Path) -> None:
+    rng, store, dying, clock, index = _two_objects_dying_worker(tmp_path)
     index.refresh(store)
     submitted_at = []  # tick numbers
     for tick in range(1, 3001):  # 100 s of ticks at 30 Hz
@@ -145,12 +150,7 @@ def test_the_recognisers_index_retries_on_the_skills_injected_clock(tmp_path: Pa
 def test_a_retry_due_when_the_store_changes_is_not_sent_for_the_old_objects(tmp_path: Path) -> None:
     """The worker died, then the store was emptied before the backoff passed: the new version's (inline, empty)
     calibration stands and the deleted objects' request is not sent again under it (final review)."""
-    rng = np.random.default_rng(4)
-    store = ObjectStore(tmp_path)
-    for name, hue in (("red", 3), ("blue", 60)):
-        _commit(store, rng, name, hue)
-    dying, clock = _DyingWorker(), ManualClock()
-    index = StoreIndex(OcularConfig(), worker=cast(CalibrationWorker, dying), clock=clock)
+    _, store, dying, clock, index = _two_objects_dying_worker(tmp_path)
     index.refresh(store)  # submits the first version
     clock.advance(0.1)
     index.refresh(store)  # takes the death: a retry due in 1 s
