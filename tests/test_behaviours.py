@@ -206,6 +206,46 @@ def test_strict_mode_re_raises_programming_errors_but_not_expected_failures(ctx,
     assert not is_strict()
 
 
+def test_outputs_cleared_on_failure_are_none_after_every_kind_of_failed_tick(ctx, bb):
+    """CLEARED_ON_FAILURE: a FAILURE, an exception (production and strict) and a tick before setup() leave None
+    under the declared keys, never the last successful tick's value; other written keys keep theirs."""
+
+    class Cutter(OcularBehaviour):
+        NEEDS_SETUP = True
+        KEYS = {"cut": "w", "count": "w", "how": "r"}
+        CLEARED_ON_FAILURE = ("cut",)
+
+        def step(self):
+            self.write("count", 7)
+            how = self.read("how")
+            if how == "fail":
+                return self.fail("no cut")
+            if how == "raise":
+                raise ZeroDivisionError("bad cut")
+            if how == "require":
+                self.require("how", int)
+            self.write("cut", "the cut")
+            return self.succeed()
+
+    node = Cutter(context=ctx)
+    bb.put(cut="stale")
+    assert tick(node) == Status.FAILURE and node.feedback_message == NOT_SET_UP and bb.value("cut") is None
+    node.setup()
+    for how in ("fail", "require", "raise"):
+        bb.put(how="ok")
+        assert tick(node) == Status.SUCCESS and bb.value("cut") == "the cut"
+        bb.put(how=how)
+        with strict_mode(False):
+            assert tick(node) == Status.FAILURE, how
+        assert bb.value("cut") is None and bb.value("count") == 7, how
+    bb.put(how="ok")
+    tick(node)
+    bb.put(how="raise")
+    with pytest.raises(ZeroDivisionError):
+        tick(node)  # strict: propagates, but clears first
+    assert bb.value("cut") is None
+
+
 def test_typed_reads_name_the_key_and_both_types(ctx, bb):
     class Reader(OcularBehaviour):
         KEYS = {"t": "r"}

@@ -640,6 +640,11 @@ def test_registration_errors(reg):
     bad_keys = type("BadKeys", (Probe,), {"KEYS": {"roi": "read"}})
     with pytest.raises(registry.RegistryError, match=r"BadKeys.KEYS\['roi'\] must be one of r, w, rw"):
         reg.register("BadKeys")(bad_keys)
+    for cleared in ("roi", "elsewhere"):  # read only / not declared: cannot be the behaviour's output to clear
+        bad_clear = type("BadClear", (Probe,), {"CLEARED_ON_FAILURE": ("answer", cleared)})
+        with pytest.raises(registry.RegistryError,
+                           match=rf"BadClear.CLEARED_ON_FAILURE names '{cleared}', which its KEYS do not declare"):
+            reg.register("BadClear")(bad_clear)
     with pytest.raises(registry.RegistryError, match="identifiers"):
         reg.register("my.Probe")(Probe)
     with pytest.raises(UnknownTypeError, match="did you mean 'Probe'"):

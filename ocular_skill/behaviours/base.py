@@ -16,6 +16,9 @@ and implements :meth:`OcularBehaviour.step` instead of ``update``. State and res
 - :meth:`~OcularBehaviour.prepare`: heavy resources (OpenCV/Open3D imports, the store), from ``setup()``. A class
   with ``NEEDS_SETUP = True`` fails every tick before ``setup()`` ran with :data:`NOT_SET_UP`.
 
+A behaviour whose outputs must not outlive a failed tick names them in ``CLEARED_ON_FAILURE``: every tick that
+fails sets them to None, and every tick that succeeds writes them.
+
 Failures: ``step`` returns FAILURE with a reason (:meth:`~OcularBehaviour.fail`) or raises
 :class:`BehaviourFailure`, e.g. through the typed reads :meth:`~OcularBehaviour.read_as` /
 :meth:`~OcularBehaviour.require`; either way FAILURE with the reason as ``feedback_message``. Any other exception
@@ -166,6 +169,10 @@ class OcularBehaviour(LeanBehaviour):
     NEEDS_SETUP: ClassVar[bool] = False
     """True: the behaviour's resources come from :meth:`prepare`, so a tick before ``setup()`` fails with
     :data:`NOT_SET_UP` (``step`` never runs without them)."""
+    CLEARED_ON_FAILURE: ClassVar[tuple[str, ...]] = ()
+    """Written keys set to None by every tick that fails (FAILURE, an exception included, in strict mode too before
+    it propagates), so nothing downstream works on the value of an earlier frame; a tick that succeeds writes each
+    of them itself. One write of each a tick, where clearing them first and writing them again was two (issue 12)."""
 
     def __init__(
         self,
@@ -306,20 +313,30 @@ class OcularBehaviour(LeanBehaviour):
         Anything else raises :class:`BehaviourFailure` naming the key and both types (the tick fails with it):
         a broken producer upstream is a failure of this tick, never a crash deeper in the core. As in typing,
         an ``int`` (not a ``bool``) is accepted where a ``float`` is asked for, and returned as a float."""
-        value = self.read(key)
+        slot = self._reads.get(key)  # read() inlined, as in require(): the typed reads are most of a tick's reads
+        value = Blackboard.storage.get(slot) if slot is not None and Blackboard.activity_stream is None \
+            else self.read(key)
         if value is None or isinstance(value, cls):
             return value
-        if cls is float and isinstance(value, int) and not isinstance(value, bool):
-            return float(value)  # type: ignore[return-value]
-        raise BehaviourFailure(f"{key} is {_a(type(value).__name__)}, not {_a(cls.__name__)}")
+        return self._typed(key, value, cls)
 
     def require(self, key: str, cls: type[T], missing: str | None = None) -> T:
         """Like :meth:`read_as`, but an unset or None value is a :class:`BehaviourFailure` too, with the reason
         ``missing`` (default ``"no <key>"``)."""
-        value = self.read_as(key, cls)
+        slot = self._reads.get(key)
+        value = Blackboard.storage.get(slot) if slot is not None and Blackboard.activity_stream is None \
+            else self.read(key)
         if value is None:
             raise BehaviourFailure(missing if missing is not None else f"no {key}")
-        return value
+        return value if isinstance(value, cls) else self._typed(key, value, cls)
+
+    @staticmethod
+    def _typed(key: str, value: Any, cls: type[T]) -> T:
+        """``value`` (of ``key``, not None and not a ``cls``) as a ``cls``: an int where a float is asked for, else a
+        :class:`BehaviourFailure` naming the key and both types."""
+        if cls is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)  # type: ignore[return-value]
+        raise BehaviourFailure(f"{key} is {_a(type(value).__name__)}, not {_a(cls.__name__)}")
 
     def write(self, key: str, value: Any) -> None:
         if Blackboard.activity_stream is None:
@@ -334,6 +351,7 @@ class OcularBehaviour(LeanBehaviour):
         if self.NEEDS_SETUP and not self.is_set_up:
             self.failures += 1
             self._failed = NOT_SET_UP
+            self._clear_outputs()
             return self.fail(NOT_SET_UP)
         try:
             status = self.step()
@@ -341,13 +359,20 @@ class OcularBehaviour(LeanBehaviour):
             status = self.fail(str(failure))
         except Exception as exc:  # a programming error: re-raised in strict mode, else the tree goes on
             if is_strict():
+                self._clear_outputs()
                 raise
             self._count_exception(exc)
             status = FAILURE
         if status is FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
             self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read
+            self._clear_outputs()
         return status
+
+    def _clear_outputs(self) -> None:
+        """None under every key of :attr:`CLEARED_ON_FAILURE` (this tick failed)."""
+        for key in self.CLEARED_ON_FAILURE:
+            self.write(key, None)
 
     def _count_exception(self, exc: Exception) -> None:
         """An unexpected exception of this tick (production mode): its ``Type: message`` as the feedback and

@@ -115,6 +115,7 @@ class Descriptors2D(_Describe):
     """
 
     KEYS = {"roi_2d": "r", "gesture": "r", "learning": "r", "shape_due": "r", "features_2d": "w"}
+    CLEARED_ON_FAILURE = ("features_2d",)
 
     def prepare(self, **kwargs: object) -> None:
         super().prepare(**kwargs)
@@ -128,10 +129,10 @@ class Descriptors2D(_Describe):
         self._pending: Any = None  # (OrbFeatures, stamp) computed on a 3D slot's tick, handed over on the next
 
     def step(self) -> Status:
-        self.write("features_2d", None)
         held = self._held()
         pending, self._pending = self._pending, None  # handed over this tick or dropped
         if held == "learn" and not self._view_possible():
+            self.write("features_2d", None)
             return self.succeed("not needed")
         roi = self._roi("roi_2d", need_crop=True)
         cfg = self.context.config

@@ -30,12 +30,12 @@ class Gesture(OcularBehaviour):
     """
 
     KEYS = {"skeleton": "r", "gesture": "w", "hand": "w"}
+    CLEARED_ON_FAILURE = ("hand",)
 
     def reset(self) -> None:
         self.classifier = GestureClassifier(self.context.config.gesture)
 
     def step(self) -> Status:
-        self.write("hand", None)
         try:
             skeleton = self.read_as("skeleton", Skeleton)
         except BehaviourFailure:
@@ -45,6 +45,8 @@ class Gesture(OcularBehaviour):
         self.write("gesture", state)
         if state.held == "none":
             return self.fail(state.reason)
+        hand = None
         if state.mode != "none" and skeleton is not None and state.side is not None:
-            self.write("hand", hand_for_side(skeleton, state.side, self.context.config.roi.min_hand_confidence))
+            hand = hand_for_side(skeleton, state.side, self.context.config.roi.min_hand_confidence)
+        self.write("hand", hand)
         return self.succeed("{}: {}", state.held, state.reason)

@@ -66,6 +66,7 @@ class FrameIntake(OcularBehaviour):
                                  "skeleton.source"),
     }
     KEYS = {"frame": "w", "skeleton": "w", "skeleton_choice": "w"}
+    CLEARED_ON_FAILURE = ("frame", "skeleton", "skeleton_choice")  # no stale frame downstream after any failure
 
     def configure(self) -> None:
         age = self.params["max_age"]
@@ -91,9 +92,6 @@ class FrameIntake(OcularBehaviour):
         return self.param_or("max_age", self.context.config.intake.max_age)
 
     def step(self) -> Status:
-        self.write("frame", None)  # every failure, an exception included, leaves no stale frame behind
-        self.write("skeleton", None)
-        self.write("skeleton_choice", None)
         source = self.context.source
         if source is None:
             return self.fail("no frame source")

@@ -12,6 +12,7 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param, is_strict
+from ocular_skill.behaviours.lean import INVALID
 from ocular_skill.events import EventKind
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningCore, LearningProgress
@@ -221,7 +222,7 @@ class LearningCycle(OcularBehaviour):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID and self.core.capturing:
+        if new_status is INVALID and self.core.capturing:  # the global: stopped twice a tick (lean.py)
             self._abort(self.stop_reason or STOPPED_BY_PARENT)
 
     # -- steps ------------------------------------------------------------------------------------------

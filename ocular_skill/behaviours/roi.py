@@ -29,9 +29,9 @@ class Roi3D(OcularBehaviour):
     """
 
     KEYS = {"frame": "r", "hand": "r", "roi_3d": "w"}
+    CLEARED_ON_FAILURE = ("roi_3d",)
 
     def step(self) -> Status:
-        self.write("roi_3d", None)
         frame = self.require("frame", RGBDFrame)
         hand = self.require("hand", HandSelection, "no hand this frame")
         roi = roi_3d(frame, hand.hand, hand.elbow, self.context.config.roi)
@@ -58,9 +58,9 @@ class Roi2D(OcularBehaviour):
     """
 
     KEYS = {"frame": "r", "roi_3d": "r", "roi_2d": "w"}
+    CLEARED_ON_FAILURE = ("roi_2d",)
 
     def step(self) -> Status:
-        self.write("roi_2d", None)
         frame = self.require("frame", RGBDFrame)
         roi = self.require("roi_3d", Roi, "no 3D ROI this frame")
         if not roi.valid:
