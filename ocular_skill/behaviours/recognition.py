@@ -11,6 +11,14 @@ from py_trees.common import Status
 from ocular_skill.behaviours import ensure_store, perception
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.perception.gesture import GestureState
+from ocular_skill.perception.recognition_session import (
+    CALIBRATION_LANDED,
+    COLOUR,
+    ORB,
+    SESSION_STARTED,
+    SHAPE,
+    RecognitionSession,
+)
 from ocular_skill.tree.registry import register
 from ocular_skill.types import Ranking, RGBDFrame
 from ocular_skill.vocabulary import CUES
@@ -43,9 +51,10 @@ class Recognise(OcularBehaviour):
     ``calibration`` is written when it lands, a few seconds after a commit, and until then the previous one
     applies; the recogniser is in ``context.background``, so a replay waits for it after each tick.
 
-    Recognition sessions: a session starts on the first tick that recognises after the held gesture was not
-    recognise, after no tick for more than ``max_gap`` seconds (e.g. a learning cycle ran instead) or after the
-    store changed. Then ``session_start`` is set to the clock time and the three predictions are cleared, so
+    Recognition sessions (kept by a :class:`~ocular_skill.perception.recognition_session.RecognitionSession`, which
+    also says which descriptors are new): a session starts on the first tick that recognises after the held gesture
+    was not recognise, after no tick for more than ``max_gap`` seconds (e.g. a learning cycle ran instead) or after
+    the store changed. Then ``session_start`` is set to the clock time and the three predictions are cleared, so
     :class:`~ocular_skill.behaviours.vote.Vote` and
     :class:`~ocular_skill.behaviours.publish.PublishResult` start afresh.
 
@@ -106,73 +115,53 @@ class Recognise(OcularBehaviour):
         self.store_index.refresh(store)
 
     def reset(self) -> None:
-        self._last_tick: float | None = None  # clock time of the last recognising tick of this session
-        self._version: int | None = None
-        self._last_2d = -math.inf  # stamp of the last frame whose colour was ranked
-        self._last_orb = -math.inf  # of the last whose ORB features were (interleaving hands them over a tick late)
-        self._last_3d = -math.inf
-        self._floor = -math.inf  # descriptors older than the session's first frame are not used
-        self._calibration_serial: int | None = None  # the store_index calibration last written
+        self.session = RecognitionSession()  # a new run (setup, the clock gone back): no session, nothing ranked
 
     def step(self) -> Status:
         # every tick, whatever the gesture: the indexes follow a commit at once and its calibration is asked for
         # (and, when it lands, installed) while the person is still lowering the arm
-        self.store_index.refresh(self.context.store)
+        index = self.store_index
+        index.refresh(self.context.store)
         gesture = self.read("gesture")
         held = gesture.held if isinstance(gesture, GestureState) else "none"
         if held != "recognise":
-            self._last_tick = None  # the session ends
+            self.session.end()
             return self.fail(f"held gesture is {held}, not recognise")
         frame = self.require("frame", RGBDFrame)
-        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
-        if (self._last_tick is None or now - self._last_tick > self.params["max_gap"]
-                or self._version != self.store_index.version):
-            self._new_session(now, frame.stamp)
-        elif self._calibration_serial != self.store_index.calibration_serial:  # landed from the worker
-            self._write_calibration()
-        self._last_tick = now
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase): reset() made a new session
+        session = self.session
+        news = session.tick(now, frame.stamp, index.version, index.calibration_serial, self.params["max_gap"])
+        if news == SESSION_STARTED:  # predictions, texture and calibration afresh
+            for cue in CUES:
+                self.write(f"prediction_{cue}", None)
+            self.write("texture", dict(index.texture))
+            self.write("calibration", index.calibration)
+            self.write("session_start", now)
+        elif news == CALIBRATION_LANDED:  # from the worker
+            self.write("calibration", index.calibration)
         f2d, f3d = self.read("features_2d"), self.read("features_3d")
         has_2d = isinstance(f2d, self._perception.Features2D) and f2d.stamp == frame.stamp
-        if not has_2d and not (isinstance(f3d, self._perception.Features3D) and f3d.stamp == frame.stamp):
+        has_3d = isinstance(f3d, self._perception.Features3D)
+        if not has_2d and not (has_3d and f3d.stamp == frame.stamp):
             return self.fail("no 2D descriptors for this frame")  # nor 3D ones (a tree without 2D may bring 3D)
+        # ORB apart from colour: interleaving hands it over a tick late, of the frame before, and with a camera
+        # slower than the tick rate that tick shows the same frame again, whose colour was ranked already
+        orb_frame = f2d.orb_frame if has_2d and f2d.orb is not None else None
+        new = session.admit(orb_frame, f2d.stamp if has_2d else None, f3d.stamp if has_3d else None, frame.stamp)
         said = []
-        if has_2d:
-            # ORB apart from colour: interleaving hands it over a tick late, of the frame before, and with a camera
-            # slower than the tick rate that tick shows the same frame again, whose colour was ranked already
-            orb_frame = f2d.orb_frame
-            if (f2d.orb is not None and orb_frame > self._last_orb
-                    and self._floor <= orb_frame <= f2d.stamp):  # not of a later frame: an earlier time base's
-                orb = self.store_index.rank_orb(f2d)
-                self.write("prediction_orb", _stamped(orb, orb_frame))
-                self._last_orb = orb_frame
-                said.append(f"orb {orb.label}")
-        if has_2d and f2d.stamp > self._last_2d:
-            colour = self.store_index.rank_colour(f2d)
+        if new & ORB:
+            orb = index.rank_orb(f2d)
+            self.write("prediction_orb", _stamped(orb, f2d.orb_frame))
+            said.append(f"orb {orb.label}")
+        if new & COLOUR:
+            colour = index.rank_colour(f2d)
             self.write("prediction_colour", _stamped(colour, f2d.stamp))
-            self._last_2d = f2d.stamp
             said.append(f"colour {colour.label}")
-        if (isinstance(f3d, self._perception.Features3D) and f3d.stamp > self._last_3d
-                and self._floor <= f3d.stamp <= frame.stamp):  # not of a later frame: an earlier time base's
-            shape = self.store_index.rank_3d(f3d)
+        if new & SHAPE:
+            shape = index.rank_3d(f3d)
             self.write("prediction_shape", _stamped(shape, f3d.stamp))
-            self._last_3d = f3d.stamp
             said.append(f"shape {shape.label}")
         return self.succeed(", ".join(said) if said else "no new descriptors")
-
-    def _new_session(self, now: float, stamp: float) -> None:
-        """Start a session at ``now`` on the frame stamped ``stamp``: older descriptors are not this session's."""
-        self._version = self.store_index.version
-        self._floor = stamp
-        for cue in CUES:
-            self.write(f"prediction_{cue}", None)
-        self._last_2d = self._last_orb = self._last_3d = -math.inf
-        self.write("texture", dict(self.store_index.texture))
-        self._write_calibration()
-        self.write("session_start", now)
-
-    def _write_calibration(self) -> None:
-        self.write("calibration", self.store_index.calibration)
-        self._calibration_serial = self.store_index.calibration_serial
 
 
 def _stamped(ranking: Ranking, stamp: float) -> StampedRanking:
