@@ -2,23 +2,26 @@
 
 from __future__ import annotations
 
-import math
-
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour
 from ocular_skill.perception.calibration import Calibration
 from ocular_skill.perception.vote import Vote as VoteCore
+from ocular_skill.perception.vote_feed import VoteFeed
 from ocular_skill.tree.registry import register
 from ocular_skill.types import Ranking
 from ocular_skill.vocabulary import CUES
+
+_PREDICTIONS = tuple((cue, f"prediction_{cue}") for cue in CUES)
+"""Each cue with its prediction's (logical) blackboard key, named once rather than on every tick."""
 
 
 @register("Vote")
 class Vote(OcularBehaviour):
     """Sliding-window weighted vote (:class:`ocular_skill.perception.vote.Vote`, ``config.vote``) over the predictions.
 
-    Each new prediction (a stamp newer than that cue's last) is added once; the decision is written every tick
+    Each new prediction (a stamp newer than that cue's last) is added once
+    (:class:`~ocular_skill.perception.vote_feed.VoteFeed`); the decision is written every tick
     (UNKNOWN is a decision too). With ``config.vote.adaptive`` the weights follow each object's ``texture``
     (mean ORB keypoints per stored view, written by :class:`~ocular_skill.behaviours.recognition.Recognise`); with
     score fusion (``config.vote.fusion``) each prediction's scores count and ``calibration`` gives the weights and
@@ -48,30 +51,22 @@ class Vote(OcularBehaviour):
     }
 
     def reset(self) -> None:
-        self.vote = VoteCore(self.context.config.vote, self.context.config.matching)
-        self._last: dict[str, float] = dict.fromkeys(CUES, -math.inf)  # stamp of each cue's last prediction
-        self._session: float | None = None
+        self.feed = VoteFeed(VoteCore(self.context.config.vote, self.context.config.matching))
+
+    @property
+    def vote(self) -> VoteCore:
+        """The vote the predictions are fed to (its windows and decision)."""
+        return self.feed.vote
 
     def step(self) -> Status:
-        vote = self.vote
-        session = self.read_as("session_start", float)
-        if session != self._session:
-            vote.reset()
-            self._last = dict.fromkeys(CUES, -math.inf)
-            self._session = session
+        feed = self.feed
+        if feed.start_session(self.read_as("session_start", float)):
             self.write("decision", None)  # the last session's answer is not this one's
-        last = self._last
-        for cue in CUES:
-            prediction = self.read_as(f"prediction_{cue}", Ranking)
-            if prediction is None:
-                continue
-            stamp = getattr(prediction, "stamp", None)
-            if stamp is None:
-                return self.fail(f"prediction_{cue} has no stamp")
-            if stamp > last[cue]:
-                # the ranking's (name, score) pairs as they are: add() reads pairs or a mapping into its own dict
-                vote.add(cue, prediction.label, stamp, prediction.scores)  # type: ignore[arg-type]
-                last[cue] = stamp
+        for cue, key in _PREDICTIONS:
+            prediction = self.read_as(key, Ranking)
+            if prediction is not None and not feed.offer(cue, prediction):
+                return self.fail(f"{key} has no stamp")
+        vote = feed.vote
         if len(vote) == 0:
             return self.fail("no predictions yet")
         texture = self.read("texture") if self.context.config.vote.adaptive else None
