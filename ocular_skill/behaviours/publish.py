@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from py_trees.common import Status
 
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour
-from ocular_skill.clock import TIME_EPS
 from ocular_skill.events import EventKind
+from ocular_skill.perception.publish_schedule import PublishSchedule
 from ocular_skill.perception.vote import Decision
 from ocular_skill.tree.registry import register
 
@@ -34,7 +34,8 @@ class PublishResult(OcularBehaviour):
     once a second) and then every period after the previous answer; and, with ``config.recognition.publish_early``,
     at once when the decision is decisive (an object at >= ``decisive_confidence``) and names another label than
     the last answer, which beats the thesis' one-second latency. "unknown" is published too: it is an answer. A
-    new recognition session (``session_start`` changed) restarts the schedule and forgets the last answer.
+    new recognition session (``session_start`` changed) restarts the schedule and forgets the last answer
+    (:class:`~ocular_skill.perception.publish_schedule.PublishSchedule`).
 
     The period is 0.5 s by default (was 1 s): in ``ocular demo`` the vote is mostly right before the object's
     recognise interval begins (the person is still bringing it in), so the first answer inside the interval was the
@@ -65,26 +66,17 @@ class PublishResult(OcularBehaviour):
                              f"got {cfg.decisive_confidence}")
 
     def reset(self) -> None:
-        self._session: float | None = None  # session_start of the schedule below
-        self._next: float | None = None  # clock time the next periodic answer is due
-        self._last_label: str | None = None  # the last answer published in this session
+        self.schedule = PublishSchedule()
 
     def step(self) -> Status:
         cfg = self.context.config.recognition
-        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
-        session = self.read_as("session_start", float)
-        if session != self._session or self._next is None:
-            self._session, self._last_label = session, None
-            start = session if session is not None else now
-            self._next = start + cfg.publish_period
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase): a new schedule
+        schedule = self.schedule
+        schedule.start_session(self.read_as("session_start", float), now, cfg.publish_period)
         decision = self.require("decision", Decision, "no decision yet")
-        if now >= self._next - TIME_EPS:
-            trigger = "period"
-        elif (cfg.publish_early and decision.decisive(cfg.decisive_confidence)
-              and decision.label != self._last_label):
-            trigger = "early"
-        else:
-            return self.succeed("next answer in {:.2f} s", self._next - now)
+        trigger = schedule.due(now, decision, cfg.publish_early, cfg.decisive_confidence)
+        if trigger is None:
+            return self.succeed("next answer in {:.2f} s", schedule.next_due - now)
         if self.context.publish is not None:
             try:
                 self.context.publish(decision)
@@ -93,5 +85,5 @@ class PublishResult(OcularBehaviour):
         result = PublishedResult(decision.label, float(decision.confidence), now, trigger, decision)
         self.write("result", result)
         self.context.emit(EventKind.ANSWER, name=decision.label, confidence=float(decision.confidence), trigger=trigger)
-        self._last_label, self._next = decision.label, now + cfg.publish_period
+        schedule.published(decision.label, now, cfg.publish_period)
         return self.succeed("published {} ({:.2f}, {})", decision.label, decision.confidence, trigger)
