@@ -32,13 +32,12 @@ from __future__ import annotations
 
 import math
 from types import ModuleType
-from typing import Any
 
 from py_trees.common import Status
 
 from ocular_skill.behaviours import perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param
-from ocular_skill.clock import TIME_EPS
+from ocular_skill.perception.describe_schedule import HAND_OVER, HOLD, Describe2DSchedule, Describe3DSchedule
 from ocular_skill.perception.gesture import GestureState
 from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.perception.roi import Roi
@@ -47,7 +46,7 @@ from ocular_skill.tree.registry import register
 
 class _Describe(OcularBehaviour):
     """Shared: the perception module is imported in ``setup()``; a tick before that fails with a message; and
-    which gesture the frame's descriptors are for (module docstring)."""
+    the held gesture the frame's descriptors are for (module docstring)."""
 
     NEEDS_SETUP = True
     _perception: ModuleType
@@ -55,31 +54,10 @@ class _Describe(OcularBehaviour):
     def prepare(self, **kwargs: object) -> None:
         self._perception = perception()
 
-    def reset(self) -> None:
-        self._last_held: str | None = None  # last held gesture other than "none" (as LearningCycle tracks it)
-
     def _held(self) -> str | None:
-        """The held gesture this tick ("learn", "recognise", "none"), None without a ``gesture``; and whether a
-        learning cycle may start now (the held gesture turned to learn, the rule of LearningCycle)."""
+        """The held gesture this tick ("learn", "recognise", "none"), None without a ``gesture``."""
         gesture = self.read("gesture")
-        if not isinstance(gesture, GestureState):
-            self._starting = False
-            return None
-        held = gesture.held
-        self._starting = held == "learn" and self._last_held != "learn"
-        if held != "none":
-            self._last_held = held
-        return held
-
-    def _view_possible(self) -> bool:
-        """Whether the learning cycle can capture a view this tick: it starts now, or it is capturing and the
-        next view is due (``learning`` is its progress as of the previous tick)."""
-        if self._starting:
-            return True
-        progress = self.read("learning")
-        if not isinstance(progress, LearningProgress) or progress.state != "capturing":
-            return False
-        return progress.next_due is not None and self.context.clock.now() + TIME_EPS >= progress.next_due
+        return gesture.held if isinstance(gesture, GestureState) else None
 
     def _roi(self, key: str, need_crop: bool) -> Roi:
         """The ROI under ``key`` if usable, else a :class:`BehaviourFailure` with the reason it is not."""
@@ -125,27 +103,30 @@ class Descriptors2D(_Describe):
             teblid()  # without OpenCV's contrib modules setup() fails here, saying what to install
 
     def reset(self) -> None:
-        super().reset()
-        self._pending: Any = None  # (OrbFeatures, stamp) computed on a 3D slot's tick, handed over on the next
+        self._schedule = Describe2DSchedule()  # held gesture, views possible, the ORB held for the next tick
 
     def step(self) -> Status:
-        held = self._held()
-        pending, self._pending = self._pending, None  # handed over this tick or dropped
-        if held == "learn" and not self._view_possible():
+        schedule = self._schedule
+        progress = self.read("learning")
+        if not isinstance(progress, LearningProgress):
+            progress = None
+        if not schedule.tick(self._held(), progress, self.context.clock):
             self.write("features_2d", None)
             return self.succeed("not needed")
         roi = self._roi("roi_2d", need_crop=True)
         cfg = self.context.config
-        if held == "recognise" and cfg.shape.interleave and not self._view_possible():
-            if pending is not None:
-                orb, orb_stamp = pending
-                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))
-                return self.succeed("colour, and {} keypoints of the last tick's frame", len(orb))
-            due = self.read("shape_due")
-            if isinstance(due, float) and self.context.clock.now() + TIME_EPS >= due:
-                self._pending = (self._perception.describe_orb(roi, cfg), roi.stamp)
-                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp))
-                return self.succeed("colour; {} keypoints handed over next tick", len(self._pending[0]))
+        due = self.read("shape_due")
+        plan = schedule.plan(cfg.shape.interleave, progress, due if isinstance(due, float) else None,
+                             self.context.clock)
+        if plan is HAND_OVER:
+            orb, orb_stamp = schedule.handing
+            self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))
+            return self.succeed("colour, and {} keypoints of the last tick's frame", len(orb))
+        if plan is HOLD:
+            orb = self._perception.describe_orb(roi, cfg)
+            schedule.pending = (orb, roi.stamp)
+            self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp))
+            return self.succeed("colour; {} keypoints handed over next tick", len(orb))
         features = self._perception.describe_2d(roi, cfg, roi.stamp)
         self.write("features_2d", features)
         return self.succeed("{} keypoints", len(features.orb))
@@ -211,36 +192,32 @@ class Descriptors3D(_Describe):
         self.write("shape_due", -math.inf)
 
     def reset(self) -> None:
-        super().reset()
-        self._next_due = -math.inf  # clock time of the next 3D slot
-        self._pending: Any = None  # Features3D computed on the previous tick, handed over on this one
+        self._schedule = Describe3DSchedule()  # the slots at rate_hz, the descriptors held for the next tick
 
     def step(self) -> Status:
-        if self._held() == "learn":
-            self._pending = None
+        schedule = self._schedule
+        if not schedule.tick(self._held()):  # LEARN: the learning cycle describes its views; the slots restart
             self.write("features_3d", None)
-            self._next_due = -math.inf
-            self.write("shape_due", self._next_due)
+            self.write("shape_due", schedule.next_due)
             return self.succeed("not needed")
         try:
             roi = self._roi("roi_3d", need_crop=False)
         except BehaviourFailure:
-            self._pending = None
             self.write("features_3d", None)  # only a usable ROI keeps the last (rate-limited) features
             raise
-        handed = self._pending
+        handed = schedule.handing
         if handed is not None:
-            self._pending = None
             self.write("features_3d", handed)
-        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
-        if now + TIME_EPS < self._next_due or handed is not None:
-            return self.succeed("rate-limited" if handed is None else "handed over the last tick's descriptors")
-        period = 1.0 / self.rate_hz
-        self._next_due = self._next_due + period if now - self._next_due < period else now + period
-        self.write("shape_due", self._next_due)
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase): reset() makes a new schedule
+        if handed is not None:  # a hand-over tick never computes: at most every other tick does
+            return self.succeed("handed over the last tick's descriptors")
+        schedule = self._schedule  # a new one if clock_now() restarted the run
+        if not schedule.slot(now, self.rate_hz):
+            return self.succeed("rate-limited")
+        self.write("shape_due", schedule.next_due)
         features = self._perception.describe_3d(roi, self.context.config, roi.stamp)
         if self.match_next_tick:
-            self._pending = features
+            schedule.pending = features
             return self.succeed("{} {} descriptors of {} points, handed over next tick", features.shape.shape[0],
                                 features.kind, features.n_points)
         self.write("features_3d", features)
