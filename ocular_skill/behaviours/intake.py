@@ -3,7 +3,6 @@ blackboard."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import Counter
 from typing import Any
@@ -12,14 +11,13 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.config import SkeletonSource
-from ocular_skill.messages.time_base import CLOCK_HINT, CLOCK_OFFSET
-from ocular_skill.sources import SkeletonSelector, frame_fingerprint
+from ocular_skill.frame_gate import FrameGate
+
+# frame_fingerprint: still a name here for bench speed's probe (evaluation/speed_probe.py wraps it here), though
+# FrameGate calls it now: until the probe wraps FrameGate.admit instead, that CRC is timed as FrameIntake's glue
+from ocular_skill.sources import SkeletonSelector, frame_fingerprint  # noqa: F401
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Skeleton
-
-OFF_CLOCK_FRAMES = 3
-"""New frames in a row, each more than :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, after which a stale
-frame is reported as stamped on another time base than the clock."""
 
 
 @register("FrameIntake")
@@ -28,8 +26,9 @@ class FrameIntake(OcularBehaviour):
 
     SUCCESS with fresh data; FAILURE with a reason when the source has no frame yet, gives something that is not
     a frame / skeleton, or the frame is older than ``max_age`` seconds on the injected clock (a stalled camera
-    must not be recognised forever). After a failure ``frame`` and ``skeleton`` are None, so nothing downstream
-    works on an old frame. When new frames keep coming (:data:`OFF_CLOCK_FRAMES` in a row) each more than
+    must not be recognised forever; the judgement is :class:`~ocular_skill.frame_gate.FrameGate`'s). After a failure
+    ``frame`` and ``skeleton`` are None, so nothing downstream works on an old frame. When new frames keep coming
+    (:data:`~ocular_skill.frame_gate.OFF_CLOCK_FRAMES` in a row) each more than
     :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, the stale message says the clock and the stamps
     disagree and what to check (a bag played without ``--clock``, a camera whose clock is not synced): a camera that
     stopped gives no new frames, a frame late once is followed by one on time.
@@ -76,12 +75,7 @@ class FrameIntake(OcularBehaviour):
     def reset(self) -> None:
         cfg = self.context.config
         self.selector = SkeletonSelector(cfg.skeleton, cfg.intake.max_skeleton_age, self.params["skeleton_source"])
-        self._last_stamp: float | None = None  # of the last frame the source gave
-        self._print: tuple[int, int, int, int] | None = None  # its pixels' fingerprint
-        self._first_stamp = 0.0  # of the first frame with those pixels
-        self.repeats = 0  # frames in a row that repeated them
-        self._frozen_reported = False
-        self.off_clock = 0  # new frames in a row more than CLOCK_OFFSET old
+        self.gate = FrameGate()  # a new run: no frame seen yet
 
     def prepare(self, **kwargs: object) -> None:
         if self.context.source is None:
@@ -90,6 +84,16 @@ class FrameIntake(OcularBehaviour):
     @property
     def max_age(self) -> float:
         return self.param_or("max_age", self.context.config.intake.max_age)
+
+    @property
+    def repeats(self) -> int:
+        """Frames in a row that repeated the pixels of an earlier one (:attr:`FrameGate.repeats`)."""
+        return self.gate.repeats
+
+    @property
+    def off_clock(self) -> int:
+        """New frames in a row stamped far off the clock (:attr:`FrameGate.off_clock`)."""
+        return self.gate.off_clock
 
     def step(self) -> Status:
         source = self.context.source
@@ -105,53 +109,21 @@ class FrameIntake(OcularBehaviour):
             return self.fail(f"source gave a {type(frame).__name__} as the frame, not an RGBDFrame")
         if skeleton is not None and not isinstance(skeleton, Skeleton):
             return self.fail(f"source gave a {type(skeleton).__name__} as the skeleton, not a Skeleton")
-        new = frame.stamp != self._last_stamp
-        if self.context.config.intake.detect_frozen:
-            frame = self._same_pixels_same_frame(frame)
-        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase)
-        age = now - frame.stamp
-        if not age <= self.max_age:  # also catches a NaN stamp
-            if self.repeats:
-                return self._frozen(age)
-            if new:
-                self.off_clock = self.off_clock + 1 if age > CLOCK_OFFSET else 0
-            hint = (f": so is every new frame ({CLOCK_HINT})"
-                    if self.off_clock >= OFF_CLOCK_FRAMES else "")
-            return self.fail(f"newest frame is stale: {age:.2f} s old (max {self.max_age:.2f} s){hint}")
-        self.off_clock = 0
-        if age < -self.max_age:
-            return self.fail(f"newest frame is stamped {-age:.2f} s in the future: do the clock and the frame "
-                             "stamps use the same time base (ROS time vs monotonic), or did the clock jump back (a "
-                             "looped bag, a simulator reset) before the camera's frames did?")
-        self.write("frame", frame)
-        choice = self.selector.select(frame, skeleton)
+        now = self.clock_now()  # a jump back restarts the run (behaviours.timebase): reset() made a new gate
+        gate = self.gate
+        fresh = gate.admit(frame, now, self.max_age, self.context.config.intake.detect_frozen)
+        if fresh is None:
+            if gate.newly_frozen:
+                self.context.emit("camera_frozen", since=gate.first_stamp, repeats=gate.repeats, reason=gate.reason)
+            return self.fail(gate.reason)
+        self.write("frame", fresh)
+        choice = self.selector.select(fresh, skeleton)
         self.write("skeleton", choice.skeleton)
         self.write("skeleton_choice", choice)
         notes = [] if choice.origin == "tracker" else [f"skeleton: {choice.reason}"]
-        if self.repeats:
-            notes.append(f"frame repeats the pixels of the frame stamped {frame.stamp:.3f} ({self.repeats} in a row)")
+        if gate.repeats:
+            notes.append(f"frame repeats the pixels of the frame stamped {fresh.stamp:.3f} ({gate.repeats} in a row)")
         return self.succeed("; ".join(notes))
-
-    def _same_pixels_same_frame(self, frame: RGBDFrame) -> RGBDFrame:
-        """``frame``, or when it repeats the previous frame's pixels under a new stamp, that frame's first stamp."""
-        if frame.stamp == self._last_stamp:
-            return frame if not self.repeats else dataclasses.replace(frame, stamp=self._first_stamp)
-        self._last_stamp = frame.stamp
-        fingerprint = frame_fingerprint(frame)
-        if fingerprint != self._print:
-            self._print, self._first_stamp, self.repeats, self._frozen_reported = fingerprint, frame.stamp, 0, False
-            return frame
-        self.repeats += 1
-        return dataclasses.replace(frame, stamp=self._first_stamp)
-
-    def _frozen(self, age: float) -> Status:
-        reason = (f"camera frozen: {self.repeats} frames with new stamps repeat the pixels of the frame stamped "
-                  f"{self._first_stamp:.3f}, {age:.2f} s ago (max {self.max_age:.2f} s): a driver re-stamping its "
-                  "last image?")
-        if not self._frozen_reported:
-            self._frozen_reported = True
-            self.context.emit("camera_frozen", since=self._first_stamp, repeats=self.repeats, reason=reason)
-        return self.fail(reason)
 
 
 def skeleton_origins(root: Any) -> tuple[str, Counter[str]] | None:
