@@ -12,10 +12,7 @@ from py_trees.common import Status
 from ocular_skill.behaviours.base import OcularBehaviour, Param
 from ocular_skill.config import SkeletonSource
 from ocular_skill.frame_gate import FrameGate
-
-# frame_fingerprint: still a name here for bench speed's probe (evaluation/speed_probe.py wraps it here), though
-# FrameGate calls it now: until the probe wraps FrameGate.admit instead, that CRC is timed as FrameIntake's glue
-from ocular_skill.sources import SkeletonSelector, frame_fingerprint  # noqa: F401
+from ocular_skill.sources import SkeletonSelector
 from ocular_skill.tree.registry import register
 from ocular_skill.types import RGBDFrame, Skeleton
 

@@ -133,8 +133,8 @@ class Probe:
 def instrumented(probe: Probe, root: Any, context: Any) -> Iterator[None]:
     """Wrap the stage functions (module attributes and class methods the behaviours call) and every behaviour's
     ``step``; undone on exit."""
+    from ocular_skill import frame_gate as frame_gate_mod
     from ocular_skill.behaviours import gesture as gesture_mod
-    from ocular_skill.behaviours import intake as intake_mod
     from ocular_skill.behaviours import roi as roi_mod
     from ocular_skill.behaviours.base import OcularBehaviour
     from ocular_skill.behaviours.learning import LearningCycle
@@ -149,7 +149,7 @@ def instrumented(probe: Probe, root: Any, context: Any) -> Iterator[None]:
 
     try:
         probe.wrap(context.source, "latest", "intake")
-        probe.wrap(intake_mod, "frame_fingerprint", "intake")  # the frozen-camera check hashes the pixels
+        probe.wrap(frame_gate_mod, "frame_fingerprint", "intake")  # the frozen-camera check hashes the pixels
         probe.wrap(SkeletonSelector, "select", "intake")  # which skeleton: the tracker's, from depth (nested), none
         probe.wrap(DepthSkeletonFinder, "find", "depth_skeleton")  # runs with skeleton.source depth / auto only
         probe.wrap(GestureClassifier, "update", "gesture")
