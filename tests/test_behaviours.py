@@ -246,6 +246,16 @@ def test_outputs_cleared_on_failure_are_none_after_every_kind_of_failed_tick(ctx
     assert bb.value("cut") is None
 
 
+def test_a_behaviour_built_without_the_registry_refuses_a_cleared_key_it_does_not_write(ctx):
+    """Checked when the behaviour is built, not on its first failing tick (which would raise out of the tree)."""
+    for cleared, message in ((("inp",), "names 'inp', which its KEYS do not declare written"),
+                             (("nowhere",), "names 'nowhere'"), ("out", "must be a tuple of keys, got the string")):
+        bad = type("Bad", (OcularBehaviour,), {"KEYS": {"inp": "r", "out": "w"}, "CLEARED_ON_FAILURE": cleared,
+                                               "step": lambda self: self.fail("never")})
+        with pytest.raises(ValueError, match=f"Bad.CLEARED_ON_FAILURE {message}"):
+            bad(context=ctx)
+
+
 def test_typed_reads_name_the_key_and_both_types(ctx, bb):
     class Reader(OcularBehaviour):
         KEYS = {"t": "r"}

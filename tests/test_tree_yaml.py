@@ -645,6 +645,8 @@ def test_registration_errors(reg):
         with pytest.raises(registry.RegistryError,
                            match=rf"BadClear.CLEARED_ON_FAILURE names '{cleared}', which its KEYS do not declare"):
             reg.register("BadClear")(bad_clear)
+    with pytest.raises(registry.RegistryError, match=r"BadClear\.CLEARED_ON_FAILURE must be a tuple of keys"):
+        reg.register("BadClear")(type("BadClear", (Probe,), {"CLEARED_ON_FAILURE": "answer"}))
     with pytest.raises(registry.RegistryError, match="identifiers"):
         reg.register("my.Probe")(Probe)
     with pytest.raises(UnknownTypeError, match="did you mean 'Probe'"):

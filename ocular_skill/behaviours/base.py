@@ -161,6 +161,19 @@ class OcularContext:
         return True
 
 
+def cleared_keys_problem(cls: type[OcularBehaviour]) -> str | None:
+    """What is wrong with ``cls.CLEARED_ON_FAILURE`` (a key its ``KEYS`` do not declare written, or a bare string
+    instead of a tuple of keys), None when nothing is: the registry and ``__init__`` refuse such a class."""
+    cleared = cls.CLEARED_ON_FAILURE
+    if isinstance(cleared, str):
+        return f"{cls.__qualname__}.CLEARED_ON_FAILURE must be a tuple of keys, got the string {cleared!r}"
+    for key in cleared:
+        if cls.KEYS.get(key) not in ("w", "rw"):
+            return (f"{cls.__qualname__}.CLEARED_ON_FAILURE names '{key}', which its KEYS do not declare written "
+                    "('w' or 'rw')")
+    return None
+
+
 class OcularBehaviour(LeanBehaviour):
     """Base class: validated params, remappable declared keys, exception-safe ticks. See the module doc."""
 
@@ -185,6 +198,9 @@ class OcularBehaviour(LeanBehaviour):
         self.context = context if context is not None else OcularContext()
         self.params = self.validate_params(params)
         remap = dict(remap or {})
+        problem = cleared_keys_problem(type(self))
+        if problem is not None:  # a class built without the registry: refused here, not on its first failing tick
+            raise ValueError(problem)
         unknown = set(remap) - set(self.KEYS)
         if unknown:
             raise ValueError(f"{type(self).__name__}: cannot remap undeclared key(s) {sorted(unknown)}; "

@@ -16,7 +16,7 @@ from typing import Any, Final, Literal
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from ocular_skill.behaviours.base import ACCESS, OcularBehaviour, OcularContext
+from ocular_skill.behaviours.base import ACCESS, OcularBehaviour, OcularContext, cleared_keys_problem
 from ocular_skill.tree.params import REQUIRED, Param
 
 LEAF: Final = "leaf"
@@ -105,10 +105,9 @@ def class_node_type(name: str, cls: type, origin: str, doc: str | None) -> NodeT
     for key, access in keys.items():
         if access not in ACCESS:
             raise RegistryError(f"{cls.__qualname__}.KEYS['{key}'] must be one of {', '.join(ACCESS)}, got {access!r}")
-    for key in getattr(cls, "CLEARED_ON_FAILURE", ()) if ocular else ():
-        if keys.get(key) not in ("w", "rw"):
-            raise RegistryError(f"{cls.__qualname__}.CLEARED_ON_FAILURE names '{key}', which its KEYS do not declare "
-                                "written ('w' or 'rw')")
+    problem = cleared_keys_problem(cls) if issubclass(cls, OcularBehaviour) else None
+    if problem is not None:
+        raise RegistryError(problem)
     if keys and not ocular and "remap" not in inspect.signature(cls).parameters:
         raise RegistryError(f"{cls.__qualname__} declares KEYS but its __init__ takes no 'remap'")
     kind = _kind_of(cls)
