@@ -84,7 +84,8 @@ class RecognitionSession:
         ``orb_frame``: the frame their ORB features are of (None: none), admitted when newer than the last ranked
         and between the floor and ``stamp_2d``; the colour when ``stamp_2d`` is newer than the last ranked;
         ``stamp_3d``: the 3D descriptors' (None: none), admitted when newer than the last ranked and between the
-        floor and ``frame_stamp``."""
+        floor and ``frame_stamp``. They are recorded before the caller ranks them: should a ranking raise (a bug, in
+        production mode), none of this tick's admitted descriptors is offered again (the next frame's are)."""
         new = 0
         if stamp_2d is not None:
             if orb_frame is not None and orb_frame > self.last_orb and self.floor <= orb_frame <= stamp_2d:
