@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 
-from ocular_skill.messages.time_base import CLOCK_HINT, CLOCK_OFFSET
+from ocular_skill.clock import CLOCK_HINT, CLOCK_OFFSET
 from ocular_skill.sources import frame_fingerprint
 from ocular_skill.types import RGBDFrame
 
 OFF_CLOCK_FRAMES = 3
-"""New frames in a row, each more than :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, after which a stale
+"""New frames in a row, each more than :data:`~ocular_skill.clock.CLOCK_OFFSET` old, after which a stale
 frame is reported as stamped on another time base than the clock."""
 
 
@@ -26,7 +26,7 @@ class FrameGate:
     A frame older than ``max_age`` is stale, so is one with a NaN stamp, and one stamped more than ``max_age`` in
     the future is refused too (the clock and the stamps on different time bases, or the clock jumped back). When new
     frames keep coming (:data:`OFF_CLOCK_FRAMES` in a row) each more than
-    :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, the stale reason says the clock and the stamps
+    :data:`~ocular_skill.clock.CLOCK_OFFSET` old, the stale reason says the clock and the stamps
     disagree: a camera that stopped gives no new frames, a frame late once is followed by one on time.
 
     With ``detect_frozen``, a frame with a new stamp but the pixels of the previous one
@@ -42,7 +42,7 @@ class FrameGate:
         self.first_stamp = 0.0
         """Stamp of the first frame with the current pixels (with ``detect_frozen``)."""
         self.off_clock = 0
-        """New frames in a row more than :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old."""
+        """New frames in a row more than :data:`~ocular_skill.clock.CLOCK_OFFSET` old."""
         self.reason = ""
         """Why the last :meth:`admit` gave None."""
         self.newly_frozen = False

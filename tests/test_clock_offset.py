@@ -10,8 +10,9 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours.base import OcularContext
 from ocular_skill.behaviours.intake import FrameIntake
+from ocular_skill.clock import CLOCK_OFFSET
 from ocular_skill.config import OcularConfig
-from ocular_skill.messages.time_base import CLOCK_OFFSET, clock_offset_text
+from ocular_skill.messages.time_base import clock_offset_text
 from ocular_skill.ros.stats import CLOCK_OFFSET_SUSTAINED, CLOCKLESS_MESSAGES, TopicStats
 from ocular_skill.sources import LatestFrameSource
 from ocular_skill.types import RGBDFrame

@@ -26,7 +26,7 @@ class FrameIntake(OcularBehaviour):
     must not be recognised forever; the judgement is :class:`~ocular_skill.frame_gate.FrameGate`'s). After a failure
     ``frame`` and ``skeleton`` are None, so nothing downstream works on an old frame. When new frames keep coming
     (:data:`~ocular_skill.frame_gate.OFF_CLOCK_FRAMES` in a row) each more than
-    :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` old, the stale message says the clock and the stamps
+    :data:`~ocular_skill.clock.CLOCK_OFFSET` old, the stale message says the clock and the stamps
     disagree and what to check (a bag played without ``--clock``, a camera whose clock is not synced): a camera that
     stopped gives no new frames, a frame late once is followed by one on time.
 

@@ -5,21 +5,17 @@ A message is normally received a fraction of a second after its header stamp (tr
 latency but two time bases: a bag played without ``--clock`` (or a node without ``use_sim_time``) reads recorded
 stamps on the wall clock, a camera on another machine whose clock is not synced stamps on its own. A bag played
 with ``--clock`` into a ``use_sim_time`` node has no offset: the node's clock is the bag's. The ROS node's topic
-statistics (:class:`~ocular_skill.ros.stats.TopicStats`) and :class:`~ocular_skill.behaviours.intake.FrameIntake`
-use these to say so instead of reporting the frames as merely stale.
+statistics (:class:`~ocular_skill.ros.stats.TopicStats`) and :class:`~ocular_skill.frame_gate.FrameGate` (under
+:class:`~ocular_skill.behaviours.intake.FrameIntake`) say so instead of reporting the frames as merely stale. How far
+off is another time base (:data:`~ocular_skill.clock.CLOCK_OFFSET`) and what to check
+(:data:`~ocular_skill.clock.CLOCK_HINT`) are in the core's :mod:`ocular_skill.clock`, which FrameGate may import
+(the core imports nothing from ``messages/``); here is what only the message side says.
 """
 
 from __future__ import annotations
 
-from ocular_skill.messages.pairing import STAMP_JUMP_BACK
+from ocular_skill.clock import CLOCK_HINT
 
-CLOCK_OFFSET = STAMP_JUMP_BACK
-"""Seconds a message may be received after its stamp (latency) or before it (clocks slightly apart) on one time
-base; further off is another time base. The same second as :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK`:
-a camera's stream stepping back further is a new time base too."""
-
-CLOCK_HINT = "use_sim_time with the bag's /clock? the camera's clock synced?"
-"""What to check when the stamps and the clock disagree: the two usual causes."""
 CLOCK_ZERO_HINT = "the node's clock is at 0: use_sim_time is set but no /clock came; play the bag with --clock?"
 """What to say when the node's clock reads 0 (ROS time before any ``/clock`` with ``use_sim_time``)."""
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ocular_skill.clock import CLOCK_OFFSET
 from ocular_skill.messages.pairing import STAMP_JUMP_BACK
-from ocular_skill.messages.time_base import CLOCK_OFFSET
 
 TICKS_KEPT = 300
 """Tick durations kept for the percentile (10 s at 30 Hz)."""
@@ -32,7 +32,7 @@ new keys are suppressed (counted under :data:`THROTTLE_OVERFLOW`)."""
 THROTTLE_OVERFLOW = "too many distinct warnings"
 CLOCK_OFFSET_SUSTAINED = 1.0
 """Seconds of node time over which every message of a topic must be more than
-:data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off the node's clock to count as another time base: a backlog
+:data:`~ocular_skill.clock.CLOCK_OFFSET` off the node's clock to count as another time base: a backlog
 an executor delivers at once after a stall, one frame stamped far ahead or an on-change CameraInfo sent long ago
 are not."""
 CLOCKLESS_MESSAGES = 30
@@ -153,7 +153,7 @@ class TopicStats:
 
     ``clock_offset()`` is the offset (node time at arrival minus stamp) of the last message when every stamped
     message received over the last :data:`CLOCK_OFFSET_SUSTAINED` s of node time was more than
-    :data:`~ocular_skill.messages.time_base.CLOCK_OFFSET` off, ahead or behind: stamps on another time base than the
+    :data:`~ocular_skill.clock.CLOCK_OFFSET` off, ahead or behind: stamps on another time base than the
     node's clock (a bag played without ``--clock``, a camera whose clock is not synced). One message on time ends
     it. A node clock at 0 (``use_sim_time`` without ``/clock``) does not advance: there :data:`CLOCKLESS_MESSAGES`
     messages far off count instead. Per message on time this costs a subtraction and two comparisons (topics arrive
