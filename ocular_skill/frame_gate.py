@@ -48,6 +48,7 @@ class FrameGate:
         self.newly_frozen = False
         """The last :meth:`admit` failed as frozen, and this freeze had not failed before: report it (set on every
         failure; read it only after one)."""
+        self._seen_stamp: float | None = None  # of the last frame seen: a frame with another stamp is a new frame
         self._last_stamp: float | None = None  # of the last frame seen with detect_frozen
         self._fingerprint: tuple[int, int, int, int] | None = None  # of its pixels
         self._frozen_reported = False
@@ -55,7 +56,8 @@ class FrameGate:
     def admit(self, frame: RGBDFrame, now: float, max_age: float, detect_frozen: bool) -> RGBDFrame | None:
         """``frame`` (or, repeating the previous frame's pixels, it under the first stamp of those pixels) when it
         is fresh at clock time ``now``; None when it is not, with :attr:`reason` (and :attr:`newly_frozen`) set."""
-        new = frame.stamp != self._last_stamp
+        new = frame.stamp != self._seen_stamp  # whatever detect_frozen: a stopped camera gives no new frames
+        self._seen_stamp = frame.stamp
         if detect_frozen:
             frame = self._same_pixels_same_frame(frame)
         age = now - frame.stamp

@@ -116,6 +116,17 @@ def test_a_frame_late_once_or_a_stopped_camera_gives_no_clock_hint():
     assert gate.off_clock == 0
 
 
+def test_without_detect_frozen_a_stopped_camera_gives_no_clock_hint_either():
+    """The "new frame" test does not depend on detect_frozen: the same frame, older each tick, is no new frame."""
+    gate = FrameGate()
+    stopped = live(1, 10.0)
+    assert gate.admit(stopped, 10.01, MAX_AGE, False) is stopped
+    for i in range(1, 4 * OFF_CLOCK_FRAMES):  # the camera stopped at 10.0; the clock goes on past CLOCK_OFFSET
+        assert gate.admit(stopped, 10.01 + i * MAX_AGE, MAX_AGE, False) is None
+        assert gate.reason.startswith("newest frame is stale:") and CLOCK_HINT not in gate.reason
+    assert gate.off_clock == 0 and gate.repeats == 0
+
+
 def test_a_frame_stamped_in_the_future_is_refused():
     gate = FrameGate()
     assert gate.admit(live(1, 12.0), 10.0, MAX_AGE, True) is None and not gate.newly_frozen
