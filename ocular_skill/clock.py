@@ -21,9 +21,9 @@ publisher, far below the periods that matter (views, answers), so the skill is q
 
 CLOCK_OFFSET = 1.0
 """Seconds a message may be received after its stamp (latency) or before it (clocks slightly apart) on one time
-base; further off is another time base. The same second as :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK`:
-a camera's stream stepping back further is a new time base too. Here in the core, beside the clock, so that the
-core's :class:`~ocular_skill.frame_gate.FrameGate` can judge frames by it without importing ``messages/``."""
+base; further off is another time base. Pairing's :data:`~ocular_skill.messages.pairing.STAMP_JUMP_BACK` is this
+second too: a camera's stream stepping back further is a new time base. Here in the core, beside the clock, so that
+the core's :class:`~ocular_skill.frame_gate.FrameGate` judges frames by it without importing ``messages/``."""
 
 CLOCK_HINT = "use_sim_time with the bag's /clock? the camera's clock synced?"
 """What to check when the stamps and the clock disagree: the two usual causes."""

@@ -10,7 +10,6 @@ import pytest
 
 from ocular_skill.clock import CLOCK_HINT, CLOCK_OFFSET
 from ocular_skill.frame_gate import OFF_CLOCK_FRAMES, FrameGate
-from ocular_skill.messages.pairing import STAMP_JUMP_BACK
 from ocular_skill.types import CameraIntrinsics, RGBDFrame
 
 K = CameraIntrinsics(fx=50.0, fy=50.0, cx=32.0, cy=24.0, width=64, height=48)
@@ -28,12 +27,6 @@ def live(seed: int, stamp: float) -> RGBDFrame:
 def restamped(frame: RGBDFrame, stamp: float) -> RGBDFrame:
     """What a frozen driver publishes: the same pixels (new arrays), a new stamp."""
     return RGBDFrame(frame.color.copy(), frame.depth.copy(), frame.intrinsics, stamp)
-
-
-def test_the_clock_offset_is_the_second_a_stream_may_step_back():
-    """CLOCK_OFFSET moved to the core (clock.py) from messages/, where it was defined as STAMP_JUMP_BACK: they stay
-    one second, so "another time base" means the same on the clock and in pairing."""
-    assert CLOCK_OFFSET == STAMP_JUMP_BACK
 
 
 def test_a_fresh_frame_is_admitted_as_it_is():

@@ -37,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
+from ocular_skill.clock import CLOCK_OFFSET
 from ocular_skill.config import SyncConfig
 from ocular_skill.messages.camera_info import intrinsics_or_reason
 from ocular_skill.messages.history import StampHistory
@@ -58,10 +59,11 @@ from ocular_skill.types import CameraIntrinsics, RGBDFrame, Skeleton
 SKIP_COLOR_BACKWARDS = "colour: header stamp went backwards or repeated"
 SKIP_DEPTH_BACKWARDS = "depth: header stamp went backwards or repeated"
 SKIP_STAMPS_JUMPED = "header stamps jumped back: pairing restarted (a restarted camera driver, a looped bag?)"
-STAMP_JUMP_BACK = 1.0
+STAMP_JUMP_BACK = CLOCK_OFFSET
 """Seconds a live image stream's stamp may step back and still be a late message (dropped); a larger step back is
 a new time base (a restarted driver, ``ocular play --loop``, the frames after one stamped far in the future), and
-pairing starts again from it instead of dropping every later frame as "went backwards"."""
+pairing starts again from it instead of dropping every later frame as "went backwards". The clock's
+:data:`~ocular_skill.clock.CLOCK_OFFSET`: "another time base" means the same in pairing and on the clock."""
 SKIP_COLOR_DATA = "colour: size, step and data length disagree"
 SKIP_DEPTH_DATA = "depth: size, step and data length disagree"
 SKIP_COLOR_UNPAIRED = "colour: no depth within pair_tolerance"
