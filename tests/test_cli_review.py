@@ -163,14 +163,18 @@ def test_ctrl_c_that_a_setup_reports_as_its_failure_is_an_interrupt(capsys, monk
     """SIGINT landing in an extension module's import inside a behaviour's setup() surfaces as 'ImportError:
     initialization failed', which the replayer turns into SetupError and the command into a UserError: that
     was reported as 'ocular: setting up the tree failed: ...' with exit 2."""
-    import os
     import signal
+    import threading
+    import time
 
     def setup_cut_short(args):
         try:
-            os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
-            for _ in range(1000):
-                pass
+            # to this thread: os.kill() may hand the signal to another thread of the process, whose C handler can
+            # run after a short loop here has ended (a loaded core: the suite once returned 0 that way)
+            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:  # the Python handler runs at the next check; bounded all the same
+                time.sleep(0.001)
         except BaseException:
             raise UserError("setting up the tree failed: ImportError: initialization failed") from None
         return 0
