@@ -37,9 +37,8 @@ from py_trees.common import Status
 
 from ocular_skill.behaviours import perception
 from ocular_skill.behaviours.base import BehaviourFailure, OcularBehaviour, Param
-from ocular_skill.perception.describe_schedule import HAND_OVER, HOLD, Describe2DSchedule, Describe3DSchedule
+from ocular_skill.perception.describe_schedule import Describe2DSchedule, Describe3DSchedule
 from ocular_skill.perception.gesture import GestureState
-from ocular_skill.perception.learning import LearningProgress
 from ocular_skill.perception.roi import Roi
 from ocular_skill.tree.registry import register
 
@@ -106,27 +105,23 @@ class Descriptors2D(_Describe):
         self._schedule = Describe2DSchedule()  # held gesture, views possible, the ORB held for the next tick
 
     def step(self) -> Status:
-        schedule = self._schedule
-        progress = self.read("learning")
-        if not isinstance(progress, LearningProgress):
-            progress = None
-        if not schedule.tick(self._held(), progress, self.context.clock):
+        schedule, clock, cfg = self._schedule, self.context.clock, self.context.config
+        held_orb = schedule.tick(self._held(), cfg.shape.interleave)  # held by the last tick: handed over or dropped
+        if schedule.learning and not schedule.view_possible(self.read("learning"), clock):
             self.write("features_2d", None)
             return self.succeed("not needed")
         roi = self._roi("roi_2d", need_crop=True)
-        cfg = self.context.config
-        due = self.read("shape_due")
-        plan = schedule.plan(cfg.shape.interleave, progress, due if isinstance(due, float) else None,
-                             self.context.clock)
-        if plan is HAND_OVER:
-            orb, orb_stamp = schedule.handing
-            self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))
-            return self.succeed("colour, and {} keypoints of the last tick's frame", len(orb))
-        if plan is HOLD:
-            orb = self._perception.describe_orb(roi, cfg)
-            schedule.pending = (orb, roi.stamp)
-            self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp))
-            return self.succeed("colour; {} keypoints handed over next tick", len(orb))
+        if schedule.interleaving and not schedule.view_possible(self.read("learning"), clock):
+            if held_orb is not None:  # handing over comes first: a slot falling on this tick moves to the next
+                orb, orb_stamp = held_orb
+                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp, orb, orb_stamp))
+                return self.succeed("colour, and {} keypoints of the last tick's frame", len(orb))
+            due = self.read("shape_due")
+            if schedule.slot_come(due if isinstance(due, float) else None, clock):
+                orb = self._perception.describe_orb(roi, cfg)
+                schedule.pending = (orb, roi.stamp)
+                self.write("features_2d", self._perception.describe_colour(roi, cfg, roi.stamp))
+                return self.succeed("colour; {} keypoints handed over next tick", len(orb))
         features = self._perception.describe_2d(roi, cfg, roi.stamp)
         self.write("features_2d", features)
         return self.succeed("{} keypoints", len(features.orb))
@@ -196,7 +191,8 @@ class Descriptors3D(_Describe):
 
     def step(self) -> Status:
         schedule = self._schedule
-        if not schedule.tick(self._held()):  # LEARN: the learning cycle describes its views; the slots restart
+        handed = schedule.tick(self._held())  # held by the last tick: handed over below or dropped with this tick
+        if not schedule.needed:  # LEARN: the learning cycle describes its views; the slots restart
             self.write("features_3d", None)
             self.write("shape_due", schedule.next_due)
             return self.succeed("not needed")
@@ -205,16 +201,15 @@ class Descriptors3D(_Describe):
         except BehaviourFailure:
             self.write("features_3d", None)  # only a usable ROI keeps the last (rate-limited) features
             raise
-        handed = schedule.handing
         if handed is not None:
             self.write("features_3d", handed)
         now = self.clock_now()  # a jump back restarts the run (behaviours.timebase): reset() makes a new schedule
-        if handed is not None:  # a hand-over tick never computes: at most every other tick does
+        if handed is not None:  # a hand-over tick never computes (Describe3DSchedule): at most every other tick does
             return self.succeed("handed over the last tick's descriptors")
         schedule = self._schedule  # a new one if clock_now() restarted the run
-        if not schedule.slot(now, self.rate_hz):
+        if not schedule.due(now):
             return self.succeed("rate-limited")
-        self.write("shape_due", schedule.next_due)
+        self.write("shape_due", schedule.advance(now, self.rate_hz))
         features = self._perception.describe_3d(roi, self.context.config, roi.stamp)
         if self.match_next_tick:
             schedule.pending = features
