@@ -222,6 +222,8 @@ def test_outputs_cleared_on_failure_are_none_after_every_kind_of_failed_tick(ctx
                 return self.fail("no cut")
             if how == "raise":
                 raise ZeroDivisionError("bad cut")
+            if how == "interrupt":
+                raise KeyboardInterrupt  # Ctrl-C mid-step
             if how == "require":
                 self.require("how", int)
             self.write("cut", "the cut")
@@ -243,6 +245,12 @@ def test_outputs_cleared_on_failure_are_none_after_every_kind_of_failed_tick(ctx
     bb.put(how="raise")
     with pytest.raises(ZeroDivisionError):
         tick(node)  # strict: propagates, but clears first
+    assert bb.value("cut") is None
+    bb.put(how="ok")
+    tick(node)
+    bb.put(how="interrupt")
+    with pytest.raises(KeyboardInterrupt):
+        tick(node)  # Ctrl-C mid-step: gone too, and the cut with it
     assert bb.value("cut") is None
 
 

@@ -184,8 +184,9 @@ class OcularBehaviour(LeanBehaviour):
     :data:`NOT_SET_UP` (``step`` never runs without them)."""
     CLEARED_ON_FAILURE: ClassVar[tuple[str, ...]] = ()
     """Written keys set to None by every tick that fails (FAILURE, an exception included, in strict mode too before
-    it propagates), so nothing downstream works on the value of an earlier frame; a tick that succeeds writes each
-    of them itself. One write of each a tick, where clearing them first and writing them again was two (issue 12)."""
+    it propagates, as before a KeyboardInterrupt or SystemExit does), so nothing downstream works on the value of an
+    earlier frame; a tick that succeeds writes each of them itself. One write of each a tick, where clearing them
+    first and writing them again was two (issue 12)."""
 
     def __init__(
         self,
@@ -379,6 +380,9 @@ class OcularBehaviour(LeanBehaviour):
                 raise
             self._count_exception(exc)
             status = FAILURE
+        except BaseException:  # Ctrl-C, SystemExit mid-step: gone, but no earlier frame's value left behind
+            self._clear_outputs()
+            raise
         if status is FAILURE:  # for /diagnostics: an identity check a tick; on FAILURE an increment and a store
             self.failures += 1
             self._failed = self._feedback  # a deferred feedback stays unformatted until last_failure is read

@@ -50,7 +50,8 @@ What is measured (see :class:`ScaleResult`):
   (:class:`~ocular_skill.evaluation.speed_sampler.UpdateTimer`); ``outside_update`` gives those ``ticks``, their
   ``seconds`` and ``in_update_s``. The sampled ``tree`` share files part of this time elsewhere (see there).
   ``release_ratio``: of those ticks, freeing the values the behaviours' writes overwrite (the previous tick's frame,
-  ROI, features: work a direct pipeline does too, filed as glue by the sampler; ``outside_update`` has its
+  ROI, features: work a direct pipeline does too, filed as glue by the sampler, or as tree where a failing tick's
+  outputs are cleared after its ``step()``; ``outside_update`` has its
   ``release_s``). ``overhead_by_mode``: the three ratios per mode of the bare ticks, with the samples the sampled one
   rests on (:class:`ModeSplit`; a learn tick is bare only where learning began in it).
 - ``commit_ms``: the slowest learning commit (``store.commit``, an fsync'd file write) plus the index rebuild it
