@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import gc
 import math
-import subprocess
-import sys
 import weakref
 from types import SimpleNamespace
 
-import py_trees
 import pytest
-from py_trees.common import Access
 
 from ocular_skill.clock import ManualClock
 from ocular_skill.perception.describe_schedule import Describe2DSchedule, Describe3DSchedule
@@ -197,6 +193,9 @@ def _roi(stamp: float) -> object:
 def test_descriptors_dropped_by_a_tick_are_not_kept_alive_past_it(drop: str) -> None:
     """Descriptors held for the next tick and dropped by it (its ROI fails, LEARN, not recognising) are freed on
     that tick, as the behaviours did before their schedules moved to the core: nothing references them after."""
+    import py_trees  # this one test drives the behaviours over the schedules; the rest of the file is pure
+    from py_trees.common import Access
+
     from ocular_skill.behaviours.base import OcularContext
     from ocular_skill.behaviours.descriptors import Descriptors2D, Descriptors3D
 
@@ -230,6 +229,15 @@ def test_descriptors_dropped_by_a_tick_are_not_kept_alive_past_it(drop: str) -> 
     assert held_2d() is None, d2.feedback_message
 
 
-def test_the_module_needs_no_py_trees() -> None:
-    code = "import sys, ocular_skill.perception.describe_schedule; sys.exit('py_trees' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+def test_a_cycle_not_capturing_takes_no_view_whatever_its_next_due() -> None:
+    s = Describe2DSchedule()
+    s.tick("learn", True)
+    s.tick("learn", True)  # held on: no cycle starts on this tick
+    done = LearningProgress("cup", 5, 5, "committed", started=0.0, next_due=0.5, deadline=30.0)
+    assert not s.view_possible(done, ManualClock(1.0))
+
+
+def test_a_slot_missed_by_exactly_a_period_restarts_the_schedule() -> None:
+    s = Describe3DSchedule()
+    assert s.advance(0.0, 4.0) == 0.25
+    assert s.advance(0.5, 4.0) == 0.75  # 0.5 - 0.25 is a whole period: from now, not from the missed slot

@@ -152,3 +152,36 @@ def test_without_detect_frozen_repeated_pixels_are_new_frames():
     assert gate.repeats == 0
     assert gate.admit(first, 3.0, MAX_AGE, False) is None and gate.reason.startswith("newest frame is stale: 2.00 s")
     assert not gate.newly_frozen
+
+
+def test_a_stale_or_future_failure_after_a_freeze_is_no_new_freeze():
+    """FrameIntake emits camera_frozen whenever newly_frozen is True after a failure: a stale or future frame after
+    a reported freeze must not say it again."""
+    for after in (lambda: live(2, 1.0), lambda: live(3, 10.0)):  # new pixels, stale; stamped in the future
+        gate = FrameGate()
+        frozen = live(1, 1.0)
+        gate.admit(frozen, 1.0, MAX_AGE, True)
+        assert gate.admit(restamped(frozen, 2.0), 2.0, MAX_AGE, True) is None and gate.newly_frozen
+        assert gate.admit(after(), 2.0, MAX_AGE, True) is None and not gate.newly_frozen, gate.reason
+
+
+def test_a_stale_frame_on_the_clock_breaks_an_off_clock_run():
+    gate = FrameGate()
+    t = 100.0
+    for i in range(OFF_CLOCK_FRAMES - 1):
+        gate.admit(live(i, t - CLOCK_OFFSET - 1.0), t, MAX_AGE, True)
+        t += 1 / 30
+    gate.admit(live(50, t - MAX_AGE - 0.1), t, MAX_AGE, True)  # stale, but not off the clock: the run ends
+    assert gate.off_clock == 0
+    gate.admit(live(51, t - CLOCK_OFFSET - 1.0), t + 0.03, MAX_AGE, True)
+    assert CLOCK_HINT not in gate.reason
+
+
+def test_exactly_max_age_old_is_fresh_and_exactly_clock_offset_old_is_not_off_the_clock():
+    gate = FrameGate()
+    frame = live(1, 10.0)
+    assert gate.admit(frame, 10.5, 0.5, True) is frame
+    gate = FrameGate()
+    for i in range(OFF_CLOCK_FRAMES + 1):
+        gate.admit(live(i, 10.0 + i), 10.0 + i + CLOCK_OFFSET, 0.5, True)
+    assert gate.off_clock == 0

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import pytest
 
@@ -61,8 +59,3 @@ def test_a_new_session_restarts_the_schedule_and_forgets_the_last_answer() -> No
     s.start_session(5.0, now=5.2, period=2.0)
     assert (s.session, s.next_due, s.last_label) == (5.0, 7.0, None)
     assert s.due(5.3, decided("cup", 0.9), True, 0.8) == EARLY  # cup is new to this session
-
-
-def test_the_module_needs_no_py_trees() -> None:
-    code = "import sys, ocular_skill.perception.publish_schedule; sys.exit('py_trees' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

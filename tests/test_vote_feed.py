@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from dataclasses import dataclass
 
 import pytest
@@ -82,8 +80,3 @@ def test_a_new_session_empties_the_vote_and_forgets_the_stamps() -> None:
     assert len(f.vote) == 0 and f.last["orb"] == -math.inf
     assert f.offer("orb", cup) and len(f.vote) == 1  # the same stamp counts again in the new session
     assert f.start_session(None) and len(f.vote) == 0  # the session ended
-
-
-def test_the_module_needs_no_py_trees() -> None:
-    code = "import sys, ocular_skill.perception.vote_feed; sys.exit('py_trees' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
