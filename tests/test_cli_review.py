@@ -163,26 +163,30 @@ def test_ctrl_c_that_a_setup_reports_as_its_failure_is_an_interrupt(capsys, monk
     """SIGINT landing in an extension module's import inside a behaviour's setup() surfaces as 'ImportError:
     initialization failed', which the replayer turns into SetupError and the command into a UserError: that
     was reported as 'ocular: setting up the tree failed: ...' with exit 2."""
+    import os
     import signal
-    import threading
     import time
 
     def setup_cut_short(args):
         try:
-            # to this thread: os.kill() may hand the signal to another thread of the process, whose C handler can
-            # run after a short loop here has ended (a loaded core: the suite once returned 0 that way)
-            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
             deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline:  # the Python handler runs at the next check; bounded all the same
+            while time.monotonic() < deadline:  # the handler runs at the next check; bounded all the same
                 time.sleep(0.001)
         except BaseException:
             raise UserError("setting up the tree failed: ImportError: initialization failed") from None
         return 0
 
     _fake_command(monkeypatch, setup_cut_short)
-    code, out, err = run(capsys, "fake")
-    assert (code, out, err) == (130, "", "ocular: interrupted\n")
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    # SIGINT as in an interactive run: a suite started as a background job (`cmd &` in a script) inherits SIGINT
+    # ignored, which main() rightly leaves alone; the test then saw no interrupt and exit 0 (twice this session)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        code, out, err = run(capsys, "fake")
+        assert (code, out, err) == (130, "", "ocular: interrupted\n")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_a_user_error_without_ctrl_c_is_still_one(capsys, monkeypatch):
